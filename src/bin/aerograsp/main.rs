@@ -1,0 +1,60 @@
+//! `aerograsp`: command-line front end. Parses arguments, calls the library,
+//! prints; this file is the only place that chooses exit codes:
+//! 0 success, 1 the work ran but a requested check failed, 2 bad input
+//! (one line on stderr naming the file and the problem). A closed stdout
+//! (broken pipe) exits 0.
+
+mod db;
+mod graspgen;
+mod output;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Aerial dual-arm grasping toolkit.
+#[derive(Parser)]
+#[command(name = "aerograsp", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Cast grid rays on a mesh and store its contact database (cached).
+    Graspgen(graspgen::Args),
+    /// Inspect contact database files.
+    Db(db::Args),
+}
+
+/// What a subcommand reports back to `main`.
+pub enum Outcome {
+    /// Everything asked for was done and passed.
+    Success,
+    /// The work ran, but a requested check failed.
+    CheckFailed,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Graspgen(a) => graspgen::run(a),
+        Command::Db(a) => db::run(a),
+    };
+    match result {
+        Ok(Outcome::Success) => ExitCode::SUCCESS,
+        Ok(Outcome::CheckFailed) => ExitCode::from(1),
+        Err(e) => {
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) {
+                return ExitCode::SUCCESS;
+            }
+            let msg = format!("{e:#}").replace('\n', " ");
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+    }
+}

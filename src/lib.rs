@@ -1,0 +1,14 @@
+//! aerograsp: the library behind the `aerograsp` command-line tool for aerial
+//! dual-arm grasping (Ramon-Soria, Arrue, Ollero, 2020).
+//!
+//! Rooms (see ARCHITECTURE.md): [`mesh`] loads and canonicalises meshes,
+//! [`contact`] casts the grid rays of paper section 4.1, [`grasp_db`] stores
+//! contacts in a checked binary cache, [`kinematics`] models the
+//! hecatonquiros arms. The library never parses command lines and never
+//! picks exit codes: it returns typed errors (thiserror) and plain values.
+#![warn(missing_docs)]
+
+pub mod contact;
+pub mod grasp_db;
+pub mod kinematics;
+pub mod mesh;

@@ -1,0 +1,512 @@
+//! Triangle meshes: loading OBJ, STL and PLY files into one canonical [`Mesh`].
+//!
+//! Owns: file parsing (`obj.rs`, `stl.rs`, `ply.rs`), unit conversion,
+//! validation, exact vertex welding, degenerate-face removal, the watertight
+//! and orientation checks, and the content hash of the canonical geometry.
+//! Does not own: anything about grasps, rays or robots (see `contact`).
+//!
+//! Canonical geometry, the input of the content hash, is defined as:
+//! 1. coordinates converted to metres (`Units`), `-0.0` replaced by `0.0`;
+//! 2. vertices welded when their coordinates are bit-for-bit equal (YCB STL
+//!    files repeat each vertex once per face; exact welding restores the
+//!    shared topology without ever merging two distinct points, so thin
+//!    features are never collapsed);
+//! 3. faces whose three corners are collinear (exact predicate) dropped;
+//! 4. vertices renumbered in order of first use by the faces (unused ones
+//!    removed), faces in file order;
+//! 5. a closed mesh whose signed volume is negative has every face flipped, so
+//!    that normals point outward.
+
+mod obj;
+mod ply;
+mod stl;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Point3, Vector3};
+use sha2::{Digest, Sha256};
+
+/// The unit of the coordinates in a mesh file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Units {
+    /// Metres (YCB models).
+    Metres,
+    /// Millimetres (LM-O / BOP models).
+    Millimetres,
+}
+
+impl Units {
+    /// Factor that converts a coordinate in this unit to metres.
+    pub fn to_metres(self) -> f64 {
+        match self {
+            Units::Metres => 1.0,
+            Units::Millimetres => 1e-3,
+        }
+    }
+
+    /// Short name as used on the command line (`m`, `mm`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Units::Metres => "m",
+            Units::Millimetres => "mm",
+        }
+    }
+}
+
+/// Why a mesh file could not be loaded. Every variant names what is wrong;
+/// [`MeshError`] adds the file.
+#[derive(Debug, thiserror::Error)]
+pub enum MeshProblem {
+    /// The file could not be read at all.
+    #[error("cannot read file: {0}")]
+    Io(#[from] std::io::Error),
+    /// The extension is not one of .obj, .stl, .ply.
+    #[error("unknown mesh format (expected .obj, .stl or .ply)")]
+    UnknownFormat,
+    /// The file has zero bytes.
+    #[error("empty file")]
+    Empty,
+    /// The file ends before the data its header announces.
+    #[error("truncated: {0}")]
+    Truncated(String),
+    /// A syntax or header error, with the line where it was found when known.
+    #[error("{}{msg}", line.map(|l| format!("line {l}: ")).unwrap_or_default())]
+    Parse {
+        /// 1-based line number, for text formats.
+        line: Option<usize>,
+        /// What is wrong.
+        msg: String,
+    },
+    /// A vertex coordinate is NaN or infinite.
+    #[error("vertex {vertex} has a non-finite coordinate ({x}, {y}, {z})")]
+    NonFinite {
+        /// 0-based vertex index in the file.
+        vertex: usize,
+        /// Coordinates as read.
+        x: f64,
+        /// Coordinates as read.
+        y: f64,
+        /// Coordinates as read.
+        z: f64,
+    },
+    /// A face refers to a vertex that does not exist.
+    #[error("face {face} refers to vertex {index}, but the file has {vertices} vertices")]
+    IndexOutOfRange {
+        /// 0-based face index in the file (after triangulation).
+        face: usize,
+        /// The offending 0-based index.
+        index: u64,
+        /// Number of vertices in the file.
+        vertices: usize,
+    },
+    /// The file contains no faces, or only degenerate ones.
+    #[error("no faces{}", if *.degenerate > 0 { format!(" (all {} faces are degenerate)", .degenerate) } else { String::new() })]
+    NoFaces {
+        /// Degenerate faces that were dropped.
+        degenerate: usize,
+    },
+}
+
+/// A mesh file that could not be loaded: the path and the problem.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {problem}", path.display())]
+pub struct MeshError {
+    /// The file.
+    pub path: PathBuf,
+    /// What is wrong with it.
+    pub problem: MeshProblem,
+}
+
+/// Triangles as read from a file, before validation and welding.
+#[derive(Debug, Default, Clone)]
+pub struct RawMesh {
+    /// Vertex positions in file units.
+    pub positions: Vec<[f64; 3]>,
+    /// Triangles as indices into `positions` (not yet range-checked).
+    pub faces: Vec<[u64; 3]>,
+}
+
+/// A validated, welded, outward-oriented triangle mesh in metres.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mesh {
+    /// Vertex positions in the mesh frame, metres.
+    pub vertices: Vec<Point3<f64>>,
+    /// Triangles, counter-clockwise seen from outside when `report.watertight`.
+    pub faces: Vec<[u32; 3]>,
+}
+
+/// What loading found out about a mesh; printed by `graspgen`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct MeshReport {
+    /// Units the file was read in.
+    pub units: &'static str,
+    /// Vertices in the file.
+    pub file_vertices: usize,
+    /// Triangles in the file (after fan triangulation of polygons).
+    pub file_faces: usize,
+    /// Vertices after exact welding.
+    pub vertices: usize,
+    /// Triangles kept.
+    pub faces: usize,
+    /// Zero-area triangles dropped.
+    pub degenerate_faces: usize,
+    /// Undirected edges used by only one triangle.
+    pub boundary_edges: usize,
+    /// Undirected edges used by three or more triangles.
+    pub non_manifold_edges: usize,
+    /// Edges used twice in the same direction (inconsistent winding).
+    pub misoriented_edges: usize,
+    /// Every edge shared by exactly two triangles with opposite winding.
+    pub watertight: bool,
+    /// Faces were flipped because the closed mesh was oriented inward.
+    pub flipped: bool,
+    /// Axis-aligned extent in metres.
+    pub extent: [f64; 3],
+    /// Signed volume in cubic metres (meaningful when watertight).
+    pub volume: f64,
+    /// Human-readable warnings (wrong units, not watertight, ...).
+    pub warnings: Vec<String>,
+}
+
+/// SHA-256 of the canonical geometry (see the module docs).
+#[derive(Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub struct ContentHash(pub [u8; 32]);
+
+impl ContentHash {
+    /// Lower-case hexadecimal digits.
+    pub fn to_hex(&self) -> String {
+        self.0.iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+impl fmt::Debug for ContentHash {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "ContentHash({})", self.to_hex())
+    }
+}
+
+impl fmt::Display for ContentHash {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.to_hex())
+    }
+}
+
+/// Largest extent (m) above which metres look like millimetres.
+const MAX_PLAUSIBLE_METRES: f64 = 5.0;
+/// Smallest extent (m) below which millimetres look like metres.
+const MIN_PLAUSIBLE_MM_EXTENT: f64 = 0.005;
+
+/// Load a mesh file (format from its extension) in the given units.
+pub fn load(path: &Path, units: Units) -> Result<(Mesh, MeshReport), MeshError> {
+    let err = |problem| MeshError {
+        path: path.to_path_buf(),
+        problem,
+    };
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    let bytes = std::fs::read(path).map_err(|e| err(MeshProblem::Io(e)))?;
+    if bytes.is_empty() {
+        return Err(err(MeshProblem::Empty));
+    }
+    let raw = match ext.as_deref() {
+        Some("stl") => stl::parse(&bytes),
+        Some("ply") => ply::parse(&bytes),
+        Some("obj") => obj::parse(&bytes),
+        _ => Err(MeshProblem::UnknownFormat),
+    }
+    .map_err(err)?;
+    canonicalize(raw, units).map_err(err)
+}
+
+/// Validate, convert, weld and orient raw triangles (see the module docs).
+pub fn canonicalize(raw: RawMesh, units: Units) -> Result<(Mesh, MeshReport), MeshProblem> {
+    let n = raw.positions.len();
+    for (i, p) in raw.positions.iter().enumerate() {
+        if !p.iter().all(|c| c.is_finite()) {
+            return Err(MeshProblem::NonFinite {
+                vertex: i,
+                x: p[0],
+                y: p[1],
+                z: p[2],
+            });
+        }
+    }
+    for (f, tri) in raw.faces.iter().enumerate() {
+        for &index in tri {
+            if index >= n as u64 {
+                return Err(MeshProblem::IndexOutOfRange {
+                    face: f,
+                    index,
+                    vertices: n,
+                });
+            }
+        }
+    }
+    let scale = units.to_metres();
+    let canon = |c: f64| {
+        let v = c * scale;
+        if v == 0.0 {
+            0.0
+        } else {
+            v
+        }
+    };
+    let positions: Vec<[f64; 3]> = raw
+        .positions
+        .iter()
+        .map(|p| [canon(p[0]), canon(p[1]), canon(p[2])])
+        .collect();
+
+    // Exact weld: one id per distinct bit pattern.
+    let mut weld_of = vec![u32::MAX; n];
+    {
+        let mut seen: std::collections::HashMap<[u64; 3], u32> =
+            std::collections::HashMap::with_capacity(n);
+        for (i, p) in positions.iter().enumerate() {
+            let key = [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()];
+            let next = seen.len() as u32;
+            weld_of[i] = *seen.entry(key).or_insert(next);
+        }
+    }
+    let mut welded_pos = vec![[0.0; 3]; n];
+    for (i, &w) in weld_of.iter().enumerate() {
+        welded_pos[w as usize] = positions[i];
+    }
+
+    // Drop degenerate faces; renumber vertices by first use.
+    let mut degenerate = 0usize;
+    let mut new_id = vec![u32::MAX; n];
+    let mut vertices: Vec<Point3<f64>> = Vec::new();
+    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(raw.faces.len());
+    for tri in &raw.faces {
+        let w = tri.map(|i| weld_of[i as usize]);
+        if w[0] == w[1] || w[1] == w[2] || w[0] == w[2] {
+            degenerate += 1;
+            continue;
+        }
+        let [a, b, c] = w.map(|i| welded_pos[i as usize]);
+        if collinear(a, b, c) {
+            degenerate += 1;
+            continue;
+        }
+        let mut face = [0u32; 3];
+        for k in 0..3 {
+            let wi = w[k] as usize;
+            if new_id[wi] == u32::MAX {
+                new_id[wi] = vertices.len() as u32;
+                let p = welded_pos[wi];
+                vertices.push(Point3::new(p[0], p[1], p[2]));
+            }
+            face[k] = new_id[wi];
+        }
+        faces.push(face);
+    }
+    if faces.is_empty() {
+        return Err(MeshProblem::NoFaces { degenerate });
+    }
+
+    let edges = edge_census(&faces);
+    let mut mesh = Mesh { vertices, faces };
+    let mut volume = mesh.signed_volume();
+    let watertight = edges.boundary == 0 && edges.non_manifold == 0 && edges.misoriented == 0;
+    let flipped = watertight && volume < 0.0;
+    if flipped {
+        for f in &mut mesh.faces {
+            f.swap(1, 2);
+        }
+        volume = -volume;
+    }
+    let extent = mesh.extent();
+    let mut warnings = Vec::new();
+    let max_extent = extent.iter().cloned().fold(0.0, f64::max);
+    match units {
+        Units::Metres if max_extent > MAX_PLAUSIBLE_METRES => warnings.push(format!(
+            "the mesh is {max_extent:.1} m across; if its coordinates are millimetres pass --units mm"
+        )),
+        Units::Millimetres if max_extent < MIN_PLAUSIBLE_MM_EXTENT => warnings.push(format!(
+            "the mesh is {:.2} mm across after conversion; if its coordinates are metres pass --units m",
+            max_extent * 1e3
+        )),
+        _ => {}
+    }
+    if !watertight {
+        warnings.push(format!(
+            "the mesh is not watertight ({} boundary, {} non-manifold, {} misoriented edges): some rays may have an odd number of hits",
+            edges.boundary, edges.non_manifold, edges.misoriented
+        ));
+    }
+    if degenerate > 0 {
+        warnings.push(format!("dropped {degenerate} degenerate (zero-area) faces"));
+    }
+    let report = MeshReport {
+        units: units.name(),
+        file_vertices: n,
+        file_faces: raw.faces.len(),
+        vertices: mesh.vertices.len(),
+        faces: mesh.faces.len(),
+        degenerate_faces: degenerate,
+        boundary_edges: edges.boundary,
+        non_manifold_edges: edges.non_manifold,
+        misoriented_edges: edges.misoriented,
+        watertight,
+        flipped,
+        extent,
+        volume,
+        warnings,
+    };
+    Ok((mesh, report))
+}
+
+/// Exact test: are three points collinear (zero-area triangle)?
+fn collinear(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> bool {
+    let o = |i: usize, j: usize| {
+        robust::orient2d(
+            robust::Coord { x: a[i], y: a[j] },
+            robust::Coord { x: b[i], y: b[j] },
+            robust::Coord { x: c[i], y: c[j] },
+        )
+    };
+    o(0, 1) == 0.0 && o(1, 2) == 0.0 && o(2, 0) == 0.0
+}
+
+struct EdgeCensus {
+    boundary: usize,
+    non_manifold: usize,
+    misoriented: usize,
+}
+
+fn edge_census(faces: &[[u32; 3]]) -> EdgeCensus {
+    // key: (lo, hi) -> (uses lo->hi, uses hi->lo)
+    let mut map: std::collections::HashMap<(u32, u32), (u32, u32)> =
+        std::collections::HashMap::with_capacity(faces.len() * 2);
+    for f in faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            let e = map.entry((a.min(b), a.max(b))).or_insert((0, 0));
+            if a < b {
+                e.0 += 1;
+            } else {
+                e.1 += 1;
+            }
+        }
+    }
+    let mut c = EdgeCensus {
+        boundary: 0,
+        non_manifold: 0,
+        misoriented: 0,
+    };
+    for &(fw, bw) in map.values() {
+        match fw + bw {
+            1 => c.boundary += 1,
+            2 if fw != 1 => c.misoriented += 1,
+            2 => {}
+            _ => c.non_manifold += 1,
+        }
+    }
+    c
+}
+
+impl Mesh {
+    /// Build a mesh from in-memory triangles in metres (validated and welded
+    /// like a file; used by tests and generators).
+    pub fn from_triangles(
+        positions: Vec<[f64; 3]>,
+        faces: Vec<[u32; 3]>,
+    ) -> Result<(Mesh, MeshReport), MeshProblem> {
+        canonicalize(
+            RawMesh {
+                positions,
+                faces: faces.iter().map(|f| f.map(u64::from)).collect(),
+            },
+            Units::Metres,
+        )
+    }
+
+    /// The three corners of face `f`.
+    pub fn triangle(&self, f: usize) -> [Point3<f64>; 3] {
+        self.faces[f].map(|i| self.vertices[i as usize])
+    }
+
+    /// Unnormalised normal (b - a) x (c - a) of face `f`; length is twice the area.
+    pub fn face_cross(&self, f: usize) -> Vector3<f64> {
+        let [a, b, c] = self.triangle(f);
+        (b - a).cross(&(c - a))
+    }
+
+    /// Outward unit normal of face `f` (zero for a face too small to normalise).
+    pub fn face_normal(&self, f: usize) -> Vector3<f64> {
+        self.face_cross(f)
+            .try_normalize(0.0)
+            .unwrap_or_else(Vector3::zeros)
+    }
+
+    /// Axis-aligned bounding box (min, max) in the mesh frame.
+    pub fn aabb(&self) -> (Point3<f64>, Point3<f64>) {
+        let mut lo = Point3::new(f64::INFINITY, f64::INFINITY, f64::INFINITY);
+        let mut hi = Point3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for v in &self.vertices {
+            for k in 0..3 {
+                lo[k] = lo[k].min(v[k]);
+                hi[k] = hi[k].max(v[k]);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Extent of the axis-aligned bounding box, metres.
+    pub fn extent(&self) -> [f64; 3] {
+        let (lo, hi) = self.aabb();
+        [hi.x - lo.x, hi.y - lo.y, hi.z - lo.z]
+    }
+
+    /// Signed volume (divergence theorem); positive for an outward-oriented closed mesh.
+    pub fn signed_volume(&self) -> f64 {
+        self.faces
+            .iter()
+            .map(|f| {
+                let [a, b, c] = f.map(|i| self.vertices[i as usize].coords);
+                a.dot(&b.cross(&c))
+            })
+            .sum::<f64>()
+            / 6.0
+    }
+
+    /// Total surface area, square metres.
+    pub fn area(&self) -> f64 {
+        (0..self.faces.len())
+            .map(|f| self.face_cross(f).norm() * 0.5)
+            .sum()
+    }
+
+    /// SHA-256 of the canonical geometry: a domain tag, the vertex count, the
+    /// coordinates as little-endian f64 bits, the face count and the indices
+    /// as little-endian u32.
+    pub fn content_hash(&self) -> ContentHash {
+        let mut h = Sha256::new();
+        h.update(b"aerograsp-mesh-v1");
+        h.update((self.vertices.len() as u64).to_le_bytes());
+        for v in &self.vertices {
+            for k in 0..3 {
+                h.update(v[k].to_bits().to_le_bytes());
+            }
+        }
+        h.update((self.faces.len() as u64).to_le_bytes());
+        for f in &self.faces {
+            for &i in f {
+                h.update(i.to_le_bytes());
+            }
+        }
+        ContentHash(h.finalize().into())
+    }
+}
+
+/// Parse a decimal number, as the text formats need.
+fn parse_f64(tok: &str, line: usize, what: &str) -> Result<f64, MeshProblem> {
+    tok.parse::<f64>().map_err(|_| MeshProblem::Parse {
+        line: Some(line),
+        msg: format!("{what}: '{tok}' is not a number"),
+    })
+}
