@@ -1,1 +1,9 @@
-//! placeholder
+//! The one integration-test binary. Each module holds the tests of one room
+//! of the library (or of the CLI); shared helpers live in `util`.
+//! Fixture paths come from `CARGO_MANIFEST_DIR`; real data from `../shared/data`.
+
+mod cli;
+mod contact;
+mod grasp_db;
+mod mesh;
+mod util;

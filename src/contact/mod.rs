@@ -486,6 +486,51 @@ fn edge(from: [f64; 2], to: [f64; 2], p: [f64; 2]) -> (f64, f64) {
     }
 }
 
+/// A triangle projected on the grid plane of one axis.
+struct ProjTri {
+    /// Corners in grid-plane coordinates `(u, v)`.
+    q: [[f64; 2]; 3],
+    /// Corner coordinates along the axis.
+    depth: [f64; 3],
+    /// Exact orientation of `q` (never zero).
+    orientation: f64,
+    /// First and last grid column the triangle may cover.
+    cols: (usize, usize),
+    /// Face index in the mesh.
+    face: u32,
+}
+
+/// Grid indices `i` in `0..n` whose coordinate `x0 + i * s` lies in
+/// `[lo, hi]`, decided with the same expression the rasteriser evaluates (a
+/// superset of the points the exact test can accept), or `None`.
+#[inline]
+fn grid_range(lo: f64, hi: f64, x0: f64, s: f64, n: usize) -> Option<(usize, usize)> {
+    let at = |i: usize| x0 + i as f64 * s;
+    let guess_lo = ((lo - x0) / s).floor();
+    let guess_hi = ((hi - x0) / s).ceil();
+    if guess_hi < -1.0 || guess_lo > n as f64 {
+        return None;
+    }
+    let mut a = (guess_lo.max(0.0) as usize).min(n - 1);
+    let mut b = (guess_hi.max(0.0) as usize).min(n - 1);
+    while a > 0 && at(a - 1) >= lo {
+        a -= 1;
+    }
+    while a < n && at(a) < lo {
+        a += 1;
+    }
+    while b + 1 < n && at(b + 1) <= hi {
+        b += 1;
+    }
+    while b > 0 && at(b) > hi {
+        b -= 1;
+    }
+    if a >= n || at(b) > hi || a > b {
+        return None;
+    }
+    Some((a, b))
+}
+
 /// Generate every contact of `mesh` on the grid of `params`.
 ///
 /// `progress(done, total)` is called as bands of grid lines complete.
@@ -576,7 +621,7 @@ pub fn generate(
         let (ua, va) = uv_axes(k);
         let sigma = if k == 1 { -1.0 } else { 1.0 };
         // Projected triangles and their column ranges.
-        let tris: Vec<([[f64; 2]; 3], [f64; 3], f64, usize, usize, u32)> = mesh
+        let tris: Vec<ProjTri> = mesh
             .faces
             .iter()
             .enumerate()
@@ -589,14 +634,14 @@ pub fn generate(
                 }
                 let umin = q[0][0].min(q[1][0]).min(q[2][0]);
                 let umax = q[0][0].max(q[1][0]).max(q[2][0]);
-                let lo = ((umin - plan.u0) / s).floor() - 1.0;
-                let hi = ((umax - plan.u0) / s).ceil() + 1.0;
-                if hi < 0.0 || lo > (plan.nu as f64 - 1.0) {
-                    return None;
-                }
-                let lo = lo.max(0.0) as usize;
-                let hi = (hi as usize).min(plan.nu - 1);
-                Some((q, [p[0][k], p[1][k], p[2][k]], o, lo, hi, fi as u32))
+                let (lo, hi) = grid_range(umin, umax, plan.u0, s, plan.nu)?;
+                Some(ProjTri {
+                    q,
+                    depth: [p[0][k], p[1][k], p[2][k]],
+                    orientation: o,
+                    cols: (lo, hi),
+                    face: fi as u32,
+                })
             })
             .collect();
         // Bucket triangle ids by band.
@@ -614,8 +659,9 @@ pub fn generate(
         };
         let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); nb];
         for (ti, t) in tris.iter().enumerate() {
-            for b in band_of_col(t.3)..=band_of_col(t.4) {
-                buckets[b].push(ti as u32);
+            let (b0, b1) = (band_of_col(t.cols.0), band_of_col(t.cols.1));
+            for bucket in &mut buckets[b0..=b1] {
+                bucket.push(ti as u32);
             }
         }
         let band_results: Vec<(Vec<u32>, Vec<Contact>)> = plan
@@ -626,17 +672,19 @@ pub fn generate(
                 let nv = plan.nv;
                 let mut raw: Vec<(u32, f64, u32, bool)> = Vec::new();
                 for &ti in bucket {
-                    let (q, depth, o, lo, hi, face) = &tris[ti as usize];
+                    let ProjTri {
+                        q,
+                        depth,
+                        orientation: o,
+                        cols: (lo, hi),
+                        face,
+                    } = &tris[ti as usize];
                     let sign = o.signum();
                     let vmin = q[0][1].min(q[1][1]).min(q[2][1]);
                     let vmax = q[0][1].max(q[1][1]).max(q[2][1]);
-                    let jlo = ((vmin - plan.v0) / s).floor() - 1.0;
-                    let jhi = ((vmax - plan.v0) / s).ceil() + 1.0;
-                    if jhi < 0.0 || jlo > (nv as f64 - 1.0) {
+                    let Some((jlo, jhi)) = grid_range(vmin, vmax, plan.v0, s, nv) else {
                         continue;
-                    }
-                    let jlo = jlo.max(0.0) as usize;
-                    let jhi = (jhi as usize).min(nv - 1);
+                    };
                     let enters_forward = sigma * o < 0.0;
                     for iu in (*lo).max(c0)..=(*hi).min(c1 - 1) {
                         let pu = plan.u0 + iu as f64 * s;

@@ -19,11 +19,14 @@
 //! | 64 | 1 | box kind (0 aabb, 1 pca) |
 //! | 65 | 7 | reserved, zero |
 //! | 72 | 8 | payload length in bytes |
-//! | 80 | 32 | SHA-256 of bytes 0..80 followed by the payload |
-//! | 112 | n | payload: [`DbPayload`] in postcard |
+//! | 80 | 4 | CRC-32 (IEEE) of bytes 0..80 followed by the payload |
+//! | 84 | n | payload: [`DbPayload`] in postcard |
 //!
-//! The checksum covers the header and the payload, so any change to a valid
-//! file, a single flipped bit included, is detected. A file is never
+//! The checksum covers the header and the payload. A CRC detects every
+//! single-bit error and every burst of up to 32 bits, so any single flipped
+//! bit of a valid file is detected. (CRC-32 rather than SHA-256: it runs
+//! at memory speed, and a cache file needs protection against damage, not
+//! against forgery; the mesh identity in the header is SHA-256.) A file is never
 //! migrated: another version is an error, and `graspgen` regenerates it.
 
 use std::io::Write;
@@ -41,7 +44,7 @@ pub const MAGIC: [u8; 8] = *b"AGRASPDB";
 /// The only format version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
 /// Bytes before the payload.
-pub const HEADER_LEN: usize = 112;
+pub const HEADER_LEN: usize = 84;
 /// File extension of database files.
 pub const EXTENSION: &str = "agdb";
 
@@ -151,11 +154,11 @@ pub fn encode(key: &DbKey, payload: &DbPayload) -> Vec<u8> {
     out
 }
 
-fn checksum(header: &[u8], body: &[u8]) -> [u8; 32] {
-    let mut h = Sha256::new();
+fn checksum(header: &[u8], body: &[u8]) -> [u8; 4] {
+    let mut h = crc32fast::Hasher::new();
     h.update(header);
     h.update(body);
-    h.finalize().into()
+    h.finalize().to_le_bytes()
 }
 
 fn le_u32(b: &[u8]) -> u32 {
@@ -191,7 +194,7 @@ pub fn decode(bytes: &[u8]) -> Result<(DbKey, DbPayload), DbProblem> {
         });
     }
     let body = &bytes[HEADER_LEN..];
-    if checksum(&bytes[..80], body) != bytes[80..112] {
+    if checksum(&bytes[..80], body) != bytes[80..84] {
         return Err(DbProblem::ChecksumMismatch);
     }
     if le_u32(&bytes[12..16]) != 0 || bytes[65..72].iter().any(|&b| b != 0) {

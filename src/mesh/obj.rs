@@ -18,7 +18,6 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshProblem> {
         triangulate: true,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let mut reader = std::io::BufReader::new(bytes);
     let (models, _materials) =

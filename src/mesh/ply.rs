@@ -68,6 +68,12 @@ fn perr(line: Option<usize>, msg: impl Into<String>) -> MeshProblem {
 }
 
 pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshProblem> {
+    if !(bytes.starts_with(b"ply\n") || bytes.starts_with(b"ply\r\n")) {
+        return Err(perr(
+            Some(1),
+            "not a PLY file (it does not start with 'ply')",
+        ));
+    }
     // Header: ASCII lines up to and including "end_header".
     let mut pos = 0usize;
     let mut lines: Vec<&str> = Vec::new();
@@ -319,7 +325,11 @@ impl ValueReader for AsciiReader<'_> {
                 let v = tok
                     .parse::<f64>()
                     .map_err(|_| perr(Some(self.line_no), format!("'{tok}' is not a number")))?;
-                if !matches!(s, Scalar::F32 | Scalar::F64) && v.fract() != 0.0 {
+                if matches!(s, Scalar::F32) {
+                    // A `float` property holds single precision, as in a binary file.
+                    return Ok(v as f32 as f64);
+                }
+                if !matches!(s, Scalar::F64) && v.fract() != 0.0 {
                     return Err(perr(
                         Some(self.line_no),
                         format!("'{tok}' is not an integer"),

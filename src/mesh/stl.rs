@@ -3,7 +3,8 @@
 //! A file is binary when its size is exactly `84 + 50 n` for the triangle
 //! count `n` in its header; otherwise it is ASCII when it starts with
 //! `solid`; otherwise it is a truncated (or padded) binary file. Facet
-//! normals in the file are ignored: normals come from the winding.
+//! normals in the file are ignored: normals come from the winding. ASCII
+//! coordinates are rounded to f32, the precision of the format.
 
 use super::{parse_f64, MeshProblem, RawMesh};
 
@@ -87,7 +88,9 @@ fn parse_ascii(bytes: &[u8]) -> Result<RawMesh, MeshProblem> {
                     let t = tok
                         .next()
                         .ok_or_else(|| parse_err(ln, "vertex needs 3 coordinates"))?;
-                    *slot = parse_f64(t, ln, ["x", "y", "z"][k])?;
+                    // STL coordinates are single precision (binary STL is
+                    // f32 by definition): ASCII values are rounded the same way.
+                    *slot = parse_f64(t, ln, ["x", "y", "z"][k])? as f32 as f64;
                 }
                 *seen += 1;
                 if *seen > 3 {

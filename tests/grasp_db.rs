@@ -1,0 +1,236 @@
+//! `grasp_db`: the file format (golden size + digest, header layout), every
+//! single-bit flip and every truncation detected, atomic writes that
+//! survive being killed, and the cache policy.
+
+use aerograsp::contact::{self, BoxKind, GridParams};
+use aerograsp::grasp_db::{self, DbKey, DbPayload, MeshSummary, HEADER_LEN};
+use sha2::{Digest, Sha256};
+
+use crate::util::{aerograsp, shared_mesh, stderr, u_prism};
+
+fn small_db() -> (DbKey, DbPayload, Vec<u8>) {
+    let m = u_prism(0.01);
+    let params = GridParams {
+        resolution: 0.004,
+        box_kind: BoxKind::Aabb,
+        ..GridParams::default()
+    };
+    let contacts = contact::generate(&m, &params, &|_, _| {}).unwrap();
+    let key = DbKey {
+        mesh_hash: m.content_hash(),
+        params,
+    };
+    let payload = DbPayload {
+        mesh: MeshSummary {
+            vertices: m.vertices.len() as u32,
+            faces: m.faces.len() as u32,
+            watertight: true,
+            extent: m.extent(),
+            volume: m.signed_volume(),
+        },
+        contacts,
+    };
+    let bytes = grasp_db::encode(&key, &payload);
+    (key, payload, bytes)
+}
+
+/// Pins the on-disk format: if this fails, the format changed, and
+/// FORMAT_VERSION must be bumped (old files then fail loudly, never silently).
+#[test]
+fn golden_size_and_digest_of_a_small_db() {
+    let (_, _, bytes) = small_db();
+    let digest: String = Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    assert_eq!(
+        (bytes.len(), digest.as_str()),
+        (GOLDEN_SIZE, GOLDEN_DIGEST),
+        "the database format changed"
+    );
+}
+const GOLDEN_SIZE: usize = 5904;
+const GOLDEN_DIGEST: &str = "b8080e0511a7e6658f37e3e58247570a98dac190212157e7e63de552faa626fb";
+
+#[test]
+fn header_layout_is_as_documented() {
+    let (key, _, b) = small_db();
+    assert_eq!(&b[..8], b"AGRASPDB");
+    assert_eq!(u32::from_le_bytes(b[8..12].try_into().unwrap()), 1);
+    assert_eq!(&b[16..48], &key.mesh_hash.0);
+    assert_eq!(f64::from_le_bytes(b[48..56].try_into().unwrap()), 0.004);
+    assert_eq!(b[64], 0);
+    let len = u64::from_le_bytes(b[72..80].try_into().unwrap()) as usize;
+    assert_eq!(len + HEADER_LEN, b.len());
+    let mut crc = crc32fast::Hasher::new();
+    crc.update(&b[..80]);
+    crc.update(&b[HEADER_LEN..]);
+    assert_eq!(crc.finalize().to_le_bytes(), b[80..84]);
+}
+
+#[test]
+fn round_trip_is_lossless() {
+    let (key, payload, bytes) = small_db();
+    let (k2, p2) = grasp_db::decode(&bytes).unwrap();
+    assert_eq!(k2, key);
+    assert_eq!(p2, payload);
+}
+
+#[test]
+fn every_single_bit_flip_is_detected() {
+    let (_, _, bytes) = small_db();
+    assert!(
+        bytes.len() > 1000,
+        "a DB with real content ({} bytes)",
+        bytes.len()
+    );
+    let mut b = bytes.clone();
+    for i in 0..b.len() {
+        for bit in 0..8 {
+            b[i] ^= 1 << bit;
+            assert!(
+                grasp_db::decode(&b).is_err(),
+                "flip of byte {i} bit {bit} not detected"
+            );
+            b[i] ^= 1 << bit;
+        }
+    }
+    assert!(grasp_db::decode(&b).is_ok());
+}
+
+#[test]
+fn every_truncation_and_padding_is_detected() {
+    let (_, _, bytes) = small_db();
+    for n in 0..bytes.len() {
+        assert!(
+            grasp_db::decode(&bytes[..n]).is_err(),
+            "prefix of {n} bytes accepted"
+        );
+    }
+    let mut padded = bytes.clone();
+    padded.push(0);
+    assert!(grasp_db::decode(&padded).is_err());
+}
+
+#[test]
+fn another_format_version_is_refused_by_name() {
+    let (_, _, mut bytes) = small_db();
+    bytes[8] = 2;
+    let e = grasp_db::decode(&bytes).unwrap_err().to_string();
+    assert!(e.contains("format version 2"), "{e}");
+}
+
+fn db_file(dir: &std::path::Path) -> std::path::PathBuf {
+    let files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "agdb"))
+        .collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    files[0].clone()
+}
+
+#[test]
+fn cache_hit_then_corruption_is_reported_and_regenerated() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = shared_mesh("ycb_052_extra_large_clamp.stl");
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "graspgen",
+            mesh.to_str().unwrap(),
+            "--db",
+            dir.path().to_str().unwrap(),
+            "--json",
+        ];
+        a.extend_from_slice(extra);
+        a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let run = |extra: &[&str]| {
+        let a = args(extra);
+        aerograsp(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let first = run(&[]);
+    assert!(first.status.success(), "{}", stderr(&first));
+    let j1 = crate::util::json(&first);
+    assert_eq!(j1["cache"], "miss");
+    let second = crate::util::json(&run(&[]));
+    assert_eq!(second["cache"], "hit");
+    assert_eq!(second["hits"], j1["hits"]);
+    assert_eq!(second["pairs"], j1["pairs"]);
+    // another resolution is another key
+    assert_eq!(
+        crate::util::json(&run(&["--resolution", "0.01"]))["cache"],
+        "miss"
+    );
+    // corrupt the 5 mm file
+    let path = std::path::PathBuf::from(j1["db"].as_str().unwrap());
+    let mut b = std::fs::read(&path).unwrap();
+    let mid = b.len() / 2;
+    b[mid] ^= 0x10;
+    std::fs::write(&path, &b).unwrap();
+    let check = aerograsp(&["db", "check", path.to_str().unwrap()]);
+    assert_eq!(check.status.code(), Some(2));
+    let msg = stderr(&check);
+    assert!(
+        msg.contains("checksum") && msg.contains(path.to_str().unwrap()),
+        "{msg}"
+    );
+    assert_eq!(msg.trim().lines().count(), 1);
+    let third = run(&[]);
+    assert!(stderr(&third).contains("regenerated"), "{}", stderr(&third));
+    let j3 = crate::util::json(&third);
+    assert_eq!(j3["cache"], "miss");
+    assert_eq!(j3["hits"], j1["hits"]);
+    assert!(aerograsp(&["db", "check", path.to_str().unwrap()])
+        .status
+        .success());
+}
+
+/// Kill `graspgen` at many moments while it writes a large database: the
+/// file at the final path is either absent or complete and valid.
+#[test]
+fn killing_graspgen_never_leaves_a_valid_looking_wrong_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = shared_mesh("ycb_019_pitcher_base.stl");
+    let reference = tempfile::tempdir().unwrap();
+    let ok = aerograsp(&[
+        "graspgen",
+        mesh.to_str().unwrap(),
+        "--resolution",
+        "0.001",
+        "--db",
+        reference.path().to_str().unwrap(),
+    ]);
+    assert!(ok.status.success());
+    let good = std::fs::read(db_file(reference.path())).unwrap();
+    for i in 0..12u64 {
+        let _ = std::fs::remove_dir_all(dir.path());
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_aerograsp"))
+            .args([
+                "graspgen",
+                mesh.to_str().unwrap(),
+                "--resolution",
+                "0.001",
+                "--db",
+                dir.path().to_str().unwrap(),
+            ])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(15 * i));
+        let _ = child.kill();
+        let _ = child.wait();
+        if let Ok(rd) = std::fs::read_dir(dir.path()) {
+            for p in rd.map(|e| e.unwrap().path()) {
+                if p.extension().is_some_and(|e| e == "agdb") {
+                    let b = std::fs::read(&p).unwrap();
+                    assert_eq!(b, good, "after a kill at {} ms the file differs", 15 * i);
+                } else {
+                    // a leftover temporary file never loads as a database name
+                    assert!(p.to_string_lossy().ends_with(".tmp"), "{p:?}");
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,218 @@
+//! Shared test helpers: paths, running the CLI, closed-form meshes, and an
+//! independent brute-force ray caster (Moller-Trumbore over every triangle).
+
+use std::path::PathBuf;
+use std::process::Output;
+
+use aerograsp::mesh::Mesh;
+use nalgebra::{Point3, Vector3};
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn shared_mesh(name: &str) -> PathBuf {
+    root().join("../shared/data/meshes").join(name)
+}
+
+pub const YCB: [&str; 6] = [
+    "ycb_019_pitcher_base.stl",
+    "ycb_025_mug.stl",
+    "ycb_035_power_drill.stl",
+    "ycb_048_hammer.stl",
+    "ycb_050_medium_clamp.ply",
+    "ycb_052_extra_large_clamp.stl",
+];
+
+pub fn aerograsp(args: &[&str]) -> Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_aerograsp"))
+        .args(args)
+        .output()
+        .expect("run aerograsp")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+pub fn json(o: &Output) -> serde_json::Value {
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "stdout is not one JSON object ({e}): {}\nstderr: {}",
+            String::from_utf8_lossy(&o.stdout),
+            stderr(o)
+        )
+    })
+}
+
+/// Build a mesh from positions and faces (welded like a file).
+pub fn mesh_of(positions: Vec<[f64; 3]>, faces: Vec<[u32; 3]>) -> Mesh {
+    Mesh::from_triangles(positions, faces)
+        .expect("valid mesh")
+        .0
+}
+
+/// Axis-aligned cube [-h, h]^3 with every face split into n x n quads.
+pub fn subdivided_cube(h: f64, n: usize) -> Mesh {
+    let mut pos = Vec::new();
+    let mut faces = Vec::new();
+    // For each of the 6 faces: axis k, sign s; (u, v) spans the other two.
+    for k in 0..3 {
+        for s in [-1.0, 1.0] {
+            let (a, b) = ((k + 1) % 3, (k + 2) % 3);
+            let base = pos.len() as u32;
+            for i in 0..=n {
+                for j in 0..=n {
+                    let mut p = [0.0; 3];
+                    p[k] = s * h;
+                    p[a] = -h + 2.0 * h * i as f64 / n as f64;
+                    p[b] = -h + 2.0 * h * j as f64 / n as f64;
+                    pos.push(p);
+                }
+            }
+            let id = |i: usize, j: usize| base + (i * (n + 1) + j) as u32;
+            for i in 0..n {
+                for j in 0..n {
+                    // (a, b, k) is right-handed, so (+a, +b) winding faces +k.
+                    let (p00, p10, p11, p01) =
+                        (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+                    if s > 0.0 {
+                        faces.push([p00, p10, p11]);
+                        faces.push([p00, p11, p01]);
+                    } else {
+                        faces.push([p00, p11, p10]);
+                        faces.push([p00, p01, p11]);
+                    }
+                }
+            }
+        }
+    }
+    mesh_of(pos, faces)
+}
+
+/// UV sphere of radius r with `n` longitudes and `m` latitudes (poles shared).
+pub fn uv_sphere(r: f64, n: usize, m: usize) -> Mesh {
+    use std::f64::consts::PI;
+    let mut pos = vec![[0.0, 0.0, r], [0.0, 0.0, -r]];
+    for i in 1..m {
+        let th = PI * i as f64 / m as f64;
+        for j in 0..n {
+            let ph = 2.0 * PI * j as f64 / n as f64;
+            pos.push([
+                r * th.sin() * ph.cos(),
+                r * th.sin() * ph.sin(),
+                r * th.cos(),
+            ]);
+        }
+    }
+    let ring = |i: usize, j: usize| (2 + (i - 1) * n + (j % n)) as u32;
+    let mut faces = Vec::new();
+    for j in 0..n {
+        faces.push([0, ring(1, j), ring(1, j + 1)]);
+        faces.push([1, ring(m - 1, j + 1), ring(m - 1, j)]);
+    }
+    for i in 1..m - 1 {
+        for j in 0..n {
+            faces.push([ring(i, j), ring(i + 1, j), ring(i + 1, j + 1)]);
+            faces.push([ring(i, j), ring(i + 1, j + 1), ring(i, j + 1)]);
+        }
+    }
+    mesh_of(pos, faces)
+}
+
+/// Torus around z with major radius R, minor radius r.
+pub fn torus(big_r: f64, r: f64, n: usize, m: usize) -> Mesh {
+    use std::f64::consts::PI;
+    let mut pos = Vec::new();
+    for i in 0..n {
+        let u = 2.0 * PI * i as f64 / n as f64;
+        for j in 0..m {
+            let v = 2.0 * PI * j as f64 / m as f64;
+            let rho = big_r + r * v.cos();
+            pos.push([rho * u.cos(), rho * u.sin(), r * v.sin()]);
+        }
+    }
+    let id = |i: usize, j: usize| ((i % n) * m + (j % m)) as u32;
+    let mut faces = Vec::new();
+    for i in 0..n {
+        for j in 0..m {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    mesh_of(pos, faces)
+}
+
+/// A U-shaped prism: the octagon (0,0) (3,0) (3,3) (2,3) (2,1) (1,1) (1,3) (0,3)
+/// scaled by `unit`, extruded over z in [0, unit]. Two arms of width `unit`
+/// separated by a gap of width `unit`.
+pub fn u_prism(unit: f64) -> Mesh {
+    let poly = [
+        (0., 0.),
+        (3., 0.),
+        (3., 3.),
+        (2., 3.),
+        (2., 1.),
+        (1., 1.),
+        (1., 3.),
+        (0., 3.),
+    ];
+    let mut pos = Vec::new();
+    for z in [0.0, 1.0] {
+        for &(x, y) in &poly {
+            pos.push([x * unit, y * unit, z * unit]);
+        }
+    }
+    let caps: [[u32; 3]; 6] = [
+        [0, 1, 4],
+        [1, 2, 4],
+        [2, 3, 4],
+        [0, 4, 5],
+        [0, 5, 7],
+        [5, 6, 7],
+    ];
+    let mut faces = Vec::new();
+    for c in caps {
+        faces.push([c[0], c[2], c[1]]); // bottom, facing -z
+        faces.push([c[0] + 8, c[1] + 8, c[2] + 8]); // top, facing +z
+    }
+    for i in 0..8u32 {
+        let j = (i + 1) % 8;
+        faces.push([i, j, j + 8]);
+        faces.push([i, j + 8, i + 8]);
+    }
+    mesh_of(pos, faces)
+}
+
+/// Every intersection of the ray with the mesh by Moller-Trumbore on every
+/// triangle, sorted by distance: (t, face). Independent of the rasteriser.
+pub fn brute_force_hits(mesh: &Mesh, o: Point3<f64>, d: Vector3<f64>) -> Vec<(f64, usize)> {
+    let mut out = Vec::new();
+    for f in 0..mesh.faces.len() {
+        let [a, b, c] = mesh.triangle(f);
+        let e1 = b - a;
+        let e2 = c - a;
+        let p = d.cross(&e2);
+        let det = e1.dot(&p);
+        if det.abs() < 1e-300 {
+            continue;
+        }
+        let inv = 1.0 / det;
+        let s = o - a;
+        let u = s.dot(&p) * inv;
+        if !(0.0..=1.0).contains(&u) {
+            continue;
+        }
+        let q = s.cross(&e1);
+        let v = d.dot(&q) * inv;
+        if v < 0.0 || u + v > 1.0 {
+            continue;
+        }
+        let t = e2.dot(&q) * inv;
+        if t > 0.0 {
+            out.push((t, f));
+        }
+    }
+    out.sort_by(|x, y| x.0.total_cmp(&y.0));
+    out
+}
