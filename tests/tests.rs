@@ -3,7 +3,9 @@
 //! Fixture paths come from `CARGO_MANIFEST_DIR`; real data from `../shared/data`.
 
 mod cli;
+mod collision;
 mod contact;
 mod grasp_db;
 mod mesh;
+mod quality;
 mod util;

@@ -474,6 +474,33 @@ impl Mesh {
             / 6.0
     }
 
+    /// Volume and centre of mass of the enclosed solid (uniform density),
+    /// by the divergence theorem over tetrahedra from the origin. Meaningful
+    /// for a closed, outward-oriented mesh; `None` when the volume is not
+    /// positive.
+    pub fn mass_properties(&self) -> Option<(f64, Point3<f64>)> {
+        let mut vol6 = 0.0;
+        let mut first = Vector3::zeros();
+        for f in &self.faces {
+            let [a, b, c] = f.map(|i| self.vertices[i as usize].coords);
+            let d = a.dot(&b.cross(&c));
+            vol6 += d;
+            first += (a + b + c) * d;
+        }
+        if vol6.is_nan() || vol6 <= 0.0 {
+            return None;
+        }
+        Some((vol6 / 6.0, Point3::from(first / (4.0 * vol6))))
+    }
+
+    /// Largest distance from `c` to a vertex (the torque scale of grasp quality).
+    pub fn max_distance_from(&self, c: &Point3<f64>) -> f64 {
+        self.vertices
+            .iter()
+            .map(|v| (v - c).norm())
+            .fold(0.0, f64::max)
+    }
+
     /// Total surface area, square metres.
     pub fn area(&self) -> f64 {
         (0..self.faces.len())
