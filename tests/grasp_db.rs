@@ -28,6 +28,8 @@ fn small_db() -> (DbKey, DbPayload, Vec<u8>) {
             extent: m.extent(),
             volume: m.signed_volume(),
         },
+        vertices: m.vertices.iter().map(|p| [p.x, p.y, p.z]).collect(),
+        faces: m.faces.clone(),
         contacts,
     };
     let bytes = grasp_db::encode(&key, &payload);
@@ -49,8 +51,8 @@ fn golden_size_and_digest_of_a_small_db() {
         "the database format changed"
     );
 }
-const GOLDEN_SIZE: usize = 5904;
-const GOLDEN_DIGEST: &str = "b8080e0511a7e6658f37e3e58247570a98dac190212157e7e63de552faa626fb";
+const GOLDEN_SIZE: usize = 6374;
+const GOLDEN_DIGEST: &str = "e122321b2ad2ed6fe2b1eb057c06e52fe33b0876482dedf2d2aa9220860b3766";
 
 #[test]
 fn header_layout_is_as_documented() {

@@ -77,8 +77,28 @@ pub struct MeshSummary {
 pub struct DbPayload {
     /// The mesh the contacts belong to.
     pub mesh: MeshSummary,
+    /// The canonical mesh itself (vertices in metres), so that a database
+    /// alone is enough to plan (collision, centre of mass); its content hash
+    /// is the header's mesh hash.
+    pub vertices: Vec<[f64; 3]>,
+    /// Faces of the canonical mesh.
+    pub faces: Vec<[u32; 3]>,
     /// The contacts, untransformed (mesh frame).
     pub contacts: ContactSet,
+}
+
+impl DbPayload {
+    /// The canonical mesh stored in the payload.
+    pub fn mesh(&self) -> Mesh {
+        Mesh {
+            vertices: self
+                .vertices
+                .iter()
+                .map(|v| nalgebra::Point3::new(v[0], v[1], v[2]))
+                .collect(),
+            faces: self.faces.clone(),
+        }
+    }
 }
 
 /// Why a database file is unusable. Every variant says how to fix it.
@@ -123,6 +143,9 @@ pub enum DbProblem {
     /// The payload does not decode.
     #[error("corrupt payload: {0}")]
     Decode(String),
+    /// The stored mesh does not hash to the header's mesh hash.
+    #[error("corrupt: the stored mesh does not match the header's mesh hash; regenerate it with graspgen")]
+    MeshHashMismatch,
 }
 
 /// A database file that could not be used.
@@ -220,6 +243,9 @@ pub fn decode(bytes: &[u8]) -> Result<(DbKey, DbPayload), DbProblem> {
         return Err(DbProblem::BadHeader(
             "header and payload disagree on the grid".into(),
         ));
+    }
+    if payload.mesh().content_hash() != key.mesh_hash {
+        return Err(DbProblem::MeshHashMismatch);
     }
     Ok((key, payload))
 }
@@ -372,6 +398,8 @@ pub fn load_or_generate(
     let cast_seconds = t0.elapsed().as_secs_f64();
     let payload = DbPayload {
         mesh: summary,
+        vertices: mesh.vertices.iter().map(|p| [p.x, p.y, p.z]).collect(),
+        faces: mesh.faces.clone(),
         contacts,
     };
     let bytes = encode(&key, &payload);

@@ -1,0 +1,162 @@
+//! The parallel-jaw gripper model: opening range, finger and palm
+//! geometry for collision, pad friction, the approach distance.
+//!
+//! Owns: the gripper data (JSON, `models/gripper_strong.json` is built in)
+//! and its collision capsules in the tool frame. Does not own: reading
+//! files (the caller passes the text).
+//!
+//! Tool frame (the arm's tool point): origin midway between the two pads,
+//! `+z` the approach direction (from the palm toward the object), `+x` the
+//! closing axis (the jaws move along `x`). At opening `w` the pad centres are
+//! at `x = +-w/2`, `z = 0`; each finger is a capsule of radius
+//! `finger_radius` from the palm (`z = -finger_length`) to the pad's far
+//! end (`z = pad_length / 2`), offset outward by its radius; the palm is a
+//! capsule across `x` at `z = -finger_length`.
+
+use nalgebra::Point3;
+use serde::{Deserialize, Serialize};
+
+use crate::collision::Capsule;
+
+/// The built-in gripper, `models/gripper_strong.json`.
+pub const STRONG_GRIPPER_JSON: &str = include_str!("../../models/gripper_strong.json");
+
+/// A parallel-jaw gripper (lengths in metres).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gripper {
+    /// Free text.
+    pub name: String,
+    /// Largest jaw opening.
+    pub max_opening: f64,
+    /// Smallest object width the jaws can hold.
+    pub min_opening: f64,
+    /// Extra opening beyond the object width before closing.
+    pub clearance: f64,
+    /// Finger length from the palm to the pad centres.
+    pub finger_length: f64,
+    /// Finger capsule radius.
+    pub finger_radius: f64,
+    /// Pad length along the approach axis (the part allowed to touch).
+    pub pad_length: f64,
+    /// Palm capsule radius.
+    pub palm_radius: f64,
+    /// Pre-grasp back-off along the approach axis.
+    pub approach_distance: f64,
+    /// Pad friction coefficient.
+    pub mu: f64,
+    /// Soft-finger torsion coefficient (m).
+    pub torsion: f64,
+    /// Roll angles about the closing axis sampled per contact pair.
+    pub roll_samples: usize,
+}
+
+/// Why a gripper description is unusable.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum GripperError {
+    /// Not valid JSON for a gripper.
+    #[error("gripper {origin}: {msg}")]
+    Parse {
+        /// Where the text came from.
+        origin: String,
+        /// What is wrong.
+        msg: String,
+    },
+}
+
+/// Which part of the gripper a capsule is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GripperPart {
+    /// The palm.
+    Palm,
+    /// A finger's shaft (must not touch the object).
+    Finger,
+    /// A finger's pad (touches the object at the contact, by design).
+    Pad,
+}
+
+impl Gripper {
+    /// The built-in strong gripper (`models/gripper_strong.json`).
+    pub fn strong() -> Result<Gripper, GripperError> {
+        Gripper::from_json_str(STRONG_GRIPPER_JSON, "built-in strong gripper")
+    }
+
+    /// Parse and validate a gripper description.
+    pub fn from_json_str(text: &str, origin: &str) -> Result<Gripper, GripperError> {
+        let err = |msg: String| GripperError::Parse {
+            origin: origin.to_string(),
+            msg,
+        };
+        let g: Gripper = serde_json::from_str(text).map_err(|e| err(e.to_string()))?;
+        let lengths = [
+            ("max_opening", g.max_opening),
+            ("finger_length", g.finger_length),
+            ("finger_radius", g.finger_radius),
+            ("pad_length", g.pad_length),
+            ("palm_radius", g.palm_radius),
+        ];
+        for (name, v) in lengths {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(err(format!("{name} must be a positive length, got {v}")));
+            }
+        }
+        for (name, v) in [
+            ("min_opening", g.min_opening),
+            ("clearance", g.clearance),
+            ("approach_distance", g.approach_distance),
+            ("mu", g.mu),
+            ("torsion", g.torsion),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(err(format!("{name} must be >= 0, got {v}")));
+            }
+        }
+        if g.min_opening >= g.max_opening {
+            return Err(err("min_opening must be below max_opening".into()));
+        }
+        if g.roll_samples == 0 {
+            return Err(err("roll_samples must be at least 1".into()));
+        }
+        Ok(g)
+    }
+
+    /// Whether an object width fits between the jaws (with clearance).
+    pub fn fits(&self, width: f64) -> bool {
+        width >= self.min_opening && width + self.clearance <= self.max_opening
+    }
+
+    /// Collision capsules in the tool frame at jaw opening `opening`.
+    pub fn capsules_in_tool(&self, opening: f64) -> Vec<(GripperPart, Capsule)> {
+        let x = opening / 2.0 + self.finger_radius;
+        let z_palm = -self.finger_length;
+        let z_pad = -self.pad_length / 2.0;
+        let z_tip = self.pad_length / 2.0;
+        let mut out = vec![(
+            GripperPart::Palm,
+            Capsule {
+                a: Point3::new(-x, 0.0, z_palm - self.palm_radius),
+                b: Point3::new(x, 0.0, z_palm - self.palm_radius),
+                radius: self.palm_radius,
+            },
+        )];
+        for s in [-1.0, 1.0] {
+            out.push((
+                GripperPart::Finger,
+                Capsule {
+                    a: Point3::new(s * x, 0.0, z_palm),
+                    b: Point3::new(s * x, 0.0, z_pad - self.finger_radius),
+                    radius: self.finger_radius,
+                },
+            ));
+            out.push((
+                GripperPart::Pad,
+                Capsule {
+                    a: Point3::new(s * x, 0.0, z_pad),
+                    b: Point3::new(s * x, 0.0, z_tip),
+                    radius: self.finger_radius,
+                },
+            ));
+        }
+        out
+    }
+}
