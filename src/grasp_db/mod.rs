@@ -20,7 +20,7 @@
 //! | 65 | 7 | reserved, zero |
 //! | 72 | 8 | payload length in bytes |
 //! | 80 | 4 | CRC-32 (IEEE) of bytes 0..80 followed by the payload |
-//! | 84 | n | payload: [`DbPayload`] in postcard |
+//! | 84 | n | payload: [`DbPayload`] in postcard (mesh summary, canonical mesh, contacts) |
 //!
 //! The checksum covers the header and the payload. A CRC detects every
 //! single-bit error and every burst of up to 32 bits, so any single flipped
