@@ -4,6 +4,7 @@
 //! (one line on stderr naming the file and the problem). A closed stdout
 //! (broken pipe) exits 0.
 
+mod arm;
 mod db;
 mod graspgen;
 mod output;
@@ -26,6 +27,8 @@ enum Command {
     Graspgen(graspgen::Args),
     /// Inspect contact database files.
     Db(db::Args),
+    /// Arm models: forward / inverse kinematics and dual-arm reachability.
+    Arm(arm::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -41,6 +44,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Graspgen(a) => graspgen::run(a),
         Command::Db(a) => db::run(a),
+        Command::Arm(a) => arm::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

@@ -1,0 +1,156 @@
+//! URDF arm descriptions (parsed by urdf-rs) turned into a [`Chain`].
+//!
+//! Owns: the URDF-to-chain rules: one root link, a serial path of joints
+//! (revolute, continuous, prismatic, fixed), limits, cycle / missing-parent /
+//! branching checks. Does not own: reading files (`model_file.rs`), FK.
+//!
+//! URDF joint semantics match the offset chain of ARMS.md exactly:
+//! `child = parent * origin(xyz, rpy) * motion(axis, q)`, with
+//! `R(rpy) = Rz(yaw) Ry(pitch) Rx(roll)`. The root link is the base frame;
+//! the last link of the path is the tool.
+
+use std::collections::{HashMap, HashSet};
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+
+use super::chain::{Chain, JointKind, Link};
+use super::KinematicsError;
+
+/// Parse URDF text into a chain; `origin` names the file in errors.
+pub fn chain_from_urdf_str(text: &str, origin: &str) -> Result<Chain, KinematicsError> {
+    let bad = |problem: String| KinematicsError::Model {
+        origin: origin.to_string(),
+        problem,
+    };
+    let robot = urdf_rs::read_from_string(text)
+        .map_err(|e| bad(format!("not a valid URDF: {}", e.to_string().replace('\n', " "))))?;
+    let link_names: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
+    let mut child_of: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
+    let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
+    for j in &robot.joints {
+        if !link_names.contains(j.parent.link.as_str()) {
+            return Err(bad(format!(
+                "joint {} names parent link {:?}, which does not exist",
+                j.name, j.parent.link
+            )));
+        }
+        if !link_names.contains(j.child.link.as_str()) {
+            return Err(bad(format!(
+                "joint {} names child link {:?}, which does not exist",
+                j.name, j.child.link
+            )));
+        }
+        if let Some(prev) = child_of.insert(j.child.link.as_str(), j) {
+            return Err(bad(format!(
+                "link {} has two parent joints ({} and {})",
+                j.child.link, prev.name, j.name
+            )));
+        }
+        children.entry(j.parent.link.as_str()).or_default().push(j);
+    }
+    let roots: Vec<&str> = robot
+        .links
+        .iter()
+        .map(|l| l.name.as_str())
+        .filter(|n| !child_of.contains_key(n))
+        .collect();
+    let root = match roots.as_slice() {
+        [r] => *r,
+        [] => return Err(bad("the joints form a cycle (no root link)".into())),
+        many => {
+            return Err(bad(format!(
+                "{} root links ({}): the URDF must be one connected chain",
+                many.len(),
+                many.join(", ")
+            )))
+        }
+    };
+    let mut links = Vec::new();
+    let mut visited: HashSet<&str> = HashSet::from([root]);
+    let mut at = root;
+    while let Some(js) = children.get(at) {
+        let j = match js.as_slice() {
+            [j] => *j,
+            _ => {
+                return Err(bad(format!(
+                    "link {at} has {} child joints: only serial chains are supported",
+                    js.len()
+                )))
+            }
+        };
+        let child = j.child.link.as_str();
+        if !visited.insert(child) {
+            return Err(bad(format!("joint {} closes a cycle", j.name)));
+        }
+        let o = &j.origin;
+        let finite = o.xyz.iter().chain(o.rpy.iter()).all(|v| v.is_finite());
+        if !finite {
+            return Err(bad(format!("joint {} has a non-finite origin", j.name)));
+        }
+        let parent_from_joint = Isometry3::from_parts(
+            Translation3::new(o.xyz[0], o.xyz[1], o.xyz[2]),
+            UnitQuaternion::from_euler_angles(o.rpy[0], o.rpy[1], o.rpy[2]),
+        );
+        let axis = || {
+            let a = &j.axis.xyz;
+            Unit::try_new(Vector3::new(a[0], a[1], a[2]), 1e-12)
+                .filter(|u| u.iter().all(|v| v.is_finite()))
+                .ok_or_else(|| bad(format!("joint {} has a zero or non-finite axis", j.name)))
+        };
+        let lim = || {
+            let (lo, hi) = (j.limit.lower, j.limit.upper);
+            if lo.is_finite() && hi.is_finite() && lo <= hi {
+                Ok(Some((lo, hi)))
+            } else {
+                Err(bad(format!("joint {} has bad limits {lo}..{hi}", j.name)))
+            }
+        };
+        let (joint, limits) = match j.joint_type {
+            urdf_rs::JointType::Fixed => (JointKind::Fixed, None),
+            urdf_rs::JointType::Revolute => (JointKind::Revolute { axis: axis()? }, lim()?),
+            urdf_rs::JointType::Continuous => (JointKind::Revolute { axis: axis()? }, None),
+            urdf_rs::JointType::Prismatic => (JointKind::Prismatic { axis: axis()? }, lim()?),
+            ref other => {
+                return Err(bad(format!(
+                    "joint {} has unsupported type {other:?}",
+                    j.name
+                )))
+            }
+        };
+        links.push(Link {
+            name: child.to_string(),
+            joint_name: j.name.clone(),
+            parent_from_joint,
+            joint,
+            joint_from_link: Isometry3::identity(),
+            limits,
+        });
+        at = child;
+    }
+    if visited.len() != link_names.len() {
+        let mut missing: Vec<&str> = link_names.difference(&visited).copied().collect();
+        missing.sort();
+        return Err(bad(format!(
+            "links not on the chain from {root}: {} (a cycle or a second tree)",
+            missing.join(", ")
+        )));
+    }
+    // home: 0 where allowed, else the middle of the range
+    let q_home = links
+        .iter()
+        .filter(|l| l.is_moving())
+        .map(|l| match l.limits {
+            Some((lo, hi)) if !(lo..=hi).contains(&0.0) => 0.5 * (lo + hi),
+            _ => 0.0,
+        })
+        .collect();
+    let name = if robot.name.is_empty() {
+        origin.to_string()
+    } else {
+        robot.name.clone()
+    };
+    Chain::new(&name, links, q_home).map_err(|e| match e {
+        KinematicsError::Model { problem, .. } => bad(problem),
+        other => other,
+    })
+}
