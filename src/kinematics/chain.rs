@@ -193,7 +193,11 @@ impl Chain {
         let mut base_from_parent = Isometry3::identity();
         let mut j = 0;
         for l in &self.links {
-            let base_from_joint = base_from_parent * l.parent_from_joint;
+            let base_from_joint = if is_identity(&l.parent_from_joint) {
+                base_from_parent
+            } else {
+                base_from_parent * l.parent_from_joint
+            };
             let motion = match &l.joint {
                 JointKind::Fixed => None,
                 JointKind::Revolute { axis } => {
@@ -220,12 +224,15 @@ impl Chain {
                 }
             };
             let base_from_link = match motion {
+                None if is_identity(&l.joint_from_link) => base_from_joint,
                 None => base_from_joint * l.joint_from_link,
-                Some((axis, prismatic, m)) => {
-                    out.axis_in_base.push(base_from_joint.rotation * axis.into_inner());
-                    out.origin_in_base
-                        .push(Point3::from(base_from_joint.translation.vector));
-                    out.prismatic.push(prismatic);
+                Some((_, _, m)) if is_identity(&l.joint_from_link) => {
+                    push_joint(out, &base_from_joint, l);
+                    j += 1;
+                    base_from_joint * m
+                }
+                Some((_, _, m)) => {
+                    push_joint(out, &base_from_joint, l);
                     j += 1;
                     base_from_joint * m * l.joint_from_link
                 }
@@ -256,6 +263,22 @@ impl Chain {
         self.fk_into(q, &mut f);
         jacobian_from_frames(&f)
     }
+}
+
+fn is_identity(iso: &Isometry3<f64>) -> bool {
+    iso.translation.vector == Vector3::zeros() && iso.rotation.coords == UnitQuaternion::identity().coords
+}
+
+fn push_joint(out: &mut Frames, base_from_joint: &Isometry3<f64>, l: &Link) {
+    let (axis, prismatic) = match &l.joint {
+        JointKind::Revolute { axis } => (axis, false),
+        JointKind::Prismatic { axis } => (axis, true),
+        JointKind::Fixed => return,
+    };
+    out.axis_in_base.push(base_from_joint.rotation * axis.into_inner());
+    out.origin_in_base
+        .push(Point3::from(base_from_joint.translation.vector));
+    out.prismatic.push(prismatic);
 }
 
 /// The geometric Jacobian from an FK workspace (see [`Chain::jacobian`]).

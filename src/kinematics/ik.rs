@@ -17,6 +17,7 @@
 
 use nalgebra::{Isometry3, Vector3};
 
+#[allow(unused_imports)] // manipulability: doc link
 use super::chain::{cholesky_in_place, cholesky_solve, manipulability, Chain, Frames};
 use super::KinematicsError;
 
@@ -65,6 +66,11 @@ pub struct IkOptions {
     pub max_iterations: usize,
     /// Base damping lambda0.
     pub lambda: f64,
+    /// Error-dependent damping c: adds `c |e|^2 / 2` to lambda^2 (Sugihara).
+    pub error_damping: f64,
+    /// A start is abandoned when its error has not shrunk by 10 %
+    /// over this many iterations (0: never).
+    pub stall_window: usize,
     /// Extra damping reached at a singularity.
     pub lambda_singular: f64,
     /// Manipulability below which the extra damping starts (w0).
@@ -91,8 +97,10 @@ impl Default for IkOptions {
             task: Task::Pose,
             weights: [1.0; 6],
             max_iterations: 100,
-            lambda: 0.01,
-            lambda_singular: 0.05,
+            lambda: 0.001,
+            error_damping: 1.0,
+            lambda_singular: 0.02,
+            stall_window: 10,
             singular_threshold: 1e-3,
             max_step: 0.5,
             max_position_error: 0.1,
@@ -181,6 +189,7 @@ pub struct IkSolver<'a> {
     b: Vec<f64>,
     err: Vec<f64>,
     task_jac: Vec<f64>,
+    locked: Vec<bool>,
 }
 
 struct Eval {
@@ -203,6 +212,7 @@ impl<'a> IkSolver<'a> {
             b: vec![0.0; n],
             err: Vec::with_capacity(6),
             task_jac: Vec::with_capacity(6 * n),
+            locked: vec![false; n],
         }
     }
 
@@ -335,6 +345,7 @@ impl<'a> IkSolver<'a> {
     fn run(&mut self, target: &Isometry3<f64>, q: &mut [f64], opts: &IkOptions) -> (usize, Eval, bool) {
         let n = q.len();
         let mut it = 0;
+        let mut window_err = f64::INFINITY;
         loop {
             self.chain.fk_into(q, &mut self.frames);
             self.jac.clear();
@@ -352,6 +363,13 @@ impl<'a> IkSolver<'a> {
             let ok = ev.pos < opts.position_tolerance && ev.rot < opts.rotation_tolerance;
             if ok || it >= opts.max_iterations {
                 return (it, ev, ok);
+            }
+            if opts.stall_window > 0 && it % opts.stall_window == 0 {
+                let e = ev.pos + 0.1 * ev.rot;
+                if e > 0.9 * window_err {
+                    return (it, ev, false);
+                }
+                window_err = e;
             }
             it += 1;
             // error clamping (position rows first, then rotation rows)
@@ -385,24 +403,37 @@ impl<'a> IkSolver<'a> {
                     lam2 += opts.lambda_singular * opts.lambda_singular * k * k;
                 }
             }
-            // normal equations (J^T J + lambda^2 I) dq = J^T e
-            for i in 0..n {
-                for j in 0..=i {
-                    let mut s = 0.0;
-                    for r in 0..m {
-                        s += self.task_jac[r * n + i] * self.task_jac[r * n + j];
-                    }
-                    self.a[i * n + j] = s;
-                    self.a[j * n + i] = s;
+            // error-dependent damping (Sugihara): lambda^2 += c * |e|^2 / 2
+            let e2: f64 = self.err.iter().map(|v| v * v).sum();
+            lam2 += opts.error_damping * 0.5 * e2;
+            // joint-limit active set: a joint at a limit whose step pushes
+            // outward is locked (its column removed) and the step re-solved
+            self.locked.clear();
+            self.locked.resize(n, false);
+            for _pass in 0..=n {
+                self.normal_step(m, n, lam2);
+                if cholesky_in_place(&mut self.a, n).is_none() {
+                    return (it, ev, false);
                 }
-                self.a[i * n + i] += lam2;
-                self.b[i] = (0..m).map(|r| self.task_jac[r * n + i] * self.err[r]).sum();
+                cholesky_solve(&self.a, n, &mut self.b);
+                let mut changed = false;
+                for i in 0..n {
+                    let (lo, hi) = self.limits[i];
+                    if !self.locked[i]
+                        && ((q[i] <= lo && self.b[i] < 0.0) || (q[i] >= hi && self.b[i] > 0.0))
+                    {
+                        self.locked[i] = true;
+                        changed = true;
+                    }
+                }
+                if !changed {
+                    break;
+                }
             }
-            if cholesky_in_place(&mut self.a, n).is_none() {
+            let big = self.b.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
+            if big < 1e-14 {
                 return (it, ev, false);
             }
-            cholesky_solve(&self.a, n, &mut self.b);
-            let big = self.b.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
             let s = if big > opts.max_step {
                 opts.max_step / big
             } else {
@@ -414,22 +445,63 @@ impl<'a> IkSolver<'a> {
             }
         }
     }
+
+    /// Fill `a = J^T J + lam2 I` and `b = J^T e`, leaving locked joints out.
+    fn normal_step(&mut self, m: usize, n: usize, lam2: f64) {
+        for i in 0..n {
+            for j in 0..=i {
+                let mut s = 0.0;
+                if !self.locked[i] && !self.locked[j] {
+                    for r in 0..m {
+                        s += self.task_jac[r * n + i] * self.task_jac[r * n + j];
+                    }
+                }
+                self.a[i * n + j] = s;
+                self.a[j * n + i] = s;
+            }
+            self.a[i * n + i] += lam2.max(1e-300) + if self.locked[i] { 1.0 } else { 0.0 };
+            self.b[i] = if self.locked[i] {
+                0.0
+            } else {
+                (0..m).map(|r| self.task_jac[r * n + i] * self.err[r]).sum()
+            };
+        }
+    }
 }
 
-/// Manipulability of an m x n row-major task Jacobian (see
-/// [`manipulability`]).
+/// Manipulability of an m x n row-major task Jacobian (the rule of
+/// [`manipulability`], without allocating).
 fn manip_rows(tj: &[f64], m: usize, n: usize) -> f64 {
-    let mut cols = [[0.0; 6]; 16];
+    let mut use_col = [0usize; 16];
+    let mut k = 0;
     if n > 16 || m > 6 {
         return 1.0;
     }
-    for r in 0..m {
-        for c in 0..n {
-            cols[c][r] = tj[r * n + c];
+    for c in 0..n {
+        if (0..m).map(|r| tj[r * n + c] * tj[r * n + c]).sum::<f64>() > 1e-18 {
+            use_col[k] = c;
+            k += 1;
         }
     }
-    let rows: Vec<usize> = (0..m).collect();
-    manipulability(&cols[..n], &rows)
+    let cols = &use_col[..k];
+    let d = m.min(k);
+    if d == 0 {
+        return 0.0;
+    }
+    let mut a = [0.0; 36];
+    for i in 0..d {
+        for j in 0..d {
+            a[i * d + j] = if m <= k {
+                cols.iter().map(|&c| tj[i * n + c] * tj[j * n + c]).sum()
+            } else {
+                (0..m).map(|r| tj[r * n + cols[i]] * tj[r * n + cols[j]]).sum()
+            };
+        }
+    }
+    match cholesky_in_place(&mut a[..d * d], d) {
+        Some(()) => (0..d).map(|i| a[i * d + i]).product::<f64>().abs(),
+        None => 0.0,
+    }
 }
 
 /// Convenience: solve once with a throw-away solver.
