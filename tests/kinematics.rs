@@ -35,14 +35,25 @@ fn pose_gap(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
 
 #[test]
 fn dh_urdf_and_offset_chain_agree_over_10k_configurations() {
-    for (name, dh_file) in [("4dof", "models/arm_4dof.dh.json"), ("6dof", "models/arm_6dof.dh.json")] {
+    for (name, dh_file) in [
+        ("4dof", "models/arm_4dof.dh.json"),
+        ("6dof", "models/arm_6dof.dh.json"),
+    ] {
         let reference = arms_md_chain(name).unwrap().unwrap();
         let from_urdf = builtin(name);
         let path = root().join(dh_file);
         let from_dh = model_file::load_arm(path.to_str().unwrap()).unwrap();
         assert_eq!(reference.dof(), from_dh.dof());
-        assert_eq!(reference.limits(false), from_dh.limits(false), "{name} limits");
-        assert_eq!(reference.limits(false), from_urdf.limits(false), "{name} limits");
+        assert_eq!(
+            reference.limits(false),
+            from_dh.limits(false),
+            "{name} limits"
+        );
+        assert_eq!(
+            reference.limits(false),
+            from_urdf.limits(false),
+            "{name} limits"
+        );
         let mut rng = SplitMix64::new(42);
         let lim = reference.limits(true);
         let (mut worst_p, mut worst_r) = (0.0f64, 0.0f64);
@@ -62,7 +73,10 @@ fn dh_urdf_and_offset_chain_agree_over_10k_configurations() {
                 assert!(dp < 1e-12 && dr < 1e-9);
             }
         }
-        assert!(worst_p < 1e-9 && worst_r < 1e-9, "{name}: {worst_p} m, {worst_r} rad");
+        assert!(
+            worst_p < 1e-9 && worst_r < 1e-9,
+            "{name}: {worst_p} m, {worst_r} rad"
+        );
     }
 }
 
@@ -79,7 +93,11 @@ fn fk_6dof_matches_numpy_reference() {
         for r in 0..3 {
             for c in 0..4 {
                 let want = v[6 + r * 4 + c];
-                assert!((m[(r, c)] - want).abs() < 1e-12, "row {rows}: {} vs {want}", m[(r, c)]);
+                assert!(
+                    (m[(r, c)] - want).abs() < 1e-12,
+                    "row {rows}: {} vs {want}",
+                    m[(r, c)]
+                );
             }
         }
         rows += 1;
@@ -139,7 +157,10 @@ fn modified_and_standard_dh_match_planar_closed_form() {
             "links":[{{"a":0,"alpha":0,"d":0,"qlim":[-3,3]}},{{"a":{l1},"alpha":0,"d":0,"qlim":[-3,3]}}]}}"#
     );
     for text in [std_json, mod_json] {
-        let c = DhModel::from_json_str(&text, "t").unwrap().to_chain("t").unwrap();
+        let c = DhModel::from_json_str(&text, "t")
+            .unwrap()
+            .to_chain("t")
+            .unwrap();
         for (q1, q2) in [(0.3, -1.1), (2.0, 0.5), (-2.5, 2.9)] {
             let p = c.fk(&[q1, q2]).translation.vector;
             let want = Vector3::new(
@@ -154,7 +175,8 @@ fn modified_and_standard_dh_match_planar_closed_form() {
 
 #[test]
 fn urdf_prismatic_continuous_and_fixed_joints() {
-    let text = std::fs::read_to_string(root().join("tests/data/kinematics/slider_turn.urdf")).unwrap();
+    let text =
+        std::fs::read_to_string(root().join("tests/data/kinematics/slider_turn.urdf")).unwrap();
     let c = urdf::chain_from_urdf_str(&text, "slider_turn.urdf").unwrap();
     assert_eq!(c.dof(), 2);
     assert_eq!(c.limits(false)[0], (0.0, 0.5));
@@ -259,7 +281,11 @@ fn ik_warm_start_converges_in_few_iterations() {
         assert!(target_ok(&chain, &s.joints, &t, Task::Pose));
         total += s.iterations;
     }
-    assert!((total as f64 / 1000.0) < 10.0, "mean {}", total as f64 / 1000.0);
+    assert!(
+        (total as f64 / 1000.0) < 10.0,
+        "mean {}",
+        total as f64 / 1000.0
+    );
 }
 
 #[test]
@@ -270,7 +296,15 @@ fn ik_stays_within_limits_for_unreachable_targets() {
         UnitQuaternion::identity(),
     );
     let s = IkSolver::new(&chain)
-        .solve(&t, &chain.q_home, &IkOptions { task: Task::Position, restarts: 3, ..IkOptions::default() })
+        .solve(
+            &t,
+            &chain.q_home,
+            &IkOptions {
+                task: Task::Position,
+                restarts: 3,
+                ..IkOptions::default()
+            },
+        )
         .unwrap();
     assert!(!s.converged);
     assert!(chain.check_joints(&s.joints).is_ok());
@@ -297,17 +331,36 @@ fn cli_bad_input_exits_2_with_one_line() {
     let d = root().join("tests/data/kinematics");
     let f = |n: &str| d.join(n).to_str().unwrap().to_string();
     assert_bad_input(&["arm", "info", "--arm", &f("cycle.urdf")], "cycle");
-    assert_bad_input(&["arm", "info", "--arm", &f("missing_parent.urdf")], "does not exist");
+    assert_bad_input(
+        &["arm", "info", "--arm", &f("missing_parent.urdf")],
+        "does not exist",
+    );
     assert_bad_input(&["arm", "info", "--arm", &f("nan.dh.json")], "nan.dh.json");
     assert_bad_input(&["arm", "info", "--arm", "no_such.urdf"], "no_such.urdf");
     assert_bad_input(&["arm", "info", "--arm", "7dof"], "unknown arm");
     assert_bad_input(
-        &["arm", "ik", "--arm", "6dof", "--target", "0.1,0.1,0.3,0,0,0,0.9"],
+        &[
+            "arm",
+            "ik",
+            "--arm",
+            "6dof",
+            "--target",
+            "0.1,0.1,0.3,0,0,0,0.9",
+        ],
         "norm",
     );
-    assert_bad_input(&["arm", "fk", "--arm", "4dof", "--joints", "0,2.0,0,0"], "J1");
-    assert_bad_input(&["arm", "fk", "--arm", "4dof", "--joints", "0,0,0"], "expected 4");
-    assert_bad_input(&["arm", "fk", "--arm", "4dof", "--joints", "0,x,0,0"], "not a number");
+    assert_bad_input(
+        &["arm", "fk", "--arm", "4dof", "--joints", "0,2.0,0,0"],
+        "J1",
+    );
+    assert_bad_input(
+        &["arm", "fk", "--arm", "4dof", "--joints", "0,0,0"],
+        "expected 4",
+    );
+    assert_bad_input(
+        &["arm", "fk", "--arm", "4dof", "--joints", "0,x,0,0"],
+        "not a number",
+    );
 }
 
 #[test]
@@ -315,7 +368,9 @@ fn cli_fk_ik_info_reach_json() {
     let chain = builtin("6dof");
     let q = [0.3, -0.5, 0.7, 0.2, 0.4, -0.3];
     let qs = "0.3,-0.5,0.7,0.2,0.4,-0.3";
-    let (code, out, _) = run(&["arm", "fk", "--arm", "6dof", "--joints", qs, "--all", "--json"]);
+    let (code, out, _) = run(&[
+        "arm", "fk", "--arm", "6dof", "--joints", qs, "--all", "--json",
+    ]);
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let want = chain.fk(&q);
@@ -325,7 +380,15 @@ fn cli_fk_ik_info_reach_json() {
 
     let x = aerograsp::kinematics::pose_to_xyz_quat(&want);
     let target: Vec<String> = x.iter().map(|v| format!("{v:.17}")).collect();
-    let (code, out, _) = run(&["arm", "ik", "--arm", "6dof", "--target", &target.join(","), "--json"]);
+    let (code, out, _) = run(&[
+        "arm",
+        "ik",
+        "--arm",
+        "6dof",
+        "--target",
+        &target.join(","),
+        "--json",
+    ]);
     assert_eq!(code, 0, "{out}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["converged"], true);
@@ -339,7 +402,14 @@ fn cli_fk_ik_info_reach_json() {
 
     let png = std::env::temp_dir().join(format!("aerograsp_reach_{}.png", std::process::id()));
     let (code, out, err) = run(&[
-        "arm", "reach", "--arm", "4dof", "--samples", "20000", "--json", "--plot",
+        "arm",
+        "reach",
+        "--arm",
+        "4dof",
+        "--samples",
+        "20000",
+        "--json",
+        "--plot",
         png.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");

@@ -128,10 +128,12 @@ impl Chain {
                 });
             }
         }
-        chain.check_joints(&chain.q_home).map_err(|e| KinematicsError::Model {
-            origin: name.to_string(),
-            problem: format!("q_home: {e}"),
-        })?;
+        chain
+            .check_joints(&chain.q_home)
+            .map_err(|e| KinematicsError::Model {
+                origin: name.to_string(),
+                problem: format!("q_home: {e}"),
+            })?;
         Ok(chain)
     }
 
@@ -166,7 +168,10 @@ impl Chain {
         }
         for (l, &v) in self.joints().zip(q) {
             if !v.is_finite() {
-                return Err(KinematicsError::NotFinite(format!("joint {}", l.joint_name)));
+                return Err(KinematicsError::NotFinite(format!(
+                    "joint {}",
+                    l.joint_name
+                )));
             }
             if let Some((lo, hi)) = l.limits {
                 if v < lo - 1e-9 || v > hi + 1e-9 {
@@ -266,7 +271,8 @@ impl Chain {
 }
 
 fn is_identity(iso: &Isometry3<f64>) -> bool {
-    iso.translation.vector == Vector3::zeros() && iso.rotation.coords == UnitQuaternion::identity().coords
+    iso.translation.vector == Vector3::zeros()
+        && iso.rotation.coords == UnitQuaternion::identity().coords
 }
 
 fn push_joint(out: &mut Frames, base_from_joint: &Isometry3<f64>, l: &Link) {
@@ -275,7 +281,8 @@ fn push_joint(out: &mut Frames, base_from_joint: &Isometry3<f64>, l: &Link) {
         JointKind::Prismatic { axis } => (axis, true),
         JointKind::Fixed => return,
     };
-    out.axis_in_base.push(base_from_joint.rotation * axis.into_inner());
+    out.axis_in_base
+        .push(base_from_joint.rotation * axis.into_inner());
     out.origin_in_base
         .push(Point3::from(base_from_joint.translation.vector));
     out.prismatic.push(prismatic);
@@ -434,12 +441,13 @@ pub fn chain_from_offsets(
         let (joint_name, joint, limits) = match &s.joint {
             None => (String::new(), JointKind::Fixed, None),
             Some((jn, ax, (lo, hi))) => {
-                let axis = Unit::try_new(Vector3::new(ax[0], ax[1], ax[2]), 1e-12).ok_or_else(
-                    || KinematicsError::Model {
-                        origin: name.to_string(),
-                        problem: format!("joint {jn} has a zero axis"),
-                    },
-                )?;
+                let axis =
+                    Unit::try_new(Vector3::new(ax[0], ax[1], ax[2]), 1e-12).ok_or_else(|| {
+                        KinematicsError::Model {
+                            origin: name.to_string(),
+                            problem: format!("joint {jn} has a zero axis"),
+                        }
+                    })?;
                 (
                     jn.clone(),
                     JointKind::Revolute { axis },

@@ -342,7 +342,12 @@ impl<'a> IkSolver<'a> {
     }
 
     /// One start: iterate in place; returns (iterations, errors, converged).
-    fn run(&mut self, target: &Isometry3<f64>, q: &mut [f64], opts: &IkOptions) -> (usize, Eval, bool) {
+    fn run(
+        &mut self,
+        target: &Isometry3<f64>,
+        q: &mut [f64],
+        opts: &IkOptions,
+    ) -> (usize, Eval, bool) {
         let n = q.len();
         let mut it = 0;
         let mut window_err = f64::INFINITY;
@@ -351,7 +356,12 @@ impl<'a> IkSolver<'a> {
             self.jac.clear();
             let f = &self.frames;
             let p_tool = f.base_from_tool().translation.vector;
-            for ((z, o), &pr) in f.axis_in_base.iter().zip(&f.origin_in_base).zip(&f.prismatic) {
+            for ((z, o), &pr) in f
+                .axis_in_base
+                .iter()
+                .zip(&f.origin_in_base)
+                .zip(&f.prismatic)
+            {
                 if pr {
                     self.jac.push([z.x, z.y, z.z, 0.0, 0.0, 0.0]);
                 } else {
@@ -494,7 +504,9 @@ fn manip_rows(tj: &[f64], m: usize, n: usize) -> f64 {
             a[i * d + j] = if m <= k {
                 cols.iter().map(|&c| tj[i * n + c] * tj[j * n + c]).sum()
             } else {
-                (0..m).map(|r| tj[r * n + cols[i]] * tj[r * n + cols[j]]).sum()
+                (0..m)
+                    .map(|r| tj[r * n + cols[i]] * tj[r * n + cols[j]])
+                    .sum()
             };
         }
     }

@@ -141,7 +141,10 @@ impl DualArm {
                     refused[arm] += 1;
                     continue;
                 }
-                pts[arm].push(self.body_from_base[arm] * Point3::from(frames.base_from_tool().translation.vector));
+                pts[arm].push(
+                    self.body_from_base[arm]
+                        * Point3::from(frames.base_from_tool().translation.vector),
+                );
             }
         }
         let key = |p: &Point3<f64>| {

@@ -22,8 +22,12 @@ pub fn chain_from_urdf_str(text: &str, origin: &str) -> Result<Chain, Kinematics
         origin: origin.to_string(),
         problem,
     };
-    let robot = urdf_rs::read_from_string(text)
-        .map_err(|e| bad(format!("not a valid URDF: {}", e.to_string().replace('\n', " "))))?;
+    let robot = urdf_rs::read_from_string(text).map_err(|e| {
+        bad(format!(
+            "not a valid URDF: {}",
+            e.to_string().replace('\n', " ")
+        ))
+    })?;
     let link_names: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
     let mut child_of: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
     let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();

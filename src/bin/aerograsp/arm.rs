@@ -63,7 +63,11 @@ enum Cmd {
         #[command(flatten)]
         c: Common,
         /// Target tool pose x,y,z,qx,qy,qz,qw (base frame, quaternion in ROS order).
-        #[arg(long, allow_hyphen_values = true, required_unless_present = "targets_csv")]
+        #[arg(
+            long,
+            allow_hyphen_values = true,
+            required_unless_present = "targets_csv"
+        )]
         target: Option<String>,
         /// Task: pose (6-D), position (3-D), direction (position + approach axis, 5-D).
         #[arg(long, default_value = "pose")]
@@ -208,7 +212,13 @@ fn info(c: &Common, derive_dh: bool) -> anyhow::Result<Outcome> {
             "joints": joints, "q_home": chain.q_home, "home_tool_pose": pose_json(&home),
         }))?;
     } else {
-        println!("{} ({}): {} joints, {} links", chain.name, c.arm, chain.dof(), chain.links.len());
+        println!(
+            "{} ({}): {} joints, {} links",
+            chain.name,
+            c.arm,
+            chain.dof(),
+            chain.links.len()
+        );
         for l in chain.joints() {
             match l.limits {
                 Some((lo, hi)) => println!(
@@ -257,12 +267,20 @@ fn fk(c: &Common, joints: &str, deg: bool, all: bool) -> anyhow::Result<Outcome>
     Ok(Outcome::Success)
 }
 
-fn ik_one(c: &Common, target: &str, seed: Option<&str>, opts: &IkOptions) -> anyhow::Result<Outcome> {
+fn ik_one(
+    c: &Common,
+    target: &str,
+    seed: Option<&str>,
+    opts: &IkOptions,
+) -> anyhow::Result<Outcome> {
     let chain = load(c)?;
     let v = parse_list(target, "--target")?;
-    let v: [f64; 7] = v
-        .try_into()
-        .map_err(|v: Vec<f64>| anyhow!("--target: expected 7 values x,y,z,qx,qy,qz,qw, got {}", v.len()))?;
+    let v: [f64; 7] = v.try_into().map_err(|v: Vec<f64>| {
+        anyhow!(
+            "--target: expected 7 values x,y,z,qx,qy,qz,qw, got {}",
+            v.len()
+        )
+    })?;
     let target = kinematics::pose_from_xyz_quat(v).context("--target")?;
     let seed = match seed {
         Some(s) => parse_list(s, "--seed")?,
@@ -304,9 +322,25 @@ fn read_targets(path: &PathBuf, n: usize) -> anyhow::Result<Vec<(Vec<f64>, Isome
         }
         let v = parse_list(line, &format!("{} line {}", path.display(), i + 1))?;
         if v.len() != n + 12 {
-            bail!("{} line {}: expected {} values, got {}", path.display(), i + 1, n + 12, v.len());
+            bail!(
+                "{} line {}: expected {} values, got {}",
+                path.display(),
+                i + 1,
+                n + 12,
+                v.len()
+            );
         }
-        let r = Matrix3::new(v[n], v[n + 1], v[n + 2], v[n + 4], v[n + 5], v[n + 6], v[n + 8], v[n + 9], v[n + 10]);
+        let r = Matrix3::new(
+            v[n],
+            v[n + 1],
+            v[n + 2],
+            v[n + 4],
+            v[n + 5],
+            v[n + 6],
+            v[n + 8],
+            v[n + 9],
+            v[n + 10],
+        );
         let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
         let t = Translation3::new(v[n + 3], v[n + 7], v[n + 11]);
         out.push((v[..n].to_vec(), Isometry3::from_parts(t, rot)));
@@ -398,7 +432,13 @@ fn ik_batch(
     Ok(Outcome::Success)
 }
 
-fn reach(c: &Common, plot: Option<PathBuf>, samples: usize, voxel: f64, seed: u64) -> anyhow::Result<Outcome> {
+fn reach(
+    c: &Common,
+    plot: Option<PathBuf>,
+    samples: usize,
+    voxel: f64,
+    seed: u64,
+) -> anyhow::Result<Outcome> {
     if !(voxel.is_finite() && voxel > 1e-4) {
         bail!("--voxel must be a positive length in metres (> 1e-4)");
     }
@@ -444,20 +484,36 @@ fn draw_reach(path: &PathBuf, p: &DualArm, r: &kinematics::platform::Reach) -> a
     for (k, area) in [panels.0, panels.1].iter().enumerate() {
         // k = 0: (x, z); k = 1: (x, y)
         let px = |a: f64, b: f64| -> (i32, i32) {
-            ((10.0 + (a - lo) * scale) as i32, (10.0 + (hi - b) * scale) as i32)
+            (
+                (10.0 + (a - lo) * scale) as i32,
+                (10.0 + (hi - b) * scale) as i32,
+            )
         };
         let grey = RGBColor(225, 225, 225);
         let mut g = lo;
         while g <= hi + 1e-9 {
-            let style = if g.abs() < 1e-9 { BLACK.stroke_width(1) } else { grey.stroke_width(1) };
-            area.draw(&PathElement::new(vec![px(g, lo), px(g, hi)], style)).map_err(e)?;
-            area.draw(&PathElement::new(vec![px(lo, g), px(hi, g)], style)).map_err(e)?;
+            let style = if g.abs() < 1e-9 {
+                BLACK.stroke_width(1)
+            } else {
+                grey.stroke_width(1)
+            };
+            area.draw(&PathElement::new(vec![px(g, lo), px(g, hi)], style))
+                .map_err(e)?;
+            area.draw(&PathElement::new(vec![px(lo, g), px(hi, g)], style))
+                .map_err(e)?;
             g += 0.1;
         }
         let b = &p.keep_out_in_body;
-        let (b1, b2) = if k == 0 { ((b.min.x, b.min.z), (b.max.x, b.max.z)) } else { ((b.min.x, b.min.y), (b.max.x, b.max.y)) };
-        area.draw(&Rectangle::new([px(b1.0, b2.1), px(b2.0, b1.1)], RGBColor(150, 150, 150).mix(0.4).filled()))
-            .map_err(e)?;
+        let (b1, b2) = if k == 0 {
+            ((b.min.x, b.min.z), (b.max.x, b.max.z))
+        } else {
+            ((b.min.x, b.min.y), (b.max.x, b.max.y))
+        };
+        area.draw(&Rectangle::new(
+            [px(b1.0, b2.1), px(b2.0, b1.1)],
+            RGBColor(150, 150, 150).mix(0.4).filled(),
+        ))
+        .map_err(e)?;
         for (arm, col) in [(0usize, RGBColor(30, 80, 220)), (1, RGBColor(220, 40, 30))] {
             let c = col.mix(0.25);
             for q in &r.tool_in_body[arm] {
@@ -465,8 +521,13 @@ fn draw_reach(path: &PathBuf, p: &DualArm, r: &kinematics::platform::Reach) -> a
                 area.draw_pixel(px(a, bb), &c).map_err(e)?;
             }
             let base: Point3<f64> = p.body_from_base[arm] * Point3::origin();
-            let (a, bb) = if k == 0 { (base.x, base.z) } else { (base.x, base.y) };
-            area.draw(&Circle::new(px(a, bb), 5, col.filled())).map_err(e)?;
+            let (a, bb) = if k == 0 {
+                (base.x, base.z)
+            } else {
+                (base.x, base.y)
+            };
+            area.draw(&Circle::new(px(a, bb), 5, col.filled()))
+                .map_err(e)?;
         }
     }
     root.present().map_err(e)?;
