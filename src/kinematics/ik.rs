@@ -427,10 +427,10 @@ impl<'a> IkSolver<'a> {
                 }
                 cholesky_solve(&self.a, n, &mut self.b);
                 let mut changed = false;
-                for i in 0..n {
+                for (i, &qi) in q.iter().enumerate() {
                     let (lo, hi) = self.limits[i];
                     if !self.locked[i]
-                        && ((q[i] <= lo && self.b[i] < 0.0) || (q[i] >= hi && self.b[i] > 0.0))
+                        && ((qi <= lo && self.b[i] < 0.0) || (qi >= hi && self.b[i] > 0.0))
                     {
                         self.locked[i] = true;
                         changed = true;
