@@ -17,8 +17,7 @@
 
 use nalgebra::{Isometry3, Vector3};
 
-#[allow(unused_imports)] // manipulability: doc link
-use super::chain::{cholesky_in_place, cholesky_solve, manipulability, Chain, Frames};
+use super::chain::{cholesky_in_place, cholesky_solve, Chain, Frames};
 use super::KinematicsError;
 
 /// Which rows of the pose error the solver drives to zero.
@@ -281,7 +280,6 @@ impl<'a> IkSolver<'a> {
         self.err.clear();
         self.rows.clear();
         let w = &opts.weights;
-        let nj = self.jac.len();
         let push = |err: &mut Vec<f64>, rows: &mut Vec<[f64; 6]>, e: f64, dir: [f64; 6]| {
             err.push(e);
             rows.push(dir);
@@ -334,7 +332,6 @@ impl<'a> IkSolver<'a> {
                 }
             }
         }
-        let _ = nj;
         Eval {
             pos: pos2.sqrt(),
             rot: rot2.sqrt(),
@@ -480,7 +477,7 @@ impl<'a> IkSolver<'a> {
 }
 
 /// Manipulability of an m x n row-major task Jacobian (the rule of
-/// [`manipulability`], without allocating).
+/// [`manipulability`](super::chain::manipulability), without allocating).
 fn manip_rows(tj: &[f64], m: usize, n: usize) -> f64 {
     let mut use_col = [0usize; 16];
     let mut k = 0;
