@@ -6,6 +6,7 @@ mod cli;
 mod collision;
 mod contact;
 mod grasp_db;
+mod kinematics;
 mod mesh;
 mod quality;
 mod util;
