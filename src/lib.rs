@@ -13,4 +13,5 @@ pub mod contact;
 pub mod grasp_db;
 pub mod kinematics;
 pub mod mesh;
+pub mod planner;
 pub mod quality;

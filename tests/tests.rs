@@ -8,5 +8,6 @@ mod contact;
 mod grasp_db;
 mod kinematics;
 mod mesh;
+mod planner;
 mod quality;
 mod util;

@@ -112,6 +112,30 @@ impl ObjectShape {
         .unwrap_or(true) // an unsupported pair is treated as a collision
     }
 
+    /// First surface hit of the ray `origin + t dir` (object frame, `dir`
+    /// unit) with `t <= max_t`: the distance and the face's outward normal.
+    pub fn first_hit(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max_t: f64,
+    ) -> Option<(f64, Vector3<f64>)> {
+        use parry3d::query::{Ray, RayCast};
+        let ray = Ray::new(
+            vec_of(origin),
+            Vector::new(dir.x as f32, dir.y as f32, dir.z as f32),
+        );
+        let hit = self
+            .mesh
+            .cast_local_ray_and_get_normal(&ray, max_t as f32, false)?;
+        let n = Vector3::new(
+            hit.normal.x as f64,
+            hit.normal.y as f64,
+            hit.normal.z as f64,
+        );
+        Some((hit.time_of_impact as f64, n.try_normalize(0.0)?))
+    }
+
     /// Distance (m) from the capsule (body frame) to the object's surface,
     /// zero when they touch.
     pub fn distance_capsule(

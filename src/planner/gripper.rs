@@ -8,10 +8,12 @@
 //! Tool frame (the arm's tool point): origin midway between the two pads,
 //! `+z` the approach direction (from the palm toward the object), `+x` the
 //! closing axis (the jaws move along `x`). At opening `w` the pad centres are
-//! at `x = +-w/2`, `z = 0`; each finger is a capsule of radius
-//! `finger_radius` from the palm (`z = -finger_length`) to the pad's far
-//! end (`z = pad_length / 2`), offset outward by its radius; the palm is a
-//! capsule across `x` at `z = -finger_length`.
+//! at `x = +-w/2`, `z = 0`; each pad is a capsule of radius
+//! `finger_radius` along `z` over `pad_length`, touching the contact; each
+//! finger shaft is a capsule of the same radius from the palm
+//! (`z = -finger_length`) to behind the pad, set back by `pad_thickness`
+//! (the pads stand proud of the fingers); the palm is a capsule across `x`
+//! behind the fingers.
 
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
@@ -39,6 +41,8 @@ pub struct Gripper {
     pub finger_radius: f64,
     /// Pad length along the approach axis (the part allowed to touch).
     pub pad_length: f64,
+    /// How far the pads stand proud of the fingers, toward the object.
+    pub pad_thickness: f64,
     /// Palm capsule radius.
     pub palm_radius: f64,
     /// Pre-grasp back-off along the approach axis.
@@ -93,6 +97,7 @@ impl Gripper {
             ("finger_length", g.finger_length),
             ("finger_radius", g.finger_radius),
             ("pad_length", g.pad_length),
+            ("pad_thickness", g.pad_thickness),
             ("palm_radius", g.palm_radius),
         ];
         for (name, v) in lengths {
@@ -128,14 +133,15 @@ impl Gripper {
     /// Collision capsules in the tool frame at jaw opening `opening`.
     pub fn capsules_in_tool(&self, opening: f64) -> Vec<(GripperPart, Capsule)> {
         let x = opening / 2.0 + self.finger_radius;
+        let x_shaft = x + self.pad_thickness;
         let z_palm = -self.finger_length;
         let z_pad = -self.pad_length / 2.0;
         let z_tip = self.pad_length / 2.0;
         let mut out = vec![(
             GripperPart::Palm,
             Capsule {
-                a: Point3::new(-x, 0.0, z_palm - self.palm_radius),
-                b: Point3::new(x, 0.0, z_palm - self.palm_radius),
+                a: Point3::new(-x_shaft, 0.0, z_palm - self.palm_radius),
+                b: Point3::new(x_shaft, 0.0, z_palm - self.palm_radius),
                 radius: self.palm_radius,
             },
         )];
@@ -143,8 +149,8 @@ impl Gripper {
             out.push((
                 GripperPart::Finger,
                 Capsule {
-                    a: Point3::new(s * x, 0.0, z_palm),
-                    b: Point3::new(s * x, 0.0, z_pad - self.finger_radius),
+                    a: Point3::new(s * x_shaft, 0.0, z_palm),
+                    b: Point3::new(s * x_shaft, 0.0, z_pad - self.finger_radius),
                     radius: self.finger_radius,
                 },
             ));

@@ -138,7 +138,8 @@ pub fn tool_frame(c: &Candidate, roll: f64) -> Isometry3<f64> {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlannerOptions {
     /// 4-DoF: largest angle (rad) between the arm's approach axis and the
-    /// plane perpendicular to the closing axis.
+    /// plane perpendicular to the candidate's closing axis (the jaw line is
+    /// then re-cast on the mesh and its contacts checked for friction).
     pub axis_tolerance: f64,
     /// Success tolerance on the tool position (m).
     pub position_tolerance: f64,
@@ -155,12 +156,15 @@ pub struct PlannerOptions {
     pub pair_pool: usize,
     /// Friction cone edges of the quality model.
     pub cone_edges: usize,
+    /// Collision-free pairs whose exact dual-grasp quality is computed (the
+    /// best by the weaker gripper's own Q1 and balance; at least 3 x top).
+    pub quality_pool: usize,
 }
 
 impl Default for PlannerOptions {
     fn default() -> Self {
         PlannerOptions {
-            axis_tolerance: 10f64.to_radians(),
+            axis_tolerance: 25f64.to_radians(),
             position_tolerance: 1e-3,
             rotation_tolerance: 2f64.to_radians(),
             restarts: 3,
@@ -168,8 +172,32 @@ impl Default for PlannerOptions {
             margin: 0.0,
             pair_pool: 40,
             cone_edges: 8,
+            quality_pool: 60,
         }
     }
+}
+
+/// Why a single-arm grasp was refused (counted in [`PlanStats::rejected`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reject {
+    /// The grasp point is beyond the arm's reach.
+    OutOfReach,
+    /// IK of the grasp pose did not converge (within limits).
+    NoIk,
+    /// 4-DoF: the approach the position imposes is not perpendicular enough
+    /// to the closing axis.
+    ApproachAxis,
+    /// 4-DoF: the re-cast jaw line misses, does not fit or slips.
+    JawLine,
+    /// A link enters the keep-out box.
+    KeepOut,
+    /// A link or gripper part (pads excepted) touches the object at the grasp.
+    CollisionAtGrasp,
+    /// IK of the pre-grasp pose failed or it enters the keep-out box.
+    NoApproach,
+    /// Something touches the object at the pre-grasp pose.
+    CollisionAtApproach,
 }
 
 /// A feasible single-arm grasp.
@@ -193,6 +221,11 @@ pub struct ArmGrasp {
     pub capsules_approach: Vec<Capsule>,
     /// Ferrari-Canny Q1 of this gripper's two contacts alone.
     pub single_epsilon: f64,
+    /// Where the pads touch (object frame, inward normals): the candidate's
+    /// contacts, or for a 4-DoF arm those of the jaw line the arm can take.
+    pub contacts: [ContactPoint; 2],
+    /// Jaw opening at contact (m).
+    pub width: f64,
 }
 
 /// A ranked dual grasp.
@@ -223,7 +256,7 @@ pub struct PlanStats {
     pub pairs: usize,
     /// Of them, free of arm-arm collision.
     pub collision_free_pairs: usize,
-    /// Of them, force closure.
+    /// Of the pairs whose exact quality was computed, force closure.
     pub force_closure_pairs: usize,
     /// Seconds: candidate generation.
     pub candidates_s: f64,
@@ -231,11 +264,16 @@ pub struct PlanStats {
     pub feasibility_s: f64,
     /// Seconds: pairing and quality.
     pub quality_s: f64,
-    /// Single-arm feasibility checks run.
+    /// Single-arm grasp poses checked (candidate x roll x jaw assignment).
     pub feasibility_checks: usize,
     /// Dual-grasp quality evaluations run.
     pub quality_evaluations: usize,
+    /// Refused single-arm grasps by reason, both arms.
+    pub rejected: std::collections::BTreeMap<String, usize>,
 }
+
+/// (left index, right index, score, quality, load share) of a pair.
+type ScoredPair = (usize, usize, f64, quality::Quality, (f64, f64));
 
 /// What the planner knows about an object, independent of its pose.
 pub struct ObjectModel {
@@ -268,7 +306,8 @@ fn segment_capsules(
     let n = frames.base_from_link.len();
     let tool = body_from_base * frames.base_from_tool();
     // the gripper body begins behind the palm
-    let palm_back = tool * Point3::new(0.0, 0.0, -gripper.finger_length - 2.0 * gripper.palm_radius);
+    let palm_back =
+        tool * Point3::new(0.0, 0.0, -gripper.finger_length - 2.0 * gripper.palm_radius);
     let mut prev: Option<Point3<f64>> = None;
     for (i, f) in frames.base_from_link.iter().enumerate() {
         let mut p = body_from_base * Point3::from(f.translation.vector);
@@ -331,6 +370,13 @@ impl Planner {
         }
     }
 
+    /// The planner accepts an IK answer within its own tolerances (the
+    /// solver aims at 0.1 mm / 1 mrad; the grasp needs 1 mm / 2 degrees).
+    fn close_enough(&self, s: &crate::kinematics::ik::IkSolution) -> bool {
+        s.position_error <= self.options.position_tolerance
+            && s.rotation_error <= self.options.rotation_tolerance
+    }
+
     /// Is candidate `c` feasible for `arm` at `body_from_object`? Returns
     /// the grasp for the first roll sample that works.
     pub fn check_single(
@@ -340,7 +386,28 @@ impl Planner {
         arm: usize,
         body_from_object: &Isometry3<f64>,
         seed: Option<&[f64]>,
-    ) -> Option<ArmGrasp> {
+    ) -> Result<ArmGrasp, Reject> {
+        self.check_single_counted(
+            object,
+            c,
+            arm,
+            body_from_object,
+            seed,
+            &std::cell::Cell::new(0),
+        )
+    }
+
+    /// [`Planner::check_single`], adding the number of grasp poses tried
+    /// (candidate x roll x jaw assignment) to `checks`.
+    pub fn check_single_counted(
+        &self,
+        object: &ObjectModel,
+        c: &Candidate,
+        arm: usize,
+        body_from_object: &Isometry3<f64>,
+        seed: Option<&[f64]>,
+        checks: &std::cell::Cell<usize>,
+    ) -> Result<ArmGrasp, Reject> {
         let chain: &Chain = &self.platform.arms[arm];
         let body_from_base = self.platform.body_from_base[arm];
         let base_from_body = body_from_base.inverse();
@@ -360,27 +427,50 @@ impl Planner {
             r
         };
         if center_in_base.coords.norm() > reach + 1e-6 {
-            return None;
+            return Err(Reject::OutOfReach);
         }
         let dof = chain.dof();
         let mut frames = Frames::default();
-        let rolls: Vec<f64> = if dof >= 6 {
+        let mut why = Reject::NoIk;
+        // 6-DoF: roll samples about the closing axis, each with both jaw
+        // assignments (a parallel gripper is symmetric under swapping its
+        // jaws, i.e. a half turn about the approach axis; the wrist limits
+        // make the two differ for the arm).
+        let rolls: Vec<(f64, bool)> = if dof >= 6 {
             (0..self.gripper.roll_samples)
-                .map(|i| 2.0 * std::f64::consts::PI * i as f64 / self.gripper.roll_samples as f64)
+                .flat_map(|i| {
+                    let r =
+                        2.0 * std::f64::consts::PI * i as f64 / self.gripper.roll_samples as f64;
+                    [(r, false), (r, true)]
+                })
                 .collect()
         } else {
-            vec![0.0]
+            vec![(0.0, false)]
         };
-        for roll in rolls {
+        for (roll, swapped) in rolls {
+            let mut grasp_c = *c;
             let (object_from_tool, q) = if dof >= 6 {
-                let object_from_tool = tool_frame(c, roll);
+                let mut object_from_tool = tool_frame(c, roll);
+                if swapped {
+                    object_from_tool *=
+                        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
+                }
                 let target = base_from_body * body_from_object * object_from_tool;
+                // The roll samples already act as restarts: each is seeded
+                // with the home pose, random restarts only for the first.
                 let opts = IkOptions {
-                    restarts: self.options.restarts,
+                    restarts: if roll == 0.0 && !swapped {
+                        self.options.restarts
+                    } else {
+                        0
+                    },
                     ..self.ik_opts(Task::Pose)
                 };
-                let sol = solver.solve(&target, &seed, &opts).ok()?;
-                if !sol.converged {
+                checks.set(checks.get() + 1);
+                let sol = solver
+                    .solve(&target, &seed, &opts)
+                    .map_err(|_| Reject::NoIk)?;
+                if !self.close_enough(&sol) {
                     continue;
                 }
                 (object_from_tool, sol.joints)
@@ -390,40 +480,51 @@ impl Planner {
                     Translation3::from(center_in_base.coords),
                     UnitQuaternion::identity(),
                 );
-                let sol = solver.solve(&target_pos, &seed, &self.ik_opts(Task::Position)).ok()?;
-                if !sol.converged {
-                    return None;
+                let opts = IkOptions {
+                    restarts: self.options.restarts,
+                    ..self.ik_opts(Task::Position)
+                };
+                checks.set(checks.get() + 1);
+                let sol = solver
+                    .solve(&target_pos, &seed, &opts)
+                    .map_err(|_| Reject::NoIk)?;
+                if sol.position_error > self.options.position_tolerance {
+                    return Err(Reject::NoIk);
                 }
                 chain.fk_into(&sol.joints, &mut frames);
                 let base_from_tool = frames.base_from_tool();
                 let object_from_base = (base_from_body * body_from_object).inverse();
                 let z = object_from_base * (base_from_tool.rotation * Vector3::z());
                 if z.dot(&c.axis).abs() > self.options.axis_tolerance.sin() {
-                    return None;
+                    return Err(Reject::ApproachAxis);
                 }
-                // the jaw roll (J3) aligns tool x with the closing axis
-                // projected perpendicular to the approach; both signs work.
-                let mut best: Option<(Isometry3<f64>, Vec<f64>)> = None;
+                // The jaws close along x' = the closing axis projected
+                // perpendicular to the approach (J3 sets that roll). The pads
+                // then touch where the line center + s x' meets the surface
+                // near the candidate's contacts; those must still lie within
+                // the friction cones.
+                let x = (c.axis - z * z.dot(&c.axis)).normalize();
+                let jaw = self.jaw_contacts(object, c, &x).ok_or(Reject::JawLine)?;
+                let mut best: Option<(Isometry3<f64>, Vec<f64>, Candidate)> = None;
                 for sign in [1.0, -1.0] {
-                    let x = (c.axis * sign - z * z.dot(&c.axis)).normalize();
-                    let y = z.cross(&x);
-                    let r = Rotation3::from_basis_unchecked(&[x, y, z]);
+                    let xs = x * sign;
+                    let y = z.cross(&xs);
+                    let r = Rotation3::from_basis_unchecked(&[xs, y, z]);
                     let object_from_tool = Isometry3::from_parts(
-                        Translation3::from(c.center.coords),
+                        Translation3::from(jaw.center.coords),
                         UnitQuaternion::from_rotation_matrix(&r),
                     );
                     let target = base_from_body * body_from_object * object_from_tool;
                     if let Ok(s) = solver.solve(&target, &sol.joints, &self.ik_opts(Task::Pose)) {
-                        if s.converged {
-                            best = Some((object_from_tool, s.joints));
+                        if self.close_enough(&s) {
+                            best = Some((object_from_tool, s.joints, jaw));
                             break;
                         }
                     }
                 }
-                match best {
-                    Some(b) => b,
-                    None => return None,
-                }
+                let (t, q, jaw) = best.ok_or(Reject::NoIk)?;
+                grasp_c = jaw;
+                (t, q)
             };
             // verify by FK (independent of the solver's own report)
             chain.fk_into(&q, &mut frames);
@@ -431,13 +532,16 @@ impl Planner {
             let want = body_from_object * object_from_tool;
             if (body_from_tool.translation.vector - want.translation.vector).norm()
                 > self.options.position_tolerance
-                || body_from_tool.rotation.angle_to(&want.rotation) > self.options.rotation_tolerance
+                || body_from_tool.rotation.angle_to(&want.rotation)
+                    > self.options.rotation_tolerance
             {
                 continue;
             }
             if self.platform.violates_keep_out(arm, &frames) {
+                why = Reject::KeepOut;
                 continue;
             }
+            let c = &grasp_c;
             let caps_grasp = segment_capsules(
                 &body_from_base,
                 &frames,
@@ -450,29 +554,40 @@ impl Planner {
             let n_links = caps_grasp.len() - parts.len();
             let touches = caps_grasp.iter().enumerate().any(|(i, cap)| {
                 let is_pad = i >= n_links && parts[i - n_links].0 == GripperPart::Pad;
-                !is_pad && object.shape.intersects_capsule(body_from_object, cap, self.options.margin)
+                !is_pad
+                    && object
+                        .shape
+                        .intersects_capsule(body_from_object, cap, self.options.margin)
             });
             if touches {
+                why = Reject::CollisionAtGrasp;
                 continue;
             }
             // pre-grasp: backed off along -z, jaws open by the clearance
             let object_from_pre = object_from_tool
                 * Isometry3::translation(0.0, 0.0, -self.gripper.approach_distance);
             let target = base_from_body * body_from_object * object_from_pre;
-            let task = if dof >= 6 { Task::Pose } else { Task::Direction };
+            // 4-DoF: the position fixes the approach, checked below.
+            let task = if dof >= 6 { Task::Pose } else { Task::Position };
             let Ok(pre) = solver.solve(&target, &q, &self.ik_opts(task)) else {
+                why = Reject::NoApproach;
                 continue;
             };
             chain.fk_into(&pre.joints, &mut frames);
             let body_from_pre = body_from_base * frames.base_from_tool();
             let want = body_from_object * object_from_pre;
             let pos_err = (body_from_pre.translation.vector - want.translation.vector).norm();
-            let z_err = (body_from_pre.rotation * Vector3::z())
-                .angle(&(want.rotation * Vector3::z()));
+            let z_err =
+                (body_from_pre.rotation * Vector3::z()).angle(&(want.rotation * Vector3::z()));
             if pos_err > self.options.position_tolerance
-                || z_err > self.options.axis_tolerance.max(self.options.rotation_tolerance)
+                || z_err
+                    > self
+                        .options
+                        .axis_tolerance
+                        .max(self.options.rotation_tolerance)
                 || self.platform.violates_keep_out(arm, &frames)
             {
+                why = Reject::NoApproach;
                 continue;
             }
             let caps_pre = segment_capsules(
@@ -482,17 +597,19 @@ impl Planner {
                 (c.width + self.gripper.clearance).min(self.gripper.max_opening),
                 self.options.link_radius,
             );
-            if caps_pre
-                .iter()
-                .any(|cap| object.shape.intersects_capsule(body_from_object, cap, self.options.margin))
-            {
+            if caps_pre.iter().any(|cap| {
+                object
+                    .shape
+                    .intersects_capsule(body_from_object, cap, self.options.margin)
+            }) {
+                why = Reject::CollisionAtApproach;
                 continue;
             }
             let single_epsilon = quality::epsilon(&quality::primitive_wrenches(
                 &c.contacts,
                 &object.contact_model,
             ));
-            return Some(ArmGrasp {
+            return Ok(ArmGrasp {
                 candidate: c.id,
                 arm,
                 roll,
@@ -502,9 +619,53 @@ impl Planner {
                 capsules_grasp: caps_grasp,
                 capsules_approach: caps_pre,
                 single_epsilon,
+                contacts: c.contacts,
+                width: c.width,
             });
         }
-        None
+        Err(why)
+    }
+
+    /// The contacts of a jaw line along unit `x` through the candidate's
+    /// centre: rays from outside each candidate contact (one clearance
+    /// beyond it) toward the centre; `None` when a ray misses, the width no
+    /// longer fits, or a normal leaves the friction cone.
+    fn jaw_contacts(
+        &self,
+        object: &ObjectModel,
+        c: &Candidate,
+        x: &Vector3<f64>,
+    ) -> Option<Candidate> {
+        let x = if x.dot(&c.axis) < 0.0 { -x } else { *x };
+        let back = c.width / 2.0 + self.gripper.clearance;
+        let cos_cone = (1.0 / (1.0 + self.gripper.mu * self.gripper.mu)).sqrt();
+        let start_a = c.center - x * back;
+        let start_b = c.center + x * back;
+        let (ta, na) = object.shape.first_hit(&start_a, &x, back)?;
+        let (tb, nb) = object.shape.first_hit(&start_b, &-x, back)?;
+        let pa = start_a + x * ta;
+        let pb = start_b - x * tb;
+        let width = (pb - pa).norm();
+        let (na, nb) = (-na, -nb);
+        if !self.gripper.fits(width) || na.dot(&x) < cos_cone || nb.dot(&-x) < cos_cone {
+            return None;
+        }
+        Some(Candidate {
+            width,
+            center: nalgebra::center(&pa, &pb),
+            axis: x,
+            contacts: [
+                ContactPoint {
+                    point: pa.coords,
+                    normal_in: na,
+                },
+                ContactPoint {
+                    point: pb.coords,
+                    normal_in: nb,
+                },
+            ],
+            ..*c
+        })
     }
 
     /// Whether the two arm grasps collide with each other (grasp or approach).
@@ -533,13 +694,17 @@ impl Planner {
         right: &ArmGrasp,
         body_from_object: &Isometry3<f64>,
     ) -> (f64, quality::Quality, (f64, f64)) {
-        let cl = &object.candidates[left.candidate];
-        let cr = &object.candidates[right.candidate];
-        let contacts = [cl.contacts[0], cl.contacts[1], cr.contacts[0], cr.contacts[1]];
+        let contacts = [
+            left.contacts[0],
+            left.contacts[1],
+            right.contacts[0],
+            right.contacts[1],
+        ];
         let gravity_in_object = body_from_object.rotation.inverse() * -Vector3::z();
         let q = quality::evaluate(&contacts, &object.contact_model, &gravity_in_object);
         let com = Vector3::from(object.contact_model.center);
-        let share = quality::load_sharing(&cl.center.coords, &cr.center.coords, &com);
+        let mid = |g: &ArmGrasp| (g.contacts[0].point + g.contacts[1].point) / 2.0;
+        let share = quality::load_sharing(&mid(left), &mid(right), &com);
         let score = if q.force_closure {
             q.epsilon / 0.1
                 + 0.5 * (q.gravity_margin / object.contact_model.mu.max(1e-9)).min(1.0)
@@ -566,13 +731,29 @@ impl Planner {
         let t0 = Instant::now();
         let mut per_arm: [Vec<ArmGrasp>; 2] = [Vec::new(), Vec::new()];
         for (arm, slot) in per_arm.iter_mut().enumerate() {
-            *slot = object
+            let results: Vec<(Result<ArmGrasp, Reject>, usize)> = object
                 .candidates
                 .par_iter()
-                .filter_map(|c| self.check_single(object, c, arm, body_from_object, None))
+                .map(|c| {
+                    let n = std::cell::Cell::new(0);
+                    let r = self.check_single_counted(object, c, arm, body_from_object, None, &n);
+                    (r, n.get())
+                })
                 .collect();
+            for (r, n) in results {
+                stats.feasibility_checks += n;
+                match r {
+                    Ok(g) => slot.push(g),
+                    Err(why) => {
+                        let name = serde_json::to_value(why)
+                            .ok()
+                            .and_then(|v| v.as_str().map(str::to_string))
+                            .unwrap_or_default();
+                        *stats.rejected.entry(name).or_insert(0) += 1;
+                    }
+                }
+            }
         }
-        stats.feasibility_checks = 2 * object.candidates.len();
         stats.feasible_left = per_arm[0].len();
         stats.feasible_right = per_arm[1].len();
         stats.feasibility_s = t0.elapsed().as_secs_f64();
@@ -585,18 +766,38 @@ impl Planner {
             .flat_map(|i| (0..per_arm[1].len()).map(move |j| (i, j)))
             .collect();
         stats.pairs = pairs.len();
-        let scored: Vec<(usize, usize, f64, quality::Quality, (f64, f64))> = pairs
+        // Arm-arm collisions first (cheap), then the exact 6-D hull only for
+        // the most promising pairs: ranked by the weaker gripper's own Q1
+        // plus the balance term, the best `quality_pool` go through
+        // `score_pair`.
+        let mut free: Vec<(usize, usize, f64)> = pairs
             .par_iter()
             .filter_map(|&(i, j)| {
                 let (l, r) = (&per_arm[0][i], &per_arm[1][j]);
                 if l.candidate == r.candidate || self.arms_collide(l, r) {
                     return None;
                 }
-                let (s, q, share) = self.score_pair(object, l, r, body_from_object);
-                Some((i, j, s, q, share))
+                let mid = |g: &ArmGrasp| (g.contacts[0].point + g.contacts[1].point) / 2.0;
+                let com = Vector3::from(object.contact_model.center);
+                let balance = quality::load_sharing(&mid(l), &mid(r), &com).1;
+                Some((
+                    i,
+                    j,
+                    l.single_epsilon.min(r.single_epsilon) / 0.1 + 0.5 * balance,
+                ))
             })
             .collect();
-        stats.collision_free_pairs = scored.len();
+        stats.collision_free_pairs = free.len();
+        free.sort_by(|a, b| b.2.total_cmp(&a.2));
+        free.truncate(self.options.quality_pool.max(3 * top));
+        let scored: Vec<ScoredPair> = free
+            .par_iter()
+            .map(|&(i, j, _)| {
+                let (l, r) = (&per_arm[0][i], &per_arm[1][j]);
+                let (s, q, share) = self.score_pair(object, l, r, body_from_object);
+                (i, j, s, q, share)
+            })
+            .collect();
         stats.quality_evaluations = scored.len();
         let mut fc: Vec<_> = scored.into_iter().filter(|x| x.3.force_closure).collect();
         stats.force_closure_pairs = fc.len();
@@ -631,7 +832,10 @@ impl Planner {
         let mut out = Vec::with_capacity(2);
         for g in &grasp.arms {
             let c = &object.candidates[g.candidate];
-            out.push(self.check_single(object, c, g.arm, body_from_object, Some(&g.joints))?);
+            out.push(
+                self.check_single(object, c, g.arm, body_from_object, Some(&g.joints))
+                    .ok()?,
+            );
         }
         let (l, r) = (out[0].clone(), out[1].clone());
         if self.arms_collide(&l, &r) {

@@ -130,9 +130,17 @@ pub struct Hull {
     pub eps: f64,
 }
 
-impl Hull {
-    /// Quickhull of `points` in 6-D.
-    pub fn new(points: &[Wrench]) -> Result<Hull, HullError> {
+struct Builder<'p> {
+    points: &'p [Wrench],
+    faces: Vec<Face>,
+    eps: f64,
+    interior: Wrench,
+    ridges: HashMap<[u32; D - 1], (u32, usize)>,
+}
+
+impl<'p> Builder<'p> {
+    /// The initial simplex (greedy farthest points) with outside sets.
+    fn new(points: &'p [Wrench]) -> Result<Builder<'p>, HullError> {
         let n = points.len();
         if n < D + 1 {
             return Err(HullError::Degenerate);
@@ -145,8 +153,6 @@ impl Hull {
             return Err(HullError::Degenerate);
         }
         let eps = 1e-11 * scale;
-
-        // Initial simplex: greedy farthest points from the growing affine hull.
         let mut simplex: Vec<u32> = Vec::with_capacity(D + 1);
         let first = (0..n)
             .max_by(|&a, &b| points[a][0].total_cmp(&points[b][0]))
@@ -187,26 +193,12 @@ impl Hull {
                 interior[k] += points[v as usize][k] / (D + 1) as f64;
             }
         }
-
-        let mut faces: Vec<Face> = Vec::new();
-        let make_face = |verts: [u32; D], faces: &mut Vec<Face>| -> bool {
-            let Some((mut normal, mut offset)) = hyperplane(points, &verts, eps * 1e-3) else {
-                return false;
-            };
-            if dot(&normal, &interior) > offset {
-                for x in &mut normal {
-                    *x = -*x;
-                }
-                offset = -offset;
-            }
-            faces.push(Face {
-                verts,
-                normal,
-                offset,
-                outside: Vec::new(),
-                alive: true,
-            });
-            true
+        let mut b = Builder {
+            points,
+            faces: Vec::new(),
+            eps,
+            interior,
+            ridges: HashMap::new(),
         };
         for skip in 0..=D {
             let mut verts = [0u32; D];
@@ -217,101 +209,182 @@ impl Hull {
                     j += 1;
                 }
             }
-            if !make_face(verts, &mut faces) {
+            if !b.make_face(verts) {
                 return Err(HullError::Degenerate);
             }
         }
-        // Outside sets.
-        let in_simplex = |i: u32| simplex.contains(&i);
         for i in 0..n as u32 {
-            if in_simplex(i) {
+            if simplex.contains(&i) {
                 continue;
             }
-            let p = &points[i as usize];
-            let mut best = (eps, usize::MAX);
-            for (fi, f) in faces.iter().enumerate() {
-                let d = dot(&f.normal, p) - f.offset;
-                if d > best.0 {
-                    best = (d, fi);
-                }
-            }
-            if best.1 != usize::MAX {
-                faces[best.1].outside.push(i);
-            }
+            b.assign(i, 0);
         }
+        Ok(b)
+    }
 
-        let mut work: Vec<usize> = (0..faces.len()).collect();
-        let mut ridges: HashMap<[u32; D - 1], (u32, usize)> = HashMap::new();
-        while let Some(fi) = work.pop() {
-            if !faces[fi].alive || faces[fi].outside.is_empty() {
+    fn make_face(&mut self, verts: [u32; D]) -> bool {
+        let Some((mut normal, mut offset)) = hyperplane(self.points, &verts, self.eps * 1e-3)
+        else {
+            return false;
+        };
+        if dot(&normal, &self.interior) > offset {
+            for x in &mut normal {
+                *x = -*x;
+            }
+            offset = -offset;
+        }
+        self.faces.push(Face {
+            verts,
+            normal,
+            offset,
+            outside: Vec::new(),
+            alive: true,
+        });
+        true
+    }
+
+    /// Put point `i` in the outside set of the face (from `first` on) it is
+    /// farthest beyond, if any.
+    fn assign(&mut self, i: u32, first: usize) {
+        let p = &self.points[i as usize];
+        let mut best = (self.eps, usize::MAX);
+        for (fi, f) in self.faces.iter().enumerate().skip(first) {
+            if !f.alive {
                 continue;
             }
-            // farthest outside point
-            let f = &faces[fi];
-            let apex = *f
-                .outside
-                .iter()
-                .max_by(|&&a, &&b| {
-                    (dot(&f.normal, &points[a as usize]))
-                        .total_cmp(&dot(&f.normal, &points[b as usize]))
-                })
-                .unwrap_or(&f.outside[0]); // ok: outside is non-empty
-            let p = points[apex as usize];
-            let visible: Vec<usize> = (0..faces.len())
-                .filter(|&g| faces[g].alive && dot(&faces[g].normal, &p) - faces[g].offset > eps)
-                .collect();
-            ridges.clear();
-            for &g in &visible {
-                let v = faces[g].verts;
-                for skip in 0..D {
-                    let mut r = [0u32; D - 1];
-                    let mut j = 0;
-                    for (i, &x) in v.iter().enumerate() {
-                        if i != skip {
-                            r[j] = x;
-                            j += 1;
-                        }
-                    }
-                    r.sort_unstable();
-                    ridges.entry(r).or_insert((0, g)).0 += 1;
-                }
+            let d = dot(&f.normal, p) - f.offset;
+            if d > best.0 {
+                best = (d, fi);
             }
-            let mut orphans: Vec<u32> = Vec::new();
-            for &g in &visible {
-                faces[g].alive = false;
-                orphans.append(&mut faces[g].outside);
-            }
-            let first_new = faces.len();
-            for (r, &(count, _)) in &ridges {
-                if count != 1 {
-                    continue;
-                }
-                let mut verts = [0u32; D];
-                verts[..D - 1].copy_from_slice(r);
-                verts[D - 1] = apex;
-                // A degenerate (flat) new facet is skipped: its ridge is
-                // then covered by the neighbouring new facets' hyperplanes.
-                make_face(verts, &mut faces);
-            }
-            for o in orphans {
-                if o == apex {
-                    continue;
-                }
-                let q = &points[o as usize];
-                let mut best = (eps, usize::MAX);
-                for (gi, g) in faces.iter().enumerate().skip(first_new) {
-                    let d = dot(&g.normal, q) - g.offset;
-                    if d > best.0 {
-                        best = (d, gi);
-                    }
-                }
-                if best.1 != usize::MAX {
-                    faces[best.1].outside.push(o);
-                }
-            }
-            work.extend(first_new..faces.len());
         }
-        let facets = faces
+        if best.1 != usize::MAX {
+            self.faces[best.1].outside.push(i);
+        }
+    }
+
+    /// Add the farthest outside point of face `fi` to the hull.
+    fn expand(&mut self, fi: usize) {
+        let f = &self.faces[fi];
+        let pts = self.points;
+        let apex = *f
+            .outside
+            .iter()
+            .max_by(|&&a, &&b| {
+                (dot(&f.normal, &pts[a as usize])).total_cmp(&dot(&f.normal, &pts[b as usize]))
+            })
+            .unwrap_or(&f.outside[0]); // ok: callers pass faces with outside points
+        self.expand_with(apex);
+    }
+
+    /// Add point `apex` (beyond at least one face) to the hull.
+    fn expand_with(&mut self, apex: u32) {
+        let pts = self.points;
+        let p = pts[apex as usize];
+        let eps = self.eps;
+        let visible: Vec<usize> = (0..self.faces.len())
+            .filter(|&g| {
+                self.faces[g].alive && dot(&self.faces[g].normal, &p) - self.faces[g].offset > eps
+            })
+            .collect();
+        self.ridges.clear();
+        for &g in &visible {
+            let v = self.faces[g].verts;
+            for skip in 0..D {
+                let mut r = [0u32; D - 1];
+                let mut j = 0;
+                for (i, &x) in v.iter().enumerate() {
+                    if i != skip {
+                        r[j] = x;
+                        j += 1;
+                    }
+                }
+                r.sort_unstable();
+                self.ridges.entry(r).or_insert((0, g)).0 += 1;
+            }
+        }
+        let mut orphans: Vec<u32> = Vec::new();
+        for &g in &visible {
+            self.faces[g].alive = false;
+            orphans.append(&mut self.faces[g].outside);
+        }
+        let first_new = self.faces.len();
+        let horizon: Vec<[u32; D - 1]> = self
+            .ridges
+            .iter()
+            .filter(|(_, &(count, _))| count == 1)
+            .map(|(r, _)| *r)
+            .collect();
+        for r in horizon {
+            let mut verts = [0u32; D];
+            verts[..D - 1].copy_from_slice(&r);
+            verts[D - 1] = apex;
+            // A degenerate (flat) new facet is skipped: its ridge is then
+            // covered by the neighbouring new facets' hyperplanes.
+            self.make_face(verts);
+        }
+        for o in orphans {
+            if o != apex {
+                self.assign(o, first_new);
+            }
+        }
+    }
+
+    /// Lazy quickhull: repeatedly expand the alive face of smallest `key`
+    /// until that face has no outside point; it is then a face of the true
+    /// hull and its key is returned. Valid for keys where the current
+    /// polytope (inside the hull) bounds the answer from below: the
+    /// distance of the origin to the boundary, or a ray's exit distance.
+    fn lazy_min(&mut self, key: &dyn Fn(&Face) -> f64) -> f64 {
+        loop {
+            let mut best = (f64::INFINITY, usize::MAX);
+            for (fi, f) in self.faces.iter().enumerate() {
+                if f.alive {
+                    let k = key(f);
+                    if k < best.0 {
+                        best = (k, fi);
+                    }
+                }
+            }
+            if best.1 == usize::MAX {
+                return f64::INFINITY;
+            }
+            // Outside sets hold each pending point once (at its farthest
+            // face), so the face is final only when no pending point at
+            // all lies beyond it.
+            let f = &self.faces[best.1];
+            let mut beyond = (self.eps, u32::MAX);
+            for g in self.faces.iter().filter(|g| g.alive) {
+                for &i in &g.outside {
+                    let d = dot(&f.normal, &self.points[i as usize]) - f.offset;
+                    if d > beyond.0 {
+                        beyond = (d, i);
+                    }
+                }
+            }
+            if beyond.1 == u32::MAX {
+                return best.0;
+            }
+            self.expand_with(beyond.1);
+        }
+    }
+}
+
+impl Hull {
+    /// Quickhull of `points` in 6-D (every facet).
+    pub fn new(points: &[Wrench]) -> Result<Hull, HullError> {
+        let mut b = Builder::new(points)?;
+        let mut work: Vec<usize> = (0..b.faces.len()).collect();
+        while let Some(fi) = work.pop() {
+            if !b.faces[fi].alive || b.faces[fi].outside.is_empty() {
+                continue;
+            }
+            let before = b.faces.len();
+            b.expand(fi);
+            work.extend(before..b.faces.len());
+        }
+        let eps = b.eps;
+        let facets = b
+            .faces
             .into_iter()
             .filter(|f| f.alive)
             .map(|f| Facet {
@@ -348,4 +421,31 @@ impl Hull {
         }
         t
     }
+}
+
+/// Ferrari-Canny depth of the origin in the hull of `points` (the distance
+/// to the boundary) without building the whole hull: the lazy quickhull of
+/// [`Builder::lazy_min`] refines only the facets nearest the origin. `None`
+/// when the origin is not strictly inside.
+pub fn origin_depth(points: &[Wrench]) -> Option<f64> {
+    let mut b = Builder::new(points).ok()?;
+    let d = b.lazy_min(&|f: &Face| f.offset);
+    (d > b.eps && d.is_finite()).then_some(d)
+}
+
+/// How far the ray from the origin along unit `dir` stays inside the hull
+/// of `points` (the origin must be strictly inside), lazily as
+/// [`origin_depth`].
+pub fn ray_exit(points: &[Wrench], dir: &Wrench) -> f64 {
+    let Ok(mut b) = Builder::new(points) else {
+        return 0.0;
+    };
+    b.lazy_min(&|f: &Face| {
+        let c = dot(&f.normal, dir);
+        if c > 0.0 {
+            f.offset / c
+        } else {
+            f64::INFINITY
+        }
+    })
 }

@@ -148,8 +148,6 @@ pub struct Quality {
     /// Largest multiple of the gravity wrench direction the grasp resists
     /// per unit of total normal force (0 without force closure).
     pub gravity_margin: f64,
-    /// Facets of the wrench hull.
-    pub facets: usize,
 }
 
 /// Q1 and the gravity margin of a grasp. `gravity_in_object` is the unit
@@ -161,38 +159,26 @@ pub fn evaluate(
     gravity_in_object: &Vector3<f64>,
 ) -> Quality {
     let w = primitive_wrenches(contacts, model);
-    let none = Quality {
-        force_closure: false,
-        epsilon: 0.0,
-        gravity_margin: 0.0,
-        facets: 0,
-    };
-    let Ok(h) = Hull::new(&w) else {
-        return none;
-    };
-    let Some(eps) = h.origin_depth() else {
+    let Some(eps) = hull::origin_depth(&w) else {
         return Quality {
-            facets: h.facets.len(),
-            ..none
+            force_closure: false,
+            epsilon: 0.0,
+            gravity_margin: 0.0,
         };
     };
     // To hold the object the grasp must apply the wrench opposing gravity.
     let g = -gravity_in_object;
-    let margin = h.ray_exit(&[g.x, g.y, g.z, 0.0, 0.0, 0.0]);
+    let margin = hull::ray_exit(&w, &[g.x, g.y, g.z, 0.0, 0.0, 0.0]);
     Quality {
         force_closure: true,
         epsilon: eps,
         gravity_margin: margin,
-        facets: h.facets.len(),
     }
 }
 
 /// Ferrari-Canny Q1 of a set of primitive wrenches (0 without force closure).
 pub fn epsilon(wrenches: &[Wrench]) -> f64 {
-    Hull::new(wrenches)
-        .ok()
-        .and_then(|h| h.origin_depth())
-        .unwrap_or(0.0)
+    hull::origin_depth(wrenches).unwrap_or(0.0)
 }
 
 /// Load sharing of a dual grasp about the centre of mass: with the arms

@@ -8,6 +8,7 @@ mod arm;
 mod db;
 mod graspgen;
 mod output;
+mod rank;
 
 use std::process::ExitCode;
 
@@ -27,6 +28,8 @@ enum Command {
     Graspgen(graspgen::Args),
     /// Inspect contact database files.
     Db(db::Args),
+    /// Rank feasible dual-arm grasps at an object pose.
+    Rank(rank::Args),
     /// Arm models: forward / inverse kinematics and dual-arm reachability.
     Arm(arm::Args),
 }
@@ -44,6 +47,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Graspgen(a) => graspgen::run(a),
         Command::Db(a) => db::run(a),
+        Command::Rank(a) => rank::run(a),
         Command::Arm(a) => arm::run(a),
     };
     match result {

@@ -1,0 +1,300 @@
+//! `aerograsp rank`: feasible dual-arm grasps at an object pose, ranked.
+
+use std::path::PathBuf;
+
+use aerograsp::contact::{BoxKind, GridParams};
+use aerograsp::grasp_db::{self, MeshSummary};
+use aerograsp::kinematics::{self, model_file, platform::DualArm};
+use aerograsp::mesh::{self, Mesh};
+use aerograsp::planner::{Gripper, Planner, PlannerOptions};
+use anyhow::{bail, Context};
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde_json::{json, Value};
+
+use crate::output::{print_json, warn};
+use crate::Outcome;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A contact database (.agdb); it carries its mesh.
+    #[arg(long, required_unless_present = "mesh")]
+    db: Option<PathBuf>,
+    /// The object mesh; its database is loaded from (or generated into) --db-dir.
+    #[arg(long)]
+    mesh: Option<PathBuf>,
+    /// Object pose in the UAV body frame: x,y,z,qx,qy,qz,qw (m, ROS quaternion order).
+    #[arg(long, allow_hyphen_values = true)]
+    object_pose: String,
+    /// Arm model on both sides: 4dof, 6dof, or a .urdf / .dh.json file.
+    #[arg(long, default_value = "4dof")]
+    arms: String,
+    /// Gripper description (JSON, see models/gripper_strong.json).
+    #[arg(long)]
+    gripper: Option<PathBuf>,
+    /// Object mass in kg (for the grip force and arm loads).
+    #[arg(long)]
+    mass: Option<f64>,
+    /// Number of dual grasps to print.
+    #[arg(long, default_value_t = 10)]
+    top: usize,
+    /// Grid spacing (m) of the database (with --mesh; checked with --db).
+    #[arg(long)]
+    resolution: Option<f64>,
+    /// Units of --mesh.
+    #[arg(long, value_enum, default_value_t = crate::graspgen::UnitsArg::M)]
+    units: crate::graspgen::UnitsArg,
+    /// Folder of cached databases (with --mesh).
+    #[arg(long, default_value = "grasp-db")]
+    db_dir: PathBuf,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn pose_json(p: &Isometry3<f64>) -> Value {
+    json!(kinematics::pose_to_xyz_quat(p).to_vec())
+}
+
+fn vec_json(v: &Vector3<f64>) -> Value {
+    json!([v.x, v.y, v.z])
+}
+
+pub fn run(a: Args) -> anyhow::Result<Outcome> {
+    let t0 = std::time::Instant::now();
+    let values: Vec<f64> = a
+        .object_pose
+        .split(',')
+        .map(|s| s.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--object-pose '{}': not 7 numbers", a.object_pose))?;
+    let Ok(v7) = <[f64; 7]>::try_from(values.as_slice()) else {
+        bail!(
+            "--object-pose '{}': needs 7 numbers x,y,z,qx,qy,qz,qw",
+            a.object_pose
+        );
+    };
+    let body_from_object = kinematics::pose_from_xyz_quat(v7).context("--object-pose")?;
+    if let Some(m) = a.mass {
+        if !(m.is_finite() && m > 0.0) {
+            bail!("--mass {m}: must be a positive number of kilograms");
+        }
+    }
+    let chain = model_file::load_arm(&a.arms)?;
+    let gripper = match &a.gripper {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read gripper file", p.display()))?;
+            Gripper::from_json_str(&text, &p.display().to_string())?
+        }
+        None => Gripper::strong()?,
+    };
+
+    // The object: database (with its mesh) and mesh.
+    let (object_mesh, contacts, db_path): (Mesh, _, PathBuf) = match (&a.db, &a.mesh) {
+        (Some(db), mesh_path) => {
+            let (key, payload) = grasp_db::read(db)?;
+            if let Some(r) = a.resolution {
+                if r != key.params.resolution {
+                    bail!(
+                        "{}: database was generated at resolution {} m, not {r} m",
+                        db.display(),
+                        key.params.resolution
+                    );
+                }
+            }
+            let m = payload.mesh();
+            if let Some(mp) = mesh_path {
+                let (given, _) = mesh::load(mp, a.units.into())?;
+                if given.content_hash() != key.mesh_hash {
+                    bail!(
+                        "{}: database belongs to another mesh than {} (hash {} vs {})",
+                        db.display(),
+                        mp.display(),
+                        &key.mesh_hash.to_hex()[..16],
+                        &given.content_hash().to_hex()[..16]
+                    );
+                }
+            }
+            (m, payload.contacts, db.clone())
+        }
+        (None, Some(mp)) => {
+            let (m, report) = mesh::load(mp, a.units.into())?;
+            for w in &report.warnings {
+                warn(&format!("{}: {w}", mp.display()));
+            }
+            let params = GridParams {
+                resolution: a.resolution.unwrap_or(0.005),
+                box_kind: BoxKind::Aabb,
+                ..GridParams::default()
+            };
+            let summary = MeshSummary {
+                vertices: m.vertices.len() as u32,
+                faces: m.faces.len() as u32,
+                watertight: report.watertight,
+                extent: report.extent,
+                volume: report.volume,
+            };
+            let stem = mp
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "mesh".into());
+            let g = grasp_db::load_or_generate(&m, summary, &params, &a.db_dir, &stem, &|_, _| {})
+                .with_context(|| mp.display().to_string())?;
+            (m, g.payload.contacts, g.path)
+        }
+        (None, None) => bail!("give --db FILE or --mesh MESH"),
+    };
+
+    let planner = Planner {
+        platform: DualArm::hecatonquiros(chain),
+        gripper,
+        options: PlannerOptions::default(),
+    };
+    let t_obj = std::time::Instant::now();
+    let object = planner.object_model(&object_mesh, &contacts)?;
+    let candidates_s = t_obj.elapsed().as_secs_f64();
+    let (grasps, mut stats) = planner.plan(&object, &body_from_object, a.top);
+    stats.candidates_s = candidates_s;
+
+    let com_object = Point3::from(object.contact_model.center);
+    let com_body = body_from_object * com_object;
+    let g = 9.81;
+    let rows: Vec<Value> = grasps
+        .iter()
+        .map(|d| {
+            let arms: Vec<Value> = d
+                .arms
+                .iter()
+                .map(|ag| {
+                    let contacts: Vec<Value> = ag
+                        .contacts
+                        .iter()
+                        .map(|ct| {
+                            json!({
+                                "point_in_body": vec_json(&(body_from_object * Point3::from(ct.point)).coords),
+                                "normal_in_body": vec_json(&(body_from_object.rotation * ct.normal_in)),
+                            })
+                        })
+                        .collect();
+                    json!({
+                        "arm": if ag.arm == 0 { "left" } else { "right" },
+                        "candidate": ag.candidate,
+                        "width": ag.width,
+                        "roll": ag.roll,
+                        "contacts": contacts,
+                        "body_from_tool": pose_json(&(body_from_object * ag.object_from_tool)),
+                        "joints": ag.joints,
+                        "approach_joints": ag.approach_joints,
+                        "single_epsilon": ag.single_epsilon,
+                    })
+                })
+                .collect();
+            let (share, balance) = d.load_share;
+            let grip = a.mass.map(|m| {
+                if d.quality.gravity_margin > 0.0 {
+                    m * g / d.quality.gravity_margin
+                } else {
+                    f64::INFINITY
+                }
+            });
+            json!({
+                "rank": d.rank,
+                "score": d.score,
+                "force_closure": d.quality.force_closure,
+                "epsilon": d.quality.epsilon,
+                "gravity_margin": d.quality.gravity_margin,
+                "balance": balance,
+                "load_share_right": share,
+                "grip_force_n": grip,
+                "arm_loads_n": a.mass.map(|m| [m * g * (1.0 - share), m * g * share]),
+                "arms": arms,
+            })
+        })
+        .collect();
+    let cm = &object.contact_model;
+    let mounts: Vec<Value> = (0..2)
+        .map(|i| {
+            json!({
+                "arm": if i == 0 { "left" } else { "right" },
+                "body_from_base": pose_json(&planner.platform.body_from_base[i]),
+            })
+        })
+        .collect();
+    let out = json!({
+        "db": db_path.display().to_string(),
+        "arms": a.arms,
+        "object_pose": v7.to_vec(),
+        "contact_model": {
+            "friction": cm.mu,
+            "cone_edges": cm.edges,
+            "torsion": cm.torsion,
+            "torque_scale": cm.torque_scale,
+            "center_of_mass_in_object": [com_object.x, com_object.y, com_object.z],
+            "center_of_mass_in_body": [com_body.x, com_body.y, com_body.z],
+            "wrenches": "[f; ((p - c) x f +- torsion n) / torque_scale], unit normal force, L1 hull",
+        },
+        "gripper": &planner.gripper,
+        "planner": &planner.options,
+        "mounts": mounts,
+        "counts": {
+            "candidates": stats.candidates,
+            "feasible_left": stats.feasible_left,
+            "feasible_right": stats.feasible_right,
+            "pairs": stats.pairs,
+            "collision_free_pairs": stats.collision_free_pairs,
+            "force_closure_pairs": stats.force_closure_pairs,
+            "rejected": &stats.rejected,
+        },
+        "seconds": {
+            "candidates": stats.candidates_s,
+            "feasibility": stats.feasibility_s,
+            "quality": stats.quality_s,
+            "total": t0.elapsed().as_secs_f64(),
+            "us_per_feasibility_check": 1e6 * stats.feasibility_s * rayon::current_num_threads() as f64 / stats.feasibility_checks.max(1) as f64,
+            "us_per_quality": 1e6 * stats.quality_s * rayon::current_num_threads() as f64 / stats.quality_evaluations.max(1) as f64,
+        },
+        "grasps": rows,
+    });
+    if a.json {
+        print_json(&out)?;
+    } else {
+        println!(
+            "{} candidates; feasible left {}, right {}; {} pairs, {} collision-free, {} force closure",
+            stats.candidates,
+            stats.feasible_left,
+            stats.feasible_right,
+            stats.pairs,
+            stats.collision_free_pairs,
+            stats.force_closure_pairs
+        );
+        println!("rank  score   epsilon  g-margin balance  widths (m)");
+        for d in &grasps {
+            println!(
+                "{:>4}  {:.3}  {:.4}   {:.3}    {:.2}     {:.3} / {:.3}",
+                d.rank,
+                d.score,
+                d.quality.epsilon,
+                d.quality.gravity_margin,
+                d.load_share.1,
+                d.arms[0].width,
+                d.arms[1].width
+            );
+        }
+    }
+    if grasps.is_empty() {
+        let why: Vec<String> = stats
+            .rejected
+            .iter()
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        eprintln!(
+            "no feasible dual grasp at this object pose ({} candidates; {} left and {} right feasible; refused: {})",
+            stats.candidates,
+            stats.feasible_left,
+            stats.feasible_right,
+            why.join(", ")
+        );
+        return Ok(Outcome::CheckFailed);
+    }
+    Ok(Outcome::Success)
+}

@@ -1,0 +1,364 @@
+//! `planner` and `rank`: dual grasps on real meshes, every returned joint
+//! solution re-checked by forward kinematics and every arm link re-checked
+//! against the mesh by brute force (independent of parry), re-checks at a
+//! new pose, exit 1 out of reach, exit 2 on bad input.
+
+use aerograsp::kinematics::model_file;
+use aerograsp::mesh::{self, Mesh, Units};
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+
+use crate::util::{aerograsp, json, root, shared_mesh, stderr};
+
+const CLAMP_POSE_6DOF: &str = "0.25,0,-0.25,0,0,0,1";
+const PITCHER_POSE_6DOF: &str = "0.309,0,-0.228,-0.3278286,0.9251469,0.1037491,0.1608344";
+const CLAMP_POSE_4DOF: &str = "0.324,0,-0.330,0.6063207,0.6382377,-0.0877978,-0.4661753";
+
+fn pose7(v: &serde_json::Value) -> Isometry3<f64> {
+    let a: Vec<f64> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    Isometry3::from_parts(
+        Translation3::new(a[0], a[1], a[2]),
+        UnitQuaternion::from_quaternion(Quaternion::new(a[6], a[3], a[4], a[5])),
+    )
+}
+
+fn vec3(v: &serde_json::Value) -> Vector3<f64> {
+    let a: Vec<f64> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    Vector3::new(a[0], a[1], a[2])
+}
+
+/// Closest distance from `p` to triangle `abc` (Ericson 5.1.5), written here
+/// independently of the library.
+fn point_triangle_distance(
+    p: &Point3<f64>,
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    c: &Point3<f64>,
+) -> f64 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(&ap), ac.dot(&ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return (p - a).norm();
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(&bp), ac.dot(&bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return (p - b).norm();
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return (p - (a + ab * v)).norm();
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(&cp), ac.dot(&cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return (p - c).norm();
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return (p - (a + ac * w)).norm();
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return (p - (b + (c - b) * w)).norm();
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let (v, w) = (vb * denom, vc * denom);
+    (p - (a + ab * v + ac * w)).norm()
+}
+
+/// Smallest distance from the segment (sampled every 1 mm) to the mesh in
+/// the body frame, by brute force over the triangles near the segment.
+fn segment_mesh_distance(
+    mesh: &Mesh,
+    body_from_object: &Isometry3<f64>,
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    reach: f64,
+) -> f64 {
+    let tris: Vec<[Point3<f64>; 3]> = (0..mesh.faces.len())
+        .map(|f| mesh.triangle(f).map(|p| body_from_object * p))
+        .filter(|t| {
+            (0..3).all(|k| {
+                let lo = t.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+                let hi = t.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
+                hi >= a[k].min(b[k]) - reach && lo <= a[k].max(b[k]) + reach
+            })
+        })
+        .collect();
+    let n = ((b - a).norm() / 0.001).ceil().max(1.0) as usize;
+    let mut best = f64::INFINITY;
+    for i in 0..=n {
+        let p = a + (b - a) * (i as f64 / n as f64);
+        for t in &tris {
+            best = best.min(point_triangle_distance(&p, &t[0], &t[1], &t[2]));
+        }
+    }
+    best
+}
+
+/// Run `rank` and re-check every grasp: FK of the grasp and approach joints,
+/// the tool at the contacts' midpoint, arm links clear of the object.
+fn rank_and_recheck(
+    mesh_name: &str,
+    pose: &str,
+    arms: &str,
+    resolution: &str,
+) -> serde_json::Value {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh_path = if mesh_name.starts_with('/') {
+        std::path::PathBuf::from(mesh_name)
+    } else {
+        shared_mesh(mesh_name)
+    };
+    let o = aerograsp(&[
+        "rank",
+        "--mesh",
+        mesh_path.to_str().unwrap(),
+        &format!("--object-pose={pose}"),
+        "--arms",
+        arms,
+        "--db-dir",
+        dir.path().to_str().unwrap(),
+        "--resolution",
+        resolution,
+        "--top",
+        "5",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    let grasps = j["grasps"].as_array().unwrap();
+    assert!(!grasps.is_empty());
+    let chain = model_file::load_arm(arms).unwrap();
+    let (m, _) = mesh::load(&mesh_path, Units::Metres).unwrap();
+    let body_from_object = pose7(&serde_json::json!(pose
+        .split(',')
+        .map(|s| s.parse::<f64>().unwrap())
+        .collect::<Vec<_>>()));
+    let approach = j["gripper"]["approach_distance"].as_f64().unwrap();
+    let link_radius = j["planner"]["link_radius"].as_f64().unwrap();
+    let back = j["gripper"]["finger_length"].as_f64().unwrap()
+        + 2.0 * j["gripper"]["palm_radius"].as_f64().unwrap();
+    for g in grasps {
+        assert_eq!(g["force_closure"], true);
+        assert!(g["epsilon"].as_f64().unwrap() > 0.0);
+        for (k, a) in g["arms"].as_array().unwrap().iter().enumerate() {
+            let body_from_base = pose7(&j["mounts"][k]["body_from_base"]);
+            let q: Vec<f64> = a["joints"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let tool = body_from_base * chain.fk(&q);
+            let c = a["contacts"].as_array().unwrap();
+            let mid = (vec3(&c[0]["point_in_body"]) + vec3(&c[1]["point_in_body"])) / 2.0;
+            assert!(
+                (tool.translation.vector - mid).norm() < 1e-3,
+                "tool {:?} vs contacts {:?}",
+                tool.translation,
+                mid
+            );
+            // the jaws close along the contact line: tool x parallel to it
+            let line = (vec3(&c[1]["point_in_body"]) - vec3(&c[0]["point_in_body"])).normalize();
+            assert!((tool.rotation * Vector3::x()).dot(&line).abs() > (2f64.to_radians()).cos());
+            let qa: Vec<f64> = a["approach_joints"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let pre = body_from_base * chain.fk(&qa);
+            let want = tool.translation.vector - tool.rotation * Vector3::z() * approach;
+            assert!(
+                (pre.translation.vector - want).norm() < 1e-3,
+                "pre-grasp off by {}",
+                (pre.translation.vector - want).norm()
+            );
+            // every link segment clear of the object (brute force)
+            let frames = chain.fk_all(&q);
+            let pts: Vec<Point3<f64>> = frames
+                .iter()
+                .map(|f| body_from_base * Point3::from(f.translation.vector))
+                .collect();
+            for w in 0..pts.len() - 1 {
+                let (p, mut e) = (pts[w], pts[w + 1]);
+                if w + 2 == pts.len() {
+                    e = tool * Point3::new(0.0, 0.0, -back);
+                }
+                if (e - p).norm() < 1e-6 {
+                    continue;
+                }
+                let d = segment_mesh_distance(&m, &body_from_object, &p, &e, link_radius + 0.01);
+                assert!(
+                    d > link_radius - 2e-3,
+                    "arm {k} segment {w} is {d} m from the object"
+                );
+            }
+        }
+    }
+    j
+}
+
+#[test]
+fn clamp_6dof_force_closure_grasps_recheck() {
+    let j = rank_and_recheck(
+        "ycb_052_extra_large_clamp.stl",
+        CLAMP_POSE_6DOF,
+        "6dof",
+        "0.005",
+    );
+    assert!(j["counts"]["force_closure_pairs"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn pitcher_6dof_handle_grasps_recheck() {
+    let j = rank_and_recheck(
+        "ycb_019_pitcher_base.stl",
+        PITCHER_POSE_6DOF,
+        "6dof",
+        "0.003",
+    );
+    assert!(j["counts"]["force_closure_pairs"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn clamp_4dof_grasps_recheck() {
+    let j = rank_and_recheck(
+        "ycb_052_extra_large_clamp.stl",
+        CLAMP_POSE_4DOF,
+        "4dof",
+        "0.005",
+    );
+    assert!(j["counts"]["force_closure_pairs"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn out_of_reach_is_exit_1_and_bad_input_is_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let clamp = shared_mesh("ycb_052_extra_large_clamp.stl");
+    let d = dir.path().to_str().unwrap();
+    let far = aerograsp(&[
+        "rank",
+        "--mesh",
+        clamp.to_str().unwrap(),
+        "--object-pose=2,0,-1,0,0,0,1",
+        "--db-dir",
+        d,
+    ]);
+    assert_eq!(far.status.code(), Some(1), "{}", stderr(&far));
+    assert!(
+        stderr(&far).contains("no feasible dual grasp"),
+        "{}",
+        stderr(&far)
+    );
+    // a database of another mesh
+    let hammer = shared_mesh("ycb_048_hammer.stl");
+    let g = json(&aerograsp(&[
+        "graspgen",
+        hammer.to_str().unwrap(),
+        "--db",
+        d,
+        "--json",
+    ]));
+    let db = g["db"].as_str().unwrap();
+    let other = aerograsp(&[
+        "rank",
+        "--db",
+        db,
+        "--mesh",
+        clamp.to_str().unwrap(),
+        &format!("--object-pose={CLAMP_POSE_6DOF}"),
+    ]);
+    assert_eq!(other.status.code(), Some(2));
+    assert!(
+        stderr(&other).contains("another mesh"),
+        "{}",
+        stderr(&other)
+    );
+    let res = aerograsp(&[
+        "rank",
+        "--db",
+        db,
+        "--resolution",
+        "0.002",
+        &format!("--object-pose={CLAMP_POSE_6DOF}"),
+    ]);
+    assert_eq!(res.status.code(), Some(2));
+    assert!(stderr(&res).contains("resolution"), "{}", stderr(&res));
+    for (args, needle) in [
+        (vec!["--object-pose=0.2,0,nan,0,0,0,1"], "pose"),
+        (vec!["--object-pose=0.2,0,-0.3,0,0,0,2"], "quaternion"),
+        (vec!["--object-pose=0.2,0,-0.3"], "7 numbers"),
+        (
+            vec![
+                &format!("--object-pose={CLAMP_POSE_6DOF}"),
+                "--arms",
+                "/nonexistent/arm.urdf",
+            ],
+            "arm.urdf",
+        ),
+    ] {
+        let mut a = vec!["rank", "--db", db];
+        a.extend(args.iter().map(|s| &**s));
+        let o = aerograsp(&a);
+        assert_eq!(o.status.code(), Some(2), "{a:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).to_lowercase().contains(needle),
+            "{a:?}: {}",
+            stderr(&o)
+        );
+        assert_eq!(stderr(&o).trim().lines().count(), 1, "{}", stderr(&o));
+    }
+    let _ = root();
+}
+
+#[test]
+fn the_chosen_grasp_stays_feasible_nearby_and_not_far_away() {
+    use aerograsp::contact::{self, GridParams};
+    use aerograsp::kinematics::platform::DualArm;
+    use aerograsp::planner::{Gripper, Planner, PlannerOptions};
+    let (m, _) = mesh::load(&shared_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres).unwrap();
+    let set = contact::generate(&m, &GridParams::default(), &|_, _| {}).unwrap();
+    let planner = Planner {
+        platform: DualArm::hecatonquiros(model_file::load_arm("6dof").unwrap()),
+        gripper: Gripper::strong().unwrap(),
+        options: PlannerOptions::default(),
+    };
+    let object = planner.object_model(&m, &set).unwrap();
+    let pose = Isometry3::translation(0.25, 0.0, -0.25);
+    let (grasps, stats) = planner.plan(&object, &pose, 3);
+    assert!(!grasps.is_empty(), "{stats:?}");
+    let best = &grasps[0];
+    // 5 mm of hover drift: still feasible (warm-started re-check)
+    let moved = Isometry3::translation(0.253, 0.002, -0.252);
+    let again = planner
+        .still_feasible(&object, best, &moved)
+        .expect("feasible 5 mm away");
+    for (a, b) in again.iter().zip(&best.arms) {
+        let dq: f64 = a
+            .joints
+            .iter()
+            .zip(&b.joints)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(dq < 0.2, "warm start keeps the same IK branch ({dq} rad)");
+    }
+    // 1.5 m away: infeasible
+    assert!(planner
+        .still_feasible(&object, best, &Isometry3::translation(1.5, 0.0, -0.25))
+        .is_none());
+}
