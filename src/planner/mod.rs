@@ -209,6 +209,8 @@ pub struct ArmGrasp {
     pub arm: usize,
     /// Roll sample used (6-DoF) or the roll the arm imposes (4-DoF), rad.
     pub roll: f64,
+    /// Whether the jaws are swapped (a half turn about the approach axis).
+    pub swapped: bool,
     /// Tool frame at the grasp, object frame.
     pub object_from_tool: Isometry3<f64>,
     /// Joints at the grasp.
@@ -283,6 +285,9 @@ pub struct ObjectModel {
     pub candidates: Vec<Candidate>,
     /// Contact model for quality (centre of mass, torque scale, friction).
     pub contact_model: ContactModel,
+    /// Ferrari-Canny Q1 of each candidate's two contacts alone (pose
+    /// independent, computed once).
+    pub single_epsilon: Vec<f64>,
 }
 
 /// The dual-arm planner: platform, gripper, options.
@@ -354,10 +359,17 @@ impl Planner {
             torque_scale: rho.max(1e-6),
             center: [center.x, center.y, center.z],
         };
+        use rayon::prelude::*;
+        let candidates = candidates(set, &self.gripper);
+        let single_epsilon = candidates
+            .par_iter()
+            .map(|c| quality::epsilon(&quality::primitive_wrenches(&c.contacts, &contact_model)))
+            .collect();
         Ok(ObjectModel {
             shape,
-            candidates: candidates(set, &self.gripper),
+            candidates,
             contact_model,
+            single_epsilon,
         })
     }
 
@@ -393,12 +405,14 @@ impl Planner {
             arm,
             body_from_object,
             seed,
+            None,
             &std::cell::Cell::new(0),
         )
     }
 
     /// [`Planner::check_single`], adding the number of grasp poses tried
-    /// (candidate x roll x jaw assignment) to `checks`.
+    /// (candidate x roll x jaw assignment) to `checks`; `only` restricts the
+    /// search to one (roll, jaws swapped) sample, as a re-check does.
     pub fn check_single_counted(
         &self,
         object: &ObjectModel,
@@ -406,6 +420,7 @@ impl Planner {
         arm: usize,
         body_from_object: &Isometry3<f64>,
         seed: Option<&[f64]>,
+        only: Option<(f64, bool)>,
         checks: &std::cell::Cell<usize>,
     ) -> Result<ArmGrasp, Reject> {
         let chain: &Chain = &self.platform.arms[arm];
@@ -436,7 +451,9 @@ impl Planner {
         // assignments (a parallel gripper is symmetric under swapping its
         // jaws, i.e. a half turn about the approach axis; the wrist limits
         // make the two differ for the arm).
-        let rolls: Vec<(f64, bool)> = if dof >= 6 {
+        let rolls: Vec<(f64, bool)> = if let Some(r) = only {
+            vec![r]
+        } else if dof >= 6 {
             (0..self.gripper.roll_samples)
                 .flat_map(|i| {
                     let r =
@@ -605,14 +622,19 @@ impl Planner {
                 why = Reject::CollisionAtApproach;
                 continue;
             }
-            let single_epsilon = quality::epsilon(&quality::primitive_wrenches(
-                &c.contacts,
-                &object.contact_model,
-            ));
+            let single_epsilon = if dof >= 6 {
+                object.single_epsilon[c.id]
+            } else {
+                quality::epsilon(&quality::primitive_wrenches(
+                    &c.contacts,
+                    &object.contact_model,
+                ))
+            };
             return Ok(ArmGrasp {
                 candidate: c.id,
                 arm,
                 roll,
+                swapped,
                 object_from_tool,
                 joints: q,
                 approach_joints: pre.joints,
@@ -736,7 +758,8 @@ impl Planner {
                 .par_iter()
                 .map(|c| {
                     let n = std::cell::Cell::new(0);
-                    let r = self.check_single_counted(object, c, arm, body_from_object, None, &n);
+                    let r =
+                        self.check_single_counted(object, c, arm, body_from_object, None, None, &n);
                     (r, n.get())
                 })
                 .collect();
@@ -832,9 +855,19 @@ impl Planner {
         let mut out = Vec::with_capacity(2);
         for g in &grasp.arms {
             let c = &object.candidates[g.candidate];
+            let only = Some((g.roll, g.swapped));
+            let n = std::cell::Cell::new(0);
             out.push(
-                self.check_single(object, c, g.arm, body_from_object, Some(&g.joints))
-                    .ok()?,
+                self.check_single_counted(
+                    object,
+                    c,
+                    g.arm,
+                    body_from_object,
+                    Some(&g.joints),
+                    only,
+                    &n,
+                )
+                .ok()?,
             );
         }
         let (l, r) = (out[0].clone(), out[1].clone());
