@@ -52,8 +52,10 @@ fn bench(c: &mut Criterion) {
                     &cand,
                     0,
                     &pose,
-                    Some(&left.joints),
-                    Some((left.roll, left.swapped)),
+                    aerograsp::planner::Start {
+                        seed: Some(&left.joints),
+                        only: Some((left.roll, left.swapped)),
+                    },
                     &n,
                 )
                 .is_ok()

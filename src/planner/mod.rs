@@ -200,6 +200,16 @@ pub enum Reject {
     CollisionAtApproach,
 }
 
+/// Where a single-arm check starts: the IK seed (home when `None`) and,
+/// for a re-check, the one (roll, jaws swapped) sample to try.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Start<'a> {
+    /// Warm-start joints.
+    pub seed: Option<&'a [f64]>,
+    /// Only this roll sample.
+    pub only: Option<(f64, bool)>,
+}
+
 /// A feasible single-arm grasp.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmGrasp {
@@ -404,8 +414,7 @@ impl Planner {
             c,
             arm,
             body_from_object,
-            seed,
-            None,
+            Start { seed, only: None },
             &std::cell::Cell::new(0),
         )
     }
@@ -419,10 +428,10 @@ impl Planner {
         c: &Candidate,
         arm: usize,
         body_from_object: &Isometry3<f64>,
-        seed: Option<&[f64]>,
-        only: Option<(f64, bool)>,
+        start: Start<'_>,
         checks: &std::cell::Cell<usize>,
     ) -> Result<ArmGrasp, Reject> {
+        let Start { seed, only } = start;
         let chain: &Chain = &self.platform.arms[arm];
         let body_from_base = self.platform.body_from_base[arm];
         let base_from_body = body_from_base.inverse();
@@ -758,8 +767,14 @@ impl Planner {
                 .par_iter()
                 .map(|c| {
                     let n = std::cell::Cell::new(0);
-                    let r =
-                        self.check_single_counted(object, c, arm, body_from_object, None, None, &n);
+                    let r = self.check_single_counted(
+                        object,
+                        c,
+                        arm,
+                        body_from_object,
+                        Start::default(),
+                        &n,
+                    );
                     (r, n.get())
                 })
                 .collect();
@@ -863,8 +878,10 @@ impl Planner {
                     c,
                     g.arm,
                     body_from_object,
-                    Some(&g.joints),
-                    only,
+                    Start {
+                        seed: Some(&g.joints),
+                        only,
+                    },
                     &n,
                 )
                 .ok()?,
