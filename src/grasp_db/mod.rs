@@ -72,6 +72,19 @@ pub struct MeshSummary {
     pub volume: f64,
 }
 
+impl MeshSummary {
+    /// The summary of a loaded mesh and its load report.
+    pub fn of(mesh: &Mesh, report: &crate::mesh::MeshReport) -> MeshSummary {
+        MeshSummary {
+            vertices: mesh.vertices.len() as u32,
+            faces: mesh.faces.len() as u32,
+            watertight: report.watertight,
+            extent: report.extent,
+            volume: report.volume,
+        }
+    }
+}
+
 /// Everything after the header.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DbPayload {

@@ -86,13 +86,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "mesh".into());
-    let summary = MeshSummary {
-        vertices: m.vertices.len() as u32,
-        faces: m.faces.len() as u32,
-        watertight: report.watertight,
-        extent: report.extent,
-        volume: report.volume,
-    };
+    let summary = MeshSummary::of(&m, &report);
     let pb = progress_bar(1, "casting");
     let progress = |done: usize, total: usize| {
         pb.set_length(total as u64);

@@ -127,13 +127,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 box_kind: BoxKind::Aabb,
                 ..GridParams::default()
             };
-            let summary = MeshSummary {
-                vertices: m.vertices.len() as u32,
-                faces: m.faces.len() as u32,
-                watertight: report.watertight,
-                extent: report.extent,
-                volume: report.volume,
-            };
+            let summary = MeshSummary::of(&m, &report);
             let stem = mp
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
