@@ -11,8 +11,6 @@
 //! harmless. Facets are oriented with a strictly interior point (the
 //! centroid of the initial simplex).
 
-use std::collections::HashMap;
-
 /// Dimension of wrench space.
 pub const D: usize = 6;
 
@@ -93,26 +91,29 @@ fn hyperplane(pts: &[Wrench], verts: &[u32; D], eps: f64) -> Option<(Wrench, f64
         }
         basis.push(e);
     }
-    // The normal: the unit axis with the largest residual, orthogonalised.
-    let mut best: Option<Wrench> = None;
-    let mut best_norm = 0.0;
-    for axis in 0..D {
-        let mut e = [0.0; D];
-        e[axis] = 1.0;
-        for _ in 0..2 {
-            for b in &basis {
-                let c = dot(&e, b);
-                for k in 0..D {
-                    e[k] -= c * b[k];
-                }
-            }
-        }
-        let n = dot(&e, &e).sqrt();
-        if n > best_norm {
-            best_norm = n;
-            best = Some(e);
+    // The normal: the unit axis with the largest residual after projecting
+    // out the basis (residual^2 of e_k = 1 - sum_b b_k^2), orthogonalised.
+    let mut axis = 0;
+    let mut best_res = f64::NEG_INFINITY;
+    for k in 0..D {
+        let r = 1.0 - basis.iter().map(|b| b[k] * b[k]).sum::<f64>();
+        if r > best_res {
+            best_res = r;
+            axis = k;
         }
     }
+    let mut e = [0.0; D];
+    e[axis] = 1.0;
+    for _ in 0..2 {
+        for b in &basis {
+            let c = dot(&e, b);
+            for k in 0..D {
+                e[k] -= c * b[k];
+            }
+        }
+    }
+    let best_norm = dot(&e, &e).sqrt();
+    let best = (best_norm > 0.0).then_some(e);
     let mut n = best?;
     for x in &mut n {
         *x /= best_norm;
@@ -135,7 +136,7 @@ struct Builder<'p> {
     faces: Vec<Face>,
     eps: f64,
     interior: Wrench,
-    ridges: HashMap<[u32; D - 1], (u32, usize)>,
+    ridges: Vec<[u32; D - 1]>,
 }
 
 impl<'p> Builder<'p> {
@@ -198,7 +199,7 @@ impl<'p> Builder<'p> {
             faces: Vec::new(),
             eps,
             interior,
-            ridges: HashMap::new(),
+            ridges: Vec::new(),
         };
         for skip in 0..=D {
             let mut verts = [0u32; D];
@@ -286,6 +287,7 @@ impl<'p> Builder<'p> {
                 self.faces[g].alive && dot(&self.faces[g].normal, &p) - self.faces[g].offset > eps
             })
             .collect();
+        // Horizon: the ridges of visible faces that belong to one of them only.
         self.ridges.clear();
         for &g in &visible {
             let v = self.faces[g].verts;
@@ -299,7 +301,7 @@ impl<'p> Builder<'p> {
                     }
                 }
                 r.sort_unstable();
-                self.ridges.entry(r).or_insert((0, g)).0 += 1;
+                self.ridges.push(r);
             }
         }
         let mut orphans: Vec<u32> = Vec::new();
@@ -308,12 +310,19 @@ impl<'p> Builder<'p> {
             orphans.append(&mut self.faces[g].outside);
         }
         let first_new = self.faces.len();
-        let horizon: Vec<[u32; D - 1]> = self
-            .ridges
-            .iter()
-            .filter(|(_, &(count, _))| count == 1)
-            .map(|(r, _)| *r)
-            .collect();
+        self.ridges.sort_unstable();
+        let mut horizon: Vec<[u32; D - 1]> = Vec::new();
+        let mut i = 0;
+        while i < self.ridges.len() {
+            let mut j = i + 1;
+            while j < self.ridges.len() && self.ridges[j] == self.ridges[i] {
+                j += 1;
+            }
+            if j - i == 1 {
+                horizon.push(self.ridges[i]);
+            }
+            i = j;
+        }
         for r in horizon {
             let mut verts = [0u32; D];
             verts[..D - 1].copy_from_slice(&r);
