@@ -4,7 +4,8 @@
 //! Rooms (see ARCHITECTURE.md): [`mesh`] loads and canonicalises meshes,
 //! [`contact`] casts the grid rays of paper section 4.1, [`grasp_db`] stores
 //! contacts in a checked binary cache, [`kinematics`] models the
-//! hecatonquiros arms. The library never parses command lines and never
+//! hecatonquiros arms, [`perception`] turns RGB-D crops into object poses
+//! (clouds, ICP, EKF). The library never parses command lines and never
 //! picks exit codes: it returns typed errors (thiserror) and plain values.
 #![warn(missing_docs)]
 
@@ -12,3 +13,4 @@ pub mod contact;
 pub mod grasp_db;
 pub mod kinematics;
 pub mod mesh;
+pub mod perception;

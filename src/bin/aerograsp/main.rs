@@ -6,6 +6,7 @@
 
 mod db;
 mod graspgen;
+mod icp;
 mod output;
 
 use std::process::ExitCode;
@@ -26,6 +27,8 @@ enum Command {
     Graspgen(graspgen::Args),
     /// Inspect contact database files.
     Db(db::Args),
+    /// Register two PLY point clouds (gated point-to-plane ICP) and print the pose.
+    Icp(icp::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -41,6 +44,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Graspgen(a) => graspgen::run(a),
         Command::Db(a) => db::run(a),
+        Command::Icp(a) => icp::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

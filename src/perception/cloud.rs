@@ -1,0 +1,594 @@
+//! Coloured point clouds: the [`PointCloud`] type, back-projection of a depth
+//! image (16-bit millimetres or 32-bit float metres) plus RGB through a
+//! pinhole camera with plumb-bob distortion ([`CameraInfo`], as in ROS
+//! `sensor_msgs/CameraInfo`), cropping by a 2-D box with margin and a depth
+//! range, voxel-grid downsampling, and normals by k-nearest-neighbour PCA.
+//!
+//! Owns: pure maths on in-memory images and clouds. Does not own: reading
+//! files (see [`super::cloud_io`]), detection, registration.
+//!
+//! Clouds made from images are in the camera optical frame (z forward,
+//! x right, y down). Points, normals and colours are stored as `f32` (the
+//! precision of a depth sensor and of PLY files); arithmetic is in `f64`.
+//! Colours are RGB in `[0, 1]`.
+
+use std::collections::HashMap;
+use std::num::NonZero;
+
+use kiddo::immutable::float::kdtree::ImmutableKdTree;
+use kiddo::SquaredEuclidean;
+use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
+use rayon::prelude::*;
+
+/// The k-d tree used for every neighbour search in `perception` (kiddo,
+/// `f32` coordinates, `u32` point indices, 32 points per leaf).
+pub type Tree = ImmutableKdTree<f32, u32, 3, 32>;
+
+/// A point cloud with optional per-point normals and colours. When present,
+/// `normals` and `colors` have the same length as `points`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PointCloud {
+    /// Positions, metres, in the cloud's frame.
+    pub points: Vec<[f32; 3]>,
+    /// Unit normals (same frame), if known.
+    pub normals: Option<Vec<[f32; 3]>>,
+    /// RGB colours in `[0, 1]`, if known.
+    pub colors: Option<Vec<[f32; 3]>>,
+}
+
+/// Why a cloud could not be made or processed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CloudError {
+    /// An image buffer does not have `width * height` (times channels) elements.
+    #[error("{what} has {got} elements, expected {expected} for a {width}x{height} image")]
+    ImageSize {
+        /// Which buffer.
+        what: &'static str,
+        /// Elements given.
+        got: usize,
+        /// Elements expected.
+        expected: usize,
+        /// Image width, pixels.
+        width: u32,
+        /// Image height, pixels.
+        height: u32,
+    },
+    /// The camera intrinsics are not usable (non-positive or non-finite focal length...).
+    #[error("bad camera intrinsics: {0}")]
+    BadCamera(String),
+    /// Nothing is left after cropping (box, depth range, invalid depth).
+    #[error("empty crop: no valid depth pixel inside the box and the depth range {min_m}..{max_m} m")]
+    EmptyCrop {
+        /// Lower depth bound, metres.
+        min_m: f64,
+        /// Upper depth bound, metres.
+        max_m: f64,
+    },
+    /// A cloud has no points where some are needed.
+    #[error("empty point cloud")]
+    EmptyCloud,
+    /// The per-point arrays of a cloud do not have the same length.
+    #[error("{what} has {got} entries for {points} points")]
+    Inconsistent {
+        /// Which array.
+        what: &'static str,
+        /// Its length.
+        got: usize,
+        /// Number of points.
+        points: usize,
+    },
+    /// A parameter is out of its range.
+    #[error("bad parameter: {0}")]
+    BadParameter(String),
+}
+
+impl PointCloud {
+    /// A cloud of bare points.
+    pub fn from_points(points: Vec<[f32; 3]>) -> Self {
+        PointCloud {
+            points,
+            normals: None,
+            colors: None,
+        }
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// True when the cloud has no points.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Checks that normals and colours, when present, match the points in length.
+    pub fn validate(&self) -> Result<(), CloudError> {
+        let n = self.points.len();
+        for (what, len) in [
+            ("normals", self.normals.as_ref().map(Vec::len)),
+            ("colors", self.colors.as_ref().map(Vec::len)),
+        ] {
+            if let Some(got) = len {
+                if got != n {
+                    return Err(CloudError::Inconsistent {
+                        what,
+                        got,
+                        points: n,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Drops every point whose position (or normal, or colour) is not finite;
+    /// returns how many were dropped. Order is preserved.
+    pub fn drop_non_finite(&mut self) -> usize {
+        let n = self.points.len();
+        let finite3 = |v: &[f32; 3]| v.iter().all(|c| c.is_finite());
+        let keep: Vec<bool> = (0..n)
+            .map(|i| {
+                finite3(&self.points[i])
+                    && self.normals.as_ref().is_none_or(|v| finite3(&v[i]))
+                    && self.colors.as_ref().is_none_or(|v| finite3(&v[i]))
+            })
+            .collect();
+        let dropped = keep.iter().filter(|k| !**k).count();
+        if dropped > 0 {
+            self.retain_mask(&keep);
+        }
+        dropped
+    }
+
+    /// Keeps the points whose `keep` entry is true (same length as points).
+    pub fn retain_mask(&mut self, keep: &[bool]) {
+        fn filt(v: &mut Vec<[f32; 3]>, keep: &[bool]) {
+            let mut i = 0;
+            v.retain(|_| {
+                let k = keep.get(i).copied().unwrap_or(false);
+                i += 1;
+                k
+            });
+        }
+        filt(&mut self.points, keep);
+        if let Some(v) = self.normals.as_mut() {
+            filt(v, keep);
+        }
+        if let Some(v) = self.colors.as_mut() {
+            filt(v, keep);
+        }
+    }
+
+    /// The cloud with every point (and normal) mapped by `b_from_a`.
+    pub fn transformed(&self, b_from_a: &nalgebra::Isometry3<f64>) -> PointCloud {
+        let points = self
+            .points
+            .iter()
+            .map(|p| to_f32(&(b_from_a * Point3::from(to_f64(p))).coords))
+            .collect();
+        let normals = self.normals.as_ref().map(|ns| {
+            ns.iter()
+                .map(|n| to_f32(&(b_from_a.rotation * to_f64(n))))
+                .collect()
+        });
+        PointCloud {
+            points,
+            normals,
+            colors: self.colors.clone(),
+        }
+    }
+
+    /// Builds the k-d tree over the points.
+    pub fn tree(&self) -> Tree {
+        Tree::new_from_slice(&self.points)
+    }
+}
+
+/// `[f32; 3]` to an `f64` vector.
+#[inline]
+pub fn to_f64(p: &[f32; 3]) -> Vector3<f64> {
+    Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+}
+
+/// An `f64` vector to `[f32; 3]`.
+#[inline]
+pub fn to_f32(v: &Vector3<f64>) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+/// Pinhole intrinsics with plumb-bob distortion, as in ROS
+/// `sensor_msgs/CameraInfo` (`K = [fx 0 cx; 0 fy cy; 0 0 1]`,
+/// `D = [k1, k2, t1, t2, k3]`; the model of OpenCV and Brown-Conrady).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CameraInfo {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Focal length along x, pixels.
+    pub fx: f64,
+    /// Focal length along y, pixels.
+    pub fy: f64,
+    /// Principal point x, pixels.
+    pub cx: f64,
+    /// Principal point y, pixels.
+    pub cy: f64,
+    /// Plumb-bob coefficients `[k1, k2, t1, t2, k3]` (all zero: no distortion).
+    pub distortion: [f64; 5],
+}
+
+impl CameraInfo {
+    /// A distortion-free camera.
+    pub fn pinhole(width: u32, height: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
+        CameraInfo {
+            width,
+            height,
+            fx,
+            fy,
+            cx,
+            cy,
+            distortion: [0.0; 5],
+        }
+    }
+
+    fn check(&self) -> Result<(), CloudError> {
+        let ok = |v: f64| v.is_finite();
+        if !(self.fx > 0.0 && self.fy > 0.0 && ok(self.fx) && ok(self.fy))
+            || !ok(self.cx)
+            || !ok(self.cy)
+            || !self.distortion.iter().all(|d| d.is_finite())
+        {
+            return Err(CloudError::BadCamera(format!(
+                "fx {} fy {} cx {} cy {} D {:?}",
+                self.fx, self.fy, self.cx, self.cy, self.distortion
+            )));
+        }
+        Ok(())
+    }
+
+    /// Applies the plumb-bob model to normalised image coordinates
+    /// `(x, y) = (X/Z, Y/Z)`: returns the distorted normalised coordinates.
+    pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
+        let [k1, k2, t1, t2, k3] = self.distortion;
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        (
+            x * radial + 2.0 * t1 * x * y + t2 * (r2 + 2.0 * x * x),
+            y * radial + t1 * (r2 + 2.0 * y * y) + 2.0 * t2 * x * y,
+        )
+    }
+
+    /// Inverts [`CameraInfo::distort`] by Newton's method (analytic 2x2
+    /// Jacobian, at most 20 steps, stops below 1e-12): distorted normalised
+    /// coordinates to undistorted ones.
+    pub fn undistort(&self, xd: f64, yd: f64) -> (f64, f64) {
+        if self.distortion.iter().all(|d| *d == 0.0) {
+            return (xd, yd);
+        }
+        let [k1, k2, t1, t2, k3] = self.distortion;
+        let (mut x, mut y) = (xd, yd);
+        for _ in 0..20 {
+            let (fx, fy) = self.distort(x, y);
+            let (ex, ey) = (fx - xd, fy - yd);
+            if ex.abs() < 1e-12 && ey.abs() < 1e-12 {
+                break;
+            }
+            let r2 = x * x + y * y;
+            let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+            let dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2); // d radial / d r2
+            let j11 = radial + 2.0 * x * x * dradial + 2.0 * t1 * y + 6.0 * t2 * x;
+            let j12 = 2.0 * x * y * dradial + 2.0 * t1 * x + 2.0 * t2 * y;
+            let j21 = 2.0 * x * y * dradial + 2.0 * t1 * x + 2.0 * t2 * y;
+            let j22 = radial + 2.0 * y * y * dradial + 6.0 * t1 * y + 2.0 * t2 * x;
+            let det = j11 * j22 - j12 * j21;
+            if det.abs() < 1e-15 || !det.is_finite() {
+                break;
+            }
+            x -= (j22 * ex - j12 * ey) / det;
+            y -= (-j21 * ex + j11 * ey) / det;
+        }
+        (x, y)
+    }
+
+    /// Projects a point in the camera optical frame to pixel coordinates
+    /// (with distortion); `None` behind the camera.
+    pub fn project(&self, point_in_camera: &Vector3<f64>) -> Option<(f64, f64)> {
+        if point_in_camera.z <= 0.0 {
+            return None;
+        }
+        let (xd, yd) = self.distort(
+            point_in_camera.x / point_in_camera.z,
+            point_in_camera.y / point_in_camera.z,
+        );
+        Some((self.fx * xd + self.cx, self.fy * yd + self.cy))
+    }
+
+    /// The point at depth `z` (metres along the optical axis) seen at pixel
+    /// `(u, v)` (pixel centres at integer coordinates, as in ROS).
+    pub fn back_project(&self, u: f64, v: f64, z: f64) -> Vector3<f64> {
+        let (x, y) = self.undistort((u - self.cx) / self.fx, (v - self.cy) / self.fy);
+        Vector3::new(x * z, y * z, z)
+    }
+}
+
+/// A depth image, row-major, `width * height` values.
+#[derive(Debug, Clone, Copy)]
+pub enum DepthImage<'a> {
+    /// 16-bit unsigned millimetres (ROS `16UC1`); 0 means no reading.
+    Millimetres(&'a [u16]),
+    /// 32-bit float metres (ROS `32FC1`); 0, NaN and infinities mean no reading.
+    Metres(&'a [f32]),
+}
+
+impl DepthImage<'_> {
+    fn len(&self) -> usize {
+        match self {
+            DepthImage::Millimetres(d) => d.len(),
+            DepthImage::Metres(d) => d.len(),
+        }
+    }
+
+    /// Depth in metres at index `i`, `None` where there is no valid reading.
+    fn metres(&self, i: usize) -> Option<f64> {
+        let z = match self {
+            DepthImage::Millimetres(d) => d[i] as f64 * 1e-3,
+            DepthImage::Metres(d) => d[i] as f64,
+        };
+        (z.is_finite() && z > 0.0).then_some(z)
+    }
+}
+
+/// An axis-aligned box in pixel coordinates (e.g. a detector's box):
+/// columns `u_min..=u_max`, rows `v_min..=v_max`, before the margin.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PixelBox {
+    /// First column.
+    pub u_min: f64,
+    /// First row.
+    pub v_min: f64,
+    /// Last column.
+    pub u_max: f64,
+    /// Last row.
+    pub v_max: f64,
+}
+
+/// Which pixels become points.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Crop {
+    /// Keep only pixels in this box grown by `margin` (`None`: whole image).
+    pub pixel_box: Option<PixelBox>,
+    /// Margin added on every side of the box, as a fraction of the box's
+    /// width (left/right) and height (top/bottom); 0.1 = 10 %.
+    pub margin: f64,
+    /// Nearest depth kept, metres.
+    pub depth_min: f64,
+    /// Farthest depth kept, metres.
+    pub depth_max: f64,
+}
+
+impl Default for Crop {
+    fn default() -> Self {
+        Crop {
+            pixel_box: None,
+            margin: 0.0,
+            depth_min: 0.1,
+            depth_max: 10.0,
+        }
+    }
+}
+
+/// Back-projects the pixels of a depth image inside `crop` into a cloud in
+/// the camera optical frame. The depth value is the z coordinate (the ROS
+/// convention for registered depth). `rgb`, when given, is 8-bit RGB
+/// interleaved (`width * height * 3` bytes) registered to the depth image.
+/// Points come in row-major pixel order. An empty result is an error
+/// ([`CloudError::EmptyCrop`]).
+pub fn depth_to_cloud(
+    depth: DepthImage<'_>,
+    rgb: Option<&[u8]>,
+    camera: &CameraInfo,
+    crop: &Crop,
+) -> Result<PointCloud, CloudError> {
+    camera.check()?;
+    let (w, h) = (camera.width, camera.height);
+    let npx = w as usize * h as usize;
+    if depth.len() != npx {
+        return Err(CloudError::ImageSize {
+            what: "depth image",
+            got: depth.len(),
+            expected: npx,
+            width: w,
+            height: h,
+        });
+    }
+    if let Some(c) = rgb {
+        if c.len() != 3 * npx {
+            return Err(CloudError::ImageSize {
+                what: "rgb image",
+                got: c.len(),
+                expected: 3 * npx,
+                width: w,
+                height: h,
+            });
+        }
+    }
+    if !(crop.depth_min.is_finite() && crop.depth_max >= crop.depth_min && crop.margin >= 0.0) {
+        return Err(CloudError::BadParameter(format!(
+            "crop depth range {}..{} m, margin {}",
+            crop.depth_min, crop.depth_max, crop.margin
+        )));
+    }
+    // Pixel range (inclusive), clamped to the image.
+    let (u0, u1, v0, v1) = match crop.pixel_box {
+        None => (0i64, w as i64 - 1, 0i64, h as i64 - 1),
+        Some(b) => {
+            let mu = crop.margin * (b.u_max - b.u_min);
+            let mv = crop.margin * (b.v_max - b.v_min);
+            (
+                ((b.u_min - mu).floor() as i64).max(0),
+                ((b.u_max + mu).ceil() as i64).min(w as i64 - 1),
+                ((b.v_min - mv).floor() as i64).max(0),
+                ((b.v_max + mv).ceil() as i64).min(h as i64 - 1),
+            )
+        }
+    };
+    let mut points = Vec::new();
+    let mut colors = rgb.map(|_| Vec::new());
+    if u0 <= u1 && v0 <= v1 {
+        // Undistorted normalised coordinates per column / row are not
+        // separable under distortion: compute per pixel.
+        for v in v0..=v1 {
+            for u in u0..=u1 {
+                let i = v as usize * w as usize + u as usize;
+                let Some(z) = depth.metres(i) else { continue };
+                if z < crop.depth_min || z > crop.depth_max {
+                    continue;
+                }
+                points.push(to_f32(&camera.back_project(u as f64, v as f64, z)));
+                if let (Some(cs), Some(img)) = (colors.as_mut(), rgb) {
+                    cs.push([
+                        img[3 * i] as f32 / 255.0,
+                        img[3 * i + 1] as f32 / 255.0,
+                        img[3 * i + 2] as f32 / 255.0,
+                    ]);
+                }
+            }
+        }
+    }
+    if points.is_empty() {
+        return Err(CloudError::EmptyCrop {
+            min_m: crop.depth_min,
+            max_m: crop.depth_max,
+        });
+    }
+    Ok(PointCloud {
+        points,
+        normals: None,
+        colors,
+    })
+}
+
+/// Voxel-grid downsampling: points are binned into cubes of side `voxel`
+/// (metres, a hash grid keyed by the integer cell), and each occupied cell
+/// becomes one point at the centroid of its points, with the mean colour and
+/// the re-normalised mean normal. Cells come out in order of first occupancy,
+/// so the result is deterministic.
+pub fn voxel_downsample(cloud: &PointCloud, voxel: f64) -> Result<PointCloud, CloudError> {
+    cloud.validate()?;
+    if !(voxel > 0.0 && voxel.is_finite()) {
+        return Err(CloudError::BadParameter(format!("voxel size {voxel} m")));
+    }
+    #[derive(Default, Clone, Copy)]
+    struct Acc {
+        p: [f64; 3],
+        n: [f64; 3],
+        c: [f64; 3],
+        count: u32,
+    }
+    let mut cells: HashMap<[i64; 3], usize> = HashMap::with_capacity(cloud.len() / 4 + 1);
+    let mut accs: Vec<Acc> = Vec::new();
+    for (i, p) in cloud.points.iter().enumerate() {
+        let key = [0, 1, 2].map(|k| (p[k] as f64 / voxel).floor() as i64);
+        let slot = *cells.entry(key).or_insert_with(|| {
+            accs.push(Acc::default());
+            accs.len() - 1
+        });
+        let a = &mut accs[slot];
+        a.count += 1;
+        for k in 0..3 {
+            a.p[k] += p[k] as f64;
+            if let Some(ns) = &cloud.normals {
+                a.n[k] += ns[i][k] as f64;
+            }
+            if let Some(cs) = &cloud.colors {
+                a.c[k] += cs[i][k] as f64;
+            }
+        }
+    }
+    let mean = |v: [f64; 3], n: u32| v.map(|x| (x / n as f64) as f32);
+    Ok(PointCloud {
+        points: accs.iter().map(|a| mean(a.p, a.count)).collect(),
+        normals: cloud.normals.as_ref().map(|_| {
+            accs.iter()
+                .map(|a| {
+                    let v = Vector3::from(a.n);
+                    to_f32(&v.try_normalize(1e-12).unwrap_or(Vector3::z()))
+                })
+                .collect()
+        }),
+        colors: cloud
+            .colors
+            .as_ref()
+            .map(|_| accs.iter().map(|a| mean(a.c, a.count)).collect()),
+    })
+}
+
+/// Estimates a unit normal at every point: the eigenvector of the smallest
+/// eigenvalue of the covariance of its `k` nearest neighbours (itself
+/// included), flipped to point toward `viewpoint` (the camera centre, the
+/// origin for clouds in the camera frame). Runs in parallel (rayon).
+/// Points with fewer than 3 neighbours get the direction toward the viewpoint.
+pub fn estimate_normals(
+    cloud: &mut PointCloud,
+    k: usize,
+    viewpoint: &Point3<f64>,
+) -> Result<(), CloudError> {
+    if cloud.is_empty() {
+        return Err(CloudError::EmptyCloud);
+    }
+    let tree = cloud.tree();
+    let normals = normals_with_tree(&cloud.points, &tree, k, |_, p| viewpoint - p);
+    cloud.normals = Some(normals);
+    Ok(())
+}
+
+/// Like [`estimate_normals`] but orients each normal by `outward(i, p)`
+/// (the normal is flipped to have a positive dot product with it), with a
+/// prebuilt tree over `points`.
+pub fn normals_with_tree(
+    points: &[[f32; 3]],
+    tree: &Tree,
+    k: usize,
+    outward: impl Fn(usize, &Point3<f64>) -> Vector3<f64> + Sync,
+) -> Vec<[f32; 3]> {
+    let k = NonZero::new(k.max(3).min(points.len().max(1))).unwrap_or(NonZero::<usize>::MIN);
+    points
+        .par_iter()
+        .enumerate()
+        .with_min_len(256)
+        .map(|(i, p)| {
+            let here = Point3::from(to_f64(p));
+            let out = outward(i, &here);
+            let nn = tree.nearest_n::<SquaredEuclidean>(p, k);
+            let n = pca_normal(nn.iter().map(|m| to_f64(&points[m.item as usize])))
+                .unwrap_or_else(|| out.try_normalize(1e-12).unwrap_or(Vector3::z()));
+            let n = if n.dot(&out) < 0.0 { -n } else { n };
+            to_f32(&n)
+        })
+        .collect()
+}
+
+/// The unit eigenvector of the smallest eigenvalue of the covariance of
+/// `pts` (the least-squares plane normal); `None` for fewer than 3 points.
+pub fn pca_normal(pts: impl Iterator<Item = Vector3<f64>> + Clone) -> Option<Vector3<f64>> {
+    let mut n = 0usize;
+    let mut sum = Vector3::zeros();
+    for p in pts.clone() {
+        sum += p;
+        n += 1;
+    }
+    if n < 3 {
+        return None;
+    }
+    let mean = sum / n as f64;
+    let mut c = Matrix3::zeros();
+    for p in pts {
+        let d = p - mean;
+        c += d * d.transpose();
+    }
+    let e = SymmetricEigen::new(c);
+    let imin = e.eigenvalues.imin();
+    let v: Vector3<f64> = e.eigenvectors.column(imin).into_owned();
+    v.try_normalize(1e-12)
+}

@@ -1,0 +1,458 @@
+//! Point-to-plane ICP on SE(3) with the paper's three correspondence gates
+//! (section 3): point distance (eq. 1, with a shrinking schedule), cosine of
+//! the angle between normals (eq. 2), colour L1 distance
+//! `|R1-R2|+|G1-G2|+|B1-B2|` (eq. 3).
+//!
+//! Owns: correspondence search (nearest neighbour in a kiddo k-d tree over
+//! the target, in parallel with rayon), the gates, Gauss-Newton steps, the
+//! convergence test, the statistics and the pose covariance. Does not own:
+//! where the clouds come from ([`super::cloud`], [`super::model`]) or the
+//! filtering over time ([`super::ekf`]).
+//!
+//! Every iteration, for the current `target_from_source = (R, t)`, each
+//! source point `p` is mapped to `p' = R p + t`, its nearest target point `q`
+//! (normal `n`) is found, and the pair is rejected when
+//! 1. `|p' - q| > d_k`, with `d_k = max(min_distance, max_distance * distance_shrink^k)`
+//!    at iteration `k` (eq. 1);
+//! 2. `cos(angle(R n_p, n)) < normal_cos` (eq. 2; with `normals_oriented =
+//!    false` the absolute value of the cosine is used, for normals whose sign
+//!    is unknown);
+//! 3. `|r_p - r_q| + |g_p - g_q| + |b_p - b_q| > color_l1`, channels in
+//!    `[0, 1]`, so the bound is in `[0, 3]` (eq. 3).
+//!
+//! Gates 2 and 3 are off when their bound is `None`. The inliers give the
+//! point-to-plane residuals `r = n . (p' - q)`; one Gauss-Newton step solves
+//! `H x = -g` for `x = (dt, dtheta)` and updates `R <- exp(dtheta) R`,
+//! `t <- t + dt` (rotation about the source origin's image, so `dt` is the
+//! translation error itself and the covariance reads directly in the
+//! filter's coordinates). It stops when the step is below both tolerances
+//! and `d_k` has reached its floor, or after `max_iterations`.
+//!
+//! The covariance is `sigma^2 H^-1` at the last linearisation, with
+//! `sigma^2 = sum r^2 / (inliers - 6)`, in the order
+//! `(tx, ty, tz, rx, ry, rz)` of the perturbation
+//! `target_from_source_true = (exp(dtheta) R, t + dt)`. Statistics
+//! (inliers, fitness, RMSE, gate counts) are those of the last linearisation.
+
+use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+use rayon::prelude::*;
+
+use super::cloud::{to_f64, PointCloud, Tree};
+
+/// Parameters of [`register`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct IcpParams {
+    /// Distance gate (eq. 1) at the first iteration, metres.
+    pub max_distance: f64,
+    /// Floor of the shrinking distance gate, metres.
+    pub min_distance: f64,
+    /// Factor applied to the distance gate after every iteration (1 = fixed gate).
+    pub distance_shrink: f64,
+    /// Normal gate (eq. 2): least cosine of the angle between the normals (`None`: off).
+    pub normal_cos: Option<f64>,
+    /// Whether both clouds' normals are oriented consistently (outward, or
+    /// toward the camera); when false the normal gate uses `|cos|`.
+    pub normals_oriented: bool,
+    /// Colour gate (eq. 3): largest L1 distance of RGB in `[0, 1]` (`None`: off).
+    pub color_l1: Option<f64>,
+    /// Iteration cap.
+    pub max_iterations: usize,
+    /// Stop when the translation step is below this (metres) ...
+    pub translation_tolerance: f64,
+    /// ... and the rotation step below this (radians).
+    pub rotation_tolerance: f64,
+}
+
+impl Default for IcpParams {
+    fn default() -> Self {
+        IcpParams {
+            max_distance: 0.015,
+            min_distance: 0.005,
+            distance_shrink: 0.7,
+            normal_cos: None,
+            normals_oriented: true,
+            color_l1: None,
+            max_iterations: 50,
+            translation_tolerance: 1e-5,
+            rotation_tolerance: 1e-5,
+        }
+    }
+}
+
+/// Why a registration could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IcpError {
+    /// The source cloud has no points.
+    #[error("source cloud is empty")]
+    EmptySource,
+    /// The target cloud has no points.
+    #[error("target cloud is empty")]
+    EmptyTarget,
+    /// Point-to-plane needs target normals.
+    #[error("target cloud has no normals (point-to-plane needs them)")]
+    TargetWithoutNormals,
+    /// A gate is on but a cloud lacks what it compares.
+    #[error("the {gate} gate is on but the {cloud} cloud has no {what}")]
+    GateInput {
+        /// `normal` or `colour`.
+        gate: &'static str,
+        /// `source` or `target`.
+        cloud: &'static str,
+        /// `normals` or `colours`.
+        what: &'static str,
+    },
+    /// Fewer than 6 correspondences survived the gates.
+    #[error("only {inliers} correspondences passed the gates at iteration {iteration} (6 needed): the initial pose is too far off or the gates too tight")]
+    TooFewCorrespondences {
+        /// 0-based iteration.
+        iteration: usize,
+        /// Correspondences that passed.
+        inliers: usize,
+    },
+    /// A parameter is out of its range.
+    #[error("bad ICP parameter: {0}")]
+    BadParameter(String),
+    /// A cloud's arrays disagree in length.
+    #[error("{0}")]
+    Cloud(#[from] super::cloud::CloudError),
+}
+
+/// A target cloud prepared for registration: points with normals (and
+/// colours) plus the k-d tree over them. Build once, register many times.
+#[derive(Debug)]
+pub struct IcpTarget {
+    cloud: PointCloud,
+    tree: Tree,
+}
+
+impl IcpTarget {
+    /// Prepares a target; it must have normals.
+    pub fn new(cloud: PointCloud) -> Result<Self, IcpError> {
+        cloud.validate()?;
+        if cloud.is_empty() {
+            return Err(IcpError::EmptyTarget);
+        }
+        if cloud.normals.is_none() {
+            return Err(IcpError::TargetWithoutNormals);
+        }
+        let tree = cloud.tree();
+        Ok(IcpTarget { cloud, tree })
+    }
+
+    /// The target cloud.
+    pub fn cloud(&self) -> &PointCloud {
+        &self.cloud
+    }
+}
+
+/// Correspondences rejected by each gate at the last iteration.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct GateCounts {
+    /// Rejected by the point distance (eq. 1).
+    pub distance: usize,
+    /// Rejected by the normal angle (eq. 2).
+    pub normal: usize,
+    /// Rejected by the colour distance (eq. 3).
+    pub color: usize,
+}
+
+/// The outcome of [`register`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct IcpResult {
+    /// The estimated pose mapping source points into the target frame.
+    pub target_from_source: Isometry3<f64>,
+    /// Gauss-Newton steps taken.
+    pub iterations: usize,
+    /// Whether the step tolerances were met before the iteration cap.
+    pub converged: bool,
+    /// Correspondences that passed all gates.
+    pub inliers: usize,
+    /// `inliers / source points`.
+    pub fitness: f64,
+    /// Root mean square point-to-point distance of the inliers, metres (as Open3D).
+    pub inlier_rmse: f64,
+    /// Root mean square point-to-plane residual of the inliers, metres.
+    pub plane_rmse: f64,
+    /// `sigma^2 H^-1`, order `(tx, ty, tz, rx, ry, rz)` (see the module doc).
+    pub covariance: Matrix6<f64>,
+    /// Distance gate at the last iteration, metres.
+    pub final_max_distance: f64,
+    /// What each gate rejected at the last iteration.
+    pub rejected: GateCounts,
+}
+
+/// Per-chunk sums of one iteration.
+#[derive(Clone, Copy)]
+struct Acc {
+    h: [f64; 21],
+    g: [f64; 6],
+    r2: f64,
+    d2: f64,
+    n: usize,
+    rej: [usize; 3],
+}
+
+impl Acc {
+    fn zero() -> Self {
+        Acc {
+            h: [0.0; 21],
+            g: [0.0; 6],
+            r2: 0.0,
+            d2: 0.0,
+            n: 0,
+            rej: [0; 3],
+        }
+    }
+    fn add(mut self, o: Acc) -> Acc {
+        for k in 0..21 {
+            self.h[k] += o.h[k];
+        }
+        for k in 0..6 {
+            self.g[k] += o.g[k];
+        }
+        self.r2 += o.r2;
+        self.d2 += o.d2;
+        self.n += o.n;
+        for k in 0..3 {
+            self.rej[k] += o.rej[k];
+        }
+        self
+    }
+}
+
+/// Registers `source` onto `target` by point-to-plane ICP, starting from
+/// `init` (a `target_from_source` guess: the previous frame's pose or the
+/// filter's prediction). See the module doc for the gates and the stop rule.
+pub fn register(
+    source: &PointCloud,
+    target: &IcpTarget,
+    init: &Isometry3<f64>,
+    params: &IcpParams,
+) -> Result<IcpResult, IcpError> {
+    source.validate()?;
+    if source.is_empty() {
+        return Err(IcpError::EmptySource);
+    }
+    check_params(params)?;
+    let tgt = &target.cloud;
+    let t_normals = tgt.normals.as_deref().ok_or(IcpError::TargetWithoutNormals)?;
+    let s_normals = match params.normal_cos {
+        Some(_) => Some(source.normals.as_deref().ok_or(IcpError::GateInput {
+            gate: "normal",
+            cloud: "source",
+            what: "normals",
+        })?),
+        None => None,
+    };
+    let colours = match params.color_l1 {
+        Some(_) => {
+            let s = source.colors.as_deref().ok_or(IcpError::GateInput {
+                gate: "colour",
+                cloud: "source",
+                what: "colours",
+            })?;
+            let t = tgt.colors.as_deref().ok_or(IcpError::GateInput {
+                gate: "colour",
+                cloud: "target",
+                what: "colours",
+            })?;
+            Some((s, t))
+        }
+        None => None,
+    };
+    let normal_cos = params.normal_cos.unwrap_or(-2.0);
+    let color_l1 = params.color_l1.unwrap_or(f64::INFINITY) as f32;
+    let oriented = params.normals_oriented;
+
+    let mut rot: UnitQuaternion<f64> = init.rotation;
+    let mut t: Vector3<f64> = init.translation.vector;
+    let n_src = source.len();
+    let mut last = Acc::zero();
+    let mut gate = params.max_distance;
+    let mut iterations = 0;
+    let mut converged = false;
+    for k in 0..params.max_iterations.max(1) {
+        gate = (params.max_distance * params.distance_shrink.powi(k as i32))
+            .max(params.min_distance.min(params.max_distance));
+        let gate2 = (gate * gate) as f32;
+        let r: Matrix3<f32> = rot.to_rotation_matrix().matrix().cast::<f32>();
+        let tf: Vector3<f32> = t.cast::<f32>();
+        let acc = (0..n_src)
+            .into_par_iter()
+            .with_min_len(2048)
+            .fold(Acc::zero, |mut acc, i| {
+                let p = source.points[i];
+                let rp = r * nalgebra::Vector3::new(p[0], p[1], p[2]);
+                let pt = rp + tf;
+                let nn = target
+                    .tree
+                    .nearest_one::<kiddo::SquaredEuclidean>(&[pt.x, pt.y, pt.z]);
+                if nn.distance > gate2 {
+                    acc.rej[0] += 1;
+                    return acc;
+                }
+                let j = nn.item as usize;
+                let nq = t_normals[j];
+                if let Some(sn) = s_normals {
+                    let ns = r * nalgebra::Vector3::new(sn[i][0], sn[i][1], sn[i][2]);
+                    let c = (ns.x * nq[0] + ns.y * nq[1] + ns.z * nq[2]) as f64;
+                    let c = if oriented { c } else { c.abs() };
+                    if c < normal_cos {
+                        acc.rej[1] += 1;
+                        return acc;
+                    }
+                }
+                if let Some((sc, tc)) = colours {
+                    let (a, b) = (sc[i], tc[j]);
+                    let l1 = (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs();
+                    if l1 > color_l1 {
+                        acc.rej[2] += 1;
+                        return acc;
+                    }
+                }
+                let q = tgt.points[j];
+                let n = Vector3::new(nq[0] as f64, nq[1] as f64, nq[2] as f64);
+                let d = Vector3::new(
+                    (pt.x - q[0]) as f64,
+                    (pt.y - q[1]) as f64,
+                    (pt.z - q[2]) as f64,
+                );
+                let res = n.dot(&d);
+                let lever = Vector3::new(rp.x as f64, rp.y as f64, rp.z as f64);
+                let c = lever.cross(&n);
+                let jac = [n.x, n.y, n.z, c.x, c.y, c.z];
+                let mut m = 0;
+                for a in 0..6 {
+                    for b in a..6 {
+                        acc.h[m] += jac[a] * jac[b];
+                        m += 1;
+                    }
+                    acc.g[a] += jac[a] * res;
+                }
+                acc.r2 += res * res;
+                acc.d2 += nn.distance as f64;
+                acc.n += 1;
+                acc
+            })
+            .reduce(Acc::zero, Acc::add);
+        if acc.n < 6 {
+            return Err(IcpError::TooFewCorrespondences {
+                iteration: k,
+                inliers: acc.n,
+            });
+        }
+        last = acc;
+        iterations = k + 1;
+        let h = unpack(&acc.h);
+        let g = Vector6::from_column_slice(&acc.g);
+        let x = solve(&h, &(-g));
+        let dt = Vector3::new(x[0], x[1], x[2]);
+        let dth = Vector3::new(x[3], x[4], x[5]);
+        rot = UnitQuaternion::from_scaled_axis(dth) * rot;
+        t += dt;
+        let at_floor = gate <= params.min_distance.min(params.max_distance) * (1.0 + 1e-12);
+        if dt.norm() < params.translation_tolerance
+            && dth.norm() < params.rotation_tolerance
+            && at_floor
+        {
+            converged = true;
+            break;
+        }
+    }
+    let h = unpack(&last.h);
+    let dof = (last.n as f64 - 6.0).max(1.0);
+    let sigma2 = last.r2 / dof;
+    let covariance = inverse(&h) * sigma2;
+    Ok(IcpResult {
+        target_from_source: Isometry3::from_parts(Translation3::from(t), rot),
+        iterations,
+        converged,
+        inliers: last.n,
+        fitness: last.n as f64 / n_src as f64,
+        inlier_rmse: (last.d2 / last.n as f64).sqrt(),
+        plane_rmse: (last.r2 / last.n as f64).sqrt(),
+        covariance,
+        final_max_distance: gate,
+        rejected: GateCounts {
+            distance: last.rej[0],
+            normal: last.rej[1],
+            color: last.rej[2],
+        },
+    })
+}
+
+fn check_params(p: &IcpParams) -> Result<(), IcpError> {
+    let bad = |m: String| Err(IcpError::BadParameter(m));
+    if !(p.max_distance > 0.0 && p.max_distance.is_finite()) {
+        return bad(format!("max distance {} m must be positive", p.max_distance));
+    }
+    if !(p.min_distance >= 0.0) {
+        return bad(format!("min distance {} m must be >= 0", p.min_distance));
+    }
+    if !(p.distance_shrink > 0.0 && p.distance_shrink <= 1.0) {
+        return bad(format!("distance shrink {} must be in (0, 1]", p.distance_shrink));
+    }
+    if let Some(c) = p.normal_cos {
+        if !(-1.0..=1.0).contains(&c) {
+            return bad(format!("normal cosine {c} must be in [-1, 1]"));
+        }
+    }
+    if let Some(c) = p.color_l1 {
+        if !(c >= 0.0) {
+            return bad(format!("colour L1 bound {c} must be >= 0"));
+        }
+    }
+    if !(p.translation_tolerance >= 0.0 && p.rotation_tolerance >= 0.0) {
+        return bad("tolerances must be >= 0".into());
+    }
+    Ok(())
+}
+
+fn unpack(u: &[f64; 21]) -> Matrix6<f64> {
+    let mut h = Matrix6::zeros();
+    let mut m = 0;
+    for a in 0..6 {
+        for b in a..6 {
+            h[(a, b)] = u[m];
+            h[(b, a)] = u[m];
+            m += 1;
+        }
+    }
+    h
+}
+
+/// Solves `H x = b` by Cholesky; a rank-deficient `H` (an unobservable
+/// direction, e.g. the rotation of a sphere) gets a tiny Levenberg damping
+/// so that the step in that direction is zero instead of arbitrary.
+fn solve(h: &Matrix6<f64>, b: &Vector6<f64>) -> Vector6<f64> {
+    damped(h).cholesky().map(|c| c.solve(b)).unwrap_or_else(Vector6::zeros)
+}
+
+fn inverse(h: &Matrix6<f64>) -> Matrix6<f64> {
+    damped(h)
+        .cholesky()
+        .map(|c| c.inverse())
+        .unwrap_or_else(|| Matrix6::identity() * f64::INFINITY)
+}
+
+fn damped(h: &Matrix6<f64>) -> Matrix6<f64> {
+    let scale = h.trace() / 6.0;
+    let mut d = *h;
+    for k in 0..6 {
+        d[(k, k)] += 1e-9 * scale + 1e-300;
+    }
+    d
+}
+
+/// Translation (metres) and rotation (radians) between two poses: the
+/// error of `estimate` against `truth`, as the peer harness computes it.
+pub fn pose_error(estimate: &Isometry3<f64>, truth: &Isometry3<f64>) -> (f64, f64) {
+    let dt = (estimate.translation.vector - truth.translation.vector).norm();
+    let dr = (estimate.rotation.inverse() * truth.rotation).angle();
+    (dt, dr)
+}
+
+/// Convenience: the point of the source cloud `i` moved into the target frame.
+pub fn map_point(target_from_source: &Isometry3<f64>, p: &[f32; 3]) -> Vector3<f64> {
+    (target_from_source * nalgebra::Point3::from(to_f64(p))).coords
+}

@@ -1,0 +1,19 @@
+//! Perception (paper section 3): from an RGB-D crop to a filtered object pose.
+//!
+//! Owns: coloured point clouds from depth images and their preprocessing
+//! ([`cloud`]), the object's model cloud and its camera-visible part
+//! ([`model`]), point-to-plane ICP with the paper's three correspondence
+//! gates ([`icp`]), the constant-velocity pose filter on SE(3) ([`ekf`]), and
+//! the PLY point-cloud file boundary ([`cloud_io`], the only file here that
+//! touches the file system). Does not own: the CNN detector (a later
+//! `perception::detector`), recordings, or anything about grasps.
+//!
+//! Frames: clouds made from images are in the camera optical frame (z
+//! forward, x right, y down); poses are `Isometry3<f64>` named `a_from_b`
+//! (maps points in b to a), e.g. `camera_from_object`.
+
+pub mod cloud;
+pub mod cloud_io;
+//EKF pub mod ekf;
+pub mod icp;
+pub mod model;
