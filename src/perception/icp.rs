@@ -38,6 +38,7 @@ use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector
 use rayon::prelude::*;
 
 use super::cloud::{to_f64, PointCloud, Tree};
+use super::nn_grid::ClosestPointGrid;
 
 /// Parameters of [`register`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -123,6 +124,7 @@ pub enum IcpError {
 pub struct IcpTarget {
     cloud: PointCloud,
     tree: Tree,
+    grid: Option<ClosestPointGrid>,
 }
 
 impl IcpTarget {
@@ -136,7 +138,33 @@ impl IcpTarget {
             return Err(IcpError::TargetWithoutNormals);
         }
         let tree = cloud.tree();
-        Ok(IcpTarget { cloud, tree })
+        Ok(IcpTarget {
+            cloud,
+            tree,
+            grid: None,
+        })
+    }
+
+    /// Prepares a target whose correspondences come from a
+    /// [`ClosestPointGrid`] (voxel side `voxel`, band `band` metres, at most
+    /// 16 M voxels) instead of the k-d tree: a slower preparation (tens of
+    /// milliseconds for an object) and much faster iterations, for a target
+    /// registered against many times (the object model in tracking).
+    /// Registrations must use `max_distance <= band`.
+    pub fn with_grid(cloud: PointCloud, voxel: f64, band: f64) -> Result<Self, IcpError> {
+        if !(voxel > 0.0 && band > 0.0 && voxel.is_finite() && band.is_finite()) {
+            return Err(IcpError::BadParameter(format!(
+                "grid voxel {voxel} m and band {band} m must be positive"
+            )));
+        }
+        let mut t = IcpTarget::new(cloud)?;
+        t.grid = Some(ClosestPointGrid::build(&t.cloud.points, voxel, band, 16 << 20));
+        Ok(t)
+    }
+
+    /// The closest-point grid, when the target was prepared with one.
+    pub fn grid(&self) -> Option<&ClosestPointGrid> {
+        self.grid.as_ref()
     }
 
     /// The target cloud.
@@ -263,7 +291,21 @@ pub fn register(
     let normal_cos = params.normal_cos.unwrap_or(-2.0);
     let color_l1 = params.color_l1.unwrap_or(f64::INFINITY) as f32;
     let oriented = params.normals_oriented;
+    if let Some(g) = &target.grid {
+        if params.max_distance > g.band() {
+            return Err(IcpError::BadParameter(format!(
+                "max distance {} m exceeds the target grid's band {} m",
+                params.max_distance,
+                g.band()
+            )));
+        }
+    }
+    let grid = target.grid.as_ref();
 
+    // Visit the source in Morton (Z-curve) order of its points: neighbouring
+    // queries then touch neighbouring memory in the tree or grid, which
+    // matters more than anything else for speed on shuffled input.
+    let order = morton_order(&source.points);
     let mut rot: UnitQuaternion<f64> = init.rotation;
     let mut t: Vector3<f64> = init.translation.vector;
     let n_src = source.len();
@@ -277,21 +319,34 @@ pub fn register(
         let gate2 = (gate * gate) as f32;
         let r: Matrix3<f32> = rot.to_rotation_matrix().matrix().cast::<f32>();
         let tf: Vector3<f32> = t.cast::<f32>();
-        let acc = (0..n_src)
-            .into_par_iter()
-            .with_min_len(2048)
-            .fold(Acc::zero, |mut acc, i| {
+        let acc = order
+            .par_chunks(1024)
+            .map(|chunk| {
+                let mut acc = Acc::zero();
+                for &i in chunk {
+                let i = i as usize;
                 let p = source.points[i];
                 let rp = r * nalgebra::Vector3::new(p[0], p[1], p[2]);
                 let pt = rp + tf;
-                let nn = target
-                    .tree
-                    .nearest_one::<kiddo::SquaredEuclidean>(&[pt.x, pt.y, pt.z]);
-                if nn.distance > gate2 {
+                let query = [pt.x, pt.y, pt.z];
+                let (j, dist2) = match grid {
+                    Some(g) => match g.lookup(&query) {
+                        Some(j) => {
+                            let q = tgt.points[j as usize];
+                            let d2 = (pt.x - q[0]).powi(2) + (pt.y - q[1]).powi(2) + (pt.z - q[2]).powi(2);
+                            (j as usize, d2)
+                        }
+                        None => (0, f32::INFINITY),
+                    },
+                    None => {
+                        let nn = target.tree.nearest_one::<kiddo::SquaredEuclidean>(&query);
+                        (nn.item as usize, nn.distance)
+                    }
+                };
+                if dist2 > gate2 {
                     acc.rej[0] += 1;
-                    return acc;
+                    continue;
                 }
-                let j = nn.item as usize;
                 let nq = t_normals[j];
                 if let Some(sn) = s_normals {
                     let ns = r * nalgebra::Vector3::new(sn[i][0], sn[i][1], sn[i][2]);
@@ -299,7 +354,7 @@ pub fn register(
                     let c = if oriented { c } else { c.abs() };
                     if c < normal_cos {
                         acc.rej[1] += 1;
-                        return acc;
+                        continue;
                     }
                 }
                 if let Some((sc, tc)) = colours {
@@ -307,7 +362,7 @@ pub fn register(
                     let l1 = (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs();
                     if l1 > color_l1 {
                         acc.rej[2] += 1;
-                        return acc;
+                        continue;
                     }
                 }
                 let q = tgt.points[j];
@@ -330,8 +385,9 @@ pub fn register(
                     acc.g[a] += jac[a] * res;
                 }
                 acc.r2 += res * res;
-                acc.d2 += nn.distance as f64;
+                acc.d2 += dist2 as f64;
                 acc.n += 1;
+                }
                 acc
             })
             .reduce(Acc::zero, Acc::add);
@@ -379,6 +435,38 @@ pub fn register(
             color: last.rej[2],
         },
     })
+}
+
+/// Indices of `points` sorted by the Morton code of their coordinates
+/// quantised to 2^10 steps over the bounding box.
+fn morton_order(points: &[[f32; 3]]) -> Vec<u32> {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let scale = [0, 1, 2].map(|k| 1023.0 / (hi[k] - lo[k]).max(1e-9));
+    let spread = |v: u32| -> u64 {
+        let mut x = v as u64 & 0x3ff;
+        x = (x | (x << 16)) & 0x0300_00ff;
+        x = (x | (x << 8)) & 0x0300_f00f;
+        x = (x | (x << 4)) & 0x030c_30c3;
+        x = (x | (x << 2)) & 0x0924_9249;
+        x
+    };
+    let mut keyed: Vec<(u64, u32)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let q = [0, 1, 2].map(|k| ((p[k] - lo[k]) * scale[k]).clamp(0.0, 1023.0) as u32);
+            (spread(q[0]) | (spread(q[1]) << 1) | (spread(q[2]) << 2), i as u32)
+        })
+        .collect();
+    keyed.sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
 }
 
 fn check_params(p: &IcpParams) -> Result<(), IcpError> {

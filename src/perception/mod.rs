@@ -3,7 +3,7 @@
 //! Owns: coloured point clouds from depth images and their preprocessing
 //! ([`cloud`]), the object's model cloud and its camera-visible part
 //! ([`model`]), point-to-plane ICP with the paper's three correspondence
-//! gates ([`icp`]), the constant-velocity pose filter on SE(3) ([`ekf`]), and
+//! gates ([`icp`]) and its closest-point grid ([`nn_grid`]), the constant-velocity pose filter on SE(3) ([`ekf`]), and
 //! the PLY point-cloud file boundary ([`cloud_io`], the only file here that
 //! touches the file system). Does not own: the CNN detector (a later
 //! `perception::detector`), recordings, or anything about grasps.
@@ -17,3 +17,4 @@ pub mod cloud_io;
 //EKF pub mod ekf;
 pub mod icp;
 pub mod model;
+pub mod nn_grid;

@@ -45,6 +45,10 @@ pub struct Args {
     /// Neighbours for normal estimation when a cloud has no normals.
     #[arg(long, default_value_t = 10)]
     normal_k: usize,
+    /// Find correspondences with a closest-point grid of this voxel size (metres)
+    /// over the target instead of the k-d tree (prepare once, fast iterations).
+    #[arg(long)]
+    grid_voxel: Option<f64>,
     /// Run the registration (with its preparation) this many times and report the median time.
     #[arg(long, default_value_t = 1)]
     repeat: usize,
@@ -129,6 +133,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let mut times = Vec::with_capacity(a.repeat);
     let mut prep_times = Vec::with_capacity(a.repeat);
     let mut result = None;
+    let mut prepared_voxel = None;
     for _ in 0..a.repeat {
         let t1 = Instant::now();
         let mut source = src.cloud.clone();
@@ -141,13 +146,18 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             estimate_normals(&mut target, a.normal_k, &viewpoint)
                 .with_context(|| format!("{}", a.target.display()))?;
         }
-        let prepared = IcpTarget::new(target).with_context(|| format!("{}", a.target.display()))?;
+        let prepared = match a.grid_voxel {
+            Some(v) => IcpTarget::with_grid(target, v, a.max_distance),
+            None => IcpTarget::new(target),
+        }
+        .with_context(|| format!("{}", a.target.display()))?;
         let t2 = Instant::now();
         let r = register(&source, &prepared, &init, &params).with_context(|| {
             format!("registering {} onto {}", a.source.display(), a.target.display())
         })?;
         times.push(t1.elapsed().as_secs_f64());
         prep_times.push((t2 - t1).as_secs_f64());
+        prepared_voxel = prepared.grid().map(|g| g.voxel());
         result = Some(r);
     }
     let Some(r) = result else {
@@ -197,6 +207,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "rejected": r.rejected,
             "covariance_txyz_rxyz": cov,
             "params": params,
+            "correspondences": if a.grid_voxel.is_some() { "grid" } else { "kd-tree" },
+            "grid_voxel_m": prepared_voxel,
             "repeat": a.repeat,
             "read_s": read_s,
             "prep_s": prep_s,

@@ -1,0 +1,186 @@
+//! A closest-point grid: a dense voxel grid over a cloud's bounding box
+//! (grown by a band), each voxel holding the index of the cloud point
+//! nearest to the voxel's centre, or none when no point lies within the
+//! band. A query is one array lookup, so a registration against a fixed
+//! target (the object model, prepared once per object) spends nanoseconds
+//! per correspondence instead of a k-d tree descent.
+//!
+//! Owns: building the grid (seeding each point's voxel, then one forward and
+//! one backward raster pass of vector propagation over the 13 causal
+//! neighbours each, as in Danielsson's / 8SSEDT distance transforms) and the
+//! lookup. Does not own: exact nearest neighbours (see
+//! [`super::cloud::Tree`]): the answer is the nearest point to the query's
+//! voxel centre as found by propagation, which can differ from the exact
+//! nearest neighbour of the query by up to about one voxel diagonal; for
+//! point-to-plane residuals on a surface sampled no finer than the voxel,
+//! the difference is a neighbouring sample on the same local plane.
+
+const NONE: u32 = u32::MAX;
+
+/// See the module doc.
+#[derive(Debug, Clone)]
+pub struct ClosestPointGrid {
+    origin: [f32; 3],
+    voxel: f32,
+    inv_voxel: f32,
+    dims: [usize; 3],
+    band: f64,
+    cells: Vec<u32>,
+}
+
+impl ClosestPointGrid {
+    /// Builds the grid over `points` with voxels of side `voxel` metres
+    /// (enlarged if the grid would exceed `max_cells` voxels) and a band of
+    /// `band` metres around the points. Empty input gives an empty grid.
+    pub fn build(points: &[[f32; 3]], voxel: f64, band: f64, max_cells: usize) -> Self {
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for p in points {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        if points.is_empty() {
+            return ClosestPointGrid {
+                origin: [0.0; 3],
+                voxel: voxel as f32,
+                inv_voxel: 1.0 / voxel as f32,
+                dims: [0; 3],
+                band,
+                cells: Vec::new(),
+            };
+        }
+        let pad = band + voxel;
+        let ext: [f64; 3] = [0, 1, 2].map(|k| (hi[k] - lo[k]) as f64 + 2.0 * pad);
+        let vol = ext[0] * ext[1] * ext[2];
+        let h = voxel.max((vol / max_cells.max(1) as f64).cbrt() * 1.0001);
+        let dims = ext.map(|e| (e / h).ceil() as usize + 1);
+        let origin = [0, 1, 2].map(|k| (lo[k] as f64 - pad) as f32);
+        let mut g = ClosestPointGrid {
+            origin,
+            voxel: h as f32,
+            inv_voxel: (1.0 / h) as f32,
+            dims,
+            band,
+            cells: vec![NONE; dims[0] * dims[1] * dims[2]],
+        };
+        let [nx, ny, nz] = dims;
+        let centre = |x: usize, y: usize, z: usize| -> [f32; 3] {
+            [
+                origin[0] + (x as f32 + 0.5) * h as f32,
+                origin[1] + (y as f32 + 0.5) * h as f32,
+                origin[2] + (z as f32 + 0.5) * h as f32,
+            ]
+        };
+        let d2 = |a: &[f32; 3], b: &[f32; 3]| {
+            (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+        };
+        // Seeds.
+        for (i, p) in points.iter().enumerate() {
+            let Some(c) = g.cell_of(p) else { continue };
+            let (x, y, z) = (c % nx, (c / nx) % ny, c / (nx * ny));
+            let cur = g.cells[c];
+            if cur == NONE || d2(p, &centre(x, y, z)) < d2(&points[cur as usize], &centre(x, y, z)) {
+                g.cells[c] = i as u32;
+            }
+        }
+        let band2 = ((band + h * 0.8660254) as f32).powi(2);
+        // The 13 neighbours that precede a voxel in raster order (z, y, x).
+        let mut causal = Vec::with_capacity(13);
+        for dz in -1i64..=0 {
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    if dz < 0 || (dz == 0 && dy < 0) || (dz == 0 && dy == 0 && dx < 0) {
+                        causal.push((dx, dy, dz));
+                    }
+                }
+            }
+        }
+        for backward in [false, true] {
+            let sign = if backward { -1 } else { 1 };
+            for zi in 0..nz {
+                let z = if backward { nz - 1 - zi } else { zi };
+                for yi in 0..ny {
+                    let y = if backward { ny - 1 - yi } else { yi };
+                    for xi in 0..nx {
+                        let x = if backward { nx - 1 - xi } else { xi };
+                        let c = (z * ny + y) * nx + x;
+                        let here = centre(x, y, z);
+                        let mut best = g.cells[c];
+                        let mut best_d = if best == NONE {
+                            f32::INFINITY
+                        } else {
+                            d2(&points[best as usize], &here)
+                        };
+                        let mut changed = false;
+                        for &(dx, dy, dz) in &causal {
+                            let (xx, yy, zz) =
+                                (x as i64 + sign * dx, y as i64 + sign * dy, z as i64 + sign * dz);
+                            if xx < 0
+                                || yy < 0
+                                || zz < 0
+                                || xx >= nx as i64
+                                || yy >= ny as i64
+                                || zz >= nz as i64
+                            {
+                                continue;
+                            }
+                            let j = g.cells[(zz as usize * ny + yy as usize) * nx + xx as usize];
+                            if j == NONE || j == best {
+                                continue;
+                            }
+                            let d = d2(&points[j as usize], &here);
+                            if d < best_d && d <= band2 {
+                                best = j;
+                                best_d = d;
+                                changed = true;
+                            }
+                        }
+                        if changed {
+                            g.cells[c] = best;
+                        }
+                    }
+                }
+            }
+        }
+        g
+    }
+
+    #[inline]
+    fn cell_of(&self, q: &[f32; 3]) -> Option<usize> {
+        let mut idx = [0usize; 3];
+        for k in 0..3 {
+            let f = (q[k] - self.origin[k]) * self.inv_voxel;
+            if !(f >= 0.0) || f >= self.dims[k] as f32 {
+                return None;
+            }
+            idx[k] = f as usize;
+        }
+        Some((idx[2] * self.dims[1] + idx[1]) * self.dims[0] + idx[0])
+    }
+
+    /// The index of the (approximately) nearest point to `q`, `None` outside
+    /// the band.
+    #[inline]
+    pub fn lookup(&self, q: &[f32; 3]) -> Option<u32> {
+        let c = self.cell_of(q)?;
+        let j = self.cells[c];
+        (j != NONE).then_some(j)
+    }
+
+    /// Voxel side actually used, metres.
+    pub fn voxel(&self) -> f64 {
+        self.voxel as f64
+    }
+
+    /// Band around the points within which lookups answer, metres.
+    pub fn band(&self) -> f64 {
+        self.band
+    }
+
+    /// Number of voxels.
+    pub fn cells(&self) -> usize {
+        self.cells.len()
+    }
+}
