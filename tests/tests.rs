@@ -6,4 +6,5 @@ mod cli;
 mod contact;
 mod grasp_db;
 mod mesh;
+mod perception;
 mod util;

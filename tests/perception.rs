@@ -1,0 +1,531 @@
+//! `perception`: closed forms and synthetic cases first (pixels
+//! back-projected by hand, the distortion round trip, crops, voxels,
+//! normals, PLY round trips, ICP on planes and boxes with known transforms,
+//! each gate changing the result where it should), then registration on
+//! clouds made from the real YCB meshes against their ground-truth poses,
+//! the visibility of the model, the EKF's consistency, and the `icp` CLI.
+//! Every expected value is a ground truth or a closed form, never a value
+//! the code produced before.
+
+use std::f64::consts::PI;
+
+use aerograsp::mesh::{self, Units};
+use aerograsp::perception::cloud::{
+    depth_to_cloud, estimate_normals, voxel_downsample, CameraInfo, CloudError, Crop, DepthImage,
+    PixelBox, PointCloud,
+};
+use aerograsp::perception::cloud_io::{parse_ply, ply_bytes, read_ply, write_ply, PlyFormat};
+use aerograsp::perception::icp::{pose_error, register, IcpError, IcpParams, IcpTarget};
+use aerograsp::perception::model::{sample_surface, visible_indices, visible_part, SplitMix64};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+use crate::util::{aerograsp, json, shared_mesh, stderr, subdivided_cube};
+
+// ---------------------------------------------------------------- helpers
+
+fn pose(t: [f64; 3], axis: [f64; 3], deg: f64) -> Isometry3<f64> {
+    let axis = nalgebra::Unit::new_normalize(Vector3::from(axis));
+    Isometry3::from_parts(
+        Translation3::new(t[0], t[1], t[2]),
+        UnitQuaternion::from_axis_angle(&axis, deg.to_radians()),
+    )
+}
+
+fn f32v(v: Vector3<f64>) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+/// Points on a grid over the axis-aligned square face of a box, with the
+/// face's outward normal and a colour.
+fn face_grid(
+    centre: [f64; 3],
+    normal_axis: usize,
+    sign: f64,
+    half: [f64; 2],
+    step: f64,
+    color: [f32; 3],
+    out: &mut PointCloud,
+) {
+    let (a, b) = match normal_axis {
+        0 => (1, 2),
+        1 => (0, 2),
+        _ => (0, 1),
+    };
+    let nu = (2.0 * half[0] / step).round() as i64;
+    let nv = (2.0 * half[1] / step).round() as i64;
+    for i in 0..=nu {
+        for j in 0..=nv {
+            let mut p = Vector3::from(centre);
+            p[a] += -half[0] + i as f64 * step;
+            p[b] += -half[1] + j as f64 * step;
+            let mut n = Vector3::zeros();
+            n[normal_axis] = sign;
+            out.points.push(f32v(p));
+            out.normals.get_or_insert_with(Vec::new).push(f32v(n));
+            out.colors.get_or_insert_with(Vec::new).push(color);
+        }
+    }
+}
+
+/// The visible half of an axis-aligned box of half-sizes `h` seen from
+/// (+x, +y, +z): its three positive faces, sampled every `step`.
+fn box_three_faces(h: [f64; 3], step: f64, color: [f32; 3]) -> PointCloud {
+    let mut c = PointCloud::default();
+    face_grid([h[0], 0.0, 0.0], 0, 1.0, [h[1], h[2]], step, color, &mut c);
+    face_grid([0.0, h[1], 0.0], 1, 1.0, [h[0], h[2]], step, color, &mut c);
+    face_grid([0.0, 0.0, h[2]], 2, 1.0, [h[0], h[1]], step, color, &mut c);
+    c
+}
+
+fn exact_params() -> IcpParams {
+    IcpParams {
+        max_distance: 0.05,
+        min_distance: 0.05,
+        distance_shrink: 1.0,
+        translation_tolerance: 1e-7,
+        rotation_tolerance: 1e-7,
+        max_iterations: 100,
+        // Near the box's edges the nearest target point can lie on the
+        // adjacent face; the normal gate drops those pairs, so the planes
+        // alone decide and the answer is exact.
+        normal_cos: Some(0.9),
+        ..IcpParams::default()
+    }
+}
+
+// ---------------------------------------------------------------- clouds
+
+#[test]
+fn back_projection_matches_hand_computed_pixels() {
+    // 4 x 3 image, fx 500, fy 400, cx 1.5, cy 1: pixel (u, v) at depth z is
+    // ((u - 1.5) z / 500, (v - 1) z / 400, z).
+    let cam = CameraInfo::pinhole(4, 3, 500.0, 400.0, 1.5, 1.0);
+    let mut depth = vec![0u16; 12];
+    depth[4 + 3] = 1000; // (u 3, v 1): (1.5 / 500, 0, 1) = (0.003, 0, 1)
+    depth[8] = 2000; // (u 0, v 2): (-1.5 * 2 / 500, 1 * 2 / 400, 2) = (-0.006, 0.005, 2)
+    let rgb: Vec<u8> = (0..36).map(|i| i as u8 * 7).collect();
+    let c = depth_to_cloud(
+        DepthImage::Millimetres(&depth),
+        Some(&rgb),
+        &cam,
+        &Crop::default(),
+    )
+    .unwrap();
+    assert_eq!(c.len(), 2);
+    let close = |a: [f32; 3], b: [f64; 3]| (0..3).all(|k| (a[k] as f64 - b[k]).abs() < 1e-6);
+    // Row-major order: (3, 1) comes before (0, 2).
+    assert!(close(c.points[0], [0.003, 0.0, 1.0]), "{:?}", c.points[0]);
+    assert!(close(c.points[1], [-0.006, 0.005, 2.0]), "{:?}", c.points[1]);
+    let cols = c.colors.unwrap();
+    let px = 7usize; // (3, 1)
+    assert_eq!(cols[0], [0, 1, 2].map(|k| (3 * px + k) as f32 * 7.0 / 255.0));
+    // Float metres give the same points; NaN and 0 are no reading.
+    let mut dm = vec![f32::NAN; 12];
+    dm[7] = 1.0;
+    dm[8] = 2.0;
+    dm[0] = 0.0;
+    let c2 = depth_to_cloud(DepthImage::Metres(&dm), None, &cam, &Crop::default()).unwrap();
+    assert_eq!(c2.points, c.points);
+    assert!(c2.colors.is_none());
+}
+
+#[test]
+fn distortion_round_trip_and_projection() {
+    let mut cam = CameraInfo::pinhole(640, 480, 615.0, 615.0, 320.0, 240.0);
+    cam.distortion = [-0.28, 0.09, 0.0012, -0.0008, -0.01];
+    // A known value of the plumb-bob model: x = 0.2, y = -0.1, r2 = 0.05.
+    let (xd, yd) = cam.distort(0.2, -0.1);
+    let r2: f64 = 0.05;
+    let radial = 1.0 - 0.28 * r2 + 0.09 * r2 * r2 - 0.01 * r2 * r2 * r2;
+    let ex = 0.2 * radial + 2.0 * 0.0012 * 0.2 * -0.1 + -0.0008 * (r2 + 2.0 * 0.04);
+    let ey = -0.1 * radial + 0.0012 * (r2 + 2.0 * 0.01) + 2.0 * -0.0008 * 0.2 * -0.1;
+    assert!((xd - ex).abs() < 1e-15 && (yd - ey).abs() < 1e-15);
+    let mut worst: f64 = 0.0;
+    for i in -10..=10 {
+        for j in -10..=10 {
+            let (x, y) = (i as f64 * 0.05, j as f64 * 0.04);
+            let (a, b) = cam.distort(x, y);
+            let (u, v) = cam.undistort(a, b);
+            worst = worst.max((u - x).abs().max((v - y).abs()));
+        }
+    }
+    assert!(worst < 1e-10, "undistort(distort(x)) off by {worst}");
+    // back_project then project returns the pixel.
+    for (u, v) in [(0.0, 0.0), (639.0, 479.0), (100.5, 300.25), (320.0, 240.0)] {
+        let p = cam.back_project(u, v, 1.7);
+        assert!((p.z - 1.7).abs() < 1e-12);
+        let (pu, pv) = cam.project(&p).unwrap();
+        assert!((pu - u).abs() < 1e-6 && (pv - v).abs() < 1e-6, "{u},{v} -> {pu},{pv}");
+    }
+}
+
+#[test]
+fn crop_by_box_with_margin_and_depth_range() {
+    let cam = CameraInfo::pinhole(20, 10, 100.0, 100.0, 10.0, 5.0);
+    // Depth = 1 m + 0.1 m * column.
+    let depth: Vec<f32> = (0..200).map(|i| 1.0 + 0.1 * (i % 20) as f32).collect();
+    let crop = Crop {
+        pixel_box: Some(PixelBox {
+            u_min: 5.0,
+            v_min: 2.0,
+            u_max: 9.0,
+            v_max: 6.0,
+        }),
+        margin: 0.25, // 1 px each side: columns 4..=10, rows 1..=7
+        depth_min: 0.0,
+        depth_max: 100.0,
+    };
+    let c = depth_to_cloud(DepthImage::Metres(&depth), None, &cam, &crop).unwrap();
+    assert_eq!(c.len(), 7 * 7);
+    // Depth range keeps columns whose depth is in [1.55, 1.85]: 6, 7, 8.
+    let crop2 = Crop {
+        depth_min: 1.55,
+        depth_max: 1.85,
+        ..crop
+    };
+    let c2 = depth_to_cloud(DepthImage::Metres(&depth), None, &cam, &crop2).unwrap();
+    assert_eq!(c2.len(), 3 * 7);
+    // An empty crop is an error, not an empty cloud.
+    let crop3 = Crop {
+        depth_min: 50.0,
+        ..crop
+    };
+    let e = depth_to_cloud(DepthImage::Metres(&depth), None, &cam, &crop3).unwrap_err();
+    assert!(matches!(e, CloudError::EmptyCrop { .. }), "{e}");
+    assert!(e.to_string().contains("empty crop"));
+    // A wrong-size buffer is an error.
+    let e = depth_to_cloud(DepthImage::Metres(&depth[..10]), None, &cam, &crop).unwrap_err();
+    assert!(matches!(e, CloudError::ImageSize { .. }));
+}
+
+#[test]
+fn voxel_grid_gives_centroids_and_mean_colours() {
+    let mut c = PointCloud::default();
+    // Two voxels of 1 cm: four points in [0, 1 cm)^3, one in [1, 2) cm.
+    for (p, col) in [
+        ([0.001, 0.002, 0.003], [1.0, 0.0, 0.0]),
+        ([0.003, 0.004, 0.005], [0.0, 1.0, 0.0]),
+        ([0.005, 0.006, 0.007], [0.0, 0.0, 1.0]),
+        ([0.007, 0.008, 0.009], [1.0, 1.0, 1.0]),
+        ([0.015, 0.001, 0.001], [0.5, 0.5, 0.5]),
+    ] {
+        c.points.push(p);
+        c.colors.get_or_insert_with(Vec::new).push(col);
+    }
+    let d = voxel_downsample(&c, 0.01).unwrap();
+    assert_eq!(d.len(), 2);
+    let close = |a: [f32; 3], b: [f32; 3]| (0..3).all(|k| (a[k] - b[k]).abs() < 1e-6);
+    assert!(close(d.points[0], [0.004, 0.005, 0.006]), "{:?}", d.points[0]);
+    assert!(close(d.colors.as_ref().unwrap()[0], [0.5, 0.5, 0.5]));
+    assert!(close(d.points[1], [0.015, 0.001, 0.001]));
+}
+
+#[test]
+fn pca_normals_of_a_tilted_plane_face_the_camera() {
+    // Plane through (0, 0, 1) with normal (0.3, 0, -1)/|.|, seen from the origin.
+    let n = Vector3::new(0.3, 0.0, -1.0).normalize();
+    let u = n.cross(&Vector3::y()).normalize();
+    let v = n.cross(&u);
+    let mut c = PointCloud::default();
+    let mut rng = SplitMix64(3);
+    for _ in 0..2000 {
+        let p = Vector3::new(0.0, 0.0, 1.0) + u * (rng.uniform() - 0.5) * 0.2 + v * (rng.uniform() - 0.5) * 0.2;
+        c.points.push(f32v(p));
+    }
+    estimate_normals(&mut c, 10, &Point3::origin()).unwrap();
+    for m in c.normals.unwrap() {
+        let m = Vector3::new(m[0] as f64, m[1] as f64, m[2] as f64);
+        assert!(m.dot(&n) > 0.9999, "{m:?} vs {n:?}");
+    }
+}
+
+#[test]
+fn ply_round_trips_binary_and_ascii_and_counts_nan() {
+    let mut c = box_three_faces([0.02, 0.03, 0.04], 0.01, [0.2, 0.4, 1.0]);
+    c.points[3] = [f32::NAN, 0.0, 0.0];
+    for fmt in [PlyFormat::BinaryLittleEndian, PlyFormat::Ascii] {
+        let back = parse_ply(&ply_bytes(&c, fmt)).unwrap();
+        assert_eq!(back.len(), c.len());
+        assert_eq!(back.normals, c.normals);
+        // Colours go through uchar: 0.2 -> 51 -> 0.2, 0.4 -> 102 -> 0.4.
+        for col in back.colors.as_ref().unwrap() {
+            assert!((col[0] - 0.2).abs() < 1e-6 && (col[1] - 0.4).abs() < 1e-6 && col[2] == 1.0);
+        }
+        let mut back = back;
+        assert_eq!(back.drop_non_finite(), 1);
+        assert_eq!(back.len(), c.len() - 1);
+    }
+    // An Open3D-style header with a face element after the vertices, and a file.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.ply");
+    write_ply(&path, &c, PlyFormat::BinaryLittleEndian).unwrap();
+    assert_eq!(read_ply(&path).unwrap().len(), c.len());
+    let txt = "ply\nformat ascii 1.0\nelement vertex 2\nproperty double x\nproperty double y\nproperty double z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n1 2 3\n4 5 6\n3 0 1 1\n";
+    let p = parse_ply(txt.as_bytes()).unwrap();
+    assert_eq!(p.points, vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]);
+    assert!(p.normals.is_none() && p.colors.is_none());
+    let e = read_ply(&dir.path().join("missing.ply")).unwrap_err();
+    assert!(e.to_string().contains("missing.ply"));
+    assert!(parse_ply(b"ply\nformat binary_big_endian 1.0\nelement vertex 1\nproperty float x\nend_header\n").is_err());
+}
+
+// ---------------------------------------------------------------- ICP, synthetic
+
+#[test]
+fn icp_recovers_a_known_transform_of_a_box_exactly() {
+    // Target: the three visible faces of a box, in the target frame.
+    let target = box_three_faces([0.05, 0.03, 0.02], 0.002, [1.0, 0.0, 0.0]);
+    let truth = pose([0.012, -0.008, 0.005], [0.3, -0.5, 1.0], 6.0); // target_from_source
+    // Source: the same surface sampled on another grid, expressed in the source frame.
+    let src_in_target = box_three_faces([0.05, 0.03, 0.02], 0.0023, [1.0, 0.0, 0.0]);
+    let source = src_in_target.transformed(&truth.inverse());
+    let t = IcpTarget::new(target).unwrap();
+    for grid in [false, true] {
+        let tt = if grid {
+            IcpTarget::with_grid(t.cloud().clone(), 0.001, 0.05).unwrap()
+        } else {
+            IcpTarget::new(t.cloud().clone()).unwrap()
+        };
+        let r = register(&source, &tt, &Isometry3::identity(), &exact_params()).unwrap();
+        let (dt, dr) = pose_error(&r.target_from_source, &truth);
+        // Exact up to the sampling of planes: points lie on the same planes,
+        // so point-to-plane residuals vanish at the truth (edges aside).
+        assert!(dt < 1e-6 && dr < 1e-5, "grid {grid}: {dt} m {dr} rad");
+        assert!(r.converged);
+        assert!(r.fitness > 0.97, "{}", r.fitness);
+    }
+}
+
+#[test]
+fn icp_on_one_plane_fixes_only_what_a_plane_observes() {
+    // Target: the plane z = 0 with normal +z. Source: the same plane lifted
+    // by 7 mm and tilted 2 degrees about x, starting from identity. The
+    // normal offset and the tilt are observable and must vanish; the
+    // in-plane translation and the rotation about z are not, so they stay
+    // where the initial pose put them, and the covariance says so.
+    let mut target = PointCloud::default();
+    face_grid([0.0, 0.0, 0.0], 2, 1.0, [0.05, 0.05], 0.002, [0.5; 3], &mut target);
+    let truth = pose([0.0, 0.0, -0.007], [1.0, 0.0, 0.0], 2.0); // target_from_source
+    let mut src_t = PointCloud::default();
+    face_grid([0.0, 0.0, 0.0], 2, 1.0, [0.04, 0.04], 0.0025, [0.5; 3], &mut src_t);
+    let source = src_t.transformed(&truth.inverse());
+    let t = IcpTarget::new(target).unwrap();
+    let r = register(&source, &t, &Isometry3::identity(), &exact_params()).unwrap();
+    // Every source point must land on z = 0.
+    let worst = source
+        .points
+        .iter()
+        .map(|p| (r.target_from_source * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)).z.abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-6, "{worst}");
+    let c = r.covariance;
+    // tz, rx, ry well determined; tx, ty, rz not (damped: orders of magnitude larger).
+    for (free, fixed) in [(0, 2), (1, 2), (5, 3), (5, 4)] {
+        assert!(c[(free, free)] > 1e3 * c[(fixed, fixed)], "cov {c}");
+    }
+}
+
+#[test]
+fn distance_gate_rejects_a_far_cluster_and_the_schedule_shrinks() {
+    let target = box_three_faces([0.05, 0.03, 0.02], 0.002, [1.0, 0.0, 0.0]);
+    let truth = pose([0.004, 0.003, -0.002], [0.0, 0.0, 1.0], 3.0);
+    let mut src_t = box_three_faces([0.05, 0.03, 0.02], 0.0023, [1.0, 0.0, 0.0]);
+    // A cluster 12 mm above the top face, 40 % as many points as that face.
+    let mut rng = SplitMix64(9);
+    for _ in 0..250 {
+        let p = Vector3::new((rng.uniform() - 0.5) * 0.08, (rng.uniform() - 0.5) * 0.05, 0.032);
+        src_t.points.push(f32v(p));
+        src_t.normals.as_mut().unwrap().push([0.0, 0.0, 1.0]);
+        src_t.colors.as_mut().unwrap().push([1.0, 0.0, 0.0]);
+    }
+    let source = src_t.transformed(&truth.inverse());
+    let t = IcpTarget::new(target).unwrap();
+    let wide = IcpParams {
+        max_distance: 0.03,
+        min_distance: 0.03,
+        ..exact_params()
+    };
+    let shrinking = IcpParams {
+        max_distance: 0.03,
+        min_distance: 0.006,
+        distance_shrink: 0.7,
+        ..exact_params()
+    };
+    let (dt_wide, _) = pose_error(
+        &register(&source, &t, &Isometry3::identity(), &wide).unwrap().target_from_source,
+        &truth,
+    );
+    let r = register(&source, &t, &Isometry3::identity(), &shrinking).unwrap();
+    let (dt, dr) = pose_error(&r.target_from_source, &truth);
+    assert!(dt_wide > 1e-3, "the cluster must pull a 30 mm gate off: {dt_wide}");
+    assert!(dt < 1e-6 && dr < 1e-5, "{dt} {dr}");
+    assert!((r.final_max_distance - 0.006).abs() < 1e-12);
+    assert!(r.rejected.distance >= 250);
+}
+
+#[test]
+fn normal_gate_rejects_a_perpendicular_wall() {
+    // Clutter: a wall of points standing on the top face (normals along x),
+    // within the distance gate of the face. Its points match the top face
+    // with perpendicular normals: the normal gate must drop them.
+    let target = box_three_faces([0.05, 0.03, 0.02], 0.002, [1.0, 0.0, 0.0]);
+    let truth = pose([0.003, -0.002, 0.001], [1.0, 1.0, 0.0], 2.0);
+    let mut src_t = box_three_faces([0.05, 0.03, 0.02], 0.0023, [1.0, 0.0, 0.0]);
+    for i in 0..40 {
+        for j in 0..6 {
+            let p = Vector3::new(-0.02, -0.028 + i as f64 * 0.0014, 0.0205 + j as f64 * 0.0015);
+            src_t.points.push(f32v(p));
+            src_t.normals.as_mut().unwrap().push([1.0, 0.0, 0.0]);
+            src_t.colors.as_mut().unwrap().push([1.0, 0.0, 0.0]);
+        }
+    }
+    let source = src_t.transformed(&truth.inverse());
+    let t = IcpTarget::new(target).unwrap();
+    let p = IcpParams {
+        max_distance: 0.01,
+        min_distance: 0.01,
+        normal_cos: None,
+        ..exact_params()
+    };
+    let off = register(&source, &t, &Isometry3::identity(), &p).unwrap();
+    let on = register(
+        &source,
+        &t,
+        &Isometry3::identity(),
+        &IcpParams {
+            normal_cos: Some(0.8),
+            ..p
+        },
+    )
+    .unwrap();
+    let (dt_off, _) = pose_error(&off.target_from_source, &truth);
+    let (dt_on, dr_on) = pose_error(&on.target_from_source, &truth);
+    assert!(dt_off > 5e-4, "the wall must bias the pose without the gate: {dt_off}");
+    assert!(dt_on < 1e-6 && dr_on < 1e-5, "{dt_on} {dr_on}");
+    assert!(on.rejected.normal >= 200, "{:?}", on.rejected);
+}
+
+#[test]
+fn colour_gate_rejects_a_differently_coloured_layer() {
+    // A green sheet lying 4 mm above the red top face (another object on
+    // it): same normals, within the distance gate; only colour tells it
+    // apart. Gate off: the pose is pulled up; gate on: exact.
+    let target = box_three_faces([0.05, 0.03, 0.02], 0.002, [1.0, 0.0, 0.0]);
+    let truth = pose([-0.003, 0.002, 0.002], [0.2, 1.0, 0.3], 3.0);
+    let mut src_t = box_three_faces([0.05, 0.03, 0.02], 0.0023, [1.0, 0.0, 0.0]);
+    face_grid([0.0, 0.0, 0.024], 2, 1.0, [0.04, 0.025], 0.002, [0.0, 1.0, 0.0], &mut src_t);
+    let source = src_t.transformed(&truth.inverse());
+    let t = IcpTarget::new(target).unwrap();
+    let p = IcpParams {
+        max_distance: 0.01,
+        min_distance: 0.01,
+        ..exact_params()
+    };
+    let off = register(&source, &t, &Isometry3::identity(), &p).unwrap();
+    let on = register(
+        &source,
+        &t,
+        &Isometry3::identity(),
+        &IcpParams {
+            color_l1: Some(0.5),
+            ..p
+        },
+    )
+    .unwrap();
+    let (dt_off, _) = pose_error(&off.target_from_source, &truth);
+    let (dt_on, dr_on) = pose_error(&on.target_from_source, &truth);
+    assert!(dt_off > 1e-3, "the green sheet must pull the pose without the gate: {dt_off}");
+    assert!(dt_on < 1e-6 && dr_on < 1e-5, "{dt_on} {dr_on}");
+    assert!(on.rejected.color > 500, "{:?}", on.rejected);
+    assert_eq!(off.rejected.color, 0);
+}
+
+#[test]
+fn icp_input_errors_are_typed() {
+    let c = box_three_faces([0.05, 0.03, 0.02], 0.01, [1.0, 0.0, 0.0]);
+    assert!(matches!(
+        IcpTarget::new(PointCloud::default()),
+        Err(IcpError::EmptyTarget)
+    ));
+    assert!(matches!(
+        IcpTarget::new(PointCloud::from_points(c.points.clone())),
+        Err(IcpError::TargetWithoutNormals)
+    ));
+    let t = IcpTarget::new(c.clone()).unwrap();
+    let bare = PointCloud::from_points(c.points.clone());
+    let e = register(
+        &bare,
+        &t,
+        &Isometry3::identity(),
+        &IcpParams {
+            color_l1: Some(0.3),
+            ..IcpParams::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, IcpError::GateInput { .. }), "{e}");
+    let far = c.transformed(&pose([1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.0));
+    let e = register(&far, &t, &Isometry3::identity(), &IcpParams::default()).unwrap_err();
+    assert!(matches!(e, IcpError::TooFewCorrespondences { .. }), "{e}");
+    assert!(matches!(
+        register(&PointCloud::default(), &t, &Isometry3::identity(), &IcpParams::default()),
+        Err(IcpError::EmptySource)
+    ));
+}
+
+// ---------------------------------------------------------------- model visibility
+
+#[test]
+fn only_the_front_face_of_a_cube_is_visible_head_on() {
+    let cube = subdivided_cube(0.05, 4);
+    let model = sample_surface(&cube, 6000, 1, |_| [1.0; 3]).unwrap();
+    // Camera 0.5 m in front of the +z face, looking at it: camera z = -object z.
+    let cam = CameraInfo::pinhole(640, 480, 600.0, 600.0, 320.0, 240.0);
+    let camera_from_object = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 0.5),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI),
+    );
+    let vis = visible_part(&model, &cam, &camera_from_object, 0.003);
+    let normals = vis.normals.as_ref().unwrap();
+    assert!(normals.iter().all(|n| n[2] > 0.999), "only +z face samples");
+    let on_face = model.cloud.normals.as_ref().unwrap().iter().filter(|n| n[2] > 0.999).count();
+    assert_eq!(vis.len(), on_face);
+}
+
+#[test]
+fn a_front_plate_hides_the_plate_behind_it() {
+    // Two one-sided squares facing the camera (+z toward it): the front one
+    // (z = 0.02, 4 cm wide) hides the centre of the back one (z = 0, 8 cm).
+    let sq = |z: f64, h: f64, base: u32| -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
+        (
+            vec![[-h, -h, z], [h, -h, z], [h, h, z], [-h, h, z]],
+            vec![[base, base + 1, base + 2], [base, base + 2, base + 3]],
+        )
+    };
+    let (mut pos, mut faces) = sq(0.0, 0.04, 0);
+    let (p2, f2) = sq(0.02, 0.02, 4);
+    pos.extend(p2);
+    faces.extend(f2);
+    let (plates, _) = aerograsp::mesh::Mesh::from_triangles(pos, faces).unwrap();
+    let model = sample_surface(&plates, 20000, 5, |_| [1.0; 3]).unwrap();
+    let cam = CameraInfo::pinhole(640, 480, 600.0, 600.0, 320.0, 240.0);
+    let camera_from_object = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 0.5),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI),
+    );
+    let idx = visible_indices(&model, &cam, &camera_from_object, 0.003);
+    let pts = &model.cloud.points;
+    let hidden_back = idx
+        .iter()
+        .filter(|&&i| pts[i][2] < 0.01 && pts[i][0].abs() < 0.018 && pts[i][1].abs() < 0.018)
+        .count();
+    assert_eq!(hidden_back, 0, "back-plate samples behind the front plate are hidden");
+    let front = idx.iter().filter(|&&i| pts[i][2] > 0.01).count();
+    let front_all = pts.iter().filter(|p| p[2] > 0.01).count();
+    assert_eq!(front, front_all, "the front plate is fully visible");
+    // The back plate's ring outside the front plate is visible (most of it).
+    let ring = |p: &[f32; 3]| p[2] < 0.01 && (p[0].abs() > 0.022 || p[1].abs() > 0.022);
+    let ring_vis = idx.iter().filter(|&&i| ring(&pts[i])).count();
+    let ring_all = pts.iter().filter(|p| ring(p)).count();
+    assert!(ring_vis as f64 > 0.97 * ring_all as f64, "{ring_vis} / {ring_all}");
+}
