@@ -18,7 +18,10 @@
 //!    false` the absolute value of the cosine is used, for normals whose sign
 //!    is unknown);
 //! 3. `|r_p - r_q| + |g_p - g_q| + |b_p - b_q| > color_l1`, channels in
-//!    `[0, 1]`, so the bound is in `[0, 3]` (eq. 3).
+//!    `[0, 1]`, so the bound is in `[0, 3]` (eq. 3);
+//! 4. (ours, optional) `n . (q - t) > 0`: the target point faces away from
+//!    the source's origin (the camera, for a camera-frame crop), so it
+//!    cannot be what the camera saw (`cull_back_faces`).
 //!
 //! Gates 2 and 3 are off when their bound is `None`. The inliers give the
 //! point-to-plane residuals `r = n . (p' - q)`; one Gauss-Newton step solves
@@ -56,6 +59,12 @@ pub struct IcpParams {
     pub normals_oriented: bool,
     /// Colour gate (eq. 3): largest L1 distance of RGB in `[0, 1]` (`None`: off).
     pub color_l1: Option<f64>,
+    /// Back-face gate (ours, not the paper's): the source is a crop seen
+    /// from its frame's origin (a camera-frame cloud), so a target point
+    /// whose outward normal faces away from that origin, as currently
+    /// placed, cannot have been seen: reject the pair. Needs no source
+    /// normals; stops thin walls matching their far side.
+    pub cull_back_faces: bool,
     /// Iteration cap.
     pub max_iterations: usize,
     /// Stop when the translation step is below this (metres) ...
@@ -73,6 +82,7 @@ impl Default for IcpParams {
             normal_cos: None,
             normals_oriented: true,
             color_l1: None,
+            cull_back_faces: false,
             max_iterations: 50,
             translation_tolerance: 1e-5,
             rotation_tolerance: 1e-5,
@@ -182,6 +192,8 @@ pub struct GateCounts {
     pub normal: usize,
     /// Rejected by the colour distance (eq. 3).
     pub color: usize,
+    /// Rejected because the target point faces away from the source origin.
+    pub backface: usize,
 }
 
 /// The outcome of [`register`].
@@ -217,7 +229,7 @@ struct Acc {
     r2: f64,
     d2: f64,
     n: usize,
-    rej: [usize; 3],
+    rej: [usize; 4],
 }
 
 impl Acc {
@@ -228,7 +240,7 @@ impl Acc {
             r2: 0.0,
             d2: 0.0,
             n: 0,
-            rej: [0; 3],
+            rej: [0; 4],
         }
     }
     fn add(mut self, o: Acc) -> Acc {
@@ -241,7 +253,7 @@ impl Acc {
         self.r2 += o.r2;
         self.d2 += o.d2;
         self.n += o.n;
-        for k in 0..3 {
+        for k in 0..4 {
             self.rej[k] += o.rej[k];
         }
         self
@@ -291,6 +303,7 @@ pub fn register(
     let normal_cos = params.normal_cos.unwrap_or(-2.0);
     let color_l1 = params.color_l1.unwrap_or(f64::INFINITY) as f32;
     let oriented = params.normals_oriented;
+    let cull = params.cull_back_faces;
     if let Some(g) = &target.grid {
         if params.max_distance > g.band() {
             return Err(IcpError::BadParameter(format!(
@@ -348,6 +361,14 @@ pub fn register(
                     continue;
                 }
                 let nq = t_normals[j];
+                if cull {
+                    let q = tgt.points[j];
+                    let v = (q[0] - tf.x) * nq[0] + (q[1] - tf.y) * nq[1] + (q[2] - tf.z) * nq[2];
+                    if v > 0.0 {
+                        acc.rej[3] += 1;
+                        continue;
+                    }
+                }
                 if let Some(sn) = s_normals {
                     let ns = r * nalgebra::Vector3::new(sn[i][0], sn[i][1], sn[i][2]);
                     let c = (ns.x * nq[0] + ns.y * nq[1] + ns.z * nq[2]) as f64;
@@ -433,6 +454,7 @@ pub fn register(
             distance: last.rej[0],
             normal: last.rej[1],
             color: last.rej[2],
+            backface: last.rej[3],
         },
     })
 }
