@@ -14,7 +14,7 @@
 
 pub mod cloud;
 pub mod cloud_io;
-//EKF pub mod ekf;
+pub mod ekf;
 pub mod icp;
 pub mod model;
 pub mod nn_grid;
