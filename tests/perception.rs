@@ -84,6 +84,7 @@ fn exact_params() -> IcpParams {
         distance_shrink: 1.0,
         translation_tolerance: 1e-7,
         rotation_tolerance: 1e-7,
+        relative_change: 0.0,
         max_iterations: 100,
         // Near the box's edges the nearest target point can lie on the
         // adjacent face; the normal gate drops those pairs, so the planes

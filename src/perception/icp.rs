@@ -28,8 +28,9 @@
 //! `H x = -g` for `x = (dt, dtheta)` and updates `R <- exp(dtheta) R`,
 //! `t <- t + dt` (rotation about the source origin's image, so `dt` is the
 //! translation error itself and the covariance reads directly in the
-//! filter's coordinates). It stops when the step is below both tolerances
-//! and `d_k` has reached its floor, or after `max_iterations`.
+//! filter's coordinates). It stops once `d_k` has reached its floor and
+//! either the step is below both tolerances or the inlier count and RMSE
+//! have stopped changing (`relative_change`), or after `max_iterations`.
 //!
 //! The covariance is `sigma^2 H^-1` at the last linearisation, with
 //! `sigma^2 = sum r^2 / (inliers - 6)`, in the order
@@ -69,8 +70,13 @@ pub struct IcpParams {
     pub max_iterations: usize,
     /// Stop when the translation step is below this (metres) ...
     pub translation_tolerance: f64,
-    /// ... and the rotation step below this (radians).
+    /// ... and the rotation step below this (radians); or when, at the
+    /// gate's floor, the inlier count changes by at most `relative_change`
+    /// times the source size and the inlier RMSE by at most
+    /// `relative_change` of itself between two iterations.
     pub rotation_tolerance: f64,
+    /// See `rotation_tolerance` (0 disables the stall test).
+    pub relative_change: f64,
 }
 
 impl Default for IcpParams {
@@ -86,6 +92,7 @@ impl Default for IcpParams {
             max_iterations: 50,
             translation_tolerance: 1e-5,
             rotation_tolerance: 1e-5,
+            relative_change: 1e-4,
         }
     }
 }
@@ -138,7 +145,8 @@ pub struct IcpTarget {
 }
 
 impl IcpTarget {
-    /// Prepares a target; it must have normals.
+    /// Prepares a target; it must have normals. Its points are reordered
+    /// along a Morton curve (memory locality for the searches).
     pub fn new(cloud: PointCloud) -> Result<Self, IcpError> {
         cloud.validate()?;
         if cloud.is_empty() {
@@ -147,6 +155,7 @@ impl IcpTarget {
         if cloud.normals.is_none() {
             return Err(IcpError::TargetWithoutNormals);
         }
+        let cloud = permuted(&cloud, &morton_order(&cloud.points));
         let tree = cloud.tree();
         Ok(IcpTarget {
             cloud,
@@ -276,6 +285,11 @@ pub fn register(
     check_params(params)?;
     let tgt = &target.cloud;
     let t_normals = tgt.normals.as_deref().ok_or(IcpError::TargetWithoutNormals)?;
+    // Work on a copy of the source in Morton (Z-curve) order of its points:
+    // neighbouring queries then touch neighbouring memory in the tree or
+    // grid, which matters more than anything else for speed on shuffled input.
+    let sorted = permuted(source, &morton_order(&source.points));
+    let source = &sorted;
     let s_normals = match params.normal_cos {
         Some(_) => Some(source.normals.as_deref().ok_or(IcpError::GateInput {
             gate: "normal",
@@ -315,10 +329,7 @@ pub fn register(
     }
     let grid = target.grid.as_ref();
 
-    // Visit the source in Morton (Z-curve) order of its points: neighbouring
-    // queries then touch neighbouring memory in the tree or grid, which
-    // matters more than anything else for speed on shuffled input.
-    let order = morton_order(&source.points);
+    let order: Vec<u32> = (0..source.len() as u32).collect();
     let mut rot: UnitQuaternion<f64> = init.rotation;
     let mut t: Vector3<f64> = init.translation.vector;
     let n_src = source.len();
@@ -326,6 +337,7 @@ pub fn register(
     let mut gate = params.max_distance;
     let mut iterations = 0;
     let mut converged = false;
+    let mut prev_gate = f64::NAN;
     for k in 0..params.max_iterations.max(1) {
         gate = (params.max_distance * params.distance_shrink.powi(k as i32))
             .max(params.min_distance.min(params.max_distance));
@@ -418,6 +430,15 @@ pub fn register(
                 inliers: acc.n,
             });
         }
+        // Stall test (as Open3D's relative fitness / RMSE criteria): the
+        // inlier set and its RMSE no longer change at the same gate.
+        let stalled = k > 0
+            && last.n > 0
+            && (acc.n as f64 - last.n as f64).abs() <= params.relative_change * n_src as f64
+            && ((acc.d2 / acc.n as f64).sqrt() - (last.d2 / last.n as f64).sqrt()).abs()
+                <= params.relative_change * (last.d2 / last.n as f64).sqrt()
+            && (gate - prev_gate).abs() <= 1e-12 * gate;
+        prev_gate = gate;
         last = acc;
         iterations = k + 1;
         let h = unpack(&acc.h);
@@ -428,9 +449,10 @@ pub fn register(
         rot = UnitQuaternion::from_scaled_axis(dth) * rot;
         t += dt;
         let at_floor = gate <= params.min_distance.min(params.max_distance) * (1.0 + 1e-12);
-        if dt.norm() < params.translation_tolerance
-            && dth.norm() < params.rotation_tolerance
-            && at_floor
+        if at_floor
+            && (stalled
+                || (dt.norm() < params.translation_tolerance
+                    && dth.norm() < params.rotation_tolerance))
         {
             converged = true;
             break;
@@ -457,6 +479,16 @@ pub fn register(
             backface: last.rej[3],
         },
     })
+}
+
+/// The cloud with its points (and normals, colours) in the order `order`.
+fn permuted(c: &PointCloud, order: &[u32]) -> PointCloud {
+    let pick = |v: &Vec<[f32; 3]>| order.iter().map(|&i| v[i as usize]).collect::<Vec<_>>();
+    PointCloud {
+        points: pick(&c.points),
+        normals: c.normals.as_ref().map(pick),
+        colors: c.colors.as_ref().map(pick),
+    }
 }
 
 /// Indices of `points` sorted by the Morton code of their coordinates

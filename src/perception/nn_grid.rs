@@ -55,7 +55,8 @@ impl ClosestPointGrid {
         let ext: [f64; 3] = [0, 1, 2].map(|k| (hi[k] - lo[k]) as f64 + 2.0 * pad);
         let vol = ext[0] * ext[1] * ext[2];
         let h = voxel.max((vol / max_cells.max(1) as f64).cbrt() * 1.0001);
-        let dims = ext.map(|e| (e / h).ceil() as usize + 1);
+        // Dimensions rounded up to whole 4x4x4 bricks (see `index`).
+        let dims = ext.map(|e| ((e / h).ceil() as usize + 1).div_ceil(4) * 4);
         let origin = [0, 1, 2].map(|k| (lo[k] as f64 - pad) as f32);
         let mut g = ClosestPointGrid {
             origin,
@@ -78,8 +79,8 @@ impl ClosestPointGrid {
         };
         // Seeds.
         for (i, p) in points.iter().enumerate() {
-            let Some(c) = g.cell_of(p) else { continue };
-            let (x, y, z) = (c % nx, (c / nx) % ny, c / (nx * ny));
+            let Some((x, y, z)) = g.coords_of(p) else { continue };
+            let c = g.index(x, y, z);
             let cur = g.cells[c];
             if cur == NONE || d2(p, &centre(x, y, z)) < d2(&points[cur as usize], &centre(x, y, z)) {
                 g.cells[c] = i as u32;
@@ -105,7 +106,7 @@ impl ClosestPointGrid {
                     let y = if backward { ny - 1 - yi } else { yi };
                     for xi in 0..nx {
                         let x = if backward { nx - 1 - xi } else { xi };
-                        let c = (z * ny + y) * nx + x;
+                        let c = g.index(x, y, z);
                         let here = centre(x, y, z);
                         let mut best = g.cells[c];
                         let mut best_d = if best == NONE {
@@ -126,7 +127,7 @@ impl ClosestPointGrid {
                             {
                                 continue;
                             }
-                            let j = g.cells[(zz as usize * ny + yy as usize) * nx + xx as usize];
+                            let j = g.cells[g.index(xx as usize, yy as usize, zz as usize)];
                             if j == NONE || j == best {
                                 continue;
                             }
@@ -147,8 +148,18 @@ impl ClosestPointGrid {
         g
     }
 
+    /// Storage index of voxel `(x, y, z)`: voxels are stored in 4x4x4
+    /// bricks (64 consecutive entries, 256 bytes), bricks in raster order,
+    /// so that nearby queries touch nearby memory.
     #[inline]
-    fn cell_of(&self, q: &[f32; 3]) -> Option<usize> {
+    fn index(&self, x: usize, y: usize, z: usize) -> usize {
+        let (bx, by) = (self.dims[0] / 4, self.dims[1] / 4);
+        let brick = ((z >> 2) * by + (y >> 2)) * bx + (x >> 2);
+        (brick << 6) | ((z & 3) << 4) | ((y & 3) << 2) | (x & 3)
+    }
+
+    #[inline]
+    fn coords_of(&self, q: &[f32; 3]) -> Option<(usize, usize, usize)> {
         let mut idx = [0usize; 3];
         for k in 0..3 {
             let f = (q[k] - self.origin[k]) * self.inv_voxel;
@@ -157,7 +168,12 @@ impl ClosestPointGrid {
             }
             idx[k] = f as usize;
         }
-        Some((idx[2] * self.dims[1] + idx[1]) * self.dims[0] + idx[0])
+        Some((idx[0], idx[1], idx[2]))
+    }
+
+    #[inline]
+    fn cell_of(&self, q: &[f32; 3]) -> Option<usize> {
+        self.coords_of(q).map(|(x, y, z)| self.index(x, y, z))
     }
 
     /// The index of the (approximately) nearest point to `q`, `None` outside
