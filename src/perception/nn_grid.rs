@@ -98,14 +98,49 @@ impl ClosestPointGrid {
                 }
             }
         }
+        // Bricks that can hold a voxel within the band of some point: the
+        // occupied bricks dilated by the band (plus one brick). The others,
+        // and the outermost layer of voxels (farther than the band from every
+        // point, by the padding), stay empty and are skipped.
+        let (bx, by, bz) = (nx / 4, ny / 4, nz / 4);
+        let mut mask = vec![false; bx * by * bz];
+        for p in points {
+            if let Some((x, y, z)) = g.coords_of(p) {
+                mask[((z >> 2) * by + (y >> 2)) * bx + (x >> 2)] = true;
+            }
+        }
+        let r = ((band + h) / (4.0 * h)).ceil() as usize + 1;
+        for axis in 0..3 {
+            let src = mask.clone();
+            let n_axis = [bx, by, bz][axis];
+            for zb in 0..bz {
+                for yb in 0..by {
+                    for xb in 0..bx {
+                        let i = [xb, yb, zb][axis];
+                        let lo = i.saturating_sub(r);
+                        let hi = (i + r).min(n_axis - 1);
+                        let any = (lo..=hi).any(|j| {
+                            let mut c = [xb, yb, zb];
+                            c[axis] = j;
+                            src[(c[2] * by + c[1]) * bx + c[0]]
+                        });
+                        mask[(zb * by + yb) * bx + xb] = any;
+                    }
+                }
+            }
+        }
         for backward in [false, true] {
             let sign = if backward { -1 } else { 1 };
-            for zi in 0..nz {
+            for zi in 1..nz - 1 {
                 let z = if backward { nz - 1 - zi } else { zi };
-                for yi in 0..ny {
+                for yi in 1..ny - 1 {
                     let y = if backward { ny - 1 - yi } else { yi };
-                    for xi in 0..nx {
+                    let row = ((z >> 2) * by + (y >> 2)) * bx;
+                    for xi in 1..nx - 1 {
                         let x = if backward { nx - 1 - xi } else { xi };
+                        if !mask[row + (x >> 2)] {
+                            continue;
+                        }
                         let c = g.index(x, y, z);
                         let here = centre(x, y, z);
                         let mut best = g.cells[c];
@@ -116,18 +151,11 @@ impl ClosestPointGrid {
                         };
                         let mut changed = false;
                         for &(dx, dy, dz) in &causal {
-                            let (xx, yy, zz) =
-                                (x as i64 + sign * dx, y as i64 + sign * dy, z as i64 + sign * dz);
-                            if xx < 0
-                                || yy < 0
-                                || zz < 0
-                                || xx >= nx as i64
-                                || yy >= ny as i64
-                                || zz >= nz as i64
-                            {
-                                continue;
-                            }
-                            let j = g.cells[g.index(xx as usize, yy as usize, zz as usize)];
+                            // In range: x, y, z are not on the outer layer.
+                            let xx = (x as i64 + sign * dx) as usize;
+                            let yy = (y as i64 + sign * dy) as usize;
+                            let zz = (z as i64 + sign * dz) as usize;
+                            let j = g.cells[g.index(xx, yy, zz)];
                             if j == NONE || j == best {
                                 continue;
                             }
