@@ -48,10 +48,18 @@ fn bench(c: &mut Criterion) {
     let mut scene = PointCloud::default();
     let mut colors = Vec::new();
     let step = (vis.len() / 16000).max(1);
-    for (p, col) in vis.points.iter().zip(vis.colors.iter().flatten()).step_by(step).take(16000) {
+    for (p, col) in vis
+        .points
+        .iter()
+        .zip(vis.colors.iter().flatten())
+        .step_by(step)
+        .take(16000)
+    {
         let q = camera_from_object * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
         let n = Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()) * 0.002;
-        scene.points.push([(q.x + n.x) as f32, (q.y + n.y) as f32, (q.z + n.z) as f32]);
+        scene
+            .points
+            .push([(q.x + n.x) as f32, (q.y + n.y) as f32, (q.z + n.z) as f32]);
         colors.push(*col);
     }
     let (mut blo, mut bhi) = ([f32::MAX; 3], [f32::MIN; 3]);
@@ -110,8 +118,13 @@ fn bench(c: &mut Criterion) {
     let rgb = vec![128u8; 640 * 480 * 3];
     g.bench_function("depth_to_cloud_640x480", |b| {
         b.iter(|| {
-            depth_to_cloud(DepthImage::Millimetres(&depth), Some(&rgb), &cam, &Crop::default())
-                .map(|c| c.len())
+            depth_to_cloud(
+                DepthImage::Millimetres(&depth),
+                Some(&rgb),
+                &cam,
+                &Crop::default(),
+            )
+            .map(|c| c.len())
         })
     });
     g.finish();

@@ -116,10 +116,17 @@ fn back_projection_matches_hand_computed_pixels() {
     let close = |a: [f32; 3], b: [f64; 3]| (0..3).all(|k| (a[k] as f64 - b[k]).abs() < 1e-6);
     // Row-major order: (3, 1) comes before (0, 2).
     assert!(close(c.points[0], [0.003, 0.0, 1.0]), "{:?}", c.points[0]);
-    assert!(close(c.points[1], [-0.006, 0.005, 2.0]), "{:?}", c.points[1]);
+    assert!(
+        close(c.points[1], [-0.006, 0.005, 2.0]),
+        "{:?}",
+        c.points[1]
+    );
     let cols = c.colors.unwrap();
     let px = 7usize; // (3, 1)
-    assert_eq!(cols[0], [0, 1, 2].map(|k| (3 * px + k) as f32 * 7.0 / 255.0));
+    assert_eq!(
+        cols[0],
+        [0, 1, 2].map(|k| (3 * px + k) as f32 * 7.0 / 255.0)
+    );
     // Float metres give the same points; NaN and 0 are no reading.
     let mut dm = vec![f32::NAN; 12];
     dm[7] = 1.0;
@@ -156,7 +163,10 @@ fn distortion_round_trip_and_projection() {
         let p = cam.back_project(u, v, 1.7);
         assert!((p.z - 1.7).abs() < 1e-12);
         let (pu, pv) = cam.project(&p).unwrap();
-        assert!((pu - u).abs() < 1e-6 && (pv - v).abs() < 1e-6, "{u},{v} -> {pu},{pv}");
+        assert!(
+            (pu - u).abs() < 1e-6 && (pv - v).abs() < 1e-6,
+            "{u},{v} -> {pu},{pv}"
+        );
     }
 }
 
@@ -216,7 +226,11 @@ fn voxel_grid_gives_centroids_and_mean_colours() {
     let d = voxel_downsample(&c, 0.01).unwrap();
     assert_eq!(d.len(), 2);
     let close = |a: [f32; 3], b: [f32; 3]| (0..3).all(|k| (a[k] - b[k]).abs() < 1e-6);
-    assert!(close(d.points[0], [0.004, 0.005, 0.006]), "{:?}", d.points[0]);
+    assert!(
+        close(d.points[0], [0.004, 0.005, 0.006]),
+        "{:?}",
+        d.points[0]
+    );
     assert!(close(d.colors.as_ref().unwrap()[0], [0.5, 0.5, 0.5]));
     assert!(close(d.points[1], [0.015, 0.001, 0.001]));
 }
@@ -230,7 +244,9 @@ fn pca_normals_of_a_tilted_plane_face_the_camera() {
     let mut c = PointCloud::default();
     let mut rng = SplitMix64(3);
     for _ in 0..2000 {
-        let p = Vector3::new(0.0, 0.0, 1.0) + u * (rng.uniform() - 0.5) * 0.2 + v * (rng.uniform() - 0.5) * 0.2;
+        let p = Vector3::new(0.0, 0.0, 1.0)
+            + u * (rng.uniform() - 0.5) * 0.2
+            + v * (rng.uniform() - 0.5) * 0.2;
         c.points.push(f32v(p));
     }
     estimate_normals(&mut c, 10, &Point3::origin()).unwrap();
@@ -267,7 +283,10 @@ fn ply_round_trips_binary_and_ascii_and_counts_nan() {
     assert!(p.normals.is_none() && p.colors.is_none());
     let e = read_ply(&dir.path().join("missing.ply")).unwrap_err();
     assert!(e.to_string().contains("missing.ply"));
-    assert!(parse_ply(b"ply\nformat binary_big_endian 1.0\nelement vertex 1\nproperty float x\nend_header\n").is_err());
+    assert!(parse_ply(
+        b"ply\nformat binary_big_endian 1.0\nelement vertex 1\nproperty float x\nend_header\n"
+    )
+    .is_err());
 }
 
 // ---------------------------------------------------------------- ICP, synthetic
@@ -277,7 +296,7 @@ fn icp_recovers_a_known_transform_of_a_box_exactly() {
     // Target: the three visible faces of a box, in the target frame.
     let target = box_three_faces([0.05, 0.03, 0.02], 0.002, [1.0, 0.0, 0.0]);
     let truth = pose([0.012, -0.008, 0.005], [0.3, -0.5, 1.0], 6.0); // target_from_source
-    // Source: the same surface sampled on another grid, expressed in the source frame.
+                                                                     // Source: the same surface sampled on another grid, expressed in the source frame.
     let src_in_target = box_three_faces([0.05, 0.03, 0.02], 0.0023, [1.0, 0.0, 0.0]);
     let source = src_in_target.transformed(&truth.inverse());
     let t = IcpTarget::new(target).unwrap();
@@ -305,10 +324,26 @@ fn icp_on_one_plane_fixes_only_what_a_plane_observes() {
     // in-plane translation and the rotation about z are not, so they stay
     // where the initial pose put them, and the covariance says so.
     let mut target = PointCloud::default();
-    face_grid([0.0, 0.0, 0.0], 2, 1.0, [0.05, 0.05], 0.002, [0.5; 3], &mut target);
+    face_grid(
+        [0.0, 0.0, 0.0],
+        2,
+        1.0,
+        [0.05, 0.05],
+        0.002,
+        [0.5; 3],
+        &mut target,
+    );
     let truth = pose([0.0, 0.0, -0.007], [1.0, 0.0, 0.0], 2.0); // target_from_source
     let mut src_t = PointCloud::default();
-    face_grid([0.0, 0.0, 0.0], 2, 1.0, [0.04, 0.04], 0.0025, [0.5; 3], &mut src_t);
+    face_grid(
+        [0.0, 0.0, 0.0],
+        2,
+        1.0,
+        [0.04, 0.04],
+        0.0025,
+        [0.5; 3],
+        &mut src_t,
+    );
     let source = src_t.transformed(&truth.inverse());
     let t = IcpTarget::new(target).unwrap();
     let r = register(&source, &t, &Isometry3::identity(), &exact_params()).unwrap();
@@ -316,7 +351,11 @@ fn icp_on_one_plane_fixes_only_what_a_plane_observes() {
     let worst = source
         .points
         .iter()
-        .map(|p| (r.target_from_source * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)).z.abs())
+        .map(|p| {
+            (r.target_from_source * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+                .z
+                .abs()
+        })
         .fold(0.0, f64::max);
     assert!(worst < 1e-6, "{worst}");
     let c = r.covariance;
@@ -334,7 +373,11 @@ fn distance_gate_rejects_a_far_cluster_and_the_schedule_shrinks() {
     // A cluster 12 mm above the top face, 40 % as many points as that face.
     let mut rng = SplitMix64(9);
     for _ in 0..250 {
-        let p = Vector3::new((rng.uniform() - 0.5) * 0.08, (rng.uniform() - 0.5) * 0.05, 0.032);
+        let p = Vector3::new(
+            (rng.uniform() - 0.5) * 0.08,
+            (rng.uniform() - 0.5) * 0.05,
+            0.032,
+        );
         src_t.points.push(f32v(p));
         src_t.normals.as_mut().unwrap().push([0.0, 0.0, 1.0]);
         src_t.colors.as_mut().unwrap().push([1.0, 0.0, 0.0]);
@@ -353,12 +396,17 @@ fn distance_gate_rejects_a_far_cluster_and_the_schedule_shrinks() {
         ..exact_params()
     };
     let (dt_wide, _) = pose_error(
-        &register(&source, &t, &Isometry3::identity(), &wide).unwrap().target_from_source,
+        &register(&source, &t, &Isometry3::identity(), &wide)
+            .unwrap()
+            .target_from_source,
         &truth,
     );
     let r = register(&source, &t, &Isometry3::identity(), &shrinking).unwrap();
     let (dt, dr) = pose_error(&r.target_from_source, &truth);
-    assert!(dt_wide > 1e-3, "the cluster must pull a 30 mm gate off: {dt_wide}");
+    assert!(
+        dt_wide > 1e-3,
+        "the cluster must pull a 30 mm gate off: {dt_wide}"
+    );
     assert!(dt < 1e-6 && dr < 1e-5, "{dt} {dr}");
     assert!((r.final_max_distance - 0.006).abs() < 1e-12);
     assert!(r.rejected.distance >= 250);
@@ -374,7 +422,11 @@ fn normal_gate_rejects_a_perpendicular_wall() {
     let mut src_t = box_three_faces([0.05, 0.03, 0.02], 0.0023, [1.0, 0.0, 0.0]);
     for i in 0..40 {
         for j in 0..6 {
-            let p = Vector3::new(-0.02, -0.028 + i as f64 * 0.0014, 0.0205 + j as f64 * 0.0015);
+            let p = Vector3::new(
+                -0.02,
+                -0.028 + i as f64 * 0.0014,
+                0.0205 + j as f64 * 0.0015,
+            );
             src_t.points.push(f32v(p));
             src_t.normals.as_mut().unwrap().push([1.0, 0.0, 0.0]);
             src_t.colors.as_mut().unwrap().push([1.0, 0.0, 0.0]);
@@ -401,7 +453,10 @@ fn normal_gate_rejects_a_perpendicular_wall() {
     .unwrap();
     let (dt_off, _) = pose_error(&off.target_from_source, &truth);
     let (dt_on, dr_on) = pose_error(&on.target_from_source, &truth);
-    assert!(dt_off > 5e-4, "the wall must bias the pose without the gate: {dt_off}");
+    assert!(
+        dt_off > 5e-4,
+        "the wall must bias the pose without the gate: {dt_off}"
+    );
     assert!(dt_on < 1e-6 && dr_on < 1e-5, "{dt_on} {dr_on}");
     assert!(on.rejected.normal >= 200, "{:?}", on.rejected);
 }
@@ -414,7 +469,15 @@ fn colour_gate_rejects_a_differently_coloured_layer() {
     let target = box_three_faces([0.05, 0.03, 0.02], 0.002, [1.0, 0.0, 0.0]);
     let truth = pose([-0.003, 0.002, 0.002], [0.2, 1.0, 0.3], 3.0);
     let mut src_t = box_three_faces([0.05, 0.03, 0.02], 0.0023, [1.0, 0.0, 0.0]);
-    face_grid([0.0, 0.0, 0.024], 2, 1.0, [0.04, 0.025], 0.002, [0.0, 1.0, 0.0], &mut src_t);
+    face_grid(
+        [0.0, 0.0, 0.024],
+        2,
+        1.0,
+        [0.04, 0.025],
+        0.002,
+        [0.0, 1.0, 0.0],
+        &mut src_t,
+    );
     let source = src_t.transformed(&truth.inverse());
     let t = IcpTarget::new(target).unwrap();
     let p = IcpParams {
@@ -435,7 +498,10 @@ fn colour_gate_rejects_a_differently_coloured_layer() {
     .unwrap();
     let (dt_off, _) = pose_error(&off.target_from_source, &truth);
     let (dt_on, dr_on) = pose_error(&on.target_from_source, &truth);
-    assert!(dt_off > 1e-3, "the green sheet must pull the pose without the gate: {dt_off}");
+    assert!(
+        dt_off > 1e-3,
+        "the green sheet must pull the pose without the gate: {dt_off}"
+    );
     assert!(dt_on < 1e-6 && dr_on < 1e-5, "{dt_on} {dr_on}");
     assert!(on.rejected.color > 500, "{:?}", on.rejected);
     assert_eq!(off.rejected.color, 0);
@@ -469,7 +535,12 @@ fn icp_input_errors_are_typed() {
     let e = register(&far, &t, &Isometry3::identity(), &IcpParams::default()).unwrap_err();
     assert!(matches!(e, IcpError::TooFewCorrespondences { .. }), "{e}");
     assert!(matches!(
-        register(&PointCloud::default(), &t, &Isometry3::identity(), &IcpParams::default()),
+        register(
+            &PointCloud::default(),
+            &t,
+            &Isometry3::identity(),
+            &IcpParams::default()
+        ),
         Err(IcpError::EmptySource)
     ));
 }
@@ -489,7 +560,14 @@ fn only_the_front_face_of_a_cube_is_visible_head_on() {
     let vis = visible_part(&model, &cam, &camera_from_object, 0.003);
     let normals = vis.normals.as_ref().unwrap();
     assert!(normals.iter().all(|n| n[2] > 0.999), "only +z face samples");
-    let on_face = model.cloud.normals.as_ref().unwrap().iter().filter(|n| n[2] > 0.999).count();
+    let on_face = model
+        .cloud
+        .normals
+        .as_ref()
+        .unwrap()
+        .iter()
+        .filter(|n| n[2] > 0.999)
+        .count();
     assert_eq!(vis.len(), on_face);
 }
 
@@ -520,7 +598,10 @@ fn a_front_plate_hides_the_plate_behind_it() {
         .iter()
         .filter(|&&i| pts[i][2] < 0.01 && pts[i][0].abs() < 0.018 && pts[i][1].abs() < 0.018)
         .count();
-    assert_eq!(hidden_back, 0, "back-plate samples behind the front plate are hidden");
+    assert_eq!(
+        hidden_back, 0,
+        "back-plate samples behind the front plate are hidden"
+    );
     let front = idx.iter().filter(|&&i| pts[i][2] > 0.01).count();
     let front_all = pts.iter().filter(|p| p[2] > 0.01).count();
     assert_eq!(front, front_all, "the front plate is fully visible");
@@ -528,7 +609,10 @@ fn a_front_plate_hides_the_plate_behind_it() {
     let ring = |p: &[f32; 3]| p[2] < 0.01 && (p[0].abs() > 0.022 || p[1].abs() > 0.022);
     let ring_vis = idx.iter().filter(|&&i| ring(&pts[i])).count();
     let ring_all = pts.iter().filter(|p| ring(p)).count();
-    assert!(ring_vis as f64 > 0.97 * ring_all as f64, "{ring_vis} / {ring_all}");
+    assert!(
+        ring_vis as f64 > 0.97 * ring_all as f64,
+        "{ring_vis} / {ring_all}"
+    );
 }
 
 // ---------------------------------------------------------------- YCB registration
@@ -554,7 +638,14 @@ fn camera() -> CameraInfo {
 /// the visible side (samples independent of the model's), Gaussian noise
 /// `sigma` per axis, and outliers (a share `outliers` of the total) uniform
 /// in the visible part's box grown by 20 mm, with random colours.
-fn make_scene(mesh: &aerograsp::mesh::Mesh, n_inliers: usize, sigma: f64, outliers: f64, seed: u64, normals: bool) -> Scene {
+fn make_scene(
+    mesh: &aerograsp::mesh::Mesh,
+    n_inliers: usize,
+    sigma: f64,
+    outliers: f64,
+    seed: u64,
+    normals: bool,
+) -> Scene {
     let mut rng = SplitMix64(seed);
     let axis = nalgebra::Unit::new_normalize(rng.unit_vector());
     let (lo, hi) = mesh.aabb();
@@ -592,7 +683,8 @@ fn make_scene(mesh: &aerograsp::mesh::Mesh, n_inliers: usize, sigma: f64, outlie
     let (mut blo, mut bhi) = (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN));
     for (p, c) in vis.points.iter().zip(vis.colors.as_ref().unwrap()) {
         let pc = camera_from_object * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-        let noisy = pc.coords + Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()) * sigma;
+        let noisy =
+            pc.coords + Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()) * sigma;
         blo = blo.inf(&pc.coords);
         bhi = bhi.sup(&pc.coords);
         cloud.points.push(f32v(noisy));
@@ -602,7 +694,11 @@ fn make_scene(mesh: &aerograsp::mesh::Mesh, n_inliers: usize, sigma: f64, outlie
     for _ in 0..n_out {
         let p = Vector3::from_fn(|k, _| blo[k] - 0.02 + rng.uniform() * (bhi[k] - blo[k] + 0.04));
         cloud.points.push(f32v(p));
-        colors.push([rng.uniform() as f32, rng.uniform() as f32, rng.uniform() as f32]);
+        colors.push([
+            rng.uniform() as f32,
+            rng.uniform() as f32,
+            rng.uniform() as f32,
+        ]);
     }
     cloud.colors = Some(colors);
     if normals {
@@ -617,7 +713,12 @@ fn make_scene(mesh: &aerograsp::mesh::Mesh, n_inliers: usize, sigma: f64, outlie
 
 /// A perturbation of up to `max_t` metres and `max_deg` degrees (magnitudes
 /// uniform, directions uniform), rotating about `centre` (object frame).
-fn perturbation(rng: &mut SplitMix64, max_t: f64, max_deg: f64, centre: &Vector3<f64>) -> (Isometry3<f64>, f64, f64) {
+fn perturbation(
+    rng: &mut SplitMix64,
+    max_t: f64,
+    max_deg: f64,
+    centre: &Vector3<f64>,
+) -> (Isometry3<f64>, f64, f64) {
     let t = rng.unit_vector() * rng.uniform() * max_t;
     let deg = rng.uniform() * max_deg;
     let axis = nalgebra::Unit::new_normalize(rng.unit_vector());
@@ -626,10 +727,20 @@ fn perturbation(rng: &mut SplitMix64, max_t: f64, max_deg: f64, centre: &Vector3
     (about, t.norm(), deg)
 }
 
+/// One trial: (offset mm, offset deg, error mm, error deg).
+type Trial = (f64, f64, f64, f64);
+
 /// Registration of noisy visible-side scenes with outliers onto the model of
 /// a real YCB mesh from perturbed initial poses: (successes, trials, worst
 /// successful errors, failures as (offset mm, offset deg)).
-fn ycb_trials(name: &str, trials: usize, n_inliers: usize, max_offset: (f64, f64), params: &IcpParams, use_grid: bool) -> (usize, usize, Vec<(f64, f64, f64, f64)>) {
+fn ycb_trials(
+    name: &str,
+    trials: usize,
+    n_inliers: usize,
+    max_offset: (f64, f64),
+    params: &IcpParams,
+    use_grid: bool,
+) -> (usize, usize, Vec<Trial>) {
     let (mesh, _) = mesh::load(&shared_mesh(name), Units::Metres).unwrap();
     let model = sample_surface(&mesh, 20000, 1, ycb_colour).unwrap();
     let mut ok = 0;
@@ -638,7 +749,12 @@ fn ycb_trials(name: &str, trials: usize, n_inliers: usize, max_offset: (f64, f64
         let scene = make_scene(&mesh, n_inliers, 0.002, 0.2, 100 + k as u64, false);
         let truth = scene.camera_from_object.inverse(); // object_from_camera
         let mut rng = SplitMix64(7000 + k as u64);
-        let (delta, off_t, off_deg) = perturbation(&mut rng, max_offset.0, max_offset.1, &scene.centroid_in_object);
+        let (delta, off_t, off_deg) = perturbation(
+            &mut rng,
+            max_offset.0,
+            max_offset.1,
+            &scene.centroid_in_object,
+        );
         let init = delta * truth;
         // The target is the part of the model visible at the initial pose
         // (the filter's prediction in tracking), as the paper does.
@@ -691,12 +807,21 @@ fn ycb_registration_converges_within_1mm_and_half_a_degree() {
         let (k, m, rows) = ycb_trials(name, 8, 8000, (0.03, 10.0), &ycb_params(), false);
         ok += k;
         n += m;
-        worst.push((name, k, rows.iter().map(|r| (r.2, r.3)).fold((0.0f64, 0.0f64), |a, b| (a.0.max(b.0), a.1.max(b.1)))));
+        worst.push((
+            name,
+            k,
+            rows.iter()
+                .map(|r| (r.2, r.3))
+                .fold((0.0f64, 0.0f64), |a, b| (a.0.max(b.0), a.1.max(b.1))),
+        ));
     }
     println!("{ok}/{n} within 1 mm / 0.5 deg; per object (ok, worst mm, worst deg): {worst:?}");
     assert!(ok >= 24, "{ok}/{n} trials converged: {worst:?}");
     for (name, _, (mm, deg)) in &worst {
-        assert!(*mm < 2.0 && *deg < 1.5, "{name} left the basin: {mm} mm {deg} deg");
+        assert!(
+            *mm < 2.0 && *deg < 1.5,
+            "{name} left the basin: {mm} mm {deg} deg"
+        );
     }
 }
 
@@ -717,8 +842,20 @@ fn ycb_basin_report() {
         for off in [(0.01, 3.0), (0.03, 10.0), (0.05, 20.0), (0.08, 30.0)] {
             for (label, p) in [
                 ("distance", ycb_params()),
-                ("distance+colour0.3", IcpParams { color_l1: Some(0.3), ..ycb_params() }),
-                ("distance gate 6cm", IcpParams { max_distance: 0.06, ..ycb_params() }),
+                (
+                    "distance+colour0.3",
+                    IcpParams {
+                        color_l1: Some(0.3),
+                        ..ycb_params()
+                    },
+                ),
+                (
+                    "distance gate 6cm",
+                    IcpParams {
+                        max_distance: 0.06,
+                        ..ycb_params()
+                    },
+                ),
             ] {
                 let (ok, n, rows) = ycb_trials(name, 10, 8000, off, &p, false);
                 let near = rows.iter().filter(|r| r.2 < 2.0 && r.3 < 1.5).count();
@@ -787,7 +924,8 @@ fn ekf_nees_lies_within_chi_square_bounds() {
         let mut f = PoseEkf::new(params);
         for (k, slot) in nees.iter_mut().enumerate() {
             if k > 0 {
-                let n: nalgebra::SVector<f64, 12> = q_l * nalgebra::SVector::<f64, 12>::from_fn(|_, _| rng.gaussian());
+                let n: nalgebra::SVector<f64, 12> =
+                    q_l * nalgebra::SVector::<f64, 12>::from_fn(|_, _| rng.gaussian());
                 p += v * dt + n.fixed_rows::<3>(0);
                 r = UnitQuaternion::from_scaled_axis(n.fixed_rows::<3>(3).into_owned())
                     * UnitQuaternion::from_scaled_axis(w * dt)
@@ -821,12 +959,20 @@ fn ekf_nees_lies_within_chi_square_bounds() {
     let hi = chi2_quantile(dof, 1.96) / runs as f64;
     let inside = nees.iter().filter(|&&e| e >= lo && e <= hi).count();
     let mean = nees.iter().sum::<f64>() / frames as f64;
-    let outside: Vec<(usize, f64)> = nees.iter().copied().enumerate().filter(|(_, e)| *e < lo || *e > hi).collect();
+    let outside: Vec<(usize, f64)> = nees
+        .iter()
+        .copied()
+        .enumerate()
+        .filter(|(_, e)| *e < lo || *e > hi)
+        .collect();
     println!("NEES bounds [{lo:.2}, {hi:.2}], inside {inside}/{frames}, mean {mean:.2}, outside {outside:?}");
     // Frame-to-frame correlation makes the share noisy around its expected
     // 95 %: require 85 %, and the mean within 0.6 of 12 (a covariance 10 %
     // too small or too large moves it by about 1.2).
-    assert!(inside as f64 >= 0.85 * frames as f64, "{inside}/{frames} inside [{lo}, {hi}]: {nees:?}");
+    assert!(
+        inside as f64 >= 0.85 * frames as f64,
+        "{inside}/{frames} inside [{lo}, {hi}]: {nees:?}"
+    );
     assert!((mean - 12.0).abs() < 0.6, "mean NEES {mean}");
 }
 
@@ -844,7 +990,10 @@ fn ekf_gate_rejects_a_wrong_icp_result_and_keeps_the_state() {
             UnitQuaternion::from_scaled_axis(Vector3::new(e[3], e[4], e[5])) * truth.rotation,
         );
         let o = f.update(k as f64 / 30.0, &z, &cov).unwrap();
-        assert!(k == 0 || matches!(o, UpdateOutcome::Accepted { .. }), "{k}: {o:?}");
+        assert!(
+            k == 0 || matches!(o, UpdateOutcome::Accepted { .. }),
+            "{k}: {o:?}"
+        );
     }
     let before = f.pose().unwrap();
     let (dt, dr) = pose_error(&before, &truth);
@@ -852,7 +1001,10 @@ fn ekf_gate_rejects_a_wrong_icp_result_and_keeps_the_state() {
     // ICP locked onto something 4 cm away: rejected, state only predicted.
     let wrong = pose([0.09, -0.02, 0.6], [0.0, 1.0, 0.0], 20.0);
     let o = f.update(1.0, &wrong, &cov).unwrap();
-    assert!(matches!(o, UpdateOutcome::Rejected { mahalanobis2 } if mahalanobis2 > 22.46), "{o:?}");
+    assert!(
+        matches!(o, UpdateOutcome::Rejected { mahalanobis2 } if mahalanobis2 > 22.46),
+        "{o:?}"
+    );
     assert_eq!(f.rejected_in_a_row(), 1);
     assert_eq!(f.state(), TrackState::Coasting);
     let (moved, _) = pose_error(&f.pose().unwrap(), &before);
@@ -863,9 +1015,15 @@ fn ekf_gate_rejects_a_wrong_icp_result_and_keeps_the_state() {
     );
     // A wrong rotation (30 degrees) is rejected too.
     let wrong_r = pose([0.05, -0.02, 0.6], [0.0, 1.0, 0.0], 50.0);
-    assert!(matches!(f.update(1.01, &wrong_r, &cov).unwrap(), UpdateOutcome::Rejected { .. }));
+    assert!(matches!(
+        f.update(1.01, &wrong_r, &cov).unwrap(),
+        UpdateOutcome::Rejected { .. }
+    ));
     // The truth again: accepted.
-    assert!(matches!(f.update(1.02, &truth, &cov).unwrap(), UpdateOutcome::Accepted { .. }));
+    assert!(matches!(
+        f.update(1.02, &truth, &cov).unwrap(),
+        UpdateOutcome::Accepted { .. }
+    ));
     assert_eq!(f.state(), TrackState::Tracking);
     assert_eq!(f.rejected_in_a_row(), 0);
 }
@@ -893,7 +1051,10 @@ fn ekf_coasts_through_missing_frames_then_is_lost_then_restarts() {
         f.update(t, &truth_at(t), &cov).unwrap();
     }
     let (ve, we) = f.velocities();
-    assert!((ve - v).norm() < 1e-3 && (we - Vector3::new(0.0, 0.0, w)).norm() < 1e-2, "{ve} {we}");
+    assert!(
+        (ve - v).norm() < 1e-3 && (we - Vector3::new(0.0, 0.0, w)).norm() < 1e-2,
+        "{ve} {we}"
+    );
     let sigma_before = f.covariance()[(0, 0)];
     // Coasting: the prediction follows the constant-velocity closed form.
     f.predict(1.3).unwrap();
@@ -907,7 +1068,10 @@ fn ekf_coasts_through_missing_frames_then_is_lost_then_restarts() {
     assert!(matches!(f.predict(1.5), Err(EkfError::TimeWentBack { .. })));
     // A measurement after Lost re-initialises (no gating against a stale state).
     let far = pose([1.0, 1.0, 1.0], [1.0, 0.0, 0.0], 90.0);
-    assert_eq!(f.update(2.0, &far, &cov).unwrap(), UpdateOutcome::Initialised);
+    assert_eq!(
+        f.update(2.0, &far, &cov).unwrap(),
+        UpdateOutcome::Initialised
+    );
     assert_eq!(f.state(), TrackState::Tracking);
     let (dt, _) = pose_error(&f.pose().unwrap(), &far);
     assert!(dt < 1e-12);
@@ -946,10 +1110,18 @@ fn inverted_pose_covariance_matches_monte_carlo() {
     }
     for i in 0..6 {
         let rel = (emp[(i, i)] - cov_inv[(i, i)]).abs() / cov_inv[(i, i)];
-        assert!(rel < 0.05, "diag {i}: {} vs {}", emp[(i, i)], cov_inv[(i, i)]);
+        assert!(
+            rel < 0.05,
+            "diag {i}: {} vs {}",
+            emp[(i, i)],
+            cov_inv[(i, i)]
+        );
     }
     let scale = cov_inv.diagonal().max();
-    assert!((emp - cov_inv).abs().max() < 0.05 * scale, "{emp}\n{cov_inv}");
+    assert!(
+        (emp - cov_inv).abs().max() < 0.05 * scale,
+        "{emp}\n{cov_inv}"
+    );
 }
 
 // ---------------------------------------------------------------- the icp CLI
@@ -960,7 +1132,8 @@ fn cli_clouds(dir: &std::path::Path, nan_rows: usize) -> (String, String, Isomet
     let truth = pose([0.006, -0.004, 0.003], [0.2, 0.3, 1.0], 4.0);
     let mut target = box_three_faces([0.05, 0.03, 0.02], 0.002, [1.0, 0.0, 0.0]);
     target.normals = None;
-    let mut source = box_three_faces([0.05, 0.03, 0.02], 0.0023, [1.0, 0.0, 0.0]).transformed(&truth.inverse());
+    let mut source =
+        box_three_faces([0.05, 0.03, 0.02], 0.0023, [1.0, 0.0, 0.0]).transformed(&truth.inverse());
     source.normals = None;
     for k in 0..nan_rows {
         source.points[k * 7] = [f32::NAN, 0.0, f32::NAN];
@@ -977,7 +1150,12 @@ fn pose_of(j: &serde_json::Value) -> Isometry3<f64> {
     let f = |v: &serde_json::Value| v.as_f64().unwrap();
     Isometry3::from_parts(
         Translation3::new(f(&t[0]), f(&t[1]), f(&t[2])),
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(f(&q[3]), f(&q[0]), f(&q[1]), f(&q[2]))),
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            f(&q[3]),
+            f(&q[0]),
+            f(&q[1]),
+            f(&q[2]),
+        )),
     )
 }
 
@@ -985,7 +1163,16 @@ fn pose_of(j: &serde_json::Value) -> Isometry3<f64> {
 fn cli_icp_computes_missing_normals_and_counts_nan_points() {
     let dir = tempfile::tempdir().unwrap();
     let (s, t, truth) = cli_clouds(dir.path(), 5);
-    let o = aerograsp(&["icp", &s, &t, "--max-distance", "0.02", "--normal-cos", "0.9", "--json"]);
+    let o = aerograsp(&[
+        "icp",
+        &s,
+        &t,
+        "--max-distance",
+        "0.02",
+        "--normal-cos",
+        "0.9",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
     assert_eq!(j["source_nan_dropped"], 5);
@@ -994,7 +1181,15 @@ fn cli_icp_computes_missing_normals_and_counts_nan_points() {
     assert_eq!(j["source_normals_computed"], true);
     let (dt, dr) = pose_error(&pose_of(&j), &truth);
     assert!(dt < 1e-4 && dr < 1e-3, "{dt} m {dr} rad: {j}");
-    for f in ["iterations", "inliers", "fitness", "inlier_rmse_m", "covariance_txyz_rxyz", "seconds", "rejected"] {
+    for f in [
+        "iterations",
+        "inliers",
+        "fitness",
+        "inlier_rmse_m",
+        "covariance_txyz_rxyz",
+        "seconds",
+        "rejected",
+    ] {
         assert!(!j[f].is_null(), "missing {f}");
     }
     // The warm start: --init at the truth converges in few iterations.
@@ -1044,7 +1239,11 @@ fn cli_icp_bad_inputs_exit_2_with_one_line() {
         let o = aerograsp(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         let err = stderr(&o);
-        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: one line, got {err}");
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{args:?}: one line, got {err}"
+        );
         assert!(err.contains(needle), "{args:?}: {err}");
         assert!(!err.contains("panicked"));
     }

@@ -57,7 +57,9 @@ pub enum CloudError {
     #[error("bad camera intrinsics: {0}")]
     BadCamera(String),
     /// Nothing is left after cropping (box, depth range, invalid depth).
-    #[error("empty crop: no valid depth pixel inside the box and the depth range {min_m}..{max_m} m")]
+    #[error(
+        "empty crop: no valid depth pixel inside the box and the depth range {min_m}..{max_m} m"
+    )]
     EmptyCrop {
         /// Lower depth bound, metres.
         min_m: f64,
@@ -234,11 +236,14 @@ impl CameraInfo {
 
     fn check(&self) -> Result<(), CloudError> {
         let ok = |v: f64| v.is_finite();
-        if !(self.fx > 0.0 && self.fy > 0.0 && ok(self.fx) && ok(self.fy))
-            || !ok(self.cx)
-            || !ok(self.cy)
-            || !self.distortion.iter().all(|d| d.is_finite())
-        {
+        let fine = self.fx > 0.0
+            && self.fy > 0.0
+            && ok(self.fx)
+            && ok(self.fy)
+            && ok(self.cx)
+            && ok(self.cy)
+            && self.distortion.iter().all(|d| d.is_finite());
+        if !fine {
             return Err(CloudError::BadCamera(format!(
                 "fx {} fy {} cx {} cy {} D {:?}",
                 self.fx, self.fy, self.cx, self.cy, self.distortion

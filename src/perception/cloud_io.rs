@@ -104,6 +104,9 @@ impl Ty {
     }
 }
 
+/// (name, count, scalar properties, has a list property)
+type Element = (String, usize, Vec<(String, Ty)>, bool);
+
 struct Header {
     binary: bool,
     vertices: usize,
@@ -140,7 +143,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, PlyProblem> {
     }
     let mut binary = None;
     // (name, count, props, has_list)
-    let mut elements: Vec<(String, usize, Vec<(String, Ty)>, bool)> = Vec::new();
+    let mut elements: Vec<Element> = Vec::new();
     for line in &lines[1..] {
         let w: Vec<&str> = line.split_whitespace().collect();
         match w.first().copied() {
@@ -148,12 +151,18 @@ fn parse_header(bytes: &[u8]) -> Result<Header, PlyProblem> {
                 binary = Some(match w.get(1).copied() {
                     Some("ascii") => false,
                     Some("binary_little_endian") => true,
-                    Some(f) => return Err(h(format!("format {f} is not supported (ascii or binary_little_endian)"))),
+                    Some(f) => {
+                        return Err(h(format!(
+                            "format {f} is not supported (ascii or binary_little_endian)"
+                        )))
+                    }
                     None => return Err(h("format line without a format".into())),
                 })
             }
             Some("element") => {
-                let (Some(name), Some(n)) = (w.get(1), w.get(2).and_then(|s| s.parse::<usize>().ok())) else {
+                let (Some(name), Some(n)) =
+                    (w.get(1), w.get(2).and_then(|s| s.parse::<usize>().ok()))
+                else {
                     return Err(h(format!("bad element line '{line}'")));
                 };
                 elements.push((name.to_string(), n, Vec::new(), false));
@@ -279,7 +288,11 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PointCloud, PlyProblem> {
             let mut it = line.split_whitespace();
             for (k, slot) in row.iter_mut().enumerate() {
                 let tok = it.next().ok_or_else(|| {
-                    PlyProblem::Data(format!("vertex {v}: {} values, expected {}", k, hd.props.len()))
+                    PlyProblem::Data(format!(
+                        "vertex {v}: {} values, expected {}",
+                        k,
+                        hd.props.len()
+                    ))
                 })?;
                 *slot = parse_num(tok).ok_or_else(|| {
                     PlyProblem::Data(format!("vertex {v}: '{tok}' is not a number"))

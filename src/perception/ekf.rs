@@ -253,7 +253,9 @@ impl PoseEkf {
         if !covariance.iter().all(|v| v.is_finite())
             || !measured.translation.vector.iter().all(|v| v.is_finite())
         {
-            return Err(EkfError::BadMeasurement("non-finite pose or covariance".into()));
+            return Err(EkfError::BadMeasurement(
+                "non-finite pose or covariance".into(),
+            ));
         }
         if covariance.cholesky().is_none() {
             return Err(EkfError::BadMeasurement(
@@ -292,7 +294,8 @@ impl PoseEkf {
             ));
         };
         let d2 = innovation.dot(&s_chol.solve(&innovation));
-        if !(d2 <= self.params.gate_chi2) {
+        // NaN counts as outside the gate.
+        if d2.is_nan() || d2 > self.params.gate_chi2 {
             self.rejected_in_a_row += 1;
             return Ok(UpdateOutcome::Rejected { mahalanobis2: d2 });
         }
@@ -309,8 +312,7 @@ impl PoseEkf {
         let mut kh = Matrix12::zeros();
         kh.fixed_view_mut::<12, 6>(0, 0).copy_from(&k);
         let ikh = Matrix12::identity() - kh;
-        self.covariance =
-            ikh * self.covariance * ikh.transpose() + k * covariance * k.transpose();
+        self.covariance = ikh * self.covariance * ikh.transpose() + k * covariance * k.transpose();
         self.covariance = (self.covariance + self.covariance.transpose()) * 0.5;
         self.last_accepted = t;
         self.rejected_in_a_row = 0;
@@ -336,7 +338,11 @@ pub fn invert_pose_covariance(
     cov: &Matrix6<f64>,
 ) -> (Isometry3<f64>, Matrix6<f64>) {
     let inv = a_from_b.inverse();
-    let rt = a_from_b.rotation.inverse().to_rotation_matrix().into_inner();
+    let rt = a_from_b
+        .rotation
+        .inverse()
+        .to_rotation_matrix()
+        .into_inner();
     let t = a_from_b.translation.vector;
     let tx = Matrix3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0);
     let mut j = Matrix6::zeros();

@@ -177,7 +177,12 @@ impl IcpTarget {
             )));
         }
         let mut t = IcpTarget::new(cloud)?;
-        t.grid = Some(ClosestPointGrid::build(&t.cloud.points, voxel, band, 16 << 20));
+        t.grid = Some(ClosestPointGrid::build(
+            &t.cloud.points,
+            voxel,
+            band,
+            16 << 20,
+        ));
         Ok(t)
     }
 
@@ -284,7 +289,10 @@ pub fn register(
     }
     check_params(params)?;
     let tgt = &target.cloud;
-    let t_normals = tgt.normals.as_deref().ok_or(IcpError::TargetWithoutNormals)?;
+    let t_normals = tgt
+        .normals
+        .as_deref()
+        .ok_or(IcpError::TargetWithoutNormals)?;
     // Work on a copy of the source in Morton (Z-curve) order of its points:
     // neighbouring queries then touch neighbouring memory in the tree or
     // grid, which matters more than anything else for speed on shuffled input.
@@ -349,77 +357,80 @@ pub fn register(
             .map(|chunk| {
                 let mut acc = Acc::zero();
                 for &i in chunk {
-                let i = i as usize;
-                let p = source.points[i];
-                let rp = r * nalgebra::Vector3::new(p[0], p[1], p[2]);
-                let pt = rp + tf;
-                let query = [pt.x, pt.y, pt.z];
-                let (j, dist2) = match grid {
-                    Some(g) => match g.lookup(&query) {
-                        Some(j) => {
-                            let q = tgt.points[j as usize];
-                            let d2 = (pt.x - q[0]).powi(2) + (pt.y - q[1]).powi(2) + (pt.z - q[2]).powi(2);
-                            (j as usize, d2)
+                    let i = i as usize;
+                    let p = source.points[i];
+                    let rp = r * nalgebra::Vector3::new(p[0], p[1], p[2]);
+                    let pt = rp + tf;
+                    let query = [pt.x, pt.y, pt.z];
+                    let (j, dist2) = match grid {
+                        Some(g) => match g.lookup(&query) {
+                            Some(j) => {
+                                let q = tgt.points[j as usize];
+                                let d2 = (pt.x - q[0]).powi(2)
+                                    + (pt.y - q[1]).powi(2)
+                                    + (pt.z - q[2]).powi(2);
+                                (j as usize, d2)
+                            }
+                            None => (0, f32::INFINITY),
+                        },
+                        None => {
+                            let nn = target.tree.nearest_one::<kiddo::SquaredEuclidean>(&query);
+                            (nn.item as usize, nn.distance)
                         }
-                        None => (0, f32::INFINITY),
-                    },
-                    None => {
-                        let nn = target.tree.nearest_one::<kiddo::SquaredEuclidean>(&query);
-                        (nn.item as usize, nn.distance)
+                    };
+                    if dist2 > gate2 {
+                        acc.rej[0] += 1;
+                        continue;
                     }
-                };
-                if dist2 > gate2 {
-                    acc.rej[0] += 1;
-                    continue;
-                }
-                let nq = t_normals[j];
-                if cull {
+                    let nq = t_normals[j];
+                    if cull {
+                        let q = tgt.points[j];
+                        let v =
+                            (q[0] - tf.x) * nq[0] + (q[1] - tf.y) * nq[1] + (q[2] - tf.z) * nq[2];
+                        if v > 0.0 {
+                            acc.rej[3] += 1;
+                            continue;
+                        }
+                    }
+                    if let Some(sn) = s_normals {
+                        let ns = r * nalgebra::Vector3::new(sn[i][0], sn[i][1], sn[i][2]);
+                        let c = (ns.x * nq[0] + ns.y * nq[1] + ns.z * nq[2]) as f64;
+                        let c = if oriented { c } else { c.abs() };
+                        if c < normal_cos {
+                            acc.rej[1] += 1;
+                            continue;
+                        }
+                    }
+                    if let Some((sc, tc)) = colours {
+                        let (a, b) = (sc[i], tc[j]);
+                        let l1 = (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs();
+                        if l1 > color_l1 {
+                            acc.rej[2] += 1;
+                            continue;
+                        }
+                    }
                     let q = tgt.points[j];
-                    let v = (q[0] - tf.x) * nq[0] + (q[1] - tf.y) * nq[1] + (q[2] - tf.z) * nq[2];
-                    if v > 0.0 {
-                        acc.rej[3] += 1;
-                        continue;
+                    let n = Vector3::new(nq[0] as f64, nq[1] as f64, nq[2] as f64);
+                    let d = Vector3::new(
+                        (pt.x - q[0]) as f64,
+                        (pt.y - q[1]) as f64,
+                        (pt.z - q[2]) as f64,
+                    );
+                    let res = n.dot(&d);
+                    let lever = Vector3::new(rp.x as f64, rp.y as f64, rp.z as f64);
+                    let c = lever.cross(&n);
+                    let jac = [n.x, n.y, n.z, c.x, c.y, c.z];
+                    let mut m = 0;
+                    for a in 0..6 {
+                        for b in a..6 {
+                            acc.h[m] += jac[a] * jac[b];
+                            m += 1;
+                        }
+                        acc.g[a] += jac[a] * res;
                     }
-                }
-                if let Some(sn) = s_normals {
-                    let ns = r * nalgebra::Vector3::new(sn[i][0], sn[i][1], sn[i][2]);
-                    let c = (ns.x * nq[0] + ns.y * nq[1] + ns.z * nq[2]) as f64;
-                    let c = if oriented { c } else { c.abs() };
-                    if c < normal_cos {
-                        acc.rej[1] += 1;
-                        continue;
-                    }
-                }
-                if let Some((sc, tc)) = colours {
-                    let (a, b) = (sc[i], tc[j]);
-                    let l1 = (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs();
-                    if l1 > color_l1 {
-                        acc.rej[2] += 1;
-                        continue;
-                    }
-                }
-                let q = tgt.points[j];
-                let n = Vector3::new(nq[0] as f64, nq[1] as f64, nq[2] as f64);
-                let d = Vector3::new(
-                    (pt.x - q[0]) as f64,
-                    (pt.y - q[1]) as f64,
-                    (pt.z - q[2]) as f64,
-                );
-                let res = n.dot(&d);
-                let lever = Vector3::new(rp.x as f64, rp.y as f64, rp.z as f64);
-                let c = lever.cross(&n);
-                let jac = [n.x, n.y, n.z, c.x, c.y, c.z];
-                let mut m = 0;
-                for a in 0..6 {
-                    for b in a..6 {
-                        acc.h[m] += jac[a] * jac[b];
-                        m += 1;
-                    }
-                    acc.g[a] += jac[a] * res;
-                }
-                acc.r2 += res * res;
-                acc.d2 += dist2 as f64;
-                acc.n += 1;
+                    acc.r2 += res * res;
+                    acc.d2 += dist2 as f64;
+                    acc.n += 1;
                 }
                 acc
             })
@@ -516,7 +527,10 @@ fn morton_order(points: &[[f32; 3]]) -> Vec<u32> {
         .enumerate()
         .map(|(i, p)| {
             let q = [0, 1, 2].map(|k| ((p[k] - lo[k]) * scale[k]).clamp(0.0, 1023.0) as u32);
-            (spread(q[0]) | (spread(q[1]) << 1) | (spread(q[2]) << 2), i as u32)
+            (
+                spread(q[0]) | (spread(q[1]) << 1) | (spread(q[2]) << 2),
+                i as u32,
+            )
         })
         .collect();
     keyed.sort_unstable();
@@ -526,13 +540,19 @@ fn morton_order(points: &[[f32; 3]]) -> Vec<u32> {
 fn check_params(p: &IcpParams) -> Result<(), IcpError> {
     let bad = |m: String| Err(IcpError::BadParameter(m));
     if !(p.max_distance > 0.0 && p.max_distance.is_finite()) {
-        return bad(format!("max distance {} m must be positive", p.max_distance));
+        return bad(format!(
+            "max distance {} m must be positive",
+            p.max_distance
+        ));
     }
-    if !(p.min_distance >= 0.0) {
+    if p.min_distance.is_nan() || p.min_distance < 0.0 {
         return bad(format!("min distance {} m must be >= 0", p.min_distance));
     }
     if !(p.distance_shrink > 0.0 && p.distance_shrink <= 1.0) {
-        return bad(format!("distance shrink {} must be in (0, 1]", p.distance_shrink));
+        return bad(format!(
+            "distance shrink {} must be in (0, 1]",
+            p.distance_shrink
+        ));
     }
     if let Some(c) = p.normal_cos {
         if !(-1.0..=1.0).contains(&c) {
@@ -540,7 +560,7 @@ fn check_params(p: &IcpParams) -> Result<(), IcpError> {
         }
     }
     if let Some(c) = p.color_l1 {
-        if !(c >= 0.0) {
+        if c.is_nan() || c < 0.0 {
             return bad(format!("colour L1 bound {c} must be >= 0"));
         }
     }
@@ -567,7 +587,10 @@ fn unpack(u: &[f64; 21]) -> Matrix6<f64> {
 /// direction, e.g. the rotation of a sphere) gets a tiny Levenberg damping
 /// so that the step in that direction is zero instead of arbitrary.
 fn solve(h: &Matrix6<f64>, b: &Vector6<f64>) -> Vector6<f64> {
-    damped(h).cholesky().map(|c| c.solve(b)).unwrap_or_else(Vector6::zeros)
+    damped(h)
+        .cholesky()
+        .map(|c| c.solve(b))
+        .unwrap_or_else(Vector6::zeros)
 }
 
 fn inverse(h: &Matrix6<f64>) -> Matrix6<f64> {

@@ -100,7 +100,7 @@ pub fn sample_surface(
         total += mesh.face_cross(f).norm() * 0.5;
         cum.push(total);
     }
-    if !(total > 0.0) {
+    if total.is_nan() || total <= 0.0 {
         return Err(ModelError::NoArea);
     }
     let mut rng = SplitMix64(seed);
@@ -112,7 +112,9 @@ pub fn sample_surface(
         let f = cum.partition_point(|&c| c <= x).min(cum.len() - 1);
         let [a, b, c] = mesh.triangle(f);
         let (r1, r2) = (rng.uniform().sqrt(), rng.uniform());
-        let p = Point3::from(a.coords * (1.0 - r1) + b.coords * (r1 * (1.0 - r2)) + c.coords * (r1 * r2));
+        let p = Point3::from(
+            a.coords * (1.0 - r1) + b.coords * (r1 * (1.0 - r2)) + c.coords * (r1 * r2),
+        );
         points.push(to_f32(&p.coords));
         normals.push(to_f32(&mesh.face_normal(f)));
         colors.push(color(&p));

@@ -79,10 +79,13 @@ impl ClosestPointGrid {
         };
         // Seeds.
         for (i, p) in points.iter().enumerate() {
-            let Some((x, y, z)) = g.coords_of(p) else { continue };
+            let Some((x, y, z)) = g.coords_of(p) else {
+                continue;
+            };
             let c = g.index(x, y, z);
             let cur = g.cells[c];
-            if cur == NONE || d2(p, &centre(x, y, z)) < d2(&points[cur as usize], &centre(x, y, z)) {
+            if cur == NONE || d2(p, &centre(x, y, z)) < d2(&points[cur as usize], &centre(x, y, z))
+            {
                 g.cells[c] = i as u32;
             }
         }
@@ -191,7 +194,7 @@ impl ClosestPointGrid {
         let mut idx = [0usize; 3];
         for k in 0..3 {
             let f = (q[k] - self.origin[k]) * self.inv_voxel;
-            if !(f >= 0.0) || f >= self.dims[k] as f32 {
+            if f.is_nan() || f < 0.0 || f >= self.dims[k] as f32 {
                 return None;
             }
             idx[k] = f as usize;

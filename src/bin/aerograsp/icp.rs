@@ -153,7 +153,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .with_context(|| format!("{}", a.target.display()))?;
         let t2 = Instant::now();
         let r = register(&source, &prepared, &init, &params).with_context(|| {
-            format!("registering {} onto {}", a.source.display(), a.target.display())
+            format!(
+                "registering {} onto {}",
+                a.source.display(),
+                a.target.display()
+            )
         })?;
         times.push(t1.elapsed().as_secs_f64());
         prep_times.push((t2 - t1).as_secs_f64());
@@ -171,7 +175,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let prep_s = median(&mut prep_times);
     for (what, l) in [("source", &src), ("target", &tgt)] {
         if l.nan_dropped > 0 && !a.json {
-            warn(&format!("{what}: dropped {} points with NaN or infinite values", l.nan_dropped));
+            warn(&format!(
+                "{what}: dropped {} points with NaN or infinite values",
+                l.nan_dropped
+            ));
         }
     }
     if !r.converged && !a.json {
@@ -180,7 +187,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let p = r.target_from_source;
     let q = p.rotation.coords; // (x, y, z, w)
     let m = p.to_homogeneous();
-    let matrix: Vec<Vec<f64>> = (0..4).map(|i| (0..4).map(|j| m[(i, j)]).collect()).collect();
+    let matrix: Vec<Vec<f64>> = (0..4)
+        .map(|i| (0..4).map(|j| m[(i, j)]).collect())
+        .collect();
     let cov: Vec<Vec<f64>> = (0..6)
         .map(|i| (0..6).map(|j| r.covariance[(i, j)]).collect())
         .collect();
