@@ -617,7 +617,7 @@ pub fn pose_error(estimate: &Isometry3<f64>, truth: &Isometry3<f64>) -> (f64, f6
     (dt, dr)
 }
 
-/// Convenience: the point of the source cloud `i` moved into the target frame.
+/// A source point `p` moved into the target frame by `target_from_source`.
 pub fn map_point(target_from_source: &Isometry3<f64>, p: &[f32; 3]) -> Vector3<f64> {
     (target_from_source * nalgebra::Point3::from(to_f64(p))).coords
 }
