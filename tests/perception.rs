@@ -545,6 +545,49 @@ fn icp_input_errors_are_typed() {
     ));
 }
 
+#[test]
+fn closest_point_grid_answers_within_a_voxel_of_the_true_nearest() {
+    use aerograsp::perception::nn_grid::ClosestPointGrid;
+    // Samples of a real mesh; random queries in the band; brute force truth.
+    let (mesh, _) = mesh::load(&shared_mesh("ycb_025_mug.stl"), Units::Metres).unwrap();
+    let model = sample_surface(&mesh, 5000, 3, |_| [1.0; 3]).unwrap();
+    let pts = &model.cloud.points;
+    let (voxel, band) = (0.002, 0.01);
+    let g = ClosestPointGrid::build(pts, voxel, band, 1 << 24);
+    let mut rng = SplitMix64(11);
+    let (mut checked, mut exact) = (0, 0);
+    let slack = g.voxel() * 3f64.sqrt(); // the query and its voxel centre differ by at most a diagonal
+    for _ in 0..3000 {
+        let base = pts[(rng.next_u64() % pts.len() as u64) as usize];
+        let q = [0, 1, 2].map(|k| base[k] + ((rng.uniform() - 0.5) * 0.016) as f32);
+        let d = |p: &[f32; 3]| {
+            ((0..3)
+                .map(|k| (p[k] as f64 - q[k] as f64).powi(2))
+                .sum::<f64>())
+            .sqrt()
+        };
+        let best = pts.iter().map(d).fold(f64::INFINITY, f64::min);
+        match g.lookup(&q) {
+            Some(j) => {
+                let got = d(&pts[j as usize]);
+                assert!(
+                    got <= best + slack + 1e-6,
+                    "query {q:?}: grid {got} vs true {best}"
+                );
+                checked += 1;
+                exact += (got <= best + 1e-9) as usize;
+            }
+            None => assert!(
+                best > band - slack,
+                "a point {best} m away was missed (band {band})"
+            ),
+        }
+    }
+    assert!(checked > 2500, "{checked}");
+    println!("grid: {exact}/{checked} exact nearest neighbours");
+    assert!(exact as f64 > 0.5 * checked as f64, "{exact}/{checked}");
+}
+
 // ---------------------------------------------------------------- model visibility
 
 #[test]
