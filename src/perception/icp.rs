@@ -28,7 +28,10 @@
 //! `H x = -g` for `x = (dt, dtheta)` and updates `R <- exp(dtheta) R`,
 //! `t <- t + dt` (rotation about the source origin's image, so `dt` is the
 //! translation error itself and the covariance reads directly in the
-//! filter's coordinates). It stops once `d_k` has reached its floor and
+//! filter's coordinates). While `d_k` is above its floor, only every
+//! `coarse_stride`-th source point (in Morton order: an even subsample)
+//! takes part, which makes the first, coarse iterations cheap; all points
+//! take part at the floor. It stops once `d_k` has reached its floor and
 //! either the step is below both tolerances or the inlier count and RMSE
 //! have stopped changing (`relative_change`), or after `max_iterations`.
 //!
@@ -77,6 +80,9 @@ pub struct IcpParams {
     pub rotation_tolerance: f64,
     /// See `rotation_tolerance` (0 disables the stall test).
     pub relative_change: f64,
+    /// While the distance gate is above its floor, use only every n-th
+    /// source point (in Morton order, an even subsample); 1 = all points.
+    pub coarse_stride: usize,
 }
 
 impl Default for IcpParams {
@@ -93,6 +99,7 @@ impl Default for IcpParams {
             translation_tolerance: 1e-5,
             rotation_tolerance: 1e-5,
             relative_change: 1e-4,
+            coarse_stride: 4,
         }
     }
 }
@@ -337,7 +344,16 @@ pub fn register(
     }
     let grid = target.grid.as_ref();
 
-    let order: Vec<u32> = (0..source.len() as u32).collect();
+    let all: Vec<u32> = (0..source.len() as u32).collect();
+    // While the distance gate is still shrinking, iterate on every
+    // `coarse_stride`-th point of the Morton-ordered source (a spatially
+    // even subsample); at the gate's floor, on all of them.
+    let coarse: Vec<u32> = all
+        .iter()
+        .copied()
+        .step_by(params.coarse_stride.max(1))
+        .collect();
+    let floor = params.min_distance.min(params.max_distance);
     let mut rot: UnitQuaternion<f64> = init.rotation;
     let mut t: Vector3<f64> = init.translation.vector;
     let n_src = source.len();
@@ -346,10 +362,16 @@ pub fn register(
     let mut iterations = 0;
     let mut converged = false;
     let mut prev_gate = f64::NAN;
+    let mut last_used = n_src;
     for k in 0..params.max_iterations.max(1) {
         gate = (params.max_distance * params.distance_shrink.powi(k as i32))
             .max(params.min_distance.min(params.max_distance));
         let gate2 = (gate * gate) as f32;
+        let order = if gate > floor * (1.0 + 1e-12) {
+            &coarse
+        } else {
+            &all
+        };
         let r: Matrix3<f32> = rot.to_rotation_matrix().matrix().cast::<f32>();
         let tf: Vector3<f32> = t.cast::<f32>();
         let acc = order
@@ -451,6 +473,7 @@ pub fn register(
             && (gate - prev_gate).abs() <= 1e-12 * gate;
         prev_gate = gate;
         last = acc;
+        last_used = order.len();
         iterations = k + 1;
         let h = unpack(&acc.h);
         let g = Vector6::from_column_slice(&acc.g);
@@ -459,7 +482,7 @@ pub fn register(
         let dth = Vector3::new(x[3], x[4], x[5]);
         rot = UnitQuaternion::from_scaled_axis(dth) * rot;
         t += dt;
-        let at_floor = gate <= params.min_distance.min(params.max_distance) * (1.0 + 1e-12);
+        let at_floor = gate <= floor * (1.0 + 1e-12);
         if at_floor
             && (stalled
                 || (dt.norm() < params.translation_tolerance
@@ -478,7 +501,7 @@ pub fn register(
         iterations,
         converged,
         inliers: last.n,
-        fitness: last.n as f64 / n_src as f64,
+        fitness: last.n as f64 / last_used as f64,
         inlier_rmse: (last.d2 / last.n as f64).sqrt(),
         plane_rmse: (last.r2 / last.n as f64).sqrt(),
         covariance,
