@@ -134,6 +134,17 @@ pub enum IcpError {
         /// Correspondences that passed.
         inliers: usize,
     },
+    /// A point, normal or colour is NaN or infinite (drop them first, see
+    /// `PointCloud::drop_non_finite`).
+    #[error(
+        "{cloud} cloud: point {index} has a NaN or infinite value (drop non-finite points first)"
+    )]
+    NonFinite {
+        /// `source` or `target`.
+        cloud: &'static str,
+        /// Index of the first offending point.
+        index: usize,
+    },
     /// A parameter is out of its range.
     #[error("bad ICP parameter: {0}")]
     BadParameter(String),
@@ -162,6 +173,7 @@ impl IcpTarget {
         if cloud.normals.is_none() {
             return Err(IcpError::TargetWithoutNormals);
         }
+        check_finite(&cloud, "target")?;
         let cloud = permuted(&cloud, &morton_order(&cloud.points));
         let tree = cloud.tree();
         Ok(IcpTarget {
@@ -295,6 +307,7 @@ pub fn register(
         return Err(IcpError::EmptySource);
     }
     check_params(params)?;
+    check_finite(source, "source")?;
     let tgt = &target.cloud;
     let t_normals = tgt
         .normals
@@ -513,6 +526,19 @@ pub fn register(
             backface: last.rej[3],
         },
     })
+}
+
+fn check_finite(c: &PointCloud, cloud: &'static str) -> Result<(), IcpError> {
+    let bad = |v: &[f32; 3]| !v.iter().all(|x| x.is_finite());
+    let first = (0..c.len()).find(|&i| {
+        bad(&c.points[i])
+            || c.normals.as_ref().is_some_and(|n| bad(&n[i]))
+            || c.colors.as_ref().is_some_and(|n| bad(&n[i]))
+    });
+    match first {
+        Some(index) => Err(IcpError::NonFinite { cloud, index }),
+        None => Ok(()),
+    }
 }
 
 /// The cloud with its points (and normals, colours) in the order `order`.
