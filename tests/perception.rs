@@ -699,7 +699,32 @@ fn make_scene(
         Translation3::from(Vector3::new(0.0, 0.0, 0.45) - rot * centre),
         rot,
     );
-    let dense = sample_surface(mesh, 4 * n_inliers + 20000, seed ^ 0xABCD, ycb_colour).unwrap();
+    make_scene_at(
+        mesh,
+        &camera_from_object,
+        n_inliers,
+        sigma,
+        outliers,
+        seed ^ 0xABCD,
+        &mut rng,
+        normals,
+    )
+}
+
+/// [`make_scene`] at a given pose (a test helper: one argument per knob).
+#[allow(clippy::too_many_arguments)]
+fn make_scene_at(
+    mesh: &aerograsp::mesh::Mesh,
+    camera_from_object: &Isometry3<f64>,
+    n_inliers: usize,
+    sigma: f64,
+    outliers: f64,
+    dense_seed: u64,
+    rng: &mut SplitMix64,
+    normals: bool,
+) -> Scene {
+    let camera_from_object = *camera_from_object;
+    let dense = sample_surface(mesh, 4 * n_inliers + 20000, dense_seed, ycb_colour).unwrap();
     let mut vis = visible_part(&dense, &camera(), &camera_from_object, 2.0 * dense.spacing);
     // Keep n_inliers of them at random (partial Fisher-Yates).
     let n = vis.len();
@@ -1290,4 +1315,79 @@ fn cli_icp_bad_inputs_exit_2_with_one_line() {
         assert!(err.contains(needle), "{args:?}: {err}");
         assert!(!err.contains("panicked"));
     }
+}
+
+// ---------------------------------------------------------------- the loop
+
+#[test]
+fn tracking_loop_follows_a_moving_ycb_object() {
+    // The paper's loop on a simulated moving drill: each frame, the model's
+    // part visible at the filter's prediction is the target, the noisy crop
+    // (with outliers) the source, ICP is seeded with the prediction, and
+    // its inverted result and covariance update the filter. The position
+    // error against the truth must stay well under the paper's 2 cm RMSE.
+    let (mesh, _) = mesh::load(&shared_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
+    let model = sample_surface(&mesh, 20000, 1, ycb_colour).unwrap();
+    let scene0 = make_scene(&mesh, 4000, 0.002, 0.2, 500, false);
+    let start = scene0.camera_from_object;
+    let v = Vector3::new(0.05, -0.02, 0.03); // m/s in the camera frame
+    let w = Vector3::new(0.0, 0.3, 0.1); // rad/s
+    let truth_at = |t: f64| {
+        let r = UnitQuaternion::from_scaled_axis(w * t);
+        let c = start * Point3::from(scene0.centroid_in_object);
+        // Rotate about the visible centroid, translate at v.
+        Isometry3::from_parts(Translation3::from(c.coords + v * t), r)
+            * Isometry3::from_parts(Translation3::from(-c.coords), UnitQuaternion::identity())
+            * start
+    };
+    let mut f = PoseEkf::new(EkfParams::default());
+    let params = IcpParams {
+        max_distance: 0.02,
+        ..ycb_params()
+    };
+    let dt = 1.0 / 30.0;
+    let mut sq = 0.0;
+    let mut n = 0;
+    let mut accepted = 0;
+    let mut rng = SplitMix64(99);
+    let mut predicted = start; // the first frame is seeded with the truth
+    for k in 0..30 {
+        let t = k as f64 * dt;
+        let truth = truth_at(t);
+        // The crop at this frame (the object moved: regenerate the scene).
+        let scene = make_scene_at(&mesh, &truth, 4000, 0.002, 0.2, 600 + k, &mut rng, false).cloud;
+        if k > 0 {
+            f.predict(t).unwrap();
+            predicted = f.pose().unwrap();
+        }
+        let visible = visible_part(&model, &camera(), &predicted, 2.0 * model.spacing);
+        let target = IcpTarget::new(visible).unwrap();
+        let r = register(&scene, &target, &predicted.inverse(), &params).unwrap();
+        let (camera_from_object, cov) =
+            invert_pose_covariance(&r.target_from_source, &r.covariance);
+        // ICP's sigma^2 H^-1 ignores correlated errors; floor it at 1 mm / 0.5 deg.
+        let mut cov = cov;
+        for i in 0..3 {
+            cov[(i, i)] = cov[(i, i)].max(1e-6);
+            cov[(i + 3, i + 3)] = cov[(i + 3, i + 3)].max(0.0087f64.powi(2));
+        }
+        let o = f.update(t, &camera_from_object, &cov).unwrap();
+        accepted += matches!(
+            o,
+            UpdateOutcome::Accepted { .. } | UpdateOutcome::Initialised
+        ) as usize;
+        let (dp, _) = pose_error(&f.pose().unwrap(), &truth);
+        sq += dp * dp;
+        n += 1;
+    }
+    let rmse = (sq / n as f64).sqrt();
+    println!(
+        "tracking: position RMSE {:.2} mm, {accepted}/30 accepted, velocity {:?}",
+        rmse * 1e3,
+        f.velocities()
+    );
+    assert!(rmse < 0.005, "RMSE {rmse} m");
+    assert!(accepted >= 27, "{accepted}/30");
+    let (ve, _) = f.velocities();
+    assert!((ve - v).norm() < 0.05, "{ve} vs {v}");
 }
