@@ -3,8 +3,9 @@
 //! Owns: coloured point clouds from depth images and their preprocessing
 //! ([`cloud`]), the object's model cloud and its camera-visible part
 //! ([`model`]), point-to-plane ICP with the paper's three correspondence
-//! gates ([`icp`]) and its closest-point grid ([`nn_grid`]), the constant-velocity pose filter on SE(3) ([`ekf`]), and
-//! the PLY point-cloud file boundary ([`cloud_io`], the only file here that
+//! gates ([`icp`]) and its closest-point grid ([`nn_grid`]), the
+//! constant-velocity pose filter on SE(3) ([`ekf`]), and the PLY
+//! point-cloud file boundary ([`cloud_io`], the only file here that
 //! touches the file system). Does not own: the CNN detector (a later
 //! `perception::detector`), recordings, or anything about grasps.
 //!
