@@ -10,4 +10,5 @@ mod kinematics;
 mod mesh;
 mod planner;
 mod quality;
+mod perception;
 mod util;

@@ -7,6 +7,7 @@
 mod arm;
 mod db;
 mod graspgen;
+mod icp;
 mod output;
 mod rank;
 
@@ -32,6 +33,8 @@ enum Command {
     Rank(rank::Args),
     /// Arm models: forward / inverse kinematics and dual-arm reachability.
     Arm(arm::Args),
+    /// Register two PLY point clouds (gated point-to-plane ICP) and print the pose.
+    Icp(icp::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -49,6 +52,7 @@ fn main() -> ExitCode {
         Command::Db(a) => db::run(a),
         Command::Rank(a) => rank::run(a),
         Command::Arm(a) => arm::run(a),
+        Command::Icp(a) => icp::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
