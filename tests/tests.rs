@@ -8,7 +8,7 @@ mod contact;
 mod grasp_db;
 mod kinematics;
 mod mesh;
+mod perception;
 mod planner;
 mod quality;
-mod perception;
 mod util;
