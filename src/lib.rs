@@ -12,3 +12,5 @@ pub mod contact;
 pub mod grasp_db;
 pub mod kinematics;
 pub mod mesh;
+pub mod recording;
+pub mod sim;

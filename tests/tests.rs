@@ -6,4 +6,5 @@ mod cli;
 mod contact;
 mod grasp_db;
 mod mesh;
+mod recording;
 mod util;
