@@ -19,6 +19,7 @@
 
 pub mod cdr;
 pub mod msgs;
+pub mod tum;
 
 use std::collections::{BTreeMap, HashMap};
 use std::io::{BufWriter, Write};
@@ -785,12 +786,46 @@ pub struct WriteSummary {
     pub bytes: u64,
 }
 
+/// The temporary file of a [`BagWriter`]: flushes its data to the disk
+/// every `SYNC_EVERY` bytes (`sync_data`), so that the final fsync of a
+/// large recording does not wait for all of it at once.
+struct SyncingFile {
+    tmp: tempfile::NamedTempFile,
+    unsynced: u64,
+}
+
+/// Bytes between two `sync_data` calls of a [`SyncingFile`].
+const SYNC_EVERY: u64 = 64 << 20;
+
+impl Write for SyncingFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.tmp.as_file_mut().write(buf)?;
+        self.unsynced += n as u64;
+        if self.unsynced >= SYNC_EVERY {
+            self.tmp.as_file().sync_data()?;
+            self.unsynced = 0;
+        }
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.tmp.as_file_mut().flush()
+    }
+}
+
+impl std::io::Seek for SyncingFile {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.tmp.as_file_mut().seek(pos)
+    }
+}
+
+type McapFileWriter = mcap::Writer<BufWriter<SyncingFile>>;
+
 /// Writes a ROS 2 MCAP file atomically: everything goes to a temporary file
 /// beside the target, which [`BagWriter::finish`] fsyncs and renames into
 /// place; dropped unfinished, the target is untouched.
 pub struct BagWriter {
     path: PathBuf,
-    writer: Option<mcap::Writer<BufWriter<tempfile::NamedTempFile>>>,
+    writer: Option<McapFileWriter>,
     topics: Vec<(String, &'static str, u16, u32)>,
     messages: u64,
 }
@@ -836,7 +871,10 @@ impl BagWriter {
             opts = opts.compression_level(level).compression_threads(0);
         }
         let writer = opts
-            .create(BufWriter::with_capacity(1 << 20, tmp))
+            .create(BufWriter::with_capacity(
+                1 << 20,
+                SyncingFile { tmp, unsynced: 0 },
+            ))
             .map_err(|e| err(path, RecordingProblem::Write(e)))?;
         Ok(BagWriter {
             path: path.to_path_buf(),
@@ -846,9 +884,7 @@ impl BagWriter {
         })
     }
 
-    fn writer(
-        &mut self,
-    ) -> Result<&mut mcap::Writer<BufWriter<tempfile::NamedTempFile>>, RecordingError> {
+    fn writer(&mut self) -> Result<&mut McapFileWriter, RecordingError> {
         match self.writer.as_mut() {
             Some(w) => Ok(w),
             None => Err(err(
@@ -947,7 +983,7 @@ impl BagWriter {
             .map_err(|e| err(&path, RecordingProblem::Write(e)))?;
         let mut buf = w.into_inner();
         buf.flush().map_err(io)?;
-        let tmp = buf.into_inner().map_err(|e| io(e.into_error()))?;
+        let tmp = buf.into_inner().map_err(|e| io(e.into_error()))?.tmp;
         tmp.as_file().sync_all().map_err(io)?;
         let bytes = tmp.as_file().metadata().map_err(io)?.len();
         tmp.persist(&path).map_err(|e| io(e.error))?;

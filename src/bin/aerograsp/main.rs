@@ -4,9 +4,11 @@
 //! (one line on stderr naming the file and the problem). A closed stdout
 //! (broken pipe) exits 0.
 
+mod bag;
 mod db;
 mod graspgen;
 mod output;
+mod sim_record;
 
 use std::process::ExitCode;
 
@@ -26,6 +28,10 @@ enum Command {
     Graspgen(graspgen::Args),
     /// Inspect contact database files.
     Db(db::Args),
+    /// Record a simulated RGB-D sequence with motion-capture truth (ROS 2 MCAP).
+    SimRecord(sim_record::Args),
+    /// Inspect ROS 2 MCAP recordings.
+    Bag(bag::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -41,6 +47,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Graspgen(a) => graspgen::run(a),
         Command::Db(a) => db::run(a),
+        Command::SimRecord(a) => sim_record::run(a),
+        Command::Bag(a) => bag::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
