@@ -7,4 +7,5 @@ mod contact;
 mod grasp_db;
 mod mesh;
 mod recording;
+mod sim;
 mod util;

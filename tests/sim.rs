@@ -1,0 +1,623 @@
+//! `sim` and `sim-record`: rendered depth against closed forms (planes, a
+//! sphere) and against the independent brute-force caster of `util` on a
+//! real mesh; the depth noise statistics against the documented model;
+//! holes (range, grazing angles, edges); determinism; TUM input checks; and
+//! a 10 s, 30 Hz recording read back by our reader (and by the Python
+//! readers when `AEROGRASP_PY` is set).
+
+use std::path::Path;
+
+use aerograsp::mesh::{self, Mesh, Units};
+use aerograsp::recording::msgs::{CameraInfo, Image, PoseStamped, TfMessage};
+use aerograsp::recording::{topics, tum, Bag};
+use aerograsp::sim::camera::Intrinsics;
+use aerograsp::sim::motion::{self, ObjectTrajectory, TrajectorySpec};
+use aerograsp::sim::render::{render_depth, NO_FACE};
+use aerograsp::sim::sensor::{depth_image_mm, face_normals_in_camera, DepthNoise};
+use aerograsp::sim::Scene;
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::util::{
+    aerograsp, brute_force_hits, json, mesh_of, root, shared_mesh, stderr, uv_sphere,
+};
+
+/// A square of half-size `h` in the plane through `center` with normal
+/// `normal`, split into 2 n^2 triangles, in the camera frame.
+fn square(center: Point3<f64>, normal: Vector3<f64>, h: f64, n: usize) -> Mesh {
+    let nz = normal.normalize();
+    let a = if nz.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = nz.cross(&a).normalize();
+    let e2 = nz.cross(&e1);
+    let mut pos = Vec::new();
+    for i in 0..=n {
+        for j in 0..=n {
+            let s = -h + 2.0 * h * i as f64 / n as f64;
+            let t = -h + 2.0 * h * j as f64 / n as f64;
+            let p = center + e1 * s + e2 * t;
+            pos.push([p.x, p.y, p.z]);
+        }
+    }
+    let id = |i: usize, j: usize| (i * (n + 1) + j) as u32;
+    let mut faces = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    mesh_of(pos, faces)
+}
+
+fn d435() -> Intrinsics {
+    Intrinsics::d435()
+}
+
+#[test]
+fn projection_and_unprojection_are_inverse() {
+    let k = d435();
+    for (u, v, z) in [(0.0, 0.0, 0.3), (639.0, 479.0, 2.0), (320.5, 100.25, 1.0)] {
+        let p = k.unproject(u, v, z);
+        let (u2, v2) = k.project(&p).unwrap();
+        assert!((u2 - u).abs() < 1e-9 && (v2 - v).abs() < 1e-9);
+        assert!((k.ray(u, v) * z - p.coords).norm() < 1e-12);
+    }
+    assert!(k.project(&Point3::new(0.0, 0.0, -1.0)).is_none());
+    assert_eq!(Intrinsics::from_k(640, 480, &k.k()), Some(k));
+}
+
+#[test]
+fn depth_of_planes_equals_the_closed_form() {
+    let k = d435();
+    // Facing the camera at z = 1.25: every pixel sees z = 1.25.
+    let m = square(Point3::new(0.0, 0.0, 1.25), Vector3::z(), 3.0, 3);
+    let r = render_depth(&m, &Isometry3::identity(), &k, 0.01);
+    assert_eq!(r.covered(), 640 * 480);
+    let worst = r.depth.iter().map(|z| (z - 1.25).abs()).fold(0.0, f64::max);
+    assert!(worst < 1e-12, "facing plane: {worst}");
+    // Tilted 40 degrees about a skew axis: z = (n . p0) / (n . ray(u, v)).
+    let n = Vector3::new(0.4, -0.5, 1.0).normalize();
+    let p0 = Point3::new(0.1, -0.05, 1.6);
+    let m = square(p0, n, 4.0, 4);
+    let r = render_depth(&m, &Isometry3::identity(), &k, 0.01);
+    assert_eq!(r.covered(), 640 * 480);
+    let mut worst: f64 = 0.0;
+    for v in 0..480 {
+        for u in 0..640 {
+            let z = n.dot(&p0.coords) / n.dot(&k.ray(u as f64, v as f64));
+            worst = worst.max((r.depth[v * 640 + u] - z).abs() / z);
+        }
+    }
+    assert!(worst < 1e-12, "tilted plane: relative {worst}");
+}
+
+#[test]
+fn depth_of_a_sphere_equals_the_closed_form() {
+    let k = d435();
+    let (r0, c) = (0.2, Vector3::new(0.05, -0.03, 1.0));
+    let m = uv_sphere(r0, 256, 128);
+    let r = render_depth(&m, &Isometry3::translation(c.x, c.y, c.z), &k, 0.01);
+    // The tessellation lies inside the sphere by at most the sagitta of a
+    // cell, r (1 - cos(pi / 128)) = 6e-5 m, along the normal.
+    let sagitta = r0 * (1.0 - (std::f64::consts::PI / 128.0).cos());
+    let (mut both, mut analytic_only, mut render_only, mut checked) = (0, 0, 0, 0);
+    for v in 0..480 {
+        for u in 0..640 {
+            let d = k.ray(u as f64, v as f64);
+            // |t d - c| = r: t^2 d.d - 2 t d.c + c.c - r^2 = 0.
+            let (a, b, cc) = (d.dot(&d), -2.0 * d.dot(&c), c.dot(&c) - r0 * r0);
+            let disc = b * b - 4.0 * a * cc;
+            let hit = r.face[v * 640 + u] != NO_FACE;
+            if disc < 0.0 {
+                render_only += hit as usize;
+                continue;
+            }
+            let t = (-b - disc.sqrt()) / (2.0 * a);
+            let normal = (d * t - c) / r0;
+            let cos = -normal.dot(&d.normalize());
+            if !hit {
+                analytic_only += 1;
+                assert!(cos < 0.05, "hole at ({u}, {v}), cos {cos}");
+                continue;
+            }
+            both += 1;
+            if cos > 0.3 {
+                let err = r.depth[v * 640 + u] - t; // t is z since d.z = 1
+                assert!(
+                    err >= -1e-9 && err <= sagitta / cos * d.norm() + 1e-9,
+                    "({u}, {v}): {err}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 30_000, "{checked}");
+    // Silhouette pixels may differ: the polygon lies inside the circle.
+    assert_eq!(render_only, 0);
+    assert!(analytic_only * 100 < both, "{analytic_only} of {both}");
+}
+
+#[test]
+fn depth_of_a_real_mesh_matches_the_brute_force_caster() {
+    let k = d435();
+    let (m, _) = mesh::load(&shared_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres).unwrap();
+    let camera_from_object =
+        Isometry3::new(Vector3::new(0.02, 0.01, 0.6), Vector3::new(0.4, -0.7, 0.2));
+    let r = render_depth(&m, &camera_from_object, &k, 0.01);
+    let moved: Vec<[f64; 3]> = m
+        .vertices
+        .iter()
+        .map(|p| {
+            let q = camera_from_object * p;
+            [q.x, q.y, q.z]
+        })
+        .collect();
+    let in_camera = mesh_of(moved, m.faces.clone());
+    let [c0, r0, c1, r1] = r.bbox.unwrap();
+    let (mut n, mut disagree) = (0, 0);
+    for v in (r0.saturating_sub(3)..=(r1 + 3).min(479)).step_by(3) {
+        for u in (c0.saturating_sub(3)..=(c1 + 3).min(639)).step_by(3) {
+            let d = k.ray(u as f64, v as f64);
+            let hits = brute_force_hits(&in_camera, Point3::origin(), d);
+            let ours = r.depth[v * 640 + u];
+            match hits.first() {
+                Some(&(t, _)) if ours.is_finite() => {
+                    assert!((ours - t).abs() < 1e-9 * t, "({u}, {v}): {ours} vs {t}");
+                    n += 1;
+                }
+                None if !ours.is_finite() => {}
+                // Rays through an edge or a vertex: either caster may count it.
+                _ => disagree += 1,
+            }
+        }
+    }
+    assert!(n > 1000, "{n}");
+    assert!(disagree * 500 < n, "{disagree} of {n}");
+}
+
+/// Depth error statistics over a plane facing the camera at z.
+fn plane_noise(z: f64, noisy: bool) -> (f64, f64, usize) {
+    let k = d435();
+    let m = square(Point3::new(0.0, 0.0, z), Vector3::z(), 10.0, 1);
+    let r = render_depth(&m, &Isometry3::identity(), &k, 0.01);
+    let normals = face_normals_in_camera(&m.vertices, &m.faces);
+    let noise = DepthNoise {
+        noisy,
+        ..DepthNoise::d435()
+    };
+    let mm = depth_image_mm(&r, &normals, &k, &noise, 7, 0);
+    let e: Vec<f64> = mm
+        .iter()
+        .filter(|&&d| d != 0)
+        .map(|&d| d as f64 * 1e-3 - z)
+        .collect();
+    let mean = e.iter().sum::<f64>() / e.len() as f64;
+    let var = e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (e.len() - 1) as f64;
+    (mean, var.sqrt(), e.len())
+}
+
+#[test]
+fn depth_noise_matches_the_documented_model() {
+    // sigma_z = z^2 * 0.08 / (387 * 0.05), plus the variance of millimetre
+    // rounding, 1 mm^2 / 12.
+    for z in [0.8, 1.5, 2.5] {
+        let (mean, std, n) = plane_noise(z, true);
+        assert_eq!(n, 640 * 480, "every pixel has depth at {z} m");
+        let sigma = z * z * 0.08 / (387.0 * 0.05);
+        let expect = (sigma * sigma + 1e-6 / 12.0).sqrt();
+        assert!(
+            (std / expect - 1.0).abs() < 0.02,
+            "z {z}: std {std}, model {expect}"
+        );
+        assert!(
+            mean.abs() < 4.0 * expect / (n as f64).sqrt() + 1e-5,
+            "z {z}: mean {mean}"
+        );
+    }
+    // Without noise: exactly the rounded millimetres.
+    let (mean, std, _) = plane_noise(1.2345, false);
+    assert!((mean - (1.235 - 1.2345)).abs() < 1e-12 && std < 1e-12);
+}
+
+#[test]
+fn no_depth_out_of_range_at_grazing_angles_or_edges() {
+    let k = d435();
+    let noise = DepthNoise {
+        noisy: false,
+        ..DepthNoise::d435()
+    };
+    let run = |m: &Mesh| {
+        let r = render_depth(m, &Isometry3::identity(), &k, 0.01);
+        let normals = face_normals_in_camera(&m.vertices, &m.faces);
+        (depth_image_mm(&r, &normals, &k, &noise, 1, 0), r)
+    };
+    // Closer than 0.2 m: nothing.
+    let (mm, r) = run(&square(Point3::new(0.0, 0.0, 0.15), Vector3::z(), 1.0, 1));
+    assert_eq!(r.covered(), 640 * 480);
+    assert!(mm.iter().all(|&d| d == 0));
+    // A plane through (0, 0, 1) seen at 85 degrees from its normal at the
+    // centre: no depth there; at 60 degrees: depth.
+    for (deg, expect_depth) in [(85.0f64, false), (60.0, true)] {
+        let a = deg.to_radians();
+        let n = Vector3::new(a.sin(), 0.0, -a.cos());
+        let (mm, _) = run(&square(Point3::new(0.0, 0.0, 1.0), n, 0.5, 4));
+        assert_eq!(mm[240 * 640 + 320] != 0, expect_depth, "{deg} degrees");
+    }
+    // A 20 cm square at 1 m: the ring of pixels at its border has no depth,
+    // the inside has.
+    let (mm, r) = run(&square(Point3::new(0.0, 0.0, 1.0), Vector3::z(), 0.1, 1));
+    let [c0, r0, c1, r1] = r.bbox.unwrap();
+    for u in c0..=c1 {
+        assert_eq!(mm[r0 * 640 + u], 0);
+        assert_eq!(mm[r1 * 640 + u], 0);
+    }
+    for v in r0 + 1..r1 {
+        for u in c0 + 1..c1 {
+            assert_eq!(mm[v * 640 + u], 1000, "({u}, {v})");
+        }
+    }
+}
+
+fn sphere_scene() -> Scene {
+    let [x, y, z] = motion::DEFAULT_OBJECT_POSITION;
+    Scene::new(
+        uv_sphere(0.1, 64, 32),
+        ObjectTrajectory::Static(Isometry3::translation(x, y, z)),
+    )
+}
+
+#[test]
+fn frames_are_deterministic_from_the_seed() {
+    let mut s = sphere_scene();
+    s.hover.amplitude_m = 0.05;
+    s.hover.frequency_hz = 1.0;
+    s.seed = 3;
+    let a = s.frame(0.5, 15);
+    let b = s.frame(0.5, 15);
+    assert_eq!(a, b);
+    s.seed = 4;
+    let c = s.frame(0.5, 15);
+    assert_ne!(a.depth_mm, c.depth_mm);
+    assert_ne!(a.rgb, c.rgb);
+    assert_eq!(a.camera_from_object, c.camera_from_object);
+    // The sphere 1 m ahead, radius 0.1: the centre pixel sees about 0.9 m.
+    let s = sphere_scene();
+    let f = s.frame(0.0, 0);
+    let centre = f.depth_mm[240 * 640 + 320] as f64 * 1e-3;
+    assert!((centre - 0.9).abs() < 0.02, "{centre}");
+}
+
+#[test]
+fn hover_oscillation_has_the_documented_amplitude() {
+    let h = motion::Hover {
+        amplitude_m: 0.05,
+        frequency_hz: 1.0,
+        ..Default::default()
+    };
+    let mut max_y: f64 = 0.0;
+    for i in 0..1000 {
+        let p = h.world_from_body(i as f64 * 1e-3).translation.vector;
+        max_y = max_y.max((p.y - motion::HOVER_POSITION[1]).abs());
+    }
+    assert!((max_y - 0.05).abs() < 1e-4, "{max_y}");
+    // Periodic at 1 Hz in position.
+    let (a, b) = (h.world_from_body(0.3), h.world_from_body(1.3));
+    assert!((a.translation.vector - b.translation.vector).norm() < 1e-12);
+}
+
+#[test]
+fn trajectory_specs_parse_and_refuse_bad_input() {
+    let at = |spec: &str, t: f64| match motion::parse_spec(spec).unwrap() {
+        TrajectorySpec::Ready(tr) => tr.world_from_object(t).translation.vector,
+        TrajectorySpec::Tum(_) => panic!(),
+    };
+    assert_eq!(at("static:1,2,3", 5.0), Vector3::new(1.0, 2.0, 3.0));
+    assert!((at("linear:1,0,1,0.1,0,0", 2.0) - Vector3::new(1.2, 0.0, 1.0)).norm() < 1e-12);
+    assert!((at("circle:1,0,1,0.2,4", 1.0) - Vector3::new(1.0, 0.0, 1.2)).norm() < 1e-12);
+    assert!((at("front:1.0", 0.0) - Vector3::from(motion::DEFAULT_OBJECT_POSITION)).norm() < 1e-12);
+    for bad in [
+        "static:1,2",
+        "linear:1,2,3",
+        "circle:0,0,1,-1,2",
+        "spiral:1",
+        "static:1,nan,2",
+        "front:0",
+        "nothing",
+    ] {
+        let e = motion::parse_spec(bad).unwrap_err().to_string();
+        assert!(e.contains(bad), "{e}");
+    }
+}
+
+#[test]
+fn tum_files_with_nan_or_unsorted_stamps_are_refused() {
+    let good = "# t tx ty tz qx qy qz qw\n1.0 0 0 0 0 0 0 1\n1.5 0.1 0 0 0 0 0 1\n";
+    let poses = tum::parse(good).unwrap();
+    assert_eq!(poses.len(), 2);
+    let e = tum::parse("1.0 0 0 0 0 0 0 1\n2.0 0 nan 0 0 0 0 1\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("line 2") && e.contains("field 3"), "{e}");
+    let e = tum::parse("1.0 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("line 2") && e.contains("increase"), "{e}");
+    assert!(tum::parse("1 0 0 0 0 0 0 0\n").is_err());
+    assert!(tum::parse("# only\n").is_err());
+    // The real TUM ground truth parses, and a sim trajectory from it starts
+    // at the anchor and moves with the file.
+    let real = tum::read(&root().join("../shared/data/trajectories/freiburg1_xyz-groundtruth.txt"))
+        .unwrap();
+    assert_eq!(real.len(), 3000);
+    let anchor = Isometry3::translation(1.1, 0.0, 1.45);
+    let tr = ObjectTrajectory::from_tum(&real, &anchor);
+    assert!(
+        (tr.world_from_object(0.0).translation.vector - anchor.translation.vector).norm() < 1e-12
+    );
+    let dt = real[100].t - real[0].t;
+    let moved = tr.world_from_object(dt).translation.vector - anchor.translation.vector;
+    let file = real[100].pose.translation.vector - real[0].pose.translation.vector;
+    assert!((moved.norm() - file.norm()).abs() < 1e-9);
+}
+
+fn write_obj(path: &Path, m: &Mesh) {
+    let mut s = String::new();
+    for p in &m.vertices {
+        s += &format!("v {} {} {}\n", p.x, p.y, p.z);
+    }
+    for f in &m.faces {
+        s += &format!("f {} {} {}\n", f[0] + 1, f[1] + 1, f[2] + 1);
+    }
+    std::fs::write(path, s).unwrap();
+}
+
+#[test]
+fn sim_record_bad_input_exits_2_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("sphere.obj");
+    write_obj(&mesh, &uv_sphere(0.1, 16, 8));
+    let out = dir.path().join("o.mcap");
+    let nan = dir.path().join("nan.tum");
+    std::fs::write(&nan, "0 0 0 0 0 0 0 1\n0.1 0 NaN 0 0 0 0 1\n").unwrap();
+    let unsorted = dir.path().join("unsorted.tum");
+    std::fs::write(
+        &unsorted,
+        "0 0 0 0 0 0 0 1\n0.2 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 0 1\n",
+    )
+    .unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["--trajectory".into(), format!("tum:{}", nan.display())],
+            "nan.tum",
+        ),
+        (
+            vec!["--trajectory".into(), format!("tum:{}", unsorted.display())],
+            "unsorted.tum",
+        ),
+        (
+            vec!["--trajectory".into(), "static:-2,0,1.45".into()],
+            "not in view",
+        ),
+        (
+            vec!["--trajectory".into(), "static:0.1,0,1.45".into()],
+            "not in view",
+        ),
+        (vec!["--trajectory".into(), "bogus:1".into()], "bogus"),
+        (
+            vec!["--uav-oscillation".into(), "0.05".into()],
+            "--uav-oscillation",
+        ),
+        (vec!["--duration=-1".into()], "duration"),
+    ];
+    for (extra, expect) in cases {
+        let mut args: Vec<String> = vec![
+            "sim-record".into(),
+            "--mesh".into(),
+            mesh.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+        ];
+        if !extra.iter().any(|a| a.starts_with("--duration")) {
+            args.extend(["--duration".to_string(), "0.5".to_string()]);
+        }
+        args.extend(extra);
+        let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        let o = aerograsp(&a);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+        assert!(e.contains(expect), "{args:?}: {e}");
+        assert!(!out.exists(), "no file after an error");
+    }
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left.len(), 3, "no temporary files left: {left:?}");
+}
+
+#[test]
+fn sim_record_10s_at_30hz_reads_back_with_every_topic() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("sphere.obj");
+    write_obj(&mesh, &uv_sphere(0.1, 64, 32));
+    let out = dir.path().join("ten.mcap");
+    let o = aerograsp(&[
+        "sim-record",
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--trajectory",
+        "front:1.0",
+        "--duration",
+        "10",
+        "--uav-oscillation",
+        "0,0",
+        "--seed",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["frames"], 300);
+    assert_eq!(j["mocap_samples"], 1200);
+    assert_eq!(
+        j["bytes"].as_u64().unwrap(),
+        std::fs::metadata(&out).unwrap().len()
+    );
+    assert!(j["seconds"].as_f64().unwrap() > 0.0);
+
+    let bag = Bag::open(&out).unwrap();
+    assert_eq!(bag.warning(), None);
+    assert_eq!(bag.profile(), "ros2");
+    let counts: Vec<(String, String, usize)> = bag
+        .topics()
+        .into_iter()
+        .map(|t| (t.topic, t.type_name, t.count))
+        .collect();
+    let expect = [
+        (topics::CAMERA_INFO, "sensor_msgs/msg/CameraInfo", 300),
+        (topics::COLOR, "sensor_msgs/msg/Image", 300),
+        (topics::DEPTH, "sensor_msgs/msg/Image", 300),
+        (topics::MOCAP_OBJECT, "geometry_msgs/msg/PoseStamped", 1200),
+        (topics::MOCAP_UAV, "geometry_msgs/msg/PoseStamped", 1200),
+        (topics::TF_STATIC, "tf2_msgs/msg/TFMessage", 1),
+    ];
+    let expect: Vec<(String, String, usize)> = expect
+        .iter()
+        .map(|(a, b, c)| (a.to_string(), b.to_string(), *c))
+        .collect();
+    assert_eq!(counts, expect);
+    for t in bag.topics() {
+        assert_eq!(bag.check_topic(&t.topic).unwrap(), t.count);
+    }
+    // Frames every 1/30 s from the start stamp.
+    let depth: Vec<_> = bag
+        .read::<Image>(topics::DEPTH)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .collect();
+    let t0 = depth[0].log_time;
+    for (k, m) in depth.iter().enumerate().step_by(37) {
+        assert_eq!(m.log_time - t0, (k as f64 * 1e9 / 30.0).round() as u64);
+        assert_eq!(m.msg.header.stamp.to_nanos(), m.log_time);
+        assert_eq!(
+            (m.msg.width, m.msg.height, m.msg.encoding.as_str()),
+            (640, 480, "16UC1")
+        );
+        assert_eq!(m.msg.header.frame_id, topics::CAMERA);
+        // The sphere (radius 0.1) 1 m ahead: about 0.9 m at the centre pixel.
+        let z = m.msg.depth_m().unwrap()[240 * 640 + 320];
+        assert!((z - 0.9).abs() < 0.02, "frame {k}: {z}");
+    }
+    let color = bag
+        .read::<Image>(topics::COLOR)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .msg;
+    assert_eq!(color.encoding, "rgb8");
+    assert_eq!(color.rgb8().unwrap().len(), 640 * 480);
+    let info = bag
+        .read::<CameraInfo>(topics::CAMERA_INFO)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .msg;
+    assert_eq!(
+        info.k,
+        [615.0, 0.0, 320.0, 0.0, 615.0, 240.0, 0.0, 0.0, 1.0]
+    );
+    // The static TF: body -> camera, the optical axis along body +x.
+    let tf = bag
+        .read::<TfMessage>(topics::TF_STATIC)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .msg;
+    let t = &tf.transforms[0];
+    assert_eq!(
+        (t.header.frame_id.as_str(), t.child_frame_id.as_str()),
+        (topics::BODY, topics::CAMERA)
+    );
+    let body_from_camera = t.transform.to_isometry().unwrap();
+    assert!((body_from_camera * Vector3::z() - Vector3::x()).norm() < 1e-12);
+    assert!((body_from_camera * Vector3::x() + Vector3::y()).norm() < 1e-12);
+    // Motion capture: the object at the default spot, within the noise.
+    let [x, y, z] = motion::DEFAULT_OBJECT_POSITION;
+    for m in bag
+        .read::<PoseStamped>(topics::MOCAP_OBJECT)
+        .unwrap()
+        .step_by(50)
+    {
+        let m = m.unwrap();
+        assert_eq!(m.msg.header.frame_id, topics::WORLD);
+        let p = m.msg.pose.to_isometry().unwrap().translation.vector;
+        assert!((p - Vector3::new(x, y, z)).norm() < 0.002, "{p}");
+    }
+    // The Python readers, when available.
+    if let Some(py) = std::env::var_os("AEROGRASP_PY") {
+        let o = std::process::Command::new(py)
+            .arg(root().join("tests/ref/read_with_python.py"))
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(j["profile"], "ros2");
+        for (topic, ty, n) in &expect {
+            assert_eq!(j["topics"][topic]["type"], ty.as_str(), "{topic}");
+            assert_eq!(j["topics"][topic]["count"], *n, "{topic}");
+        }
+        let d = &j["topics"][topics::DEPTH]["first"];
+        assert_eq!(
+            (d["width"].as_u64(), d["height"].as_u64()),
+            (Some(640), Some(480))
+        );
+        assert_eq!(d["data_len"], 640 * 480 * 2);
+        let p = &j["topics"][topics::MOCAP_OBJECT]["first"]["pose"]["position"];
+        assert!((p["x"].as_f64().unwrap() - x).abs() < 0.002);
+    } else {
+        eprintln!("note: AEROGRASP_PY not set; skipping the Python reader check");
+    }
+}
+
+#[test]
+fn bag_info_reports_the_real_bag() {
+    let bag = root().join("../shared/data/bags/nav2_turtlebot.mcap");
+    let o = aerograsp(&["bag", "info", bag.to_str().unwrap(), "--decode", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["profile"], "ros2");
+    assert_eq!(j["messages"], 2639 + 5422 + 1 + 135);
+    assert_eq!(j["truncated"], false);
+    let topics = j["topics"].as_array().unwrap();
+    let find = |n: &str| topics.iter().find(|t| t["topic"] == n).unwrap();
+    assert_eq!(find("/odom")["count"], 2639);
+    assert_eq!(find("/odom")["decoded"], 2639);
+    assert_eq!(find("/tf")["type"], "tf2_msgs/msg/TFMessage");
+    // Truncated: a warning on stderr, every whole message, exit 0.
+    let dir = tempfile::tempdir().unwrap();
+    let cut = dir.path().join("cut.mcap");
+    let bytes = std::fs::read(&bag).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() - 100]).unwrap();
+    let o = aerograsp(&["bag", "info", cut.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(json(&o)["truncated"], true);
+    assert_eq!(json(&o)["messages"], 2639 + 5422 + 1 + 135);
+    assert_eq!(stderr(&o).lines().count(), 1);
+    let o = aerograsp(&["bag", "info", mesh_path().to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("not an MCAP"), "{}", stderr(&o));
+}
+
+fn mesh_path() -> std::path::PathBuf {
+    shared_mesh("ycb_048_hammer.stl")
+}
