@@ -107,7 +107,7 @@ pub fn parse(text: &str) -> Result<Vec<TumPose>, TumProblem> {
             }
         }
         if let Some(p) = out.last() {
-            if !(v[0] > p.t) {
+            if v[0] <= p.t {
                 return Err(TumProblem::Unsorted {
                     line,
                     t: v[0],

@@ -200,7 +200,7 @@ fn project_triangle(
     cull_back_faces: bool,
 ) -> Option<Tri> {
     let p = [vs[f[0] as usize], vs[f[1] as usize], vs[f[2] as usize]];
-    if p.iter().any(|q| !(q.z >= near)) {
+    if p.iter().any(|q| q.z.is_nan() || q.z < near) {
         return None;
     }
     let n: Vector3<f64> = (p[1] - p[0]).cross(&(p[2] - p[0]));

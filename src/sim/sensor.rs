@@ -249,7 +249,7 @@ pub fn color_image(
                 let bits = rng.next_u64();
                 for c in 0..3 {
                     let r8 = ((bits >> (8 * c)) & 0xff) as u32;
-                    let noise = (r8 * span >> 8) as i32 - levels;
+                    let noise = ((r8 * span) >> 8) as i32 - levels;
                     px[c] = (rgb[c] + noise).clamp(0, 255) as u8;
                 }
             }
