@@ -207,54 +207,101 @@ pub fn color_image(
     let (w, h) = (render.width as usize, render.height as usize);
     let mut out = vec![0u8; w * h * 3];
     let m = *world_from_camera_rotation.to_rotation_matrix().matrix();
-    // Noise: uniform integers in [-levels, levels] from 8 random bits.
+    // Noise: uniform integers in [-levels, levels], read from a table of
+    // NOISE_LEN draws at a random offset per band of rows.
     let levels = shading.noise_levels.round().clamp(0.0, 64.0) as i32;
-    let span = (2 * levels + 1) as u32;
-    let to_u8 = |v: f64| (v * 255.0).clamp(0.0, 255.0).round() as i32;
-    out.par_chunks_mut((w * 3).max(1))
+    let span = (2 * levels + 1) as u64;
+    let mut table_rng = stream(seed, COLOR_STREAM, u64::MAX);
+    let table: Vec<i8> = (0..NOISE_LEN + 3)
+        .map(|_| (((table_rng.next_u64() >> 32) * span) >> 32) as i8 - levels as i8)
+        .collect();
+    let to_u8 = |v: f64| ((v * 255.0).clamp(0.0, 255.0) + 0.5) as u8; // round, no libm call
+    let du = m * Vector3::new(1.0 / intr.fx, 0.0, 0.0);
+    let bands = h.div_ceil(BLOCK) as u64;
+    out.par_chunks_mut((BLOCK * w * 3).max(1))
         .enumerate()
-        .for_each(|(row, line)| {
-            let mut rng = stream(
-                seed,
-                COLOR_STREAM,
-                frame.wrapping_mul(h as u64) + row as u64,
-            );
-            // The world direction of the ray is affine along a row.
-            let d0 = m * intr.ray(0.0, row as f64);
-            let du = m * Vector3::new(1.0 / intr.fx, 0.0, 0.0);
-            let mut last_cell = (u64::MAX, u64::MAX);
-            let mut last_rgb = [0i32; 3];
-            for (col, px) in line.chunks_exact_mut(3).enumerate() {
-                let i = row * w + col;
-                let rgb = match render.face[i] {
-                    NO_FACE => {
-                        let (cell, base) = background_cell(&(d0 + du * col as f64));
-                        if cell != last_cell {
-                            last_cell = cell;
-                            last_rgb = background_color(cell, base).map(to_u8);
+        .for_each(|(band, lines)| {
+            let mut rng = stream(seed, COLOR_STREAM, frame.wrapping_mul(bands) + band as u64);
+            let r0 = band * BLOCK;
+            let rows = lines.len() / (w * 3);
+            let bg = background_band(&m, &du, intr, r0, rows, w, &|c| c.map(to_u8));
+            let offset = rng.next_u64() as usize;
+            for (j, line) in lines.chunks_exact_mut(w * 3).enumerate() {
+                let row = r0 + j;
+                for (col, px) in line.chunks_exact_mut(3).enumerate() {
+                    let i = row * w + col;
+                    let rgb = match render.face[i] {
+                        NO_FACE => bg[j * w + col],
+                        f => {
+                            let ray = intr.ray(col as f64, row as f64);
+                            let mut n = normals[f as usize];
+                            if n.dot(&ray) > 0.0 {
+                                n = -n; // the side facing the camera
+                            }
+                            let lambert = (-n.dot(&shading.light_in_camera)).max(0.0);
+                            let k = shading.ambient + (1.0 - shading.ambient) * lambert;
+                            shading.albedo.map(|a| to_u8(a * k))
                         }
-                        last_rgb
+                    };
+                    let k = (offset + 3 * (j * w + col)) & NOISE_MASK;
+                    for (c, p) in px.iter_mut().enumerate() {
+                        *p = rgb[c].saturating_add_signed(table[k + c]);
                     }
-                    f => {
-                        let ray = intr.ray(col as f64, row as f64);
-                        let mut n = normals[f as usize];
-                        if n.dot(&ray) > 0.0 {
-                            n = -n; // the side facing the camera
-                        }
-                        let lambert = (-n.dot(&shading.light_in_camera)).max(0.0);
-                        let k = shading.ambient + (1.0 - shading.ambient) * lambert;
-                        shading.albedo.map(|a| to_u8(a * k))
-                    }
-                };
-                let bits = rng.next_u64();
-                for c in 0..3 {
-                    let r8 = ((bits >> (8 * c)) & 0xff) as u32;
-                    let noise = ((r8 * span) >> 8) as i32 - levels;
-                    px[c] = (rgb[c] + noise).clamp(0, 255) as u8;
                 }
             }
         });
     out
+}
+
+/// Length of the colour noise table (a power of two) and its index mask.
+const NOISE_LEN: usize = 1 << 16;
+const NOISE_MASK: usize = NOISE_LEN - 1;
+
+/// Rows and columns per block of the background and per band of the colour image.
+const BLOCK: usize = 8;
+
+/// Background colours of `rows` rows from `r0`, `w` columns. A cell of the
+/// cube at infinity is a convex cone of directions, so a block of pixels
+/// whose four corner rays fall in one cell lies in it: such blocks are
+/// filled at once, the others pixel by pixel.
+fn background_band(
+    world_from_camera: &nalgebra::Matrix3<f64>,
+    du: &Vector3<f64>,
+    intr: &Intrinsics,
+    r0: usize,
+    rows: usize,
+    w: usize,
+    quantise: &dyn Fn([f64; 3]) -> [u8; 3],
+) -> Vec<[u8; 3]> {
+    let mut bg = vec![[0u8; 3]; rows * w];
+    let dir = |u: usize, v: usize| world_from_camera * intr.ray(u as f64, v as f64);
+    let r1 = r0 + rows - 1;
+    let mut c0 = 0;
+    while c0 < w {
+        let c1 = (c0 + BLOCK).min(w) - 1;
+        let corners =
+            [dir(c0, r0), dir(c1, r0), dir(c0, r1), dir(c1, r1)].map(|d| background_cell(&d));
+        if corners.iter().all(|c| c.0 == corners[0].0) {
+            let rgb = quantise(background_color(corners[0].0, corners[0].1));
+            for j in 0..rows {
+                bg[j * w + c0..=j * w + c1].fill(rgb);
+            }
+        } else {
+            for j in 0..rows {
+                let d0 = dir(0, r0 + j);
+                let mut last = ((u64::MAX, u64::MAX), [0u8; 3]);
+                for col in c0..=c1 {
+                    let (cell, base) = background_cell(&(d0 + du * col as f64));
+                    if cell != last.0 {
+                        last = (cell, quantise(background_color(cell, base)));
+                    }
+                    bg[j * w + col] = last.1;
+                }
+            }
+        }
+        c0 = c1 + 1;
+    }
+    bg
 }
 
 /// floor for |x| < 2^20 without a libm call.
