@@ -369,6 +369,9 @@ fn written_bags_read_back_in_order_and_atomically() {
         let td = w
             .add_topic::<Detection2DArray>("/d", &BTreeMap::new())
             .unwrap();
+        let tk = w.add_topic::<PointCloud2>("/k", &BTreeMap::new()).unwrap();
+        let cloud = PointCloud2::from_points(Header::new(5, "cam"), &[[0.5, -0.25, 1.0]], None);
+        w.write(tk, 5, &cloud).unwrap();
         assert!(w.add_topic::<Image>("/p", &BTreeMap::new()).is_err());
         // Written out of time order: read back in time order.
         for t in [30u64, 10, 20] {
@@ -379,9 +382,18 @@ fn written_bags_read_back_in_order_and_atomically() {
         w.write(td, 5, &det).unwrap();
         assert!(!path.exists(), "nothing at the target before finish");
         let s = w.finish().unwrap();
-        assert_eq!(s.messages, 6);
+        assert_eq!(s.messages, 7);
         assert_eq!(s.bytes, std::fs::metadata(&path).unwrap().len());
         let bag = Bag::open(&path).unwrap();
+        assert_eq!(
+            bag.read::<PointCloud2>("/k")
+                .unwrap()
+                .next()
+                .unwrap()
+                .unwrap()
+                .msg,
+            cloud
+        );
         assert_eq!(bag.warning(), None);
         let times: Vec<u64> = bag
             .read::<PoseStamped>("/p")
@@ -559,6 +571,13 @@ fn written_bag_opens_in_the_python_readers() {
     let td = w
         .add_topic::<Detection2DArray>("/d", &BTreeMap::new())
         .unwrap();
+    let tk = w.add_topic::<PointCloud2>("/k", &BTreeMap::new()).unwrap();
+    let cloud = PointCloud2::from_points(
+        Header::new(5, "cam"),
+        &[[0.5, -0.25, 1.0], [1.0, 2.0, 3.0]],
+        Some(&[[255, 0, 1], [2, 3, 4]]),
+    );
+    w.write(tk, 5, &cloud).unwrap();
     w.write(tp, 1, &pose).unwrap();
     w.write(ti, 2, &image).unwrap();
     w.write(tc, 3, &info).unwrap();
@@ -596,4 +615,13 @@ fn written_bag_opens_in_the_python_readers() {
         50.25
     );
     assert_eq!(d["detections"][0]["id"], "7");
+    let k = &j["topics"]["/k"]["first"];
+    assert_eq!(k["width"], 2);
+    assert_eq!(k["fields"][3]["name"], "rgb");
+    assert_eq!(k["fields"][2]["offset"], 8);
+    assert_eq!(k["fields"][0]["datatype"], 7);
+    assert_eq!(k["data_len"], 32);
+    // x of the first point, 0.5f32 little endian: 00 00 00 3f.
+    assert_eq!(k["data_head"][3], 0x3f);
+    assert_eq!(k["is_dense"], true);
 }

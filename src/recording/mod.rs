@@ -732,6 +732,7 @@ impl Bag {
             TransformStamped::TYPE => all::<TransformStamped>(self, topic),
             TfMessage::TYPE => all::<TfMessage>(self, topic),
             Odometry::TYPE => all::<Odometry>(self, topic),
+            PointCloud2::TYPE => all::<PointCloud2>(self, topic),
             Detection2DArray::TYPE => all::<Detection2DArray>(self, topic),
             _ => Err(err(
                 &self.path,

@@ -932,6 +932,163 @@ impl RosMessage for CameraInfo {
     const TYPE: &'static str = "sensor_msgs/msg/CameraInfo";
 }
 
+/// sensor_msgs/PointField: one field of a [`PointCloud2`] point.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct PointField {
+    /// Field name, e.g. "x" or "rgb".
+    pub name: String,
+    /// Byte offset in the point.
+    pub offset: u32,
+    /// One of the [`point_field`] datatype codes.
+    pub datatype: u8,
+    /// Elements in the field.
+    pub count: u32,
+}
+
+/// The datatype codes of sensor_msgs/PointField.
+pub mod point_field {
+    /// int8
+    pub const INT8: u8 = 1;
+    /// uint8
+    pub const UINT8: u8 = 2;
+    /// int16
+    pub const INT16: u8 = 3;
+    /// uint16
+    pub const UINT16: u8 = 4;
+    /// int32
+    pub const INT32: u8 = 5;
+    /// uint32
+    pub const UINT32: u8 = 6;
+    /// float32
+    pub const FLOAT32: u8 = 7;
+    /// float64
+    pub const FLOAT64: u8 = 8;
+}
+
+impl Cdr for PointField {
+    fn write_cdr(&self, w: &mut CdrWriter) {
+        w.string(&self.name);
+        w.u32(self.offset);
+        w.u8(self.datatype);
+        w.u32(self.count);
+    }
+    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(PointField {
+            name: r.string("fields.name")?,
+            offset: r.u32("fields.offset")?,
+            datatype: r.u8("fields.datatype")?,
+            count: r.u32("fields.count")?,
+        })
+    }
+}
+
+/// sensor_msgs/PointCloud2: points as rows of `point_step` bytes.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PointCloud2 {
+    /// Stamp and frame of the points.
+    pub header: Header,
+    /// Rows (1 for an unordered cloud).
+    pub height: u32,
+    /// Points per row.
+    pub width: u32,
+    /// The layout of one point.
+    pub fields: Vec<PointField>,
+    /// Multi-byte fields are big endian.
+    pub is_bigendian: bool,
+    /// Bytes per point.
+    pub point_step: u32,
+    /// Bytes per row.
+    pub row_step: u32,
+    /// The points.
+    pub data: Vec<u8>,
+    /// No invalid (NaN) points.
+    pub is_dense: bool,
+}
+
+impl PointCloud2 {
+    /// An unordered cloud of `x, y, z` (float32) and, when given, `rgb`
+    /// (the PCL convention: a float32 field holding 0x00RRGGBB), 16 bytes per point.
+    pub fn from_points(
+        header: Header,
+        points: &[[f32; 3]],
+        colors: Option<&[[u8; 3]]>,
+    ) -> PointCloud2 {
+        let f = |name: &str, offset: u32| PointField {
+            name: name.into(),
+            offset,
+            datatype: point_field::FLOAT32,
+            count: 1,
+        };
+        let mut fields = vec![f("x", 0), f("y", 4), f("z", 8)];
+        if colors.is_some() {
+            fields.push(f("rgb", 12));
+        }
+        let mut data = Vec::with_capacity(points.len() * 16);
+        for (i, p) in points.iter().enumerate() {
+            for c in p {
+                data.extend_from_slice(&c.to_le_bytes());
+            }
+            let rgb = colors
+                .and_then(|c| c.get(i))
+                .map(|c| u32::from_le_bytes([c[2], c[1], c[0], 0]))
+                .unwrap_or(0);
+            data.extend_from_slice(&rgb.to_le_bytes());
+        }
+        PointCloud2 {
+            header,
+            height: 1,
+            width: points.len() as u32,
+            fields,
+            is_bigendian: false,
+            point_step: 16,
+            row_step: 16 * points.len() as u32,
+            data,
+            is_dense: points.iter().all(|p| p.iter().all(|c| c.is_finite())),
+        }
+    }
+}
+
+impl Cdr for PointCloud2 {
+    fn write_cdr(&self, w: &mut CdrWriter) {
+        self.header.write_cdr(w);
+        w.u32(self.height);
+        w.u32(self.width);
+        w.seq_len(self.fields.len());
+        for f in &self.fields {
+            f.write_cdr(w);
+        }
+        w.bool(self.is_bigendian);
+        w.u32(self.point_step);
+        w.u32(self.row_step);
+        w.bytes(&self.data);
+        w.bool(self.is_dense);
+    }
+    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        let header = Header::read_cdr(r)?;
+        let height = r.u32("height")?;
+        let width = r.u32("width")?;
+        let n = r.seq_len("fields", 13)?;
+        let fields = (0..n)
+            .map(|_| PointField::read_cdr(r))
+            .collect::<Result<_, _>>()?;
+        Ok(PointCloud2 {
+            header,
+            height,
+            width,
+            fields,
+            is_bigendian: r.bool("is_bigendian")?,
+            point_step: r.u32("point_step")?,
+            row_step: r.u32("row_step")?,
+            data: r.bytes("data")?.to_vec(),
+            is_dense: r.bool("is_dense")?,
+        })
+    }
+}
+
+impl RosMessage for PointCloud2 {
+    const TYPE: &'static str = "sensor_msgs/msg/PointCloud2";
+}
+
 // ---------------------------------------------------------------------------
 // vision_msgs (4.x, ROS 2 Humble and later)
 
@@ -1205,6 +1362,19 @@ const DEFINITIONS: &[Definition] = &[
                float64[] d\nfloat64[9]  k\nfloat64[9]  r\nfloat64[12] p\n\
                uint32 binning_x\nuint32 binning_y\nRegionOfInterest roi\n",
         deps: &["std_msgs/Header", "sensor_msgs/RegionOfInterest"],
+    },
+    Definition {
+        name: "sensor_msgs/PointField",
+        text: "uint8 INT8    = 1\nuint8 UINT8   = 2\nuint8 INT16   = 3\nuint8 UINT16  = 4\n\
+               uint8 INT32   = 5\nuint8 UINT32  = 6\nuint8 FLOAT32 = 7\nuint8 FLOAT64 = 8\n\
+               string name\nuint32 offset\nuint8  datatype\nuint32 count\n",
+        deps: &[],
+    },
+    Definition {
+        name: "sensor_msgs/PointCloud2",
+        text: "std_msgs/Header header\nuint32 height\nuint32 width\nPointField[] fields\n\
+               bool    is_bigendian\nuint32  point_step\nuint32  row_step\nuint8[] data\nbool is_dense\n",
+        deps: &["std_msgs/Header", "sensor_msgs/PointField"],
     },
     Definition {
         name: "vision_msgs/Point2D",
