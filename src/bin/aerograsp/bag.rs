@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use aerograsp::recording::Bag;
+use aerograsp::recording::{Bag, RecordingProblem};
 use clap::Subcommand;
 use serde_json::json;
 
@@ -46,6 +46,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         decoded.push(if decode {
             match bag.check_topic(&t.topic) {
                 Ok(n) => Some(Ok(n)),
+                // A type without a decoder here is not a broken bag.
+                Err(e) if matches!(e.problem, RecordingProblem::UnknownType { .. }) => None,
                 Err(e) => Some(Err(e.problem.to_string())),
             }
         } else {
