@@ -787,23 +787,40 @@ pub struct WriteSummary {
     pub bytes: u64,
 }
 
-/// The temporary file of a [`BagWriter`]: flushes its data to the disk
-/// every `SYNC_EVERY` bytes (`sync_data`), so that the final fsync of a
-/// large recording does not wait for all of it at once.
+/// The temporary file of a [`BagWriter`]: every `SYNC_EVERY` bytes it
+/// starts a `sync_data` of the file on a helper thread (through a cloned
+/// handle), so that the disk writes overlap the work that produces the data
+/// and the final fsync of a large recording has little left to wait for.
 struct SyncingFile {
     tmp: tempfile::NamedTempFile,
     unsynced: u64,
+    syncing: Option<std::thread::JoinHandle<std::io::Result<()>>>,
 }
 
-/// Bytes between two `sync_data` calls of a [`SyncingFile`].
+/// Bytes between two background `sync_data` calls of a [`SyncingFile`].
 const SYNC_EVERY: u64 = 64 << 20;
+
+impl SyncingFile {
+    /// Wait for the sync in flight, if any, and return its result.
+    fn join_sync(&mut self) -> std::io::Result<()> {
+        match self.syncing.take() {
+            Some(h) => h
+                .join()
+                .unwrap_or_else(|_| Err(std::io::Error::other("background sync panicked"))),
+            None => Ok(()),
+        }
+    }
+}
 
 impl Write for SyncingFile {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         let n = self.tmp.as_file_mut().write(buf)?;
         self.unsynced += n as u64;
-        if self.unsynced >= SYNC_EVERY {
-            self.tmp.as_file().sync_data()?;
+        let idle = self.syncing.as_ref().is_none_or(|h| h.is_finished());
+        if self.unsynced >= SYNC_EVERY && idle {
+            self.join_sync()?;
+            let f = self.tmp.as_file().try_clone()?;
+            self.syncing = Some(std::thread::spawn(move || f.sync_data()));
             self.unsynced = 0;
         }
         Ok(n)
@@ -874,7 +891,11 @@ impl BagWriter {
         let writer = opts
             .create(BufWriter::with_capacity(
                 1 << 20,
-                SyncingFile { tmp, unsynced: 0 },
+                SyncingFile {
+                    tmp,
+                    unsynced: 0,
+                    syncing: None,
+                },
             ))
             .map_err(|e| err(path, RecordingProblem::Write(e)))?;
         Ok(BagWriter {
@@ -984,7 +1005,9 @@ impl BagWriter {
             .map_err(|e| err(&path, RecordingProblem::Write(e)))?;
         let mut buf = w.into_inner();
         buf.flush().map_err(io)?;
-        let tmp = buf.into_inner().map_err(|e| io(e.into_error()))?.tmp;
+        let mut file = buf.into_inner().map_err(|e| io(e.into_error()))?;
+        file.join_sync().map_err(io)?;
+        let tmp = file.tmp;
         tmp.as_file().sync_all().map_err(io)?;
         let bytes = tmp.as_file().metadata().map_err(io)?.len();
         tmp.persist(&path).map_err(|e| io(e.error))?;

@@ -212,55 +212,57 @@ pub fn color_image(
     let levels = shading.noise_levels.round().clamp(0.0, 64.0) as i32;
     let span = (2 * levels + 1) as u64;
     let mut table_rng = stream(seed, COLOR_STREAM, u64::MAX);
-    let table: Vec<i8> = (0..NOISE_LEN + 3)
+    let band_bytes = BLOCK * w * 3;
+    let table: Vec<i8> = (0..NOISE_LEN + band_bytes)
         .map(|_| (((table_rng.next_u64() >> 32) * span) >> 32) as i8 - levels as i8)
         .collect();
     let to_u8 = |v: f64| ((v * 255.0).clamp(0.0, 255.0) + 0.5) as u8; // round, no libm call
     let du = m * Vector3::new(1.0 / intr.fx, 0.0, 0.0);
     let bands = h.div_ceil(BLOCK) as u64;
-    out.par_chunks_mut((BLOCK * w * 3).max(1))
+    let object_rows = render.bbox.map(|b| (b[1], b[3], b[0], b[2]));
+    out.par_chunks_mut(band_bytes.max(1))
         .enumerate()
         .for_each(|(band, lines)| {
             let mut rng = stream(seed, COLOR_STREAM, frame.wrapping_mul(bands) + band as u64);
             let r0 = band * BLOCK;
             let rows = lines.len() / (w * 3);
-            let bg = background_band(&m, &du, intr, r0, rows, w, &|c| c.map(to_u8));
-            let offset = rng.next_u64() as usize;
-            for (j, line) in lines.chunks_exact_mut(w * 3).enumerate() {
-                let row = r0 + j;
-                for (col, px) in line.chunks_exact_mut(3).enumerate() {
-                    let i = row * w + col;
-                    let rgb = match render.face[i] {
-                        NO_FACE => bg[j * w + col],
-                        f => {
-                            let ray = intr.ray(col as f64, row as f64);
-                            let mut n = normals[f as usize];
-                            if n.dot(&ray) > 0.0 {
-                                n = -n; // the side facing the camera
-                            }
-                            let lambert = (-n.dot(&shading.light_in_camera)).max(0.0);
-                            let k = shading.ambient + (1.0 - shading.ambient) * lambert;
-                            shading.albedo.map(|a| to_u8(a * k))
+            background_band(&m, &du, intr, r0, rows, w, &|c| c.map(to_u8), lines);
+            if let Some((top, bottom, left, right)) = object_rows {
+                for row in r0.max(top)..(r0 + rows).min(bottom + 1) {
+                    for col in left..=right {
+                        let f = render.face[row * w + col];
+                        if f == NO_FACE {
+                            continue;
                         }
-                    };
-                    let k = (offset + 3 * (j * w + col)) & NOISE_MASK;
-                    for (c, p) in px.iter_mut().enumerate() {
-                        *p = rgb[c].saturating_add_signed(table[k + c]);
+                        let ray = intr.ray(col as f64, row as f64);
+                        let mut n = normals[f as usize];
+                        if n.dot(&ray) > 0.0 {
+                            n = -n; // the side facing the camera
+                        }
+                        let lambert = (-n.dot(&shading.light_in_camera)).max(0.0);
+                        let k = shading.ambient + (1.0 - shading.ambient) * lambert;
+                        let at = ((row - r0) * w + col) * 3;
+                        lines[at..at + 3].copy_from_slice(&shading.albedo.map(|a| to_u8(a * k)));
                     }
                 }
+            }
+            let offset = (rng.next_u64() as usize) & NOISE_MASK;
+            let len = lines.len();
+            for (p, n) in lines.iter_mut().zip(&table[offset..offset + len]) {
+                *p = p.saturating_add_signed(*n);
             }
         });
     out
 }
 
 /// Length of the colour noise table (a power of two) and its index mask.
-const NOISE_LEN: usize = 1 << 16;
+const NOISE_LEN: usize = 1 << 14;
 const NOISE_MASK: usize = NOISE_LEN - 1;
 
 /// Rows and columns per block of the background and per band of the colour image.
 const BLOCK: usize = 8;
 
-/// Background colours of `rows` rows from `r0`, `w` columns. A cell of the
+/// Background colours (rgb8) into `bg`, `rows` rows from `r0`, `w` columns. A cell of the
 /// cube at infinity is a convex cone of directions, so a block of pixels
 /// whose four corner rays fall in one cell lies in it: such blocks are
 /// filled at once, the others pixel by pixel.
@@ -272,8 +274,8 @@ fn background_band(
     rows: usize,
     w: usize,
     quantise: &dyn Fn([f64; 3]) -> [u8; 3],
-) -> Vec<[u8; 3]> {
-    let mut bg = vec![[0u8; 3]; rows * w];
+    bg: &mut [u8],
+) {
     let dir = |u: usize, v: usize| world_from_camera * intr.ray(u as f64, v as f64);
     let r1 = r0 + rows - 1;
     let mut c0 = 0;
@@ -284,7 +286,9 @@ fn background_band(
         if corners.iter().all(|c| c.0 == corners[0].0) {
             let rgb = quantise(background_color(corners[0].0, corners[0].1));
             for j in 0..rows {
-                bg[j * w + c0..=j * w + c1].fill(rgb);
+                for px in bg[(j * w + c0) * 3..(j * w + c1 + 1) * 3].chunks_exact_mut(3) {
+                    px.copy_from_slice(&rgb);
+                }
             }
         } else {
             for j in 0..rows {
@@ -295,13 +299,13 @@ fn background_band(
                     if cell != last.0 {
                         last = (cell, quantise(background_color(cell, base)));
                     }
-                    bg[j * w + col] = last.1;
+                    let at = (j * w + col) * 3;
+                    bg[at..at + 3].copy_from_slice(&last.1);
                 }
             }
         }
         c0 = c1 + 1;
     }
-    bg
 }
 
 /// floor for |x| < 2^20 without a libm call.
