@@ -631,9 +631,9 @@ impl Image {
 
     /// A 16UC1 depth image (millimetres, 0 = no depth) from `width * height` values.
     pub fn from_depth_mm(header: Header, width: u32, height: u32, depth_mm: &[u16]) -> Image {
-        let mut data = Vec::with_capacity(depth_mm.len() * 2);
-        for d in depth_mm {
-            data.extend_from_slice(&d.to_le_bytes());
+        let mut data = vec![0u8; depth_mm.len() * 2];
+        for (b, d) in data.chunks_exact_mut(2).zip(depth_mm) {
+            b.copy_from_slice(&d.to_le_bytes());
         }
         Image {
             header,
