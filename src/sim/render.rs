@@ -96,12 +96,18 @@ pub fn render_depth_vertices(
     cull_back_faces: bool,
 ) -> DepthRender {
     let (w, h) = (intr.width as usize, intr.height as usize);
+    // Each vertex projected once (faces with a vertex nearer than `near` are dropped below).
+    let uv: Vec<(f64, f64)> = vertices_in_camera
+        .iter()
+        .map(|p| intr.project(p).unwrap_or((f64::NAN, f64::NAN)))
+        .collect();
     let tris: Vec<Tri> = faces
         .iter()
         .enumerate()
         .filter_map(|(fi, f)| {
             project_triangle(
                 vertices_in_camera,
+                &uv,
                 f,
                 fi as u32,
                 intr,
@@ -193,6 +199,7 @@ pub fn render_depth_vertices(
 
 fn project_triangle(
     vs: &[Point3<f64>],
+    uv: &[(f64, f64)],
     f: &[u32; 3],
     fi: u32,
     intr: &Intrinsics,
@@ -212,9 +219,7 @@ fn project_triangle(
     let mut u = [0.0; 3];
     let mut v = [0.0; 3];
     for k in 0..3 {
-        let (a, b) = intr.project(&p[k])?;
-        u[k] = a;
-        v[k] = b;
+        (u[k], v[k]) = uv[f[k] as usize];
     }
     let area = edge(u[0], v[0], u[1], v[1], u[2], v[2]);
     if area == 0.0 || !area.is_finite() {
