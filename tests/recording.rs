@@ -625,3 +625,55 @@ fn written_bag_opens_in_the_python_readers() {
     assert_eq!(k["data_head"][3], 0x3f);
     assert_eq!(k["is_dense"], true);
 }
+
+#[test]
+fn image_pixel_accessors_handle_padding_endianness_and_encodings() {
+    // 2x2 16UC1, big endian, rows padded to 6 bytes: 1000, 0 | 2, 65535 mm.
+    let be = Image {
+        header: Header::default(),
+        height: 2,
+        width: 2,
+        encoding: "16UC1".into(),
+        is_bigendian: 1,
+        step: 6,
+        data: vec![0x03, 0xe8, 0, 0, 9, 9, 0, 2, 0xff, 0xff, 9, 9],
+    };
+    let d = be.depth_m().unwrap();
+    assert_eq!(d[0], 1.0);
+    assert!(d[1].is_nan());
+    assert_eq!((d[2], d[3]), (0.002, 65.535));
+    assert_eq!(be.depth_mm().unwrap(), [1000, 0, 2, 65535]);
+    // 32FC1 little endian: 0 and NaN are no depth.
+    let mut data = Vec::new();
+    for v in [1.5f32, 0.0, f32::NAN, 0.25] {
+        data.extend(v.to_le_bytes());
+    }
+    let f = Image {
+        encoding: "32FC1".into(),
+        is_bigendian: 0,
+        step: 8,
+        data,
+        ..be.clone()
+    };
+    let d = f.depth_m().unwrap();
+    assert_eq!((d[0], d[3]), (1.5, 0.25));
+    assert!(d[1].is_nan() && d[2].is_nan());
+    // bgr8 comes out as rgb; a short buffer and a wrong encoding are errors.
+    let bgr = Image {
+        encoding: "bgr8".into(),
+        step: 6,
+        data: vec![1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12],
+        ..be.clone()
+    };
+    assert_eq!(
+        bgr.rgb8().unwrap(),
+        [[3, 2, 1], [6, 5, 4], [9, 8, 7], [12, 11, 10]]
+    );
+    assert!(Image {
+        data: vec![0; 5],
+        ..bgr.clone()
+    }
+    .rgb8()
+    .is_err());
+    assert!(bgr.depth_m().is_err());
+}

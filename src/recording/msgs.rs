@@ -707,7 +707,18 @@ impl Image {
         };
         self.rows(bpp)?;
         let be = self.is_bigendian != 0;
-        let mut out = Vec::with_capacity(self.width as usize * self.height as usize);
+        let n = self.width as usize * self.height as usize;
+        if mm && !be && self.step as usize == self.width as usize * 2 {
+            // The common layout: rows without padding, little endian.
+            return Ok(self.data[..n * 2]
+                .chunks_exact(2)
+                .map(|p| match u16::from_le_bytes([p[0], p[1]]) {
+                    0 => f32::NAN,
+                    d => d as f32 * 1e-3,
+                })
+                .collect());
+        }
+        let mut out = Vec::with_capacity(n);
         for row in self
             .data
             .chunks(self.step as usize)
