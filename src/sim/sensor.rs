@@ -217,7 +217,6 @@ pub fn color_image(
         .map(|_| (((table_rng.next_u64() >> 32) * span) >> 32) as i8 - levels as i8)
         .collect();
     let to_u8 = |v: f64| ((v * 255.0).clamp(0.0, 255.0) + 0.5) as u8; // round, no libm call
-    let du = m * Vector3::new(1.0 / intr.fx, 0.0, 0.0);
     let bands = h.div_ceil(BLOCK) as u64;
     let object_rows = render.bbox.map(|b| (b[1], b[3], b[0], b[2]));
     out.par_chunks_mut(band_bytes.max(1))
@@ -226,7 +225,7 @@ pub fn color_image(
             let mut rng = stream(seed, COLOR_STREAM, frame.wrapping_mul(bands) + band as u64);
             let r0 = band * BLOCK;
             let rows = lines.len() / (w * 3);
-            background_band(&m, &du, intr, r0, rows, w, &|c| c.map(to_u8), lines);
+            background_band(&m, intr, r0, &|c| c.map(to_u8), lines);
             if let Some((top, bottom, left, right)) = object_rows {
                 for row in r0.max(top)..(r0 + rows).min(bottom + 1) {
                     for col in left..=right {
@@ -262,20 +261,24 @@ const NOISE_MASK: usize = NOISE_LEN - 1;
 /// Rows and columns per block of the background and per band of the colour image.
 const BLOCK: usize = 8;
 
-/// Background colours (rgb8) into `bg`, `rows` rows from `r0`, `w` columns. A cell of the
+/// Background colours (rgb8) into `bg`, whole rows of the image from row
+/// `r0`. A cell of the
 /// cube at infinity is a convex cone of directions, so a block of pixels
 /// whose four corner rays fall in one cell lies in it: such blocks are
 /// filled at once, the others pixel by pixel.
 fn background_band(
     world_from_camera: &nalgebra::Matrix3<f64>,
-    du: &Vector3<f64>,
     intr: &Intrinsics,
     r0: usize,
-    rows: usize,
-    w: usize,
     quantise: &dyn Fn([f64; 3]) -> [u8; 3],
     bg: &mut [u8],
 ) {
+    let w = intr.width as usize;
+    let rows = bg.len() / (w * 3).max(1);
+    if rows == 0 {
+        return;
+    }
+    let du = world_from_camera * Vector3::new(1.0 / intr.fx, 0.0, 0.0);
     let dir = |u: usize, v: usize| world_from_camera * intr.ray(u as f64, v as f64);
     let r1 = r0 + rows - 1;
     let mut c0 = 0;
