@@ -473,7 +473,6 @@ fn a_truncated_bag_yields_every_whole_message_and_one_warning() {
     // The message records themselves, found independently of the reader:
     // each PoseStamped message record is op 0x05 + len + 22-byte header + CDR.
     let cdr = pose.encode();
-    let rec_len = 9 + 22 + cdr.len();
     let ends: Vec<usize> = (0..bytes.len() - cdr.len())
         .filter(|&i| bytes[i..i + cdr.len()] == cdr[..])
         .map(|i| i + cdr.len())
@@ -504,7 +503,6 @@ fn a_truncated_bag_yields_every_whole_message_and_one_warning() {
         );
         assert!(!w.contains('\n'));
     }
-    let _ = rec_len;
 }
 
 #[test]

@@ -253,6 +253,7 @@ pub fn record(
         drop(tx);
         let written = handle
             .join()
+            // ok: a panic in the writer thread is re-raised here, not turned into an error
             .unwrap_or_else(|p| std::panic::resume_unwind(p));
         (written, without_object)
     });
