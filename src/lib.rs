@@ -19,3 +19,5 @@ pub mod mesh;
 pub mod perception;
 pub mod planner;
 pub mod quality;
+pub mod recording;
+pub mod sim;

@@ -11,4 +11,6 @@ mod mesh;
 mod perception;
 mod planner;
 mod quality;
+mod recording;
+mod sim;
 mod util;

@@ -5,11 +5,13 @@
 //! (broken pipe) exits 0.
 
 mod arm;
+mod bag;
 mod db;
 mod graspgen;
 mod icp;
 mod output;
 mod rank;
+mod sim_record;
 
 use std::process::ExitCode;
 
@@ -35,6 +37,10 @@ enum Command {
     Arm(arm::Args),
     /// Register two PLY point clouds (gated point-to-plane ICP) and print the pose.
     Icp(icp::Args),
+    /// Record a simulated RGB-D sequence with motion-capture truth (ROS 2 MCAP).
+    SimRecord(sim_record::Args),
+    /// Inspect ROS 2 MCAP recordings.
+    Bag(bag::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -53,6 +59,8 @@ fn main() -> ExitCode {
         Command::Rank(a) => rank::run(a),
         Command::Arm(a) => arm::run(a),
         Command::Icp(a) => icp::run(a),
+        Command::SimRecord(a) => sim_record::run(a),
+        Command::Bag(a) => bag::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
