@@ -4,12 +4,13 @@
 //! Rooms (see ARCHITECTURE.md): [`mesh`] loads and canonicalises meshes,
 //! [`contact`] casts the grid rays of paper section 4.1, [`grasp_db`] stores
 //! contacts in a checked binary cache, [`kinematics`] models the
-//! hecatonquiros arms, [`quality`] scores grasps (force closure, Ferrari-Canny). The library never parses command lines and never
+//! hecatonquiros arms, [`quality`] scores grasps (force closure, Ferrari-Canny), [`detector`] runs ONNX object detectors (ort or tract). The library never parses command lines and never
 //! picks exit codes: it returns typed errors (thiserror) and plain values.
 #![warn(missing_docs)]
 
 pub mod collision;
 pub mod contact;
+pub mod detector;
 pub mod grasp_db;
 pub mod kinematics;
 pub mod mesh;

@@ -5,6 +5,7 @@
 mod cli;
 mod collision;
 mod contact;
+mod detector;
 mod grasp_db;
 mod kinematics;
 mod mesh;

@@ -6,6 +6,8 @@
 
 mod arm;
 mod db;
+mod detect;
+mod detect_bench;
 mod graspgen;
 mod output;
 mod rank;
@@ -32,6 +34,10 @@ enum Command {
     Rank(rank::Args),
     /// Arm models: forward / inverse kinematics and dual-arm reachability.
     Arm(arm::Args),
+    /// Run an ONNX object detector on one image and print the detections.
+    Detect(detect::Args),
+    /// Time and score ONNX detectors on a dataset: model x backend x device x threads.
+    DetectBench(detect_bench::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -49,6 +55,8 @@ fn main() -> ExitCode {
         Command::Db(a) => db::run(a),
         Command::Rank(a) => rank::run(a),
         Command::Arm(a) => arm::run(a),
+        Command::Detect(a) => detect::run(a),
+        Command::DetectBench(a) => detect_bench::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

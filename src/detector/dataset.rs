@@ -1,0 +1,261 @@
+//! Labelled image datasets for `detect-bench`: a folder of JPEG/PNG images
+//! (`DIR/images/` or `DIR/`) with YOLO txt labels (`DIR/labels/<stem>.txt`
+//! or `<stem>.txt` beside the image: `class cx cy w h`, fractions of the
+//! image) or one COCO JSON file (`DIR/annotations.json`, or the one `*.json`
+//! in DIR with `images` and `annotations`). Reads files; knows nothing of
+//! models beyond mapping COCO category names to class ids.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::map::GtBox;
+use super::DetectorError;
+
+/// Where labels came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LabelFormat {
+    /// No labels: timing only.
+    None,
+    /// YOLO txt files.
+    Yolo,
+    /// A COCO JSON file.
+    Coco,
+}
+
+/// One image and its ground truth.
+#[derive(Debug, Clone)]
+pub struct Sample {
+    /// The image file.
+    pub image: PathBuf,
+    /// Ground-truth boxes (empty when unlabelled).
+    pub boxes: Vec<GtBox>,
+}
+
+/// A dataset: images in a fixed (sorted) order.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// The samples.
+    pub samples: Vec<Sample>,
+    /// The label format found.
+    pub labels: LabelFormat,
+}
+
+fn dataset_err(path: &Path, problem: impl Into<String>) -> DetectorError {
+    DetectorError::Dataset {
+        path: path.to_path_buf(),
+        problem: problem.into(),
+    }
+}
+
+fn is_image(p: &Path) -> bool {
+    matches!(
+        p.extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref(),
+        Some("jpg" | "jpeg" | "png")
+    )
+}
+
+fn list(dir: &Path) -> Result<Vec<PathBuf>, DetectorError> {
+    let rd = std::fs::read_dir(dir).map_err(|source| DetectorError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let mut v: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    v.sort();
+    Ok(v)
+}
+
+#[derive(Deserialize)]
+struct CocoFile {
+    images: Vec<CocoImage>,
+    annotations: Vec<CocoAnn>,
+    #[serde(default)]
+    categories: Vec<CocoCat>,
+}
+#[derive(Deserialize)]
+struct CocoImage {
+    id: u64,
+    file_name: String,
+}
+#[derive(Deserialize)]
+struct CocoAnn {
+    image_id: u64,
+    category_id: u64,
+    bbox: [f32; 4],
+}
+#[derive(Deserialize)]
+struct CocoCat {
+    id: u64,
+    name: String,
+}
+
+/// Load `dir`. `class_names` maps COCO category names to class ids (a
+/// category whose name is not among them keeps its id as the class id).
+pub fn load(dir: &Path, class_names: &[String]) -> Result<Dataset, DetectorError> {
+    if !dir.is_dir() {
+        return Err(dataset_err(dir, "not a folder"));
+    }
+    let entries = list(dir)?;
+    let coco = {
+        let a = dir.join("annotations.json");
+        if a.is_file() {
+            Some(a)
+        } else {
+            entries
+                .iter()
+                .find(|p| p.extension().is_some_and(|e| e == "json"))
+                .cloned()
+        }
+    };
+    if let Some(c) = coco {
+        return load_coco(dir, &c, class_names);
+    }
+    let img_dir = if dir.join("images").is_dir() {
+        dir.join("images")
+    } else {
+        dir.to_path_buf()
+    };
+    let images: Vec<PathBuf> = list(&img_dir)?
+        .into_iter()
+        .filter(|p| is_image(p))
+        .collect();
+    if images.is_empty() {
+        return Err(dataset_err(
+            dir,
+            "no .jpg/.jpeg/.png images (looked in DIR/images and DIR)",
+        ));
+    }
+    let mut any = false;
+    let mut samples = Vec::with_capacity(images.len());
+    for image in images {
+        let stem = image
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let cands = [
+            dir.join("labels").join(format!("{stem}.txt")),
+            image.with_extension("txt"),
+        ];
+        let mut boxes = Vec::new();
+        if let Some(lbl) = cands.iter().find(|p| p.is_file()) {
+            any = true;
+            boxes = read_yolo(lbl, &image)?;
+        }
+        samples.push(Sample { image, boxes });
+    }
+    Ok(Dataset {
+        samples,
+        labels: if any {
+            LabelFormat::Yolo
+        } else {
+            LabelFormat::None
+        },
+    })
+}
+
+/// YOLO txt: `class cx cy w h` per line, fractions of the image size.
+fn read_yolo(lbl: &Path, image: &Path) -> Result<Vec<GtBox>, DetectorError> {
+    let text = std::fs::read_to_string(lbl).map_err(|source| DetectorError::Io {
+        path: lbl.to_path_buf(),
+        source,
+    })?;
+    let (w, h) = image::image_dimensions(image).map_err(|e| DetectorError::Image {
+        path: image.to_path_buf(),
+        problem: e.to_string(),
+    })?;
+    let (w, h) = (w as f32, h as f32);
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        if f.is_empty() {
+            continue;
+        }
+        let bad = || dataset_err(lbl, format!("line {}: expected `class cx cy w h`", i + 1));
+        if f.len() < 5 {
+            return Err(bad());
+        }
+        let class_id: usize = f[0].parse().map_err(|_| bad())?;
+        let v: Vec<f32> = f[1..5]
+            .iter()
+            .map(|s| s.parse::<f32>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| bad())?;
+        let (cx, cy, bw, bh) = (v[0] * w, v[1] * h, v[2] * w, v[3] * h);
+        out.push(GtBox {
+            class_id,
+            bbox: [cx - bw / 2.0, cy - bh / 2.0, cx + bw / 2.0, cy + bh / 2.0],
+        });
+    }
+    Ok(out)
+}
+
+fn load_coco(dir: &Path, file: &Path, class_names: &[String]) -> Result<Dataset, DetectorError> {
+    let text = std::fs::read_to_string(file).map_err(|source| DetectorError::Io {
+        path: file.to_path_buf(),
+        source,
+    })?;
+    let c: CocoFile = serde_json::from_str(&text)
+        .map_err(|e| dataset_err(file, format!("not COCO JSON: {e}")))?;
+    let by_name: HashMap<&str, usize> = class_names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.as_str(), i))
+        .collect();
+    let class_of: HashMap<u64, usize> = c
+        .categories
+        .iter()
+        .map(|k| {
+            (
+                k.id,
+                by_name
+                    .get(k.name.as_str())
+                    .copied()
+                    .unwrap_or(k.id as usize),
+            )
+        })
+        .collect();
+    let mut images = c.images;
+    images.sort_by_key(|i| i.id);
+    let index: HashMap<u64, usize> = images
+        .iter()
+        .enumerate()
+        .map(|(i, im)| (im.id, i))
+        .collect();
+    let img_dir = if dir.join("images").is_dir() {
+        dir.join("images")
+    } else {
+        dir.to_path_buf()
+    };
+    let mut samples: Vec<Sample> = images
+        .iter()
+        .map(|im| Sample {
+            image: img_dir.join(&im.file_name),
+            boxes: Vec::new(),
+        })
+        .collect();
+    for a in c.annotations {
+        let i = *index.get(&a.image_id).ok_or_else(|| {
+            dataset_err(
+                file,
+                format!("annotation for unknown image id {}", a.image_id),
+            )
+        })?;
+        let [x, y, w, h] = a.bbox;
+        samples[i].boxes.push(GtBox {
+            class_id: class_of
+                .get(&a.category_id)
+                .copied()
+                .unwrap_or(a.category_id as usize),
+            bbox: [x, y, x + w, y + h],
+        });
+    }
+    Ok(Dataset {
+        samples,
+        labels: LabelFormat::Coco,
+    })
+}

@@ -1,0 +1,448 @@
+//! The detector room: FastestDet on its test image against the reference
+//! detections ONNX Runtime 1.32 gave (../shared/data/models/
+//! fastestdet_test_3_expected.txt) on every backend at hand, the YOLO11n
+//! export decoding on every backend, closed-form pre-processing and NMS,
+//! mAP against pycocotools on a committed fixture (tests/ref/make_map_ref.py),
+//! and the CLI's exit 2 with one line for each bad input.
+//! The ort tests run when ORT_DYLIB_PATH names the ONNX Runtime library
+//! (pip install onnxruntime==1.32.0), else they print a skip note.
+
+use std::path::PathBuf;
+
+use aerograsp::detector::{
+    self, dataset, map, nms, preprocess, BackendKind, Detection, Detector, LoadOptions,
+    OnnxDetector,
+};
+
+use crate::util::{aerograsp, json, root, stderr};
+
+fn model(name: &str) -> PathBuf {
+    root().join("../shared/data/models").join(name)
+}
+
+fn bad(name: &str) -> PathBuf {
+    root().join("tests/data/bad").join(name)
+}
+
+/// The backends to test: tract always, ort when its library is given.
+fn backends() -> Vec<BackendKind> {
+    let mut v = vec![BackendKind::Tract];
+    match std::env::var_os("ORT_DYLIB_PATH") {
+        Some(_) => v.push(BackendKind::Ort),
+        None => eprintln!("note: ORT_DYLIB_PATH not set: ort backend tests skipped"),
+    }
+    v
+}
+
+fn opts(b: BackendKind) -> LoadOptions {
+    LoadOptions {
+        backend: b,
+        ..LoadOptions::default()
+    }
+}
+
+/// `score class x1 y1 x2 y2` rows of the reference file (first line is a
+/// comment of the script that made it).
+fn expected_fastestdet() -> Vec<(f32, String, [i64; 4])> {
+    let text = std::fs::read_to_string(model("fastestdet_test_3_expected.txt")).unwrap();
+    text.lines()
+        .filter(|l| !l.starts_with("out range") && !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            let b: Vec<i64> = f[2..6].iter().map(|s| s.parse().unwrap()).collect();
+            (
+                f[0].parse().unwrap(),
+                f[1].to_string(),
+                [b[0], b[1], b[2], b[3]],
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn detector_fastestdet_reproduces_the_onnxruntime_reference_on_every_backend() {
+    let expected = expected_fastestdet();
+    assert_eq!(expected.len(), 15);
+    let img = detector::load_image(&model("fastestdet_test_3.jpg")).unwrap();
+    for b in backends() {
+        let mut det = OnnxDetector::load(&model("FastestDet.onnx"), &opts(b)).unwrap();
+        assert_eq!(det.spec.layout.name(), "fastest_det");
+        assert_eq!(det.spec.classes.len(), 80);
+        let (raw, _) = det.detect_raw(&img).unwrap();
+        // The reference truncated to integer pixels (Python int()).
+        let mut ours: Vec<(f32, String, [i64; 4], bool)> = raw
+            .iter()
+            .map(|d| {
+                let bx = d.bbox.map(|v| v as i64);
+                (d.score, det.spec.class_name(d.class_id), bx, false)
+            })
+            .collect();
+        for (s, c, bx) in &expected {
+            let m = ours.iter_mut().find(|o| {
+                !o.3 && &o.1 == c
+                    && (o.0 - s).abs() <= 0.01
+                    && o.2.iter().zip(bx).all(|(a, e)| (a - e).abs() <= 1)
+            });
+            match m {
+                Some(o) => o.3 = true,
+                None => panic!("{}: no match for {s} {c} {bx:?} in {ours:?}", b.name()),
+            }
+        }
+        // Every candidate clearly above the reference's lowest score is listed there.
+        let lowest = expected.iter().map(|e| e.0).fold(1.0, f32::min);
+        for o in &ours {
+            assert!(
+                o.3 || o.0 < lowest + 0.01,
+                "{}: extra candidate {o:?}",
+                b.name()
+            );
+        }
+        // After NMS: one box per person, the best first.
+        let (dets, _) = det.detect(&img).unwrap();
+        assert!(!dets.is_empty() && dets.len() < raw.len());
+        assert!((dets[0].score - 0.90).abs() <= 0.01);
+    }
+}
+
+#[test]
+fn detector_yolo11n_runs_and_decodes_on_every_backend() {
+    let img = detector::load_image(&model("fastestdet_test_3.jpg")).unwrap();
+    let mut all = Vec::new();
+    for b in backends() {
+        let mut det =
+            OnnxDetector::load(&model("ir_marker_ball_yolo11n_640.onnx"), &opts(b)).unwrap();
+        assert_eq!(det.spec.layout.name(), "ultralytics_v8");
+        assert_eq!(det.spec.layout.num_classes(), Some(1));
+        assert_eq!((det.spec.pre.width, det.spec.pre.height), (640, 640));
+        assert_eq!(det.spec.pre.resize, preprocess::Resize::Letterbox);
+        // Score every anchor: decoding must give 8400 finite boxes in the image.
+        det.spec.score_threshold = -1.0;
+        let (raw, _) = det.detect_raw(&img).unwrap();
+        assert_eq!(raw.len(), 8400, "{}", b.name());
+        for d in &raw {
+            assert!(d.score.is_finite() && (0.0..=1.0).contains(&d.score));
+            assert!(d.bbox[0] <= d.bbox[2] && d.bbox[1] <= d.bbox[3]);
+            assert!(d.bbox[2] <= 500.0 && d.bbox[3] <= 335.0);
+        }
+        let best = raw.iter().map(|d| d.score).fold(0.0, f32::max);
+        all.push((b, best));
+    }
+    // Both backends run the same network: same best score to 1e-3.
+    if let [(_, a), (_, b)] = all.as_slice() {
+        assert!((a - b).abs() < 1e-3, "tract {a} vs ort {b}");
+    }
+}
+
+#[test]
+fn detector_letterbox_maps_back_to_the_image_in_closed_form() {
+    // 200 x 100 image into 64 x 64: scale 0.32, 64 x 32 inside, 16 rows of pad on top.
+    let img = image::RgbImage::from_pixel(200, 100, image::Rgb([255, 0, 0]));
+    let p = preprocess::Preprocess {
+        width: 64,
+        height: 64,
+        resize: preprocess::Resize::Letterbox,
+        channels: preprocess::ChannelOrder::Bgr,
+        scale: 1.0 / 255.0,
+        mean: [0.0; 3],
+        std: [1.0; 3],
+        pad_value: 114.0,
+    };
+    let mut out = Vec::new();
+    let tf = preprocess::preprocess(&img, &p, &mut out);
+    assert_eq!(out.len(), 3 * 64 * 64);
+    assert_eq!((tf.pad_x, tf.pad_y), (0.0, 16.0));
+    assert!((tf.scale_x - 0.32).abs() < 1e-6 && (tf.scale_y - 0.32).abs() < 1e-6);
+    let at = |c: usize, y: usize, x: usize| out[c * 64 * 64 + y * 64 + x];
+    // BGR: red is the last plane; padding is 114/255 everywhere.
+    assert_eq!(at(2, 30, 10), 1.0);
+    assert_eq!(at(0, 30, 10), 0.0);
+    assert!((at(1, 5, 5) - 114.0 / 255.0).abs() < 1e-6);
+    assert!((at(2, 60, 5) - 114.0 / 255.0).abs() < 1e-6);
+    let b = tf.to_image([0.0, 16.0, 64.0, 48.0]);
+    for (v, e) in b.iter().zip([0.0, 0.0, 200.0, 100.0]) {
+        assert!((v - e).abs() < 1e-3, "{b:?}");
+    }
+}
+
+#[test]
+fn detector_nms_is_class_aware() {
+    let d = |c, s, x: f32| Detection {
+        class_id: c,
+        score: s,
+        bbox: [x, 0.0, x + 10.0, 10.0],
+    };
+    // IoU of boxes shifted by 1 of 10: 90 / 110.
+    assert!((nms::iou(&d(0, 1.0, 0.0).bbox, &d(0, 1.0, 1.0).bbox) - 90.0 / 110.0).abs() < 1e-6);
+    let kept = nms::nms_class_aware(
+        vec![
+            d(0, 0.5, 1.0),
+            d(0, 0.9, 0.0),
+            d(1, 0.8, 0.0),
+            d(0, 0.7, 50.0),
+        ],
+        0.45,
+        100,
+    );
+    let got: Vec<(usize, f32)> = kept.iter().map(|k| (k.class_id, k.score)).collect();
+    assert_eq!(got, vec![(0, 0.9), (1, 0.8), (0, 0.7)]);
+}
+
+#[test]
+fn detector_map_matches_pycocotools_on_the_fixture() {
+    let dir = root().join("tests/ref/map_fixture");
+    let ds = dataset::load(&dir, &[]).unwrap();
+    assert_eq!(ds.labels, dataset::LabelFormat::Coco);
+    let refs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("pycocotools_ref.json")).unwrap())
+            .unwrap();
+    let raw: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("dets.json")).unwrap()).unwrap();
+    // Images are sorted by id 1..=12 in the loader.
+    let mut dets = vec![Vec::new(); ds.samples.len()];
+    for r in raw.as_array().unwrap() {
+        let b: Vec<f32> = r["bbox"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap() as f32)
+            .collect();
+        dets[r["image_id"].as_u64().unwrap() as usize - 1].push(Detection {
+            class_id: r["category_id"].as_u64().unwrap() as usize,
+            score: r["score"].as_f64().unwrap() as f32,
+            bbox: [b[0], b[1], b[0] + b[2], b[1] + b[3]],
+        });
+    }
+    let gts: Vec<_> = ds.samples.iter().map(|s| s.boxes.clone()).collect();
+    let m = map::evaluate(&gts, &dets);
+    assert_eq!(
+        m.ground_truth as u64,
+        refs["ground_truth"].as_u64().unwrap()
+    );
+    assert_eq!(m.classes, 3);
+    let (r50, r) = (
+        refs["map50"].as_f64().unwrap(),
+        refs["map50_95"].as_f64().unwrap(),
+    );
+    assert!(
+        (m.map50 - r50).abs() < 1e-6,
+        "mAP@0.5 {} vs pycocotools {r50}",
+        m.map50
+    );
+    assert!(
+        (m.map50_95 - r).abs() < 1e-6,
+        "mAP@0.5:0.95 {} vs pycocotools {r}",
+        m.map50_95
+    );
+}
+
+#[test]
+fn detector_map_is_one_for_perfect_detections_and_zero_for_none() {
+    let g = map::GtBox {
+        class_id: 2,
+        bbox: [10.0, 10.0, 50.0, 60.0],
+    };
+    let perfect = Detection {
+        class_id: 2,
+        score: 0.9,
+        bbox: g.bbox,
+    };
+    let m = map::evaluate(&[vec![g.clone()]], &[vec![perfect]]);
+    // pycocotools' precision is tp / (tp + fp + eps): 1 - 2.2e-16 here.
+    assert!(
+        (m.map50 - 1.0).abs() < 1e-12 && (m.map50_95 - 1.0).abs() < 1e-12,
+        "{m:?}"
+    );
+    let m = map::evaluate(&[vec![g]], &[vec![]]);
+    assert_eq!((m.map50, m.map50_95), (0.0, 0.0));
+}
+
+fn assert_exit2_one_line(args: &[&str], needle: &str) {
+    let o = aerograsp(args);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
+    assert!(e.contains(needle), "{args:?}: {e}");
+    assert!(!e.contains("panicked"), "{e}");
+}
+
+#[test]
+fn detector_cli_bad_inputs_exit_2_with_one_line() {
+    let img = model("fastestdet_test_3.jpg");
+    let img = img.to_str().unwrap();
+    for backend in ["tract", "ort"] {
+        if backend == "ort" && std::env::var_os("ORT_DYLIB_PATH").is_none() {
+            continue;
+        }
+        let not_onnx = bad("not_onnx.onnx");
+        assert_exit2_one_line(
+            &[
+                "detect",
+                "--backend",
+                backend,
+                "--model",
+                not_onnx.to_str().unwrap(),
+                img,
+            ],
+            "not_onnx.onnx",
+        );
+        let unknown = bad("unknown_layout.onnx");
+        assert_exit2_one_line(
+            &[
+                "detect",
+                "--backend",
+                backend,
+                "--model",
+                unknown.to_str().unwrap(),
+                img,
+            ],
+            "unknown output layout",
+        );
+    }
+    let fd = model("FastestDet.onnx");
+    let bad_img = bad("bad_image.jpg");
+    assert_exit2_one_line(
+        &[
+            "detect",
+            "--backend",
+            "tract",
+            "--model",
+            fd.to_str().unwrap(),
+            bad_img.to_str().unwrap(),
+        ],
+        "bad_image.jpg",
+    );
+    // A missing ONNX Runtime library, by flag.
+    assert_exit2_one_line(
+        &[
+            "detect",
+            "--backend",
+            "ort",
+            "--ort-lib",
+            "/nonexistent/libonnxruntime.so",
+            "--model",
+            fd.to_str().unwrap(),
+            img,
+        ],
+        "/nonexistent/libonnxruntime.so",
+    );
+    // tract on CUDA is refused cleanly.
+    assert_exit2_one_line(
+        &[
+            "detect",
+            "--backend",
+            "tract",
+            "--device",
+            "cuda",
+            "--model",
+            fd.to_str().unwrap(),
+            img,
+        ],
+        "CPU only",
+    );
+}
+
+#[test]
+fn detector_cli_missing_ort_library_without_env_exits_2() {
+    let fd = model("FastestDet.onnx");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_aerograsp"))
+        .args([
+            "detect",
+            "--backend",
+            "ort",
+            "--model",
+            fd.to_str().unwrap(),
+        ])
+        .arg(model("fastestdet_test_3.jpg"))
+        .env_remove("ORT_DYLIB_PATH")
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(e.contains("ORT_DYLIB_PATH"), "{e}");
+}
+
+#[test]
+fn detector_cli_detect_json_lists_the_people() {
+    let fd = model("FastestDet.onnx");
+    let img = model("fastestdet_test_3.jpg");
+    let o = aerograsp(&[
+        "detect",
+        "--backend",
+        "tract",
+        "--model",
+        fd.to_str().unwrap(),
+        img.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["backend"], "tract");
+    assert_eq!(j["layout"], "fastest_det");
+    assert_eq!(
+        (j["width"].as_u64(), j["height"].as_u64()),
+        (Some(500), Some(335))
+    );
+    let d = j["detections"].as_array().unwrap();
+    assert!(!d.is_empty());
+    assert!(d.iter().all(|x| x["class"] == "person"));
+}
+
+#[test]
+fn detector_cli_bench_json_has_every_field_and_scores_a_labelled_image() {
+    // One image, labelled in YOLO format with the reference's best box.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("images")).unwrap();
+    std::fs::create_dir_all(dir.path().join("labels")).unwrap();
+    std::fs::copy(
+        model("fastestdet_test_3.jpg"),
+        dir.path().join("images/a.jpg"),
+    )
+    .unwrap();
+    let (x1, y1, x2, y2) = (40.0, 62.0, 177.0, 294.0);
+    std::fs::write(
+        dir.path().join("labels/a.txt"),
+        format!(
+            "0 {} {} {} {}\n",
+            (x1 + x2) / 2.0 / 500.0,
+            (y1 + y2) / 2.0 / 335.0,
+            (x2 - x1) / 500.0,
+            (y2 - y1) / 335.0
+        ),
+    )
+    .unwrap();
+    let fd = model("FastestDet.onnx");
+    let o = aerograsp(&[
+        "detect-bench",
+        "--model",
+        fd.to_str().unwrap(),
+        "--dataset",
+        dir.path().to_str().unwrap(),
+        "--backend",
+        "tract",
+        "--warmup",
+        "1",
+        "--runs",
+        "3",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["images"], 1);
+    assert_eq!(j["labels"], "yolo");
+    let r = &j["results"][0];
+    assert_eq!(r["backend"], "tract");
+    for k in ["pre", "inference", "post", "total"] {
+        for s in ["mean", "p50", "p95"] {
+            assert!(r["ms"][k][s].as_f64().unwrap() >= 0.0, "{k} {s}: {r}");
+        }
+    }
+    assert!(r["fps"].as_f64().unwrap() > 0.0);
+    assert!(r["load_s"].as_f64().unwrap() > 0.0);
+    // The one labelled person is found (IoU with the best box is > 0.5).
+    assert_eq!(r["map"]["ground_truth"], 1);
+    assert!(
+        (r["map"]["map50"].as_f64().unwrap() - 1.0).abs() < 1e-12,
+        "{r}"
+    );
+}
