@@ -9,9 +9,10 @@
 
 use std::path::PathBuf;
 
+use aerograsp::detector::backend::{OutTensor, TensorData};
 use aerograsp::detector::{
-    self, dataset, map, nms, preprocess, BackendKind, Detection, Detector, LoadOptions,
-    OnnxDetector,
+    self, dataset, decode, map, nms, preprocess, spec, BackendKind, Detection, Detector, Layout,
+    LoadOptions, OnnxDetector,
 };
 
 use crate::util::{aerograsp, json, root, stderr};
@@ -444,5 +445,161 @@ fn detector_cli_bench_json_has_every_field_and_scores_a_labelled_image() {
     assert!(
         (r["map"]["map50"].as_f64().unwrap() - 1.0).abs() < 1e-12,
         "{r}"
+    );
+}
+
+fn identity_tf(n: f32) -> preprocess::Transform {
+    preprocess::Transform {
+        scale_x: 1.0,
+        scale_y: 1.0,
+        pad_x: 0.0,
+        pad_y: 0.0,
+        net_w: n,
+        net_h: n,
+        image_w: n,
+        image_h: n,
+    }
+}
+
+fn f32t(shape: &[usize], v: Vec<f32>) -> OutTensor {
+    OutTensor {
+        shape: shape.to_vec(),
+        data: TensorData::F32(v),
+    }
+}
+
+fn decoded(outs: &[OutTensor]) -> (Layout, Vec<Detection>) {
+    let sig: Vec<_> = outs.iter().map(OutTensor::signature).collect();
+    let layout = Layout::infer(&sig).expect("layout recognised");
+    let d = decode::decode(
+        &layout,
+        outs,
+        &identity_tf(100.0),
+        0.5,
+        std::path::Path::new("m.onnx"),
+    )
+    .unwrap();
+    (layout, d)
+}
+
+#[test]
+fn detector_decodes_yolov5_rows_in_closed_form() {
+    // [1, 8, 7]: 8 rows of cx cy w h obj c0 c1; row 0 is the only one above 0.5.
+    let mut v = vec![0.0; 56];
+    v[..7].copy_from_slice(&[50.0, 40.0, 20.0, 10.0, 0.9, 0.2, 0.8]);
+    v[7..14].copy_from_slice(&[10.0, 10.0, 4.0, 4.0, 0.5, 0.9, 0.1]); // 0.45
+    let (l, d) = decoded(&[f32t(&[1, 8, 7], v)]);
+    assert_eq!(l, Layout::UltralyticsV5 { nc: 2 });
+    assert_eq!(d.len(), 1);
+    assert_eq!(d[0].class_id, 1);
+    assert!((d[0].score - 0.72).abs() < 1e-6);
+    assert_eq!(d[0].bbox, [40.0, 35.0, 60.0, 45.0]);
+}
+
+#[test]
+fn detector_decodes_ssd_boxes_and_scores_in_closed_form() {
+    // boxes [1, 2, 4] normalised x1 y1 x2 y2, scores [1, 2, 3]
+    let boxes = f32t(&[1, 2, 4], vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.5, 0.6, 0.6]);
+    let scores = f32t(&[1, 2, 3], vec![0.1, 0.7, 0.2, 0.3, 0.3, 0.4]);
+    let (l, d) = decoded(&[scores, boxes]);
+    assert!(matches!(
+        l,
+        Layout::Ssd {
+            boxes: 1,
+            scores: 0,
+            ..
+        }
+    ));
+    assert_eq!(d.len(), 1);
+    assert_eq!(d[0].class_id, 1);
+    for (v, e) in d[0].bbox.iter().zip([10.0, 20.0, 30.0, 40.0]) {
+        assert!((v - e).abs() < 1e-4, "{:?}", d[0].bbox);
+    }
+}
+
+#[test]
+fn detector_decodes_torchvision_faster_rcnn_in_closed_form() {
+    let boxes = f32t(&[2, 4], vec![1.0, 2.0, 30.0, 40.0, 5.0, 5.0, 9.0, 9.0]);
+    let labels = OutTensor {
+        shape: vec![2],
+        data: TensorData::I64(vec![3, 1]),
+    };
+    let scores = f32t(&[2], vec![0.95, 0.4]);
+    let (l, d) = decoded(&[boxes, labels, scores]);
+    assert_eq!(
+        l,
+        Layout::FasterRcnn {
+            boxes: 0,
+            labels: 1,
+            scores: 2
+        }
+    );
+    assert_eq!(d.len(), 1);
+    // torchvision label 3 (0 is background) -> class id 2
+    assert_eq!(
+        (d[0].class_id, d[0].score, d[0].bbox),
+        (2, 0.95, [1.0, 2.0, 30.0, 40.0])
+    );
+}
+
+#[test]
+fn detector_rejects_shapes_of_no_known_layout() {
+    for sig in [
+        vec![(vec![1, 3, 32, 32], true)],
+        vec![(vec![1, 1000], true)],
+        vec![
+            (vec![1, 4], true),
+            (vec![1, 4], true),
+            (vec![1, 4], true),
+            (vec![1, 4], true),
+        ],
+    ] {
+        assert_eq!(Layout::infer(&sig), None, "{sig:?}");
+    }
+}
+
+#[test]
+fn detector_sidecar_overrides_the_inferred_spec() {
+    let dir = tempfile::tempdir().unwrap();
+    let side = dir.path().join("m.detector.json");
+    std::fs::write(
+        &side,
+        r#"{"layout": {"kind": "ultralytics_v8", "nc": 1}, "resize": "stretch", "channels": "bgr",
+            "classes": ["ball"], "score_threshold": 0.5}"#,
+    )
+    .unwrap();
+    let s = spec::Sidecar::read(&side).unwrap();
+    let m = spec::ModelSpec::resolve(
+        &dir.path().join("m.onnx"),
+        Some(&s),
+        Some(&side),
+        &[(vec![1, 5, 8400], true)],
+        (640, 640),
+    )
+    .unwrap();
+    assert_eq!(m.pre.resize, preprocess::Resize::Stretch);
+    assert_eq!(m.pre.channels, preprocess::ChannelOrder::Bgr);
+    assert_eq!(m.classes, vec!["ball".to_string()]);
+    assert_eq!(m.score_threshold, 0.5);
+    // A layout that does not fit the outputs names the sidecar.
+    let e = spec::ModelSpec::resolve(
+        &dir.path().join("m.onnx"),
+        Some(&s),
+        Some(&side),
+        &[(vec![1, 6, 8400], true)],
+        (640, 640),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("m.detector.json") && e.contains("ultralytics_v8"),
+        "{e}"
+    );
+    // Unknown fields are refused.
+    std::fs::write(&side, r#"{"chanels": "bgr"}"#).unwrap();
+    let e = spec::Sidecar::read(&side).unwrap_err().to_string();
+    assert!(
+        e.contains("m.detector.json") && e.contains("chanels"),
+        "{e}"
     );
 }

@@ -58,11 +58,14 @@ fn iou(a: &[f32; 4], b: &[f32; 4]) -> f64 {
     }
 }
 
+/// One scored detection of a class: (score, global order, matched at each IoU threshold).
+type Scored = (f32, usize, Vec<bool>);
+
 /// Evaluate: `gts[i]` and `dets[i]` belong to image i.
 pub fn evaluate(gts: &[Vec<GtBox>], dets: &[Vec<Detection>]) -> MapResult {
     let thresholds: Vec<f64> = (0..10).map(|i| 0.5 + 0.05 * i as f64).collect();
     // class -> (number of gt, [(score, matched per threshold)])
-    let mut per_class: BTreeMap<usize, (usize, Vec<(f32, usize, Vec<bool>)>)> = BTreeMap::new();
+    let mut per_class: BTreeMap<usize, (usize, Vec<Scored>)> = BTreeMap::new();
     let mut n_gt = 0;
     let mut n_det = 0;
     let mut order = 0usize;
