@@ -5,7 +5,7 @@ input size, same intra-op threads, same session options (all graph
 optimisations, sequential execution), timed around session.run only.
 
     /tmp/ortvenv/bin/python benches/detector_ort_python.py MODEL.onnx --threads 1 --warmup 10 --runs 200
-prints one JSON object: mean, p50, p95 milliseconds.
+prints one JSON object: min, mean, p50, p95 milliseconds.
 """
 import argparse, json, time
 
@@ -38,4 +38,4 @@ ms.sort()
 pct = lambda p: ms[max(1, int(np.ceil(p / 100 * len(ms)))) - 1]
 print(json.dumps({"model": a.model, "threads": a.threads, "onnxruntime": ort.__version__,
                   "providers": s.get_providers(), "runs": a.runs,
-                  "mean": sum(ms) / len(ms), "p50": pct(50), "p95": pct(95)}))
+                  "min": ms[0], "mean": sum(ms) / len(ms), "p50": pct(50), "p95": pct(95)}))

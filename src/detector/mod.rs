@@ -309,5 +309,11 @@ pub fn load_image(path: &Path) -> Result<image::RgbImage, DetectorError> {
         path: path.to_path_buf(),
         problem: e.to_string().replace('\n', " "),
     })?;
+    if img.width() == 0 || img.height() == 0 {
+        return Err(DetectorError::Image {
+            path: path.to_path_buf(),
+            problem: "the image is empty".into(),
+        });
+    }
     Ok(img.into_rgb8())
 }

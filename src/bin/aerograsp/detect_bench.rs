@@ -75,6 +75,7 @@ pub struct Args {
 }
 
 struct Stats {
+    min: f64,
     mean: f64,
     p50: f64,
     p95: f64,
@@ -86,6 +87,7 @@ fn stats(v: &[Duration]) -> Stats {
     ms.sort_by(f64::total_cmp);
     if ms.is_empty() {
         return Stats {
+            min: f64::NAN,
             mean: f64::NAN,
             p50: f64::NAN,
             p95: f64::NAN,
@@ -93,6 +95,7 @@ fn stats(v: &[Duration]) -> Stats {
     }
     let pct = |p: f64| ms[(((p / 100.0) * ms.len() as f64).ceil() as usize).clamp(1, ms.len()) - 1];
     Stats {
+        min: ms[0],
         mean: ms.iter().sum::<f64>() / ms.len() as f64,
         p50: pct(50.0),
         p95: pct(95.0),
@@ -100,7 +103,7 @@ fn stats(v: &[Duration]) -> Stats {
 }
 
 fn stats_json(s: &Stats) -> Value {
-    json!({ "mean": s.mean, "p50": s.p50, "p95": s.p95 })
+    json!({ "min": s.min, "mean": s.mean, "p50": s.p50, "p95": s.p95 })
 }
 
 pub fn run(a: Args) -> anyhow::Result<Outcome> {
