@@ -130,16 +130,33 @@ pub fn preprocess(img: &RgbImage, p: &Preprocess, out: &mut Vec<f32>) -> Transfo
     };
     let xs = axis(sw, iw);
     let ys = axis(sh, ih);
+    // Separable: each source row used is resized along x once (same
+    // arithmetic as the direct form: x first, then y), then rows are blended.
     let raw = img.as_raw();
-    let px = |x: usize, y: usize, ch: usize| raw[(y * iw + x) * 3 + ch] as f32;
+    let mut hrows = vec![0f32; ih * sw * 3];
+    let mut done = vec![false; ih];
+    for &(y0, y1, _) in &ys {
+        for y in [y0, y1] {
+            if std::mem::replace(&mut done[y], true) {
+                continue;
+            }
+            let src = &raw[y * iw * 3..(y + 1) * iw * 3];
+            let dst = &mut hrows[y * sw * 3..(y + 1) * sw * 3];
+            for (d, &(x0, x1, fx)) in dst.chunks_exact_mut(3).zip(&xs) {
+                for ch in 0..3 {
+                    d[ch] = src[x0 * 3 + ch] as f32 * (1.0 - fx) + src[x1 * 3 + ch] as f32 * fx;
+                }
+            }
+        }
+    }
     for (oy, &(y0, y1, fy)) in ys.iter().enumerate() {
-        let row = (oy + top) * nw;
-        for (ox, &(x0, x1, fx)) in xs.iter().enumerate() {
-            let idx = row + ox + left;
-            for (c, &src) in order.iter().enumerate() {
-                let a = px(x0, y0, src) * (1.0 - fx) + px(x1, y0, src) * fx;
-                let b = px(x0, y1, src) * (1.0 - fx) + px(x1, y1, src) * fx;
-                out[c * plane + idx] = norm(c, a * (1.0 - fy) + b * fy);
+        let start = (oy + top) * nw + left;
+        let r0 = &hrows[y0 * sw * 3..(y0 + 1) * sw * 3];
+        let r1 = &hrows[y1 * sw * 3..(y1 + 1) * sw * 3];
+        for (c, &src) in order.iter().enumerate() {
+            let dst = &mut out[c * plane + start..c * plane + start + sw];
+            for (ox, d) in dst.iter_mut().enumerate() {
+                *d = norm(c, r0[ox * 3 + src] * (1.0 - fy) + r1[ox * 3 + src] * fy);
             }
         }
     }
