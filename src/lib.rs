@@ -6,13 +6,16 @@
 //! contacts in a checked binary cache, [`kinematics`] models the
 //! hecatonquiros arms, [`quality`] scores grasps (force closure, Ferrari-Canny),
 //! [`collision`] and [`planner`] find feasible dual-arm grasps, [`perception`]
-//! turns RGB-D crops into object poses (clouds, ICP, EKF). The library never
+//! turns RGB-D crops into object poses (clouds, ICP, EKF), [`detector`] runs
+//! ONNX object detectors (ort or tract), [`recording`] moves ROS 2 MCAP
+//! messages and [`sim`] simulates the sensors. The library never
 //! parses command lines and never
 //! picks exit codes: it returns typed errors (thiserror) and plain values.
 #![warn(missing_docs)]
 
 pub mod collision;
 pub mod contact;
+pub mod detector;
 pub mod grasp_db;
 pub mod kinematics;
 pub mod mesh;

@@ -7,6 +7,8 @@
 mod arm;
 mod bag;
 mod db;
+mod detect;
+mod detect_bench;
 mod graspgen;
 mod icp;
 mod output;
@@ -41,6 +43,10 @@ enum Command {
     SimRecord(sim_record::Args),
     /// Inspect ROS 2 MCAP recordings.
     Bag(bag::Args),
+    /// Run an ONNX object detector on one image and print the detections.
+    Detect(detect::Args),
+    /// Time and score ONNX detectors on a dataset: model x backend x device x threads.
+    DetectBench(detect_bench::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -61,6 +67,8 @@ fn main() -> ExitCode {
         Command::Icp(a) => icp::run(a),
         Command::SimRecord(a) => sim_record::run(a),
         Command::Bag(a) => bag::run(a),
+        Command::Detect(a) => detect::run(a),
+        Command::DetectBench(a) => detect_bench::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
