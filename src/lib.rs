@@ -20,4 +20,5 @@ pub mod perception;
 pub mod planner;
 pub mod quality;
 pub mod recording;
+pub mod report;
 pub mod sim;

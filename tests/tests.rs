@@ -12,5 +12,6 @@ mod perception;
 mod planner;
 mod quality;
 mod recording;
+mod replay;
 mod sim;
 mod util;

@@ -4,6 +4,7 @@
 //! (one line on stderr naming the file and the problem). A closed stdout
 //! (broken pipe) exits 0.
 
+mod ape;
 mod arm;
 mod bag;
 mod db;
@@ -41,6 +42,8 @@ enum Command {
     SimRecord(sim_record::Args),
     /// Inspect ROS 2 MCAP recordings.
     Bag(bag::Args),
+    /// Absolute pose error of a TUM estimate against TUM ground truth (as evo).
+    Ape(ape::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -61,6 +64,7 @@ fn main() -> ExitCode {
         Command::Icp(a) => icp::run(a),
         Command::SimRecord(a) => sim_record::run(a),
         Command::Bag(a) => bag::run(a),
+        Command::Ape(a) => ape::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

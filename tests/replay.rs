@@ -1,0 +1,173 @@
+//! `report` and `ape` (evo's figure on TUM fr1/xyz, closed forms) and
+//! `pose-replay` on short `sim-record` bags, scored against the bag's
+//! motion-capture truth.
+
+use aerograsp::recording::tum::{self, TumPose};
+use aerograsp::report::{self, Align};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+use crate::util::{aerograsp, json, root, stderr};
+
+fn traj(name: &str) -> std::path::PathBuf {
+    root().join("../shared/data/trajectories").join(name)
+}
+
+#[test]
+fn ape_reproduces_evo_on_fr1_xyz_rgbdslam() {
+    let gt = tum::read(&traj("freiburg1_xyz-groundtruth.txt")).unwrap();
+    let est = tum::read(&traj("freiburg1_xyz-rgbdslam.txt")).unwrap();
+    let r = report::ape(&gt, &est, Align::Se3, 0.01).unwrap();
+    // evo_ape tum freiburg1_xyz-groundtruth.txt freiburg1_xyz-rgbdslam.txt -a
+    assert!(
+        (r.translation.rmse - 0.013470).abs() < 1e-6,
+        "{}",
+        r.translation.rmse
+    );
+    assert_eq!(r.pairs.len(), r.translation.n);
+}
+
+#[test]
+fn ape_cli_json_matches_the_library() {
+    let g = traj("freiburg1_xyz-groundtruth.txt");
+    let e = traj("freiburg1_xyz-rgbdslam.txt");
+    let o = aerograsp(&["ape", g.to_str().unwrap(), e.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    let rmse = j["translation_m"]["rmse"].as_f64().unwrap();
+    assert!((rmse - 0.013470).abs() < 1e-6, "{rmse}");
+    for k in ["mean", "median", "std", "min", "max", "sse", "n"] {
+        assert!(j["translation_m"][k].is_number(), "{k}");
+    }
+    // Unaligned: Umeyama minimises the squared error, so never better.
+    let o = aerograsp(&[
+        "ape",
+        g.to_str().unwrap(),
+        e.to_str().unwrap(),
+        "--align",
+        "none",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(json(&o)["translation_m"]["rmse"].as_f64().unwrap() > rmse);
+}
+
+#[test]
+fn ape_bad_input_exits_2_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.tum");
+    std::fs::write(&bad, "0 1 2 3\n").unwrap();
+    let g = traj("freiburg1_xyz-groundtruth.txt");
+    for args in [
+        vec!["ape", g.to_str().unwrap(), bad.to_str().unwrap()],
+        vec!["ape", g.to_str().unwrap(), "/nonexistent.tum"],
+        vec![
+            "ape",
+            g.to_str().unwrap(),
+            g.to_str().unwrap(),
+            "--max-diff=-1",
+        ],
+    ] {
+        let o = aerograsp(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
+    }
+    // Epochs that never meet.
+    let shifted = dir.path().join("shifted.tum");
+    let mut p = tum::read(&g).unwrap();
+    for x in &mut p {
+        x.t += 1000.0;
+    }
+    tum::write(&shifted, &p).unwrap();
+    let o = aerograsp(&["ape", g.to_str().unwrap(), shifted.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no estimate stamp"), "{}", stderr(&o));
+}
+
+fn pose(t: [f64; 3], axis: Vector3<f64>, angle: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(t[0], t[1], t[2]),
+        UnitQuaternion::from_scaled_axis(axis * angle),
+    )
+}
+
+#[test]
+fn umeyama_recovers_a_known_rigid_transform_and_ape_is_zero() {
+    let known = pose(
+        [0.3, -1.2, 2.0],
+        Vector3::new(1.0, 2.0, -0.5).normalize(),
+        0.7,
+    );
+    let gt: Vec<TumPose> = (0..50)
+        .map(|k| {
+            let s = k as f64 * 0.1;
+            TumPose {
+                t: s,
+                pose: pose([s.sin(), (2.0 * s).cos(), 0.3 * s], Vector3::z(), s),
+            }
+        })
+        .collect();
+    // estimate = known^-1 * gt, stamps off by 3 ms.
+    let est: Vec<TumPose> = gt
+        .iter()
+        .map(|p| TumPose {
+            t: p.t + 0.003,
+            pose: known.inverse() * p.pose,
+        })
+        .collect();
+    let r = report::ape(&gt, &est, Align::Se3, 0.01).unwrap();
+    assert_eq!(r.pairs.len(), 50);
+    assert!(r.translation.rmse < 1e-9, "{}", r.translation.rmse);
+    assert!(r.rotation_deg.rmse < 1e-6);
+    assert!((r.alignment.translation.vector - known.translation.vector).norm() < 1e-9);
+    // Unaligned APE equals the closed form |t_gt - known^-1 t_gt| per pose.
+    let r = report::ape(&gt, &est, Align::None, 0.01).unwrap();
+    let first = (gt[0].pose.translation.vector - est[0].pose.translation.vector).norm();
+    assert!((r.translation_errors[0] - first).abs() < 1e-12);
+    // A window smaller than the offset: nothing matches.
+    assert!(report::ape(&gt, &est, Align::Se3, 0.002).is_err());
+}
+
+#[test]
+fn stats_median_std_closed_form() {
+    let s = report::Stats::of(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+    assert_eq!(s.median, 2.5);
+    assert!((s.rmse - 7.5f64.sqrt()).abs() < 1e-12);
+    assert!((s.std - 1.25f64.sqrt()).abs() < 1e-12);
+    assert_eq!((s.min, s.max, s.n), (1.0, 4.0, 4));
+}
+
+#[test]
+fn interpolation_is_linear_and_slerp_and_refuses_gaps() {
+    let a = TumPose {
+        t: 0.0,
+        pose: pose([0.0, 0.0, 0.0], Vector3::z(), 0.0),
+    };
+    let b = TumPose {
+        t: 1.0,
+        pose: pose([1.0, 2.0, 0.0], Vector3::z(), 1.0),
+    };
+    let c = TumPose {
+        t: 5.0,
+        pose: pose([1.0, 2.0, 0.0], Vector3::z(), 1.0),
+    };
+    let p = report::interpolate(&[a, b, c], 0.25, 1.5).unwrap();
+    assert!((p.translation.vector - Vector3::new(0.25, 0.5, 0.0)).norm() < 1e-12);
+    assert!((p.rotation.angle() - 0.25).abs() < 1e-12);
+    assert!(report::interpolate(&[a, b, c], 3.0, 1.5).is_none());
+    assert!(report::interpolate(&[a, b, c], -0.1, 1.5).is_none());
+    assert!(report::interpolate(&[a, b, c], 5.0, 1.5).is_some());
+}
+
+#[test]
+fn add_s_is_zero_for_a_symmetric_flip_and_the_offset_for_a_shift() {
+    // A square in the xy plane: a 90-degree turn about z maps it onto itself.
+    let model: Vec<Point3<f64>> = [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]
+        .iter()
+        .map(|&[x, y]| Point3::new(x, y, 0.0))
+        .collect();
+    let truth = Isometry3::translation(0.0, 0.0, 2.0);
+    let turned = truth * pose([0.0; 3], Vector3::z(), std::f64::consts::FRAC_PI_2);
+    assert!(report::add_s(&model, &truth, &turned).unwrap() < 1e-12);
+    let shifted = Isometry3::translation(0.0, 0.0, 2.1);
+    assert!((report::add_s(&model, &truth, &shifted).unwrap() - 0.1).abs() < 1e-12);
+}
