@@ -11,6 +11,7 @@ mod db;
 mod graspgen;
 mod icp;
 mod output;
+mod pose_replay;
 mod rank;
 mod sim_record;
 
@@ -44,6 +45,8 @@ enum Command {
     Bag(bag::Args),
     /// Absolute pose error of a TUM estimate against TUM ground truth (as evo).
     Ape(ape::Args),
+    /// Track an object through a recording (crop, ICP, EKF) and score it against motion capture.
+    PoseReplay(pose_replay::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -65,6 +68,7 @@ fn main() -> ExitCode {
         Command::SimRecord(a) => sim_record::run(a),
         Command::Bag(a) => bag::run(a),
         Command::Ape(a) => ape::run(a),
+        Command::PoseReplay(a) => pose_replay::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

@@ -1,0 +1,551 @@
+//! `aerograsp pose-replay`: the paper's perception pipeline on a recording,
+//! scored against the bag's motion capture.
+//!
+//! Per camera frame: region = projection of the model's bounding box at the
+//! filter's predicted `camera_from_object` (first frame, and after Lost:
+//! the motion-capture truth with `--init-from-mocap`, the default; the
+//! detector, `--model`, is not wired in yet); crop depth (+RGB), build the
+//! cloud, voxel it, ICP of the scene onto the model part visible at the
+//! prediction, EKF update, estimate. Ground truth: `camera_from_object =
+//! (world_from_body * body_from_camera)^-1 * world_from_object`, with both
+//! mocap streams interpolated to the camera stamp (linear + SLERP,
+//! `report::interpolate`); a frame whose neighbouring mocap samples are
+//! more than `--max-gap` apart (or outside the mocap span) has no truth and
+//! is not scored.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use aerograsp::mesh::{self, Units};
+use aerograsp::perception::cloud::{
+    depth_to_cloud, voxel_downsample, CameraInfo, Crop, DepthImage, PixelBox,
+};
+use aerograsp::perception::ekf::{
+    invert_pose_covariance, EkfParams, PoseEkf, TrackState, UpdateOutcome,
+};
+use aerograsp::perception::icp::{register, IcpParams, IcpTarget};
+use aerograsp::perception::model::{sample_surface, visible_part};
+use aerograsp::recording::msgs::{
+    CameraInfo as CameraInfoMsg, Header, Image, PoseStamped, TfMessage, Transform, TransformStamped,
+};
+use aerograsp::recording::tum::{self, TumPose};
+use aerograsp::recording::{latched_qos, topics, Bag, BagWriter, WriteOptions};
+use aerograsp::report::{self, Stats};
+use anyhow::{bail, Context};
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde_json::json;
+
+use crate::graspgen::UnitsArg;
+use crate::output::{print_json, progress_bar, warn};
+use crate::Outcome;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The recording (.mcap, ROS 2).
+    bag: PathBuf,
+    /// Object mesh (.obj, .stl, .ply), the one the bag shows.
+    #[arg(long)]
+    mesh: PathBuf,
+    /// Units of the mesh coordinates.
+    #[arg(long, value_enum, default_value_t = UnitsArg::M)]
+    units: UnitsArg,
+    /// Topic overrides, KEY=TOPIC comma-separated; keys: color, depth,
+    /// camera_info, mocap_object, mocap_uav, tf_static. Defaults: sim-record's.
+    #[arg(long, value_name = "KEY=TOPIC,...")]
+    topics: Option<String>,
+    /// Seed the first frame (and re-acquisition after Lost) from the
+    /// motion-capture truth. On by default (the detector is not wired in).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
+    init_from_mocap: bool,
+    /// Largest motion-capture gap (s) bridged by interpolation.
+    #[arg(long, value_name = "S", default_value_t = 0.05)]
+    max_gap: f64,
+    /// Write estimate.tum and truth.tum (camera_from_object) here.
+    #[arg(long, value_name = "DIR")]
+    tum: Option<PathBuf>,
+    /// Write the estimate as a ROS 2 MCAP (PoseStamped + TF).
+    #[arg(long, value_name = "OUT.mcap")]
+    out: Option<PathBuf>,
+    /// Detector model (not available yet: the detector lands separately).
+    #[arg(long, value_name = "M.onnx")]
+    model: Option<PathBuf>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+struct Topics {
+    color: String,
+    depth: String,
+    camera_info: String,
+    mocap_object: String,
+    mocap_uav: String,
+    tf_static: String,
+}
+
+fn parse_topics(s: Option<&str>) -> anyhow::Result<Topics> {
+    let mut t = Topics {
+        color: topics::COLOR.into(),
+        depth: topics::DEPTH.into(),
+        camera_info: topics::CAMERA_INFO.into(),
+        mocap_object: topics::MOCAP_OBJECT.into(),
+        mocap_uav: topics::MOCAP_UAV.into(),
+        tf_static: topics::TF_STATIC.into(),
+    };
+    for kv in s.unwrap_or("").split(',').filter(|x| !x.trim().is_empty()) {
+        let Some((k, v)) = kv.split_once('=') else {
+            bail!("--topics {kv:?}: expected KEY=TOPIC");
+        };
+        let slot = match k.trim() {
+            "color" => &mut t.color,
+            "depth" => &mut t.depth,
+            "camera_info" => &mut t.camera_info,
+            "mocap_object" => &mut t.mocap_object,
+            "mocap_uav" => &mut t.mocap_uav,
+            "tf_static" => &mut t.tf_static,
+            other => bail!("--topics: unknown key {other:?} (color, depth, camera_info, mocap_object, mocap_uav, tf_static)"),
+        };
+        *slot = v.trim().to_string();
+    }
+    Ok(t)
+}
+
+fn read_mocap(bag: &Bag, topic: &str) -> anyhow::Result<Vec<TumPose>> {
+    let mut out: Vec<TumPose> = Vec::new();
+    for m in bag.read::<PoseStamped>(topic)? {
+        let m = m?;
+        let t = m.msg.header.stamp.to_secs();
+        let Some(pose) = m.msg.pose.to_isometry() else {
+            continue;
+        };
+        if out.last().is_some_and(|p| t <= p.t) {
+            continue; // out of order or duplicate stamp
+        }
+        out.push(TumPose { t, pose });
+    }
+    if out.is_empty() {
+        bail!(
+            "{}: topic {topic} has no motion-capture poses",
+            bag.path().display()
+        );
+    }
+    Ok(out)
+}
+
+fn body_from_camera(bag: &Bag, topic: &str) -> anyhow::Result<Isometry3<f64>> {
+    for m in bag.read::<TfMessage>(topic)? {
+        for tf in m?.msg.transforms {
+            if tf.header.frame_id == topics::BODY && tf.child_frame_id == topics::CAMERA {
+                if let Some(p) = tf.transform.to_isometry() {
+                    return Ok(p);
+                }
+            }
+        }
+    }
+    bail!(
+        "{}: no {} -> {} transform on {topic}",
+        bag.path().display(),
+        topics::BODY,
+        topics::CAMERA
+    )
+}
+
+fn camera_of(bag: &Bag, topic: &str) -> anyhow::Result<CameraInfo> {
+    let Some(m) = bag.read::<CameraInfoMsg>(topic)?.next() else {
+        bail!("{}: topic {topic} has no messages", bag.path().display());
+    };
+    let m = m?.msg;
+    let mut c = CameraInfo::pinhole(m.width, m.height, m.k[0], m.k[4], m.k[2], m.k[5]);
+    for (i, d) in m.d.iter().take(5).enumerate() {
+        c.distortion[i] = *d;
+    }
+    Ok(c)
+}
+
+/// Pixel box of the model's bounding-box corners at `camera_from_object`,
+/// and the depth range they span; `None` when a corner is behind the camera
+/// or the box misses the image.
+fn region(
+    corners: &[Vector3<f64>; 8],
+    cam: &CameraInfo,
+    camera_from_object: &Isometry3<f64>,
+) -> Option<(PixelBox, f64, f64)> {
+    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    let (mut z0, mut z1) = (f64::MAX, f64::MIN);
+    for c in corners {
+        let p = camera_from_object * Point3::from(*c);
+        let (u, v) = cam.project(&p.coords)?;
+        u0 = u0.min(u);
+        u1 = u1.max(u);
+        v0 = v0.min(v);
+        v1 = v1.max(v);
+        z0 = z0.min(p.z);
+        z1 = z1.max(p.z);
+    }
+    let (w, h) = (cam.width as f64 - 1.0, cam.height as f64 - 1.0);
+    if u1 < 0.0 || v1 < 0.0 || u0 > w || v0 > h {
+        return None;
+    }
+    Some((
+        PixelBox {
+            u_min: u0.max(0.0),
+            v_min: v0.max(0.0),
+            u_max: u1.min(w),
+            v_max: v1.min(h),
+        },
+        z0,
+        z1,
+    ))
+}
+
+/// Standard deviation added to each ICP translation component (m).
+const FLOOR_T: f64 = 0.003;
+/// Standard deviation added to each ICP rotation component (rad, 2 degrees).
+const FLOOR_R: f64 = 0.035;
+
+#[derive(Default)]
+struct Times {
+    decode: f64,
+    cloud: f64,
+    model: f64,
+    icp: f64,
+    filter: f64,
+}
+
+pub fn run(a: Args) -> anyhow::Result<Outcome> {
+    if a.model.is_some() {
+        bail!("--model: the detector is not available in this build yet; leave it out (regions come from the predicted pose)");
+    }
+    if !(a.max_gap.is_finite() && a.max_gap > 0.0) {
+        bail!(
+            "--max-gap {}: must be a positive number of seconds",
+            a.max_gap
+        );
+    }
+    let tp = parse_topics(a.topics.as_deref())?;
+    let bag = Bag::open(&a.bag)?;
+    if let Some(w) = bag.warning() {
+        warn(w);
+    }
+    let cam = camera_of(&bag, &tp.camera_info)?;
+    let object_mocap = read_mocap(&bag, &tp.mocap_object)?;
+    let uav_mocap = read_mocap(&bag, &tp.mocap_uav)?;
+    let body_from_camera = body_from_camera(&bag, &tp.tf_static)?;
+    let (m, rep) = mesh::load(&a.mesh, Units::from(a.units))?;
+    for w in &rep.warnings {
+        warn(&format!("{}: {w}", a.mesh.display()));
+    }
+    let model = sample_surface(&m, 4000, 1, |_| [0.5, 0.5, 0.5])
+        .with_context(|| format!("{}", a.mesh.display()))?;
+    let add_model: Vec<Point3<f64>> = model
+        .cloud
+        .points
+        .iter()
+        .step_by(8)
+        .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .collect();
+    let (mut lo, mut hi) = (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN));
+    for p in &model.cloud.points {
+        let v = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        lo = lo.inf(&v);
+        hi = hi.sup(&v);
+    }
+    let corners: [Vector3<f64>; 8] = std::array::from_fn(|k| {
+        Vector3::new(
+            if k & 1 == 0 { lo.x } else { hi.x },
+            if k & 2 == 0 { lo.y } else { hi.y },
+            if k & 4 == 0 { lo.z } else { hi.z },
+        )
+    });
+    let radius = (hi - lo).norm() * 0.5;
+    let truth_at = |t: f64| -> Option<Isometry3<f64>> {
+        let wo = report::interpolate(&object_mocap, t, a.max_gap)?;
+        let wb = report::interpolate(&uav_mocap, t, a.max_gap)?;
+        Some((wb * body_from_camera).inverse() * wo)
+    };
+    let params = IcpParams {
+        max_distance: 0.04,
+        min_distance: 0.004,
+        distance_shrink: 0.7,
+        ..IcpParams::default()
+    };
+    let depth_n = bag
+        .topics()
+        .iter()
+        .find(|t| t.topic == tp.depth)
+        .map_or(0, |t| t.count);
+    let mut colors = bag.read::<Image>(&tp.color)?.peekable();
+    let depths = bag.read::<Image>(&tp.depth)?;
+    let mut writer = match &a.out {
+        Some(p) => {
+            let mut w = BagWriter::create(p, WriteOptions::default())?;
+            let pose_t = w.add_topic::<PoseStamped>("/object/pose", &Default::default())?;
+            let tf_t = w.add_topic::<TfMessage>("/tf", &Default::default())?;
+            let _ = latched_qos;
+            Some((w, pose_t, tf_t))
+        }
+        None => None,
+    };
+    let pb = progress_bar(depth_n as u64, "replaying");
+    // A hand-held or hovering scene: slow accelerations (the default
+    // spectral densities let ICP jitter pass as velocity).
+    let mut ekf = PoseEkf::new(EkfParams {
+        accel_psd: 0.05,
+        angular_accel_psd: 0.2,
+        initial_velocity_sigma: 0.1,
+        initial_angular_velocity_sigma: 0.3,
+        ..EkfParams::default()
+    });
+    let mut times = Times::default();
+    let (mut frames, mut tracked, mut no_truth, mut rejected, mut no_region) = (0, 0, 0, 0, 0);
+    let (mut lost_episodes, mut reacquired) = (0usize, 0usize);
+    let mut prev_state = TrackState::Uninitialised;
+    let mut last_estimate: Option<Isometry3<f64>> = None;
+    let (mut ex, mut ey, mut ez, mut ep, mut er, mut eadd) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    let (mut est_tum, mut truth_tum) = (vec![], vec![]);
+    for d in depths {
+        let t0 = Instant::now();
+        let d = d?;
+        let stamp_ns = d.msg.header.stamp.to_nanos();
+        let t = d.msg.header.stamp.to_secs();
+        let depth_mm = d
+            .msg
+            .depth_mm()
+            .with_context(|| format!("{}: {} at {stamp_ns} ns", a.bag.display(), tp.depth))?;
+        // The colour frame with the same stamp, if any.
+        while colors.peek().is_some_and(|c| {
+            c.as_ref()
+                .is_ok_and(|c| c.msg.header.stamp.to_nanos() < stamp_ns)
+        }) {
+            colors.next();
+        }
+        let rgb: Option<Vec<u8>> = match colors.peek() {
+            Some(Ok(c)) if c.msg.header.stamp.to_nanos() == stamp_ns => {
+                c.msg.rgb8().ok().map(|v| v.into_iter().flatten().collect())
+            }
+            _ => None,
+        };
+        frames += 1;
+        times.decode += t0.elapsed().as_secs_f64();
+        let truth = truth_at(t);
+        // The seed: the filter's prediction, or the truth / last estimate.
+        let tracking = matches!(ekf.state(), TrackState::Tracking | TrackState::Coasting);
+        let seed = if tracking {
+            let mut f = ekf.clone();
+            f.predict(t)?;
+            Some(f.pose()?)
+        } else if a.init_from_mocap {
+            truth
+        } else {
+            last_estimate
+        };
+        let mut measured = None;
+        if let Some(seed) = seed {
+            let t1 = Instant::now();
+            let cloud = region(&corners, &cam, &seed).and_then(|(b, z0, z1)| {
+                let crop = Crop {
+                    pixel_box: Some(b),
+                    margin: 0.15,
+                    depth_min: (z0 - 0.05).max(0.05),
+                    depth_max: z1 + 0.05,
+                };
+                let c = depth_to_cloud(
+                    DepthImage::Millimetres(&depth_mm),
+                    rgb.as_deref(),
+                    &cam,
+                    &crop,
+                )
+                .ok()?;
+                voxel_downsample(&c, 0.005).ok()
+            });
+            times.cloud += t1.elapsed().as_secs_f64();
+            match cloud {
+                Some(c) if c.len() >= 30 => {
+                    let t2 = Instant::now();
+                    let visible = visible_part(&model, &cam, &seed, 2.0 * model.spacing);
+                    let target = IcpTarget::new(visible).ok();
+                    times.model += t2.elapsed().as_secs_f64();
+                    let t3 = Instant::now();
+                    if let Some(target) = target {
+                        if let Ok(r) = register(&c, &target, &seed.inverse(), &params) {
+                            if std::env::var_os("AEROGRASP_REPLAY_DEBUG").is_some() {
+                                let m = r.target_from_source.inverse();
+                                let err = |p: &Isometry3<f64>| {
+                                    truth.map(|g| {
+                                        (
+                                            (p.translation.vector - g.translation.vector).norm()
+                                                * 1e3,
+                                            (g.rotation.inverse() * p.rotation)
+                                                .angle()
+                                                .to_degrees(),
+                                        )
+                                    })
+                                };
+                                eprintln!("t {t:.3} state {:?} seed_err {:?} icp_err {:?} fit {:.2} inl {} it {} n {}", ekf.state(), err(&seed), err(&m), r.fitness, r.inliers, r.iterations, c.len());
+                            }
+                            if r.fitness >= 0.3 && r.inliers >= 30 {
+                                let (pose, mut cov) =
+                                    invert_pose_covariance(&r.target_from_source, &r.covariance);
+                                // The ICP covariance only sees the sensor
+                                // noise, not the model/bias error (mm): floor it.
+                                for k in 0..3 {
+                                    cov[(k, k)] += FLOOR_T * FLOOR_T;
+                                    cov[(k + 3, k + 3)] += FLOOR_R * FLOOR_R;
+                                }
+                                measured = Some((pose, cov));
+                            }
+                        }
+                    }
+                    times.icp += t3.elapsed().as_secs_f64();
+                }
+                _ => no_region += 1,
+            }
+        } else {
+            no_region += 1;
+        }
+        let t4 = Instant::now();
+        let _ = radius;
+        match measured {
+            Some((pose, cov)) => match ekf.update(t, &pose, &cov) {
+                Ok(UpdateOutcome::Rejected { .. }) => rejected += 1,
+                Ok(_) => {}
+                Err(_) => rejected += 1,
+            },
+            None => ekf.predict(t)?,
+        }
+        times.filter += t4.elapsed().as_secs_f64();
+        let state = ekf.state();
+        if state == TrackState::Lost && prev_state != TrackState::Lost {
+            lost_episodes += 1;
+        }
+        if state == TrackState::Tracking && prev_state == TrackState::Lost {
+            reacquired += 1;
+        }
+        prev_state = state;
+        if state == TrackState::Tracking {
+            tracked += 1;
+        }
+        let estimate = match state {
+            TrackState::Tracking | TrackState::Coasting => ekf.pose().ok(),
+            _ => None,
+        };
+        if let Some(e) = estimate {
+            last_estimate = Some(e);
+            est_tum.push(TumPose { t, pose: e });
+            if let Some((w, pose_t, tf_t)) = writer.as_mut() {
+                let header = Header::new(stamp_ns, topics::CAMERA);
+                w.write(
+                    *pose_t,
+                    stamp_ns,
+                    &PoseStamped {
+                        header: header.clone(),
+                        pose: (&e).into(),
+                    },
+                )?;
+                let tf = TfMessage {
+                    transforms: vec![TransformStamped {
+                        header,
+                        child_frame_id: "object_estimate".into(),
+                        transform: Transform::from(&e),
+                    }],
+                };
+                w.write(*tf_t, stamp_ns, &tf)?;
+            }
+        }
+        match truth {
+            Some(g) => {
+                truth_tum.push(TumPose { t, pose: g });
+                if let Some(e) = estimate {
+                    let d = e.translation.vector - g.translation.vector;
+                    ex.push(d.x.abs());
+                    ey.push(d.y.abs());
+                    ez.push(d.z.abs());
+                    ep.push(d.norm());
+                    er.push((g.rotation.inverse() * e.rotation).angle().to_degrees());
+                    if let Some(v) = report::add_s(&add_model, &g, &e) {
+                        eadd.push(v);
+                    }
+                }
+            }
+            None => no_truth += 1,
+        }
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    if frames == 0 {
+        bail!("{}: topic {} has no frames", a.bag.display(), tp.depth);
+    }
+    if let Some((w, ..)) = writer {
+        w.finish()?;
+    }
+    if let Some(dir) = &a.tum {
+        std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+        if !est_tum.is_empty() {
+            tum::write(&dir.join("estimate.tum"), &est_tum)?;
+        }
+        if !truth_tum.is_empty() {
+            tum::write(&dir.join("truth.tum"), &truth_tum)?;
+        }
+    }
+    let rmse = |v: &[f64]| Stats::of(v).map(|s| s.rmse);
+    let mean = |v: &[f64]| Stats::of(v).map(|s| s.mean);
+    let per = |x: f64| x * 1e3 / frames as f64;
+    let ms_total = per(times.decode + times.cloud + times.model + times.icp + times.filter);
+    let scored = ep.len();
+    let rp = rmse(&ep);
+    if a.json {
+        print_json(&json!({
+            "bag": a.bag.display().to_string(),
+            "mesh": a.mesh.display().to_string(),
+            "frames": frames,
+            "frames_tracked": tracked,
+            "frames_scored": scored,
+            "frames_without_truth": no_truth,
+            "frames_without_region": no_region,
+            "measurements_rejected": rejected,
+            "lost_episodes": lost_episodes,
+            "reacquisitions": reacquired,
+            "init_from_mocap": a.init_from_mocap,
+            "rmse_x": rmse(&ex),
+            "rmse_y": rmse(&ey),
+            "rmse_z": rmse(&ez),
+            "rmse_position": rp,
+            "rmse_rotation_deg": rmse(&er),
+            "add_s": mean(&eadd),
+            "ms_per_frame": {
+                "decode": per(times.decode),
+                "cloud": per(times.cloud),
+                "model": per(times.model),
+                "icp": per(times.icp),
+                "filter": per(times.filter),
+                "total": ms_total,
+            },
+        }))?;
+    } else {
+        println!("frames     {frames} ({tracked} tracked, {scored} scored, {lost_episodes} lost episodes, {reacquired} re-acquired)");
+        let mm = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.2} mm", x * 1e3));
+        println!(
+            "rmse       x {}  y {}  z {}  position {}",
+            mm(rmse(&ex)),
+            mm(rmse(&ey)),
+            mm(rmse(&ez)),
+            mm(rp)
+        );
+        println!(
+            "rotation   {} deg rmse, ADD-S {}",
+            rmse(&er).map_or("-".into(), |x| format!("{x:.3}")),
+            mm(mean(&eadd))
+        );
+        println!(
+            "ms/frame   decode {:.2} cloud {:.2} model {:.2} icp {:.2} filter {:.2} total {:.2}",
+            per(times.decode),
+            per(times.cloud),
+            per(times.model),
+            per(times.icp),
+            per(times.filter),
+            ms_total
+        );
+    }
+    Ok(Outcome::Success)
+}
