@@ -171,3 +171,183 @@ fn add_s_is_zero_for_a_symmetric_flip_and_the_offset_for_a_shift() {
     let shifted = Isometry3::translation(0.0, 0.0, 2.1);
     assert!((report::add_s(&model, &truth, &shifted).unwrap() - 0.1).abs() < 1e-12);
 }
+
+mod pose_replay {
+    use aerograsp::recording::msgs::{PoseStamped, TfMessage};
+    use aerograsp::recording::tum;
+    use aerograsp::recording::{topics, Bag};
+    use nalgebra::Isometry3;
+    use std::path::{Path, PathBuf};
+
+    use crate::util::{aerograsp, json, shared_mesh, stderr};
+
+    const DRILL: &str = "ycb_035_power_drill.stl";
+
+    fn record(dir: &Path, seconds: &str) -> PathBuf {
+        let out = dir.join("drill.mcap");
+        let o = aerograsp(&[
+            "sim-record",
+            "--mesh",
+            shared_mesh(DRILL).to_str().unwrap(),
+            "--trajectory",
+            "front:1.0",
+            "--duration",
+            seconds,
+            "--seed",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    }
+
+    /// The truth straight from the bag's mocap messages at a camera stamp
+    /// (mocap at 120 Hz shares every 4th stamp with the 30 Hz camera, so no
+    /// interpolation: independent of `report::interpolate`).
+    fn truth_from_bag(bag: &Bag) -> Vec<(u64, Isometry3<f64>)> {
+        let read = |t: &str| -> Vec<(u64, Isometry3<f64>)> {
+            bag.read::<PoseStamped>(t)
+                .unwrap()
+                .map(|m| {
+                    let m = m.unwrap().msg;
+                    (m.header.stamp.to_nanos(), m.pose.to_isometry().unwrap())
+                })
+                .collect()
+        };
+        let obj = read(topics::MOCAP_OBJECT);
+        let uav = read(topics::MOCAP_UAV);
+        let tf = bag
+            .read::<TfMessage>(topics::TF_STATIC)
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap()
+            .msg
+            .transforms[0]
+            .transform
+            .to_isometry()
+            .unwrap();
+        obj.iter()
+            .zip(&uav)
+            .map(|((t, wo), (t2, wb))| {
+                assert_eq!(t, t2);
+                (*t, (wb * tf).inverse() * wo)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn replay_of_a_drill_bag_is_within_2cm_of_mocap_per_axis() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag_path = record(dir.path(), "1");
+        let tum_dir = dir.path().join("tum");
+        let out = dir.path().join("est.mcap");
+        let o = aerograsp(&[
+            "pose-replay",
+            bag_path.to_str().unwrap(),
+            "--mesh",
+            shared_mesh(DRILL).to_str().unwrap(),
+            "--tum",
+            tum_dir.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j = json(&o);
+        for k in [
+            "frames",
+            "frames_tracked",
+            "lost_episodes",
+            "rmse_x",
+            "rmse_y",
+            "rmse_z",
+            "rmse_position",
+            "rmse_rotation_deg",
+            "add_s",
+        ] {
+            assert!(j[k].is_number(), "{k}: {j}");
+        }
+        for k in ["decode", "cloud", "model", "icp", "filter", "total"] {
+            assert!(j["ms_per_frame"][k].is_number(), "{k}");
+        }
+        assert_eq!(j["frames"], 30);
+        assert!(j["frames_tracked"].as_u64().unwrap() >= 27, "{j}");
+        let rmse = j["rmse_position"].as_f64().unwrap();
+        assert!(rmse < 0.02, "position RMSE {rmse} m");
+        assert!(j["rmse_rotation_deg"].as_f64().unwrap() < 5.0, "{j}");
+
+        // Independent scoring: the estimate file against the bag's mocap.
+        let bag = Bag::open(&bag_path).unwrap();
+        let truth = truth_from_bag(&bag);
+        let est = tum::read(&tum_dir.join("estimate.tum")).unwrap();
+        let mut sq = [0.0f64; 3];
+        for e in &est {
+            let ns = (e.t * 1e9).round() as u64;
+            // TUM stamps carry 9 decimals of a 1.7e9 s epoch: within 1 us.
+            let (_, g) = truth
+                .iter()
+                .find(|(t, _)| t.abs_diff(ns) < 1000)
+                .unwrap_or_else(|| panic!("no mocap at {ns}"));
+            let d = e.pose.translation.vector - g.translation.vector;
+            for k in 0..3 {
+                sq[k] += d[k] * d[k];
+            }
+        }
+        let n = est.len() as f64;
+        for (k, key) in ["rmse_x", "rmse_y", "rmse_z"].iter().enumerate() {
+            let mine = (sq[k] / n).sqrt();
+            let theirs = j[key].as_f64().unwrap();
+            assert!((mine - theirs).abs() < 2e-4, "{key}: {mine} vs {theirs}");
+            assert!(mine < 0.02, "{key} {mine}");
+        }
+        // ape on the written files, unaligned, is the same position RMSE.
+        let o = aerograsp(&[
+            "ape",
+            tum_dir.join("truth.tum").to_str().unwrap(),
+            tum_dir.join("estimate.tum").to_str().unwrap(),
+            "--align",
+            "none",
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let ape = json(&o)["translation_m"]["rmse"].as_f64().unwrap();
+        assert!((ape - rmse).abs() < 1e-6, "{ape} vs {rmse}");
+        // --out: one PoseStamped per estimate.
+        let out_bag = Bag::open(&out).unwrap();
+        assert_eq!(
+            out_bag.read::<PoseStamped>("/object/pose").unwrap().count(),
+            est.len()
+        );
+    }
+
+    #[test]
+    fn replay_bad_input_exits_2_with_one_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag_path = record(dir.path(), "0.1");
+        let b = bag_path.to_str().unwrap();
+        let m = shared_mesh(DRILL);
+        let m = m.to_str().unwrap();
+        let cases: Vec<(Vec<&str>, &str)> = vec![
+            (
+                vec![b, "--mesh", m, "--topics", "depth=/nope"],
+                "/camera/color/image_raw",
+            ),
+            (vec!["/nonexistent.mcap", "--mesh", m], "nonexistent"),
+            (vec![b, "--mesh", m, "--model", "x.onnx"], "detector"),
+            (vec![b, "--mesh", m, "--topics", "bogus=/x"], "unknown key"),
+        ];
+        for (args, needle) in cases {
+            let mut all = vec!["pose-replay"];
+            all.extend(args);
+            let o = aerograsp(&all);
+            let e = stderr(&o);
+            assert_eq!(o.status.code(), Some(2), "{all:?}: {e}");
+            let lines: Vec<&str> = e.lines().filter(|l| !l.starts_with("warning")).collect();
+            assert_eq!(lines.len(), 1, "{e}");
+            assert!(lines[0].contains(needle), "{all:?}: {e}");
+        }
+    }
+}

@@ -369,21 +369,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                     let t3 = Instant::now();
                     if let Some(target) = target {
                         if let Ok(r) = register(&c, &target, &seed.inverse(), &params) {
-                            if std::env::var_os("AEROGRASP_REPLAY_DEBUG").is_some() {
-                                let m = r.target_from_source.inverse();
-                                let err = |p: &Isometry3<f64>| {
-                                    truth.map(|g| {
-                                        (
-                                            (p.translation.vector - g.translation.vector).norm()
-                                                * 1e3,
-                                            (g.rotation.inverse() * p.rotation)
-                                                .angle()
-                                                .to_degrees(),
-                                        )
-                                    })
-                                };
-                                eprintln!("t {t:.3} state {:?} seed_err {:?} icp_err {:?} fit {:.2} inl {} it {} n {}", ekf.state(), err(&seed), err(&m), r.fitness, r.inliers, r.iterations, c.len());
-                            }
                             if r.fitness >= 0.3 && r.inliers >= 30 {
                                 let (pose, mut cov) =
                                     invert_pose_covariance(&r.target_from_source, &r.covariance);
