@@ -203,6 +203,10 @@ const FLOOR_T: f64 = 0.003;
 /// Standard deviation added to each ICP rotation component (rad, 2 degrees).
 const FLOOR_R: f64 = 0.035;
 
+/// Smallest fraction of crop points with a model point within the final
+/// gate for an ICP result to be passed to the filter.
+const MIN_FITNESS: f64 = 0.2;
+
 #[derive(Default)]
 struct Times {
     decode: f64,
@@ -368,8 +372,17 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                     times.model += t2.elapsed().as_secs_f64();
                     let t3 = Instant::now();
                     if let Some(target) = target {
-                        if let Ok(r) = register(&c, &target, &seed.inverse(), &params) {
-                            if r.fitness >= 0.3 && r.inliers >= 30 {
+                        // Stereo depth noise grows with z^2: so does the
+                        // final correspondence gate (4 mm at 1 m).
+                        let z = seed.translation.vector.z.max(0.1);
+                        let p = IcpParams {
+                            min_distance: (params.min_distance * z * z).max(params.min_distance),
+                            max_distance: (params.max_distance * z * z).max(params.max_distance),
+                            ..params
+                        };
+                        let rr = register(&c, &target, &seed.inverse(), &p);
+                        if let Ok(r) = rr {
+                            if r.fitness >= MIN_FITNESS && r.inliers >= 30 {
                                 let (pose, mut cov) =
                                     invert_pose_covariance(&r.target_from_source, &r.covariance);
                                 // The ICP covariance only sees the sensor
