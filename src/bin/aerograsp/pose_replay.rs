@@ -29,7 +29,7 @@ use aerograsp::recording::msgs::{
     CameraInfo as CameraInfoMsg, Header, Image, PoseStamped, TfMessage, Transform, TransformStamped,
 };
 use aerograsp::recording::tum::{self, TumPose};
-use aerograsp::recording::{latched_qos, topics, Bag, BagWriter, WriteOptions};
+use aerograsp::recording::{topics, Bag, BagWriter, WriteOptions};
 use aerograsp::report::{self, Stats};
 use anyhow::{bail, Context};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -261,7 +261,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             if k & 4 == 0 { lo.z } else { hi.z },
         )
     });
-    let radius = (hi - lo).norm() * 0.5;
     let truth_at = |t: f64| -> Option<Isometry3<f64>> {
         let wo = report::interpolate(&object_mocap, t, a.max_gap)?;
         let wb = report::interpolate(&uav_mocap, t, a.max_gap)?;
@@ -285,7 +284,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             let mut w = BagWriter::create(p, WriteOptions::default())?;
             let pose_t = w.add_topic::<PoseStamped>("/object/pose", &Default::default())?;
             let tf_t = w.add_topic::<TfMessage>("/tf", &Default::default())?;
-            let _ = latched_qos;
             Some((w, pose_t, tf_t))
         }
         None => None,
@@ -403,7 +401,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             no_region += 1;
         }
         let t4 = Instant::now();
-        let _ = radius;
         match measured {
             Some((pose, cov)) => match ekf.update(t, &pose, &cov) {
                 Ok(UpdateOutcome::Rejected { .. }) => rejected += 1,
