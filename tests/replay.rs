@@ -184,13 +184,17 @@ mod pose_replay {
     const DRILL: &str = "ycb_035_power_drill.stl";
 
     fn record(dir: &Path, seconds: &str) -> PathBuf {
+        record_along(dir, seconds, "front:1.0")
+    }
+
+    fn record_along(dir: &Path, seconds: &str, trajectory: &str) -> PathBuf {
         let out = dir.join("drill.mcap");
         let o = aerograsp(&[
             "sim-record",
             "--mesh",
             shared_mesh(DRILL).to_str().unwrap(),
             "--trajectory",
-            "front:1.0",
+            trajectory,
             "--duration",
             seconds,
             "--seed",
@@ -349,5 +353,27 @@ mod pose_replay {
             assert_eq!(lines.len(), 1, "{e}");
             assert!(lines[0].contains(needle), "{all:?}: {e}");
         }
+    }
+
+    #[test]
+    fn replay_loses_the_object_out_of_view_and_reacquires_it() {
+        let dir = tempfile::tempdir().unwrap();
+        // A 0.45 m circle at 1 m: out of view about a fifth of the time.
+        let bag = record_along(dir.path(), "4", "circle:1.1,0,1.45,0.45,4");
+        let o = aerograsp(&[
+            "pose-replay",
+            bag.to_str().unwrap(),
+            "--mesh",
+            shared_mesh(DRILL).to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j = json(&o);
+        let lost = j["lost_episodes"].as_u64().unwrap();
+        assert!(lost >= 1, "{j}");
+        assert_eq!(j["reacquisitions"].as_u64().unwrap(), lost, "{j}");
+        assert!(j["frames_tracked"].as_u64().unwrap() < 120, "{j}");
+        let tracking = j["rmse_position_tracking"].as_f64().unwrap();
+        assert!(tracking < 0.02, "{j}");
     }
 }

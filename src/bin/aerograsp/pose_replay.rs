@@ -289,12 +289,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         None => None,
     };
     let pb = progress_bar(depth_n as u64, "replaying");
-    // A hand-held or hovering scene: slow accelerations (the default
-    // spectral densities let ICP jitter pass as velocity).
+    // The default linear densities; slower angular ones (the ICP jitter
+    // in rotation must not pass as angular velocity).
     let mut ekf = PoseEkf::new(EkfParams {
-        accel_psd: 0.05,
+        accel_psd: 0.5,
         angular_accel_psd: 0.2,
-        initial_velocity_sigma: 0.1,
+        initial_velocity_sigma: 0.5,
         initial_angular_velocity_sigma: 0.3,
         ..EkfParams::default()
     });
@@ -306,6 +306,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let (mut ex, mut ey, mut ez, mut ep, mut er, mut eadd) =
         (vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut est_tum, mut truth_tum) = (vec![], vec![]);
+    let mut ep_tracking = vec![];
     for d in depths {
         let t0 = Instant::now();
         let d = d?;
@@ -457,6 +458,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                     ey.push(d.y.abs());
                     ez.push(d.z.abs());
                     ep.push(d.norm());
+                    if state == TrackState::Tracking {
+                        ep_tracking.push(d.norm());
+                    }
                     er.push((g.rotation.inverse() * e.rotation).angle().to_degrees());
                     if let Some(v) = report::add_s(&add_model, &g, &e) {
                         eadd.push(v);
@@ -506,6 +510,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "rmse_y": rmse(&ey),
             "rmse_z": rmse(&ez),
             "rmse_position": rp,
+            "rmse_position_tracking": rmse(&ep_tracking),
             "rmse_rotation_deg": rmse(&er),
             "add_s": mean(&eadd),
             "ms_per_frame": {
