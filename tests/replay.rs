@@ -342,6 +342,22 @@ mod pose_replay {
             (vec!["/nonexistent.mcap", "--mesh", m], "nonexistent"),
             (vec![b, "--mesh", m, "--model", "x.onnx"], "detector"),
             (vec![b, "--mesh", m, "--topics", "bogus=/x"], "unknown key"),
+            // Wrong encoding: the colour stream read as depth.
+            (
+                vec![b, "--mesh", m, "--topics", "depth=/camera/color/image_raw"],
+                "rgb8",
+            ),
+            // No motion capture: a topic of another type.
+            (
+                vec![
+                    b,
+                    "--mesh",
+                    m,
+                    "--topics",
+                    "mocap_object=/camera/camera_info",
+                ],
+                "/camera/camera_info",
+            ),
         ];
         for (args, needle) in cases {
             let mut all = vec!["pose-replay"];
@@ -375,5 +391,25 @@ mod pose_replay {
         assert!(j["frames_tracked"].as_u64().unwrap() < 120, "{j}");
         let tracking = j["rmse_position_tracking"].as_f64().unwrap();
         assert!(tracking < 0.02, "{j}");
+    }
+
+    #[test]
+    fn a_truncated_bag_replays_to_its_last_whole_message_and_says_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag = record(dir.path(), "0.5");
+        let bytes = std::fs::read(&bag).unwrap();
+        let cut = dir.path().join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() * 3 / 4]).unwrap();
+        let o = aerograsp(&[
+            "pose-replay",
+            cut.to_str().unwrap(),
+            "--mesh",
+            shared_mesh(DRILL).to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(stderr(&o).contains(cut.to_str().unwrap()), "{}", stderr(&o));
+        let frames = json(&o)["frames"].as_u64().unwrap();
+        assert!((1..15).contains(&frames), "{frames}");
     }
 }
