@@ -257,9 +257,15 @@ mod pose_replay {
             tum_dir.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
+            "--plot",
+            dir.path().join("plots").to_str().unwrap(),
             "--json",
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
+        for f in ["axes.png", "trajectory.png"] {
+            let png = std::fs::read(dir.path().join("plots").join(f)).unwrap();
+            assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{f}");
+        }
         let j = json(&o);
         for k in [
             "frames",
