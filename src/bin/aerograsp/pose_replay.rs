@@ -26,7 +26,8 @@ use aerograsp::perception::ekf::{
 use aerograsp::perception::icp::{register, IcpParams, IcpTarget};
 use aerograsp::perception::model::{sample_surface, visible_part};
 use aerograsp::recording::msgs::{
-    CameraInfo as CameraInfoMsg, Header, Image, PoseStamped, TfMessage, Transform, TransformStamped,
+    CameraInfo as CameraInfoMsg, Header, Image, PointCloud2, PoseStamped, TfMessage, Transform,
+    TransformStamped,
 };
 use aerograsp::recording::tum::{self, TumPose};
 use aerograsp::recording::{topics, Bag, BagWriter, WriteOptions};
@@ -250,7 +251,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .cloud
         .points
         .iter()
-        .step_by(8)
+        .step_by(8) // 500 points: ADD-S and the --out cloud
         .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
         .collect();
     let (mut lo, mut hi) = (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN));
@@ -289,7 +290,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             let mut w = BagWriter::create(p, WriteOptions::default())?;
             let pose_t = w.add_topic::<PoseStamped>("/object/pose", &Default::default())?;
             let tf_t = w.add_topic::<TfMessage>("/tf", &Default::default())?;
-            Some((w, pose_t, tf_t))
+            let cloud_t = w.add_topic::<PointCloud2>("/object/model_cloud", &Default::default())?;
+            Some((w, pose_t, tf_t, cloud_t))
         }
         None => None,
     };
@@ -434,7 +436,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         if let Some(e) = estimate {
             last_estimate = Some(e);
             est_tum.push(TumPose { t, pose: e });
-            if let Some((w, pose_t, tf_t)) = writer.as_mut() {
+            if let Some((w, pose_t, tf_t, cloud_t)) = writer.as_mut() {
                 let header = Header::new(stamp_ns, topics::CAMERA);
                 w.write(
                     *pose_t,
@@ -452,6 +454,17 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                     }],
                 };
                 w.write(*tf_t, stamp_ns, &tf)?;
+                // The model at the estimate, camera frame (the ADD-S subsample).
+                let pts: Vec<[f32; 3]> = add_model
+                    .iter()
+                    .map(|p| {
+                        let q = e * p;
+                        [q.x as f32, q.y as f32, q.z as f32]
+                    })
+                    .collect();
+                let cloud =
+                    PointCloud2::from_points(Header::new(stamp_ns, topics::CAMERA), &pts, None);
+                w.write(*cloud_t, stamp_ns, &cloud)?;
             }
         }
         match truth {
