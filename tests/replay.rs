@@ -331,6 +331,11 @@ mod pose_replay {
             out_bag.read::<PoseStamped>("/object/pose").unwrap().count(),
             est.len()
         );
+        let clouds = out_bag
+            .read::<aerograsp::recording::msgs::PointCloud2>("/object/model_cloud")
+            .unwrap()
+            .count();
+        assert_eq!(clouds, est.len());
     }
 
     #[test]
