@@ -6,7 +6,8 @@
 //! contacts in a checked binary cache, [`kinematics`] models the
 //! hecatonquiros arms, [`quality`] scores grasps (force closure, Ferrari-Canny),
 //! [`collision`] and [`planner`] find feasible dual-arm grasps, [`perception`]
-//! turns RGB-D crops into object poses (clouds, ICP, EKF). The library never
+//! turns RGB-D crops into object poses (clouds, ICP, EKF), [`report`] scores
+//! trajectories (evo-style APE, ADD-S). The library never
 //! parses command lines and never
 //! picks exit codes: it returns typed errors (thiserror) and plain values.
 #![warn(missing_docs)]
