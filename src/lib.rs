@@ -8,7 +8,8 @@
 //! [`collision`] and [`planner`] find feasible dual-arm grasps, [`perception`]
 //! turns RGB-D crops into object poses (clouds, ICP, EKF), [`detector`] runs
 //! ONNX object detectors (ort or tract), [`recording`] moves ROS 2 MCAP
-//! messages and [`sim`] simulates the sensors. The library never
+//! messages, [`sim`] simulates the sensors and [`report`] scores trajectories
+//! (evo-style APE, ADD-S). The library never
 //! parses command lines and never
 //! picks exit codes: it returns typed errors (thiserror) and plain values.
 #![warn(missing_docs)]
@@ -23,4 +24,5 @@ pub mod perception;
 pub mod planner;
 pub mod quality;
 pub mod recording;
+pub mod report;
 pub mod sim;

@@ -4,6 +4,7 @@
 //! (one line on stderr naming the file and the problem). A closed stdout
 //! (broken pipe) exits 0.
 
+mod ape;
 mod arm;
 mod bag;
 mod db;
@@ -12,6 +13,7 @@ mod detect_bench;
 mod graspgen;
 mod icp;
 mod output;
+mod pose_replay;
 mod rank;
 mod sim_record;
 
@@ -47,6 +49,10 @@ enum Command {
     Detect(detect::Args),
     /// Time and score ONNX detectors on a dataset: model x backend x device x threads.
     DetectBench(detect_bench::Args),
+    /// Absolute pose error of a TUM estimate against TUM ground truth (as evo).
+    Ape(ape::Args),
+    /// Track an object through a recording (crop, ICP, EKF) and score it against motion capture.
+    PoseReplay(pose_replay::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -69,6 +75,8 @@ fn main() -> ExitCode {
         Command::Bag(a) => bag::run(a),
         Command::Detect(a) => detect::run(a),
         Command::DetectBench(a) => detect_bench::run(a),
+        Command::Ape(a) => ape::run(a),
+        Command::PoseReplay(a) => pose_replay::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

@@ -1,0 +1,426 @@
+//! `report` and `ape` (evo's figure on TUM fr1/xyz, closed forms) and
+//! `pose-replay` on short `sim-record` bags, scored against the bag's
+//! motion-capture truth.
+
+use aerograsp::recording::tum::{self, TumPose};
+use aerograsp::report::{self, Align};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+use crate::util::{aerograsp, json, root, stderr};
+
+fn traj(name: &str) -> std::path::PathBuf {
+    root().join("../shared/data/trajectories").join(name)
+}
+
+#[test]
+fn ape_reproduces_evo_on_fr1_xyz_rgbdslam() {
+    let gt = tum::read(&traj("freiburg1_xyz-groundtruth.txt")).unwrap();
+    let est = tum::read(&traj("freiburg1_xyz-rgbdslam.txt")).unwrap();
+    let r = report::ape(&gt, &est, Align::Se3, 0.01).unwrap();
+    // evo_ape tum freiburg1_xyz-groundtruth.txt freiburg1_xyz-rgbdslam.txt -a
+    assert!(
+        (r.translation.rmse - 0.013470).abs() < 1e-6,
+        "{}",
+        r.translation.rmse
+    );
+    assert_eq!(r.pairs.len(), r.translation.n);
+}
+
+#[test]
+fn ape_cli_json_matches_the_library() {
+    let g = traj("freiburg1_xyz-groundtruth.txt");
+    let e = traj("freiburg1_xyz-rgbdslam.txt");
+    let o = aerograsp(&["ape", g.to_str().unwrap(), e.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    let rmse = j["translation_m"]["rmse"].as_f64().unwrap();
+    assert!((rmse - 0.013470).abs() < 1e-6, "{rmse}");
+    for k in ["mean", "median", "std", "min", "max", "sse", "n"] {
+        assert!(j["translation_m"][k].is_number(), "{k}");
+    }
+    // Unaligned: Umeyama minimises the squared error, so never better.
+    let o = aerograsp(&[
+        "ape",
+        g.to_str().unwrap(),
+        e.to_str().unwrap(),
+        "--align",
+        "none",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(json(&o)["translation_m"]["rmse"].as_f64().unwrap() > rmse);
+}
+
+#[test]
+fn ape_bad_input_exits_2_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.tum");
+    std::fs::write(&bad, "0 1 2 3\n").unwrap();
+    let g = traj("freiburg1_xyz-groundtruth.txt");
+    for args in [
+        vec!["ape", g.to_str().unwrap(), bad.to_str().unwrap()],
+        vec!["ape", g.to_str().unwrap(), "/nonexistent.tum"],
+        vec![
+            "ape",
+            g.to_str().unwrap(),
+            g.to_str().unwrap(),
+            "--max-diff=-1",
+        ],
+    ] {
+        let o = aerograsp(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
+    }
+    // Epochs that never meet.
+    let shifted = dir.path().join("shifted.tum");
+    let mut p = tum::read(&g).unwrap();
+    for x in &mut p {
+        x.t += 1000.0;
+    }
+    tum::write(&shifted, &p).unwrap();
+    let o = aerograsp(&["ape", g.to_str().unwrap(), shifted.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no estimate stamp"), "{}", stderr(&o));
+}
+
+fn pose(t: [f64; 3], axis: Vector3<f64>, angle: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(t[0], t[1], t[2]),
+        UnitQuaternion::from_scaled_axis(axis * angle),
+    )
+}
+
+#[test]
+fn umeyama_recovers_a_known_rigid_transform_and_ape_is_zero() {
+    let known = pose(
+        [0.3, -1.2, 2.0],
+        Vector3::new(1.0, 2.0, -0.5).normalize(),
+        0.7,
+    );
+    let gt: Vec<TumPose> = (0..50)
+        .map(|k| {
+            let s = k as f64 * 0.1;
+            TumPose {
+                t: s,
+                pose: pose([s.sin(), (2.0 * s).cos(), 0.3 * s], Vector3::z(), s),
+            }
+        })
+        .collect();
+    // estimate = known^-1 * gt, stamps off by 3 ms.
+    let est: Vec<TumPose> = gt
+        .iter()
+        .map(|p| TumPose {
+            t: p.t + 0.003,
+            pose: known.inverse() * p.pose,
+        })
+        .collect();
+    let r = report::ape(&gt, &est, Align::Se3, 0.01).unwrap();
+    assert_eq!(r.pairs.len(), 50);
+    assert!(r.translation.rmse < 1e-9, "{}", r.translation.rmse);
+    assert!(r.rotation_deg.rmse < 1e-6);
+    assert!((r.alignment.translation.vector - known.translation.vector).norm() < 1e-9);
+    // Unaligned APE equals the closed form |t_gt - known^-1 t_gt| per pose.
+    let r = report::ape(&gt, &est, Align::None, 0.01).unwrap();
+    let first = (gt[0].pose.translation.vector - est[0].pose.translation.vector).norm();
+    assert!((r.translation_errors[0] - first).abs() < 1e-12);
+    // A window smaller than the offset: nothing matches.
+    assert!(report::ape(&gt, &est, Align::Se3, 0.002).is_err());
+}
+
+#[test]
+fn stats_median_std_closed_form() {
+    let s = report::Stats::of(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+    assert_eq!(s.median, 2.5);
+    assert!((s.rmse - 7.5f64.sqrt()).abs() < 1e-12);
+    assert!((s.std - 1.25f64.sqrt()).abs() < 1e-12);
+    assert_eq!((s.min, s.max, s.n), (1.0, 4.0, 4));
+}
+
+#[test]
+fn interpolation_is_linear_and_slerp_and_refuses_gaps() {
+    let a = TumPose {
+        t: 0.0,
+        pose: pose([0.0, 0.0, 0.0], Vector3::z(), 0.0),
+    };
+    let b = TumPose {
+        t: 1.0,
+        pose: pose([1.0, 2.0, 0.0], Vector3::z(), 1.0),
+    };
+    let c = TumPose {
+        t: 5.0,
+        pose: pose([1.0, 2.0, 0.0], Vector3::z(), 1.0),
+    };
+    let p = report::interpolate(&[a, b, c], 0.25, 1.5).unwrap();
+    assert!((p.translation.vector - Vector3::new(0.25, 0.5, 0.0)).norm() < 1e-12);
+    assert!((p.rotation.angle() - 0.25).abs() < 1e-12);
+    assert!(report::interpolate(&[a, b, c], 3.0, 1.5).is_none());
+    assert!(report::interpolate(&[a, b, c], -0.1, 1.5).is_none());
+    assert!(report::interpolate(&[a, b, c], 5.0, 1.5).is_some());
+}
+
+#[test]
+fn add_s_is_zero_for_a_symmetric_flip_and_the_offset_for_a_shift() {
+    // A square in the xy plane: a 90-degree turn about z maps it onto itself.
+    let model: Vec<Point3<f64>> = [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]
+        .iter()
+        .map(|&[x, y]| Point3::new(x, y, 0.0))
+        .collect();
+    let truth = Isometry3::translation(0.0, 0.0, 2.0);
+    let turned = truth * pose([0.0; 3], Vector3::z(), std::f64::consts::FRAC_PI_2);
+    assert!(report::add_s(&model, &truth, &turned).unwrap() < 1e-12);
+    let shifted = Isometry3::translation(0.0, 0.0, 2.1);
+    assert!((report::add_s(&model, &truth, &shifted).unwrap() - 0.1).abs() < 1e-12);
+}
+
+mod pose_replay {
+    use aerograsp::recording::msgs::{PoseStamped, TfMessage};
+    use aerograsp::recording::tum;
+    use aerograsp::recording::{topics, Bag};
+    use nalgebra::Isometry3;
+    use std::path::{Path, PathBuf};
+
+    use crate::util::{aerograsp, json, shared_mesh, stderr};
+
+    const DRILL: &str = "ycb_035_power_drill.stl";
+
+    fn record(dir: &Path, seconds: &str) -> PathBuf {
+        record_along(dir, seconds, "front:1.0")
+    }
+
+    fn record_along(dir: &Path, seconds: &str, trajectory: &str) -> PathBuf {
+        let out = dir.join("drill.mcap");
+        let o = aerograsp(&[
+            "sim-record",
+            "--mesh",
+            shared_mesh(DRILL).to_str().unwrap(),
+            "--trajectory",
+            trajectory,
+            "--duration",
+            seconds,
+            "--seed",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    }
+
+    /// The truth straight from the bag's mocap messages at a camera stamp
+    /// (mocap at 120 Hz shares every 4th stamp with the 30 Hz camera, so no
+    /// interpolation: independent of `report::interpolate`).
+    fn truth_from_bag(bag: &Bag) -> Vec<(u64, Isometry3<f64>)> {
+        let read = |t: &str| -> Vec<(u64, Isometry3<f64>)> {
+            bag.read::<PoseStamped>(t)
+                .unwrap()
+                .map(|m| {
+                    let m = m.unwrap().msg;
+                    (m.header.stamp.to_nanos(), m.pose.to_isometry().unwrap())
+                })
+                .collect()
+        };
+        let obj = read(topics::MOCAP_OBJECT);
+        let uav = read(topics::MOCAP_UAV);
+        let tf = bag
+            .read::<TfMessage>(topics::TF_STATIC)
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap()
+            .msg
+            .transforms[0]
+            .transform
+            .to_isometry()
+            .unwrap();
+        obj.iter()
+            .zip(&uav)
+            .map(|((t, wo), (t2, wb))| {
+                assert_eq!(t, t2);
+                (*t, (wb * tf).inverse() * wo)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn replay_of_a_drill_bag_is_within_2cm_of_mocap_per_axis() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag_path = record(dir.path(), "1");
+        let tum_dir = dir.path().join("tum");
+        let out = dir.path().join("est.mcap");
+        let o = aerograsp(&[
+            "pose-replay",
+            bag_path.to_str().unwrap(),
+            "--mesh",
+            shared_mesh(DRILL).to_str().unwrap(),
+            "--tum",
+            tum_dir.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--plot",
+            dir.path().join("plots").to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        for f in ["axes.png", "trajectory.png"] {
+            let png = std::fs::read(dir.path().join("plots").join(f)).unwrap();
+            assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{f}");
+        }
+        let j = json(&o);
+        for k in [
+            "frames",
+            "frames_tracked",
+            "lost_episodes",
+            "rmse_x",
+            "rmse_y",
+            "rmse_z",
+            "rmse_position",
+            "rmse_rotation_deg",
+            "add_s",
+        ] {
+            assert!(j[k].is_number(), "{k}: {j}");
+        }
+        for k in ["decode", "cloud", "model", "icp", "filter", "total"] {
+            assert!(j["ms_per_frame"][k].is_number(), "{k}");
+        }
+        assert_eq!(j["frames"], 30);
+        assert!(j["frames_tracked"].as_u64().unwrap() >= 27, "{j}");
+        let rmse = j["rmse_position"].as_f64().unwrap();
+        assert!(rmse < 0.02, "position RMSE {rmse} m");
+        assert!(j["rmse_rotation_deg"].as_f64().unwrap() < 5.0, "{j}");
+
+        // Independent scoring: the estimate file against the bag's mocap.
+        let bag = Bag::open(&bag_path).unwrap();
+        let truth = truth_from_bag(&bag);
+        let est = tum::read(&tum_dir.join("estimate.tum")).unwrap();
+        let mut sq = [0.0f64; 3];
+        for e in &est {
+            let ns = (e.t * 1e9).round() as u64;
+            // TUM stamps carry 9 decimals of a 1.7e9 s epoch: within 1 us.
+            let (_, g) = truth
+                .iter()
+                .find(|(t, _)| t.abs_diff(ns) < 1000)
+                .unwrap_or_else(|| panic!("no mocap at {ns}"));
+            let d = e.pose.translation.vector - g.translation.vector;
+            for k in 0..3 {
+                sq[k] += d[k] * d[k];
+            }
+        }
+        let n = est.len() as f64;
+        for (k, key) in ["rmse_x", "rmse_y", "rmse_z"].iter().enumerate() {
+            let mine = (sq[k] / n).sqrt();
+            let theirs = j[key].as_f64().unwrap();
+            assert!((mine - theirs).abs() < 2e-4, "{key}: {mine} vs {theirs}");
+            assert!(mine < 0.02, "{key} {mine}");
+        }
+        // ape on the written files, unaligned, is the same position RMSE.
+        let o = aerograsp(&[
+            "ape",
+            tum_dir.join("truth.tum").to_str().unwrap(),
+            tum_dir.join("estimate.tum").to_str().unwrap(),
+            "--align",
+            "none",
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let ape = json(&o)["translation_m"]["rmse"].as_f64().unwrap();
+        assert!((ape - rmse).abs() < 1e-6, "{ape} vs {rmse}");
+        // --out: one PoseStamped per estimate.
+        let out_bag = Bag::open(&out).unwrap();
+        assert_eq!(
+            out_bag.read::<PoseStamped>("/object/pose").unwrap().count(),
+            est.len()
+        );
+        let clouds = out_bag
+            .read::<aerograsp::recording::msgs::PointCloud2>("/object/model_cloud")
+            .unwrap()
+            .count();
+        assert_eq!(clouds, est.len());
+    }
+
+    #[test]
+    fn replay_bad_input_exits_2_with_one_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag_path = record(dir.path(), "0.1");
+        let b = bag_path.to_str().unwrap();
+        let m = shared_mesh(DRILL);
+        let m = m.to_str().unwrap();
+        let cases: Vec<(Vec<&str>, &str)> = vec![
+            (
+                vec![b, "--mesh", m, "--topics", "depth=/nope"],
+                "/camera/color/image_raw",
+            ),
+            (vec!["/nonexistent.mcap", "--mesh", m], "nonexistent"),
+            (vec![b, "--mesh", m, "--model", "x.onnx"], "detector"),
+            (vec![b, "--mesh", m, "--topics", "bogus=/x"], "unknown key"),
+            // Wrong encoding: the colour stream read as depth.
+            (
+                vec![b, "--mesh", m, "--topics", "depth=/camera/color/image_raw"],
+                "rgb8",
+            ),
+            // No motion capture: a topic of another type.
+            (
+                vec![
+                    b,
+                    "--mesh",
+                    m,
+                    "--topics",
+                    "mocap_object=/camera/camera_info",
+                ],
+                "/camera/camera_info",
+            ),
+        ];
+        for (args, needle) in cases {
+            let mut all = vec!["pose-replay"];
+            all.extend(args);
+            let o = aerograsp(&all);
+            let e = stderr(&o);
+            assert_eq!(o.status.code(), Some(2), "{all:?}: {e}");
+            let lines: Vec<&str> = e.lines().filter(|l| !l.starts_with("warning")).collect();
+            assert_eq!(lines.len(), 1, "{e}");
+            assert!(lines[0].contains(needle), "{all:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn replay_loses_the_object_out_of_view_and_reacquires_it() {
+        let dir = tempfile::tempdir().unwrap();
+        // A 0.45 m circle at 1 m: out of view about a fifth of the time.
+        let bag = record_along(dir.path(), "4", "circle:1.1,0,1.45,0.45,4");
+        let o = aerograsp(&[
+            "pose-replay",
+            bag.to_str().unwrap(),
+            "--mesh",
+            shared_mesh(DRILL).to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j = json(&o);
+        let lost = j["lost_episodes"].as_u64().unwrap();
+        assert!(lost >= 1, "{j}");
+        assert_eq!(j["reacquisitions"].as_u64().unwrap(), lost, "{j}");
+        assert!(j["frames_tracked"].as_u64().unwrap() < 120, "{j}");
+        let tracking = j["rmse_position_tracking"].as_f64().unwrap();
+        assert!(tracking < 0.02, "{j}");
+    }
+
+    #[test]
+    fn a_truncated_bag_replays_to_its_last_whole_message_and_says_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag = record(dir.path(), "0.5");
+        let bytes = std::fs::read(&bag).unwrap();
+        let cut = dir.path().join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() * 3 / 4]).unwrap();
+        let o = aerograsp(&[
+            "pose-replay",
+            cut.to_str().unwrap(),
+            "--mesh",
+            shared_mesh(DRILL).to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(stderr(&o).contains(cut.to_str().unwrap()), "{}", stderr(&o));
+        let frames = json(&o)["frames"].as_u64().unwrap();
+        assert!((1..15).contains(&frames), "{frames}");
+    }
+}
