@@ -225,15 +225,20 @@ fn bad_input_corpus_is_rejected_with_the_right_problem() {
         assert!(msg.contains(needle), "{file}: '{msg}' lacks '{needle}'");
         assert!(!msg.contains('\n'), "{file}: {msg}");
     }
-    // and the corpus is complete: no file without an expectation.
+    // and the mesh corpus is complete: no mesh file without an expectation
+    // (the detector's bad inputs live in the same folder).
     let n = std::fs::read_dir(&dir)
         .unwrap()
         .filter(|e| {
-            !e.as_ref()
+            let name = e
+                .as_ref()
                 .unwrap()
                 .file_name()
                 .to_string_lossy()
-                .ends_with(".py")
+                .into_owned();
+            [".stl", ".obj", ".ply", ".xyz"]
+                .iter()
+                .any(|x| name.ends_with(x))
         })
         .count();
     assert_eq!(n, expect.len());
