@@ -47,7 +47,7 @@ fn bench(c: &mut Criterion) {
         .map(|(q, _)| {
             q.iter()
                 .zip(&lim)
-                .map(|(v, (lo, hi))| (v + 0.05 * (rng.next_f64() - 0.5)).clamp(*lo, *hi))
+                .map(|(v, (lo, hi))| (v + 0.05 * (rng.uniform() - 0.5)).clamp(*lo, *hi))
                 .collect()
         })
         .collect();

@@ -56,7 +56,7 @@ fn bench(c: &mut Criterion) {
         .take(16000)
     {
         let q = camera_from_object * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-        let n = Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()) * 0.002;
+        let n = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.002;
         scene
             .points
             .push([(q.x + n.x) as f32, (q.y + n.y) as f32, (q.z + n.z) as f32]);

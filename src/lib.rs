@@ -25,4 +25,5 @@ pub mod planner;
 pub mod quality;
 pub mod recording;
 pub mod report;
+pub mod rng;
 pub mod sim;

@@ -275,7 +275,7 @@ fn ik_warm_start_converges_in_few_iterations() {
         let seed: Vec<f64> = q
             .iter()
             .zip(&lim)
-            .map(|(v, (lo, hi))| (v + 0.05 * (rng.next_f64() - 0.5)).clamp(*lo, *hi))
+            .map(|(v, (lo, hi))| (v + 0.05 * (rng.uniform() - 0.5)).clamp(*lo, *hi))
             .collect();
         let s = solver.solve(&t, &seed, &IkOptions::default()).unwrap();
         assert!(target_ok(&chain, &s.joints, &t, Task::Pose));

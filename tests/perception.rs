@@ -751,12 +751,11 @@ fn make_scene_at(
     let (mut blo, mut bhi) = (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN));
     for (p, c) in vis.points.iter().zip(vis.colors.as_ref().unwrap()) {
         let pc = camera_from_object * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-        let noisy =
-            pc.coords + Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()) * sigma;
+        let noisy = pc.coords + Vector3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
         blo = blo.inf(&pc.coords);
         bhi = bhi.sup(&pc.coords);
         cloud.points.push(f32v(noisy));
-        colors.push(c.map(|v| (v + 0.01 * rng.gaussian() as f32).clamp(0.0, 1.0)));
+        colors.push(c.map(|v| (v + 0.01 * rng.normal() as f32).clamp(0.0, 1.0)));
     }
     let n_out = (outliers / (1.0 - outliers) * cloud.len() as f64).round() as usize;
     for _ in 0..n_out {
@@ -945,7 +944,7 @@ use aerograsp::perception::ekf::{
 use nalgebra::{Matrix6, Vector6};
 
 fn gauss6(rng: &mut SplitMix64, chol_l: &Matrix6<f64>) -> Vector6<f64> {
-    chol_l * Vector6::from_fn(|_, _| rng.gaussian())
+    chol_l * Vector6::from_fn(|_, _| rng.normal())
 }
 
 /// Wilson-Hilferty approximation of the chi-square quantile (z: normal quantile).
@@ -987,13 +986,13 @@ fn ekf_nees_lies_within_chi_square_bounds() {
     for _ in 0..runs {
         let mut p = Vector3::new(0.0, 0.0, 0.5);
         let mut r = UnitQuaternion::from_scaled_axis(rng.unit_vector() * 2.0);
-        let mut v = Vector3::from_fn(|_, _| rng.gaussian() * params.initial_velocity_sigma);
-        let mut w = Vector3::from_fn(|_, _| rng.gaussian() * params.initial_angular_velocity_sigma);
+        let mut v = Vector3::from_fn(|_, _| rng.normal() * params.initial_velocity_sigma);
+        let mut w = Vector3::from_fn(|_, _| rng.normal() * params.initial_angular_velocity_sigma);
         let mut f = PoseEkf::new(params);
         for (k, slot) in nees.iter_mut().enumerate() {
             if k > 0 {
                 let n: nalgebra::SVector<f64, 12> =
-                    q_l * nalgebra::SVector::<f64, 12>::from_fn(|_, _| rng.gaussian());
+                    q_l * nalgebra::SVector::<f64, 12>::from_fn(|_, _| rng.normal());
                 p += v * dt + n.fixed_rows::<3>(0);
                 r = UnitQuaternion::from_scaled_axis(n.fixed_rows::<3>(3).into_owned())
                     * UnitQuaternion::from_scaled_axis(w * dt)

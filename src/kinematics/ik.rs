@@ -145,35 +145,7 @@ pub fn rotation_error(
     v * (2.0 * s.atan2(w) / s)
 }
 
-/// A small deterministic generator (SplitMix64) for restart seeds.
-#[derive(Debug, Clone)]
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    /// New generator.
-    pub fn new(seed: u64) -> Self {
-        SplitMix64(seed)
-    }
-    /// Next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    pub fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-    /// Uniform joints within `limits`.
-    pub fn joints(&mut self, limits: &[(f64, f64)]) -> Vec<f64> {
-        limits
-            .iter()
-            .map(|&(lo, hi)| lo + (hi - lo) * self.next_f64())
-            .collect()
-    }
-}
+pub use crate::rng::SplitMix64;
 
 /// Reusable IK workspace for one chain (no allocation per iteration).
 #[derive(Debug, Clone)]

@@ -18,48 +18,12 @@
 //! holes a hidden sample could show through), and a sample is visible when
 //! its depth is within `z_tolerance` of the nearest depth in its cell.
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3};
 
 use super::cloud::{to_f32, to_f64, CameraInfo, PointCloud};
 use crate::mesh::Mesh;
 
-/// SplitMix64 (Steele, Lea, Flood 2014): a tiny, fast, deterministic
-/// generator, enough for sampling and simulation (not for cryptography).
-#[derive(Debug, Clone)]
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)`.
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    /// Standard normal (Box-Muller).
-    pub fn gaussian(&mut self) -> f64 {
-        let u1 = 1.0 - self.uniform(); // (0, 1]
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-
-    /// A uniformly random unit vector.
-    pub fn unit_vector(&mut self) -> Vector3<f64> {
-        loop {
-            let v = Vector3::new(self.gaussian(), self.gaussian(), self.gaussian());
-            if let Some(u) = v.try_normalize(1e-9) {
-                return u;
-            }
-        }
-    }
-}
+pub use crate::rng::SplitMix64;
 
 /// Why a model cloud could not be made.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
