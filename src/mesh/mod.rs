@@ -18,7 +18,7 @@
 //!    that normals point outward.
 
 mod obj;
-mod ply;
+pub(crate) mod ply;
 mod stl;
 
 use std::fmt;

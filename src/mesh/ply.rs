@@ -13,8 +13,9 @@ enum Format {
     Big,
 }
 
-#[derive(Clone, Copy)]
-enum Scalar {
+/// A PLY scalar property type (shared with `perception::cloud_io`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Scalar {
     I8,
     U8,
     I16,
@@ -26,7 +27,8 @@ enum Scalar {
 }
 
 impl Scalar {
-    fn from_name(s: &str) -> Option<Scalar> {
+    /// The type of a PLY type name (`float`, `uchar`, `int32`, ...).
+    pub(crate) fn parse(s: &str) -> Option<Scalar> {
         Some(match s {
             "char" | "int8" => Scalar::I8,
             "uchar" | "uint8" => Scalar::U8,
@@ -39,12 +41,32 @@ impl Scalar {
             _ => return None,
         })
     }
-    fn size(self) -> usize {
+    /// Bytes of one value.
+    pub(crate) fn size(self) -> usize {
         match self {
             Scalar::I8 | Scalar::U8 => 1,
             Scalar::I16 | Scalar::U16 => 2,
             Scalar::I32 | Scalar::U32 | Scalar::F32 => 4,
             Scalar::F64 => 8,
+        }
+    }
+    /// Whether the type is an integer.
+    pub(crate) fn is_int(self) -> bool {
+        !matches!(self, Scalar::F32 | Scalar::F64)
+    }
+    /// One little-endian value from the first `size()` bytes of `b`.
+    pub(crate) fn read_le(self, b: &[u8]) -> f64 {
+        let mut a = [0u8; 8];
+        a[..self.size()].copy_from_slice(&b[..self.size()]);
+        match self {
+            Scalar::I8 => a[0] as i8 as f64,
+            Scalar::U8 => a[0] as f64,
+            Scalar::I16 => i16::from_le_bytes([a[0], a[1]]) as f64,
+            Scalar::U16 => u16::from_le_bytes([a[0], a[1]]) as f64,
+            Scalar::I32 => i32::from_le_bytes([a[0], a[1], a[2], a[3]]) as f64,
+            Scalar::U32 => u32::from_le_bytes([a[0], a[1], a[2], a[3]]) as f64,
+            Scalar::F32 => f32::from_le_bytes([a[0], a[1], a[2], a[3]]) as f64,
+            Scalar::F64 => f64::from_le_bytes(a),
         }
     }
 }
@@ -140,14 +162,14 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshProblem> {
                     if t.len() != 5 {
                         return Err(bad());
                     }
-                    let c = Scalar::from_name(t[2]).ok_or_else(bad)?;
-                    let v = Scalar::from_name(t[3]).ok_or_else(bad)?;
+                    let c = Scalar::parse(t[2]).ok_or_else(bad)?;
+                    let v = Scalar::parse(t[3]).ok_or_else(bad)?;
                     Property::List(c, v, t[4].to_string())
                 } else {
                     if t.len() != 3 {
                         return Err(bad());
                     }
-                    Property::Scalar(Scalar::from_name(t[1]).ok_or_else(bad)?, t[2].to_string())
+                    Property::Scalar(Scalar::parse(t[1]).ok_or_else(bad)?, t[2].to_string())
                 };
                 el.props.push(prop);
             }
@@ -277,21 +299,13 @@ impl ValueReader for BinReader<'_> {
             )));
         };
         self.at += n;
-        let mut a = [0u8; 8];
-        a[..n].copy_from_slice(b);
         if self.big {
+            let mut a = [0u8; 8];
+            a[..n].copy_from_slice(b);
             a[..n].reverse();
+            return Ok(s.read_le(&a));
         }
-        Ok(match s {
-            Scalar::I8 => a[0] as i8 as f64,
-            Scalar::U8 => a[0] as f64,
-            Scalar::I16 => i16::from_le_bytes([a[0], a[1]]) as f64,
-            Scalar::U16 => u16::from_le_bytes([a[0], a[1]]) as f64,
-            Scalar::I32 => i32::from_le_bytes([a[0], a[1], a[2], a[3]]) as f64,
-            Scalar::U32 => u32::from_le_bytes([a[0], a[1], a[2], a[3]]) as f64,
-            Scalar::F32 => f32::from_le_bytes([a[0], a[1], a[2], a[3]]) as f64,
-            Scalar::F64 => f64::from_le_bytes(a),
-        })
+        Ok(s.read_le(b))
     }
     fn line(&self) -> Option<usize> {
         None
@@ -329,7 +343,7 @@ impl ValueReader for AsciiReader<'_> {
                     // A `float` property holds single precision, as in a binary file.
                     return Ok(v as f32 as f64);
                 }
-                if !matches!(s, Scalar::F64) && v.fract() != 0.0 {
+                if s.is_int() && v.fract() != 0.0 {
                     return Err(perr(
                         Some(self.line_no),
                         format!("'{tok}' is not an integer"),
