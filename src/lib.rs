@@ -8,8 +8,9 @@
 //! [`collision`] and [`planner`] find feasible dual-arm grasps, [`perception`]
 //! turns RGB-D crops into object poses (clouds, ICP, EKF), [`detector`] runs
 //! ONNX object detectors (ort or tract), [`recording`] moves ROS 2 MCAP
-//! messages, [`sim`] simulates the sensors and [`report`] scores trajectories
-//! (evo-style APE, ADD-S). The library never
+//! messages, [`sim`] simulates the sensors and the mission's world, [`mission`]
+//! runs the five state machines of paper section 5 and [`report`] scores
+//! trajectories (evo-style APE, ADD-S). The library never
 //! parses command lines and never
 //! picks exit codes: it returns typed errors (thiserror) and plain values.
 #![warn(missing_docs)]
@@ -20,6 +21,7 @@ pub mod detector;
 pub mod grasp_db;
 pub mod kinematics;
 pub mod mesh;
+pub mod mission;
 pub mod perception;
 pub mod planner;
 pub mod quality;

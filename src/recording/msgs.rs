@@ -1101,6 +1101,79 @@ impl RosMessage for PointCloud2 {
 }
 
 // ---------------------------------------------------------------------------
+// sensor_msgs/JointState, std_msgs/String (mission logs)
+
+/// sensor_msgs/JointState: named joints' positions, velocities and efforts
+/// (either of the last two may be empty).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct JointState {
+    /// Stamp and frame.
+    pub header: Header,
+    /// Joint names.
+    pub name: Vec<String>,
+    /// rad or m.
+    pub position: Vec<f64>,
+    /// rad/s or m/s.
+    pub velocity: Vec<f64>,
+    /// N m or N.
+    pub effort: Vec<f64>,
+}
+
+impl Cdr for JointState {
+    fn write_cdr(&self, w: &mut CdrWriter) {
+        self.header.write_cdr(w);
+        w.seq_len(self.name.len());
+        for n in &self.name {
+            w.string(n);
+        }
+        w.f64_seq(&self.position);
+        w.f64_seq(&self.velocity);
+        w.f64_seq(&self.effort);
+    }
+    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        let header = Header::read_cdr(r)?;
+        let n = r.seq_len("name", 4)?;
+        let mut name = Vec::with_capacity(n);
+        for _ in 0..n {
+            name.push(r.string("name")?);
+        }
+        Ok(JointState {
+            header,
+            name,
+            position: r.f64_seq("position")?,
+            velocity: r.f64_seq("velocity")?,
+            effort: r.f64_seq("effort")?,
+        })
+    }
+}
+
+impl RosMessage for JointState {
+    const TYPE: &'static str = "sensor_msgs/msg/JointState";
+}
+
+/// std_msgs/String.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StringMsg {
+    /// The text.
+    pub data: String,
+}
+
+impl Cdr for StringMsg {
+    fn write_cdr(&self, w: &mut CdrWriter) {
+        w.string(&self.data);
+    }
+    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(StringMsg {
+            data: r.string("data")?,
+        })
+    }
+}
+
+impl RosMessage for StringMsg {
+    const TYPE: &'static str = "std_msgs/msg/String";
+}
+
+// ---------------------------------------------------------------------------
 // vision_msgs (4.x, ROS 2 Humble and later)
 
 /// vision_msgs/Point2D.
@@ -1280,6 +1353,16 @@ const DEFINITIONS: &[Definition] = &[
         name: "std_msgs/Header",
         text: "builtin_interfaces/Time stamp\nstring frame_id\n",
         deps: &["builtin_interfaces/Time"],
+    },
+    Definition {
+        name: "sensor_msgs/JointState",
+        text: "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n",
+        deps: &["std_msgs/Header"],
+    },
+    Definition {
+        name: "std_msgs/String",
+        text: "string data\n",
+        deps: &[],
     },
     Definition {
         name: "geometry_msgs/Point",

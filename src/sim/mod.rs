@@ -10,17 +10,20 @@
 //! reusable by perception), [`render`] (z-buffer rasteriser, exact depth),
 //! [`sensor`] (depth noise and holes, colour shading), [`motion`]
 //! (trajectories, hover, mocap noise), [`rng`] (seeded streams), [`record`]
-//! (a whole sequence into a ROS 2 bag).
+//! (a whole sequence into a ROS 2 bag), [`world`] (the `fly` mission's
+//! world: UAV dynamics, arm servos, grippers, the grasp rule, vision model).
 //!
 //! Frames: world (mocap, z up) -> body (UAV: x forward, y left, z up) ->
 //! camera (optical: z forward, x right, y down); poses are `a_from_b`.
 
 pub mod camera;
+pub mod flight_log;
 pub mod motion;
 pub mod record;
 pub mod render;
 pub mod rng;
 pub mod sensor;
+pub mod world;
 
 use nalgebra::Isometry3;
 
@@ -130,8 +133,26 @@ impl Scene {
     /// Render camera frame number `index` at time `t` (the index selects the
     /// noise streams).
     pub fn frame(&self, t: f64, index: u64) -> Frame {
-        let world_from_camera = self.world_from_camera(t);
-        let camera_from_object = world_from_camera.inverse() * self.object.world_from_object(t);
+        self.frame_at(
+            &self.world_from_camera(t),
+            &self.object.world_from_object(t),
+            t,
+            index,
+        )
+    }
+
+    /// Render frame number `index` at time `t` from the given camera and
+    /// object poses (a `fly` mission's world moves them itself); the scene's
+    /// hover and trajectory are not used.
+    pub fn frame_at(
+        &self,
+        world_from_camera: &Isometry3<f64>,
+        world_from_object: &Isometry3<f64>,
+        t: f64,
+        index: u64,
+    ) -> Frame {
+        let world_from_camera = *world_from_camera;
+        let camera_from_object = world_from_camera.inverse() * world_from_object;
         let vertices = render::vertices_in_camera(&self.mesh, &camera_from_object);
         let r = render::render_depth_vertices(
             &vertices,

@@ -10,6 +10,7 @@ mod bag;
 mod db;
 mod detect;
 mod detect_bench;
+mod fly;
 mod graspgen;
 mod icp;
 mod output;
@@ -53,6 +54,8 @@ enum Command {
     Ape(ape::Args),
     /// Track an object through a recording (crop, ICP, EKF) and score it against motion capture.
     PoseReplay(pose_replay::Args),
+    /// Fly the whole mission in simulation: take-off, find, servo, grasp (with switching), home.
+    Fly(fly::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -77,6 +80,7 @@ fn main() -> ExitCode {
         Command::DetectBench(a) => detect_bench::run(a),
         Command::Ape(a) => ape::run(a),
         Command::PoseReplay(a) => pose_replay::run(a),
+        Command::Fly(a) => fly::run(a),
     };
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

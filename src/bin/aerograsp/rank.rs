@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use aerograsp::contact::{BoxKind, GridParams};
+use aerograsp::contact::{BoxKind, ContactSet, GridParams};
 use aerograsp::grasp_db::{self, MeshSummary};
 use aerograsp::kinematics::{self, model_file, platform::DualArm};
 use aerograsp::mesh::{self, Mesh};
@@ -49,6 +49,33 @@ pub struct Args {
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// The object of a mesh file: the canonical mesh and its contacts, from
+/// the database cache in `db_dir` (generated there on a miss).
+pub(crate) fn object_from_mesh(
+    mp: &std::path::Path,
+    units: mesh::Units,
+    resolution: f64,
+    db_dir: &std::path::Path,
+) -> anyhow::Result<(Mesh, ContactSet, PathBuf)> {
+    let (m, report) = mesh::load(mp, units)?;
+    for w in &report.warnings {
+        warn(&format!("{}: {w}", mp.display()));
+    }
+    let params = GridParams {
+        resolution,
+        box_kind: BoxKind::Aabb,
+        ..GridParams::default()
+    };
+    let summary = MeshSummary::of(&m, &report);
+    let stem = mp
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "mesh".into());
+    let g = grasp_db::load_or_generate(&m, summary, &params, db_dir, &stem, &|_, _| {})
+        .with_context(|| mp.display().to_string())?;
+    Ok((m, g.payload.contacts, g.path))
 }
 
 fn pose_json(p: &Isometry3<f64>) -> Value {
@@ -118,23 +145,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             (m, payload.contacts, db.clone())
         }
         (None, Some(mp)) => {
-            let (m, report) = mesh::load(mp, a.units.into())?;
-            for w in &report.warnings {
-                warn(&format!("{}: {w}", mp.display()));
-            }
-            let params = GridParams {
-                resolution: a.resolution.unwrap_or(0.005),
-                box_kind: BoxKind::Aabb,
-                ..GridParams::default()
-            };
-            let summary = MeshSummary::of(&m, &report);
-            let stem = mp
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "mesh".into());
-            let g = grasp_db::load_or_generate(&m, summary, &params, &a.db_dir, &stem, &|_, _| {})
-                .with_context(|| mp.display().to_string())?;
-            (m, g.payload.contacts, g.path)
+            object_from_mesh(mp, a.units.into(), a.resolution.unwrap_or(0.005), &a.db_dir)?
         }
         (None, None) => bail!("give --db FILE or --mesh MESH"),
     };

@@ -1,0 +1,404 @@
+//! `aerograsp fly`: the full mission of paper section 5 in simulation, one
+//! run (with an MCAP log and plots) or a Monte Carlo over seeds.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use aerograsp::kinematics::{model_file, platform::DualArm};
+use aerograsp::mesh::Units;
+use aerograsp::mission::{MissionReport, Outcome as MissionOutcome, Scenario};
+use aerograsp::planner::{Gripper, Planner, PlannerOptions};
+use aerograsp::sim::flight_log::FlightLog;
+use aerograsp::sim::world::Flight;
+use anyhow::{bail, Context};
+use rayon::prelude::*;
+use serde_json::{json, Value};
+
+use crate::output::{print_json, progress_bar};
+use crate::Outcome;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario file (TOML; see datasets/scenarios/). Without it, the
+    /// defaults (which need --mesh).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Object mesh (overrides the scenario's).
+    #[arg(long)]
+    mesh: Option<PathBuf>,
+    /// Seed of the first run.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Runs (seeds seed, seed+1, ...).
+    #[arg(long, default_value_t = 1)]
+    runs: u64,
+    /// Write a ROS 2 MCAP of the (first) run.
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Camera rate of the log's rendered images (Hz).
+    #[arg(long, default_value_t = 5.0)]
+    log_camera_hz: f64,
+    /// Write joints.png (targets vs measured, switches marked) of the first run here.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Folder of cached contact databases.
+    #[arg(long, default_value = "grasp-db")]
+    db_dir: PathBuf,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn resolve(base: Option<&Path>, rel: &str) -> PathBuf {
+    let p = PathBuf::from(rel);
+    match base.and_then(Path::parent) {
+        Some(dir) if p.is_relative() => dir.join(p),
+        _ => p,
+    }
+}
+
+fn mean_p95(v: &mut [f64]) -> (Option<f64>, Option<f64>) {
+    if v.is_empty() {
+        return (None, None);
+    }
+    v.sort_by(f64::total_cmp);
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    let k = ((0.95 * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+    (Some(mean), Some(v[k]))
+}
+
+/// One run as JSON (transitions included).
+fn run_json(seed: u64, r: &MissionReport) -> Value {
+    json!({
+        "seed": seed,
+        "outcome": r.outcome,
+        "reason": r.reason,
+        "sim_time_s": r.sim_time_s,
+        "time_to_grasp_s": r.time_to_grasp_s,
+        "switches": r.switches,
+        "plans": r.plans,
+        "grasp_attempts": r.grasp_attempts,
+        "refused_commands": r.refused_commands,
+        "safety_events": r.safety,
+        "transitions": r.transitions,
+    })
+}
+
+type Series = Vec<(f64, [Vec<f64>; 2], [Option<Vec<f64>>; 2])>;
+
+fn plot_joints(dir: &Path, series: &Series, switches: &[f64]) -> anyhow::Result<PathBuf> {
+    use plotters::prelude::*;
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    let path = dir.join("joints.png");
+    let (w, h) = (1400u32, 1200u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let e = |e: plotters::drawing::DrawingAreaErrorKind<_>| anyhow::anyhow!("plot: {e}");
+        root.fill(&WHITE).map_err(e)?;
+        let n = series.first().map_or(0, |s| s.1[0].len().max(s.1[1].len()));
+        let (t0, t1) = (
+            series.first().map_or(0.0, |s| s.0),
+            series.last().map_or(1.0, |s| s.0),
+        );
+        let cols = root.split_evenly((n.max(1), 2));
+        for (k, area) in cols.iter().enumerate() {
+            let (j, arm) = (k / 2, k % 2);
+            let vals = series
+                .iter()
+                .flat_map(|s| {
+                    let mut v = vec![s.1[arm].get(j).copied()];
+                    v.push(s.2[arm].as_ref().and_then(|q| q.get(j).copied()));
+                    v
+                })
+                .flatten();
+            let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+            for v in vals {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+            if lo > hi {
+                continue;
+            }
+            let span = (hi - lo).max(0.05);
+            let (pw, ph) = area.dim_in_pixel();
+            let px = |t: f64, v: f64| -> (i32, i32) {
+                (
+                    (5.0 + (t - t0) / (t1 - t0).max(1e-9) * (pw as f64 - 10.0)) as i32,
+                    (5.0 + (1.0 - (v - lo + 0.05 * span) / (1.1 * span)) * (ph as f64 - 10.0))
+                        as i32,
+                )
+            };
+            area.draw(&Rectangle::new(
+                [(2, 2), (pw as i32 - 3, ph as i32 - 3)],
+                RGBColor(200, 200, 200).stroke_width(1),
+            ))
+            .map_err(e)?;
+            for &ts in switches {
+                let (x, _) = px(ts, lo);
+                area.draw(&PathElement::new(
+                    vec![(x, 2), (x, ph as i32 - 3)],
+                    RGBColor(40, 90, 220).stroke_width(2),
+                ))
+                .map_err(e)?;
+            }
+            let measured: Vec<(i32, i32)> = series
+                .iter()
+                .filter_map(|s| s.1[arm].get(j).map(|&v| px(s.0, v)))
+                .collect();
+            area.draw(&PathElement::new(measured, BLACK.stroke_width(2)))
+                .map_err(e)?;
+            // Targets, in segments (none while the planner has no target).
+            let mut seg: Vec<(i32, i32)> = Vec::new();
+            for s in series {
+                match s.2[arm].as_ref().and_then(|q| q.get(j)) {
+                    Some(&v) => seg.push(px(s.0, v)),
+                    None if !seg.is_empty() => {
+                        area.draw(&PathElement::new(
+                            std::mem::take(&mut seg),
+                            RGBColor(220, 40, 30).stroke_width(1),
+                        ))
+                        .map_err(e)?;
+                    }
+                    None => {}
+                }
+            }
+            if !seg.is_empty() {
+                area.draw(&PathElement::new(
+                    seg,
+                    RGBColor(220, 40, 30).stroke_width(1),
+                ))
+                .map_err(e)?;
+            }
+        }
+        root.present().map_err(e)?;
+    }
+    let img = image::RgbImage::from_raw(w, h, buf).context("plot buffer")?;
+    let mut tmp = tempfile::NamedTempFile::new_in(dir)
+        .with_context(|| format!("{}: cannot write", dir.display()))?;
+    img.write_to(
+        &mut std::io::BufWriter::new(tmp.as_file_mut()),
+        image::ImageFormat::Png,
+    )
+    .with_context(|| format!("{}: cannot encode PNG", path.display()))?;
+    tmp.as_file().sync_all()?;
+    tmp.persist(&path)
+        .with_context(|| format!("{}: cannot write", path.display()))?;
+    Ok(path)
+}
+
+pub fn run(a: Args) -> anyhow::Result<Outcome> {
+    let t_start = Instant::now();
+    let scenario = match &a.scenario {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read scenario", p.display()))?;
+            Scenario::from_toml_str(&text, &p.display().to_string())?
+        }
+        None => Scenario::default(),
+    };
+    if a.runs == 0 {
+        bail!("--runs 0: give at least one run");
+    }
+    if !(a.log_camera_hz.is_finite() && a.log_camera_hz > 0.0) {
+        bail!("--log-camera-hz {}: must be positive", a.log_camera_hz);
+    }
+    let base = a.scenario.as_deref();
+    let mesh_path = match (&a.mesh, &scenario.object.mesh) {
+        (Some(m), _) => m.clone(),
+        (None, Some(m)) => resolve(base, m),
+        (None, None) => bail!("no object mesh: give --mesh or set object.mesh in the scenario"),
+    };
+    let units = if scenario.object.units == "mm" {
+        Units::Millimetres
+    } else {
+        Units::Metres
+    };
+    let arm_model =
+        if scenario.arms.model.ends_with(".urdf") || scenario.arms.model.ends_with(".json") {
+            resolve(base, &scenario.arms.model).display().to_string()
+        } else {
+            scenario.arms.model.clone()
+        };
+    let chain = model_file::load_arm(&arm_model)?;
+    let gripper = match &scenario.gripper.file {
+        Some(f) => {
+            let p = resolve(base, f);
+            let text = std::fs::read_to_string(&p)
+                .with_context(|| format!("{}: cannot read gripper file", p.display()))?;
+            Gripper::from_json_str(&text, &p.display().to_string())?
+        }
+        None => Gripper::strong()?,
+    };
+    let (mesh, contacts, db_path) =
+        crate::rank::object_from_mesh(&mesh_path, units, scenario.mission.resolution_m, &a.db_dir)?;
+    let planner = Planner {
+        platform: DualArm::hecatonquiros(chain),
+        gripper,
+        options: PlannerOptions::default(),
+    };
+    let object = planner.object_model(&mesh, &contacts)?;
+    if object.candidates.is_empty() {
+        bail!(
+            "{}: no grasp candidates for this gripper (opening {:.3}-{:.3} m, friction {}): the object cannot be grasped",
+            mesh_path.display(),
+            planner.gripper.min_opening,
+            planner.gripper.max_opening,
+            planner.gripper.mu
+        );
+    }
+    let flight = Flight {
+        scenario: &scenario,
+        planner: &planner,
+        object: &object,
+    };
+    let setup_s = t_start.elapsed().as_secs_f64();
+
+    // The first run, with the log and the plot series.
+    let t_runs = Instant::now();
+    let mut series: Series = Vec::new();
+    let want_series = a.plot.is_some();
+    let mut log = match &a.log {
+        Some(p) => Some(FlightLog::create(
+            p,
+            &mesh,
+            &flight.world(a.seed),
+            a.log_camera_hz,
+        )?),
+        None => None,
+    };
+    let mut log_err = None;
+    let pb = progress_bar(a.runs, "missions");
+    let first = flight.fly(a.seed, |m, w| {
+        if want_series {
+            use aerograsp::mission::{ArmBackend, Clock};
+            series.push((
+                w.now(),
+                [w.joints(0).to_vec(), w.joints(1).to_vec()],
+                m.targets().clone(),
+            ));
+        }
+        if let Some(l) = log.as_mut() {
+            if log_err.is_none() {
+                if let Err(e) = l.record(m, w) {
+                    log_err = Some(e);
+                }
+            }
+        }
+    });
+    pb.inc(1);
+    if let Some(e) = log_err {
+        return Err(e).context("--log");
+    }
+    let log_summary = match log {
+        Some(l) => Some(l.finish()?),
+        None => None,
+    };
+    let plot_path = match &a.plot {
+        Some(dir) => {
+            let sw: Vec<f64> = first.switches.iter().map(|s| s.t).collect();
+            Some(plot_joints(dir, &series, &sw)?)
+        }
+        None => None,
+    };
+    let rest: Vec<(u64, MissionReport)> = (a.seed + 1..a.seed + a.runs)
+        .into_par_iter()
+        .map(|s| {
+            let r = flight.fly(s, |_, _| {});
+            pb.inc(1);
+            (s, r)
+        })
+        .collect();
+    pb.finish_and_clear();
+    let wall_s = t_runs.elapsed().as_secs_f64();
+    let mut all = vec![(a.seed, first)];
+    all.extend(rest);
+
+    let runs = all.len();
+    let successes = all
+        .iter()
+        .filter(|(_, r)| r.outcome == MissionOutcome::Success)
+        .count();
+    let mut ttg: Vec<f64> = all.iter().filter_map(|(_, r)| r.time_to_grasp_s).collect();
+    let (ttg_mean, ttg_p95) = mean_p95(&mut ttg);
+    let switches: usize = all.iter().map(|(_, r)| r.switches.len()).sum();
+    let runs_with_switch = all.iter().filter(|(_, r)| !r.switches.is_empty()).count();
+    let safety: usize = all.iter().map(|(_, r)| r.safety.len()).sum();
+    let refused: usize = all.iter().map(|(_, r)| r.refused_commands).sum();
+    let sim_time: f64 = all.iter().map(|(_, r)| r.sim_time_s).sum();
+    let mut outcomes = std::collections::BTreeMap::<String, usize>::new();
+    for (_, r) in &all {
+        let k = serde_json::to_value(r.outcome)?
+            .as_str()
+            .unwrap_or("?")
+            .to_string();
+        *outcomes.entry(k).or_insert(0) += 1;
+    }
+    let failures: Vec<Value> = all
+        .iter()
+        .filter(|(_, r)| r.outcome != MissionOutcome::Success)
+        .take(20)
+        .map(|(s, r)| json!({"seed": s, "outcome": r.outcome, "reason": r.reason}))
+        .collect();
+    let out = json!({
+        "scenario": scenario.name,
+        "mesh": mesh_path.display().to_string(),
+        "db": db_path.display().to_string(),
+        "runs": runs,
+        "successes": successes,
+        "success_rate": successes as f64 / runs as f64,
+        "outcomes": outcomes,
+        "time_to_grasp_s": {"mean": ttg_mean, "p95": ttg_p95},
+        "grasp_switches": switches,
+        "runs_with_switch": runs_with_switch,
+        "safety_events": safety,
+        "refused_commands": refused,
+        "sim_time_s": sim_time,
+        "wall_s": wall_s,
+        "setup_s": setup_s,
+        "sim_over_wall": sim_time / wall_s.max(1e-9),
+        "threads": rayon::current_num_threads(),
+        "failures": failures,
+        "first_run": run_json(all[0].0, &all[0].1),
+        "log": a.log.as_ref().map(|p| p.display().to_string()),
+        "log_messages": log_summary.map(|s| s.0),
+        "plot": plot_path.map(|p| p.display().to_string()),
+    });
+    if a.json {
+        print_json(&out)?;
+    } else {
+        let r = &all[0].1;
+        if runs == 1 {
+            for tr in &r.transitions {
+                println!(
+                    "{:>7.2} s  {:<8} {} -> {}  ({})",
+                    tr.t,
+                    format!("{:?}", tr.machine).to_lowercase(),
+                    tr.from,
+                    tr.to,
+                    tr.cause
+                );
+            }
+        }
+        println!(
+            "{runs} run(s): {successes} succeeded ({:.1} %), time to grasp mean {} s, p95 {} s, {switches} grasp switch(es) in {runs_with_switch} run(s), {safety} safety event(s)",
+            100.0 * successes as f64 / runs as f64,
+            ttg_mean.map_or("-".into(), |v| format!("{v:.2}")),
+            ttg_p95.map_or("-".into(), |v| format!("{v:.2}")),
+        );
+        println!(
+            "sim time {sim_time:.1} s in {wall_s:.2} s wall = {:.0}x real time",
+            sim_time / wall_s.max(1e-9)
+        );
+        for f in &failures {
+            println!(
+                "failed: seed {} {} ({})",
+                f["seed"], f["outcome"], f["reason"]
+            );
+        }
+    }
+    if safety > 0 || (runs == 1 && all[0].1.outcome != MissionOutcome::Success) {
+        return Ok(Outcome::CheckFailed);
+    }
+    Ok(Outcome::Success)
+}

@@ -1,0 +1,726 @@
+//! The simulated world of a `fly` mission: the UAV as a rigid body under a
+//! position controller (the autopilot), with hover oscillation and wind
+//! gusts; the two arms as position-controlled joint servos with speed caps
+//! and grippers that take time to close; the object, static or moving (a
+//! crawler along a pipe), held by the grippers once grasped; and the
+//! camera's pose estimates. Implements every trait of `mission::backend`.
+//! Deterministic from the seed; sim time only, never the wall clock.
+//!
+//! Owns the physics and the documented rules below. Does not own the
+//! mission logic (`mission`), the maths of arms (`kinematics`), shapes
+//! (`collision`) or wrenches (`quality`).
+//!
+//! # Rules
+//! - UAV: double integrator. The autopilot turns its set point into a
+//!   velocity demand `sat(1.2 (r - p), max_speed) + v_ff` and an
+//!   acceleration `sat(4 (v_d - v), max_accel)`; gusts add an
+//!   Ornstein-Uhlenbeck acceleration per axis. The hover oscillation of
+//!   `motion::Hover` (amplitude, frequency, with its roll/pitch/yaw wobble)
+//!   rides on top while airborne and is not rejected by the autopilot.
+//!   Landed at home height; the ground does not touch arms or object.
+//! - Arms: each servo reaches the commanded position at its next cycle,
+//!   capped by the joint limits and the servo's top speed
+//!   (`max_joint_speed`); the mission's arm controller keeps commands
+//!   within those caps.
+//! - Grippers close in `close_time_s`. When both have closed, each jaw line
+//!   (the tool x axis through the tool origin, jaws starting at half the
+//!   maximum opening) is cast on the mesh at the object's true pose: a grasp
+//!   holds when both jaws close on the surface (width at least the minimum
+//!   opening, normals inside the friction cone about the closing axis),
+//!   the four contacts are in force closure, and the grip force the weight
+//!   needs, `m g / gravity_margin`, is within the gripper's force. The object
+//!   then moves with the left tool until the grippers open.
+//! - Vision (the calibrated model): one estimate per camera frame when the
+//!   object's centre projects into the image at a range inside the camera's
+//!   limits; per-axis Gaussian noise of `position_sigma_m + range *
+//!   position_sigma_per_m` and `rotation_sigma_deg`, a share of frames
+//!   dropped, a share of outliers (5 cm and 20 deg off, reported with the
+//!   nominal covariance, so the filter's gate must reject them).
+
+use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3};
+
+use super::camera::Intrinsics;
+use super::motion::{body_from_camera_default, Hover};
+use super::rng::{stream, Rng};
+use crate::collision::ObjectShape;
+use crate::kinematics::chain::Frames;
+use crate::kinematics::platform::DualArm;
+use crate::mission::backend::{
+    ArmBackend, Clock, Observation, UavBackend, UavCommand, UavTelemetry, VisionSource,
+};
+use crate::mission::scenario::Scenario;
+use crate::planner::Gripper;
+use crate::quality::{self, ContactModel, ContactPoint};
+
+const GUST_STREAM: u64 = 0x6775_7374;
+const VISION_STREAM: u64 = 0x7669_7369;
+const TELEMETRY_STREAM: u64 = 0x7465_6c65;
+const START_STREAM: u64 = 0x7374_6172;
+/// Gravity (m/s^2).
+pub const G: f64 = 9.81;
+
+/// The object's motion: start pose, then constant velocity and yaw rate
+/// over a time window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectMotion {
+    /// World position at t = 0.
+    pub start: Point3<f64>,
+    /// Heading at t = 0 (rad).
+    pub yaw: f64,
+    /// Velocity while moving (m/s).
+    pub velocity: Vector3<f64>,
+    /// Yaw rate while moving (rad/s).
+    pub yaw_rate: f64,
+    /// Start of the motion (s).
+    pub start_s: f64,
+    /// Length of the motion (s).
+    pub duration_s: f64,
+}
+
+impl ObjectMotion {
+    /// `world_from_object` at `t` when nothing holds it.
+    pub fn world_from_object(&self, t: f64) -> Isometry3<f64> {
+        let m = (t - self.start_s).clamp(0.0, self.duration_s);
+        Isometry3::from_parts(
+            Translation3::from(self.start.coords + self.velocity * m),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw + self.yaw_rate * m),
+        )
+    }
+
+    /// World velocity at `t`.
+    pub fn velocity_at(&self, t: f64) -> Vector3<f64> {
+        let m = t - self.start_s;
+        if m >= 0.0 && m <= self.duration_s {
+            self.velocity
+        } else {
+            Vector3::zeros()
+        }
+    }
+}
+
+/// Why a closed grasp does or does not hold.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GraspVerdict {
+    /// Holds; the grip force the weight needs (N).
+    Holds {
+        /// N per gripper.
+        grip_force_n: f64,
+    },
+    /// Does not hold, and why.
+    Slips(String),
+}
+
+/// The simulated world.
+pub struct SimWorld<'a> {
+    t: f64,
+    dt_servo_cap: f64,
+    platform: &'a DualArm,
+    gripper: &'a Gripper,
+    shape: &'a ObjectShape,
+    contact_model: ContactModel,
+    mass_kg: f64,
+    grip_force_n: f64,
+    close_time_s: f64,
+    max_joint_speed: f64,
+    // UAV
+    home: Point3<f64>,
+    max_speed: f64,
+    max_accel: f64,
+    gust_sigma: f64,
+    gust_tau: f64,
+    pose_sigma: f64,
+    p: Vector3<f64>,
+    v: Vector3<f64>,
+    yaw: f64,
+    yaw_ref: f64,
+    gust: Vector3<f64>,
+    cmd: UavCommand,
+    hold_point: Point3<f64>,
+    landed: bool,
+    hover: Hover,
+    rng_gust: Rng,
+    seed: u64,
+    tick: u64,
+    // arms
+    q: [Vec<f64>; 2],
+    q_cmd: [Vec<f64>; 2],
+    limits: [Vec<(f64, f64)>; 2],
+    frames: [Frames; 2],
+    closing: [bool; 2],
+    progress: [f64; 2],
+    held: Option<Isometry3<f64>>,
+    verdict: Option<GraspVerdict>,
+    // object
+    motion: ObjectMotion,
+    center_in_object: Point3<f64>,
+    // camera
+    body_from_camera: Isometry3<f64>,
+    intrinsics: Intrinsics,
+    camera_period: f64,
+    next_frame: f64,
+    frame_index: u64,
+    vision: crate::mission::scenario::VisionSpec,
+    min_range: f64,
+    max_range: f64,
+    rng_vision: Rng,
+}
+
+/// The camera mount of a scenario: the default mount pitched down by
+/// `pitch_deg` about the body's y axis.
+pub fn body_from_camera(pitch_deg: f64) -> Isometry3<f64> {
+    let d = body_from_camera_default();
+    let pitch = UnitQuaternion::from_euler_angles(0.0, pitch_deg.to_radians(), 0.0);
+    Isometry3::from_parts(d.translation, pitch * d.rotation)
+}
+
+/// The object's start pose for a seed: the scenario's pose plus the
+/// seeded jitter.
+pub fn object_motion(s: &Scenario, seed: u64) -> ObjectMotion {
+    let mut rng = stream(seed, START_STREAM, 0);
+    let j = s.object.position_jitter_m;
+    let jy = s.object.yaw_jitter_deg.to_radians();
+    let mut u = || 2.0 * rng.uniform() - 1.0;
+    let dp = Vector3::new(j * u(), j * u(), 0.0);
+    let dyaw = jy * u();
+    ObjectMotion {
+        start: Point3::from(s.object.position) + dp,
+        yaw: s.object.yaw_deg.to_radians() + dyaw,
+        velocity: Vector3::from(s.object.velocity),
+        yaw_rate: s.object.yaw_rate_deg_s.to_radians(),
+        start_s: s.object.motion_start_s,
+        duration_s: s.object.motion_duration_s,
+    }
+}
+
+fn sat(v: Vector3<f64>, max: f64) -> Vector3<f64> {
+    let n = v.norm();
+    if n > max {
+        v * (max / n)
+    } else {
+        v
+    }
+}
+
+impl<'a> SimWorld<'a> {
+    /// A world for `scenario` and `seed`, arms at home, UAV landed at home.
+    /// `shape` is the object's collision mesh, `center_in_object` where
+    /// vision aims (the mesh's centre of mass), `contact_model` the friction
+    /// model of the grasp rule.
+    pub fn new(
+        scenario: &Scenario,
+        seed: u64,
+        platform: &'a DualArm,
+        gripper: &'a Gripper,
+        shape: &'a ObjectShape,
+        contact_model: ContactModel,
+        center_in_object: Point3<f64>,
+    ) -> SimWorld<'a> {
+        let home = Point3::from(scenario.uav.home);
+        let q = [
+            platform.arms[0].q_home.clone(),
+            platform.arms[1].q_home.clone(),
+        ];
+        let mut frames: [Frames; 2] = Default::default();
+        for (k, f) in frames.iter_mut().enumerate() {
+            platform.arms[k].fk_into(&q[k], f);
+        }
+        SimWorld {
+            t: 0.0,
+            dt_servo_cap: 0.0,
+            platform,
+            gripper,
+            shape,
+            contact_model,
+            mass_kg: scenario.object.mass_kg,
+            grip_force_n: scenario.gripper.force_n,
+            close_time_s: scenario.gripper.close_time_s,
+            max_joint_speed: scenario.arms.max_joint_speed,
+            home,
+            max_speed: scenario.uav.max_speed,
+            max_accel: scenario.uav.max_accel,
+            gust_sigma: scenario.uav.gust_accel,
+            gust_tau: scenario.uav.gust_tau_s,
+            pose_sigma: scenario.uav.pose_sigma_m,
+            p: home.coords,
+            v: Vector3::zeros(),
+            yaw: 0.0,
+            yaw_ref: 0.0,
+            gust: Vector3::zeros(),
+            cmd: UavCommand::Idle,
+            hold_point: home,
+            landed: true,
+            hover: Hover {
+                position: Point3::origin(),
+                yaw: 0.0,
+                amplitude_m: scenario.uav.oscillation_m,
+                frequency_hz: scenario.uav.oscillation_hz,
+            },
+            rng_gust: stream(seed, GUST_STREAM, 0),
+            seed,
+            tick: 0,
+            limits: [
+                platform.arms[0].limits(false),
+                platform.arms[1].limits(false),
+            ],
+            q_cmd: q.clone(),
+            q,
+            frames,
+            closing: [false; 2],
+            progress: [0.0; 2],
+            held: None,
+            verdict: None,
+            motion: object_motion(scenario, seed),
+            center_in_object,
+            body_from_camera: body_from_camera(scenario.camera.pitch_deg),
+            intrinsics: Intrinsics::d435(),
+            camera_period: 1.0 / scenario.camera.rate_hz,
+            next_frame: 0.0,
+            frame_index: 0,
+            vision: scenario.vision.clone(),
+            min_range: scenario.camera.min_range_m,
+            max_range: scenario.camera.max_range_m,
+            rng_vision: stream(seed, VISION_STREAM, 0),
+        }
+    }
+
+    /// Height of the oscillation envelope: none on the ground, full from
+    /// 0.5 m above home.
+    fn airborne_share(&self) -> f64 {
+        if self.landed {
+            0.0
+        } else {
+            ((self.p.z - self.home.z) / 0.5).clamp(0.0, 1.0)
+        }
+    }
+
+    fn oscillation(&self, t: f64) -> Isometry3<f64> {
+        let share = self.airborne_share();
+        if share == 0.0 || self.hover.amplitude_m == 0.0 {
+            return Isometry3::identity();
+        }
+        let h = Hover {
+            amplitude_m: self.hover.amplitude_m * share,
+            ..self.hover
+        };
+        h.world_from_body(t)
+    }
+
+    /// True `world_from_body`.
+    pub fn world_from_body(&self) -> Isometry3<f64> {
+        self.rigid_at(self.t) * self.oscillation(self.t)
+    }
+
+    fn rigid_at(&self, _t: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::from(self.p),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw),
+        )
+    }
+
+    /// True `world_from_tool` of `arm`.
+    pub fn world_from_tool(&self, arm: usize) -> Isometry3<f64> {
+        self.world_from_body()
+            * self.platform.body_from_base[arm]
+            * self.frames[arm].base_from_tool()
+    }
+
+    /// True `world_from_object` (held by the left tool once grasped).
+    pub fn world_from_object(&self) -> Isometry3<f64> {
+        match &self.held {
+            Some(tool_from_object) => self.world_from_tool(0) * tool_from_object,
+            None => self.motion.world_from_object(self.t),
+        }
+    }
+
+    /// Link frames of `arm` at its measured joints.
+    pub fn frames(&self, arm: usize) -> &Frames {
+        &self.frames[arm]
+    }
+
+    /// The platform (arms and keep-out box).
+    pub fn platform(&self) -> &DualArm {
+        self.platform
+    }
+
+    /// The verdict of the last grasp closure, if any.
+    pub fn verdict(&self) -> Option<&GraspVerdict> {
+        self.verdict.as_ref()
+    }
+
+    /// The last UAV command received.
+    pub fn uav_command(&self) -> UavCommand {
+        self.cmd
+    }
+
+    /// Camera intrinsics.
+    pub fn intrinsics(&self) -> &Intrinsics {
+        &self.intrinsics
+    }
+
+    /// Cast both jaw lines at the object's true pose (the rule in the
+    /// module doc).
+    pub fn grasp_verdict(&self) -> GraspVerdict {
+        let world_from_object = self.motion.world_from_object(self.t);
+        let object_from_world = world_from_object.inverse();
+        let half = self.gripper.max_opening / 2.0;
+        let cos_cone = (1.0 / (1.0 + self.gripper.mu * self.gripper.mu)).sqrt();
+        let mut contacts = Vec::with_capacity(4);
+        for arm in 0..2 {
+            let object_from_tool = object_from_world * self.world_from_tool(arm);
+            let o = Point3::from(object_from_tool.translation.vector);
+            let x = object_from_tool.rotation * Vector3::x();
+            let a0 = o - x * half;
+            let b0 = o + x * half;
+            let (Some((ta, na)), Some((tb, nb))) = (
+                self.shape.first_hit(&a0, &x, half),
+                self.shape.first_hit(&b0, &-x, half),
+            ) else {
+                return GraspVerdict::Slips(format!(
+                    "{} jaws close on nothing",
+                    if arm == 0 { "left" } else { "right" }
+                ));
+            };
+            let pa = a0 + x * ta;
+            let pb = b0 - x * tb;
+            let width = (pb - pa).norm();
+            let (na_in, nb_in) = (-na, -nb);
+            if width < self.gripper.min_opening {
+                return GraspVerdict::Slips(format!("arm {arm}: width {width:.4} m too small"));
+            }
+            if na_in.dot(&x) < cos_cone || nb_in.dot(&-x) < cos_cone {
+                return GraspVerdict::Slips(format!(
+                    "arm {arm}: a contact normal is outside the friction cone"
+                ));
+            }
+            contacts.push(ContactPoint {
+                point: pa.coords,
+                normal_in: na_in,
+            });
+            contacts.push(ContactPoint {
+                point: pb.coords,
+                normal_in: nb_in,
+            });
+        }
+        let gravity_in_object = object_from_world.rotation * Vector3::new(0.0, 0.0, -1.0);
+        let q = quality::evaluate(&contacts, &self.contact_model, &gravity_in_object);
+        if !q.force_closure || q.gravity_margin <= 0.0 {
+            return GraspVerdict::Slips("the four contacts are not in force closure".into());
+        }
+        let need = self.mass_kg * G / q.gravity_margin;
+        if need > self.grip_force_n {
+            return GraspVerdict::Slips(format!(
+                "needs {need:.1} N of grip, the gripper has {:.1} N",
+                self.grip_force_n
+            ));
+        }
+        GraspVerdict::Holds { grip_force_n: need }
+    }
+
+    fn step_uav(&mut self, dt: f64) {
+        let (target, v_ff, descend) = match self.cmd {
+            UavCommand::Idle => {
+                if self.landed {
+                    return;
+                }
+                (self.hold_point, Vector3::zeros(), false)
+            }
+            UavCommand::TakeOff { height } => {
+                self.landed = false;
+                (
+                    Point3::new(self.home.x, self.home.y, self.home.z + height),
+                    Vector3::zeros(),
+                    false,
+                )
+            }
+            UavCommand::Goto { position, yaw } => {
+                self.yaw_ref = yaw;
+                (position, Vector3::zeros(), false)
+            }
+            UavCommand::Track {
+                position,
+                velocity,
+                yaw,
+            } => {
+                self.yaw_ref = yaw;
+                (position, velocity, false)
+            }
+            UavCommand::Hold => (self.hold_point, Vector3::zeros(), false),
+            UavCommand::Land => {
+                if self.landed {
+                    return;
+                }
+                (
+                    Point3::new(self.p.x, self.p.y, self.home.z),
+                    Vector3::zeros(),
+                    true,
+                )
+            }
+        };
+        let mut v_d = sat(1.2 * (target.coords - self.p), self.max_speed) + v_ff;
+        if descend {
+            v_d.z = v_d.z.max(-0.5);
+        }
+        let a = sat(4.0 * (v_d - self.v), self.max_accel);
+        // Ornstein-Uhlenbeck gusts.
+        if self.gust_sigma > 0.0 {
+            let k = (-dt / self.gust_tau).exp();
+            let s = self.gust_sigma * (1.0 - k * k).sqrt();
+            let n = Vector3::new(
+                self.rng_gust.normal(),
+                self.rng_gust.normal(),
+                self.rng_gust.normal(),
+            );
+            self.gust = self.gust * k + n * s;
+        }
+        self.v += (a + self.gust) * dt;
+        self.p += self.v * dt;
+        let dyaw = (self.yaw_ref - self.yaw).clamp(-1.0 * dt, 1.0 * dt);
+        self.yaw += dyaw;
+        if self.p.z <= self.home.z {
+            self.p.z = self.home.z;
+            self.v.z = self.v.z.max(0.0);
+            if descend && self.v.norm() < 0.2 {
+                self.landed = true;
+                self.v = Vector3::zeros();
+                self.gust = Vector3::zeros();
+            }
+        }
+    }
+
+    fn step_arms(&mut self, dt: f64) {
+        let cap = self.max_joint_speed * dt * (1.0 + 1e-9);
+        self.dt_servo_cap = cap;
+        for arm in 0..2 {
+            for (j, q) in self.q[arm].iter_mut().enumerate() {
+                let (lo, hi) = self.limits[arm][j];
+                let target = self.q_cmd[arm][j].clamp(lo, hi);
+                *q += (target - *q).clamp(-cap, cap);
+            }
+            self.platform.arms[arm].fk_into(&self.q[arm], &mut self.frames[arm]);
+        }
+        let both_were_closed = self.progress.iter().all(|&p| p >= 1.0);
+        for k in 0..2 {
+            let rate = dt / self.close_time_s;
+            self.progress[k] = if self.closing[k] {
+                (self.progress[k] + rate).min(1.0)
+            } else {
+                (self.progress[k] - rate).max(0.0)
+            };
+        }
+        let both_closed = self.progress.iter().all(|&p| p >= 1.0);
+        if both_closed && !both_were_closed && self.held.is_none() {
+            let v = self.grasp_verdict();
+            if matches!(v, GraspVerdict::Holds { .. }) {
+                let world_from_object = self.motion.world_from_object(self.t);
+                self.held = Some(self.world_from_tool(0).inverse() * world_from_object);
+            }
+            self.verdict = Some(v);
+        }
+        if !self.closing.iter().all(|&c| c) && self.held.is_some() {
+            // Opening drops the object where it is (it stays there).
+            let w = self.world_from_object();
+            self.held = None;
+            self.motion = ObjectMotion {
+                start: Point3::from(w.translation.vector),
+                yaw: w.rotation.euler_angles().2,
+                velocity: Vector3::zeros(),
+                yaw_rate: 0.0,
+                start_s: 0.0,
+                duration_s: 0.0,
+            };
+        }
+    }
+}
+
+impl UavBackend for SimWorld<'_> {
+    fn command_uav(&mut self, cmd: UavCommand) {
+        if matches!(cmd, UavCommand::Hold | UavCommand::Idle)
+            && !matches!(self.cmd, UavCommand::Hold | UavCommand::Idle)
+        {
+            self.hold_point = Point3::from(self.p);
+        }
+        self.cmd = cmd;
+    }
+
+    fn uav_telemetry(&self) -> UavTelemetry {
+        let w = self.world_from_body();
+        // Velocity of the oscillating body: central difference of the wobble.
+        let h = 1e-3;
+        let (a, b) = (self.oscillation(self.t - h), self.oscillation(self.t + h));
+        let rz = UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw);
+        let dv = rz * (b.translation.vector - a.translation.vector) / (2.0 * h);
+        let dw = rz * ((b.rotation * a.rotation.inverse()).scaled_axis() / (2.0 * h));
+        let mut est = w;
+        if self.pose_sigma > 0.0 {
+            // Deterministic per tick: one noise stream per control tick.
+            let mut r = stream(self.seed ^ TELEMETRY_STREAM, self.tick, 1);
+            let n = Vector3::new(r.normal(), r.normal(), r.normal()) * self.pose_sigma;
+            est.translation.vector += n;
+        }
+        UavTelemetry {
+            world_from_body: est,
+            velocity: self.v + dv,
+            angular_velocity: dw,
+            landed: self.landed,
+        }
+    }
+}
+
+impl ArmBackend for SimWorld<'_> {
+    fn command_joints(&mut self, arm: usize, q: &[f64]) {
+        self.q_cmd[arm].copy_from_slice(q);
+    }
+
+    fn joints(&self, arm: usize) -> &[f64] {
+        &self.q[arm]
+    }
+
+    fn command_gripper(&mut self, arm: usize, close: bool) {
+        self.closing[arm] = close;
+    }
+
+    fn gripper_closed(&self, arm: usize) -> bool {
+        self.progress[arm] >= 1.0
+    }
+
+    fn holding_object(&self) -> bool {
+        self.held.is_some()
+    }
+
+    fn slip_reason(&self) -> Option<String> {
+        match &self.verdict {
+            Some(GraspVerdict::Slips(why)) => Some(why.clone()),
+            _ => None,
+        }
+    }
+}
+
+impl VisionSource for SimWorld<'_> {
+    fn poll_observation(&mut self) -> Option<Observation> {
+        if self.t + 1e-9 < self.next_frame {
+            return None;
+        }
+        self.next_frame += self.camera_period;
+        self.frame_index += 1;
+        let t = self.t;
+        let world_from_camera = self.world_from_body() * self.body_from_camera;
+        let camera_from_object = world_from_camera.inverse() * self.world_from_object();
+        let c = camera_from_object * self.center_in_object;
+        let range = c.coords.norm();
+        let s = &self.vision;
+        let sp = s.position_sigma_m + range * s.position_sigma_per_m;
+        let sr = s.rotation_sigma_deg.to_radians().max(1e-4);
+        let mut cov = Matrix6::zeros();
+        for k in 0..3 {
+            cov[(k, k)] = sp.max(1e-4).powi(2);
+            cov[(3 + k, 3 + k)] = sr * sr;
+        }
+        let r = &mut self.rng_vision;
+        let visible = c.z >= self.min_range
+            && range <= self.max_range
+            && self
+                .intrinsics
+                .project(&c)
+                .is_some_and(|(u, v)| self.intrinsics.contains(u, v));
+        let (drop, outlier) = (r.uniform(), r.uniform());
+        let n = [
+            r.normal(),
+            r.normal(),
+            r.normal(),
+            r.normal(),
+            r.normal(),
+            r.normal(),
+        ];
+        if !visible || drop < s.drop_rate {
+            return Some(Observation {
+                t,
+                camera_from_object: None,
+                covariance: cov,
+            });
+        }
+        let (dp, dr) = if outlier < s.outlier_rate {
+            (
+                Vector3::new(n[0], n[1], n[2]).normalize() * 0.05,
+                Vector3::new(n[3], n[4], n[5]).normalize() * 20f64.to_radians(),
+            )
+        } else {
+            (
+                Vector3::new(n[0], n[1], n[2]) * sp,
+                Vector3::new(n[3], n[4], n[5]) * sr,
+            )
+        };
+        let est = Isometry3::from_parts(
+            Translation3::from(camera_from_object.translation.vector + dp),
+            UnitQuaternion::from_scaled_axis(dr) * camera_from_object.rotation,
+        );
+        Some(Observation {
+            t,
+            camera_from_object: Some(est),
+            covariance: cov,
+        })
+    }
+
+    fn body_from_camera(&self) -> Isometry3<f64> {
+        self.body_from_camera
+    }
+}
+
+impl Clock for SimWorld<'_> {
+    fn now(&self) -> f64 {
+        self.t
+    }
+
+    fn advance(&mut self, dt: f64) {
+        self.step_uav(dt);
+        self.step_arms(dt);
+        self.t += dt;
+        self.tick += 1;
+    }
+}
+
+/// What a simulated flight needs besides the seed.
+#[derive(Clone, Copy)]
+pub struct Flight<'a> {
+    /// The scenario.
+    pub scenario: &'a Scenario,
+    /// The planner (platform, gripper, options).
+    pub planner: &'a crate::planner::Planner,
+    /// The object (shape, candidates, contact model).
+    pub object: &'a crate::planner::ObjectModel,
+}
+
+impl<'a> Flight<'a> {
+    /// The world of this flight for `seed` (vision aims at the centre of mass).
+    pub fn world(&self, seed: u64) -> SimWorld<'a> {
+        SimWorld::new(
+            self.scenario,
+            seed,
+            &self.planner.platform,
+            &self.planner.gripper,
+            &self.object.shape,
+            self.object.contact_model,
+            Point3::from(self.object.contact_model.center),
+        )
+    }
+
+    /// The mission of this flight, everything Idle.
+    pub fn mission(&self) -> crate::mission::Mission<'a> {
+        crate::mission::Mission::new(
+            crate::mission::MissionParams::from_scenario(self.scenario),
+            self.planner,
+            self.object,
+        )
+    }
+
+    /// Fly once with `seed`; `observe` sees the mission and the world after
+    /// every tick.
+    pub fn fly(
+        &self,
+        seed: u64,
+        observe: impl FnMut(&crate::mission::Mission<'_>, &SimWorld<'_>),
+    ) -> crate::mission::MissionReport {
+        let mut world = self.world(seed);
+        let mut m = self.mission();
+        crate::mission::run(&mut m, &mut world, observe)
+    }
+}
