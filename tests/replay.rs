@@ -351,7 +351,9 @@ mod pose_replay {
                 "/camera/color/image_raw",
             ),
             (vec!["/nonexistent.mcap", "--mesh", m], "nonexistent"),
-            (vec![b, "--mesh", m, "--model", "x.onnx"], "detector"),
+            (vec![b, "--mesh", m, "--model", "x.onnx"], "x.onnx"),
+            (vec![b, "--mesh", m, "--class", "cup"], "--model"),
+            (vec![b, "--mesh", m, "--symmetry-axis", "0,0"], "--symmetry-axis"),
             (vec![b, "--mesh", m, "--topics", "bogus=/x"], "unknown key"),
             // Wrong encoding: the colour stream read as depth.
             (

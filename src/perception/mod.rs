@@ -4,10 +4,10 @@
 //! ([`cloud`]), the object's model cloud and its camera-visible part
 //! ([`model`]), point-to-plane ICP with the paper's three correspondence
 //! gates ([`icp`]) and its closest-point grid ([`nn_grid`]), the
-//! constant-velocity pose filter on SE(3) ([`ekf`]), and the PLY
+//! constant-velocity pose filter on SE(3) ([`ekf`]), the per-frame loop
+//! that ties them into one object's track ([`tracker`]), and the PLY
 //! point-cloud file boundary ([`cloud_io`], the only file here that
-//! touches the file system). Does not own: the CNN detector (a later
-//! `perception::detector`), recordings, or anything about grasps.
+//! touches the file system). Does not own: the CNN detector (`detector`), recordings, or anything about grasps.
 //!
 //! Frames: clouds made from images are in the camera optical frame (z
 //! forward, x right, y down); poses are `Isometry3<f64>` named `a_from_b`
@@ -19,3 +19,4 @@ pub mod ekf;
 pub mod icp;
 pub mod model;
 pub mod nn_grid;
+pub mod tracker;

@@ -1,12 +1,13 @@
 //! `aerograsp pose-replay`: the paper's perception pipeline on a recording,
 //! scored against the bag's motion capture.
 //!
-//! Per camera frame: region = projection of the model's bounding box at the
-//! filter's predicted `camera_from_object` (first frame, and after Lost:
-//! the motion-capture truth with `--init-from-mocap`, the default; the
-//! detector, `--model`, is not wired in yet); crop depth (+RGB), build the
-//! cloud, voxel it, ICP of the scene onto the model part visible at the
-//! prediction, EKF update, estimate. Ground truth: `camera_from_object =
+//! Per camera frame the bag's depth and colour images go through
+//! `perception::tracker::Tracker::step` (the pipeline lives in the
+//! library): region = the detector's best box with `--model`, else the
+//! projection of the model's bounding box at the filter's predicted
+//! `camera_from_object` (first frame, and after Lost: seeded from the
+//! motion-capture truth with `--init-from-mocap`, the default). This file
+//! reads the bag, runs the detector, scores and writes. Ground truth: `camera_from_object =
 //! (world_from_body * body_from_camera)^-1 * world_from_object`, with both
 //! mocap streams interpolated to the camera stamp (linear + SLERP,
 //! `report::interpolate`); a frame whose neighbouring mocap samples are
@@ -16,15 +17,13 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use aerograsp::detector::{Detector, LoadOptions, OnnxDetector};
 use aerograsp::mesh::{self, Units};
-use aerograsp::perception::cloud::{
-    depth_to_cloud, voxel_downsample, CameraInfo, Crop, DepthImage, PixelBox,
+use aerograsp::perception::cloud::{CameraInfo, DepthImage, PixelBox};
+use aerograsp::perception::ekf::TrackState;
+use aerograsp::perception::tracker::{
+    Measurement, RegionSource, RgbdFrame, StageTimes, Tracker, TrackerParams,
 };
-use aerograsp::perception::ekf::{
-    invert_pose_covariance, EkfParams, PoseEkf, TrackState, UpdateOutcome,
-};
-use aerograsp::perception::icp::{register, IcpParams, IcpTarget};
-use aerograsp::perception::model::{sample_surface, visible_part};
 use aerograsp::recording::msgs::{
     CameraInfo as CameraInfoMsg, Header, Image, PointCloud2, PoseStamped, TfMessage, Transform,
     TransformStamped,
@@ -36,6 +35,7 @@ use anyhow::{bail, Context};
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde_json::json;
 
+use crate::detect::auto_backend;
 use crate::graspgen::UnitsArg;
 use crate::output::{print_json, progress_bar, warn};
 use crate::Outcome;
@@ -55,7 +55,8 @@ pub struct Args {
     #[arg(long, value_name = "KEY=TOPIC,...")]
     topics: Option<String>,
     /// Seed the first frame (and re-acquisition after Lost) from the
-    /// motion-capture truth. On by default (the detector is not wired in).
+    /// motion-capture truth. On by default; off, a track starts from the
+    /// detector's box (`--model`) or the last estimate.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
     init_from_mocap: bool,
     /// Largest motion-capture gap (s) bridged by interpolation.
@@ -72,9 +73,20 @@ pub struct Args {
     /// x-z top view and z-y side view; figure 13a) here. No text.
     #[arg(long, value_name = "DIR")]
     plot: Option<PathBuf>,
-    /// Detector model (not available yet: the detector lands separately).
+    /// Detector model: its best box (of `--class`) is the region; when it
+    /// finds none, the projected predicted pose's box is (tract backend, or
+    /// ort when ORT_DYLIB_PATH names an ONNX Runtime library).
     #[arg(long, value_name = "M.onnx")]
     model: Option<PathBuf>,
+    /// The detector class that is the object: a name from the model's
+    /// class list or an index (default: the best box of any class).
+    #[arg(long, value_name = "NAME|ID")]
+    class: Option<String>,
+    /// The object's axis of rotational symmetry (object frame): also report
+    /// the angle between true and estimated axis, the rotation error a
+    /// turn about that axis cannot hide (the plain rotation RMSE stays).
+    #[arg(long, value_name = "X,Y,Z")]
+    symmetry_axis: Option<String>,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -168,71 +180,63 @@ fn camera_of(bag: &Bag, topic: &str) -> anyhow::Result<CameraInfo> {
     Ok(c)
 }
 
-/// Pixel box of the model's bounding-box corners at `camera_from_object`,
-/// and the depth range they span; `None` when a corner is behind the camera
-/// or the box misses the image.
-fn region(
-    corners: &[Vector3<f64>; 8],
-    cam: &CameraInfo,
-    camera_from_object: &Isometry3<f64>,
-) -> Option<(PixelBox, f64, f64)> {
-    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    let (mut z0, mut z1) = (f64::MAX, f64::MIN);
-    for c in corners {
-        let p = camera_from_object * Point3::from(*c);
-        let (u, v) = cam.project(&p.coords)?;
-        u0 = u0.min(u);
-        u1 = u1.max(u);
-        v0 = v0.min(v);
-        v1 = v1.max(v);
-        z0 = z0.min(p.z);
-        z1 = z1.max(p.z);
-    }
-    let (w, h) = (cam.width as f64 - 1.0, cam.height as f64 - 1.0);
-    if u1 < 0.0 || v1 < 0.0 || u0 > w || v0 > h {
-        return None;
-    }
-    Some((
-        PixelBox {
-            u_min: u0.max(0.0),
-            v_min: v0.max(0.0),
-            u_max: u1.min(w),
-            v_max: v1.min(h),
-        },
-        z0,
-        z1,
-    ))
-}
-
-/// Standard deviation added to each ICP translation component (m).
-const FLOOR_T: f64 = 0.003;
-/// Standard deviation added to each ICP rotation component (rad, 2 degrees).
-const FLOOR_R: f64 = 0.035;
-
-/// Smallest fraction of crop points with a model point within the final
-/// gate for an ICP result to be passed to the filter.
-const MIN_FITNESS: f64 = 0.2;
-
+/// Per-frame seconds outside the tracker.
 #[derive(Default)]
 struct Times {
     decode: f64,
-    cloud: f64,
-    model: f64,
-    icp: f64,
-    filter: f64,
+    detect: f64,
+    stages: StageTimes,
+}
+
+/// The `--class` of the detector: an index into its class names.
+fn class_index(det: &OnnxDetector, class: Option<&str>) -> anyhow::Result<Option<usize>> {
+    let Some(c) = class else { return Ok(None) };
+    let names = det.class_names();
+    if let Ok(id) = c.trim().parse::<usize>() {
+        if names.is_empty() || id < names.len() {
+            return Ok(Some(id));
+        }
+        bail!(
+            "--class {id}: {} has {} classes (0..{})",
+            det.path().display(),
+            names.len(),
+            names.len().saturating_sub(1)
+        );
+    }
+    match names.iter().position(|n| n.eq_ignore_ascii_case(c.trim())) {
+        Some(i) => Ok(Some(i)),
+        None => bail!(
+            "--class {c:?}: not a class of {} (a name from its class list, or an index)",
+            det.path().display()
+        ),
+    }
 }
 
 pub fn run(a: Args) -> anyhow::Result<Outcome> {
-    if a.model.is_some() {
-        bail!("--model: the detector is not available in this build yet; leave it out (regions come from the predicted pose)");
-    }
     if !(a.max_gap.is_finite() && a.max_gap > 0.0) {
         bail!(
             "--max-gap {}: must be a positive number of seconds",
             a.max_gap
         );
     }
+    if a.class.is_some() && a.model.is_none() {
+        bail!("--class: needs --model (the detector whose class it names)");
+    }
     let tp = parse_topics(a.topics.as_deref())?;
+    let mut detector = match &a.model {
+        Some(p) => {
+            let opts = LoadOptions {
+                backend: auto_backend(None),
+                ..LoadOptions::default()
+            };
+            Some(OnnxDetector::load(p, &opts)?)
+        }
+        None => None,
+    };
+    let class = match &detector {
+        Some(d) => class_index(d, a.class.as_deref())?,
+        None => None,
+    };
     let bag = Bag::open(&a.bag)?;
     if let Some(w) = bag.warning() {
         warn(w);
@@ -245,38 +249,20 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     for w in &rep.warnings {
         warn(&format!("{}: {w}", a.mesh.display()));
     }
-    let model = sample_surface(&m, 4000, 1, |_| [0.5, 0.5, 0.5])
+    let mut tracker = Tracker::from_mesh(&m, cam.clone(), TrackerParams::default())
         .with_context(|| format!("{}", a.mesh.display()))?;
-    let add_model: Vec<Point3<f64>> = model
+    let add_model: Vec<Point3<f64>> = tracker
+        .model()
         .cloud
         .points
         .iter()
         .step_by(8) // 500 points: ADD-S and the --out cloud
         .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
         .collect();
-    let (mut lo, mut hi) = (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN));
-    for p in &model.cloud.points {
-        let v = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-        lo = lo.inf(&v);
-        hi = hi.sup(&v);
-    }
-    let corners: [Vector3<f64>; 8] = std::array::from_fn(|k| {
-        Vector3::new(
-            if k & 1 == 0 { lo.x } else { hi.x },
-            if k & 2 == 0 { lo.y } else { hi.y },
-            if k & 4 == 0 { lo.z } else { hi.z },
-        )
-    });
     let truth_at = |t: f64| -> Option<Isometry3<f64>> {
         let wo = report::interpolate(&object_mocap, t, a.max_gap)?;
         let wb = report::interpolate(&uav_mocap, t, a.max_gap)?;
         Some((wb * body_from_camera).inverse() * wo)
-    };
-    let params = IcpParams {
-        max_distance: 0.04,
-        min_distance: 0.004,
-        distance_shrink: 0.7,
-        ..IcpParams::default()
     };
     let depth_n = bag
         .topics()
@@ -296,24 +282,17 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         None => None,
     };
     let pb = progress_bar(depth_n as u64, "replaying");
-    // The default linear densities; slower angular ones (the ICP jitter
-    // in rotation must not pass as angular velocity).
-    let mut ekf = PoseEkf::new(EkfParams {
-        accel_psd: 0.5,
-        angular_accel_psd: 0.2,
-        initial_velocity_sigma: 0.5,
-        initial_angular_velocity_sigma: 0.3,
-        ..EkfParams::default()
-    });
     let mut times = Times::default();
     let (mut frames, mut tracked, mut no_truth, mut rejected, mut no_region) = (0, 0, 0, 0, 0);
     let (mut lost_episodes, mut reacquired) = (0usize, 0usize);
-    let mut prev_state = TrackState::Uninitialised;
-    let mut last_estimate: Option<Isometry3<f64>> = None;
+    let (mut det_box, mut det_fallback) = (0usize, 0usize);
     let (mut ex, mut ey, mut ez, mut ep, mut er, mut eadd) =
         (vec![], vec![], vec![], vec![], vec![], vec![]);
+    let (mut er_sym, mut ep_after_reacq) = (vec![], vec![]);
+    let symmetry_axis = a.symmetry_axis.as_deref().map(parse_axis).transpose()?;
     let (mut est_tum, mut truth_tum) = (vec![], vec![]);
     let mut ep_tracking = vec![];
+    let mut since_reacq: Option<usize> = None;
     for d in depths {
         let t0 = Instant::now();
         let d = d?;
@@ -339,102 +318,70 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         frames += 1;
         times.decode += t0.elapsed().as_secs_f64();
         let truth = truth_at(t);
-        // The seed: the filter's prediction, or the truth / last estimate.
-        let tracking = matches!(ekf.state(), TrackState::Tracking | TrackState::Coasting);
-        let seed = if tracking {
-            let mut f = ekf.clone();
-            f.predict(t)?;
-            Some(f.pose()?)
-        } else if a.init_from_mocap {
-            truth
-        } else {
-            last_estimate
-        };
-        let mut measured = None;
-        if let Some(seed) = seed {
-            let t1 = Instant::now();
-            let cloud = region(&corners, &cam, &seed).and_then(|(b, z0, z1)| {
-                let crop = Crop {
-                    pixel_box: Some(b),
-                    margin: 0.15,
-                    depth_min: (z0 - 0.05).max(0.05),
-                    depth_max: z1 + 0.05,
-                };
-                let c = depth_to_cloud(
-                    DepthImage::Millimetres(&depth_mm),
-                    rgb.as_deref(),
-                    &cam,
-                    &crop,
-                )
-                .ok()?;
-                voxel_downsample(&c, 0.005).ok()
-            });
-            times.cloud += t1.elapsed().as_secs_f64();
-            match cloud {
-                Some(c) if c.len() >= 30 => {
-                    let t2 = Instant::now();
-                    let visible = visible_part(&model, &cam, &seed, 2.0 * model.spacing);
-                    let target = IcpTarget::new(visible).ok();
-                    times.model += t2.elapsed().as_secs_f64();
-                    let t3 = Instant::now();
-                    if let Some(target) = target {
-                        // Stereo depth noise grows with z^2: so does the
-                        // final correspondence gate (4 mm at 1 m).
-                        let z = seed.translation.vector.z.max(0.1);
-                        let p = IcpParams {
-                            min_distance: (params.min_distance * z * z).max(params.min_distance),
-                            max_distance: (params.max_distance * z * z).max(params.max_distance),
-                            ..params
-                        };
-                        let rr = register(&c, &target, &seed.inverse(), &p);
-                        if let Ok(r) = rr {
-                            if r.fitness >= MIN_FITNESS && r.inliers >= 30 {
-                                let (pose, mut cov) =
-                                    invert_pose_covariance(&r.target_from_source, &r.covariance);
-                                // The ICP covariance only sees the sensor
-                                // noise, not the model/bias error (mm): floor it.
-                                for k in 0..3 {
-                                    cov[(k, k)] += FLOOR_T * FLOOR_T;
-                                    cov[(k + 3, k + 3)] += FLOOR_R * FLOOR_R;
-                                }
-                                measured = Some((pose, cov));
-                            }
-                        }
-                    }
-                    times.icp += t3.elapsed().as_secs_f64();
-                }
-                _ => no_region += 1,
+        if a.init_from_mocap && tracker.needs_init() {
+            if let Some(g) = truth {
+                tracker.init(g);
             }
-        } else {
-            no_region += 1;
         }
-        let t4 = Instant::now();
-        match measured {
-            Some((pose, cov)) => match ekf.update(t, &pose, &cov) {
-                Ok(UpdateOutcome::Rejected { .. }) => rejected += 1,
-                Ok(_) => {}
-                Err(_) => rejected += 1,
-            },
-            None => ekf.predict(t)?,
+        // The detector's best box of the class, if one is asked for.
+        let mut hint = None;
+        if let (Some(det), Some(rgb)) = (detector.as_mut(), rgb.as_ref()) {
+            let t1 = Instant::now();
+            let img = image::RgbImage::from_raw(cam.width, cam.height, rgb.clone()).with_context(
+                || {
+                    format!(
+                        "{}: {} at {stamp_ns} ns: image size",
+                        a.bag.display(),
+                        tp.color
+                    )
+                },
+            )?;
+            let (dets, _) = det.detect(&img)?;
+            hint = dets
+                .iter()
+                .filter(|d| class.is_none_or(|c| d.class_id == c))
+                .max_by(|x, y| x.score.total_cmp(&y.score))
+                .map(|d| PixelBox {
+                    u_min: d.bbox[0] as f64,
+                    v_min: d.bbox[1] as f64,
+                    u_max: d.bbox[2] as f64,
+                    v_max: d.bbox[3] as f64,
+                });
+            times.detect += t1.elapsed().as_secs_f64();
         }
-        times.filter += t4.elapsed().as_secs_f64();
-        let state = ekf.state();
-        if state == TrackState::Lost && prev_state != TrackState::Lost {
+        let frame = RgbdFrame {
+            t,
+            depth: DepthImage::Millimetres(&depth_mm),
+            rgb: rgb.as_deref(),
+        };
+        let out = tracker
+            .step(&frame, hint)
+            .with_context(|| format!("{}: frame at {stamp_ns} ns", a.bag.display()))?;
+        times.stages.add(&out.times);
+        if detector.is_some() {
+            match out.region_source {
+                RegionSource::Hint => det_box += 1,
+                _ => det_fallback += 1,
+            }
+        }
+        match out.measurement {
+            Measurement::NoRegion => no_region += 1,
+            Measurement::Rejected { .. } => rejected += 1,
+            _ => {}
+        }
+        let state = out.state;
+        if out.became_lost {
             lost_episodes += 1;
         }
-        if state == TrackState::Tracking && prev_state == TrackState::Lost {
+        if out.reacquired {
             reacquired += 1;
+            since_reacq = Some(0);
         }
-        prev_state = state;
         if state == TrackState::Tracking {
             tracked += 1;
         }
-        let estimate = match state {
-            TrackState::Tracking | TrackState::Coasting => ekf.pose().ok(),
-            _ => None,
-        };
+        let estimate = out.estimate;
         if let Some(e) = estimate {
-            last_estimate = Some(e);
             est_tum.push(TumPose { t, pose: e });
             if let Some((w, pose_t, tf_t, cloud_t)) = writer.as_mut() {
                 let header = Header::new(stamp_ns, topics::CAMERA);
@@ -479,13 +426,23 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                     if state == TrackState::Tracking {
                         ep_tracking.push(d.norm());
                     }
+                    // Settled after re-acquisition: from the 5th frame on.
+                    if since_reacq.is_some_and(|k| k >= 5) {
+                        ep_after_reacq.push(d.norm());
+                    }
                     er.push((g.rotation.inverse() * e.rotation).angle().to_degrees());
+                    if let Some(axis) = &symmetry_axis {
+                        er_sym.push(axis_error_deg(&g, &e, axis));
+                    }
                     if let Some(v) = report::add_s(&add_model, &g, &e) {
                         eadd.push(v);
                     }
                 }
             }
             None => no_truth += 1,
+        }
+        if let Some(k) = since_reacq.as_mut() {
+            *k += 1;
         }
         pb.inc(1);
     }
@@ -512,7 +469,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let rmse = |v: &[f64]| Stats::of(v).map(|s| s.rmse);
     let mean = |v: &[f64]| Stats::of(v).map(|s| s.mean);
     let per = |x: f64| x * 1e3 / frames as f64;
-    let ms_total = per(times.decode + times.cloud + times.model + times.icp + times.filter);
+    let st = &times.stages;
+    let ms_total = per(times.decode + st.total());
     let scored = ep.len();
     let rp = rmse(&ep);
     if a.json {
@@ -528,24 +486,37 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "lost_episodes": lost_episodes,
             "reacquisitions": reacquired,
             "init_from_mocap": a.init_from_mocap,
+            "detector": a.model.as_ref().map(|p| json!({
+                "model": p.display().to_string(),
+                "class": class,
+                "frames_with_box": det_box,
+                "frames_fallback": det_fallback,
+            })),
             "rmse_x": rmse(&ex),
             "rmse_y": rmse(&ey),
             "rmse_z": rmse(&ez),
             "rmse_position": rp,
             "rmse_position_tracking": rmse(&ep_tracking),
+            "rmse_position_after_reacquisition": rmse(&ep_after_reacq),
             "rmse_rotation_deg": rmse(&er),
+            "rmse_rotation_symmetric_deg": rmse(&er_sym),
             "add_s": mean(&eadd),
             "ms_per_frame": {
                 "decode": per(times.decode),
-                "cloud": per(times.cloud),
-                "model": per(times.model),
-                "icp": per(times.icp),
-                "filter": per(times.filter),
+                "region": per(st.region),
+                "cloud": per(st.cloud),
+                "model": per(st.model),
+                "icp": per(st.icp),
+                "filter": per(st.filter),
                 "total": ms_total,
+                "detector": per(times.detect),
             },
         }))?;
     } else {
         println!("frames     {frames} ({tracked} tracked, {scored} scored, {lost_episodes} lost episodes, {reacquired} re-acquired)");
+        if detector.is_some() {
+            println!("detector   {det_box} frames with a box, {det_fallback} on the projected box");
+        }
         let mm = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.2} mm", x * 1e3));
         println!(
             "rmse       x {}  y {}  z {}  position {}",
@@ -554,22 +525,61 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             mm(rmse(&ez)),
             mm(rp)
         );
+        let deg = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.3}"));
         println!(
             "rotation   {} deg rmse, ADD-S {}",
-            rmse(&er).map_or("-".into(), |x| format!("{x:.3}")),
+            deg(rmse(&er)),
             mm(mean(&eadd))
         );
+        if symmetry_axis.is_some() {
+            println!(
+                "symmetric  {} deg rmse of the symmetry axis",
+                deg(rmse(&er_sym))
+            );
+        }
         println!(
-            "ms/frame   decode {:.2} cloud {:.2} model {:.2} icp {:.2} filter {:.2} total {:.2}",
+            "ms/frame   decode {:.2} region {:.2} cloud {:.2} model {:.2} icp {:.2} filter {:.2} total {:.2}",
             per(times.decode),
-            per(times.cloud),
-            per(times.model),
-            per(times.icp),
-            per(times.filter),
+            per(st.region),
+            per(st.cloud),
+            per(st.model),
+            per(st.icp),
+            per(st.filter),
             ms_total
         );
+        if detector.is_some() {
+            println!(
+                "detector   {:.2} ms/frame (not in the total)",
+                per(times.detect)
+            );
+        }
     }
     Ok(Outcome::Success)
+}
+
+/// `--symmetry-axis X,Y,Z` (object frame), normalised.
+fn parse_axis(s: &str) -> anyhow::Result<Vector3<f64>> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--symmetry-axis {s:?}: expected X,Y,Z"))?;
+    let axis = match v.as_slice() {
+        [x, y, z] => Vector3::new(*x, *y, *z),
+        _ => bail!("--symmetry-axis {s:?}: expected three numbers X,Y,Z"),
+    };
+    axis.try_normalize(1e-12)
+        .filter(|a| a.iter().all(|x| x.is_finite()))
+        .ok_or_else(|| anyhow::anyhow!("--symmetry-axis {s:?}: not a direction"))
+}
+
+/// The angle (degrees) between the symmetry axis as the truth and as the
+/// estimate turn it: the rotation error that a rotationally symmetric
+/// object leaves observable (a turn about the axis itself is not).
+fn axis_error_deg(truth: &Isometry3<f64>, est: &Isometry3<f64>, axis: &Vector3<f64>) -> f64 {
+    let a = truth.rotation * axis;
+    let b = est.rotation * axis;
+    a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees()
 }
 
 /// A series of 2-D points.

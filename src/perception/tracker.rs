@@ -1,0 +1,540 @@
+//! The per-frame object tracker of paper section 3: one RGB-D frame in, a
+//! filtered `camera_from_object` out.
+//!
+//! Owns the loop that ties the other rooms of `perception` together, for
+//! one object seen by one camera: pick the region (a box the caller gives,
+//! e.g. a detector's, or else the projection of the model's bounding box at
+//! the filter's predicted pose), crop depth and colour into a cloud
+//! ([`super::cloud`]), voxel it, take the model part visible at the seed
+//! ([`super::model`]), register the crop onto it seeded with the prediction
+//! ([`super::icp`]), and fuse the result in the pose filter
+//! ([`super::ekf`]); the track's Tracking / Coasting / Lost life, lost
+//! episodes and re-acquisitions; per-stage times.
+//!
+//! Does not own: where frames come from (a bag in `pose-replay`, the
+//! simulator's `sim::Scene::frame` in a mission), the detector (the caller
+//! runs it and passes its box), ground truth or scoring (`report`), or any
+//! file. Pure but for the clock it reads for the stage times.
+//!
+//! Frames: images and clouds are in the camera optical frame (z forward, x
+//! right, y down); the state is `camera_from_object`. A moving camera is
+//! seen as a moving object (the filter's constant-velocity model absorbs
+//! the UAV's sway).
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3};
+
+use super::cloud::{depth_to_cloud, voxel_downsample, CameraInfo, Crop, DepthImage, PixelBox};
+use super::ekf::{invert_pose_covariance, EkfError, EkfParams, PoseEkf, TrackState, UpdateOutcome};
+use super::icp::{register, IcpParams, IcpTarget};
+use super::model::{sample_surface, visible_part, ModelCloud, ModelError};
+use crate::mesh::Mesh;
+
+/// Why the tracker refused a frame or could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrackerError {
+    /// The object model could not be sampled from the mesh.
+    #[error("object model: {0}")]
+    Model(#[from] ModelError),
+    /// An image buffer does not match the camera's size.
+    #[error("{what} has {got} elements, expected {expected} for the {width}x{height} camera")]
+    ImageSize {
+        /// Which buffer (`depth` or `rgb`).
+        what: &'static str,
+        /// Elements given.
+        got: usize,
+        /// Elements expected.
+        expected: usize,
+        /// Camera width, pixels.
+        width: u32,
+        /// Camera height, pixels.
+        height: u32,
+    },
+    /// A frame stamp that is not finite or earlier than the last one.
+    #[error("frame time: {0}")]
+    Time(#[from] EkfError),
+}
+
+/// Tracker settings; `Default` holds the values measured in BENCHMARKS.md.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerParams {
+    /// ICP settings at 1 m; the distance gates grow with `z^2` (stereo depth
+    /// noise does), never below these.
+    pub icp: IcpParams,
+    /// The pose filter.
+    pub ekf: EkfParams,
+    /// Voxel size of the crop, metres.
+    pub voxel_m: f64,
+    /// Margin of the crop box, fraction of its size per side.
+    pub crop_margin: f64,
+    /// Depth kept in front of and behind the model's box at the seed, metres.
+    pub depth_slack_m: f64,
+    /// Fewest crop points (after the voxel grid) worth registering.
+    pub min_points: usize,
+    /// Smallest ICP fitness (fraction of the crop within the final gate)
+    /// for a result to reach the filter.
+    pub min_fitness: f64,
+    /// Standard deviation added to each ICP translation component, metres:
+    /// the ICP covariance sees the sensor noise only, not the model error.
+    pub floor_translation_m: f64,
+    /// Standard deviation added to each ICP rotation component, radians.
+    pub floor_rotation_rad: f64,
+}
+
+impl Default for TrackerParams {
+    fn default() -> Self {
+        TrackerParams {
+            icp: IcpParams {
+                max_distance: 0.04,
+                min_distance: 0.004,
+                distance_shrink: 0.7,
+                ..IcpParams::default()
+            },
+            // The default linear densities; slower angular ones (the ICP
+            // jitter in rotation must not pass as angular velocity).
+            ekf: EkfParams {
+                accel_psd: 0.5,
+                angular_accel_psd: 0.2,
+                initial_velocity_sigma: 0.5,
+                initial_angular_velocity_sigma: 0.3,
+                ..EkfParams::default()
+            },
+            voxel_m: 0.005,
+            crop_margin: 0.15,
+            depth_slack_m: 0.05,
+            min_points: 30,
+            min_fitness: 0.2,
+            floor_translation_m: 0.003,
+            floor_rotation_rad: 0.035,
+        }
+    }
+}
+
+/// One camera frame as the tracker sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct RgbdFrame<'a> {
+    /// Time, seconds (any epoch; never decreasing from frame to frame).
+    pub t: f64,
+    /// Depth, registered to the colour image, the camera's size.
+    pub depth: DepthImage<'a>,
+    /// rgb8 rows top to bottom, the camera's size (`None`: no colour; the
+    /// colour gate then passes every pair).
+    pub rgb: Option<&'a [u8]>,
+}
+
+/// Where the frame's region came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum RegionSource {
+    /// The caller's box (a detector's).
+    Hint,
+    /// The model's box projected at the seed pose.
+    Projected,
+    /// No region: no seed and no box, or the seed's box misses the image.
+    None,
+}
+
+/// Seconds spent in each stage of one [`Tracker::step`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StageTimes {
+    /// Seed and region.
+    pub region: f64,
+    /// Depth to cloud, crop and voxel grid.
+    pub cloud: f64,
+    /// Visible model part and its search structure.
+    pub model: f64,
+    /// Registration.
+    pub icp: f64,
+    /// Filter prediction and update.
+    pub filter: f64,
+}
+
+impl StageTimes {
+    /// The sum of the stages.
+    pub fn total(&self) -> f64 {
+        self.region + self.cloud + self.model + self.icp + self.filter
+    }
+    /// Adds `o` stage by stage.
+    pub fn add(&mut self, o: &StageTimes) {
+        self.region += o.region;
+        self.cloud += o.cloud;
+        self.model += o.model;
+        self.icp += o.icp;
+        self.filter += o.filter;
+    }
+}
+
+/// What happened to the measurement of one frame.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub enum Measurement {
+    /// No region, or too few crop points: nothing to register.
+    NoRegion,
+    /// ICP ran but its fit was too poor to use (fitness, inliers).
+    PoorFit {
+        /// Fraction of the crop within the final gate.
+        fitness: f64,
+    },
+    /// The filter took it (initialised or accepted).
+    Used {
+        /// ICP fitness.
+        fitness: f64,
+    },
+    /// The filter's gate rejected it (or it was not a valid measurement).
+    Rejected {
+        /// ICP fitness.
+        fitness: f64,
+    },
+}
+
+/// The result of one [`Tracker::step`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackOutput {
+    /// The filtered `camera_from_object` while Tracking or Coasting.
+    pub estimate: Option<Isometry3<f64>>,
+    /// The track's state after this frame.
+    pub state: TrackState,
+    /// The region used and where it came from.
+    pub region: Option<PixelBox>,
+    /// See [`RegionSource`].
+    pub region_source: RegionSource,
+    /// What became of this frame's measurement.
+    pub measurement: Measurement,
+    /// This frame began a Lost episode.
+    pub became_lost: bool,
+    /// This frame re-acquired a Lost track.
+    pub reacquired: bool,
+    /// Per-stage seconds.
+    pub times: StageTimes,
+}
+
+/// The tracker of one object (see the module doc).
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    model: ModelCloud,
+    corners: [Vector3<f64>; 8],
+    camera: CameraInfo,
+    params: TrackerParams,
+    ekf: PoseEkf,
+    init: Option<Isometry3<f64>>,
+    last_estimate: Option<Isometry3<f64>>,
+    prev_state: TrackState,
+}
+
+/// Points sampled on the mesh for the model cloud by [`Tracker::from_mesh`].
+pub const MODEL_SAMPLES: usize = 4000;
+
+impl Tracker {
+    /// A tracker of `model` (object frame, with normals) seen by `camera`.
+    pub fn new(model: ModelCloud, camera: CameraInfo, params: TrackerParams) -> Tracker {
+        let (mut lo, mut hi) = (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN));
+        for p in &model.cloud.points {
+            let v = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            lo = lo.inf(&v);
+            hi = hi.sup(&v);
+        }
+        let corners = std::array::from_fn(|k| {
+            Vector3::new(
+                if k & 1 == 0 { lo.x } else { hi.x },
+                if k & 2 == 0 { lo.y } else { hi.y },
+                if k & 4 == 0 { lo.z } else { hi.z },
+            )
+        });
+        Tracker {
+            model,
+            corners,
+            camera,
+            ekf: PoseEkf::new(params.ekf),
+            params,
+            init: None,
+            last_estimate: None,
+            prev_state: TrackState::Uninitialised,
+        }
+    }
+
+    /// A tracker of `mesh` (metres): [`MODEL_SAMPLES`] area-uniform samples
+    /// (seed 1, grey), as `pose-replay` uses.
+    pub fn from_mesh(
+        mesh: &Mesh,
+        camera: CameraInfo,
+        params: TrackerParams,
+    ) -> Result<Tracker, TrackerError> {
+        let model = sample_surface(mesh, MODEL_SAMPLES, 1, |_| [0.5, 0.5, 0.5])?;
+        Ok(Tracker::new(model, camera, params))
+    }
+
+    /// The model cloud (object frame).
+    pub fn model(&self) -> &ModelCloud {
+        &self.model
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &CameraInfo {
+        &self.camera
+    }
+
+    /// The track's state.
+    pub fn state(&self) -> TrackState {
+        self.ekf.state()
+    }
+
+    /// Whether the next frame needs a seed from outside: the track is not
+    /// Tracking or Coasting, so the next step is seeded by the pose of
+    /// [`Tracker::init`], or else by the last estimate.
+    pub fn needs_init(&self) -> bool {
+        !matches!(
+            self.ekf.state(),
+            TrackState::Tracking | TrackState::Coasting
+        )
+    }
+
+    /// Seed the track at `camera_from_object` (a first guess: motion
+    /// capture, a mission's plan, a previous run). Used by the following
+    /// steps while the track is not Tracking or Coasting; the filter itself
+    /// starts from the first registration, not from this pose.
+    pub fn init(&mut self, camera_from_object: Isometry3<f64>) {
+        self.init = Some(camera_from_object);
+    }
+
+    /// The pixel box of the model's bounding box at `camera_from_object`
+    /// and the depth range it spans; `None` when a corner is behind the
+    /// camera or the box misses the image.
+    pub fn projected_box(
+        &self,
+        camera_from_object: &Isometry3<f64>,
+    ) -> Option<(PixelBox, f64, f64)> {
+        let cam = &self.camera;
+        let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        let (mut z0, mut z1) = (f64::MAX, f64::MIN);
+        for c in &self.corners {
+            let p = camera_from_object * Point3::from(*c);
+            let (u, v) = cam.project(&p.coords)?;
+            u0 = u0.min(u);
+            u1 = u1.max(u);
+            v0 = v0.min(v);
+            v1 = v1.max(v);
+            z0 = z0.min(p.z);
+            z1 = z1.max(p.z);
+        }
+        let (w, h) = (cam.width as f64 - 1.0, cam.height as f64 - 1.0);
+        if u1 < 0.0 || v1 < 0.0 || u0 > w || v0 > h {
+            return None;
+        }
+        Some((
+            PixelBox {
+                u_min: u0.max(0.0),
+                v_min: v0.max(0.0),
+                u_max: u1.min(w),
+                v_max: v1.min(h),
+            },
+            z0,
+            z1,
+        ))
+    }
+
+    fn check(&self, frame: &RgbdFrame) -> Result<(), TrackerError> {
+        let (w, h) = (self.camera.width, self.camera.height);
+        let n = w as usize * h as usize;
+        let got = match frame.depth {
+            DepthImage::Millimetres(d) => d.len(),
+            DepthImage::Metres(d) => d.len(),
+        };
+        let bad = |what, got, expected| TrackerError::ImageSize {
+            what,
+            got,
+            expected,
+            width: w,
+            height: h,
+        };
+        if got != n {
+            return Err(bad("depth", got, n));
+        }
+        if let Some(rgb) = frame.rgb {
+            if rgb.len() != 3 * n {
+                return Err(bad("rgb", rgb.len(), 3 * n));
+            }
+        }
+        if !frame.t.is_finite() {
+            return Err(TrackerError::Time(EkfError::TimeWentBack {
+                now: self.ekf.time(),
+                got: frame.t,
+            }));
+        }
+        Ok(())
+    }
+
+    /// A seed from the crop alone (a box and no pose): the model turned as
+    /// `rotation`, its box centre behind the crop's centroid by a quarter of
+    /// its depth extent.
+    fn seed_from_box(
+        &self,
+        frame: &RgbdFrame,
+        b: &PixelBox,
+        rotation: UnitQuaternion<f64>,
+    ) -> Option<Isometry3<f64>> {
+        let crop = Crop {
+            pixel_box: Some(*b),
+            margin: 0.0,
+            depth_min: 0.05,
+            depth_max: 10.0,
+        };
+        let c = depth_to_cloud(frame.depth, None, &self.camera, &crop).ok()?;
+        // The nearest surface in the box: median depth, then the points
+        // within the object's size of it.
+        let mut z: Vec<f32> = c.points.iter().map(|p| p[2]).collect();
+        let mid = z.len() / 2;
+        let (_, zm, _) = z.select_nth_unstable_by(mid, f32::total_cmp);
+        let zm = *zm as f64;
+        let size = (self.corners[7] - self.corners[0]).norm();
+        let near: Vec<Vector3<f64>> = c
+            .points
+            .iter()
+            .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+            .filter(|p| (p.z - zm).abs() < size)
+            .collect();
+        if near.is_empty() {
+            return None;
+        }
+        let centroid = near.iter().sum::<Vector3<f64>>() / near.len() as f64;
+        let centre = (self.corners[0] + self.corners[7]) / 2.0;
+        let behind = Vector3::new(
+            0.0,
+            0.0,
+            0.25 * (self.corners[7].z - self.corners[0].z).abs(),
+        );
+        let t = centroid + behind - rotation * centre;
+        Some(Isometry3::from_parts(Translation3::from(t), rotation))
+    }
+
+    /// Track one frame. `region_hint` is a box in image pixels that holds
+    /// the object (a detector's); without it the region is the model's box
+    /// projected at the seed (the filter's prediction while Tracking or
+    /// Coasting, else the [`Tracker::init`] pose or the last estimate).
+    pub fn step(
+        &mut self,
+        frame: &RgbdFrame,
+        region_hint: Option<PixelBox>,
+    ) -> Result<TrackOutput, TrackerError> {
+        self.check(frame)?;
+        let t = frame.t;
+        if self.ekf.state() != TrackState::Uninitialised && t < self.ekf.time() {
+            return Err(TrackerError::Time(EkfError::TimeWentBack {
+                now: self.ekf.time(),
+                got: t,
+            }));
+        }
+        let mut times = StageTimes::default();
+        let p = &self.params;
+        let t0 = Instant::now();
+        let tracking = !self.needs_init();
+        let mut seed = if tracking {
+            let mut f = self.ekf.clone();
+            f.predict(t)?;
+            f.pose().ok()
+        } else {
+            self.init.or(self.last_estimate)
+        };
+        if seed.is_none() {
+            if let Some(b) = &region_hint {
+                let r = self
+                    .last_estimate
+                    .map_or(UnitQuaternion::identity(), |e| e.rotation);
+                seed = self.seed_from_box(frame, b, r);
+            }
+        }
+        let region = seed.and_then(|s| {
+            let (b, z0, z1) = self.projected_box(&s)?;
+            Some((region_hint.unwrap_or(b), z0, z1))
+        });
+        times.region = t0.elapsed().as_secs_f64();
+        let region_source = match (&region, &region_hint) {
+            (None, _) => RegionSource::None,
+            (Some(_), Some(_)) => RegionSource::Hint,
+            (Some(_), None) => RegionSource::Projected,
+        };
+        let mut measurement = Measurement::NoRegion;
+        let mut measured: Option<(Isometry3<f64>, Matrix6<f64>)> = None;
+        if let (Some(seed), Some((b, z0, z1))) = (seed, region) {
+            let t1 = Instant::now();
+            let crop = Crop {
+                pixel_box: Some(b),
+                margin: p.crop_margin,
+                depth_min: (z0 - p.depth_slack_m).max(0.05),
+                depth_max: z1 + p.depth_slack_m,
+            };
+            let cloud = depth_to_cloud(frame.depth, frame.rgb, &self.camera, &crop)
+                .ok()
+                .and_then(|c| voxel_downsample(&c, p.voxel_m).ok());
+            times.cloud = t1.elapsed().as_secs_f64();
+            if let Some(c) = cloud.filter(|c| c.len() >= p.min_points) {
+                let t2 = Instant::now();
+                let visible =
+                    visible_part(&self.model, &self.camera, &seed, 2.0 * self.model.spacing);
+                let target = IcpTarget::new(visible).ok();
+                times.model = t2.elapsed().as_secs_f64();
+                let t3 = Instant::now();
+                if let Some(target) = target {
+                    // Stereo depth noise grows with z^2: so do the gates
+                    // (4 mm final gate at 1 m).
+                    let z = seed.translation.vector.z.max(0.1);
+                    let icp = IcpParams {
+                        min_distance: (p.icp.min_distance * z * z).max(p.icp.min_distance),
+                        max_distance: (p.icp.max_distance * z * z).max(p.icp.max_distance),
+                        ..p.icp
+                    };
+                    if let Ok(r) = register(&c, &target, &seed.inverse(), &icp) {
+                        if r.fitness >= p.min_fitness && r.inliers >= p.min_points {
+                            let (pose, mut cov) =
+                                invert_pose_covariance(&r.target_from_source, &r.covariance);
+                            for k in 0..3 {
+                                cov[(k, k)] += p.floor_translation_m.powi(2);
+                                cov[(k + 3, k + 3)] += p.floor_rotation_rad.powi(2);
+                            }
+                            measured = Some((pose, cov));
+                            measurement = Measurement::Used { fitness: r.fitness };
+                        } else {
+                            measurement = Measurement::PoorFit { fitness: r.fitness };
+                        }
+                    }
+                }
+                times.icp = t3.elapsed().as_secs_f64();
+            }
+        }
+        let t4 = Instant::now();
+        match measured {
+            Some((pose, cov)) => match self.ekf.update(t, &pose, &cov) {
+                Ok(UpdateOutcome::Rejected { .. }) | Err(_) => {
+                    if let Measurement::Used { fitness } = measurement {
+                        measurement = Measurement::Rejected { fitness };
+                    }
+                }
+                Ok(_) => {}
+            },
+            None => self.ekf.predict(t)?,
+        }
+        times.filter = t4.elapsed().as_secs_f64();
+        let state = self.ekf.state();
+        let became_lost = state == TrackState::Lost && self.prev_state != TrackState::Lost;
+        let reacquired = state == TrackState::Tracking && self.prev_state == TrackState::Lost;
+        self.prev_state = state;
+        let estimate = match state {
+            TrackState::Tracking | TrackState::Coasting => self.ekf.pose().ok(),
+            _ => None,
+        };
+        if estimate.is_some() {
+            self.last_estimate = estimate;
+            if state == TrackState::Tracking {
+                self.init = None;
+            }
+        }
+        Ok(TrackOutput {
+            estimate,
+            state,
+            region: region.map(|r| r.0),
+            region_source,
+            measurement,
+            became_lost,
+            reacquired,
+            times,
+        })
+    }
+}
