@@ -1391,3 +1391,193 @@ fn tracking_loop_follows_a_moving_ycb_object() {
     let (ve, _) = f.velocities();
     assert!((ve - v).norm() < 0.05, "{ve} vs {v}");
 }
+
+/// `perception::tracker` driven live by the simulator (`sim::Scene::frame`,
+/// no bag), as a mission calls it; scored against the scene's true
+/// `camera_from_object`.
+mod tracker {
+    use aerograsp::mesh::{self, Units};
+    use aerograsp::perception::cloud::{CameraInfo, DepthImage, PixelBox};
+    use aerograsp::perception::ekf::TrackState;
+    use aerograsp::perception::tracker::{
+        RegionSource, RgbdFrame, Tracker, TrackerError, TrackerParams,
+    };
+    use aerograsp::sim::motion::ObjectTrajectory;
+    use aerograsp::sim::Scene;
+    use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+
+    use crate::util::shared_mesh;
+
+    fn drill_scene(radius: f64) -> (Scene, Tracker) {
+        let (m, rep) = mesh::load(&shared_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
+        let object = ObjectTrajectory::Circle {
+            center: Point3::new(1.1, 0.0, 1.45),
+            radius,
+            period_s: 4.0,
+            rotation: UnitQuaternion::identity(),
+        };
+        let mut scene = Scene::new(m.clone(), object);
+        scene.closed_mesh = rep.watertight;
+        scene.hover.amplitude_m = 0.05;
+        scene.hover.frequency_hz = 1.0;
+        scene.seed = 5;
+        let i = scene.intrinsics;
+        let cam = CameraInfo::pinhole(i.width, i.height, i.fx, i.fy, i.cx, i.cy);
+        let tracker = Tracker::from_mesh(&m, cam, TrackerParams::default()).unwrap();
+        (scene, tracker)
+    }
+
+    fn errors(e: &Isometry3<f64>, g: &Isometry3<f64>) -> (f64, f64) {
+        (
+            (e.translation.vector - g.translation.vector).norm(),
+            (g.rotation.inverse() * e.rotation).angle().to_degrees(),
+        )
+    }
+
+    #[test]
+    fn tracker_follows_a_moving_drill_under_sway_from_live_frames() {
+        let (scene, mut tracker) = drill_scene(0.15);
+        // Seeded 1 cm and 3 degrees off the truth.
+        let g0 = scene.camera_from_object(0.0);
+        tracker.init(
+            Isometry3::translation(0.01, -0.005, 0.005)
+                * g0
+                * UnitQuaternion::from_scaled_axis(Vector3::y() * 3f64.to_radians()),
+        );
+        let (mut sq_p, mut sq_r, mut n, mut ignored) = (0.0, 0.0, 0, 0);
+        for k in 0..45u64 {
+            let t = k as f64 / 30.0;
+            let f = scene.frame(t, k);
+            let frame = RgbdFrame {
+                t,
+                depth: DepthImage::Millimetres(&f.depth_mm),
+                rgb: Some(&f.rgb),
+            };
+            // Every 5th frame a "detector" box in the far corner, on nothing.
+            let hint = (k % 5 == 4).then_some(PixelBox {
+                u_min: 0.0,
+                v_min: 0.0,
+                u_max: 40.0,
+                v_max: 40.0,
+            });
+            let out = tracker.step(&frame, hint).unwrap();
+            if hint.is_some() {
+                assert!(out.hint_ignored, "frame {k}");
+                assert_eq!(out.region_source, RegionSource::Projected);
+                ignored += 1;
+            }
+            assert_eq!(
+                out.state,
+                TrackState::Tracking,
+                "frame {k}: {:?} {:?}",
+                out.measurement,
+                out.region
+            );
+            if k >= 3 {
+                let (p, r) = errors(&out.estimate.unwrap(), &f.camera_from_object);
+                sq_p += p * p;
+                sq_r += r * r;
+                n += 1;
+            }
+        }
+        let (rp, rr) = ((sq_p / n as f64).sqrt(), (sq_r / n as f64).sqrt());
+        assert!(rp < 0.005, "position RMSE {rp} m");
+        assert!(rr < 2.0, "rotation RMSE {rr} deg");
+        assert_eq!(ignored, 9);
+    }
+
+    #[test]
+    fn tracker_reacquires_from_a_box_after_the_object_leaves_the_view() {
+        // A 0.45 m circle at 1 m leaves the view and comes back. Seeded once
+        // at the start; afterwards only a box around the object while it is
+        // in view (a perfect detector: the model's box at the true pose).
+        let (scene, mut tracker) = drill_scene(0.45);
+        tracker.init(scene.camera_from_object(0.0));
+        let (mut lost, mut reacq) = (0, 0);
+        let mut after: Vec<f64> = vec![];
+        let mut since: Option<usize> = None;
+        for k in 0..120u64 {
+            let t = k as f64 / 30.0;
+            let f = scene.frame(t, k);
+            let frame = RgbdFrame {
+                t,
+                depth: DepthImage::Millimetres(&f.depth_mm),
+                rgb: Some(&f.rgb),
+            };
+            let hint = if f.object_pixels > 500 {
+                tracker.projected_box(&f.camera_from_object).map(|b| b.0)
+            } else {
+                None
+            };
+            let out = tracker.step(&frame, hint).unwrap();
+            lost += out.became_lost as usize;
+            if out.reacquired {
+                reacq += 1;
+                since = Some(0);
+            }
+            // From the 5th frame after a re-acquisition until the track
+            // next stops Tracking.
+            if out.state != TrackState::Tracking {
+                since = None;
+            }
+            if let (Some(s), Some(e)) = (since.as_mut(), out.estimate) {
+                if *s >= 5 {
+                    after.push(errors(&e, &f.camera_from_object).0);
+                }
+                *s += 1;
+            }
+        }
+        assert!(lost >= 1, "never lost");
+        assert_eq!(reacq, lost, "re-acquired {reacq} of {lost}");
+        assert!(
+            after.len() >= 10,
+            "{} frames after re-acquisition",
+            after.len()
+        );
+        let rmse = (after.iter().map(|x| x * x).sum::<f64>() / after.len() as f64).sqrt();
+        assert!(rmse < 0.01, "RMSE after re-acquisition {rmse} m");
+    }
+
+    #[test]
+    fn tracker_refuses_images_of_the_wrong_size_and_time_going_back() {
+        let (scene, mut tracker) = drill_scene(0.0);
+        let f = scene.frame(0.0, 0);
+        let short = vec![0u16; 10];
+        let e = tracker
+            .step(
+                &RgbdFrame {
+                    t: 0.0,
+                    depth: DepthImage::Millimetres(&short),
+                    rgb: None,
+                },
+                None,
+            )
+            .unwrap_err();
+        assert!(
+            matches!(e, TrackerError::ImageSize { what: "depth", .. }),
+            "{e}"
+        );
+        assert_eq!(e.to_string().lines().count(), 1);
+        let frame = |t| RgbdFrame {
+            t,
+            depth: DepthImage::Millimetres(&f.depth_mm),
+            rgb: Some(&f.rgb[..30]),
+        };
+        assert!(matches!(
+            tracker.step(&frame(0.0), None),
+            Err(TrackerError::ImageSize { what: "rgb", .. })
+        ));
+        tracker.init(scene.camera_from_object(0.0));
+        let ok = RgbdFrame {
+            t: 1.0,
+            depth: DepthImage::Millimetres(&f.depth_mm),
+            rgb: Some(&f.rgb),
+        };
+        assert_eq!(tracker.step(&ok, None).unwrap().state, TrackState::Tracking);
+        let back = RgbdFrame { t: 0.5, ..ok };
+        assert!(matches!(
+            tracker.step(&back, None),
+            Err(TrackerError::Time(_))
+        ));
+    }
+}

@@ -173,7 +173,7 @@ fn add_s_is_zero_for_a_symmetric_flip_and_the_offset_for_a_shift() {
 }
 
 mod pose_replay {
-    use aerograsp::recording::msgs::{PoseStamped, TfMessage};
+    use aerograsp::recording::msgs::{Image, PoseStamped, TfMessage};
     use aerograsp::recording::tum;
     use aerograsp::recording::{topics, Bag};
     use nalgebra::Isometry3;
@@ -353,7 +353,10 @@ mod pose_replay {
             (vec!["/nonexistent.mcap", "--mesh", m], "nonexistent"),
             (vec![b, "--mesh", m, "--model", "x.onnx"], "x.onnx"),
             (vec![b, "--mesh", m, "--class", "cup"], "--model"),
-            (vec![b, "--mesh", m, "--symmetry-axis", "0,0"], "--symmetry-axis"),
+            (
+                vec![b, "--mesh", m, "--symmetry-axis", "0,0"],
+                "--symmetry-axis",
+            ),
             (vec![b, "--mesh", m, "--topics", "bogus=/x"], "unknown key"),
             // Wrong encoding: the colour stream read as depth.
             (
@@ -403,7 +406,10 @@ mod pose_replay {
         assert_eq!(j["reacquisitions"].as_u64().unwrap(), lost, "{j}");
         assert!(j["frames_tracked"].as_u64().unwrap() < 120, "{j}");
         let tracking = j["rmse_position_tracking"].as_f64().unwrap();
-        assert!(tracking < 0.02, "{j}");
+        assert!(tracking < 0.005, "{j}");
+        // From the 5th frame after each re-acquisition on, every estimate.
+        let after = j["rmse_position_after_reacquisition"].as_f64().unwrap();
+        assert!(after < 0.005, "{j}");
     }
 
     #[test]
@@ -424,5 +430,130 @@ mod pose_replay {
         assert!(stderr(&o).contains(cut.to_str().unwrap()), "{}", stderr(&o));
         let frames = json(&o)["frames"].as_u64().unwrap();
         assert!((1..15).contains(&frames), "{frames}");
+    }
+
+    #[test]
+    fn ten_percent_dropped_frames_keep_the_moving_drill_within_5mm_and_2deg() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("drop.mcap");
+        let o = aerograsp(&[
+            "sim-record",
+            "--mesh",
+            shared_mesh(DRILL).to_str().unwrap(),
+            "--trajectory",
+            "circle:1.1,0,1.45,0.15,4",
+            "--uav-oscillation",
+            "0.05,1",
+            "--duration",
+            "3",
+            "--seed",
+            "3",
+            "--drop",
+            "0.1",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let s = json(&o);
+        let written = s["frames"].as_u64().unwrap();
+        let dropped = s["frames_dropped"].as_u64().unwrap();
+        assert_eq!(written + dropped, 90);
+        assert!((2..=20).contains(&dropped), "{dropped} of 90 dropped");
+        // The frames left keep their true stamps, start + k / 30 s.
+        let bag = Bag::open(&out).unwrap();
+        let start = 1_700_000_000_000_000_000u64;
+        let ks: Vec<u64> = bag
+            .read::<Image>(topics::DEPTH)
+            .unwrap()
+            .map(|m| {
+                let ns = m.unwrap().msg.header.stamp.to_nanos();
+                let k = ((ns - start) as f64 * 30e-9).round() as u64;
+                assert_eq!(ns, start + (k as f64 / 30.0 * 1e9).round() as u64);
+                k
+            })
+            .collect();
+        assert_eq!(ks.len() as u64, written);
+        assert!(ks.windows(2).all(|w| w[1] > w[0]));
+        let gaps: u64 = ks.windows(2).map(|w| w[1] - w[0] - 1).sum();
+        assert_eq!(gaps + ks[0] + (89 - ks[ks.len() - 1]), dropped);
+        let o = aerograsp(&[
+            "pose-replay",
+            out.to_str().unwrap(),
+            "--mesh",
+            shared_mesh(DRILL).to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j = json(&o);
+        assert_eq!(j["frames"].as_u64().unwrap(), written);
+        assert_eq!(j["lost_episodes"], 0, "{j}");
+        let rp = j["rmse_position"].as_f64().unwrap();
+        assert!(rp <= 0.005, "position RMSE {rp} m: {j}");
+        let rr = j["rmse_rotation_deg"].as_f64().unwrap();
+        assert!(rr <= 2.0, "rotation RMSE {rr} deg: {j}");
+    }
+
+    #[test]
+    fn replay_with_the_fastestdet_detector_runs_and_counts_its_fallbacks() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag = record(dir.path(), "0.5");
+        let model = crate::util::root().join("../shared/data/models/FastestDet.onnx");
+        let mesh = shared_mesh(DRILL);
+        let run = |extra: &[&str]| {
+            let mut args = vec![
+                "pose-replay",
+                bag.to_str().unwrap(),
+                "--mesh",
+                mesh.to_str().unwrap(),
+                "--json",
+            ];
+            args.extend(extra);
+            let o = aerograsp(&args);
+            assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+            json(&o)
+        };
+        let plain = run(&[]);
+        assert!(plain["detector"].is_null());
+        for class in [None, Some("person")] {
+            let mut extra = vec!["--model", model.to_str().unwrap()];
+            if let Some(c) = class {
+                extra.extend(["--class", c]);
+            }
+            let j = run(&extra);
+            let d = &j["detector"];
+            let (boxes, fallback) = (
+                d["frames_with_box"].as_u64().unwrap(),
+                d["frames_fallback"].as_u64().unwrap(),
+            );
+            assert_eq!(boxes + fallback, j["frames"].as_u64().unwrap(), "{j}");
+            assert!(j["ms_per_frame"]["detector"].as_f64().unwrap() > 0.0);
+            // Boxes on the drill or ignored as off the prediction: the
+            // estimate stays on the truth; with every frame on the fallback
+            // the pipeline is the plain one, estimate for estimate.
+            let rp = j["rmse_position"].as_f64().unwrap();
+            assert!(rp < 0.005, "{class:?}: {j}");
+            if boxes == 0 {
+                assert_eq!(j["rmse_position"], plain["rmse_position"], "{j}");
+            }
+        }
+        // A class the model does not have, and an index past its list.
+        for c in ["no_such_class", "999"] {
+            let o = aerograsp(&[
+                "pose-replay",
+                bag.to_str().unwrap(),
+                "--mesh",
+                shared_mesh(DRILL).to_str().unwrap(),
+                "--model",
+                model.to_str().unwrap(),
+                "--class",
+                c,
+            ]);
+            assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+            let e = stderr(&o);
+            let lines: Vec<&str> = e.lines().filter(|l| !l.starts_with("warning")).collect();
+            assert_eq!(lines.len(), 1, "{e}");
+            assert!(lines[0].contains("FastestDet.onnx"), "{e}");
+        }
     }
 }

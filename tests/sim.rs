@@ -621,3 +621,21 @@ fn bag_info_reports_the_real_bag() {
 fn mesh_path() -> std::path::PathBuf {
     shared_mesh("ycb_048_hammer.stl")
 }
+
+#[test]
+fn dropped_frames_are_a_seeded_fraction_and_refused_out_of_range() {
+    use aerograsp::sim::record::RecordConfig;
+    let cfg = RecordConfig {
+        drop_fraction: 0.1,
+        ..RecordConfig::default()
+    };
+    let n = 20_000u64;
+    let picks = |seed| -> Vec<u64> { (0..n).filter(|&k| cfg.dropped(seed, k)).collect() };
+    let a = picks(7);
+    // Binomial(20000, 0.1): sd 42; 5 sd either side.
+    assert!((1790..=2210).contains(&a.len()), "{}", a.len());
+    assert_eq!(a, picks(7));
+    assert_ne!(a, picks(8));
+    let none = RecordConfig::default();
+    assert!((0..1000).all(|k| !none.dropped(7, k)));
+}

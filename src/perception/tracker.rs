@@ -72,6 +72,9 @@ pub struct TrackerParams {
     pub depth_slack_m: f64,
     /// Fewest crop points (after the voxel grid) worth registering.
     pub min_points: usize,
+    /// Least IoU of a region hint with the seed's projected box for the
+    /// hint to be used (a detector's box elsewhere is another object).
+    pub min_hint_iou: f64,
     /// Smallest ICP fitness (fraction of the crop within the final gate)
     /// for a result to reach the filter.
     pub min_fitness: f64,
@@ -104,6 +107,7 @@ impl Default for TrackerParams {
             crop_margin: 0.15,
             depth_slack_m: 0.05,
             min_points: 30,
+            min_hint_iou: 0.1,
             min_fitness: 0.2,
             floor_translation_m: 0.003,
             floor_rotation_rad: 0.035,
@@ -199,6 +203,9 @@ pub struct TrackOutput {
     pub region_source: RegionSource,
     /// What became of this frame's measurement.
     pub measurement: Measurement,
+    /// A region hint was given but did not overlap the seed's box (IoU
+    /// below `TrackerParams::min_hint_iou`), so the projected box was used.
+    pub hint_ignored: bool,
     /// This frame began a Lost episode.
     pub became_lost: bool,
     /// This frame re-acquired a Lost track.
@@ -407,8 +414,11 @@ impl Tracker {
 
     /// Track one frame. `region_hint` is a box in image pixels that holds
     /// the object (a detector's); without it the region is the model's box
-    /// projected at the seed (the filter's prediction while Tracking or
-    /// Coasting, else the [`Tracker::init`] pose or the last estimate).
+    /// projected at the seed. The seed is the filter's prediction while
+    /// Tracking or Coasting (a hint must then overlap its box, IoU >=
+    /// `min_hint_iou`, or it is ignored); otherwise the [`Tracker::init`]
+    /// pose, else a pose made from the hint's crop (re-acquisition by
+    /// detector), else the last estimate.
     pub fn step(
         &mut self,
         frame: &RgbdFrame,
@@ -425,32 +435,42 @@ impl Tracker {
         let mut times = StageTimes::default();
         let p = &self.params;
         let t0 = Instant::now();
-        let tracking = !self.needs_init();
-        let mut seed = if tracking {
+        // The seed: the filter's prediction while Tracking or Coasting;
+        // else the init pose, else a pose from the caller's box (the
+        // object as last seen turned, at the crop), else the last estimate.
+        let mut seed_from_hint = false;
+        let seed = if !self.needs_init() {
             let mut f = self.ekf.clone();
             f.predict(t)?;
             f.pose().ok()
+        } else if let Some(s) = self.init {
+            Some(s)
+        } else if let Some(b) = &region_hint {
+            let r = self
+                .last_estimate
+                .map_or(UnitQuaternion::identity(), |e| e.rotation);
+            let s = self.seed_from_box(frame, b, r);
+            seed_from_hint = s.is_some();
+            s
         } else {
-            self.init.or(self.last_estimate)
+            self.last_estimate
         };
-        if seed.is_none() {
-            if let Some(b) = &region_hint {
-                let r = self
-                    .last_estimate
-                    .map_or(UnitQuaternion::identity(), |e| e.rotation);
-                seed = self.seed_from_box(frame, b, r);
-            }
-        }
+        // A box that does not overlap the seed's is another thing (a
+        // detector's false positive): the seed's box is used instead.
+        let mut hint_ignored = false;
         let region = seed.and_then(|s| {
             let (b, z0, z1) = self.projected_box(&s)?;
-            Some((region_hint.unwrap_or(b), z0, z1))
+            let hint = region_hint.filter(|h| seed_from_hint || iou(h, &b) >= p.min_hint_iou);
+            hint_ignored = region_hint.is_some() && hint.is_none();
+            Some((hint.unwrap_or(b), z0, z1, hint.is_some()))
         });
         times.region = t0.elapsed().as_secs_f64();
-        let region_source = match (&region, &region_hint) {
-            (None, _) => RegionSource::None,
-            (Some(_), Some(_)) => RegionSource::Hint,
-            (Some(_), None) => RegionSource::Projected,
+        let region_source = match &region {
+            None => RegionSource::None,
+            Some((.., true)) => RegionSource::Hint,
+            Some((.., false)) => RegionSource::Projected,
         };
+        let region = region.map(|(b, z0, z1, _)| (b, z0, z1));
         let mut measurement = Measurement::NoRegion;
         let mut measured: Option<(Isometry3<f64>, Matrix6<f64>)> = None;
         if let (Some(seed), Some((b, z0, z1))) = (seed, region) {
@@ -532,9 +552,24 @@ impl Tracker {
             region: region.map(|r| r.0),
             region_source,
             measurement,
+            hint_ignored,
             became_lost,
             reacquired,
             times,
         })
+    }
+}
+
+/// Intersection over union of two pixel boxes (0 when either is empty).
+pub fn iou(a: &PixelBox, b: &PixelBox) -> f64 {
+    let w = (a.u_max.min(b.u_max) - a.u_min.max(b.u_min)).max(0.0);
+    let h = (a.v_max.min(b.v_max) - a.v_min.max(b.v_min)).max(0.0);
+    let area = |x: &PixelBox| (x.u_max - x.u_min).max(0.0) * (x.v_max - x.v_min).max(0.0);
+    let inter = w * h;
+    let union = area(a) + area(b) - inter;
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
     }
 }

@@ -24,6 +24,7 @@ use crate::recording::msgs::{
 use crate::recording::{latched_qos, topics, BagWriter, WriteOptions};
 
 const MOCAP_STREAM: u64 = 3;
+const DROP_STREAM: u64 = 4;
 
 /// Length, rates and clock of a recorded sequence.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,6 +41,10 @@ pub struct RecordConfig {
     pub mocap_position_sigma_m: f64,
     /// Motion-capture rotation noise per axis (rad).
     pub mocap_rotation_sigma_rad: f64,
+    /// Fraction of camera frames dropped (0 <= f < 1): a dropped frame is
+    /// not written at all (no colour, depth or camera info); the others keep
+    /// their true stamps. Which ones is drawn from the scene's seed.
+    pub drop_fraction: f64,
     /// How the file is written.
     pub write: WriteOptions,
 }
@@ -56,6 +61,7 @@ impl Default for RecordConfig {
             start_ns: 1_700_000_000_000_000_000,
             mocap_position_sigma_m: 0.0002,
             mocap_rotation_sigma_rad: 0.05f64.to_radians(),
+            drop_fraction: 0.0,
             write: WriteOptions::default(),
         }
     }
@@ -69,6 +75,12 @@ impl RecordConfig {
     /// Mocap samples: round(duration * mocap_hz), at t = k / mocap_hz.
     pub fn mocap_samples(&self) -> u64 {
         (self.duration_s * self.mocap_hz).round() as u64
+    }
+    /// Whether camera frame `k` is dropped for a scene seeded with `seed`
+    /// (a draw per frame from its own stream: the same frames on any
+    /// number of threads).
+    pub fn dropped(&self, seed: u64, k: u64) -> bool {
+        self.drop_fraction > 0.0 && stream(seed, DROP_STREAM, k).uniform() < self.drop_fraction
     }
     fn ns(&self, t: f64) -> u64 {
         self.start_ns + (t * 1e9).round() as u64
@@ -88,6 +100,12 @@ impl RecordConfig {
         {
             return bad("camera and mocap rates must be positive".into());
         }
+        if !(self.drop_fraction.is_finite() && (0.0..1.0).contains(&self.drop_fraction)) {
+            return bad(format!(
+                "drop fraction {} must be in [0, 1)",
+                self.drop_fraction
+            ));
+        }
         if self.frames() == 0 {
             return bad(format!(
                 "duration {} s holds no camera frame at {} Hz",
@@ -101,9 +119,11 @@ impl RecordConfig {
 /// What [`record`] wrote.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RecordSummary {
-    /// Camera frames.
+    /// Camera frames written.
     pub frames: u64,
-    /// Frames in which no pixel sees the object.
+    /// Camera frames dropped (`RecordConfig::drop_fraction`), not written.
+    pub frames_dropped: u64,
+    /// Written frames in which no pixel sees the object.
     pub frames_without_object: u64,
     /// Motion-capture samples (per tracked body).
     pub mocap_samples: u64,
@@ -229,6 +249,7 @@ pub fn record(
             let k1 = (k0 + batch).min(frames);
             let rendered: Vec<(u64, Vec<u8>, Vec<u8>, usize)> = (k0..k1)
                 .into_par_iter()
+                .filter(|&k| !cfg.dropped(scene.seed, k))
                 .map(|k| {
                     let t = k as f64 / cfg.camera_hz;
                     let f = scene.frame(t, k);
@@ -258,12 +279,14 @@ pub fn record(
         (written, without_object)
     });
     let w = written?;
-    if without_object == frames {
+    let dropped = (0..frames).filter(|&k| cfg.dropped(scene.seed, k)).count() as u64;
+    if without_object == frames - dropped {
         return Err(SimError::NeverVisible { frames });
     }
     let s = w.finish()?;
     Ok(RecordSummary {
-        frames,
+        frames: frames - dropped,
+        frames_dropped: dropped,
         frames_without_object: without_object,
         mocap_samples: mocap,
         messages: s.messages,

@@ -285,7 +285,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let mut times = Times::default();
     let (mut frames, mut tracked, mut no_truth, mut rejected, mut no_region) = (0, 0, 0, 0, 0);
     let (mut lost_episodes, mut reacquired) = (0usize, 0usize);
-    let (mut det_box, mut det_fallback) = (0usize, 0usize);
+    let (mut det_box, mut det_fallback, mut det_ignored) = (0usize, 0usize, 0usize);
     let (mut ex, mut ey, mut ez, mut ep, mut er, mut eadd) =
         (vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut er_sym, mut ep_after_reacq) = (vec![], vec![]);
@@ -363,6 +363,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 RegionSource::Hint => det_box += 1,
                 _ => det_fallback += 1,
             }
+            if out.hint_ignored {
+                det_ignored += 1;
+            }
         }
         match out.measurement {
             Measurement::NoRegion => no_region += 1,
@@ -376,6 +379,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         if out.reacquired {
             reacquired += 1;
             since_reacq = Some(0);
+        }
+        if state != TrackState::Tracking {
+            since_reacq = None; // the window ends when the track does
         }
         if state == TrackState::Tracking {
             tracked += 1;
@@ -426,7 +432,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                     if state == TrackState::Tracking {
                         ep_tracking.push(d.norm());
                     }
-                    // Settled after re-acquisition: from the 5th frame on.
+                    // Settled after re-acquisition: from the 5th frame on,
+                    // until the track next stops Tracking.
                     if since_reacq.is_some_and(|k| k >= 5) {
                         ep_after_reacq.push(d.norm());
                     }
@@ -491,6 +498,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 "class": class,
                 "frames_with_box": det_box,
                 "frames_fallback": det_fallback,
+                "boxes_ignored": det_ignored,
             })),
             "rmse_x": rmse(&ex),
             "rmse_y": rmse(&ey),
@@ -515,7 +523,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     } else {
         println!("frames     {frames} ({tracked} tracked, {scored} scored, {lost_episodes} lost episodes, {reacquired} re-acquired)");
         if detector.is_some() {
-            println!("detector   {det_box} frames with a box, {det_fallback} on the projected box");
+            println!("detector   {det_box} frames on its box, {det_fallback} on the projected box ({det_ignored} boxes off the prediction ignored)");
         }
         let mm = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.2} mm", x * 1e3));
         println!(

@@ -45,6 +45,10 @@ pub struct Args {
     /// Leave out the depth noise (holes and millimetre quantisation stay).
     #[arg(long)]
     no_depth_noise: bool,
+    /// Drop this fraction of the camera frames (0 to <1), drawn from the
+    /// seed: a dropped frame is not written; the others keep true stamps.
+    #[arg(long, value_name = "FRACTION", default_value_t = 0.0)]
+    drop: f64,
     /// zstd-compress the chunks at this level (1-19); default: uncompressed.
     #[arg(long, value_name = "LEVEL")]
     zstd: Option<u32>,
@@ -103,6 +107,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         duration_s: a.duration,
         camera_hz: a.fps,
         mocap_hz: a.mocap_hz,
+        drop_fraction: a.drop,
         write: WriteOptions {
             zstd_level: a.zstd,
             ..WriteOptions::default()
@@ -110,6 +115,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         ..RecordConfig::default()
     };
     let pb = progress_bar(cfg.frames().max(1), "rendering");
+    anyhow::ensure!(
+        a.drop.is_finite() && (0.0..1.0).contains(&a.drop),
+        "--drop {}: the fraction must be in [0, 1)",
+        a.drop
+    );
     let s = record::record(&scene, &cfg, &a.out, &|done, total| {
         pb.set_length(total);
         pb.set_position(done);
@@ -138,6 +148,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "fps": a.fps,
             "mocap_hz": a.mocap_hz,
             "frames": s.frames,
+            "frames_dropped": s.frames_dropped,
             "frames_without_object": s.frames_without_object,
             "mocap_samples": s.mocap_samples,
             "messages": s.messages,
@@ -150,11 +161,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     } else {
         println!("out        {}", a.out.display());
         println!(
-            "frames     {} at {} Hz ({}x{}), {} mocap samples at {} Hz",
+            "frames     {} at {} Hz ({}x{}, {} dropped), {} mocap samples at {} Hz",
             s.frames,
             a.fps,
             scene.intrinsics.width,
             scene.intrinsics.height,
+            s.frames_dropped,
             s.mocap_samples,
             a.mocap_hz
         );
