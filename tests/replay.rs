@@ -556,4 +556,47 @@ mod pose_replay {
             assert!(lines[0].contains("FastestDet.onnx"), "{e}");
         }
     }
+
+    #[test]
+    fn a_mug_seen_handle_behind_passes_the_symmetry_aware_bounds_only() {
+        // The mug (a body of revolution, axis z through (-20.7, 17.3) mm by
+        // a circle fit of its mesh) with its handle hidden behind it: a turn
+        // about the axis is not observable. The plain rotation error is
+        // reported but not bounded here; the axis direction and the
+        // position of a point on it are, against the motion capture.
+        let dir = tempfile::tempdir().unwrap();
+        let mug = shared_mesh("ycb_025_mug.stl");
+        let bag = dir.path().join("mug.mcap");
+        let o = aerograsp(&[
+            "sim-record",
+            "--mesh",
+            mug.to_str().unwrap(),
+            "--trajectory",
+            "front:1.0",
+            "--duration",
+            "2",
+            "--seed",
+            "2",
+            "--out",
+            bag.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = aerograsp(&[
+            "pose-replay",
+            bag.to_str().unwrap(),
+            "--mesh",
+            mug.to_str().unwrap(),
+            "--symmetry-axis=-0.0207,0.0173,0,0,0,1",
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j = json(&o);
+        assert!(j["rmse_rotation_deg"].is_number(), "{j}");
+        let axis = j["rmse_rotation_symmetric_deg"].as_f64().unwrap();
+        assert!(axis <= 2.0, "axis direction RMSE {axis} deg: {j}");
+        let point = j["rmse_position_axis_point"].as_f64().unwrap();
+        assert!(point <= 0.005, "axis point RMSE {point} m: {j}");
+        // A turn about the axis never shows in the axis: never above the plain error.
+        assert!(axis <= j["rmse_rotation_deg"].as_f64().unwrap() + 1e-9);
+    }
 }

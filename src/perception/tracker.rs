@@ -64,7 +64,8 @@ pub struct TrackerParams {
     pub icp: IcpParams,
     /// The pose filter.
     pub ekf: EkfParams,
-    /// Voxel size of the crop, metres.
+    /// Voxel size of the crop at 1 m and nearer, metres; beyond, it grows
+    /// in proportion to the depth of the seed (the pixel footprint does).
     pub voxel_m: f64,
     /// Margin of the crop box, fraction of its size per side.
     pub crop_margin: f64,
@@ -475,6 +476,9 @@ impl Tracker {
         let mut measured: Option<(Isometry3<f64>, Matrix6<f64>)> = None;
         if let (Some(seed), Some((b, z0, z1))) = (seed, region) {
             let t1 = Instant::now();
+            // Beyond 1 m the voxel grows with depth, as a pixel's footprint
+            // does: about one voxel per 3 x 3 pixels at any range.
+            let voxel = p.voxel_m * seed.translation.vector.z.max(1.0);
             let crop = Crop {
                 pixel_box: Some(b),
                 margin: p.crop_margin,
@@ -483,7 +487,7 @@ impl Tracker {
             };
             let cloud = depth_to_cloud(frame.depth, frame.rgb, &self.camera, &crop)
                 .ok()
-                .and_then(|c| voxel_downsample(&c, p.voxel_m).ok());
+                .and_then(|c| voxel_downsample(&c, voxel).ok());
             times.cloud = t1.elapsed().as_secs_f64();
             if let Some(c) = cloud.filter(|c| c.len() >= p.min_points) {
                 let t2 = Instant::now();

@@ -82,10 +82,12 @@ pub struct Args {
     /// class list or an index (default: the best box of any class).
     #[arg(long, value_name = "NAME|ID")]
     class: Option<String>,
-    /// The object's axis of rotational symmetry (object frame): also report
-    /// the angle between true and estimated axis, the rotation error a
-    /// turn about that axis cannot hide (the plain rotation RMSE stays).
-    #[arg(long, value_name = "X,Y,Z")]
+    /// The object's axis of rotational symmetry (object frame; a point on
+    /// it, default the origin, and its direction): also report the angle
+    /// between true and estimated axis and the position error of the axis
+    /// point, the errors a turn about the axis cannot change. The plain
+    /// rotation and position RMSEs are reported as before.
+    #[arg(long, value_name = "[PX,PY,PZ,]DX,DY,DZ")]
     symmetry_axis: Option<String>,
     /// Print one JSON object on stdout.
     #[arg(long)]
@@ -288,7 +290,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let (mut det_box, mut det_fallback, mut det_ignored) = (0usize, 0usize, 0usize);
     let (mut ex, mut ey, mut ez, mut ep, mut er, mut eadd) =
         (vec![], vec![], vec![], vec![], vec![], vec![]);
-    let (mut er_sym, mut ep_after_reacq) = (vec![], vec![]);
+    let (mut er_sym, mut ep_axis, mut ep_after_reacq) = (vec![], vec![], vec![]);
     let symmetry_axis = a.symmetry_axis.as_deref().map(parse_axis).transpose()?;
     let (mut est_tum, mut truth_tum) = (vec![], vec![]);
     let mut ep_tracking = vec![];
@@ -438,8 +440,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                         ep_after_reacq.push(d.norm());
                     }
                     er.push((g.rotation.inverse() * e.rotation).angle().to_degrees());
-                    if let Some(axis) = &symmetry_axis {
+                    if let Some((point, axis)) = &symmetry_axis {
                         er_sym.push(axis_error_deg(&g, &e, axis));
+                        ep_axis.push((g * point - e * point).norm());
                     }
                     if let Some(v) = report::add_s(&add_model, &g, &e) {
                         eadd.push(v);
@@ -508,6 +511,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "rmse_position_after_reacquisition": rmse(&ep_after_reacq),
             "rmse_rotation_deg": rmse(&er),
             "rmse_rotation_symmetric_deg": rmse(&er_sym),
+            "rmse_position_axis_point": rmse(&ep_axis),
             "add_s": mean(&eadd),
             "ms_per_frame": {
                 "decode": per(times.decode),
@@ -541,8 +545,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         );
         if symmetry_axis.is_some() {
             println!(
-                "symmetric  {} deg rmse of the symmetry axis",
-                deg(rmse(&er_sym))
+                "symmetric  axis direction {} deg rmse, axis point {} rmse",
+                deg(rmse(&er_sym)),
+                mm(rmse(&ep_axis))
             );
         }
         println!(
@@ -565,20 +570,29 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     Ok(Outcome::Success)
 }
 
-/// `--symmetry-axis X,Y,Z` (object frame), normalised.
-fn parse_axis(s: &str) -> anyhow::Result<Vector3<f64>> {
+/// `--symmetry-axis [PX,PY,PZ,]DX,DY,DZ` (object frame): a point on the
+/// axis (default the origin) and its direction, normalised.
+fn parse_axis(s: &str) -> anyhow::Result<(Point3<f64>, Vector3<f64>)> {
     let v: Vec<f64> = s
         .split(',')
         .map(|x| x.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|_| anyhow::anyhow!("--symmetry-axis {s:?}: expected X,Y,Z"))?;
-    let axis = match v.as_slice() {
-        [x, y, z] => Vector3::new(*x, *y, *z),
-        _ => bail!("--symmetry-axis {s:?}: expected three numbers X,Y,Z"),
+        .ok()
+        .filter(|v: &Vec<f64>| v.iter().all(|x| x.is_finite()))
+        .ok_or_else(|| {
+            anyhow::anyhow!("--symmetry-axis {s:?}: expected DX,DY,DZ or PX,PY,PZ,DX,DY,DZ")
+        })?;
+    let (p, d) = match v.as_slice() {
+        [x, y, z] => (Point3::origin(), Vector3::new(*x, *y, *z)),
+        [px, py, pz, x, y, z] => (Point3::new(*px, *py, *pz), Vector3::new(*x, *y, *z)),
+        _ => {
+            bail!("--symmetry-axis {s:?}: expected DX,DY,DZ or PX,PY,PZ,DX,DY,DZ (3 or 6 numbers)")
+        }
     };
-    axis.try_normalize(1e-12)
-        .filter(|a| a.iter().all(|x| x.is_finite()))
-        .ok_or_else(|| anyhow::anyhow!("--symmetry-axis {s:?}: not a direction"))
+    let d = d
+        .try_normalize(1e-12)
+        .ok_or_else(|| anyhow::anyhow!("--symmetry-axis {s:?}: the direction is zero"))?;
+    Ok((p, d))
 }
 
 /// The angle (degrees) between the symmetry axis as the truth and as the
