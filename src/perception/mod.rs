@@ -7,7 +7,9 @@
 //! constant-velocity pose filter on SE(3) ([`ekf`]), the per-frame loop
 //! that ties them into one object's track ([`tracker`]), and the PLY
 //! point-cloud file boundary ([`cloud_io`], the only file here that
-//! touches the file system). Does not own: the CNN detector (`detector`), recordings, or anything about grasps.
+//! touches the file system). Does not own: the CNN detector (the top-level
+//! `detector`; the tracker takes its box as a hint), recordings, or
+//! anything about grasps.
 //!
 //! Frames: clouds made from images are in the camera optical frame (z
 //! forward, x right, y down); poses are `Isometry3<f64>` named `a_from_b`
