@@ -1529,7 +1529,10 @@ mod tracker {
         }
         assert!(lost >= 1, "never lost");
         // The last episode may still be out of view when the sequence ends.
-        assert!(reacq >= 1 && reacq + 1 >= lost, "re-acquired {reacq} of {lost}");
+        assert!(
+            reacq >= 1 && reacq + 1 >= lost,
+            "re-acquired {reacq} of {lost}"
+        );
         assert!(
             after.len() >= 10,
             "{} frames after re-acquisition",

@@ -251,7 +251,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     for w in &rep.warnings {
         warn(&format!("{}: {w}", a.mesh.display()));
     }
-    let mut tracker = Tracker::from_mesh(&m, cam.clone(), TrackerParams::default())
+    let mut tracker = Tracker::from_mesh(&m, cam, TrackerParams::default())
         .with_context(|| format!("{}", a.mesh.display()))?;
     let add_model: Vec<Point3<f64>> = tracker
         .model()
