@@ -1452,6 +1452,7 @@ mod tracker {
                 t,
                 depth: DepthImage::Millimetres(&f.depth_mm),
                 rgb: Some(&f.rgb),
+                world_from_camera: None,
             };
             // Every 5th frame a "detector" box in the far corner, on nothing.
             let hint = (k % 5 == 4).then_some(PixelBox {
@@ -1486,6 +1487,48 @@ mod tracker {
         assert_eq!(ignored, 9);
     }
 
+    /// Position and rotation RMSE of a static drill under 5 cm / 1 Hz sway
+    /// over 60 frames (from the 3rd), with or without the camera's pose.
+    fn static_drill_under_sway(with_reference: bool) -> (f64, f64) {
+        let (mut scene, mut tracker) = drill_scene(0.15);
+        scene.object = ObjectTrajectory::Static(Isometry3::translation(1.1, 0.0, 1.45));
+        tracker.init(scene.camera_from_object(0.0));
+        let (mut sq_p, mut sq_r, mut n) = (0.0, 0.0, 0);
+        for k in 0..60u64 {
+            let t = k as f64 / 30.0;
+            let f = scene.frame(t, k);
+            let frame = RgbdFrame {
+                t,
+                depth: DepthImage::Millimetres(&f.depth_mm),
+                rgb: Some(&f.rgb),
+                world_from_camera: with_reference.then(|| scene.world_from_camera(t)),
+            };
+            let out = tracker.step(&frame, None).unwrap();
+            assert_eq!(out.state, TrackState::Tracking, "frame {k}");
+            if k >= 3 {
+                let (p, r) = errors(&out.estimate.unwrap(), &f.camera_from_object);
+                sq_p += p * p;
+                sq_r += r * r;
+                n += 1;
+            }
+        }
+        ((sq_p / n as f64).sqrt(), (sq_r / n as f64).sqrt())
+    }
+
+    #[test]
+    fn tracker_with_the_camera_pose_filters_in_the_world_and_stays_on_the_truth() {
+        let (p_cam, r_cam) = static_drill_under_sway(false);
+        let (p_world, r_world) = static_drill_under_sway(true);
+        assert!(
+            p_world < 0.005 && r_world < 2.0,
+            "{p_world} m {r_world} deg"
+        );
+        assert!(p_cam < 0.005 && r_cam < 2.0, "{p_cam} m {r_cam} deg");
+        // A still object in a still frame: the filter averages instead of
+        // chasing the sway.
+        assert!(p_world < p_cam, "world {p_world} m, camera {p_cam} m");
+    }
+
     #[test]
     fn tracker_reacquires_from_a_box_after_the_object_leaves_the_view() {
         // A 0.45 m circle at 1 m leaves the view and comes back. Seeded once
@@ -1503,6 +1546,7 @@ mod tracker {
                 t,
                 depth: DepthImage::Millimetres(&f.depth_mm),
                 rgb: Some(&f.rgb),
+                world_from_camera: None,
             };
             let hint = if f.object_pixels > 500 {
                 tracker.projected_box(&f.camera_from_object).map(|b| b.0)
@@ -1553,6 +1597,7 @@ mod tracker {
                     t: 0.0,
                     depth: DepthImage::Millimetres(&short),
                     rgb: None,
+                    world_from_camera: None,
                 },
                 None,
             )
@@ -1566,6 +1611,7 @@ mod tracker {
             t,
             depth: DepthImage::Millimetres(&f.depth_mm),
             rgb: Some(&f.rgb[..30]),
+            world_from_camera: None,
         };
         assert!(matches!(
             tracker.step(&frame(0.0), None),
@@ -1576,6 +1622,7 @@ mod tracker {
             t: 1.0,
             depth: DepthImage::Millimetres(&f.depth_mm),
             rgb: Some(&f.rgb),
+            world_from_camera: None,
         };
         assert_eq!(tracker.step(&ok, None).unwrap().state, TrackState::Tracking);
         let back = RgbdFrame { t: 0.5, ..ok };
@@ -1583,5 +1630,12 @@ mod tracker {
             tracker.step(&back, None),
             Err(TrackerError::Time(_))
         ));
+        let with_ref = RgbdFrame {
+            t: 1.1,
+            world_from_camera: Some(Isometry3::identity()),
+            ..ok
+        };
+        let e = tracker.step(&with_ref, None).unwrap_err();
+        assert!(matches!(e, TrackerError::MixedReference), "{e}");
     }
 }

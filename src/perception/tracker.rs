@@ -17,9 +17,10 @@
 //! file. Pure but for the clock it reads for the stage times.
 //!
 //! Frames: images and clouds are in the camera optical frame (z forward, x
-//! right, y down); the state is `camera_from_object`. A moving camera is
-//! seen as a moving object (the filter's constant-velocity model absorbs
-//! the UAV's sway).
+//! right, y down); estimates are `camera_from_object`. The filter runs in
+//! the camera frame, where a moving camera is seen as a moving object (the
+//! constant-velocity model absorbs the UAV's sway), unless the frames
+//! carry `world_from_camera`: then it runs in that fixed frame.
 
 use std::time::Instant;
 
@@ -51,6 +52,9 @@ pub enum TrackerError {
         /// Camera height, pixels.
         height: u32,
     },
+    /// `RgbdFrame::world_from_camera` given on some frames and not others.
+    #[error("world_from_camera is given on some frames and not on others: give it on every frame or on none")]
+    MixedReference,
     /// A frame stamp that is not finite or earlier than the last one.
     #[error("frame time: {0}")]
     Time(#[from] EkfError),
@@ -126,6 +130,11 @@ pub struct RgbdFrame<'a> {
     /// rgb8 rows top to bottom, the camera's size (`None`: no colour; the
     /// colour gate then passes every pair).
     pub rgb: Option<&'a [u8]>,
+    /// The camera's pose in a fixed reference frame (the UAV's odometry or
+    /// motion capture composed with the camera mount), when known: the
+    /// filter then runs in that frame, so the camera's own motion is not
+    /// taken for the object's. Give it on every frame or on none.
+    pub world_from_camera: Option<Isometry3<f64>>,
 }
 
 /// Where the frame's region came from.
@@ -224,8 +233,11 @@ pub struct Tracker {
     params: TrackerParams,
     ekf: PoseEkf,
     init: Option<Isometry3<f64>>,
+    /// `reference_from_object` (the filter's frame).
     last_estimate: Option<Isometry3<f64>>,
     prev_state: TrackState,
+    /// Whether frames carry `world_from_camera` (fixed by the first step).
+    with_reference: Option<bool>,
 }
 
 /// Points sampled on the mesh for the model cloud by [`Tracker::from_mesh`].
@@ -256,6 +268,7 @@ impl Tracker {
             init: None,
             last_estimate: None,
             prev_state: TrackState::Uninitialised,
+            with_reference: None,
         }
     }
 
@@ -426,6 +439,13 @@ impl Tracker {
         region_hint: Option<PixelBox>,
     ) -> Result<TrackOutput, TrackerError> {
         self.check(frame)?;
+        let has_ref = frame.world_from_camera.is_some();
+        if *self.with_reference.get_or_insert(has_ref) != has_ref {
+            return Err(TrackerError::MixedReference);
+        }
+        // The filter's frame: the reference when given, else the camera.
+        let ref_from_camera = frame.world_from_camera.unwrap_or_else(Isometry3::identity);
+        let camera_from_ref = ref_from_camera.inverse();
         let t = frame.t;
         if self.ekf.state() != TrackState::Uninitialised && t < self.ekf.time() {
             return Err(TrackerError::Time(EkfError::TimeWentBack {
@@ -440,21 +460,20 @@ impl Tracker {
         // else the init pose, else a pose from the caller's box (the
         // object as last seen turned, at the crop), else the last estimate.
         let mut seed_from_hint = false;
+        let last_in_camera = self.last_estimate.map(|e| camera_from_ref * e);
         let seed = if !self.needs_init() {
             let mut f = self.ekf.clone();
             f.predict(t)?;
-            f.pose().ok()
+            f.pose().ok().map(|e| camera_from_ref * e)
         } else if let Some(s) = self.init {
             Some(s)
         } else if let Some(b) = &region_hint {
-            let r = self
-                .last_estimate
-                .map_or(UnitQuaternion::identity(), |e| e.rotation);
+            let r = last_in_camera.map_or(UnitQuaternion::identity(), |e| e.rotation);
             let s = self.seed_from_box(frame, b, r);
             seed_from_hint = s.is_some();
             s
         } else {
-            self.last_estimate
+            last_in_camera
         };
         // A box that does not overlap the seed's is another thing (a
         // detector's false positive): the seed's box is used instead.
@@ -524,6 +543,19 @@ impl Tracker {
             }
         }
         let t4 = Instant::now();
+        // Into the filter's frame: pose and covariance (both blocks turn
+        // with the reference's rotation, see `ekf`'s perturbation).
+        let measured = measured.map(|(pose, cov)| {
+            if has_ref {
+                let r = ref_from_camera.rotation.to_rotation_matrix().into_inner();
+                let mut j = Matrix6::zeros();
+                j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+                j.fixed_view_mut::<3, 3>(3, 3).copy_from(&r);
+                (ref_from_camera * pose, j * cov * j.transpose())
+            } else {
+                (pose, cov)
+            }
+        });
         match measured {
             Some((pose, cov)) => match self.ekf.update(t, &pose, &cov) {
                 Ok(UpdateOutcome::Rejected { .. }) | Err(_) => {
@@ -540,12 +572,13 @@ impl Tracker {
         let became_lost = state == TrackState::Lost && self.prev_state != TrackState::Lost;
         let reacquired = state == TrackState::Tracking && self.prev_state == TrackState::Lost;
         self.prev_state = state;
-        let estimate = match state {
+        let in_ref = match state {
             TrackState::Tracking | TrackState::Coasting => self.ekf.pose().ok(),
             _ => None,
         };
-        if estimate.is_some() {
-            self.last_estimate = estimate;
+        let estimate = in_ref.map(|e| camera_from_ref * e);
+        if in_ref.is_some() {
+            self.last_estimate = in_ref;
             if state == TrackState::Tracking {
                 self.init = None;
             }

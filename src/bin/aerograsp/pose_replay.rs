@@ -59,6 +59,11 @@ pub struct Args {
     /// detector's box (`--model`) or the last estimate.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
     init_from_mocap: bool,
+    /// Give the tracker the camera's pose from the UAV's motion capture (and
+    /// the mount's TF), so its filter runs in the world frame and the UAV's
+    /// sway is not taken for object motion. Off by default.
+    #[arg(long)]
+    ego_motion: bool,
     /// Largest motion-capture gap (s) bridged by interpolation.
     #[arg(long, value_name = "S", default_value_t = 0.05)]
     max_gap: f64,
@@ -355,6 +360,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             t,
             depth: DepthImage::Millimetres(&depth_mm),
             rgb: rgb.as_deref(),
+            world_from_camera: a
+                .ego_motion
+                .then(|| held_pose(&uav_mocap, t) * body_from_camera),
         };
         let out = tracker
             .step(&frame, hint)
@@ -496,6 +504,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "lost_episodes": lost_episodes,
             "reacquisitions": reacquired,
             "init_from_mocap": a.init_from_mocap,
+            "ego_motion": a.ego_motion,
             "detector": a.model.as_ref().map(|p| json!({
                 "model": p.display().to_string(),
                 "class": class,
@@ -568,6 +577,18 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
     }
     Ok(Outcome::Success)
+}
+
+/// The pose at `t` from sorted samples: interpolated inside their span
+/// (across any gap), the first or last one outside it.
+fn held_pose(samples: &[TumPose], t: f64) -> Isometry3<f64> {
+    report::interpolate(samples, t, f64::INFINITY).unwrap_or_else(|| {
+        if t < samples[0].t {
+            samples[0].pose
+        } else {
+            samples[samples.len() - 1].pose
+        }
+    })
 }
 
 /// `--symmetry-axis [PX,PY,PZ,]DX,DY,DZ` (object frame): a point on the
