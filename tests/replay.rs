@@ -477,21 +477,28 @@ mod pose_replay {
         assert!(ks.windows(2).all(|w| w[1] > w[0]));
         let gaps: u64 = ks.windows(2).map(|w| w[1] - w[0] - 1).sum();
         assert_eq!(gaps + ks[0] + (89 - ks[ks.len() - 1]), dropped);
-        let o = aerograsp(&[
-            "pose-replay",
-            out.to_str().unwrap(),
-            "--mesh",
-            shared_mesh(DRILL).to_str().unwrap(),
-            "--json",
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let j = json(&o);
-        assert_eq!(j["frames"].as_u64().unwrap(), written);
-        assert_eq!(j["lost_episodes"], 0, "{j}");
-        let rp = j["rmse_position"].as_f64().unwrap();
-        assert!(rp <= 0.005, "position RMSE {rp} m: {j}");
-        let rr = j["rmse_rotation_deg"].as_f64().unwrap();
-        assert!(rr <= 2.0, "rotation RMSE {rr} deg: {j}");
+        // Filtered in the camera frame, and in the world (--ego-motion).
+        for ego in [None, Some("--ego-motion")] {
+            let mesh = shared_mesh(DRILL);
+            let mut args = vec![
+                "pose-replay",
+                out.to_str().unwrap(),
+                "--mesh",
+                mesh.to_str().unwrap(),
+                "--json",
+            ];
+            args.extend(ego);
+            let o = aerograsp(&args);
+            assert!(o.status.success(), "{}", stderr(&o));
+            let j = json(&o);
+            assert_eq!(j["ego_motion"], ego.is_some());
+            assert_eq!(j["frames"].as_u64().unwrap(), written);
+            assert_eq!(j["lost_episodes"], 0, "{j}");
+            let rp = j["rmse_position"].as_f64().unwrap();
+            assert!(rp <= 0.005, "{ego:?}: position RMSE {rp} m: {j}");
+            let rr = j["rmse_rotation_deg"].as_f64().unwrap();
+            assert!(rr <= 2.0, "{ego:?}: rotation RMSE {rr} deg: {j}");
+        }
     }
 
     #[test]
