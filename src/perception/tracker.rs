@@ -384,8 +384,8 @@ impl Tracker {
     }
 
     /// A seed from the crop alone (a box and no pose): the model turned as
-    /// `rotation`, its box centre behind the crop's centroid by a quarter of
-    /// its depth extent.
+    /// `rotation`, its box centre behind the centroid of the crop's nearest
+    /// surface by a quarter of the box's extent along the camera's z.
     fn seed_from_box(
         &self,
         frame: &RgbdFrame,
@@ -417,11 +417,13 @@ impl Tracker {
         }
         let centroid = near.iter().sum::<Vector3<f64>>() / near.len() as f64;
         let centre = (self.corners[0] + self.corners[7]) / 2.0;
-        let behind = Vector3::new(
-            0.0,
-            0.0,
-            0.25 * (self.corners[7].z - self.corners[0].z).abs(),
-        );
+        // The seen surface is the near side: the box centre lies behind
+        // it by about a quarter of the box's extent along the line of sight.
+        let (z0, z1) = self.corners.iter().fold((f64::MAX, f64::MIN), |(a, b), c| {
+            let z = (rotation * c).z;
+            (a.min(z), b.max(z))
+        });
+        let behind = Vector3::new(0.0, 0.0, 0.25 * (z1 - z0));
         let t = centroid + behind - rotation * centre;
         Some(Isometry3::from_parts(Translation3::from(t), rotation))
     }
