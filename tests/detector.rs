@@ -603,3 +603,308 @@ fn detector_sidecar_overrides_the_inferred_spec() {
         "{e}"
     );
 }
+
+/// `detect --json IMAGE` as `(class, score, [x1, y1, x2, y2])` rows.
+fn detect_json_rows(image: &std::path::Path) -> Vec<(String, f64, [f64; 4])> {
+    let fd = model("FastestDet.onnx");
+    let o = aerograsp(&[
+        "detect",
+        "--backend",
+        "tract",
+        "--model",
+        fd.to_str().unwrap(),
+        image.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    json(&o)["detections"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| {
+            let b: Vec<f64> = d["bbox"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            (
+                d["class"].as_str().unwrap().to_string(),
+                d["score"].as_f64().unwrap(),
+                [b[0], b[1], b[2], b[3]],
+            )
+        })
+        .collect()
+}
+
+/// One Detection2DArray against the rows `detect` printed for the same
+/// image: same count and order, class name, score, corners (from centre and
+/// size) within float rounding.
+fn assert_array_matches(
+    what: &str,
+    d: &aerograsp::recording::msgs::Detection2DArray,
+    rows: &[(String, f64, [f64; 4])],
+) {
+    assert_eq!(d.detections.len(), rows.len(), "{what}");
+    for (m, (class, score, b)) in d.detections.iter().zip(rows) {
+        assert_eq!(m.header, d.header, "{what}");
+        assert_eq!(m.results.len(), 1, "{what}");
+        assert_eq!(&m.results[0].hypothesis.class_id, class, "{what}");
+        assert!(
+            (m.results[0].hypothesis.score - score).abs() < 1e-6,
+            "{what}"
+        );
+        let c = &m.bbox.center;
+        assert_eq!(c.theta, 0.0);
+        let ours = [
+            c.position.x - m.bbox.size_x / 2.0,
+            c.position.y - m.bbox.size_y / 2.0,
+            c.position.x + m.bbox.size_x / 2.0,
+            c.position.y + m.bbox.size_y / 2.0,
+        ];
+        for k in 0..4 {
+            assert!((ours[k] - b[k]).abs() < 1e-3, "{what}: {ours:?} vs {b:?}");
+        }
+    }
+}
+
+#[test]
+fn detector_cli_bag_writes_detection2d_arrays_equal_to_detect_on_each_image() {
+    use aerograsp::recording::msgs::{CompressedImage, Detection2DArray, Header, Image};
+    use aerograsp::recording::{Bag, BagWriter, WriteOptions};
+    use std::collections::BTreeMap;
+
+    let dir = tempfile::tempdir().unwrap();
+    let jpg = model("fastestdet_test_3.jpg");
+    let img = detector::load_image(&jpg).unwrap();
+    // Two different frames: the image and its mirror (other boxes).
+    let frames = [img.clone(), image::imageops::flip_horizontal(&img)];
+    let pngs: Vec<PathBuf> = (0..2)
+        .map(|i| {
+            let p = dir.path().join(format!("f{i}.png"));
+            frames[i].save(&p).unwrap();
+            p
+        })
+        .collect();
+    let input = dir.path().join("in.mcap");
+    let stamps = [1_700_000_000_100_000_000u64, 1_700_000_000_133_333_333];
+    let frame_id = "camera_color_optical_frame";
+    let mut w = BagWriter::create(&input, WriteOptions::default()).unwrap();
+    let ti = w
+        .add_topic::<Image>("/camera/color/image_raw", &BTreeMap::new())
+        .unwrap();
+    let tc = w
+        .add_topic::<CompressedImage>("/cam/compressed", &BTreeMap::new())
+        .unwrap();
+    for (f, &ns) in frames.iter().zip(&stamps) {
+        let m = Image::from_rgb8(Header::new(ns, frame_id), f.width(), f.height(), f.to_vec());
+        w.write(ti, ns, &m).unwrap();
+    }
+    let c = CompressedImage {
+        header: Header::new(stamps[0], frame_id),
+        format: "jpeg".into(),
+        data: std::fs::read(&jpg).unwrap(),
+    };
+    w.write(tc, stamps[0], &c).unwrap();
+    w.finish().unwrap();
+
+    let fd = model("FastestDet.onnx");
+    let out = dir.path().join("out.mcap");
+    let o = aerograsp(&[
+        "detect",
+        "--backend",
+        "tract",
+        "--model",
+        fd.to_str().unwrap(),
+        "--bag",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["images"], 2);
+
+    let expected: Vec<_> = pngs.iter().map(|p| detect_json_rows(p)).collect();
+    assert!(!expected[0].is_empty() && !expected[1].is_empty());
+    assert_ne!(expected[0], expected[1]);
+    assert_eq!(
+        j["detections"].as_u64().unwrap() as usize,
+        expected[0].len() + expected[1].len()
+    );
+    let bag = Bag::open(&out).unwrap();
+    assert_eq!(
+        bag.ros2_type("/detections").unwrap(),
+        "vision_msgs/msg/Detection2DArray"
+    );
+    let msgs: Vec<_> = bag
+        .read::<Detection2DArray>("/detections")
+        .unwrap()
+        .map(|m| m.unwrap())
+        .collect();
+    assert_eq!(msgs.len(), 2);
+    for (i, m) in msgs.iter().enumerate() {
+        assert_eq!(m.log_time, stamps[i]);
+        assert_eq!(m.msg.header, Header::new(stamps[i], frame_id));
+        assert_array_matches(&format!("frame {i}"), &m.msg, &expected[i]);
+    }
+    // The schema is the vision_msgs 4.x text with its dependencies.
+    let schema = bag.schema_text("/detections").unwrap();
+    for line in [
+        "MSG: vision_msgs/BoundingBox2D",
+        "vision_msgs/Point2D position",
+        "ObjectHypothesis hypothesis",
+        "string class_id",
+        "string id",
+    ] {
+        assert!(schema.lines().any(|l| l == line), "{line}: {schema}");
+    }
+
+    // A CompressedImage topic: the JPEG bytes decode to the file's pixels.
+    let out2 = dir.path().join("out2.mcap");
+    let o = aerograsp(&[
+        "detect",
+        "--backend",
+        "tract",
+        "--model",
+        fd.to_str().unwrap(),
+        "--bag",
+        input.to_str().unwrap(),
+        "--topic",
+        "/cam/compressed",
+        "--out",
+        out2.to_str().unwrap(),
+        "--out-topic",
+        "/det",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m = Bag::open(&out2)
+        .unwrap()
+        .read::<Detection2DArray>("/det")
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap();
+    assert_array_matches("compressed", &m.msg, &detect_json_rows(&jpg));
+
+    // The Python readers decode the same file.
+    let Some(py) = std::env::var_os("AEROGRASP_PY") else {
+        eprintln!("note: AEROGRASP_PY not set; skipping the Python reader check");
+        return;
+    };
+    let o = std::process::Command::new(py)
+        .arg(root().join("tests/ref/read_with_python.py"))
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let t = &p["topics"]["/detections"];
+    assert_eq!(t["type"], "vision_msgs/msg/Detection2DArray");
+    assert_eq!(t["count"], 2);
+    assert_eq!(t["log_times"][1], stamps[1]);
+    let first = &t["first"];
+    assert_eq!(first["header"]["frame_id"], frame_id);
+    assert_eq!(first["header"]["stamp"]["nanosec"], 100_000_000);
+    let dets = first["detections"].as_array().unwrap();
+    assert_eq!(dets.len(), expected[0].len());
+    for (d, (class, score, b)) in dets.iter().zip(&expected[0]) {
+        let h = &d["results"][0]["hypothesis"];
+        assert_eq!(h["class_id"], class.as_str());
+        assert!((h["score"].as_f64().unwrap() - score).abs() < 1e-6);
+        let bb = &d["bbox"];
+        let cx = bb["center"]["position"]["x"].as_f64().unwrap();
+        let sx = bb["size_x"].as_f64().unwrap();
+        let cy = bb["center"]["position"]["y"].as_f64().unwrap();
+        let sy = bb["size_y"].as_f64().unwrap();
+        assert!((cx - sx / 2.0 - b[0]).abs() < 1e-3 && (cx + sx / 2.0 - b[2]).abs() < 1e-3);
+        assert!((cy - sy / 2.0 - b[1]).abs() < 1e-3 && (cy + sy / 2.0 - b[3]).abs() < 1e-3);
+        assert_eq!(d["id"], "");
+    }
+}
+
+#[test]
+fn detector_cli_bag_runs_on_a_sim_record_bag_and_refuses_bad_inputs() {
+    use aerograsp::recording::msgs::{Detection2DArray, Image};
+    use aerograsp::recording::{topics, Bag};
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec.mcap");
+    let mesh = crate::util::shared_mesh("ycb_019_pitcher_base.stl");
+    let o = aerograsp(&[
+        "sim-record",
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--duration",
+        "0.1",
+        "--fps",
+        "20",
+        "--out",
+        rec.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let fd = model("FastestDet.onnx");
+    let out = dir.path().join("det.mcap");
+    let o = aerograsp(&[
+        "detect",
+        "--model",
+        fd.to_str().unwrap(),
+        "--backend",
+        "tract",
+        "--bag",
+        rec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let input = Bag::open(&rec).unwrap();
+    let images: Vec<_> = input
+        .read::<Image>(topics::COLOR)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .collect();
+    assert_eq!(images.len(), 2);
+    let dets: Vec<_> = Bag::open(&out)
+        .unwrap()
+        .read::<Detection2DArray>("/detections")
+        .unwrap()
+        .map(|m| m.unwrap())
+        .collect();
+    assert_eq!(dets.len(), images.len());
+    for (d, i) in dets.iter().zip(&images) {
+        assert_eq!(d.log_time, i.log_time);
+        assert_eq!(d.msg.header, i.msg.header);
+    }
+
+    // Bad inputs: exit 2, one line naming the file; nothing written.
+    let fd = fd.to_str().unwrap();
+    let nav2 = root().join("../shared/data/bags/nav2_turtlebot.mcap");
+    let nav2 = nav2.to_str().unwrap();
+    let bad_out = dir.path().join("never.mcap");
+    let bo = bad_out.to_str().unwrap();
+    let base = ["detect", "--backend", "tract", "--model", fd];
+    fn with<'a>(base: &[&'a str], extra: &[&'a str]) -> Vec<&'a str> {
+        [base, extra].concat()
+    }
+    assert_exit2_one_line(
+        &with(&base, &["--bag", "/nonexistent/in.mcap", "--out", bo]),
+        "/nonexistent/in.mcap",
+    );
+    assert_exit2_one_line(
+        &with(&base, &["--bag", nav2, "--out", bo]),
+        "no topic /camera/color/image_raw",
+    );
+    assert_exit2_one_line(
+        &with(&base, &["--bag", nav2, "--topic", "/odom", "--out", bo]),
+        "nav_msgs/msg/Odometry",
+    );
+    assert_exit2_one_line(&with(&base, &["--bag", nav2]), "needs --out");
+    assert_exit2_one_line(&with(&base, &[]), "give an IMAGE or --bag");
+    assert!(!bad_out.exists());
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(names.is_empty(), "{names:?}");
+}

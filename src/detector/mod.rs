@@ -7,8 +7,9 @@
 //! ([`preprocess`]: resize or letterbox, RGB/BGR, scale and mean, NCHW f32),
 //! the output decoders ([`decode`]: ultralytics, FastestDet, SSD,
 //! torchvision Faster R-CNN), class-aware NMS ([`nms`]), the optional sidecar
-//! file ([`spec`]), image decoding and labelled datasets ([`dataset`]) and
-//! COCO mAP ([`map`]). It touches files (models, images, sidecars, labels).
+//! file ([`spec`]), image decoding and labelled datasets ([`dataset`]),
+//! COCO mAP ([`map`]) and detections as vision_msgs messages over
+//! recordings ([`ros`]). It touches files (models, images, sidecars, labels).
 //! It does not own timing tables or printing (the `detect-bench` subcommand
 //! does) nor anything 3-D (cloud, ICP, EKF live in `perception`).
 //!
@@ -20,6 +21,7 @@ pub mod decode;
 pub mod map;
 pub mod nms;
 pub mod preprocess;
+pub mod ros;
 pub mod spec;
 
 use std::path::{Path, PathBuf};
@@ -120,6 +122,9 @@ pub enum DetectorError {
     /// The backend asked for is not available for this device.
     #[error("{0}")]
     Unsupported(String),
+    /// A recording could not be read or written (`ros::detect_bag`).
+    #[error(transparent)]
+    Recording(#[from] crate::recording::RecordingError),
 }
 
 /// One detected object.

@@ -1,12 +1,17 @@
 //! `aerograsp detect`: run one ONNX detector on one image and print the
-//! detections (one `score class x1 y1 x2 y2` line each, or JSON).
+//! detections (one `score class x1 y1 x2 y2` line each, or JSON); or, with
+//! `--bag IN.mcap --out OUT.mcap`, on every image message of a recording,
+//! writing vision_msgs/Detection2DArray messages (`detector::ros`).
 
 use std::path::PathBuf;
+use std::time::Instant;
 
-use aerograsp::detector::{self, BackendKind, Detector, Device, LoadOptions, OnnxDetector};
+use aerograsp::detector::{self, ros, BackendKind, Detector, Device, LoadOptions, OnnxDetector};
+use aerograsp::recording::topics;
+use anyhow::Context;
 use serde_json::json;
 
-use crate::output::print_json;
+use crate::output::{print_json, progress_bar, warn};
 use crate::Outcome;
 
 /// Backend choice on the command line.
@@ -52,8 +57,21 @@ pub struct Args {
     /// The ONNX model.
     #[arg(long)]
     model: PathBuf,
-    /// The image (JPEG or PNG).
-    image: PathBuf,
+    /// The image (JPEG or PNG); or give --bag.
+    image: Option<PathBuf>,
+    /// A ROS 2 MCAP recording: detect on every image message of --topic
+    /// and write the detections to --out.
+    #[arg(long, value_name = "IN.mcap")]
+    bag: Option<PathBuf>,
+    /// The image topic of --bag (sensor_msgs/Image rgb8/bgr8 or CompressedImage).
+    #[arg(long, default_value = topics::COLOR)]
+    topic: String,
+    /// The recording to write (with --bag): vision_msgs/Detection2DArray on --out-topic.
+    #[arg(long, value_name = "OUT.mcap")]
+    out: Option<PathBuf>,
+    /// The topic of the detections in --out.
+    #[arg(long, default_value = ros::DETECTIONS_TOPIC)]
+    out_topic: String,
     /// Inference backend.
     #[arg(long, value_enum, default_value = "auto")]
     backend: BackendArg,
@@ -98,7 +116,14 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         score_threshold: a.score,
         nms_iou: a.iou,
     };
-    let img = detector::load_image(&a.image)?;
+    let image = match (&a.image, &a.bag) {
+        (Some(_), Some(_)) => anyhow::bail!("give an IMAGE or --bag IN.mcap, not both"),
+        (None, None) => anyhow::bail!("give an IMAGE or --bag IN.mcap"),
+        (None, Some(bag)) => return run_bag(&a, bag, opts, backend),
+        (Some(i), None) => i.clone(),
+    };
+    anyhow::ensure!(a.out.is_none(), "--out goes with --bag, not with an IMAGE");
+    let img = detector::load_image(&image)?;
     let mut det = OnnxDetector::load(&a.model, &opts)?;
     let (dets, t) = if a.raw {
         det.detect_raw(&img)?
@@ -120,7 +145,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .collect();
         print_json(&json!({
             "model": a.model.display().to_string(),
-            "image": a.image.display().to_string(),
+            "image": image.display().to_string(),
             "width": img.width(),
             "height": img.height(),
             "backend": backend.name(),
@@ -142,6 +167,71 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 d.bbox[3]
             );
         }
+    }
+    Ok(Outcome::Success)
+}
+
+/// `--bag IN --out OUT`: every image of the recording, detections written.
+fn run_bag(
+    a: &Args,
+    bag: &std::path::Path,
+    opts: LoadOptions,
+    backend: BackendKind,
+) -> anyhow::Result<Outcome> {
+    let Some(out) = &a.out else {
+        anyhow::bail!("--bag {} needs --out OUT.mcap", bag.display());
+    };
+    anyhow::ensure!(!a.raw, "--raw is for one IMAGE, not --bag");
+    let t0 = Instant::now();
+    let mut det = OnnxDetector::load(&a.model, &opts)?;
+    let spec = det.spec.clone();
+    let pb = progress_bar(1, "detecting");
+    let s = ros::detect_bag(
+        &mut det,
+        &|c| spec.class_name(c),
+        bag,
+        &a.topic,
+        out,
+        &a.out_topic,
+        &|done, total| {
+            pb.set_length(total as u64);
+            pb.set_position(done as u64);
+        },
+    )
+    .with_context(|| format!("detect on {}", bag.display()))?;
+    pb.finish_and_clear();
+    if let Some(w) = &s.warning {
+        warn(w);
+    }
+    let seconds = t0.elapsed().as_secs_f64();
+    let n = s.times.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&detector::StepTimes) -> std::time::Duration| {
+        s.times.iter().map(|t| f(t).as_secs_f64()).sum::<f64>() / n * 1e3
+    };
+    let (pre, inf, post) = (mean(&|t| t.pre), mean(&|t| t.inference), mean(&|t| t.post));
+    if a.json {
+        print_json(&json!({
+            "model": a.model.display().to_string(),
+            "bag": bag.display().to_string(),
+            "topic": a.topic,
+            "out": out.display().to_string(),
+            "out_topic": a.out_topic,
+            "backend": backend.name(),
+            "device": Device::from(a.device).name(),
+            "layout": det.spec.layout.name(),
+            "images": s.images,
+            "detections": s.detections,
+            "bytes": s.bytes,
+            "seconds": seconds,
+            "ms_mean": { "pre": pre, "inference": inf, "post": post },
+        }))?;
+    } else {
+        println!("out        {} ({})", out.display(), a.out_topic);
+        println!("images     {} from {}", s.images, a.topic);
+        println!("detections {}", s.detections);
+        println!(
+            "time       {seconds:.2} s (mean ms: pre {pre:.1}, inference {inf:.1}, post {post:.1})"
+        );
     }
     Ok(Outcome::Success)
 }
