@@ -4,6 +4,12 @@
 //! image) or one COCO JSON file (`DIR/annotations.json`, or the one `*.json`
 //! in DIR with `images` and `annotations`). Reads files; knows nothing of
 //! models beyond mapping COCO category names to class ids.
+//!
+//! The writing side ([`yolo_label_text`], [`coco_json`], [`names_text`],
+//! [`write_file`]) produces the same layout, for `sim-dataset`
+//! (`sim::dataset`): each file is written atomically (temporary file, fsync,
+//! rename). COCO category ids are 1-based (`class_id + 1`) and named, so
+//! [`load`] maps them back to class ids by name.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -257,5 +263,90 @@ fn load_coco(dir: &Path, file: &Path, class_names: &[String]) -> Result<Dataset,
     Ok(Dataset {
         samples,
         labels: LabelFormat::Coco,
+    })
+}
+
+/// One image of a dataset being written: its file name (relative to
+/// `DIR/images`), size, and boxes (`[x1, y1, x2, y2]` in pixels, the image
+/// spanning `[0, width] x [0, height]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledImage {
+    /// File name in `DIR/images`.
+    pub file_name: String,
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// Ground-truth boxes.
+    pub boxes: Vec<GtBox>,
+}
+
+/// The YOLO txt label of one image: `class cx cy w h` per box, fractions of
+/// the image size with 6 decimals.
+pub fn yolo_label_text(image: &LabelledImage) -> String {
+    let (w, h) = (f64::from(image.width), f64::from(image.height));
+    let mut s = String::new();
+    for b in &image.boxes {
+        let [x1, y1, x2, y2] = b.bbox.map(f64::from);
+        s.push_str(&format!(
+            "{} {:.6} {:.6} {:.6} {:.6}\n",
+            b.class_id,
+            (x1 + x2) / 2.0 / w,
+            (y1 + y2) / 2.0 / h,
+            (x2 - x1) / w,
+            (y2 - y1) / h
+        ));
+    }
+    s
+}
+
+/// One COCO JSON file for the images (ids 1, 2, ... in order), their boxes
+/// (`bbox` `[x, y, w, h]`, `area` w * h, `iscrowd` 0) and the categories
+/// (`id` = class id + 1, `name`).
+pub fn coco_json(images: &[LabelledImage], class_names: &[String]) -> String {
+    let mut anns = Vec::new();
+    for (i, im) in images.iter().enumerate() {
+        for b in &im.boxes {
+            let [x1, y1, x2, y2] = b.bbox.map(f64::from);
+            anns.push(serde_json::json!({
+                "id": anns.len() + 1,
+                "image_id": i + 1,
+                "category_id": b.class_id + 1,
+                "bbox": [x1, y1, x2 - x1, y2 - y1],
+                "area": (x2 - x1) * (y2 - y1),
+                "iscrowd": 0,
+            }));
+        }
+    }
+    let v = serde_json::json!({
+        "images": images.iter().enumerate().map(|(i, im)| serde_json::json!({
+            "id": i + 1,
+            "file_name": im.file_name,
+            "width": im.width,
+            "height": im.height,
+        })).collect::<Vec<_>>(),
+        "annotations": anns,
+        "categories": class_names.iter().enumerate().map(|(i, n)| serde_json::json!({
+            "id": i + 1,
+            "name": n,
+        })).collect::<Vec<_>>(),
+    });
+    let mut s = serde_json::to_string_pretty(&v).unwrap_or_default();
+    s.push('\n');
+    s
+}
+
+/// The names file: one class name per line, line number = class id (the
+/// darknet `.names` form, as `coco.names`).
+pub fn names_text(class_names: &[String]) -> String {
+    class_names.iter().map(|n| format!("{n}\n")).collect()
+}
+
+/// Write `bytes` to `path` atomically (temporary file beside it, fsync,
+/// rename); the error names the file.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), DetectorError> {
+    crate::grasp_db::write_atomic(path, bytes).map_err(|source| DetectorError::Io {
+        path: path.to_path_buf(),
+        source,
     })
 }

@@ -10,12 +10,14 @@
 //! reusable by perception), [`render`] (z-buffer rasteriser, exact depth),
 //! [`sensor`] (depth noise and holes, colour shading), [`motion`]
 //! (trajectories, hover, mocap noise), [`rng`] (seeded streams), [`record`]
-//! (a whole sequence into a ROS 2 bag).
+//! (a whole sequence into a ROS 2 bag), [`dataset`] (labelled images for
+//! detectors, written through `detector::dataset`).
 //!
 //! Frames: world (mocap, z up) -> body (UAV: x forward, y left, z up) ->
 //! camera (optical: z forward, x right, y down); poses are `a_from_b`.
 
 pub mod camera;
+pub mod dataset;
 pub mod motion;
 pub mod record;
 pub mod render;
@@ -53,6 +55,9 @@ pub enum SimError {
     /// Writing the recording failed.
     #[error(transparent)]
     Recording(#[from] RecordingError),
+    /// Writing a dataset file failed (`dataset::write_dataset`).
+    #[error(transparent)]
+    Dataset(#[from] crate::detector::DetectorError),
 }
 
 /// Everything that defines a simulated sequence except its length and rates.

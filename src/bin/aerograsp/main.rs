@@ -15,6 +15,7 @@ mod icp;
 mod output;
 mod pose_replay;
 mod rank;
+mod sim_dataset;
 mod sim_record;
 
 use std::process::ExitCode;
@@ -43,6 +44,8 @@ enum Command {
     Icp(icp::Args),
     /// Record a simulated RGB-D sequence with motion-capture truth (ROS 2 MCAP).
     SimRecord(sim_record::Args),
+    /// Render labelled images of meshes for detectors (YOLO and COCO labels).
+    SimDataset(sim_dataset::Args),
     /// Inspect ROS 2 MCAP recordings.
     Bag(bag::Args),
     /// Run an ONNX object detector on one image and print the detections.
@@ -72,6 +75,7 @@ fn main() -> ExitCode {
         Command::Arm(a) => arm::run(a),
         Command::Icp(a) => icp::run(a),
         Command::SimRecord(a) => sim_record::run(a),
+        Command::SimDataset(a) => sim_dataset::run(a),
         Command::Bag(a) => bag::run(a),
         Command::Detect(a) => detect::run(a),
         Command::DetectBench(a) => detect_bench::run(a),
