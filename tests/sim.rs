@@ -621,3 +621,319 @@ fn bag_info_reports_the_real_bag() {
 fn mesh_path() -> std::path::PathBuf {
     shared_mesh("ycb_048_hammer.stl")
 }
+
+/// The pixel box `[c0, r0, c1 + 1, r1 + 1]` of the non-zero pixels of a
+/// 16-bit depth PNG written by `sim-dataset`, found by reading the file.
+fn depth_png_box(path: &Path) -> Option<[f64; 4]> {
+    let d = image::open(path).unwrap().into_luma16();
+    let mut b: Option<[u32; 4]> = None;
+    for (x, y, p) in d.enumerate_pixels() {
+        if p.0[0] != 0 {
+            let e = b.get_or_insert([x, y, x, y]);
+            *e = [e[0].min(x), e[1].min(y), e[2].max(x), e[3].max(y)];
+        }
+    }
+    b.map(|[c0, r0, c1, r1]| [c0 as f64, r0 as f64, c1 as f64 + 1.0, r1 as f64 + 1.0])
+}
+
+/// `class [x1, y1, x2, y2]` rows of a YOLO label, in pixels.
+fn yolo_boxes(path: &Path, w: f64, h: f64) -> Vec<(usize, [f64; 4])> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let f: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            let (cx, cy, bw, bh) = (f[1] * w, f[2] * h, f[3] * w, f[4] * h);
+            (
+                f[0] as usize,
+                [cx - bw / 2.0, cy - bh / 2.0, cx + bw / 2.0, cy + bh / 2.0],
+            )
+        })
+        .collect()
+}
+
+fn sim_dataset(meshes: &[&str], count: &str, seed: &str, out: &Path, extra: &[&str]) {
+    let paths: Vec<String> = meshes
+        .iter()
+        .map(|m| shared_mesh(m).to_str().unwrap().to_string())
+        .collect();
+    let mut args = vec!["sim-dataset", "--mesh"];
+    args.extend(paths.iter().map(String::as_str));
+    args.extend([
+        "--count",
+        count,
+        "--seed",
+        seed,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    args.extend(extra);
+    let o = aerograsp(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn sim_dataset_labels_are_the_object_pixels_box_and_load_with_our_loader() {
+    use aerograsp::detector::dataset::{self, LabelFormat};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("ds");
+    let meshes = ["ycb_019_pitcher_base.stl", "ycb_048_hammer.stl"];
+    sim_dataset(&meshes, "6", "3", &dir, &["--format", "both"]);
+    let names: Vec<String> = std::fs::read_to_string(dir.join("names.txt"))
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect();
+    assert_eq!(names, ["ycb_019_pitcher_base", "ycb_048_hammer"]);
+    let loaded: Vec<Mesh> = meshes
+        .iter()
+        .map(|m| mesh::load(&shared_mesh(m), Units::Metres).unwrap().0)
+        .collect();
+    let poses = std::fs::read_to_string(dir.join("poses.csv")).unwrap();
+    let poses: Vec<Vec<String>> = poses
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    assert_eq!(poses.len(), 6);
+    let (w, h) = (640.0, 480.0);
+    let mut yolo_all = Vec::new();
+    let mut smallest: Option<(f64, usize)> = None;
+    for i in 0..6 {
+        let stem = format!("{i:06}");
+        let lbl = yolo_boxes(&dir.join(format!("labels/{stem}.txt")), w, h);
+        assert_eq!(lbl.len(), 1, "{stem}");
+        let (class, b) = lbl[0];
+        assert_eq!(class, i % 2, "classes in turn");
+        // The label against the depth coverage read back from the file.
+        let d = depth_png_box(&dir.join(format!("depth/{stem}.png"))).unwrap();
+        for k in 0..4 {
+            assert!((b[k] - d[k]).abs() <= 1.0, "{stem}: {b:?} vs depth {d:?}");
+        }
+        // In view, not touching the border.
+        assert!(b[0] > 0.0 && b[1] > 0.0 && b[2] < w && b[3] < h, "{b:?}");
+        // The object's box centre at 0.4-2.5 m depth.
+        let f: Vec<f64> = poses[i][2..].iter().map(|x| x.parse().unwrap()).collect();
+        assert_eq!(poses[i][0], format!("{stem}.png"));
+        let pose = Isometry3::from_parts(
+            nalgebra::Translation3::new(f[0], f[1], f[2]),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                f[6], f[3], f[4], f[5],
+            )),
+        );
+        let (lo, hi) = loaded[class].aabb();
+        let c = pose * Point3::from((lo.coords + hi.coords) / 2.0);
+        assert!((0.4..=2.5).contains(&c.z), "{stem}: {c}");
+        let area = (b[2] - b[0]) * (b[3] - b[1]);
+        if smallest.is_none_or(|(a, _)| area < a) {
+            smallest = Some((area, i));
+        }
+        yolo_all.push((class, b, pose));
+    }
+    // The smallest box against the brute-force caster: rays through every
+    // pixel centre of the box grown by 2 px, in the mesh frame.
+    let (_, i) = smallest.unwrap();
+    let (class, b, pose) = yolo_all[i];
+    let intr = Intrinsics::d435();
+    let inv = pose.inverse();
+    let origin = inv * Point3::origin();
+    let (c0, r0) = (b[0].round() as i64 - 2, b[1].round() as i64 - 2);
+    let (c1, r1) = (b[2].round() as i64 + 1, b[3].round() as i64 + 1);
+    let mut hit: Option<[i64; 4]> = None;
+    for r in r0.max(0)..=r1.min(479) {
+        for c in c0.max(0)..=c1.min(639) {
+            let d = inv.rotation * intr.ray(c as f64, r as f64);
+            if !brute_force_hits(&loaded[class], origin, d).is_empty() {
+                let e = hit.get_or_insert([c, r, c, r]);
+                *e = [e[0].min(c), e[1].min(r), e[2].max(c), e[3].max(r)];
+            }
+        }
+    }
+    let [hc0, hr0, hc1, hr1] = hit.unwrap();
+    let caster = [hc0 as f64, hr0 as f64, hc1 as f64 + 1.0, hr1 as f64 + 1.0];
+    for k in 0..4 {
+        assert!(
+            (caster[k] - b[k]).abs() <= 1.0,
+            "image {i}: {b:?} vs caster {caster:?}"
+        );
+    }
+    assert!(
+        hc0 > c0 && hr0 > r0 && hc1 < c1 && hr1 < r1,
+        "the grown box holds the object"
+    );
+
+    // Our loader: COCO (annotations.json is found first), names mapped to ids.
+    let ds = dataset::load(&dir, &names).unwrap();
+    assert_eq!(ds.labels, LabelFormat::Coco);
+    assert_eq!(ds.samples.len(), 6);
+    for (s, (class, b, _)) in ds.samples.iter().zip(&yolo_all) {
+        assert_eq!(s.boxes.len(), 1);
+        assert_eq!(s.boxes[0].class_id, *class);
+        for k in 0..4 {
+            assert!((s.boxes[0].bbox[k] as f64 - b[k]).abs() < 0.01);
+        }
+        assert!(s.image.is_file());
+    }
+    // And the YOLO side alone (no annotations.json).
+    let ydir = tmp.path().join("yolo");
+    for sub in ["images", "labels"] {
+        std::fs::create_dir_all(ydir.join(sub)).unwrap();
+        for e in std::fs::read_dir(dir.join(sub)).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), ydir.join(sub).join(e.file_name())).unwrap();
+        }
+    }
+    let ys = dataset::load(&ydir, &names).unwrap();
+    assert_eq!(ys.labels, LabelFormat::Yolo);
+    assert_eq!(ys.samples.len(), 6);
+    for (a, b) in ys.samples.iter().zip(&ds.samples) {
+        assert_eq!(a.boxes[0].class_id, b.boxes[0].class_id);
+        for k in 0..4 {
+            assert!((a.boxes[0].bbox[k] - b.boxes[0].bbox[k]).abs() < 0.01);
+        }
+    }
+    // detect-bench runs on it.
+    let fd = root().join("../shared/data/models/FastestDet.onnx");
+    let o = aerograsp(&[
+        "detect-bench",
+        "--model",
+        fd.to_str().unwrap(),
+        "--dataset",
+        dir.to_str().unwrap(),
+        "--backend",
+        "tract",
+        "--warmup",
+        "0",
+        "--runs",
+        "1",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["images"], 6);
+    assert_eq!(j["labels"], "coco");
+}
+
+#[test]
+fn sim_dataset_is_deterministic_from_its_seed_and_refuses_bad_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let m = ["ycb_048_hammer.stl"];
+    let (a, b, c) = (
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("c"),
+    );
+    sim_dataset(
+        &m,
+        "3",
+        "7",
+        &a,
+        &["--format", "yolo", "--image-format", "jpg"],
+    );
+    sim_dataset(
+        &m,
+        "3",
+        "7",
+        &b,
+        &["--format", "yolo", "--image-format", "jpg"],
+    );
+    sim_dataset(
+        &m,
+        "3",
+        "8",
+        &c,
+        &["--format", "yolo", "--image-format", "jpg"],
+    );
+    let files = |d: &Path| -> Vec<(String, Vec<u8>)> {
+        let mut v = Vec::new();
+        for sub in ["images", "labels", "depth"] {
+            for e in std::fs::read_dir(d.join(sub)).unwrap() {
+                let e = e.unwrap();
+                v.push((
+                    format!("{sub}/{}", e.file_name().to_string_lossy()),
+                    std::fs::read(e.path()).unwrap(),
+                ));
+            }
+        }
+        v.sort();
+        v
+    };
+    let (fa, fb, fc) = (files(&a), files(&b), files(&c));
+    assert_eq!(fa.len(), 9);
+    assert!(fa.iter().any(|(n, _)| n == "images/000002.jpg"));
+    assert!(fa == fb, "same seed, same bytes");
+    assert_eq!(
+        std::fs::read(a.join("poses.csv")).unwrap(),
+        std::fs::read(b.join("poses.csv")).unwrap()
+    );
+    for ((n, x), (_, y)) in fa.iter().zip(&fc) {
+        if n.starts_with("images") {
+            assert_ne!(x, y, "{n}: another seed, another image");
+        }
+    }
+    assert!(!a.join("annotations.json").exists());
+
+    // Bad input: exit 2, one line naming the problem.
+    let check = |args: &[&str], needle: &str| {
+        let o = aerograsp(args);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
+        assert!(e.contains(needle), "{args:?}: {e}");
+    };
+    let hammer = shared_mesh("ycb_048_hammer.stl");
+    let hammer = hammer.to_str().unwrap();
+    let fresh = tmp.path().join("fresh");
+    let fresh = fresh.to_str().unwrap();
+    check(
+        &[
+            "sim-dataset",
+            "--mesh",
+            "/nonexistent/m.stl",
+            "--count",
+            "2",
+            "--out",
+            fresh,
+        ],
+        "/nonexistent/m.stl",
+    );
+    check(
+        &[
+            "sim-dataset",
+            "--mesh",
+            hammer,
+            "--count",
+            "0",
+            "--out",
+            fresh,
+        ],
+        "--count 0",
+    );
+    check(
+        &[
+            "sim-dataset",
+            "--mesh",
+            hammer,
+            "--count",
+            "1",
+            "--out",
+            a.to_str().unwrap(),
+        ],
+        "not empty",
+    );
+    check(
+        &[
+            "sim-dataset",
+            "--mesh",
+            hammer,
+            "--count",
+            "1",
+            "--distance",
+            "2,1",
+            "--out",
+            fresh,
+        ],
+        "distance",
+    );
+    assert!(!Path::new(fresh).exists());
+}
