@@ -699,7 +699,7 @@ fn sim_dataset_labels_are_the_object_pixels_box_and_load_with_our_loader() {
     let (w, h) = (640.0, 480.0);
     let mut yolo_all = Vec::new();
     let mut smallest: Option<(f64, usize)> = None;
-    for i in 0..6 {
+    for (i, row) in poses.iter().enumerate() {
         let stem = format!("{i:06}");
         let lbl = yolo_boxes(&dir.join(format!("labels/{stem}.txt")), w, h);
         assert_eq!(lbl.len(), 1, "{stem}");
@@ -713,8 +713,8 @@ fn sim_dataset_labels_are_the_object_pixels_box_and_load_with_our_loader() {
         // In view, not touching the border.
         assert!(b[0] > 0.0 && b[1] > 0.0 && b[2] < w && b[3] < h, "{b:?}");
         // The object's box centre at 0.4-2.5 m depth.
-        let f: Vec<f64> = poses[i][2..].iter().map(|x| x.parse().unwrap()).collect();
-        assert_eq!(poses[i][0], format!("{stem}.png"));
+        let f: Vec<f64> = row[2..].iter().map(|x| x.parse().unwrap()).collect();
+        assert_eq!(row[0], format!("{stem}.png"));
         let pose = Isometry3::from_parts(
             nalgebra::Translation3::new(f[0], f[1], f[2]),
             nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
@@ -769,8 +769,8 @@ fn sim_dataset_labels_are_the_object_pixels_box_and_load_with_our_loader() {
     for (s, (class, b, _)) in ds.samples.iter().zip(&yolo_all) {
         assert_eq!(s.boxes.len(), 1);
         assert_eq!(s.boxes[0].class_id, *class);
-        for k in 0..4 {
-            assert!((s.boxes[0].bbox[k] as f64 - b[k]).abs() < 0.01);
+        for (got, want) in s.boxes[0].bbox.iter().zip(b) {
+            assert!((*got as f64 - want).abs() < 0.01);
         }
         assert!(s.image.is_file());
     }
