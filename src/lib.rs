@@ -6,8 +6,8 @@
 //! contacts in a checked binary cache, [`kinematics`] models the
 //! hecatonquiros arms, [`quality`] scores grasps (force closure, Ferrari-Canny),
 //! [`collision`] and [`planner`] find feasible dual-arm grasps, [`perception`]
-//! turns RGB-D crops into object poses (clouds, ICP, EKF), [`detector`] runs
-//! ONNX object detectors (ort or tract), [`recording`] moves ROS 2 MCAP
+//! turns RGB-D crops into object poses (clouds, ICP, EKF) and runs ONNX
+//! object detectors (`perception::detector`, ort or tract), [`recording`] moves ROS 2 MCAP
 //! messages, [`sim`] simulates the sensors and [`report`] scores trajectories
 //! (evo-style APE, ADD-S). The library never
 //! parses command lines and never
@@ -16,7 +16,6 @@
 
 pub mod collision;
 pub mod contact;
-pub mod detector;
 pub mod grasp_db;
 pub mod kinematics;
 pub mod mesh;

@@ -9,8 +9,8 @@
 
 use std::path::PathBuf;
 
-use aerograsp::detector::backend::{OutTensor, TensorData};
-use aerograsp::detector::{
+use aerograsp::perception::detector::backend::{OutTensor, TensorData};
+use aerograsp::perception::detector::{
     self, dataset, decode, map, nms, preprocess, spec, BackendKind, Detection, Detector, Layout,
     LoadOptions, OnnxDetector,
 };

@@ -674,7 +674,7 @@ fn sim_dataset(meshes: &[&str], count: &str, seed: &str, out: &Path, extra: &[&s
 
 #[test]
 fn sim_dataset_labels_are_the_object_pixels_box_and_load_with_our_loader() {
-    use aerograsp::detector::dataset::{self, LabelFormat};
+    use aerograsp::perception::detector::dataset::{self, LabelFormat};
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("ds");
     let meshes = ["ycb_019_pitcher_base.stl", "ycb_048_hammer.stl"];

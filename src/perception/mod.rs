@@ -5,9 +5,10 @@
 //! ([`model`]), point-to-plane ICP with the paper's three correspondence
 //! gates ([`icp`]) and its closest-point grid ([`nn_grid`]), the
 //! constant-velocity pose filter on SE(3) ([`ekf`]), and the PLY
-//! point-cloud file boundary ([`cloud_io`], the only file here that
-//! touches the file system). Does not own: the CNN detector (a later
-//! `perception::detector`), recordings, or anything about grasps.
+//! point-cloud file boundary ([`cloud_io`], the only file here besides
+//! [`detector`] that touches the file system), and the ONNX object detectors
+//! ([`detector`]: models, images, labelled datasets, detections over
+//! recordings). Does not own: recordings, or anything about grasps.
 //!
 //! Frames: clouds made from images are in the camera optical frame (z
 //! forward, x right, y down); poses are `Isometry3<f64>` named `a_from_b`
@@ -15,6 +16,7 @@
 
 pub mod cloud;
 pub mod cloud_io;
+pub mod detector;
 pub mod ekf;
 pub mod icp;
 pub mod model;

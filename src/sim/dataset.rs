@@ -26,7 +26,7 @@
 //! check the labels against, and depth for RGB-D work.
 //!
 //! Pure except [`write_dataset`], which writes the files through
-//! `detector::dataset` (the layout its loader reads).
+//! `perception::detector::dataset` (the layout its loader reads).
 
 use std::path::{Path, PathBuf};
 
@@ -37,9 +37,9 @@ use super::camera::Intrinsics;
 use super::render::{self, NO_FACE};
 use super::rng::{stream, Rng};
 use super::{sensor, SimError};
-use crate::detector::dataset::{self as ds, LabelledImage};
-use crate::detector::map::GtBox;
 use crate::mesh::Mesh;
+use crate::perception::detector::dataset::{self as ds, LabelledImage};
+use crate::perception::detector::map::GtBox;
 
 /// Purpose code of the dataset streams.
 const DATASET_STREAM: u64 = 4;

@@ -11,7 +11,7 @@
 //! [`sensor`] (depth noise and holes, colour shading), [`motion`]
 //! (trajectories, hover, mocap noise), [`rng`] (seeded streams), [`record`]
 //! (a whole sequence into a ROS 2 bag), [`dataset`] (labelled images for
-//! detectors, written through `detector::dataset`).
+//! detectors, written through `perception::detector::dataset`).
 //!
 //! Frames: world (mocap, z up) -> body (UAV: x forward, y left, z up) ->
 //! camera (optical: z forward, x right, y down); poses are `a_from_b`.
@@ -57,7 +57,7 @@ pub enum SimError {
     Recording(#[from] RecordingError),
     /// Writing a dataset file failed (`dataset::write_dataset`).
     #[error(transparent)]
-    Dataset(#[from] crate::detector::DetectorError),
+    Dataset(#[from] crate::perception::detector::DetectorError),
 }
 
 /// Everything that defines a simulated sequence except its length and rates.

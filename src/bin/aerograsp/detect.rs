@@ -6,7 +6,9 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use aerograsp::detector::{self, ros, BackendKind, Detector, Device, LoadOptions, OnnxDetector};
+use aerograsp::perception::detector::{
+    self, ros, BackendKind, Detector, Device, LoadOptions, OnnxDetector,
+};
 use aerograsp::recording::topics;
 use anyhow::Context;
 use serde_json::json;

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use aerograsp::detector::{
+use aerograsp::perception::detector::{
     self, dataset, map, BackendKind, Detection, Detector, Device, LoadOptions, OnnxDetector,
     StepTimes,
 };

@@ -1,6 +1,5 @@
-//! `detector`: ONNX object detectors behind one trait — this is
-//! `perception::detector` of DESIGN.md, kept at the top level until the
-//! `perception` room lands, then moved under it unchanged.
+//! `perception::detector`: ONNX object detectors behind one trait (the
+//! detector of DESIGN.md's `perception` room).
 //!
 //! Owns: the [`Detector`] trait and its one implementation [`OnnxDetector`]
 //! (a [`ModelSpec`] plus an inference [`backend`]), pre-processing
