@@ -6,18 +6,18 @@
 //! contacts in a checked binary cache, [`kinematics`] models the
 //! hecatonquiros arms, [`quality`] scores grasps (force closure, Ferrari-Canny),
 //! [`collision`] and [`planner`] find feasible dual-arm grasps, [`perception`]
-//! turns RGB-D crops into object poses (clouds, ICP, EKF), [`detector`] runs
-//! ONNX object detectors (ort or tract), [`recording`] moves ROS 2 MCAP
-//! messages, [`sim`] simulates the sensors and the mission's world, [`mission`]
-//! runs the five state machines of paper section 5 and [`report`] scores
-//! trajectories (evo-style APE, ADD-S). The library never
+//! turns RGB-D crops into object poses (clouds, ICP, EKF) and runs ONNX
+//! object detectors (`perception::detector`, ort or tract), [`recording`]
+//! moves ROS 2 MCAP messages, [`sim`] simulates the sensors and the
+//! mission's world, [`mission`] runs the five state machines of paper
+//! section 5 and [`report`] scores trajectories (evo-style APE, ADD-S).
+//! The library never
 //! parses command lines and never
 //! picks exit codes: it returns typed errors (thiserror) and plain values.
 #![warn(missing_docs)]
 
 pub mod collision;
 pub mod contact;
-pub mod detector;
 pub mod grasp_db;
 pub mod kinematics;
 pub mod mesh;

@@ -5,11 +5,12 @@
 //! ([`model`]), point-to-plane ICP with the paper's three correspondence
 //! gates ([`icp`]) and its closest-point grid ([`nn_grid`]), the
 //! constant-velocity pose filter on SE(3) ([`ekf`]), the per-frame loop
-//! that ties them into one object's track ([`tracker`]), and the PLY
-//! point-cloud file boundary ([`cloud_io`], the only file here that
-//! touches the file system). Does not own: the CNN detector (the top-level
-//! `detector`; the tracker takes its box as a hint), recordings, or
-//! anything about grasps.
+//! that ties them into one object's track ([`tracker`]; it takes the
+//! detector's box as a hint), the PLY point-cloud file boundary
+//! ([`cloud_io`]) and the ONNX object detectors ([`detector`]: models,
+//! images, labelled datasets, detections over recordings); those two are
+//! the only parts here that touch the file system. Does not own:
+//! recordings, or anything about grasps.
 //!
 //! Frames: clouds made from images are in the camera optical frame (z
 //! forward, x right, y down); poses are `Isometry3<f64>` named `a_from_b`
@@ -17,6 +18,7 @@
 
 pub mod cloud;
 pub mod cloud_io;
+pub mod detector;
 pub mod ekf;
 pub mod icp;
 pub mod model;

@@ -10,13 +10,16 @@
 //! reusable by perception), [`render`] (z-buffer rasteriser, exact depth),
 //! [`sensor`] (depth noise and holes, colour shading), [`motion`]
 //! (trajectories, hover, mocap noise), [`rng`] (seeded streams), [`record`]
-//! (a whole sequence into a ROS 2 bag), [`world`] (the `fly` mission's
-//! world: UAV dynamics, arm servos, grippers, the grasp rule, vision model).
+//! (a whole sequence into a ROS 2 bag), [`dataset`] (labelled images for
+//! detectors, written through `perception::detector::dataset`), [`world`]
+//! (the `fly` mission's world: UAV dynamics, arm servos, grippers, the
+//! grasp rule, vision model) and [`flight_log`] (its MCAP log).
 //!
 //! Frames: world (mocap, z up) -> body (UAV: x forward, y left, z up) ->
 //! camera (optical: z forward, x right, y down); poses are `a_from_b`.
 
 pub mod camera;
+pub mod dataset;
 pub mod flight_log;
 pub mod motion;
 pub mod record;
@@ -56,6 +59,9 @@ pub enum SimError {
     /// Writing the recording failed.
     #[error(transparent)]
     Recording(#[from] RecordingError),
+    /// Writing a dataset file failed (`dataset::write_dataset`).
+    #[error(transparent)]
+    Dataset(#[from] crate::perception::detector::DetectorError),
 }
 
 /// Everything that defines a simulated sequence except its length and rates.

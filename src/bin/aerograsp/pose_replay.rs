@@ -17,9 +17,9 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use aerograsp::detector::{Detector, LoadOptions, OnnxDetector};
 use aerograsp::mesh::{self, Units};
 use aerograsp::perception::cloud::{CameraInfo, DepthImage, PixelBox};
+use aerograsp::perception::detector::{Detector, LoadOptions, OnnxDetector};
 use aerograsp::perception::ekf::TrackState;
 use aerograsp::perception::tracker::{
     Measurement, RegionSource, RgbdFrame, StageTimes, Tracker, TrackerParams,
