@@ -9,6 +9,7 @@ mod detector;
 mod grasp_db;
 mod kinematics;
 mod mesh;
+mod mission;
 mod perception;
 mod planner;
 mod quality;

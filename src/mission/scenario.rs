@@ -166,6 +166,10 @@ pub struct CameraSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VisionSpec {
+    /// "model": the calibrated error model below (fast; Monte Carlo);
+    /// "pipeline": render every frame and track it with
+    /// `perception::tracker` (crop, ICP, EKF), as pose-replay does.
+    pub mode: String,
     /// Position noise per axis at 0 m (m).
     pub position_sigma_m: f64,
     /// Position noise growth per metre of range (m/m).
@@ -273,6 +277,7 @@ impl Default for CameraSpec {
 impl Default for VisionSpec {
     fn default() -> Self {
         VisionSpec {
+            mode: "model".into(),
             position_sigma_m: 0.0015,
             position_sigma_per_m: 0.0015,
             rotation_sigma_deg: 0.5,
@@ -407,6 +412,13 @@ impl Scenario {
                 "camera.max_range_m",
                 self.camera.max_range_m.to_string(),
                 "must exceed camera.min_range_m > 0",
+            ));
+        }
+        if self.vision.mode != "model" && self.vision.mode != "pipeline" {
+            return Err(bad(
+                "vision.mode",
+                self.vision.mode.clone(),
+                "must be \"model\" or \"pipeline\"",
             ));
         }
         if self.object.units != "m" && self.object.units != "mm" {

@@ -160,9 +160,24 @@ pub struct SimWorld<'a> {
     next_frame: f64,
     frame_index: u64,
     vision: crate::mission::scenario::VisionSpec,
+    pipeline: Option<Box<Pipeline>>,
     min_range: f64,
     max_range: f64,
     rng_vision: Rng,
+}
+
+/// The rendered vision of `vision.mode = "pipeline"`: every camera frame
+/// is rendered (the sim-record camera: D435 depth noise, shading) from the
+/// true poses and tracked by `perception::tracker` (crop, gated ICP, EKF in
+/// the world frame through the autopilot's pose), as pose-replay does on a
+/// bag. The first frame, and any frame after the track is lost, is seeded
+/// with the true pose perturbed by 3 cm and 10 degrees (what a detector and
+/// the mission's prior give; no detector is trained for the object).
+pub struct Pipeline {
+    scene: super::Scene,
+    tracker: crate::perception::tracker::Tracker,
+    /// Milliseconds spent rendering and tracking, per frame.
+    pub ms: Vec<(f64, f64)>,
 }
 
 /// The camera mount of a scenario: the default mount pitched down by
@@ -190,6 +205,10 @@ pub fn object_motion(s: &Scenario, seed: u64) -> ObjectMotion {
         start_s: s.object.motion_start_s,
         duration_s: s.object.motion_duration_s,
     }
+}
+
+fn visible_center(i: &Intrinsics, c: &Point3<f64>, range: f64, min: f64, max: f64) -> bool {
+    c.z >= min && range <= max && i.project(c).is_some_and(|(u, v)| i.contains(u, v))
 }
 
 fn sat(v: Vector3<f64>, max: f64) -> Vector3<f64> {
@@ -277,6 +296,7 @@ impl<'a> SimWorld<'a> {
             next_frame: 0.0,
             frame_index: 0,
             vision: scenario.vision.clone(),
+            pipeline: None,
             min_range: scenario.camera.min_range_m,
             max_range: scenario.camera.max_range_m,
             rng_vision: stream(seed, VISION_STREAM, 0),
@@ -355,6 +375,42 @@ impl<'a> SimWorld<'a> {
     /// Camera intrinsics.
     pub fn intrinsics(&self) -> &Intrinsics {
         &self.intrinsics
+    }
+
+    /// Use the rendered pipeline (see [`Pipeline`]) instead of the
+    /// calibrated error model.
+    pub fn use_pipeline(
+        &mut self,
+        mesh: &crate::mesh::Mesh,
+        closed_mesh: bool,
+    ) -> Result<(), crate::perception::tracker::TrackerError> {
+        let mut scene = super::Scene::new(
+            mesh.clone(),
+            super::motion::ObjectTrajectory::Static(Isometry3::identity()),
+        );
+        scene.body_from_camera = self.body_from_camera;
+        scene.closed_mesh = closed_mesh;
+        scene.seed = self.seed;
+        let i = &scene.intrinsics;
+        let cam = crate::perception::cloud::CameraInfo::pinhole(
+            i.width, i.height, i.fx, i.fy, i.cx, i.cy,
+        );
+        let tracker = crate::perception::tracker::Tracker::from_mesh(
+            mesh,
+            cam,
+            crate::perception::tracker::TrackerParams::default(),
+        )?;
+        self.pipeline = Some(Box::new(Pipeline {
+            scene,
+            tracker,
+            ms: Vec::new(),
+        }));
+        Ok(())
+    }
+
+    /// The rendered pipeline's per-frame (render, track) milliseconds.
+    pub fn pipeline_times(&self) -> Option<&[(f64, f64)]> {
+        self.pipeline.as_ref().map(|p| p.ms.as_slice())
     }
 
     /// Cast both jaw lines at the object's true pose (the rule in the
@@ -615,13 +671,55 @@ impl VisionSource for SimWorld<'_> {
             cov[(k, k)] = sp.max(1e-4).powi(2);
             cov[(3 + k, 3 + k)] = sr * sr;
         }
+        let world_from_object = self.world_from_object();
+        if let Some(p) = self.pipeline.as_mut() {
+            let t0 = std::time::Instant::now();
+            let f = p
+                .scene
+                .frame_at(&world_from_camera, &world_from_object, t, self.frame_index);
+            let t1 = std::time::Instant::now();
+            if p.tracker.needs_init() {
+                let r = &mut self.rng_vision;
+                let n = [
+                    r.normal(),
+                    r.normal(),
+                    r.normal(),
+                    r.normal(),
+                    r.normal(),
+                    r.normal(),
+                ];
+                let dp = Vector3::new(n[0], n[1], n[2]).normalize() * 0.03;
+                let dr = Vector3::new(n[3], n[4], n[5]).normalize() * 10f64.to_radians();
+                p.tracker.init(Isometry3::from_parts(
+                    Translation3::from(camera_from_object.translation.vector + dp),
+                    UnitQuaternion::from_scaled_axis(dr) * camera_from_object.rotation,
+                ));
+            }
+            let frame = crate::perception::tracker::RgbdFrame {
+                t,
+                depth: crate::perception::cloud::DepthImage::Millimetres(&f.depth_mm),
+                rgb: Some(&f.rgb),
+                world_from_camera: Some(world_from_camera),
+            };
+            let out = p.tracker.step(&frame, None).ok();
+            p.ms.push((
+                (t1 - t0).as_secs_f64() * 1e3,
+                t1.elapsed().as_secs_f64() * 1e3,
+            ));
+            use crate::perception::tracker::Measurement;
+            let est = out.and_then(|o| match o.measurement {
+                Measurement::Used { .. } => o.estimate,
+                _ => None,
+            });
+            let seen = visible_center(&self.intrinsics, &c, range, self.min_range, self.max_range);
+            return Some(Observation {
+                t,
+                camera_from_object: if seen { est } else { None },
+                covariance: cov,
+            });
+        }
         let r = &mut self.rng_vision;
-        let visible = c.z >= self.min_range
-            && range <= self.max_range
-            && self
-                .intrinsics
-                .project(&c)
-                .is_some_and(|(u, v)| self.intrinsics.contains(u, v));
+        let visible = visible_center(&self.intrinsics, &c, range, self.min_range, self.max_range);
         let (drop, outlier) = (r.uniform(), r.uniform());
         let n = [
             r.normal(),
@@ -678,6 +776,17 @@ impl Clock for SimWorld<'_> {
     }
 }
 
+/// Why a flight's world could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum FlightError {
+    /// `vision.mode = "pipeline"` without a mesh to render.
+    #[error("vision.mode = \"pipeline\" needs the object mesh")]
+    NoMesh,
+    /// The tracker's model cloud.
+    #[error("{0}")]
+    Tracker(#[from] crate::perception::tracker::TrackerError),
+}
+
 /// What a simulated flight needs besides the seed.
 #[derive(Clone, Copy)]
 pub struct Flight<'a> {
@@ -687,12 +796,17 @@ pub struct Flight<'a> {
     pub planner: &'a crate::planner::Planner,
     /// The object (shape, candidates, contact model).
     pub object: &'a crate::planner::ObjectModel,
+    /// The mesh and whether it is closed, for `vision.mode = "pipeline"`
+    /// (rendered frames); unused by the calibrated model.
+    pub mesh: Option<(&'a crate::mesh::Mesh, bool)>,
 }
 
 impl<'a> Flight<'a> {
-    /// The world of this flight for `seed` (vision aims at the centre of mass).
-    pub fn world(&self, seed: u64) -> SimWorld<'a> {
-        SimWorld::new(
+    /// The world of this flight for `seed` (vision aims at the centre of
+    /// mass). Fails only when the pipeline vision is asked for without a
+    /// mesh or its model cloud cannot be built.
+    pub fn world(&self, seed: u64) -> Result<SimWorld<'a>, FlightError> {
+        let mut w = SimWorld::new(
             self.scenario,
             seed,
             &self.planner.platform,
@@ -700,7 +814,14 @@ impl<'a> Flight<'a> {
             &self.object.shape,
             self.object.contact_model,
             Point3::from(self.object.contact_model.center),
-        )
+        );
+        if self.scenario.vision.mode == "pipeline" {
+            let Some((mesh, closed)) = self.mesh else {
+                return Err(FlightError::NoMesh);
+            };
+            w.use_pipeline(mesh, closed)?;
+        }
+        Ok(w)
     }
 
     /// The mission of this flight, everything Idle.
@@ -718,9 +839,9 @@ impl<'a> Flight<'a> {
         &self,
         seed: u64,
         observe: impl FnMut(&crate::mission::Mission<'_>, &SimWorld<'_>),
-    ) -> crate::mission::MissionReport {
-        let mut world = self.world(seed);
+    ) -> Result<crate::mission::MissionReport, FlightError> {
+        let mut world = self.world(seed)?;
         let mut m = self.mission();
-        crate::mission::run(&mut m, &mut world, observe)
+        Ok(crate::mission::run(&mut m, &mut world, observe))
     }
 }

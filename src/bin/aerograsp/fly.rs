@@ -44,6 +44,11 @@ pub struct Args {
     /// Folder of cached contact databases.
     #[arg(long, default_value = "grasp-db")]
     db_dir: PathBuf,
+    /// Vision of the simulated camera: "model" (the calibrated error
+    /// model, default) or "pipeline" (render and track every frame);
+    /// overrides the scenario's vision.mode.
+    #[arg(long)]
+    vision: Option<String>,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -74,6 +79,8 @@ fn run_json(seed: u64, r: &MissionReport) -> Value {
         "outcome": r.outcome,
         "reason": r.reason,
         "sim_time_s": r.sim_time_s,
+        "ticks": r.ticks,
+        "vision_frames": r.vision_frames,
         "time_to_grasp_s": r.time_to_grasp_s,
         "switches": r.switches,
         "plans": r.plans,
@@ -197,6 +204,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
         None => Scenario::default(),
     };
+    let mut scenario = scenario;
+    if let Some(v) = &a.vision {
+        scenario.vision.mode = v.clone();
+        scenario.validate("--vision")?;
+    }
     if a.runs == 0 {
         bail!("--runs 0: give at least one run");
     }
@@ -247,10 +259,14 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             planner.gripper.mu
         );
     }
+    let closed = aerograsp::mesh::load(&mesh_path, units)
+        .map(|(_, r)| r.watertight)
+        .unwrap_or(false);
     let flight = Flight {
         scenario: &scenario,
         planner: &planner,
         object: &object,
+        mesh: Some((&mesh, closed)),
     };
     let setup_s = t_start.elapsed().as_secs_f64();
 
@@ -262,14 +278,20 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         Some(p) => Some(FlightLog::create(
             p,
             &mesh,
-            &flight.world(a.seed),
+            &flight.world(a.seed)?,
             a.log_camera_hz,
         )?),
         None => None,
     };
     let mut log_err = None;
     let pb = progress_bar(a.runs, "missions");
+    let mut pipeline_ms: Option<Vec<(f64, f64)>> = None;
     let first = flight.fly(a.seed, |m, w| {
+        if let Some(t) = w.pipeline_times() {
+            if m.finished(aerograsp::mission::Clock::now(w) + 0.011) {
+                pipeline_ms = Some(t.to_vec());
+            }
+        }
         if want_series {
             use aerograsp::mission::{ArmBackend, Clock};
             series.push((
@@ -285,7 +307,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 }
             }
         }
-    });
+    })?;
     pb.inc(1);
     if let Some(e) = log_err {
         return Err(e).context("--log");
@@ -306,9 +328,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .map(|s| {
             let r = flight.fly(s, |_, _| {});
             pb.inc(1);
-            (s, r)
+            r.map(|r| (s, r))
         })
-        .collect();
+        .collect::<Result<_, _>>()?;
     pb.finish_and_clear();
     let wall_s = t_runs.elapsed().as_secs_f64();
     let mut all = vec![(a.seed, first)];
@@ -359,6 +381,15 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         "sim_over_wall": sim_time / wall_s.max(1e-9),
         "threads": rayon::current_num_threads(),
         "failures": failures,
+        "vision_mode": scenario.vision.mode,
+        "pipeline_ms_per_frame": pipeline_ms.as_ref().map(|v| {
+            let n = v.len().max(1) as f64;
+            json!({
+                "frames": v.len(),
+                "render": v.iter().map(|x| x.0).sum::<f64>() / n,
+                "track": v.iter().map(|x| x.1).sum::<f64>() / n,
+            })
+        }),
         "first_run": run_json(all[0].0, &all[0].1),
         "log": a.log.as_ref().map(|p| p.display().to_string()),
         "log_messages": log_summary.map(|s| s.0),

@@ -1,0 +1,664 @@
+//! `mission`, `sim::world` and `fly`: the five state machines flown in the
+//! simulated world on the real YCB clamp. Safety invariants are re-checked
+//! here from the measured joints with the test's own arithmetic (not the
+//! library's monitor), the emergency stop is driven from every state, the
+//! grasp rule is checked against the planner's own contacts, and the CLI's
+//! Monte Carlo, log, plot and bad inputs are exercised.
+
+use std::path::{Path, PathBuf};
+
+use aerograsp::contact::{self, GridParams};
+use aerograsp::kinematics::{model_file, platform::DualArm};
+use aerograsp::mesh::{self, Units};
+use aerograsp::mission::{
+    ArmBackend, Clock, GlobalState, Mission, Outcome, PlannerState, Scenario, UavCommand, UavState,
+    VisionState,
+};
+use aerograsp::planner::{Gripper, ObjectModel, Planner, PlannerOptions};
+use aerograsp::sim::world::{Flight, GraspVerdict, SimWorld};
+
+use crate::util::{aerograsp, json, root, stderr};
+
+fn scenario(name: &str) -> Scenario {
+    let p = root().join("datasets/scenarios").join(name);
+    Scenario::from_toml_str(
+        &std::fs::read_to_string(&p).unwrap(),
+        &p.display().to_string(),
+    )
+    .unwrap()
+}
+
+struct Setup {
+    planner: Planner,
+    object: ObjectModel,
+}
+
+fn clamp_setup() -> Setup {
+    let (m, _) = mesh::load(
+        &root().join("datasets/ycb_052_extra_large_clamp.stl"),
+        Units::Metres,
+    )
+    .unwrap();
+    let set = contact::generate(&m, &GridParams::default(), &|_, _| {}).unwrap();
+    let planner = Planner {
+        platform: DualArm::hecatonquiros(model_file::load_arm("6dof").unwrap()),
+        gripper: Gripper::strong().unwrap(),
+        options: PlannerOptions::default(),
+    };
+    let object = planner.object_model(&m, &set).unwrap();
+    Setup { planner, object }
+}
+
+/// Link origins of `arm` at `q` in the body frame, from the chain's own FK
+/// (every link frame) and the mount.
+fn link_points(p: &DualArm, arm: usize, q: &[f64]) -> Vec<nalgebra::Point3<f64>> {
+    p.arms[arm]
+        .fk_all(q)
+        .iter()
+        .map(|f| p.body_from_base[arm] * nalgebra::Point3::from(f.translation.vector))
+        .collect()
+}
+
+/// The invariants, recomputed here: joint limits, joint speed, and no link
+/// origin below the mount plate inside the keep-out box.
+struct Invariants {
+    prev: Option<[Vec<f64>; 2]>,
+    violations: Vec<String>,
+    vmax: f64,
+    dt: f64,
+}
+
+impl Invariants {
+    fn check(&mut self, p: &DualArm, w: &SimWorld<'_>) {
+        let now = [w.joints(0).to_vec(), w.joints(1).to_vec()];
+        let b = &p.keep_out_in_body;
+        for arm in 0..2 {
+            for (j, (&q, (lo, hi))) in now[arm].iter().zip(p.arms[arm].limits(false)).enumerate() {
+                if q < lo - 1e-9 || q > hi + 1e-9 {
+                    self.violations
+                        .push(format!("t {}: arm {arm} joint {j} limit", w.now()));
+                }
+            }
+            if let Some(prev) = &self.prev {
+                for (a, b) in now[arm].iter().zip(&prev[arm]) {
+                    if (a - b).abs() > self.vmax * self.dt * (1.0 + 1e-6) {
+                        self.violations
+                            .push(format!("t {}: arm {arm} speed", w.now()));
+                    }
+                }
+            }
+            let plate = p.body_from_base[arm].translation.vector.z;
+            for pt in link_points(p, arm, &now[arm]) {
+                if pt.z < plate - 1e-9
+                    && (b.min.x..=b.max.x).contains(&pt.x)
+                    && (b.min.y..=b.max.y).contains(&pt.y)
+                    && (b.min.z..=b.max.z).contains(&pt.z)
+                {
+                    self.violations
+                        .push(format!("t {}: arm {arm} in keep-out", w.now()));
+                }
+            }
+        }
+        self.prev = Some(now);
+    }
+}
+
+#[test]
+fn scenario_files_parse_and_bad_keys_or_ranges_are_one_line_errors() {
+    for f in [
+        "clamp_hover.toml",
+        "clamp_moving.toml",
+        "clamp_turning.toml",
+    ] {
+        let s = scenario(f);
+        assert!(s.object.mesh.is_some(), "{f}");
+    }
+    assert_eq!(
+        Scenario::from_toml_str("", "empty.toml").unwrap(),
+        Scenario::default()
+    );
+    let e = Scenario::from_toml_str("[object]\nmass = 1.0\n", "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("s.toml: ") && e.contains("mass"), "{e}");
+    assert!(!e.contains('\n'));
+    let e = Scenario::from_toml_str("[uav]\nmax_speed = -1.0\n", "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("uav.max_speed") && e.contains("positive"), "{e}");
+    let e = Scenario::from_toml_str("[vision]\ndrop_rate = 1.5\n", "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("vision.drop_rate"), "{e}");
+    let e = Scenario::from_toml_str("colour = 3\n", "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("colour"), "{e}");
+}
+
+#[test]
+fn grasp_rule_holds_at_a_planned_grasp_and_slips_when_the_tools_are_off() {
+    // The world's rule casts the jaw lines on the mesh by itself; put the
+    // tools exactly where the planner's best grasp wants them (the world is
+    // driven to the planned joints), and 3 cm back along the approach.
+    let s = clamp_setup();
+    let sc = Scenario {
+        object: aerograsp::mission::scenario::ObjectSpec {
+            mass_kg: 0.2,
+            ..Default::default()
+        },
+        ..Scenario::default()
+    };
+    let flight = Flight {
+        scenario: &sc,
+        planner: &s.planner,
+        object: &s.object,
+        mesh: None,
+    };
+    let mut w = flight.world(1).unwrap();
+    // On the ground: body at home; the object placed in the body frame.
+    let body_from_object = nalgebra::Isometry3::translation(0.35, 0.0, -0.25);
+    let (grasps, _) = s.planner.plan(&s.object, &body_from_object, 5);
+    assert!(!grasps.is_empty());
+    let g = &grasps[0];
+    // Move the world's object to that pose by building a scenario for it.
+    let world_from_body = w.world_from_body();
+    let wo = world_from_body * body_from_object;
+    let sc2 = Scenario {
+        object: aerograsp::mission::scenario::ObjectSpec {
+            position: [wo.translation.x, wo.translation.y, wo.translation.z],
+            mass_kg: 0.2,
+            ..Default::default()
+        },
+        ..Scenario::default()
+    };
+    let flight2 = Flight {
+        scenario: &sc2,
+        ..flight
+    };
+    let drive = |w: &mut SimWorld<'_>, q: [&Vec<f64>; 2]| {
+        for _ in 0..400 {
+            for arm in 0..2 {
+                w.command_joints(arm, q[arm]);
+            }
+            w.advance(0.01);
+        }
+    };
+    w = flight2.world(1).unwrap();
+    drive(&mut w, [&g.arms[0].joints, &g.arms[1].joints]);
+    match w.grasp_verdict() {
+        GraspVerdict::Holds { grip_force_n } => {
+            // The planner's own gravity margin gives the same grip force
+            // within the rounding of the re-cast contacts.
+            let expect = 0.2 * 9.81 / g.quality.gravity_margin;
+            assert!(
+                (grip_force_n - expect).abs() < 0.25 * expect,
+                "{grip_force_n} vs {expect}"
+            );
+        }
+        v => panic!("planned grasp does not hold: {v:?}"),
+    }
+    // 3 cm back along the approach axis: the approach joints are 6 cm back.
+    let mut w = flight2.world(1).unwrap();
+    drive(
+        &mut w,
+        [&g.arms[0].approach_joints, &g.arms[1].approach_joints],
+    );
+    assert!(matches!(w.grasp_verdict(), GraspVerdict::Slips(_)));
+}
+
+fn run_until(
+    m: &mut Mission<'_>,
+    w: &mut SimWorld<'_>,
+    pred: &dyn Fn(&Mission<'_>) -> bool,
+) -> bool {
+    let dt = m.params().dt;
+    while !pred(m) {
+        if w.now() > 120.0 {
+            return false;
+        }
+        m.tick(w);
+        w.advance(dt);
+    }
+    true
+}
+
+#[test]
+fn emergency_stop_freezes_the_arms_and_holds_the_uav_within_one_tick_from_every_state() {
+    let s = clamp_setup();
+    let sc = scenario("clamp_hover.toml");
+    let flight = Flight {
+        scenario: &sc,
+        planner: &s.planner,
+        object: &s.object,
+        mesh: None,
+    };
+    type Pred = Box<dyn Fn(&Mission<'_>) -> bool>;
+    let cases: Vec<(&str, Pred)> = vec![
+        ("idle", Box::new(|m| m.global == GlobalState::Idle)),
+        ("take-off", Box::new(|m| m.uav == UavState::TakeOff)),
+        ("waypoint", Box::new(|m| m.uav == UavState::Waypoint)),
+        (
+            "tracking",
+            Box::new(|m| m.uav == UavState::Tracking && m.vision == VisionState::Found),
+        ),
+        (
+            "servo",
+            Box::new(|m| m.planner_state == PlannerState::Servo),
+        ),
+        (
+            "grasp",
+            Box::new(|m| m.planner_state == PlannerState::Grasp),
+        ),
+        (
+            "closing",
+            Box::new(|m| m.planner_state == PlannerState::Closing),
+        ),
+        ("homing", Box::new(|m| m.global == GlobalState::Homing)),
+        ("landing", Box::new(|m| m.uav == UavState::Landing)),
+    ];
+    for (name, pred) in cases {
+        let mut w = flight.world(2).unwrap();
+        let mut m = flight.mission();
+        let dt = m.params().dt;
+        assert!(run_until(&mut m, &mut w, &*pred), "{name}: never reached");
+        // Let the arms move for a while where they can, so that freezing
+        // is a real change.
+        m.request_estop("test");
+        m.tick(&mut w);
+        let frozen = [w.joints(0).to_vec(), w.joints(1).to_vec()];
+        assert_eq!(m.arm, aerograsp::mission::ArmState::EStop, "{name}");
+        assert_eq!(m.global, GlobalState::EStopped, "{name}");
+        assert_eq!(w.uav_command(), UavCommand::Hold, "{name}");
+        for k in 0..100 {
+            w.advance(dt);
+            for arm in 0..2 {
+                assert_eq!(
+                    w.joints(arm),
+                    &frozen[arm][..],
+                    "{name}: arm {arm} moved at tick {k}"
+                );
+            }
+            assert_eq!(w.uav_command(), UavCommand::Hold, "{name}");
+            m.tick(&mut w);
+        }
+        assert!(m
+            .transitions()
+            .iter()
+            .any(|t| t.to == "EStop" && t.cause == "test"));
+    }
+}
+
+#[test]
+fn missions_succeed_with_oscillation_and_a_moving_object_and_keep_every_invariant() {
+    // 20 seeded missions checked tick by tick with this file's arithmetic;
+    // the 200-run rate is the CLI test below.
+    let s = clamp_setup();
+    let sc = scenario("clamp_moving.toml");
+    let flight = Flight {
+        scenario: &sc,
+        planner: &s.planner,
+        object: &s.object,
+        mesh: None,
+    };
+    use rayon::prelude::*;
+    let results: Vec<(u64, Outcome, Vec<String>, usize)> = (100..120u64)
+        .into_par_iter()
+        .map(|seed| {
+            let mut inv = Invariants {
+                prev: None,
+                violations: Vec::new(),
+                vmax: sc.arms.max_joint_speed,
+                dt: 1.0 / sc.mission.control_hz,
+            };
+            let r = flight
+                .fly(seed, |_, w| inv.check(&s.planner.platform, w))
+                .unwrap();
+            (seed, r.outcome, inv.violations, r.safety.len())
+        })
+        .collect();
+    let ok = results.iter().filter(|r| r.1 == Outcome::Success).count();
+    for (seed, _, v, monitor) in &results {
+        assert!(v.is_empty(), "seed {seed}: {:?}", &v[..v.len().min(3)]);
+        assert_eq!(*monitor, 0, "seed {seed}: the monitor saw violations");
+    }
+    assert!(ok >= 18, "{ok}/20 succeeded");
+}
+
+#[test]
+fn a_turning_object_forces_a_grasp_switch_and_the_mission_still_succeeds() {
+    let s = clamp_setup();
+    let turning = scenario("clamp_turning.toml");
+    let mut still = turning.clone();
+    still.object.yaw_rate_deg_s = 0.0;
+    let fly = |sc: &Scenario| {
+        Flight {
+            scenario: sc,
+            planner: &s.planner,
+            object: &s.object,
+            mesh: None,
+        }
+        .fly(2, |_, _| {})
+        .unwrap()
+    };
+    let r = fly(&turning);
+    assert_eq!(r.outcome, Outcome::Success, "{:?}", r.reason);
+    let t0 = turning.object.motion_start_s;
+    let during: Vec<_> = r
+        .switches
+        .iter()
+        .filter(|sw| sw.t >= t0 && sw.t <= t0 + 3.0)
+        .collect();
+    assert!(
+        !during.is_empty(),
+        "no switch after the turn: {:?}",
+        r.switches
+    );
+    // The same seed without the turn needs no switch in that window.
+    let q = fly(&still);
+    assert_eq!(q.outcome, Outcome::Success);
+    assert!(
+        !q.switches.iter().any(|sw| sw.t >= t0 && sw.t <= t0 + 3.0),
+        "{:?}",
+        q.switches
+    );
+    // Every switch is logged as a transition with its cause.
+    assert_eq!(
+        r.transitions
+            .iter()
+            .filter(|t| t.cause.contains("infeasible: switched"))
+            .count(),
+        r.switches.len()
+    );
+}
+
+#[test]
+fn missions_are_deterministic_from_the_seed() {
+    let s = clamp_setup();
+    let sc = scenario("clamp_moving.toml");
+    let flight = Flight {
+        scenario: &sc,
+        planner: &s.planner,
+        object: &s.object,
+        mesh: None,
+    };
+    let a = flight.fly(7, |_, _| {}).unwrap();
+    let b = flight.fly(7, |_, _| {}).unwrap();
+    let c = flight.fly(8, |_, _| {}).unwrap();
+    assert_eq!(a, b);
+    assert_ne!(a.transitions, c.transitions);
+}
+
+#[test]
+fn the_rendered_pipeline_vision_flies_the_mission_too() {
+    // Every camera frame rendered and tracked (crop, ICP, EKF) instead of
+    // the calibrated model; the mission must still grasp, and the tracked
+    // estimates must be close to the truth (checked on the log-free path:
+    // the filtered world pose against the true object pose each tick).
+    let s = clamp_setup();
+    let (m, report) = mesh::load(
+        &root().join("datasets/ycb_052_extra_large_clamp.stl"),
+        Units::Metres,
+    )
+    .unwrap();
+    let mut sc = scenario("clamp_hover.toml");
+    sc.vision.mode = "pipeline".into();
+    let flight = Flight {
+        scenario: &sc,
+        planner: &s.planner,
+        object: &s.object,
+        mesh: Some((&m, report.watertight)),
+    };
+    let mut worst: f64 = 0.0;
+    let mut n = 0;
+    let r = flight
+        .fly(2, |mi, w| {
+            if let (Some(e), GlobalState::Grasp) = (mi.estimate(), mi.global) {
+                let t = w.world_from_object();
+                worst = worst.max((e.translation.vector - t.translation.vector).norm());
+                n += 1;
+            }
+        })
+        .unwrap();
+    assert_eq!(r.outcome, Outcome::Success, "{:?}", r.reason);
+    assert!(n > 100);
+    assert!(
+        worst < 0.02,
+        "worst estimate error while grasping {worst} m"
+    );
+    assert!(
+        r.vision_frames[1] > r.vision_frames[0] / 2,
+        "{:?}",
+        r.vision_frames
+    );
+    // Without a mesh the pipeline cannot run: a clean error.
+    let no_mesh = Flight {
+        mesh: None,
+        ..flight
+    };
+    assert!(no_mesh.world(1).is_err());
+}
+
+fn fly_cli(args: &[&str]) -> std::process::Output {
+    let mut v = vec!["fly"];
+    v.extend_from_slice(args);
+    aerograsp(&v)
+}
+
+fn scen_path(name: &str) -> String {
+    root()
+        .join("datasets/scenarios")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+#[test]
+fn fly_cli_monte_carlo_200_runs_succeeds_at_least_95_percent() {
+    let db = tempfile::tempdir().unwrap();
+    let o = fly_cli(&[
+        "--scenario",
+        &scen_path("clamp_moving.toml"),
+        "--runs",
+        "200",
+        "--db-dir",
+        db.path().to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["runs"], 200);
+    let rate = j["success_rate"].as_f64().unwrap();
+    assert!(rate >= 0.95, "success {rate}: {}", j["failures"]);
+    assert_eq!(j["safety_events"], 0);
+    assert!(j["time_to_grasp_s"]["p95"].as_f64().unwrap() > 0.0);
+    assert!(j["sim_over_wall"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn fly_cli_writes_a_foxglove_log_and_the_joint_plot() {
+    use aerograsp::recording::msgs::{JointState, PoseStamped, StringMsg};
+    use aerograsp::recording::Bag;
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("mission.mcap");
+    let plots = dir.path().join("plots");
+    let o = fly_cli(&[
+        "--scenario",
+        &scen_path("clamp_turning.toml"),
+        "--seed",
+        "2",
+        "--db-dir",
+        dir.path().to_str().unwrap(),
+        "--log",
+        log.to_str().unwrap(),
+        "--log-camera-hz",
+        "1",
+        "--plot",
+        plots.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    let run = &j["first_run"];
+    assert_eq!(run["outcome"], "success");
+    let bag = Bag::open(&log).unwrap();
+    let texts: Vec<String> = bag
+        .read::<StringMsg>("/mission/transitions")
+        .unwrap()
+        .map(|m| m.unwrap().msg.data)
+        .collect();
+    assert_eq!(texts.len(), run["transitions"].as_array().unwrap().len());
+    assert!(texts.iter().any(|t| t.contains("Homing -> Done")));
+    let joints: Vec<JointState> = bag
+        .read::<JointState>("/arms/left/joint_states")
+        .unwrap()
+        .map(|m| m.unwrap().msg)
+        .collect();
+    assert_eq!(joints.len() as u64, run["ticks"].as_u64().unwrap());
+    assert_eq!(joints[0].name.len(), 6);
+    let poses: Vec<PoseStamped> = bag
+        .read::<PoseStamped>("/uav/pose")
+        .unwrap()
+        .map(|m| m.unwrap().msg)
+        .collect();
+    // The UAV took off and came back down.
+    let zmax = poses
+        .iter()
+        .map(|p| p.pose.position.z)
+        .fold(f64::MIN, f64::max);
+    assert!(zmax > 1.5 && poses.last().unwrap().pose.position.z < 0.05);
+    for t in [
+        "/camera/color/image_raw",
+        "/camera/depth/image_rect_raw",
+        "/tf",
+        "/tf_static",
+        "/vision/object_pose",
+    ] {
+        assert!(bag.check_topic(t).unwrap() > 0, "{t}");
+    }
+    let png = image::open(plots.join("joints.png")).unwrap();
+    assert_eq!((png.width(), png.height()), (1400, 1200));
+    if let Some(py) = std::env::var_os("AEROGRASP_PY") {
+        let o = std::process::Command::new(py)
+            .arg(root().join("tests/ref/read_with_python.py"))
+            .arg(&log)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let p: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(
+            p["topics"]["/mission/transitions"]["count"]
+                .as_u64()
+                .unwrap() as usize,
+            texts.len()
+        );
+        assert_eq!(
+            p["topics"]["/arms/left/joint_states"]["type"],
+            "sensor_msgs/msg/JointState"
+        );
+        assert_eq!(
+            p["topics"]["/arms/left/joint_states"]["count"]
+                .as_u64()
+                .unwrap() as usize,
+            joints.len()
+        );
+    } else {
+        eprintln!("note: AEROGRASP_PY not set; skipping the Python reader check");
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn fly_cli_bad_inputs_are_exit_2_or_an_aborted_report_never_a_hang() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    let clamp = root().join("datasets/ycb_052_extra_large_clamp.stl");
+    // Unknown key.
+    let s = write(dir.path(), "bad.toml", "[object]\ncolour = \"red\"\n");
+    let o = fly_cli(&["--scenario", s.to_str().unwrap(), "--db-dir", d]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("bad.toml") && e.contains("colour"), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    // No mesh anywhere.
+    let o = fly_cli(&["--db-dir", d]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--mesh"));
+    // A mesh no gripper can close on: a 30 cm cube (wider than 7 cm).
+    let mut stl = String::from("solid cube\n");
+    let h = 0.15;
+    let v = |i: usize| {
+        [
+            if i & 1 == 0 { -h } else { h },
+            if i & 2 == 0 { -h } else { h },
+            if i & 4 == 0 { -h } else { h },
+        ]
+    };
+    let faces = [
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
+    ];
+    for f in faces {
+        stl.push_str("facet normal 0 0 0\nouter loop\n");
+        for i in f {
+            let p = v(i);
+            stl.push_str(&format!("vertex {} {} {}\n", p[0], p[1], p[2]));
+        }
+        stl.push_str("endloop\nendfacet\n");
+    }
+    stl.push_str("endsolid cube\n");
+    let cube = write(dir.path(), "cube.stl", &stl);
+    let o = fly_cli(&["--mesh", cube.to_str().unwrap(), "--db-dir", d]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("cube.stl") && e.contains("no grasp candidates"),
+        "{e}"
+    );
+    // An object the UAV cannot reach (2 m under the ground): the mission
+    // aborts on its timeout, lands, and says so; exit 1.
+    let s = write(
+        dir.path(),
+        "deep.toml",
+        &format!(
+            "[object]\nmesh = \"{}\"\nposition = [3.0, 0.0, -2.0]\n[mission]\ntimeout_s = 20.0\n",
+            clamp.display()
+        ),
+    );
+    let o = fly_cli(&["--scenario", s.to_str().unwrap(), "--db-dir", d, "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["first_run"]["outcome"], "aborted");
+    assert!(j["first_run"]["reason"]
+        .as_str()
+        .unwrap()
+        .contains("timeout"));
+    assert!(j["first_run"]["sim_time_s"].as_f64().unwrap() < 100.0);
+    // --runs 0, and a log path that is a folder.
+    let o = fly_cli(&[
+        "--mesh",
+        clamp.to_str().unwrap(),
+        "--runs",
+        "0",
+        "--db-dir",
+        d,
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = fly_cli(&["--mesh", clamp.to_str().unwrap(), "--db-dir", d, "--log", d]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
