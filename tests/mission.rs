@@ -178,8 +178,8 @@ fn grasp_rule_holds_at_a_planned_grasp_and_slips_when_the_tools_are_off() {
     };
     let drive = |w: &mut SimWorld<'_>, q: [&Vec<f64>; 2]| {
         for _ in 0..400 {
-            for arm in 0..2 {
-                w.command_joints(arm, q[arm]);
+            for (arm, q) in q.iter().enumerate() {
+                w.command_joints(arm, q);
             }
             w.advance(0.01);
         }
@@ -272,12 +272,8 @@ fn emergency_stop_freezes_the_arms_and_holds_the_uav_within_one_tick_from_every_
         assert_eq!(w.uav_command(), UavCommand::Hold, "{name}");
         for k in 0..100 {
             w.advance(dt);
-            for arm in 0..2 {
-                assert_eq!(
-                    w.joints(arm),
-                    &frozen[arm][..],
-                    "{name}: arm {arm} moved at tick {k}"
-                );
+            for (arm, f) in frozen.iter().enumerate() {
+                assert_eq!(w.joints(arm), &f[..], "{name}: arm {arm} moved at tick {k}");
             }
             assert_eq!(w.uav_command(), UavCommand::Hold, "{name}");
             m.tick(&mut w);

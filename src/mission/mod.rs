@@ -755,17 +755,15 @@ impl<'a> Mission<'a> {
             return;
         }
         match self.global {
-            GlobalState::Approach => {
-                if self.uav == UavState::Tracking && self.approach_sent {
-                    set_state(
-                        log,
-                        t,
-                        Machine::Global,
-                        &mut self.global,
-                        GlobalState::Grasp,
-                        "approach: object in place",
-                    );
-                }
+            GlobalState::Approach if self.uav == UavState::Tracking && self.approach_sent => {
+                set_state(
+                    log,
+                    t,
+                    Machine::Global,
+                    &mut self.global,
+                    GlobalState::Grasp,
+                    "approach: object in place",
+                );
             }
             GlobalState::Grasp => {
                 if self.planner_state == PlannerState::Holding {
@@ -798,17 +796,15 @@ impl<'a> Mission<'a> {
                     self.abort(t, &why);
                 }
             }
-            GlobalState::Homing => {
-                if self.uav == UavState::Landed {
-                    set_state(
-                        log,
-                        t,
-                        Machine::Global,
-                        &mut self.global,
-                        GlobalState::Done,
-                        "landed",
-                    );
-                }
+            GlobalState::Homing if self.uav == UavState::Landed => {
+                set_state(
+                    log,
+                    t,
+                    Machine::Global,
+                    &mut self.global,
+                    GlobalState::Done,
+                    "landed",
+                );
             }
             _ => {}
         }
@@ -898,8 +894,10 @@ impl<'a> Mission<'a> {
                 }
             }
             UavState::Hover => {
-                if self.global == GlobalState::Approach || self.global == GlobalState::Grasp {
-                    if self.vision == VisionState::Found {
+                if matches!(self.global, GlobalState::Approach | GlobalState::Grasp)
+                    && self.vision == VisionState::Found
+                {
+                    {
                         set_state(
                             &mut self.log,
                             t,
@@ -1389,21 +1387,12 @@ impl<'a> Mission<'a> {
 /// within limits, joint speed within the limit, no link in the keep-out box,
 /// and, after an emergency stop, joints frozen from the next tick on and the
 /// UAV told to hold.
+#[derive(Default)]
 pub struct SafetyMonitor {
     prev: Option<[Vec<f64>; 2]>,
     frames: Frames,
     /// Broken invariants so far.
     pub events: Vec<SafetyEvent>,
-}
-
-impl Default for SafetyMonitor {
-    fn default() -> Self {
-        SafetyMonitor {
-            prev: None,
-            frames: Frames::default(),
-            events: Vec::new(),
-        }
-    }
 }
 
 impl SafetyMonitor {

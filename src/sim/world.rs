@@ -530,7 +530,7 @@ impl<'a> SimWorld<'a> {
         }
         self.v += (a + self.gust) * dt;
         self.p += self.v * dt;
-        let dyaw = (self.yaw_ref - self.yaw).clamp(-1.0 * dt, 1.0 * dt);
+        let dyaw = (self.yaw_ref - self.yaw).clamp(-dt, dt);
         self.yaw += dyaw;
         if self.p.z <= self.home.z {
             self.p.z = self.home.z;
