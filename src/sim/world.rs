@@ -207,6 +207,27 @@ pub fn object_motion(s: &Scenario, seed: u64) -> ObjectMotion {
     }
 }
 
+/// A random displacement (position, rotation vector): Gaussian with
+/// standard deviations `p`, `r` per axis, or, with `fixed`, of exactly those
+/// sizes in random directions.
+fn displacement(rng: &mut Rng, p: f64, r: f64, fixed: bool) -> (Vector3<f64>, Vector3<f64>) {
+    let a = Vector3::new(rng.normal(), rng.normal(), rng.normal());
+    let b = Vector3::new(rng.normal(), rng.normal(), rng.normal());
+    if fixed {
+        (a.normalize() * p, b.normalize() * r)
+    } else {
+        (a * p, b * r)
+    }
+}
+
+/// `pose` moved by `dp` and turned by the rotation vector `dr` (left).
+fn displaced(pose: &Isometry3<f64>, dp: &Vector3<f64>, dr: &Vector3<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + dp),
+        UnitQuaternion::from_scaled_axis(*dr) * pose.rotation,
+    )
+}
+
 fn visible_center(i: &Intrinsics, c: &Point3<f64>, range: f64, min: f64, max: f64) -> bool {
     c.z >= min && range <= max && i.project(c).is_some_and(|(u, v)| i.contains(u, v))
 }
@@ -679,21 +700,8 @@ impl VisionSource for SimWorld<'_> {
                 .frame_at(&world_from_camera, &world_from_object, t, self.frame_index);
             let t1 = std::time::Instant::now();
             if p.tracker.needs_init() {
-                let r = &mut self.rng_vision;
-                let n = [
-                    r.normal(),
-                    r.normal(),
-                    r.normal(),
-                    r.normal(),
-                    r.normal(),
-                    r.normal(),
-                ];
-                let dp = Vector3::new(n[0], n[1], n[2]).normalize() * 0.03;
-                let dr = Vector3::new(n[3], n[4], n[5]).normalize() * 10f64.to_radians();
-                p.tracker.init(Isometry3::from_parts(
-                    Translation3::from(camera_from_object.translation.vector + dp),
-                    UnitQuaternion::from_scaled_axis(dr) * camera_from_object.rotation,
-                ));
+                let (dp, dr) = displacement(&mut self.rng_vision, 0.03, 10f64.to_radians(), true);
+                p.tracker.init(displaced(&camera_from_object, &dp, &dr));
             }
             let frame = crate::perception::tracker::RgbdFrame {
                 t,
@@ -721,14 +729,11 @@ impl VisionSource for SimWorld<'_> {
         let r = &mut self.rng_vision;
         let visible = visible_center(&self.intrinsics, &c, range, self.min_range, self.max_range);
         let (drop, outlier) = (r.uniform(), r.uniform());
-        let n = [
-            r.normal(),
-            r.normal(),
-            r.normal(),
-            r.normal(),
-            r.normal(),
-            r.normal(),
-        ];
+        let (dp, dr) = if outlier < s.outlier_rate {
+            displacement(r, 0.05, 20f64.to_radians(), true)
+        } else {
+            displacement(r, sp, sr, false)
+        };
         if !visible || drop < s.drop_rate {
             return Some(Observation {
                 t,
@@ -736,21 +741,7 @@ impl VisionSource for SimWorld<'_> {
                 covariance: cov,
             });
         }
-        let (dp, dr) = if outlier < s.outlier_rate {
-            (
-                Vector3::new(n[0], n[1], n[2]).normalize() * 0.05,
-                Vector3::new(n[3], n[4], n[5]).normalize() * 20f64.to_radians(),
-            )
-        } else {
-            (
-                Vector3::new(n[0], n[1], n[2]) * sp,
-                Vector3::new(n[3], n[4], n[5]) * sr,
-            )
-        };
-        let est = Isometry3::from_parts(
-            Translation3::from(camera_from_object.translation.vector + dp),
-            UnitQuaternion::from_scaled_axis(dr) * camera_from_object.rotation,
-        );
+        let est = displaced(&camera_from_object, &dp, &dr);
         Some(Observation {
             t,
             camera_from_object: Some(est),
