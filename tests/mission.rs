@@ -570,6 +570,47 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 }
 
 #[test]
+fn fly_cli_estop_drill_freezes_the_mission_from_outside() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = fly_cli(&[
+        "--scenario",
+        &scen_path("clamp_hover.toml"),
+        "--seed",
+        "2",
+        "--estop-at",
+        "12.0",
+        "--db-dir",
+        dir.path().to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    let r = &j["first_run"];
+    assert_eq!(r["outcome"], "e_stopped");
+    assert_eq!(j["safety_events"], 0);
+    let tr = r["transitions"].as_array().unwrap();
+    let stop = tr
+        .iter()
+        .find(|t| t["to"] == "EStop")
+        .expect("an EStop transition");
+    let t = stop["t"].as_f64().unwrap();
+    assert!((12.0..12.0 + 0.0101).contains(&t), "{t}");
+    assert_eq!(stop["cause"], "scenario estop_at_s");
+    // Nothing but the stop itself happens after it.
+    assert!(tr
+        .iter()
+        .filter(|x| x["t"].as_f64().unwrap() > t + 1e-9)
+        .all(|x| x["to"] == "EStopped" || x["to"] == "Hover" || x["to"] == "Stopped"));
+    let o = fly_cli(&[
+        "--scenario",
+        &scen_path("clamp_hover.toml"),
+        "--estop-at",
+        "-1",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
 fn fly_cli_bad_inputs_are_exit_2_or_an_aborted_report_never_a_hang() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path().to_str().unwrap();

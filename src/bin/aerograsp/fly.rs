@@ -49,6 +49,10 @@ pub struct Args {
     /// overrides the scenario's vision.mode.
     #[arg(long)]
     vision: Option<String>,
+    /// Emergency stop at this sim time (s): a drill of the E-stop from
+    /// whatever state the mission is in then (overrides mission.estop_at_s).
+    #[arg(long)]
+    estop_at: Option<f64>,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -208,6 +212,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if let Some(v) = &a.vision {
         scenario.vision.mode = v.clone();
         scenario.validate("--vision")?;
+    }
+    if let Some(t) = a.estop_at {
+        scenario.mission.estop_at_s = Some(t);
+        scenario.validate("--estop-at")?;
     }
     if a.runs == 0 {
         bail!("--runs 0: give at least one run");
@@ -428,7 +436,13 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             );
         }
     }
-    if safety > 0 || (runs == 1 && all[0].1.outcome != MissionOutcome::Success) {
+    let asked_estop = scenario.mission.estop_at_s.is_some();
+    let first_ok = match all[0].1.outcome {
+        MissionOutcome::Success => true,
+        MissionOutcome::EStopped => asked_estop,
+        _ => false,
+    };
+    if safety > 0 || (runs == 1 && !first_ok) {
         return Ok(Outcome::CheckFailed);
     }
     Ok(Outcome::Success)
