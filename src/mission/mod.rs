@@ -513,34 +513,9 @@ impl<'a> Mission<'a> {
         &self.targets
     }
 
-    /// The commands the arm controller last sent.
-    pub fn commands(&self) -> &[Vec<f64>; 2] {
-        &self.q_cmd
-    }
-
     /// The filtered `world_from_object`, while Found.
     pub fn estimate(&self) -> Option<Isometry3<f64>> {
         self.world_from_object
-    }
-
-    /// The filtered `body_from_object`, while Found.
-    pub fn body_estimate(&self) -> Option<Isometry3<f64>> {
-        self.body_from_object
-    }
-
-    /// Camera frames, estimates in them, estimates rejected by the gate.
-    pub fn vision_counts(&self) -> [usize; 3] {
-        self.vision_counts
-    }
-
-    /// The grasp switches so far.
-    pub fn switches(&self) -> &[SwitchEvent] {
-        &self.switches
-    }
-
-    /// The current dual grasp, once planned.
-    pub fn current_grasp(&self) -> Option<&DualGrasp> {
-        self.ranked.get(self.current)
     }
 
     /// Whether the mission has ended (after this, `tick` does nothing).
@@ -580,7 +555,7 @@ impl<'a> Mission<'a> {
         }
         let tel = b.uav_telemetry();
         self.step_vision(b, t, &tel);
-        self.step_global(b, t, &tel);
+        self.step_global(t);
         self.step_uav(b, t, &tel);
         self.step_planner(b, t);
         self.step_arms(b, t);
@@ -717,8 +692,7 @@ impl<'a> Mission<'a> {
         }
     }
 
-    fn step_global<B: Backend>(&mut self, b: &mut B, t: f64, tel: &UavTelemetry) {
-        let _ = b;
+    fn step_global(&mut self, t: f64) {
         let log = &mut self.log;
         if !self.started {
             self.started = true;
@@ -808,7 +782,6 @@ impl<'a> Mission<'a> {
             }
             _ => {}
         }
-        let _ = tel;
     }
 
     fn abort(&mut self, t: f64, cause: &str) {
@@ -1112,10 +1085,7 @@ impl<'a> Mission<'a> {
         });
         // A new grasp needs its approach first.
         self.planner_state = PlannerState::Servo;
-        for (c, close) in self.gripper_cmd.iter_mut().enumerate() {
-            let _ = c;
-            *close = false;
-        }
+        self.gripper_cmd = [false; 2];
     }
 
     /// IK toward the current grasp (`approach`: backed off along the

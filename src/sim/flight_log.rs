@@ -9,14 +9,13 @@ use std::path::Path;
 
 use nalgebra::Isometry3;
 
-use super::record::camera_info;
+use super::record::{camera_info, pose_msg as pose};
 use super::world::SimWorld;
 use super::{Scene, SimError};
 use crate::mesh::Mesh;
 use crate::mission::{ArmBackend, Clock, Mission, VisionSource};
 use crate::recording::msgs::{
-    CameraInfo, Header, Image, JointState, Pose, PoseStamped, StringMsg, TfMessage,
-    TransformStamped,
+    CameraInfo, Header, Image, JointState, PoseStamped, StringMsg, TfMessage, TransformStamped,
 };
 use crate::recording::{latched_qos, topics, BagWriter, TopicId, WriteOptions};
 
@@ -70,13 +69,6 @@ pub struct FlightLog {
 fn ns(t: f64) -> u64 {
     // Missions start at 1 s so that a stamp is never zero.
     ((t + 1.0) * 1e9).round() as u64
-}
-
-fn pose(ns: u64, p: &Isometry3<f64>) -> PoseStamped {
-    PoseStamped {
-        header: Header::new(ns, topics::WORLD),
-        pose: Pose::from(p),
-    }
 }
 
 impl FlightLog {

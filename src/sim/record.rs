@@ -153,7 +153,8 @@ pub fn camera_info(scene: &Scene, header: Header) -> CameraInfo {
     }
 }
 
-fn pose_msg(ns: u64, pose: &Isometry3<f64>) -> PoseStamped {
+/// A world-frame PoseStamped at `ns`.
+pub(crate) fn pose_msg(ns: u64, pose: &Isometry3<f64>) -> PoseStamped {
     PoseStamped {
         header: Header::new(ns, topics::WORLD),
         pose: Pose::from(pose),

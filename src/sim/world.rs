@@ -113,7 +113,6 @@ pub enum GraspVerdict {
 /// The simulated world.
 pub struct SimWorld<'a> {
     t: f64,
-    dt_servo_cap: f64,
     platform: &'a DualArm,
     gripper: &'a Gripper,
     shape: &'a ObjectShape,
@@ -266,7 +265,6 @@ impl<'a> SimWorld<'a> {
         }
         SimWorld {
             t: 0.0,
-            dt_servo_cap: 0.0,
             platform,
             gripper,
             shape,
@@ -348,10 +346,10 @@ impl<'a> SimWorld<'a> {
 
     /// True `world_from_body`.
     pub fn world_from_body(&self) -> Isometry3<f64> {
-        self.rigid_at(self.t) * self.oscillation(self.t)
+        self.rigid() * self.oscillation(self.t)
     }
 
-    fn rigid_at(&self, _t: f64) -> Isometry3<f64> {
+    fn rigid(&self) -> Isometry3<f64> {
         Isometry3::from_parts(
             Translation3::from(self.p),
             UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw),
@@ -373,29 +371,14 @@ impl<'a> SimWorld<'a> {
         }
     }
 
-    /// Link frames of `arm` at its measured joints.
-    pub fn frames(&self, arm: usize) -> &Frames {
-        &self.frames[arm]
-    }
-
     /// The platform (arms and keep-out box).
     pub fn platform(&self) -> &DualArm {
         self.platform
     }
 
-    /// The verdict of the last grasp closure, if any.
-    pub fn verdict(&self) -> Option<&GraspVerdict> {
-        self.verdict.as_ref()
-    }
-
     /// The last UAV command received.
     pub fn uav_command(&self) -> UavCommand {
         self.cmd
-    }
-
-    /// Camera intrinsics.
-    pub fn intrinsics(&self) -> &Intrinsics {
-        &self.intrinsics
     }
 
     /// Use the rendered pipeline (see [`Pipeline`]) instead of the
@@ -566,7 +549,6 @@ impl<'a> SimWorld<'a> {
 
     fn step_arms(&mut self, dt: f64) {
         let cap = self.max_joint_speed * dt * (1.0 + 1e-9);
-        self.dt_servo_cap = cap;
         for arm in 0..2 {
             for (j, q) in self.q[arm].iter_mut().enumerate() {
                 let (lo, hi) = self.limits[arm][j];

@@ -250,8 +250,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
         None => Gripper::strong()?,
     };
-    let (mesh, contacts, db_path) =
-        crate::rank::object_from_mesh(&mesh_path, units, scenario.mission.resolution_m, &a.db_dir)?;
+    let crate::rank::MeshObject {
+        mesh,
+        watertight,
+        contacts,
+        db: db_path,
+    } = crate::rank::object_from_mesh(&mesh_path, units, scenario.mission.resolution_m, &a.db_dir)?;
     let planner = Planner {
         platform: DualArm::hecatonquiros(chain),
         gripper,
@@ -267,14 +271,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             planner.gripper.mu
         );
     }
-    let closed = aerograsp::mesh::load(&mesh_path, units)
-        .map(|(_, r)| r.watertight)
-        .unwrap_or(false);
     let flight = Flight {
         scenario: &scenario,
         planner: &planner,
         object: &object,
-        mesh: Some((&mesh, closed)),
+        mesh: Some((&mesh, watertight)),
     };
     let setup_s = t_start.elapsed().as_secs_f64();
 
@@ -282,24 +283,17 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let t_runs = Instant::now();
     let mut series: Series = Vec::new();
     let want_series = a.plot.is_some();
+    // One world for the first run: the log reads its mounts, and the
+    // pipeline's per-frame times are read back from it afterwards.
+    let mut world = flight.world(a.seed)?;
     let mut log = match &a.log {
-        Some(p) => Some(FlightLog::create(
-            p,
-            &mesh,
-            &flight.world(a.seed)?,
-            a.log_camera_hz,
-        )?),
+        Some(p) => Some(FlightLog::create(p, &mesh, &world, a.log_camera_hz)?),
         None => None,
     };
     let mut log_err = None;
     let pb = progress_bar(a.runs, "missions");
-    let mut pipeline_ms: Option<Vec<(f64, f64)>> = None;
-    let first = flight.fly(a.seed, |m, w| {
-        if let Some(t) = w.pipeline_times() {
-            if m.finished(aerograsp::mission::Clock::now(w) + 0.011) {
-                pipeline_ms = Some(t.to_vec());
-            }
-        }
+    let mut mission = flight.mission();
+    let first = aerograsp::mission::run(&mut mission, &mut world, |m, w| {
         if want_series {
             use aerograsp::mission::{ArmBackend, Clock};
             series.push((
@@ -315,7 +309,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 }
             }
         }
-    })?;
+    });
+    let pipeline_ms = world.pipeline_times().map(<[(f64, f64)]>::to_vec);
     pb.inc(1);
     if let Some(e) = log_err {
         return Err(e).context("--log");

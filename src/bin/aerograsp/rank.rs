@@ -51,6 +51,18 @@ pub struct Args {
     json: bool,
 }
 
+/// The object of a mesh file (see [`object_from_mesh`]).
+pub(crate) struct MeshObject {
+    /// The canonical mesh.
+    pub mesh: Mesh,
+    /// Whether it is closed and oriented outward.
+    pub watertight: bool,
+    /// Its contacts.
+    pub contacts: ContactSet,
+    /// The database file they came from.
+    pub db: PathBuf,
+}
+
 /// The object of a mesh file: the canonical mesh and its contacts, from
 /// the database cache in `db_dir` (generated there on a miss).
 pub(crate) fn object_from_mesh(
@@ -58,7 +70,7 @@ pub(crate) fn object_from_mesh(
     units: mesh::Units,
     resolution: f64,
     db_dir: &std::path::Path,
-) -> anyhow::Result<(Mesh, ContactSet, PathBuf)> {
+) -> anyhow::Result<MeshObject> {
     let (m, report) = mesh::load(mp, units)?;
     for w in &report.warnings {
         warn(&format!("{}: {w}", mp.display()));
@@ -75,7 +87,12 @@ pub(crate) fn object_from_mesh(
         .unwrap_or_else(|| "mesh".into());
     let g = grasp_db::load_or_generate(&m, summary, &params, db_dir, &stem, &|_, _| {})
         .with_context(|| mp.display().to_string())?;
-    Ok((m, g.payload.contacts, g.path))
+    Ok(MeshObject {
+        mesh: m,
+        watertight: report.watertight,
+        contacts: g.payload.contacts,
+        db: g.path,
+    })
 }
 
 fn pose_json(p: &Isometry3<f64>) -> Value {
@@ -145,7 +162,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             (m, payload.contacts, db.clone())
         }
         (None, Some(mp)) => {
-            object_from_mesh(mp, a.units.into(), a.resolution.unwrap_or(0.005), &a.db_dir)?
+            let o = object_from_mesh(mp, a.units.into(), a.resolution.unwrap_or(0.005), &a.db_dir)?;
+            (o.mesh, o.contacts, o.db)
         }
         (None, None) => bail!("give --db FILE or --mesh MESH"),
     };
