@@ -7,14 +7,12 @@
 
 use std::path::{Path, PathBuf};
 
-use aerograsp::contact::{self, GridParams};
-use aerograsp::kinematics::{model_file, platform::DualArm};
-use aerograsp::mesh::{self, Units};
+use aerograsp::kinematics::platform::DualArm;
 use aerograsp::mission::{
     ArmBackend, Clock, GlobalState, Mission, Outcome, PlannerState, Scenario, UavCommand, UavState,
     VisionState,
 };
-use aerograsp::planner::{Gripper, ObjectModel, Planner, PlannerOptions};
+use aerograsp::planner::{ObjectModel, Planner};
 use aerograsp::sim::world::{Flight, GraspVerdict, SimWorld};
 
 use crate::util::{aerograsp, json, root, stderr};
@@ -29,24 +27,30 @@ fn scenario(name: &str) -> Scenario {
 }
 
 struct Setup {
+    mesh: aerograsp::mesh::Mesh,
+    watertight: bool,
     planner: Planner,
     object: ObjectModel,
 }
 
 fn clamp_setup() -> Setup {
-    let (m, _) = mesh::load(
-        &root().join("datasets/ycb_052_extra_large_clamp.stl"),
-        Units::Metres,
-    )
-    .unwrap();
-    let set = contact::generate(&m, &GridParams::default(), &|_, _| {}).unwrap();
-    let planner = Planner {
-        platform: DualArm::hecatonquiros(model_file::load_arm("6dof").unwrap()),
-        gripper: Gripper::strong().unwrap(),
-        options: PlannerOptions::default(),
-    };
-    let object = planner.object_model(&m, &set).unwrap();
-    Setup { planner, object }
+    let (mesh, watertight, planner, object) = crate::util::clamp_6dof();
+    Setup {
+        mesh,
+        watertight,
+        planner,
+        object,
+    }
+}
+
+/// A flight of the clamp in `sc` (the calibrated vision: no mesh needed).
+fn flight<'a>(s: &'a Setup, sc: &'a Scenario) -> Flight<'a> {
+    Flight {
+        scenario: sc,
+        planner: &s.planner,
+        object: &s.object,
+        mesh: None,
+    }
 }
 
 /// Link origins of `arm` at `q` in the body frame, from the chain's own FK
@@ -149,12 +153,7 @@ fn grasp_rule_holds_at_a_planned_grasp_and_slips_when_the_tools_are_off() {
         },
         ..Scenario::default()
     };
-    let flight = Flight {
-        scenario: &sc,
-        planner: &s.planner,
-        object: &s.object,
-        mesh: None,
-    };
+    let flight = flight(&s, &sc);
     let mut w = flight.world(1).unwrap();
     // On the ground: body at home; the object placed in the body frame.
     let body_from_object = nalgebra::Isometry3::translation(0.35, 0.0, -0.25);
@@ -227,12 +226,7 @@ fn run_until(
 fn emergency_stop_freezes_the_arms_and_holds_the_uav_within_one_tick_from_every_state() {
     let s = clamp_setup();
     let sc = scenario("clamp_hover.toml");
-    let flight = Flight {
-        scenario: &sc,
-        planner: &s.planner,
-        object: &s.object,
-        mesh: None,
-    };
+    let flight = flight(&s, &sc);
     type Pred = Box<dyn Fn(&Mission<'_>) -> bool>;
     let cases: Vec<(&str, Pred)> = vec![
         ("idle", Box::new(|m| m.global == GlobalState::Idle)),
@@ -291,12 +285,7 @@ fn missions_succeed_with_oscillation_and_a_moving_object_and_keep_every_invarian
     // the 200-run rate is the CLI test below.
     let s = clamp_setup();
     let sc = scenario("clamp_moving.toml");
-    let flight = Flight {
-        scenario: &sc,
-        planner: &s.planner,
-        object: &s.object,
-        mesh: None,
-    };
+    let flight = flight(&s, &sc);
     use rayon::prelude::*;
     let results: Vec<(u64, Outcome, Vec<String>, usize)> = (100..120u64)
         .into_par_iter()
@@ -327,16 +316,7 @@ fn a_turning_object_forces_a_grasp_switch_and_the_mission_still_succeeds() {
     let turning = scenario("clamp_turning.toml");
     let mut still = turning.clone();
     still.object.yaw_rate_deg_s = 0.0;
-    let fly = |sc: &Scenario| {
-        Flight {
-            scenario: sc,
-            planner: &s.planner,
-            object: &s.object,
-            mesh: None,
-        }
-        .fly(2, |_, _| {})
-        .unwrap()
-    };
+    let fly = |sc: &Scenario| flight(&s, sc).fly(2, |_, _| {}).unwrap();
     let r = fly(&turning);
     assert_eq!(r.outcome, Outcome::Success, "{:?}", r.reason);
     let t0 = turning.object.motion_start_s;
@@ -372,12 +352,7 @@ fn a_turning_object_forces_a_grasp_switch_and_the_mission_still_succeeds() {
 fn missions_are_deterministic_from_the_seed() {
     let s = clamp_setup();
     let sc = scenario("clamp_moving.toml");
-    let flight = Flight {
-        scenario: &sc,
-        planner: &s.planner,
-        object: &s.object,
-        mesh: None,
-    };
+    let flight = flight(&s, &sc);
     let a = flight.fly(7, |_, _| {}).unwrap();
     let b = flight.fly(7, |_, _| {}).unwrap();
     let c = flight.fly(8, |_, _| {}).unwrap();
@@ -392,18 +367,13 @@ fn the_rendered_pipeline_vision_flies_the_mission_too() {
     // estimates must be close to the truth (checked on the log-free path:
     // the filtered world pose against the true object pose each tick).
     let s = clamp_setup();
-    let (m, report) = mesh::load(
-        &root().join("datasets/ycb_052_extra_large_clamp.stl"),
-        Units::Metres,
-    )
-    .unwrap();
     let mut sc = scenario("clamp_hover.toml");
     sc.vision.mode = "pipeline".into();
     let flight = Flight {
         scenario: &sc,
         planner: &s.planner,
         object: &s.object,
-        mesh: Some((&m, report.watertight)),
+        mesh: Some((&s.mesh, s.watertight)),
     };
     let mut worst: f64 = 0.0;
     let mut n = 0;

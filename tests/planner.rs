@@ -328,17 +328,7 @@ fn out_of_reach_is_exit_1_and_bad_input_is_exit_2() {
 
 #[test]
 fn the_chosen_grasp_stays_feasible_nearby_and_not_far_away() {
-    use aerograsp::contact::{self, GridParams};
-    use aerograsp::kinematics::platform::DualArm;
-    use aerograsp::planner::{Gripper, Planner, PlannerOptions};
-    let (m, _) = mesh::load(&shared_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres).unwrap();
-    let set = contact::generate(&m, &GridParams::default(), &|_, _| {}).unwrap();
-    let planner = Planner {
-        platform: DualArm::hecatonquiros(model_file::load_arm("6dof").unwrap()),
-        gripper: Gripper::strong().unwrap(),
-        options: PlannerOptions::default(),
-    };
-    let object = planner.object_model(&m, &set).unwrap();
+    let (_, _, planner, object) = crate::util::clamp_6dof();
     let pose = Isometry3::translation(0.25, 0.0, -0.25);
     let (grasps, stats) = planner.plan(&object, &pose, 3);
     assert!(!grasps.is_empty(), "{stats:?}");

@@ -216,3 +216,30 @@ pub fn brute_force_hits(mesh: &Mesh, o: Point3<f64>, d: Vector3<f64>) -> Vec<(f6
     out.sort_by(|x, y| x.0.total_cmp(&y.0));
     out
 }
+
+/// The real YCB extra-large clamp (../shared/data) with its 5 mm contacts,
+/// the 6-DoF platform, the strong gripper and the planner's object model.
+/// Also whether the mesh is watertight.
+pub fn clamp_6dof() -> (
+    Mesh,
+    bool,
+    aerograsp::planner::Planner,
+    aerograsp::planner::ObjectModel,
+) {
+    use aerograsp::contact::{self, GridParams};
+    use aerograsp::kinematics::{model_file, platform::DualArm};
+    use aerograsp::planner::{Gripper, Planner, PlannerOptions};
+    let (m, report) = aerograsp::mesh::load(
+        &shared_mesh("ycb_052_extra_large_clamp.stl"),
+        aerograsp::mesh::Units::Metres,
+    )
+    .unwrap();
+    let set = contact::generate(&m, &GridParams::default(), &|_, _| {}).unwrap();
+    let planner = Planner {
+        platform: DualArm::hecatonquiros(model_file::load_arm("6dof").unwrap()),
+        gripper: Gripper::strong().unwrap(),
+        options: PlannerOptions::default(),
+    };
+    let object = planner.object_model(&m, &set).unwrap();
+    (m, report.watertight, planner, object)
+}
