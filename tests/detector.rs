@@ -365,19 +365,7 @@ fn detector_cli_missing_ort_library_without_env_exits_2() {
 
 #[test]
 fn detector_cli_detect_json_lists_the_people() {
-    let fd = model("FastestDet.onnx");
-    let img = model("fastestdet_test_3.jpg");
-    let o = aerograsp(&[
-        "detect",
-        "--backend",
-        "tract",
-        "--model",
-        fd.to_str().unwrap(),
-        img.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let j = json(&o);
+    let j = detect_json(&model("fastestdet_test_3.jpg"));
     assert_eq!(j["backend"], "tract");
     assert_eq!(j["layout"], "fastest_det");
     assert_eq!(
@@ -604,8 +592,8 @@ fn detector_sidecar_overrides_the_inferred_spec() {
     );
 }
 
-/// `detect --json IMAGE` as `(class, score, [x1, y1, x2, y2])` rows.
-fn detect_json_rows(image: &std::path::Path) -> Vec<(String, f64, [f64; 4])> {
+/// `detect --backend tract --json IMAGE` with FastestDet.
+fn detect_json(image: &std::path::Path) -> serde_json::Value {
     let fd = model("FastestDet.onnx");
     let o = aerograsp(&[
         "detect",
@@ -617,7 +605,12 @@ fn detect_json_rows(image: &std::path::Path) -> Vec<(String, f64, [f64; 4])> {
         "--json",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    json(&o)["detections"]
+    json(&o)
+}
+
+/// `detect --json IMAGE` as `(class, score, [x1, y1, x2, y2])` rows.
+fn detect_json_rows(image: &std::path::Path) -> Vec<(String, f64, [f64; 4])> {
+    detect_json(image)["detections"]
         .as_array()
         .unwrap()
         .iter()
