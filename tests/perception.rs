@@ -1639,3 +1639,71 @@ mod tracker {
         assert!(matches!(e, TrackerError::MixedReference), "{e}");
     }
 }
+
+/// Degeneracy-aware ICP on a closed form: the side of a cylinder (the
+/// mug's radius, 40 mm, its axis z through (-20.7, 17.3) mm), seen on its
+/// front half over the middle 60 of its 100 mm, with 0.5 mm of noise
+/// along the normals. A turn about the axis and a slide along it are
+/// unobservable; an offset across it is not. Seeded 15 deg turned, 3 mm
+/// slid and (4, 2) mm off, the held registration must undo the offset and
+/// nothing else: the result is the truth turned and slid exactly as the
+/// seed was, with both motions held.
+#[test]
+fn held_icp_keeps_a_cylinders_turn_and_slide_at_the_seed_and_fixes_the_offset() {
+    let (ax, ay, r) = (-0.0207, 0.0173, 0.040);
+    let mut rng = SplitMix64(41);
+    let mut target = PointCloud::default();
+    let mut source_obj = Vec::new();
+    for i in 0..200 {
+        for j in 0..100 {
+            let phi = i as f64 / 200.0 * 2.0 * PI;
+            let z = -0.05 + j as f64 * 0.001;
+            let n = Vector3::new(phi.cos(), phi.sin(), 0.0);
+            let p = Vector3::new(ax, ay, z) + r * n;
+            target.points.push(f32v(p));
+            target.normals.get_or_insert_with(Vec::new).push(f32v(n));
+            // The camera looks from +x: the front half, middle 60 mm.
+            if phi.cos() > 0.0 && z.abs() <= 0.03 && (i + j) % 2 == 0 {
+                source_obj.push(p + n * (0.0005 * (2.0 * rng.uniform() - 1.0) * 3f64.sqrt()));
+            }
+        }
+    }
+    // object_from_camera: the camera 0.9 m out on +x, turned to face the object.
+    let truth = pose([0.9, 0.05, 0.1], [0.2, 1.0, 0.1], 80.0);
+    let camera_from_object = truth.inverse();
+    let source = PointCloud {
+        points: source_obj
+            .iter()
+            .map(|p| f32v((camera_from_object * Point3::from(*p)).coords))
+            .collect(),
+        normals: None,
+        colors: None,
+    };
+    let turn = {
+        let c = Vector3::new(ax, ay, 0.0);
+        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 15f64.to_radians());
+        Isometry3::from_parts(Translation3::from(c - q * c), q)
+    };
+    let slide = pose([0.0, 0.0, 0.003], [0.0, 0.0, 1.0], 0.0);
+    let offset = pose([0.004, 0.002, 0.0], [0.0, 0.0, 1.0], 0.0);
+    let init = turn * slide * offset * truth;
+    let target = IcpTarget::new(target).unwrap();
+    let params = IcpParams {
+        max_distance: 0.02,
+        min_distance: 0.003,
+        degenerate_ratio: 0.035,
+        ..IcpParams::default()
+    };
+    let held = register(&source, &target, &init, &params).unwrap();
+    assert_eq!(held.degenerate, 2, "{held:?}");
+    let (dt, dr) = pose_error(&held.target_from_source, &(turn * slide * truth));
+    assert!(
+        dt < 3e-4 && dr.to_degrees() < 0.1,
+        "{} mm {} deg",
+        dt * 1e3,
+        dr.to_degrees()
+    );
+    // The seed itself is off by the offset: the held result moved.
+    let (dt0, _) = pose_error(&init, &(turn * slide * truth));
+    assert!(dt0 > 4e-3, "{dt0}");
+}

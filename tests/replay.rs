@@ -565,7 +565,7 @@ mod pose_replay {
     }
 
     #[test]
-    fn a_mug_seen_handle_behind_passes_the_symmetry_aware_bounds_only() {
+    fn a_mug_seen_handle_behind_passes_the_plain_bounds_only_with_degeneracy_aware_icp() {
         // The mug (a body of revolution, axis z through (-20.7, 17.3) mm by
         // a circle fit of its mesh) with its handle hidden behind it: a turn
         // about the axis is not observable. The plain rotation error is
@@ -605,5 +605,41 @@ mod pose_replay {
         assert!(point <= 0.005, "axis point RMSE {point} m: {j}");
         // A turn about the axis never shows in the axis: never above the plain error.
         assert!(axis <= j["rmse_rotation_deg"].as_f64().unwrap() + 1e-9);
+        assert_eq!(j["frames_held"], 0, "{j}");
+        // Degeneracy-aware ICP holds the unseen turn at the filter's
+        // prediction (seeded from the mocap): the plain errors then meet
+        // the bounds, where the plain ICP's turn drifts (measured
+        // 12 mm / 22 deg on this bag, BENCHMARKS.md).
+        let o = aerograsp(&[
+            "pose-replay",
+            bag.to_str().unwrap(),
+            "--mesh",
+            mug.to_str().unwrap(),
+            "--hold-degenerate",
+            "0.035",
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let h = json(&o);
+        assert_eq!(h["frames_tracked"], h["frames"], "{h}");
+        assert!(
+            h["frames_held"].as_u64().unwrap() * 10 >= 9 * h["frames"].as_u64().unwrap(),
+            "{h}"
+        );
+        let rp = h["rmse_position"].as_f64().unwrap();
+        let rr = h["rmse_rotation_deg"].as_f64().unwrap();
+        assert!(rp <= 0.005 && rr <= 2.0, "held: {rp} m, {rr} deg: {h}");
+        assert!(rr < j["rmse_rotation_deg"].as_f64().unwrap(), "{h} vs {j}");
+        // Out of range: exit 2, one line.
+        let o = aerograsp(&[
+            "pose-replay",
+            bag.to_str().unwrap(),
+            "--mesh",
+            mug.to_str().unwrap(),
+            "--hold-degenerate",
+            "1",
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("--hold-degenerate"), "{}", stderr(&o));
     }
 }

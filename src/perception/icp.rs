@@ -35,6 +35,14 @@
 //! either the step is below both tolerances or the inlier count and RMSE
 //! have stopped changing (`relative_change`), or after `max_iterations`.
 //!
+//! With `degenerate_ratio > 0` (ours, after Zhang, Kaess and Singh, ICRA
+//! 2016) the steps are degeneracy-aware: a first pass finds the motions its
+//! last linearisation cannot fix (small eigenvalues of the Hessian of the
+//! twist about the inliers' centroid), and a second pass from `init` holds
+//! them, as a turn about an axis or a slide along a direction, from the
+//! first step on; see `solve_held`. The pose then stays at `init` (a
+//! filter's prediction) along what the data does not see.
+//!
 //! The covariance is `sigma^2 H^-1` at the last linearisation, with
 //! `sigma^2 = sum r^2 / (inliers - 6)`, in the order
 //! `(tx, ty, tz, rx, ry, rz)` of the perturbation
@@ -83,6 +91,18 @@ pub struct IcpParams {
     /// While the distance gate is above its floor, use only every n-th
     /// source point (in Morton order, an even subsample); 1 = all points.
     pub coarse_stride: usize,
+    /// Degeneracy-aware steps (ours, after Zhang, Kaess and Singh, "On
+    /// degeneracy of optimization-based state estimation problems", ICRA
+    /// 2016): each Gauss-Newton step leaves out the directions whose
+    /// eigenvalue of the normalised Hessian is below this fraction of the
+    /// largest, so the pose stays at `init` along them (0 = off, the plain
+    /// step). Normalised: the twist about the inliers' centroid with its
+    /// rotation scaled by their RMS radius, so all six are metres of
+    /// surface motion. A body of revolution seen without its handle, or a
+    /// plane, leaves directions the data does not fix: the seed (a
+    /// filter's prediction) is a better answer there than the noise.
+    #[serde(default)]
+    pub degenerate_ratio: f64,
 }
 
 impl Default for IcpParams {
@@ -100,6 +120,7 @@ impl Default for IcpParams {
             rotation_tolerance: 1e-5,
             relative_change: 1e-4,
             coarse_stride: 4,
+            degenerate_ratio: 0.0,
         }
     }
 }
@@ -252,6 +273,9 @@ pub struct IcpResult {
     pub final_max_distance: f64,
     /// What each gate rejected at the last iteration.
     pub rejected: GateCounts,
+    /// Directions left at `init` by the last step (see
+    /// `IcpParams::degenerate_ratio`; 0 when that is off).
+    pub degenerate: usize,
 }
 
 /// Per-chunk sums of one iteration.
@@ -259,6 +283,10 @@ pub struct IcpResult {
 struct Acc {
     h: [f64; 21],
     g: [f64; 6],
+    /// Sum of the inliers' levers `R p` and of their squared norms (the
+    /// centroid and radius of the normalised step).
+    s1: [f64; 3],
+    s2: f64,
     r2: f64,
     d2: f64,
     n: usize,
@@ -270,6 +298,8 @@ impl Acc {
         Acc {
             h: [0.0; 21],
             g: [0.0; 6],
+            s1: [0.0; 3],
+            s2: 0.0,
             r2: 0.0,
             d2: 0.0,
             n: 0,
@@ -283,6 +313,10 @@ impl Acc {
         for k in 0..6 {
             self.g[k] += o.g[k];
         }
+        for k in 0..3 {
+            self.s1[k] += o.s1[k];
+        }
+        self.s2 += o.s2;
         self.r2 += o.r2;
         self.d2 += o.d2;
         self.n += o.n;
@@ -367,143 +401,178 @@ pub fn register(
         .step_by(params.coarse_stride.max(1))
         .collect();
     let floor = params.min_distance.min(params.max_distance);
-    let mut rot: UnitQuaternion<f64> = init.rotation;
-    let mut t: Vector3<f64> = init.translation.vector;
     let n_src = source.len();
-    let mut last = Acc::zero();
-    let mut gate = params.max_distance;
-    let mut iterations = 0;
-    let mut converged = false;
-    let mut prev_gate = f64::NAN;
-    let mut last_used = n_src;
-    for k in 0..params.max_iterations.max(1) {
-        gate = (params.max_distance * params.distance_shrink.powi(k as i32))
-            .max(params.min_distance.min(params.max_distance));
-        let gate2 = (gate * gate) as f32;
-        let order = if gate > floor * (1.0 + 1e-12) {
-            &coarse
-        } else {
-            &all
-        };
-        let r: Matrix3<f32> = rot.to_rotation_matrix().matrix().cast::<f32>();
-        let tf: Vector3<f32> = t.cast::<f32>();
-        let acc = order
-            .par_chunks(1024)
-            .map(|chunk| {
-                let mut acc = Acc::zero();
-                for &i in chunk {
-                    let i = i as usize;
-                    let p = source.points[i];
-                    let rp = r * nalgebra::Vector3::new(p[0], p[1], p[2]);
-                    let pt = rp + tf;
-                    let query = [pt.x, pt.y, pt.z];
-                    let (j, dist2) = match grid {
-                        Some(g) => match g.lookup(&query) {
-                            Some(j) => {
-                                let q = tgt.points[j as usize];
-                                let d2 = (pt.x - q[0]).powi(2)
-                                    + (pt.y - q[1]).powi(2)
-                                    + (pt.z - q[2]).powi(2);
-                                (j as usize, d2)
+    let mut rot: UnitQuaternion<f64>;
+    let mut t: Vector3<f64>;
+    let mut last;
+    let mut gate;
+    let mut iterations;
+    let mut converged;
+    let mut last_used;
+    // Degeneracy-aware: a first pass finds what its last linearisation
+    // cannot fix; when it finds anything, a second pass from `init` holds
+    // it from the first step (the first pass's coarse steps, taken before
+    // the degeneracy showed, could have moved along it).
+    let mut held: Option<Vec<Held>> = None;
+    loop {
+        rot = init.rotation;
+        t = init.translation.vector;
+        last = Acc::zero();
+        gate = params.max_distance;
+        iterations = 0;
+        converged = false;
+        last_used = n_src;
+        let mut prev_gate = f64::NAN;
+        let mut found: Vec<Held> = Vec::new();
+        for k in 0..params.max_iterations.max(1) {
+            gate = (params.max_distance * params.distance_shrink.powi(k as i32))
+                .max(params.min_distance.min(params.max_distance));
+            let gate2 = (gate * gate) as f32;
+            let order = if gate > floor * (1.0 + 1e-12) {
+                &coarse
+            } else {
+                &all
+            };
+            let r: Matrix3<f32> = rot.to_rotation_matrix().matrix().cast::<f32>();
+            let tf: Vector3<f32> = t.cast::<f32>();
+            let acc = order
+                .par_chunks(1024)
+                .map(|chunk| {
+                    let mut acc = Acc::zero();
+                    for &i in chunk {
+                        let i = i as usize;
+                        let p = source.points[i];
+                        let rp = r * nalgebra::Vector3::new(p[0], p[1], p[2]);
+                        let pt = rp + tf;
+                        let query = [pt.x, pt.y, pt.z];
+                        let (j, dist2) = match grid {
+                            Some(g) => match g.lookup(&query) {
+                                Some(j) => {
+                                    let q = tgt.points[j as usize];
+                                    let d2 = (pt.x - q[0]).powi(2)
+                                        + (pt.y - q[1]).powi(2)
+                                        + (pt.z - q[2]).powi(2);
+                                    (j as usize, d2)
+                                }
+                                None => (0, f32::INFINITY),
+                            },
+                            None => {
+                                let nn = target.tree.nearest_one::<kiddo::SquaredEuclidean>(&query);
+                                (nn.item as usize, nn.distance)
                             }
-                            None => (0, f32::INFINITY),
-                        },
-                        None => {
-                            let nn = target.tree.nearest_one::<kiddo::SquaredEuclidean>(&query);
-                            (nn.item as usize, nn.distance)
+                        };
+                        if dist2 > gate2 {
+                            acc.rej[0] += 1;
+                            continue;
                         }
-                    };
-                    if dist2 > gate2 {
-                        acc.rej[0] += 1;
-                        continue;
-                    }
-                    let nq = t_normals[j];
-                    if cull {
+                        let nq = t_normals[j];
+                        if cull {
+                            let q = tgt.points[j];
+                            let v = (q[0] - tf.x) * nq[0]
+                                + (q[1] - tf.y) * nq[1]
+                                + (q[2] - tf.z) * nq[2];
+                            if v > 0.0 {
+                                acc.rej[3] += 1;
+                                continue;
+                            }
+                        }
+                        if let Some(sn) = s_normals {
+                            let ns = r * nalgebra::Vector3::new(sn[i][0], sn[i][1], sn[i][2]);
+                            let c = (ns.x * nq[0] + ns.y * nq[1] + ns.z * nq[2]) as f64;
+                            let c = if oriented { c } else { c.abs() };
+                            if c < normal_cos {
+                                acc.rej[1] += 1;
+                                continue;
+                            }
+                        }
+                        if let Some((sc, tc)) = colours {
+                            let (a, b) = (sc[i], tc[j]);
+                            let l1 =
+                                (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs();
+                            if l1 > color_l1 {
+                                acc.rej[2] += 1;
+                                continue;
+                            }
+                        }
                         let q = tgt.points[j];
-                        let v =
-                            (q[0] - tf.x) * nq[0] + (q[1] - tf.y) * nq[1] + (q[2] - tf.z) * nq[2];
-                        if v > 0.0 {
-                            acc.rej[3] += 1;
-                            continue;
+                        let n = Vector3::new(nq[0] as f64, nq[1] as f64, nq[2] as f64);
+                        let d = Vector3::new(
+                            (pt.x - q[0]) as f64,
+                            (pt.y - q[1]) as f64,
+                            (pt.z - q[2]) as f64,
+                        );
+                        let res = n.dot(&d);
+                        let lever = Vector3::new(rp.x as f64, rp.y as f64, rp.z as f64);
+                        let c = lever.cross(&n);
+                        let jac = [n.x, n.y, n.z, c.x, c.y, c.z];
+                        let mut m = 0;
+                        for a in 0..6 {
+                            for b in a..6 {
+                                acc.h[m] += jac[a] * jac[b];
+                                m += 1;
+                            }
+                            acc.g[a] += jac[a] * res;
                         }
+                        acc.s1[0] += lever.x;
+                        acc.s1[1] += lever.y;
+                        acc.s1[2] += lever.z;
+                        acc.s2 += lever.norm_squared();
+                        acc.r2 += res * res;
+                        acc.d2 += dist2 as f64;
+                        acc.n += 1;
                     }
-                    if let Some(sn) = s_normals {
-                        let ns = r * nalgebra::Vector3::new(sn[i][0], sn[i][1], sn[i][2]);
-                        let c = (ns.x * nq[0] + ns.y * nq[1] + ns.z * nq[2]) as f64;
-                        let c = if oriented { c } else { c.abs() };
-                        if c < normal_cos {
-                            acc.rej[1] += 1;
-                            continue;
-                        }
-                    }
-                    if let Some((sc, tc)) = colours {
-                        let (a, b) = (sc[i], tc[j]);
-                        let l1 = (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs();
-                        if l1 > color_l1 {
-                            acc.rej[2] += 1;
-                            continue;
-                        }
-                    }
-                    let q = tgt.points[j];
-                    let n = Vector3::new(nq[0] as f64, nq[1] as f64, nq[2] as f64);
-                    let d = Vector3::new(
-                        (pt.x - q[0]) as f64,
-                        (pt.y - q[1]) as f64,
-                        (pt.z - q[2]) as f64,
-                    );
-                    let res = n.dot(&d);
-                    let lever = Vector3::new(rp.x as f64, rp.y as f64, rp.z as f64);
-                    let c = lever.cross(&n);
-                    let jac = [n.x, n.y, n.z, c.x, c.y, c.z];
-                    let mut m = 0;
-                    for a in 0..6 {
-                        for b in a..6 {
-                            acc.h[m] += jac[a] * jac[b];
-                            m += 1;
-                        }
-                        acc.g[a] += jac[a] * res;
-                    }
-                    acc.r2 += res * res;
-                    acc.d2 += dist2 as f64;
-                    acc.n += 1;
+                    acc
+                })
+                .reduce(Acc::zero, Acc::add);
+            if acc.n < 6 {
+                return Err(IcpError::TooFewCorrespondences {
+                    iteration: k,
+                    inliers: acc.n,
+                });
+            }
+            // Stall test (as Open3D's relative fitness / RMSE criteria): the
+            // inlier set and its RMSE no longer change at the same gate.
+            let stalled = k > 0
+                && last.n > 0
+                && (acc.n as f64 - last.n as f64).abs() <= params.relative_change * n_src as f64
+                && ((acc.d2 / acc.n as f64).sqrt() - (last.d2 / last.n as f64).sqrt()).abs()
+                    <= params.relative_change * (last.d2 / last.n as f64).sqrt()
+                && (gate - prev_gate).abs() <= 1e-12 * gate;
+            prev_gate = gate;
+            last = acc;
+            last_used = order.len();
+            iterations = k + 1;
+            let h = unpack(&acc.h);
+            let g = Vector6::from_column_slice(&acc.g);
+            let x = match (params.degenerate_ratio > 0.0)
+                .then(|| solve_held(&h, &g, &acc, params.degenerate_ratio, held.as_deref()))
+                .flatten()
+            {
+                Some((x, f)) => {
+                    found = f;
+                    x
                 }
-                acc
-            })
-            .reduce(Acc::zero, Acc::add);
-        if acc.n < 6 {
-            return Err(IcpError::TooFewCorrespondences {
-                iteration: k,
-                inliers: acc.n,
-            });
+                None => solve(&h, &(-g)),
+            };
+            let dt = Vector3::new(x[0], x[1], x[2]);
+            let dth = Vector3::new(x[3], x[4], x[5]);
+            rot = UnitQuaternion::from_scaled_axis(dth) * rot;
+            t += dt;
+            let at_floor = gate <= floor * (1.0 + 1e-12);
+            if at_floor
+                && (stalled
+                    || (dt.norm() < params.translation_tolerance
+                        && dth.norm() < params.rotation_tolerance))
+            {
+                converged = true;
+                break;
+            }
         }
-        // Stall test (as Open3D's relative fitness / RMSE criteria): the
-        // inlier set and its RMSE no longer change at the same gate.
-        let stalled = k > 0
-            && last.n > 0
-            && (acc.n as f64 - last.n as f64).abs() <= params.relative_change * n_src as f64
-            && ((acc.d2 / acc.n as f64).sqrt() - (last.d2 / last.n as f64).sqrt()).abs()
-                <= params.relative_change * (last.d2 / last.n as f64).sqrt()
-            && (gate - prev_gate).abs() <= 1e-12 * gate;
-        prev_gate = gate;
-        last = acc;
-        last_used = order.len();
-        iterations = k + 1;
-        let h = unpack(&acc.h);
-        let g = Vector6::from_column_slice(&acc.g);
-        let x = solve(&h, &(-g));
-        let dt = Vector3::new(x[0], x[1], x[2]);
-        let dth = Vector3::new(x[3], x[4], x[5]);
-        rot = UnitQuaternion::from_scaled_axis(dth) * rot;
-        t += dt;
-        let at_floor = gate <= floor * (1.0 + 1e-12);
-        if at_floor
-            && (stalled
-                || (dt.norm() < params.translation_tolerance
-                    && dth.norm() < params.rotation_tolerance))
-        {
-            converged = true;
-            break;
+        if held.is_none() && !found.is_empty() {
+            held = Some(found);
+            continue;
         }
+        break;
     }
     let h = unpack(&last.h);
     let dof = (last.n as f64 - 6.0).max(1.0);
@@ -525,6 +594,7 @@ pub fn register(
             color: last.rej[2],
             backface: last.rej[3],
         },
+        degenerate: held.map_or(0, |h| h.len()),
     })
 }
 
@@ -613,6 +683,12 @@ fn check_params(p: &IcpParams) -> Result<(), IcpError> {
             return bad(format!("colour L1 bound {c} must be >= 0"));
         }
     }
+    if !(0.0..1.0).contains(&p.degenerate_ratio) {
+        return bad(format!(
+            "degenerate ratio {} must be in [0, 1)",
+            p.degenerate_ratio
+        ));
+    }
     if !(p.translation_tolerance >= 0.0 && p.rotation_tolerance >= 0.0) {
         return bad("tolerances must be >= 0".into());
     }
@@ -640,6 +716,108 @@ fn solve(h: &Matrix6<f64>, b: &Vector6<f64>) -> Vector6<f64> {
         .cholesky()
         .map(|c| c.solve(b))
         .unwrap_or_else(Vector6::zeros)
+}
+
+/// A motion held at the seed by a degeneracy-aware registration, in the
+/// target frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Held {
+    /// No rotation about this unit axis.
+    Turn(Vector3<f64>),
+    /// No translation along this unit direction.
+    Slide(Vector3<f64>),
+}
+
+/// The Gauss-Newton step that holds `held` (or, when `held` is `None`,
+/// the degenerate directions it finds), and what it held.
+///
+/// In `y = (dt', l dtheta)`, the twist about the centroid `c` of the
+/// inliers' levers with its rotation scaled by their RMS radius `l` (so
+/// that the six eigenvalues of `H_y = T^T H T` compare; `x = T y`,
+/// `dtheta = y_r / l`, `dt = dt' - dtheta x c`), the eigenvectors with
+/// `lambda < ratio lambda_max` span the motions the data does not fix.
+/// Projecting them out of the step is not enough: which part of a step
+/// "moves along" them depends on the metric, and a turn about a mug's axis
+/// leaks in through the other directions frame after frame. So the step is
+/// constrained by what the unobserved motion is: for each direction of
+/// that space that is mostly a turn (singular value of its rotation rows
+/// >= 1/2), no rotation about that axis; for the rest (a plane's slide), no
+/// translation along it. Then `y = Z (Z^T H_y Z)^-1 (-Z^T g_y)` over a
+/// basis `Z` of the constraints' null space.
+fn solve_held(
+    h: &Matrix6<f64>,
+    g: &Vector6<f64>,
+    acc: &Acc,
+    ratio: f64,
+    held: Option<&[Held]>,
+) -> Option<(Vector6<f64>, Vec<Held>)> {
+    use nalgebra::DMatrix;
+    let n = acc.n as f64;
+    let c = Vector3::from_column_slice(&acc.s1) / n;
+    let l = (acc.s2 / n - c.norm_squared()).max(1e-12).sqrt();
+    let mut t = Matrix6::<f64>::identity();
+    t.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(c.cross_matrix() / l));
+    t.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(Matrix3::identity() / l));
+    let hy = t.transpose() * h * t;
+    let gy = t.transpose() * g;
+    let found;
+    let held = match held {
+        Some(hd) => hd,
+        None => {
+            let eig = hy.symmetric_eigen();
+            let lmax = eig.eigenvalues.max();
+            if !(lmax > 0.0 && lmax.is_finite()) {
+                return None;
+            }
+            let cols: Vec<usize> = (0..6)
+                .filter(|&i| eig.eigenvalues[i] < ratio * lmax)
+                .collect();
+            let null = DMatrix::from_fn(6, cols.len(), |r, j| eig.eigenvectors[(r, cols[j])]);
+            let mut out = Vec::new();
+            if !cols.is_empty() {
+                let svd = null.rows(3, 3).into_owned().svd(true, true);
+                let (u, v_t) = (svd.u?, svd.v_t?);
+                for (j, &sv) in svd.singular_values.iter().enumerate() {
+                    if sv >= 0.5 {
+                        out.push(Held::Turn(Vector3::new(u[(0, j)], u[(1, j)], u[(2, j)])));
+                    } else {
+                        let tr = null.rows(0, 3) * v_t.row(j).transpose();
+                        let tr = Vector3::new(tr[0], tr[1], tr[2]);
+                        out.push(Held::Slide(tr.try_normalize(1e-12)?));
+                    }
+                }
+            }
+            found = out;
+            &found[..]
+        }
+    };
+    if held.is_empty() {
+        return Some((solve(h, &(-g)), Vec::new()));
+    }
+    // Rows of A in y: a turn about u is u . y_r, a slide along s is s . dt'.
+    let mut ata = Matrix6::<f64>::zeros();
+    for hd in held {
+        let mut a = Vector6::zeros();
+        match hd {
+            Held::Turn(u) => a.fixed_rows_mut::<3>(3).copy_from(u),
+            Held::Slide(s) => a.fixed_rows_mut::<3>(0).copy_from(s),
+        }
+        ata += a * a.transpose();
+    }
+    // Z: the eigenvectors of A^T A with eigenvalue 0 (6 - k of them).
+    let e2 = ata.symmetric_eigen();
+    let mut idx: Vec<usize> = (0..6).collect();
+    idx.sort_by(|&p, &q| e2.eigenvalues[p].total_cmp(&e2.eigenvalues[q]));
+    let free = DMatrix::from_fn(6, 6 - held.len(), |r, j| e2.eigenvectors[(r, idx[j])]);
+    let hyd = DMatrix::from_fn(6, 6, |r, q| hy[(r, q)]);
+    let gyd = DMatrix::from_fn(6, 1, |r, _| gy[r]);
+    let hz = free.transpose() * &hyd * &free;
+    let z = hz.cholesky()?.solve(&(-(free.transpose() * gyd)));
+    let yv = &free * z;
+    let y = Vector6::from_fn(|r, _| yv[(r, 0)]);
+    Some((t * y, held.to_vec()))
 }
 
 fn inverse(h: &Matrix6<f64>) -> Matrix6<f64> {

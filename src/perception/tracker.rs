@@ -220,6 +220,10 @@ pub struct TrackOutput {
     pub became_lost: bool,
     /// This frame re-acquired a Lost track.
     pub reacquired: bool,
+    /// Motions the registration held at the prediction (see
+    /// `IcpParams::degenerate_ratio`; 0 when that is off or nothing was
+    /// registered).
+    pub held: usize,
     /// Per-stage seconds.
     pub times: StageTimes,
 }
@@ -495,6 +499,7 @@ impl Tracker {
         let region = region.map(|(b, z0, z1, _)| (b, z0, z1));
         let mut measurement = Measurement::NoRegion;
         let mut measured: Option<(Isometry3<f64>, Matrix6<f64>)> = None;
+        let mut held = 0;
         if let (Some(seed), Some((b, z0, z1))) = (seed, region) {
             let t1 = Instant::now();
             // Beyond 1 m the voxel grows with depth, as a pixel's footprint
@@ -527,6 +532,7 @@ impl Tracker {
                         ..p.icp
                     };
                     if let Ok(r) = register(&c, &target, &seed.inverse(), &icp) {
+                        held = r.degenerate;
                         if r.fitness >= p.min_fitness && r.inliers >= p.min_points {
                             let (pose, mut cov) =
                                 invert_pose_covariance(&r.target_from_source, &r.covariance);
@@ -594,6 +600,7 @@ impl Tracker {
             hint_ignored,
             became_lost,
             reacquired,
+            held,
             times,
         })
     }

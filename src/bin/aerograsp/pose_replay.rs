@@ -94,6 +94,13 @@ pub struct Args {
     /// rotation and position RMSEs are reported as before.
     #[arg(long, value_name = "[PX,PY,PZ,]DX,DY,DZ")]
     symmetry_axis: Option<String>,
+    /// Degeneracy-aware ICP: hold at the filter's prediction every motion
+    /// whose eigenvalue of the normalised ICP Hessian is below RATIO times
+    /// the largest (a body of revolution seen without its handle: the turn
+    /// about its axis). 0.035 holds the YCB mug's hidden-handle turn and
+    /// none of the drill's directions; off by default (see BENCHMARKS.md).
+    #[arg(long, value_name = "RATIO")]
+    hold_degenerate: Option<f64>,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -226,6 +233,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             a.max_gap
         );
     }
+    if let Some(r) = a.hold_degenerate {
+        if !(r > 0.0 && r < 1.0) {
+            bail!("--hold-degenerate {r}: must be a ratio in (0, 1)");
+        }
+    }
     if a.class.is_some() && a.model.is_none() {
         bail!("--class: needs --model (the detector whose class it names)");
     }
@@ -256,8 +268,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     for w in &rep.warnings {
         warn(&format!("{}: {w}", a.mesh.display()));
     }
-    let mut tracker = Tracker::from_mesh(&m, cam, TrackerParams::default())
-        .with_context(|| format!("{}", a.mesh.display()))?;
+    let mut params = TrackerParams::default();
+    params.icp.degenerate_ratio = a.hold_degenerate.unwrap_or(0.0);
+    let mut tracker =
+        Tracker::from_mesh(&m, cam, params).with_context(|| format!("{}", a.mesh.display()))?;
     let add_model: Vec<Point3<f64>> = tracker
         .model()
         .cloud
@@ -292,6 +306,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let mut times = Times::default();
     let (mut frames, mut tracked, mut no_truth, mut rejected, mut no_region) = (0, 0, 0, 0, 0);
     let (mut lost_episodes, mut reacquired) = (0usize, 0usize);
+    let mut frames_held = 0usize;
     let (mut det_box, mut det_fallback, mut det_ignored) = (0usize, 0usize, 0usize);
     let (mut ex, mut ey, mut ez, mut ep, mut er, mut eadd) =
         (vec![], vec![], vec![], vec![], vec![], vec![]);
@@ -383,6 +398,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             _ => {}
         }
         let state = out.state;
+        frames_held += (out.held > 0) as usize;
         if out.became_lost {
             lost_episodes += 1;
         }
@@ -505,6 +521,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "reacquisitions": reacquired,
             "init_from_mocap": a.init_from_mocap,
             "ego_motion": a.ego_motion,
+            "hold_degenerate": a.hold_degenerate,
+            "frames_held": frames_held,
             "detector": a.model.as_ref().map(|p| json!({
                 "model": p.display().to_string(),
                 "class": class,
