@@ -15,7 +15,7 @@ use aerograsp::perception::cloud::{
     PixelBox, PointCloud,
 };
 use aerograsp::perception::cloud_io::{parse_ply, ply_bytes, read_ply, write_ply, PlyFormat};
-use aerograsp::perception::icp::{pose_error, register, IcpError, IcpParams, IcpTarget};
+use aerograsp::perception::icp::{pose_error, register, Held, IcpError, IcpParams, IcpTarget};
 use aerograsp::perception::model::{sample_surface, visible_indices, visible_part, SplitMix64};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
@@ -1695,15 +1695,66 @@ fn held_icp_keeps_a_cylinders_turn_and_slide_at_the_seed_and_fixes_the_offset() 
         ..IcpParams::default()
     };
     let held = register(&source, &target, &init, &params).unwrap();
-    assert_eq!(held.degenerate, 2, "{held:?}");
-    let (dt, dr) = pose_error(&held.target_from_source, &(turn * slide * truth));
+    assert_eq!(held.held.len(), 2, "{held:?}");
+    // Compared as the tracker reports it, the object in the camera frame.
+    let expected = (turn * slide * truth).inverse();
+    let (dt, dr) = pose_error(&held.target_from_source.inverse(), &expected);
     assert!(
-        dt < 3e-4 && dr.to_degrees() < 0.1,
-        "{} mm {} deg",
+        dt < 2e-4 && dr.to_degrees() < 0.15,
+        "{} mm {} deg: {:?}",
         dt * 1e3,
-        dr.to_degrees()
+        dr.to_degrees(),
+        held.held
+    );
+    assert!(
+        matches!(held.held[0], Held::Turn(u) if u.z.abs() > 0.999),
+        "{:?}",
+        held.held
+    );
+    assert!(
+        matches!(held.held[1], Held::Slide(s) if s.z.abs() > 0.999),
+        "{:?}",
+        held.held
     );
     // The seed itself is off by the offset: the held result moved.
-    let (dt0, _) = pose_error(&init, &(turn * slide * truth));
+    let (dt0, _) = pose_error(&init.inverse(), &expected);
     assert!(dt0 > 4e-3, "{dt0}");
+}
+
+/// `hold_rate`: a turn measured at 0.3 rad/s about z for 2 s gives the
+/// filter that rate; holding the z rate at 0 (sigma 1e-4 rad/s) takes it
+/// out, leaves the x and y rates (0 and 0.1 rad/s here) where they were,
+/// and shrinks the z rate's variance to about sigma^2.
+#[test]
+fn ekf_hold_rate_zeroes_the_held_component_and_only_it() {
+    let mut f = PoseEkf::new(EkfParams::default());
+    let cov = nalgebra::Matrix6::<f64>::identity() * 1e-6;
+    for k in 0..=60 {
+        let t = k as f64 / 30.0;
+        let q = UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.1 * t, 0.3 * t));
+        let m = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.0), q);
+        f.update(t, &m, &cov).unwrap();
+    }
+    let (_, w) = f.velocities();
+    assert!(
+        (w.z - 0.3).abs() < 0.01 && (w.y - 0.1).abs() < 0.01,
+        "{w:?}"
+    );
+    f.hold_rate(&Vector3::z(), true, 1e-4);
+    let (_, w2) = f.velocities();
+    assert!(w2.z.abs() < 1e-3, "{w2:?}");
+    assert!(
+        (w2.x - w.x).abs() < 1e-3 && (w2.y - w.y).abs() < 1e-3,
+        "{w:?} -> {w2:?}"
+    );
+    assert!(
+        f.covariance()[(11, 11)] < 2e-8,
+        "{}",
+        f.covariance()[(11, 11)]
+    );
+    // Sigma <= 0 or NaN: nothing changes.
+    let before = f.clone();
+    f.hold_rate(&Vector3::x(), true, 0.0);
+    f.hold_rate(&Vector3::x(), false, f64::NAN);
+    assert_eq!(f.velocities(), before.velocities());
 }

@@ -564,40 +564,61 @@ mod pose_replay {
         }
     }
 
+    /// Records `seconds` of `mesh` on `trajectory` with seed 2 and replays it
+    /// with each `--hold-degenerate` of `ratios` (plus `extra`).
+    fn replay_ratios(
+        dir: &Path,
+        mesh: &str,
+        record: &[&str],
+        ratios: &[&str],
+        extra: &[&str],
+    ) -> Vec<serde_json::Value> {
+        let mesh = shared_mesh(mesh);
+        let bag = dir.join("bag.mcap");
+        let mut args = vec!["sim-record", "--mesh", mesh.to_str().unwrap()];
+        args.extend(record);
+        args.extend(["--seed", "2", "--out", bag.to_str().unwrap()]);
+        let o = aerograsp(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        ratios
+            .iter()
+            .map(|r| {
+                let mut args = vec![
+                    "pose-replay",
+                    bag.to_str().unwrap(),
+                    "--mesh",
+                    mesh.to_str().unwrap(),
+                    "--hold-degenerate",
+                    r,
+                    "--json",
+                ];
+                args.extend(extra);
+                let o = aerograsp(&args);
+                assert!(o.status.success(), "{}", stderr(&o));
+                json(&o)
+            })
+            .collect()
+    }
+
     #[test]
-    fn a_mug_seen_handle_behind_passes_the_plain_bounds_only_with_degeneracy_aware_icp() {
+    fn a_mug_seen_handle_behind_meets_the_plain_bounds_with_degeneracy_aware_icp() {
         // The mug (a body of revolution, axis z through (-20.7, 17.3) mm by
         // a circle fit of its mesh) with its handle hidden behind it: a turn
-        // about the axis is not observable. The plain rotation error is
-        // reported but not bounded here; the axis direction and the
-        // position of a point on it are, against the motion capture.
+        // about the axis is not observable. Plain ICP (--hold-degenerate 0)
+        // lets the turn drift (measured 12 mm / 22 deg on this bag,
+        // BENCHMARKS.md): its rotation is reported, not bounded; the axis
+        // direction and the position of a point on it are, against the mocap.
+        // The default holds the turn (and its rate) at the filter's
+        // prediction, seeded from the mocap: the plain bounds then hold.
         let dir = tempfile::tempdir().unwrap();
-        let mug = shared_mesh("ycb_025_mug.stl");
-        let bag = dir.path().join("mug.mcap");
-        let o = aerograsp(&[
-            "sim-record",
-            "--mesh",
-            mug.to_str().unwrap(),
-            "--trajectory",
-            "front:1.0",
-            "--duration",
-            "2",
-            "--seed",
-            "2",
-            "--out",
-            bag.to_str().unwrap(),
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let o = aerograsp(&[
-            "pose-replay",
-            bag.to_str().unwrap(),
-            "--mesh",
-            mug.to_str().unwrap(),
-            "--symmetry-axis=-0.0207,0.0173,0,0,0,1",
-            "--json",
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let j = json(&o);
+        let runs = replay_ratios(
+            dir.path(),
+            "ycb_025_mug.stl",
+            &["--trajectory", "front:1.0", "--duration", "2"],
+            &["0", "0.035"],
+            &["--symmetry-axis=-0.0207,0.0173,0,0,0,1"],
+        );
+        let (j, h) = (&runs[0], &runs[1]);
         assert!(j["rmse_rotation_deg"].is_number(), "{j}");
         let axis = j["rmse_rotation_symmetric_deg"].as_f64().unwrap();
         assert!(axis <= 2.0, "axis direction RMSE {axis} deg: {j}");
@@ -606,21 +627,6 @@ mod pose_replay {
         // A turn about the axis never shows in the axis: never above the plain error.
         assert!(axis <= j["rmse_rotation_deg"].as_f64().unwrap() + 1e-9);
         assert_eq!(j["frames_held"], 0, "{j}");
-        // Degeneracy-aware ICP holds the unseen turn at the filter's
-        // prediction (seeded from the mocap): the plain errors then meet
-        // the bounds, where the plain ICP's turn drifts (measured
-        // 12 mm / 22 deg on this bag, BENCHMARKS.md).
-        let o = aerograsp(&[
-            "pose-replay",
-            bag.to_str().unwrap(),
-            "--mesh",
-            mug.to_str().unwrap(),
-            "--hold-degenerate",
-            "0.035",
-            "--json",
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let h = json(&o);
         assert_eq!(h["frames_tracked"], h["frames"], "{h}");
         assert!(
             h["frames_held"].as_u64().unwrap() * 10 >= 9 * h["frames"].as_u64().unwrap(),
@@ -630,16 +636,53 @@ mod pose_replay {
         let rr = h["rmse_rotation_deg"].as_f64().unwrap();
         assert!(rp <= 0.005 && rr <= 2.0, "held: {rp} m, {rr} deg: {h}");
         assert!(rr < j["rmse_rotation_deg"].as_f64().unwrap(), "{h} vs {j}");
-        // Out of range: exit 2, one line.
-        let o = aerograsp(&[
-            "pose-replay",
-            bag.to_str().unwrap(),
-            "--mesh",
-            mug.to_str().unwrap(),
-            "--hold-degenerate",
-            "1",
-        ]);
-        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-        assert!(stderr(&o).contains("--hold-degenerate"), "{}", stderr(&o));
+    }
+
+    #[test]
+    fn the_pitcher_at_1_5m_with_5cm_sway_meets_the_plain_bounds() {
+        // Handle edge-on at the silhouette, spout at the top: the turn about
+        // its axis is barely observed and plain ICP is off by 4-5 degrees
+        // (measured 4.59 mm / 4.48 deg on this bag); held, it meets the
+        // issue's 5 mm / 2 degrees against the mocap.
+        let dir = tempfile::tempdir().unwrap();
+        let runs = replay_ratios(
+            dir.path(),
+            "ycb_019_pitcher_base.stl",
+            &[
+                "--trajectory",
+                "front:1.5",
+                "--uav-oscillation",
+                "0.05,1",
+                "--duration",
+                "3",
+            ],
+            &["0.035"],
+            &[],
+        );
+        let h = &runs[0];
+        assert_eq!(h["lost_episodes"], 0, "{h}");
+        let rp = h["rmse_position"].as_f64().unwrap();
+        let rr = h["rmse_rotation_deg"].as_f64().unwrap();
+        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {h}");
+    }
+
+    #[test]
+    fn hold_degenerate_out_of_range_exits_2_with_one_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag = record(dir.path(), "0.2");
+        for r in ["1", "-0.1", "nan"] {
+            let o = aerograsp(&[
+                "pose-replay",
+                bag.to_str().unwrap(),
+                "--mesh",
+                shared_mesh(DRILL).to_str().unwrap(),
+                "--hold-degenerate",
+                r,
+            ]);
+            assert_eq!(o.status.code(), Some(2), "{r}: {}", stderr(&o));
+            let e = stderr(&o);
+            assert_eq!(e.lines().count(), 1, "{e}");
+            assert!(e.contains("--hold-degenerate"), "{e}");
+        }
     }
 }

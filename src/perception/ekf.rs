@@ -320,6 +320,44 @@ impl PoseEkf {
         Ok(UpdateOutcome::Accepted { mahalanobis2: d2 })
     }
 
+    /// A zero-rate pseudo-measurement: the component of the angular
+    /// velocity (`angular`) or of the linear velocity along the unit `axis`
+    /// (reference frame) is 0 with standard deviation `sigma` (rad/s or
+    /// m/s), fused as a scalar Kalman update (Joseph form). For a motion
+    /// no measurement sees (a turn about a mug's axis), where the rate
+    /// would otherwise keep what correlations gave it and the prediction
+    /// would drift by it. Does nothing before the filter is initialised.
+    pub fn hold_rate(&mut self, axis: &Vector3<f64>, angular: bool, sigma: f64) {
+        if matches!(self.state, TrackState::Uninitialised) || sigma.is_nan() || sigma <= 0.0 {
+            return;
+        }
+        let off = if angular { 9 } else { 6 };
+        let mut h = Vector12::zeros();
+        h.fixed_rows_mut::<3>(off).copy_from(axis);
+        let rate = if angular {
+            self.angular_velocity
+        } else {
+            self.velocity
+        };
+        let innovation = -axis.dot(&rate);
+        let ph = self.covariance * h;
+        let s = h.dot(&ph) + sigma * sigma;
+        if !(s > 0.0 && s.is_finite()) {
+            return;
+        }
+        let k = ph / s;
+        let dx = k * innovation;
+        self.position += dx.fixed_rows::<3>(0);
+        self.rotation =
+            UnitQuaternion::from_scaled_axis(dx.fixed_rows::<3>(3).into_owned()) * self.rotation;
+        self.velocity += dx.fixed_rows::<3>(6);
+        self.angular_velocity += dx.fixed_rows::<3>(9);
+        let ikh = Matrix12::identity() - k * h.transpose();
+        self.covariance =
+            ikh * self.covariance * ikh.transpose() + k * k.transpose() * (sigma * sigma);
+        self.covariance = (self.covariance + self.covariance.transpose()) * 0.5;
+    }
+
     /// `(p_m - p^, log(R_m R^T))` for a measured pose.
     pub fn innovation(&self, measured: &Isometry3<f64>) -> Vector6<f64> {
         let dp = measured.translation.vector - self.position;

@@ -273,9 +273,14 @@ pub struct IcpResult {
     pub final_max_distance: f64,
     /// What each gate rejected at the last iteration.
     pub rejected: GateCounts,
-    /// Directions left at `init` by the last step (see
-    /// `IcpParams::degenerate_ratio`; 0 when that is off).
-    pub degenerate: usize,
+    /// The motions held at `init` (see `IcpParams::degenerate_ratio` and
+    /// [`register_holding`]; empty when nothing was held).
+    pub held: Vec<Held>,
+    /// For each held motion, how well the last linearisation would have
+    /// fixed it had it been free: `1 / (a^T H_y^-1 a)` over the largest
+    /// eigenvalue of `H_y` (0 for a motion the data does not see at all;
+    /// near `degenerate_ratio` for one that was just found).
+    pub held_information: Vec<f64>,
 }
 
 /// Per-chunk sums of one iteration.
@@ -335,6 +340,21 @@ pub fn register(
     target: &IcpTarget,
     init: &Isometry3<f64>,
     params: &IcpParams,
+) -> Result<IcpResult, IcpError> {
+    register_holding(source, target, init, params, &[])
+}
+
+/// [`register`] holding `hold` at `init` from the first step (one pass, no
+/// search for other degenerate directions); with `hold` empty, exactly
+/// [`register`]. A tracker hands back what the last frame held, so that a
+/// direction near the threshold is held on every frame rather than on
+/// some: a turn taken on a free frame could not be undone on a held one.
+pub fn register_holding(
+    source: &PointCloud,
+    target: &IcpTarget,
+    init: &Isometry3<f64>,
+    params: &IcpParams,
+    hold: &[Held],
 ) -> Result<IcpResult, IcpError> {
     source.validate()?;
     if source.is_empty() {
@@ -413,7 +433,8 @@ pub fn register(
     // cannot fix; when it finds anything, a second pass from `init` holds
     // it from the first step (the first pass's coarse steps, taken before
     // the degeneracy showed, could have moved along it).
-    let mut held: Option<Vec<Held>> = None;
+    let mut held: Option<Vec<Held>> = (!hold.is_empty()).then(|| hold.to_vec());
+    let mut information = Vec::new();
     loop {
         rot = init.rotation;
         t = init.translation.vector;
@@ -544,15 +565,19 @@ pub fn register(
             iterations = k + 1;
             let h = unpack(&acc.h);
             let g = Vector6::from_column_slice(&acc.g);
-            let x = match (params.degenerate_ratio > 0.0)
+            let x = match (params.degenerate_ratio > 0.0 || held.is_some())
                 .then(|| solve_held(&h, &g, &acc, params.degenerate_ratio, held.as_deref()))
                 .flatten()
             {
-                Some((x, f)) => {
+                Some((x, f, info)) => {
                     found = f;
+                    information = info;
                     x
                 }
-                None => solve(&h, &(-g)),
+                None => {
+                    information.clear();
+                    solve(&h, &(-g))
+                }
             };
             let dt = Vector3::new(x[0], x[1], x[2]);
             let dth = Vector3::new(x[3], x[4], x[5]);
@@ -594,7 +619,12 @@ pub fn register(
             color: last.rej[2],
             backface: last.rej[3],
         },
-        degenerate: held.map_or(0, |h| h.len()),
+        held: if information.is_empty() {
+            Vec::new()
+        } else {
+            held.unwrap_or_default()
+        },
+        held_information: information,
     })
 }
 
@@ -719,9 +749,11 @@ fn solve(h: &Matrix6<f64>, b: &Vector6<f64>) -> Vector6<f64> {
 }
 
 /// A motion held at the seed by a degeneracy-aware registration, in the
-/// target frame.
+/// target frame (the object's, when the model is the target: constant for
+/// a rigid object, so a tracker can hand it to the next frame's
+/// [`register_holding`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Held {
+pub enum Held {
     /// No rotation about this unit axis.
     Turn(Vector3<f64>),
     /// No translation along this unit direction.
@@ -740,9 +772,9 @@ enum Held {
 /// "moves along" them depends on the metric, and a turn about a mug's axis
 /// leaks in through the other directions frame after frame. So the step is
 /// constrained by what the unobserved motion is: for each direction of
-/// that space that is mostly a turn (singular value of its rotation rows
-/// >= 1/2), no rotation about that axis; for the rest (a plane's slide), no
-/// translation along it. Then `y = Z (Z^T H_y Z)^-1 (-Z^T g_y)` over a
+/// that space that is mostly a turn (a singular value of its rotation
+/// rows of at least 1/2), no rotation about that axis; for the rest (a
+/// plane's slide), no translation along it. Then `y = Z (Z^T H_y Z)^-1 (-Z^T g_y)` over a
 /// basis `Z` of the constraints' null space.
 fn solve_held(
     h: &Matrix6<f64>,
@@ -750,7 +782,7 @@ fn solve_held(
     acc: &Acc,
     ratio: f64,
     held: Option<&[Held]>,
-) -> Option<(Vector6<f64>, Vec<Held>)> {
+) -> Option<(Vector6<f64>, Vec<Held>, Vec<f64>)> {
     use nalgebra::DMatrix;
     let n = acc.n as f64;
     let c = Vector3::from_column_slice(&acc.s1) / n;
@@ -762,15 +794,15 @@ fn solve_held(
         .copy_from(&(Matrix3::identity() / l));
     let hy = t.transpose() * h * t;
     let gy = t.transpose() * g;
+    let eig = hy.symmetric_eigen();
+    let lmax = eig.eigenvalues.max();
+    if !(lmax > 0.0 && lmax.is_finite()) {
+        return None;
+    }
     let found;
     let held = match held {
         Some(hd) => hd,
         None => {
-            let eig = hy.symmetric_eigen();
-            let lmax = eig.eigenvalues.max();
-            if !(lmax > 0.0 && lmax.is_finite()) {
-                return None;
-            }
             let cols: Vec<usize> = (0..6)
                 .filter(|&i| eig.eigenvalues[i] < ratio * lmax)
                 .collect();
@@ -794,16 +826,19 @@ fn solve_held(
         }
     };
     if held.is_empty() {
-        return Some((solve(h, &(-g)), Vec::new()));
+        return Some((solve(h, &(-g)), Vec::new(), Vec::new()));
     }
     // Rows of A in y: a turn about u is u . y_r, a slide along s is s . dt'.
+    let hy_inv = damped(&hy).cholesky()?.inverse();
     let mut ata = Matrix6::<f64>::zeros();
+    let mut information = Vec::with_capacity(held.len());
     for hd in held {
         let mut a = Vector6::zeros();
         match hd {
             Held::Turn(u) => a.fixed_rows_mut::<3>(3).copy_from(u),
             Held::Slide(s) => a.fixed_rows_mut::<3>(0).copy_from(s),
         }
+        information.push(1.0 / (a.dot(&(hy_inv * a)) * lmax));
         ata += a * a.transpose();
     }
     // Z: the eigenvectors of A^T A with eigenvalue 0 (6 - k of them).
@@ -817,7 +852,7 @@ fn solve_held(
     let z = hz.cholesky()?.solve(&(-(free.transpose() * gyd)));
     let yv = &free * z;
     let y = Vector6::from_fn(|r, _| yv[(r, 0)]);
-    Some((t * y, held.to_vec()))
+    Some((t * y, held.to_vec(), information))
 }
 
 fn inverse(h: &Matrix6<f64>) -> Matrix6<f64> {

@@ -9,7 +9,11 @@
 //! ([`super::model`]), register the crop onto it seeded with the prediction
 //! ([`super::icp`]), and fuse the result in the pose filter
 //! ([`super::ekf`]); the track's Tracking / Coasting / Lost life, lost
-//! episodes and re-acquisitions; per-stage times.
+//! episodes and re-acquisitions; per-stage times. With degeneracy-aware ICP
+//! (`icp.degenerate_ratio > 0`) also what the registrations hold: carried
+//! from frame to frame in the object frame, released when it becomes
+//! observable or on Lost, and its rate held at 0 in the filter after every
+//! accepted update.
 //!
 //! Does not own: where frames come from (a bag in `pose-replay`, the
 //! simulator's `sim::Scene::frame` in a mission), the detector (the caller
@@ -28,7 +32,7 @@ use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3
 
 use super::cloud::{depth_to_cloud, voxel_downsample, CameraInfo, Crop, DepthImage, PixelBox};
 use super::ekf::{invert_pose_covariance, EkfError, EkfParams, PoseEkf, TrackState, UpdateOutcome};
-use super::icp::{register, IcpParams, IcpTarget};
+use super::icp::{register_holding, Held, IcpParams, IcpTarget};
 use super::model::{sample_surface, visible_part, ModelCloud, ModelError};
 use crate::mesh::Mesh;
 
@@ -88,6 +92,18 @@ pub struct TrackerParams {
     pub floor_translation_m: f64,
     /// Standard deviation added to each ICP rotation component, radians.
     pub floor_rotation_rad: f64,
+    /// With degeneracy-aware ICP (`icp.degenerate_ratio > 0`), what one
+    /// frame's registration held is held on the following frames too (in
+    /// the object frame), until for `hold_release_frames` frames in a row
+    /// every held motion would have been fixed with an information ratio of
+    /// at least `hold_release_factor` times `degenerate_ratio` (the handle
+    /// came into view).
+    pub hold_release_factor: f64,
+    /// See `hold_release_factor`.
+    pub hold_release_frames: usize,
+    /// Standard deviation of the zero-rate pseudo-measurement on each held
+    /// motion after every accepted update (rad/s for a turn, m/s for a slide).
+    pub held_rate_sigma: f64,
 }
 
 impl Default for TrackerParams {
@@ -116,6 +132,9 @@ impl Default for TrackerParams {
             min_fitness: 0.2,
             floor_translation_m: 0.003,
             floor_rotation_rad: 0.035,
+            hold_release_factor: 1.5,
+            hold_release_frames: 15,
+            held_rate_sigma: 0.01,
         }
     }
 }
@@ -242,6 +261,10 @@ pub struct Tracker {
     prev_state: TrackState,
     /// Whether frames carry `world_from_camera` (fixed by the first step).
     with_reference: Option<bool>,
+    /// Motions held by the ICP (object frame), carried from frame to frame.
+    held: Vec<Held>,
+    /// Frames in a row on which every held motion was well observed.
+    release_streak: usize,
 }
 
 /// Points sampled on the mesh for the model cloud by [`Tracker::from_mesh`].
@@ -273,6 +296,8 @@ impl Tracker {
             last_estimate: None,
             prev_state: TrackState::Uninitialised,
             with_reference: None,
+            held: Vec::new(),
+            release_streak: 0,
         }
     }
 
@@ -531,9 +556,29 @@ impl Tracker {
                         max_distance: (p.icp.max_distance * z * z).max(p.icp.max_distance),
                         ..p.icp
                     };
-                    if let Ok(r) = register(&c, &target, &seed.inverse(), &icp) {
-                        held = r.degenerate;
-                        if r.fitness >= p.min_fitness && r.inliers >= p.min_points {
+                    if let Ok(r) = register_holding(&c, &target, &seed.inverse(), &icp, &self.held)
+                    {
+                        held = r.held.len();
+                        let good = r.fitness >= p.min_fitness && r.inliers >= p.min_points;
+                        if good && icp.degenerate_ratio > 0.0 {
+                            if self.held.is_empty() {
+                                self.held = r.held.clone();
+                                self.release_streak = 0;
+                            } else if r
+                                .held_information
+                                .iter()
+                                .all(|&i| i >= p.hold_release_factor * icp.degenerate_ratio)
+                            {
+                                self.release_streak += 1;
+                                if self.release_streak >= p.hold_release_frames {
+                                    self.held.clear();
+                                    self.release_streak = 0;
+                                }
+                            } else {
+                                self.release_streak = 0;
+                            }
+                        }
+                        if good {
                             let (pose, mut cov) =
                                 invert_pose_covariance(&r.target_from_source, &r.covariance);
                             for k in 0..3 {
@@ -571,13 +616,32 @@ impl Tracker {
                         measurement = Measurement::Rejected { fitness };
                     }
                 }
-                Ok(_) => {}
+                Ok(_) => {
+                    // What the registration held, no measurement sees:
+                    // its rate is held at 0 too, or the prediction (the
+                    // next seed) would drift by what correlations gave it.
+                    if let Ok(e) = self.ekf.pose() {
+                        for h in &self.held {
+                            let (axis, angular) = match h {
+                                Held::Turn(u) => (e.rotation * u, true),
+                                Held::Slide(s) => (e.rotation * s, false),
+                            };
+                            self.ekf.hold_rate(&axis, angular, p.held_rate_sigma);
+                        }
+                    }
+                }
             },
             None => self.ekf.predict(t)?,
         }
         times.filter = t4.elapsed().as_secs_f64();
         let state = self.ekf.state();
         let became_lost = state == TrackState::Lost && self.prev_state != TrackState::Lost;
+        if became_lost {
+            // Re-acquisition looks afresh (a part of the object seen at
+            // the image's edge before it left can be degenerate).
+            self.held.clear();
+            self.release_streak = 0;
+        }
         let reacquired = state == TrackState::Tracking && self.prev_state == TrackState::Lost;
         self.prev_state = state;
         let in_ref = match state {

@@ -97,10 +97,16 @@ pub struct Args {
     /// Degeneracy-aware ICP: hold at the filter's prediction every motion
     /// whose eigenvalue of the normalised ICP Hessian is below RATIO times
     /// the largest (a body of revolution seen without its handle: the turn
-    /// about its axis). 0.035 holds the YCB mug's hidden-handle turn and
-    /// none of the drill's directions; off by default (see BENCHMARKS.md).
-    #[arg(long, value_name = "RATIO")]
-    hold_degenerate: Option<f64>,
+    /// about its axis), from frame to frame, with its rate held at 0.
+    /// 0.035 holds the mug's and pitcher's turn and the hammer's roll, and
+    /// none of the drill's directions; 0 turns it off (see BENCHMARKS.md).
+    #[arg(
+        long,
+        value_name = "RATIO",
+        default_value_t = 0.035,
+        allow_negative_numbers = true
+    )]
+    hold_degenerate: f64,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -233,10 +239,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             a.max_gap
         );
     }
-    if let Some(r) = a.hold_degenerate {
-        if !(r > 0.0 && r < 1.0) {
-            bail!("--hold-degenerate {r}: must be a ratio in (0, 1)");
-        }
+    if !(0.0..1.0).contains(&a.hold_degenerate) {
+        bail!(
+            "--hold-degenerate {}: must be a ratio in [0, 1) (0: off)",
+            a.hold_degenerate
+        );
     }
     if a.class.is_some() && a.model.is_none() {
         bail!("--class: needs --model (the detector whose class it names)");
@@ -269,7 +276,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         warn(&format!("{}: {w}", a.mesh.display()));
     }
     let mut params = TrackerParams::default();
-    params.icp.degenerate_ratio = a.hold_degenerate.unwrap_or(0.0);
+    params.icp.degenerate_ratio = a.hold_degenerate;
     let mut tracker =
         Tracker::from_mesh(&m, cam, params).with_context(|| format!("{}", a.mesh.display()))?;
     let add_model: Vec<Point3<f64>> = tracker
