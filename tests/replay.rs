@@ -405,6 +405,16 @@ mod pose_replay {
         assert!(lost >= 1, "{j}");
         assert_eq!(j["reacquisitions"].as_u64().unwrap(), lost, "{j}");
         assert!(j["frames_tracked"].as_u64().unwrap() < 120, "{j}");
+        // Out of view there is no region; what is counted apart (ICP that
+        // ran out of correspondences) cannot exceed the frames.
+        let (none, failed) = (
+            j["frames_without_region"].as_u64().unwrap(),
+            j["frames_registration_failed"].as_u64().unwrap(),
+        );
+        assert!(
+            none >= 1 && none + failed <= j["frames"].as_u64().unwrap(),
+            "{j}"
+        );
         let tracking = j["rmse_position_tracking"].as_f64().unwrap();
         assert!(tracking < 0.005, "{j}");
         // From the 5th frame after each re-acquisition on, every estimate.

@@ -202,6 +202,9 @@ impl StageTimes {
 pub enum Measurement {
     /// No region, or too few crop points: nothing to register.
     NoRegion,
+    /// ICP could not run to an answer (too few correspondences left in
+    /// the gates: the seed, or the crop, too far off).
+    RegistrationFailed,
     /// ICP ran but its fit was too poor to use (fitness, inliers).
     PoorFit {
         /// Fraction of the crop within the final gate.
@@ -590,6 +593,8 @@ impl Tracker {
                         } else {
                             measurement = Measurement::PoorFit { fitness: r.fitness };
                         }
+                    } else {
+                        measurement = Measurement::RegistrationFailed;
                     }
                 }
                 times.icp = t3.elapsed().as_secs_f64();

@@ -312,6 +312,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let pb = progress_bar(depth_n as u64, "replaying");
     let mut times = Times::default();
     let (mut frames, mut tracked, mut no_truth, mut rejected, mut no_region) = (0, 0, 0, 0, 0);
+    let mut failed = 0;
     let (mut lost_episodes, mut reacquired) = (0usize, 0usize);
     let mut frames_held = 0usize;
     let (mut det_box, mut det_fallback, mut det_ignored) = (0usize, 0usize, 0usize);
@@ -401,6 +402,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
         match out.measurement {
             Measurement::NoRegion => no_region += 1,
+            Measurement::RegistrationFailed => failed += 1,
             Measurement::Rejected { .. } => rejected += 1,
             _ => {}
         }
@@ -523,6 +525,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "frames_scored": scored,
             "frames_without_truth": no_truth,
             "frames_without_region": no_region,
+            "frames_registration_failed": failed,
             "measurements_rejected": rejected,
             "lost_episodes": lost_episodes,
             "reacquisitions": reacquired,
