@@ -1448,12 +1448,7 @@ mod tracker {
         for k in 0..45u64 {
             let t = k as f64 / 30.0;
             let f = scene.frame(t, k);
-            let frame = RgbdFrame {
-                t,
-                depth: DepthImage::Millimetres(&f.depth_mm),
-                rgb: Some(&f.rgb),
-                world_from_camera: None,
-            };
+            let frame = f.rgbd(None);
             // Every 5th frame a "detector" box in the far corner, on nothing.
             let hint = (k % 5 == 4).then_some(PixelBox {
                 u_min: 0.0,
@@ -1497,12 +1492,7 @@ mod tracker {
         for k in 0..60u64 {
             let t = k as f64 / 30.0;
             let f = scene.frame(t, k);
-            let frame = RgbdFrame {
-                t,
-                depth: DepthImage::Millimetres(&f.depth_mm),
-                rgb: Some(&f.rgb),
-                world_from_camera: with_reference.then(|| scene.world_from_camera(t)),
-            };
+            let frame = f.rgbd(with_reference.then(|| scene.world_from_camera(t)));
             let out = tracker.step(&frame, None).unwrap();
             assert_eq!(out.state, TrackState::Tracking, "frame {k}");
             if k >= 3 {
@@ -1542,12 +1532,7 @@ mod tracker {
         for k in 0..120u64 {
             let t = k as f64 / 30.0;
             let f = scene.frame(t, k);
-            let frame = RgbdFrame {
-                t,
-                depth: DepthImage::Millimetres(&f.depth_mm),
-                rgb: Some(&f.rgb),
-                world_from_camera: None,
-            };
+            let frame = f.rgbd(None);
             let hint = if f.object_pixels > 500 {
                 tracker.projected_box(&f.camera_from_object).map(|b| b.0)
             } else {

@@ -91,16 +91,17 @@ pub struct IcpParams {
     /// While the distance gate is above its floor, use only every n-th
     /// source point (in Morton order, an even subsample); 1 = all points.
     pub coarse_stride: usize,
-    /// Degeneracy-aware steps (ours, after Zhang, Kaess and Singh, "On
-    /// degeneracy of optimization-based state estimation problems", ICRA
-    /// 2016): each Gauss-Newton step leaves out the directions whose
-    /// eigenvalue of the normalised Hessian is below this fraction of the
-    /// largest, so the pose stays at `init` along them (0 = off, the plain
-    /// step). Normalised: the twist about the inliers' centroid with its
-    /// rotation scaled by their RMS radius, so all six are metres of
-    /// surface motion. A body of revolution seen without its handle, or a
-    /// plane, leaves directions the data does not fix: the seed (a
-    /// filter's prediction) is a better answer there than the noise.
+    /// Degeneracy-aware registration (ours, after Zhang, Kaess and Singh,
+    /// "On degeneracy of optimization-based state estimation problems",
+    /// ICRA 2016): a direction whose eigenvalue of the normalised Hessian
+    /// (the twist about the inliers' centroid, its rotation scaled by their
+    /// RMS radius, so all six are metres of surface motion) is below this
+    /// fraction of the largest is held at `init`, as no rotation about its
+    /// axis or no translation along it, by a second pass from `init` (see
+    /// the module doc; 0 = off, the plain steps). A body of revolution
+    /// seen without its handle, or a plane, leaves directions the data does
+    /// not fix: the seed (a filter's prediction) is a better answer there
+    /// than the noise.
     #[serde(default)]
     pub degenerate_ratio: f64,
 }
@@ -619,11 +620,8 @@ pub fn register_holding(
             color: last.rej[2],
             backface: last.rej[3],
         },
-        held: if information.is_empty() {
-            Vec::new()
-        } else {
-            held.unwrap_or_default()
-        },
+        // What the last step held (none when it fell back to the plain step).
+        held: held.filter(|_| !information.is_empty()).unwrap_or_default(),
         held_information: information,
     })
 }
@@ -774,8 +772,9 @@ pub enum Held {
 /// constrained by what the unobserved motion is: for each direction of
 /// that space that is mostly a turn (a singular value of its rotation
 /// rows of at least 1/2), no rotation about that axis; for the rest (a
-/// plane's slide), no translation along it. Then `y = Z (Z^T H_y Z)^-1 (-Z^T g_y)` over a
-/// basis `Z` of the constraints' null space.
+/// plane's slide), no translation along it. Then
+/// `y = Z (Z^T H_y Z)^-1 (-Z^T g_y)` over a basis `Z` of the constraints'
+/// null space.
 fn solve_held(
     h: &Matrix6<f64>,
     g: &Vector6<f64>,

@@ -107,6 +107,22 @@ pub struct Frame {
     pub depth_pixels: usize,
 }
 
+impl Frame {
+    /// The frame as the tracker takes it (colour and millimetre depth),
+    /// with `world_from_camera` when its filter should run in the world.
+    pub fn rgbd(
+        &self,
+        world_from_camera: Option<Isometry3<f64>>,
+    ) -> crate::perception::tracker::RgbdFrame<'_> {
+        crate::perception::tracker::RgbdFrame {
+            t: self.t,
+            depth: crate::perception::cloud::DepthImage::Millimetres(&self.depth_mm),
+            rgb: Some(&self.rgb),
+            world_from_camera,
+        }
+    }
+}
+
 impl Scene {
     /// A scene with the defaults: hover without oscillation at
     /// `motion::HOVER_POSITION`, the default camera mount, the D435 camera

@@ -685,12 +685,7 @@ impl VisionSource for SimWorld<'_> {
                 let (dp, dr) = displacement(&mut self.rng_vision, 0.03, 10f64.to_radians(), true);
                 p.tracker.init(displaced(&camera_from_object, &dp, &dr));
             }
-            let frame = crate::perception::tracker::RgbdFrame {
-                t,
-                depth: crate::perception::cloud::DepthImage::Millimetres(&f.depth_mm),
-                rgb: Some(&f.rgb),
-                world_from_camera: Some(world_from_camera),
-            };
+            let frame = f.rgbd(Some(world_from_camera));
             let out = p.tracker.step(&frame, None).ok();
             p.ms.push((
                 (t1 - t0).as_secs_f64() * 1e3,
