@@ -11,8 +11,8 @@ use std::f64::consts::PI;
 
 use aerograsp::mesh::{self, Units};
 use aerograsp::perception::cloud::{
-    depth_to_cloud, estimate_normals, voxel_downsample, CameraInfo, CloudError, Crop, DepthImage,
-    PixelBox, PointCloud,
+    depth_to_cloud, depth_to_cloud_pooled, estimate_normals, voxel_downsample, CameraInfo,
+    CloudError, Crop, DepthImage, PixelBox, PointCloud,
 };
 use aerograsp::perception::cloud_io::{parse_ply, ply_bytes, read_ply, write_ply, PlyFormat};
 use aerograsp::perception::icp::{pose_error, register, Held, IcpError, IcpParams, IcpTarget};
@@ -207,6 +207,91 @@ fn crop_by_box_with_margin_and_depth_range() {
     // A wrong-size buffer is an error.
     let e = depth_to_cloud(DepthImage::Metres(&depth[..10]), None, &cam, &crop).unwrap_err();
     assert!(matches!(e, CloudError::ImageSize { .. }));
+}
+
+/// Mean and standard deviation of the clouds' z.
+fn z_stats(c: &PointCloud) -> (f64, f64) {
+    let n = c.len() as f64;
+    let m = c.points.iter().map(|p| p[2] as f64).sum::<f64>() / n;
+    let v = c
+        .points
+        .iter()
+        .map(|p| (p[2] as f64 - m).powi(2))
+        .sum::<f64>()
+        / n;
+    (m, v.sqrt())
+}
+
+#[test]
+fn pooling_divides_depth_noise_by_the_block_where_a_voxel_grid_does_not() {
+    // A wall at 2 m facing a 615 px camera, with the D435's depth noise at
+    // 2 m (16.5 mm, Gaussian by Box-Muller, independent per pixel).
+    let (w, h, sigma) = (90usize, 60usize, 0.0165);
+    let cam = CameraInfo::pinhole(w as u32, h as u32, 615.0, 615.0, 45.0, 30.0);
+    let mut rng = SplitMix64(5);
+    let depth: Vec<f32> = (0..w * h)
+        .map(|_| {
+            let (a, b) = (rng.uniform().max(1e-12), rng.uniform());
+            (2.0 + sigma * (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()) as f32
+        })
+        .collect();
+    let crop = Crop {
+        depth_min: 1.5,
+        depth_max: 2.5,
+        ..Crop::default()
+    };
+    let d = DepthImage::Metres(&depth);
+    let pooled = depth_to_cloud_pooled(d, None, &cam, &crop, 3, 0.1).unwrap();
+    assert_eq!(pooled.len(), (w / 3) * (h / 3));
+    let (m, sd) = z_stats(&pooled);
+    // The mean of 9: sigma / 3 (600 blocks: the estimate's own error is 3 %).
+    assert!((sd - sigma / 3.0).abs() < 0.1 * sigma / 3.0, "{sd}");
+    assert!((m - 2.0).abs() < 0.002, "{m}");
+    // A voxel grid of the same footprint (3 px at 2 m, 9.8 mm) bins in
+    // space: a pixel column's noise spans several cells along z, and each
+    // cell's centroid keeps most of it.
+    let raw = depth_to_cloud(d, None, &cam, &crop).unwrap();
+    let (_, sd_voxel) = z_stats(&voxel_downsample(&raw, 3.0 * 2.0 / 615.0).unwrap());
+    assert!(sd_voxel > 0.6 * sigma, "{sd_voxel}");
+}
+
+#[test]
+fn pooling_keeps_the_median_surface_of_a_block_across_a_step() {
+    // Columns 0..=45 at 1.0 m, 46.. at 1.3 m: the block of columns 45-47
+    // holds one column of the near surface and two of the far one.
+    let (w, h) = (90usize, 60usize);
+    let cam = CameraInfo::pinhole(w as u32, h as u32, 615.0, 615.0, 45.0, 30.0);
+    let depth: Vec<f32> = (0..w * h)
+        .map(|i| if i % w <= 45 { 1.0 } else { 1.3 })
+        .collect();
+    let d = DepthImage::Metres(&depth);
+    let c = depth_to_cloud_pooled(d, None, &cam, &Crop::default(), 3, 0.05).unwrap();
+    assert_eq!(c.len(), 30 * 20);
+    // Every point is on one surface or the other, at its block's centre
+    // of kept pixels: 15 blocks per row at 1.0 m, the straddling one and
+    // 14 more at 1.3 m.
+    let near = c
+        .points
+        .iter()
+        .filter(|p| (p[2] - 1.0).abs() < 1e-6)
+        .count();
+    let far = c
+        .points
+        .iter()
+        .filter(|p| (p[2] - 1.3).abs() < 1e-6)
+        .count();
+    assert_eq!((near, far), (15 * 20, 15 * 20));
+    // The straddling block (third of row 0 at 1.3 m) is the mean of
+    // columns 46 and 47 (x = (46.5 - 45) / 615 * 1.3) over rows 0-2 (y = -29 / 615 * 1.3).
+    let p = c.points[15];
+    assert!((p[0] as f64 - 1.5 / 615.0 * 1.3).abs() < 1e-6, "{p:?}");
+    assert!((p[1] as f64 + 29.0 / 615.0 * 1.3).abs() < 1e-6, "{p:?}");
+    // With a spread that spans the step, the block mixes the two depths.
+    let mixed = depth_to_cloud_pooled(d, None, &cam, &Crop::default(), 3, 0.5).unwrap();
+    assert!((mixed.points[15][2] as f64 - 1.2).abs() < 1e-6);
+    // A block of 0 pixels is a bad parameter.
+    let e = depth_to_cloud_pooled(d, None, &cam, &Crop::default(), 0, 0.05).unwrap_err();
+    assert!(matches!(e, CloudError::BadParameter(_)), "{e}");
 }
 
 #[test]

@@ -2,7 +2,8 @@
 //! image (16-bit millimetres or 32-bit float metres) plus RGB through a
 //! pinhole camera with plumb-bob distortion ([`CameraInfo`], as in ROS
 //! `sensor_msgs/CameraInfo`), cropping by a 2-D box with margin and a depth
-//! range, voxel-grid downsampling, and normals by k-nearest-neighbour PCA.
+//! range, pooling over pixel blocks (noise averaged along the rays),
+//! voxel-grid downsampling, and normals by k-nearest-neighbour PCA.
 //!
 //! Owns: pure maths on in-memory images and clouds. Does not own: reading
 //! files (see [`super::cloud_io`]), detection, registration.
@@ -395,6 +396,136 @@ pub fn depth_to_cloud(
     camera: &CameraInfo,
     crop: &Crop,
 ) -> Result<PointCloud, CloudError> {
+    let (u0, u1, v0, v1) = checked_range(depth, rgb, camera, crop)?;
+    let w = camera.width as usize;
+    let mut points = Vec::new();
+    let mut colors = rgb.map(|_| Vec::new());
+    // Undistorted normalised coordinates per column / row are not
+    // separable under distortion: compute per pixel.
+    for v in v0..=v1 {
+        for u in u0..=u1 {
+            let i = v * w + u;
+            let Some(z) = depth.metres(i) else { continue };
+            if z < crop.depth_min || z > crop.depth_max {
+                continue;
+            }
+            points.push(to_f32(&camera.back_project(u as f64, v as f64, z)));
+            if let (Some(cs), Some(img)) = (colors.as_mut(), rgb) {
+                cs.push(rgb_at(img, i));
+            }
+        }
+    }
+    finish(points, colors, crop)
+}
+
+/// [`depth_to_cloud`] pooled over blocks of `block x block` pixels (laid
+/// from the crop's top-left corner): each block gives one point, the mean
+/// of its pixels' back-projections whose depth lies within `spread_m` of
+/// the block's median depth (the others are another surface: the object's
+/// silhouette over what is behind it), with their mean colour, when at
+/// least half of the block's pixels are kept. Points come in row-major
+/// block order.
+///
+/// Unlike a voxel grid, which bins in space, this averages along the
+/// camera's rays: stereo depth noise is along the ray and, at range,
+/// larger than any useful voxel (26 mm at 2.5 m for a D435), so a voxel
+/// grid splits one pixel column's noise over several cells and averages
+/// little of it away, where a block of `k x k` pixels divides it by `k`.
+pub fn depth_to_cloud_pooled(
+    depth: DepthImage<'_>,
+    rgb: Option<&[u8]>,
+    camera: &CameraInfo,
+    crop: &Crop,
+    block: usize,
+    spread_m: f64,
+) -> Result<PointCloud, CloudError> {
+    if block == 0 || spread_m.is_nan() || spread_m < 0.0 {
+        return Err(CloudError::BadParameter(format!(
+            "pooling block {block} px, spread {spread_m} m"
+        )));
+    }
+    let (u0, u1, v0, v1) = checked_range(depth, rgb, camera, crop)?;
+    let w = camera.width as usize;
+    let mut points = Vec::new();
+    let mut colors = rgb.map(|_| Vec::new());
+    let mut zs: Vec<(f64, usize)> = Vec::with_capacity(block * block);
+    let need = (block * block).div_ceil(2);
+    for bv in (v0..=v1).step_by(block) {
+        for bu in (u0..=u1).step_by(block) {
+            zs.clear();
+            for v in bv..(bv + block).min(v1 + 1) {
+                for u in bu..(bu + block).min(u1 + 1) {
+                    let i = v * w + u;
+                    if let Some(z) = depth.metres(i) {
+                        if z >= crop.depth_min && z <= crop.depth_max {
+                            zs.push((z, i));
+                        }
+                    }
+                }
+            }
+            if zs.len() < need {
+                continue;
+            }
+            let mid = zs.len() / 2;
+            let zm = zs
+                .select_nth_unstable_by(mid, |a, b| a.0.total_cmp(&b.0))
+                .1
+                 .0;
+            let (mut p, mut c, mut n) = (Vector3::zeros(), [0f32; 3], 0usize);
+            for &(z, i) in zs.iter().filter(|(z, _)| (z - zm).abs() <= spread_m) {
+                p += camera.back_project((i % w) as f64, (i / w) as f64, z);
+                if let Some(img) = rgb {
+                    let q = rgb_at(img, i);
+                    (0..3).for_each(|k| c[k] += q[k]);
+                }
+                n += 1;
+            }
+            if n < need {
+                continue;
+            }
+            points.push(to_f32(&(p / n as f64)));
+            if let Some(cs) = colors.as_mut() {
+                cs.push(c.map(|x| x / n as f32));
+            }
+        }
+    }
+    finish(points, colors, crop)
+}
+
+fn rgb_at(img: &[u8], i: usize) -> [f32; 3] {
+    [
+        img[3 * i] as f32 / 255.0,
+        img[3 * i + 1] as f32 / 255.0,
+        img[3 * i + 2] as f32 / 255.0,
+    ]
+}
+
+fn finish(
+    points: Vec<[f32; 3]>,
+    colors: Option<Vec<[f32; 3]>>,
+    crop: &Crop,
+) -> Result<PointCloud, CloudError> {
+    if points.is_empty() {
+        return Err(CloudError::EmptyCrop {
+            min_m: crop.depth_min,
+            max_m: crop.depth_max,
+        });
+    }
+    Ok(PointCloud {
+        points,
+        normals: None,
+        colors,
+    })
+}
+
+/// Checks the images and the crop; the crop's pixel range (inclusive,
+/// clamped to the image; empty when `u0 > u1` or `v0 > v1`).
+fn checked_range(
+    depth: DepthImage<'_>,
+    rgb: Option<&[u8]>,
+    camera: &CameraInfo,
+    crop: &Crop,
+) -> Result<(usize, usize, usize, usize), CloudError> {
     camera.check()?;
     let (w, h) = (camera.width, camera.height);
     let npx = w as usize * h as usize;
@@ -424,7 +555,6 @@ pub fn depth_to_cloud(
             crop.depth_min, crop.depth_max, crop.margin
         )));
     }
-    // Pixel range (inclusive), clamped to the image.
     let (u0, u1, v0, v1) = match crop.pixel_box {
         None => (0i64, w as i64 - 1, 0i64, h as i64 - 1),
         Some(b) => {
@@ -438,40 +568,11 @@ pub fn depth_to_cloud(
             )
         }
     };
-    let mut points = Vec::new();
-    let mut colors = rgb.map(|_| Vec::new());
-    if u0 <= u1 && v0 <= v1 {
-        // Undistorted normalised coordinates per column / row are not
-        // separable under distortion: compute per pixel.
-        for v in v0..=v1 {
-            for u in u0..=u1 {
-                let i = v as usize * w as usize + u as usize;
-                let Some(z) = depth.metres(i) else { continue };
-                if z < crop.depth_min || z > crop.depth_max {
-                    continue;
-                }
-                points.push(to_f32(&camera.back_project(u as f64, v as f64, z)));
-                if let (Some(cs), Some(img)) = (colors.as_mut(), rgb) {
-                    cs.push([
-                        img[3 * i] as f32 / 255.0,
-                        img[3 * i + 1] as f32 / 255.0,
-                        img[3 * i + 2] as f32 / 255.0,
-                    ]);
-                }
-            }
-        }
+    if u0 > u1 || v0 > v1 {
+        // An empty range (the box is off the image): no pixel.
+        return Ok((1, 0, 1, 0));
     }
-    if points.is_empty() {
-        return Err(CloudError::EmptyCrop {
-            min_m: crop.depth_min,
-            max_m: crop.depth_max,
-        });
-    }
-    Ok(PointCloud {
-        points,
-        normals: None,
-        colors,
-    })
+    Ok((u0 as usize, u1 as usize, v0 as usize, v1 as usize))
 }
 
 /// Voxel-grid downsampling: points are binned into cubes of side `voxel`
