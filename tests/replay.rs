@@ -583,6 +583,21 @@ mod pose_replay {
         ratios: &[&str],
         extra: &[&str],
     ) -> Vec<serde_json::Value> {
+        let runs: Vec<Vec<&str>> = ratios
+            .iter()
+            .map(|r| [&["--hold-degenerate", r][..], extra].concat())
+            .collect();
+        replay_runs(dir, mesh, record, &runs)
+    }
+
+    /// Records `mesh` with `record` (seed 2), then replays it once per
+    /// entry of `runs` with those extra arguments; their JSON reports.
+    fn replay_runs(
+        dir: &Path,
+        mesh: &str,
+        record: &[&str],
+        runs: &[Vec<&str>],
+    ) -> Vec<serde_json::Value> {
         let mesh = shared_mesh(mesh);
         let bag = dir.join("bag.mcap");
         let mut args = vec!["sim-record", "--mesh", mesh.to_str().unwrap()];
@@ -590,16 +605,13 @@ mod pose_replay {
         args.extend(["--seed", "2", "--out", bag.to_str().unwrap()]);
         let o = aerograsp(&args);
         assert!(o.status.success(), "{}", stderr(&o));
-        ratios
-            .iter()
-            .map(|r| {
+        runs.iter()
+            .map(|extra| {
                 let mut args = vec![
                     "pose-replay",
                     bag.to_str().unwrap(),
                     "--mesh",
                     mesh.to_str().unwrap(),
-                    "--hold-degenerate",
-                    r,
                     "--json",
                 ];
                 args.extend(extra);
@@ -608,6 +620,40 @@ mod pose_replay {
                 json(&o)
             })
             .collect()
+    }
+
+    #[test]
+    fn the_drill_at_2m_with_5cm_sway_meets_the_plain_bounds_with_ray_scaled_correspondences() {
+        // At 2 m the D435's depth error (16.5 mm per pixel) is larger than
+        // the drill's detail. The crop pooled over pixel blocks averages it
+        // along the rays, and the default correspondences count distance
+        // along the line of sight at half weight: the 5 mm / 2 deg
+        // hold against the mocap. Euclidean correspondences (--ray-scale 1)
+        // pair noise behind the surface with side walls, a pull that turns
+        // the estimate (measured 5.06 mm / 2.05 deg on this bag, against
+        // 4.38 mm / 1.17 deg; BENCHMARKS.md).
+        let dir = tempfile::tempdir().unwrap();
+        let runs = replay_runs(
+            dir.path(),
+            DRILL,
+            &[
+                "--trajectory",
+                "front:2.0",
+                "--uav-oscillation",
+                "0.05,1",
+                "--duration",
+                "3",
+            ],
+            &[vec![], vec!["--ray-scale", "1"]],
+        );
+        let (d, e) = (&runs[0], &runs[1]);
+        assert_eq!(d["ray_scale"], 0.5, "{d}");
+        assert_eq!(d["frames_tracked"], d["frames"], "{d}");
+        let rp = d["rmse_position"].as_f64().unwrap();
+        let rr = d["rmse_rotation_deg"].as_f64().unwrap();
+        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {d}");
+        let er = e["rmse_rotation_deg"].as_f64().unwrap();
+        assert!(er > rr + 0.5, "Euclidean {er} deg vs {rr} deg: {e}");
     }
 
     #[test]
@@ -677,7 +723,7 @@ mod pose_replay {
     }
 
     #[test]
-    fn hold_degenerate_out_of_range_exits_2_with_one_line() {
+    fn hold_degenerate_or_ray_scale_out_of_range_exits_2_with_one_line() {
         let dir = tempfile::tempdir().unwrap();
         let bag = record(dir.path(), "0.2");
         for r in ["1", "-0.1", "nan"] {
@@ -693,6 +739,20 @@ mod pose_replay {
             let e = stderr(&o);
             assert_eq!(e.lines().count(), 1, "{e}");
             assert!(e.contains("--hold-degenerate"), "{e}");
+        }
+        for s in ["0", "1.5", "-1", "nan"] {
+            let o = aerograsp(&[
+                "pose-replay",
+                bag.to_str().unwrap(),
+                "--mesh",
+                shared_mesh(DRILL).to_str().unwrap(),
+                "--ray-scale",
+                s,
+            ]);
+            assert_eq!(o.status.code(), Some(2), "{s}: {}", stderr(&o));
+            let e = stderr(&o);
+            assert_eq!(e.lines().count(), 1, "{e}");
+            assert!(e.contains("--ray-scale"), "{e}");
         }
     }
 }

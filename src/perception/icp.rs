@@ -31,7 +31,11 @@
 //! filter's coordinates). While `d_k` is above its floor, only every
 //! `coarse_stride`-th source point (in Morton order: an even subsample)
 //! takes part, which makes the first, coarse iterations cheap; all points
-//! take part at the floor. It stops once `d_k` has reached its floor and
+//! take part at the floor (the subsample keeps at least 100 points: on a
+//! few dozen, the first steps can throw a small object's pose out of every
+//! gate). With `ray_scale < 1` the nearest neighbour is found in a metric
+//! that discounts distance along the line of sight (anisotropic
+//! correspondences for a stereo camera's along-ray error). It stops once `d_k` has reached its floor and
 //! either the step is below both tolerances or the inlier count and RMSE
 //! have stopped changing (`relative_change`), or after `max_iterations`.
 //!
@@ -104,6 +108,35 @@ pub struct IcpParams {
     /// than the noise.
     #[serde(default)]
     pub degenerate_ratio: f64,
+    /// Anisotropic correspondences (ours, after Maier-Hein et al.,
+    /// "Convergent ICP to accommodate anisotropic and inhomogenous
+    /// localization error", TPAMI 2012): the nearest target point is found
+    /// in a metric that counts distance along the line of sight (the
+    /// direction from the source's origin to its centroid, as at `init`)
+    /// times this factor, 1 = Euclidean. A stereo camera's error is along
+    /// its rays and, at range, larger than the model's detail: a Euclidean
+    /// search then pairs a point pushed behind the surface with the nearest
+    /// side wall, a pull no noise average undoes. With a factor below 1 the
+    /// target's k-d tree is rebuilt in that metric for each call (its
+    /// closest-point grid, if any, is not used).
+    #[serde(default = "one")]
+    pub ray_scale: f64,
+    /// With `degenerate_ratio > 0`, whether a degenerate direction that is
+    /// mostly a slide (along a plane, along a cylinder's axis) is held as
+    /// well as one that is mostly a turn. A tracker whose filter runs in
+    /// the camera frame of a swaying UAV must not hold slides: the object's
+    /// apparent motion along them is real, and a held slide pins the
+    /// estimate while it happens (40 mm behind on a 5 cm sway).
+    #[serde(default = "yes")]
+    pub hold_slides: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl Default for IcpParams {
@@ -122,6 +155,8 @@ impl Default for IcpParams {
             relative_change: 1e-4,
             coarse_stride: 4,
             degenerate_ratio: 0.0,
+            ray_scale: 1.0,
+            hold_slides: true,
         }
     }
 }
@@ -401,7 +436,7 @@ pub fn register_holding(
     let color_l1 = params.color_l1.unwrap_or(f64::INFINITY) as f32;
     let oriented = params.normals_oriented;
     let cull = params.cull_back_faces;
-    if let Some(g) = &target.grid {
+    if let Some(g) = target.grid.as_ref().filter(|_| params.ray_scale >= 1.0) {
         if params.max_distance > g.band() {
             return Err(IcpError::BadParameter(format!(
                 "max distance {} m exceeds the target grid's band {} m",
@@ -410,7 +445,29 @@ pub fn register_holding(
             )));
         }
     }
-    let grid = target.grid.as_ref();
+    // The anisotropic metric `M = I - (1 - s) d d^T` along the line of
+    // sight `d` (target frame, at `init`), and the tree over `M q`.
+    let aniso = (params.ray_scale < 1.0).then(|| {
+        let c = source.points.iter().map(to_f64).sum::<Vector3<f64>>();
+        let d = init.rotation * c.try_normalize(1e-12).unwrap_or(Vector3::z());
+        let m: Matrix3<f32> =
+            (Matrix3::identity() - (1.0 - params.ray_scale) * d * d.transpose()).cast::<f32>();
+        let squeezed = PointCloud::from_points(
+            tgt.points
+                .iter()
+                .map(|q| {
+                    let v = m * nalgebra::Vector3::new(q[0], q[1], q[2]);
+                    [v.x, v.y, v.z]
+                })
+                .collect(),
+        );
+        (m, squeezed.tree())
+    });
+    let grid = if aniso.is_some() {
+        None
+    } else {
+        target.grid.as_ref()
+    };
 
     let all: Vec<u32> = (0..source.len() as u32).collect();
     // While the distance gate is still shrinking, iterate on every
@@ -419,7 +476,7 @@ pub fn register_holding(
     let coarse: Vec<u32> = all
         .iter()
         .copied()
-        .step_by(params.coarse_stride.max(1))
+        .step_by(coarse_step(params.coarse_stride, all.len()))
         .collect();
     let floor = params.min_distance.min(params.max_distance);
     let n_src = source.len();
@@ -467,8 +524,19 @@ pub fn register_holding(
                         let rp = r * nalgebra::Vector3::new(p[0], p[1], p[2]);
                         let pt = rp + tf;
                         let query = [pt.x, pt.y, pt.z];
-                        let (j, dist2) = match grid {
-                            Some(g) => match g.lookup(&query) {
+                        let (j, dist2) = match (grid, &aniso) {
+                            (_, Some((m, tree))) => {
+                                let sq = m * pt;
+                                let nn = tree
+                                    .nearest_one::<kiddo::SquaredEuclidean>(&[sq.x, sq.y, sq.z]);
+                                let j = nn.item as usize;
+                                let q = tgt.points[j];
+                                let d2 = (pt.x - q[0]).powi(2)
+                                    + (pt.y - q[1]).powi(2)
+                                    + (pt.z - q[2]).powi(2);
+                                (j, d2)
+                            }
+                            (Some(g), None) => match g.lookup(&query) {
                                 Some(j) => {
                                     let q = tgt.points[j as usize];
                                     let d2 = (pt.x - q[0]).powi(2)
@@ -478,7 +546,7 @@ pub fn register_holding(
                                 }
                                 None => (0, f32::INFINITY),
                             },
-                            None => {
+                            (None, None) => {
                                 let nn = target.tree.nearest_one::<kiddo::SquaredEuclidean>(&query);
                                 (nn.item as usize, nn.distance)
                             }
@@ -567,7 +635,16 @@ pub fn register_holding(
             let h = unpack(&acc.h);
             let g = Vector6::from_column_slice(&acc.g);
             let x = match (params.degenerate_ratio > 0.0 || held.is_some())
-                .then(|| solve_held(&h, &g, &acc, params.degenerate_ratio, held.as_deref()))
+                .then(|| {
+                    solve_held(
+                        &h,
+                        &g,
+                        &acc,
+                        params.degenerate_ratio,
+                        params.hold_slides,
+                        held.as_deref(),
+                    )
+                })
                 .flatten()
             {
                 Some((x, f, info)) => {
@@ -625,6 +702,17 @@ pub fn register_holding(
         held_information: information,
     })
 }
+
+/// The subsample's stride for `n` source points: `stride`, but never
+/// leaving fewer than [`COARSE_MIN`] points (below that the subsample saves
+/// little time and its first steps, on a few dozen points, can throw a
+/// small object's pose out of every gate).
+fn coarse_step(stride: usize, n: usize) -> usize {
+    stride.clamp(1, (n / COARSE_MIN).max(1))
+}
+
+/// Fewest points of the coarse subsample (see [`coarse_step`]).
+const COARSE_MIN: usize = 100;
 
 fn check_finite(c: &PointCloud, cloud: &'static str) -> Result<(), IcpError> {
     let bad = |v: &[f32; 3]| !v.iter().all(|x| x.is_finite());
@@ -694,6 +782,9 @@ fn check_params(p: &IcpParams) -> Result<(), IcpError> {
     }
     if p.min_distance.is_nan() || p.min_distance < 0.0 {
         return bad(format!("min distance {} m must be >= 0", p.min_distance));
+    }
+    if !(p.ray_scale > 0.0 && p.ray_scale <= 1.0) {
+        return bad(format!("ray scale {} must be in (0, 1]", p.ray_scale));
     }
     if !(p.distance_shrink > 0.0 && p.distance_shrink <= 1.0) {
         return bad(format!(
@@ -780,6 +871,7 @@ fn solve_held(
     g: &Vector6<f64>,
     acc: &Acc,
     ratio: f64,
+    hold_slides: bool,
     held: Option<&[Held]>,
 ) -> Option<(Vector6<f64>, Vec<Held>, Vec<f64>)> {
     use nalgebra::DMatrix;
@@ -813,7 +905,7 @@ fn solve_held(
                 for (j, &sv) in svd.singular_values.iter().enumerate() {
                     if sv >= 0.5 {
                         out.push(Held::Turn(Vector3::new(u[(0, j)], u[(1, j)], u[(2, j)])));
-                    } else {
+                    } else if hold_slides {
                         let tr = null.rows(0, 3) * v_t.row(j).transpose();
                         let tr = Vector3::new(tr[0], tr[1], tr[2]);
                         out.push(Held::Slide(tr.try_normalize(1e-12)?));

@@ -5,7 +5,8 @@
 //! one object seen by one camera: pick the region (a box the caller gives,
 //! e.g. a detector's, or else the projection of the model's bounding box at
 //! the filter's predicted pose), crop depth and colour into a cloud
-//! ([`super::cloud`]), voxel it, take the model part visible at the seed
+//! ([`super::cloud`], pooled over pixel blocks, which averages the stereo
+//! noise along the rays), take the model part visible at the seed
 //! ([`super::model`]), register the crop onto it seeded with the prediction
 //! ([`super::icp`]), and fuse the result in the pose filter
 //! ([`super::ekf`]); the track's Tracking / Coasting / Lost life, lost
@@ -30,7 +31,9 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3};
 
-use super::cloud::{depth_to_cloud, voxel_downsample, CameraInfo, Crop, DepthImage, PixelBox};
+use super::cloud::{
+    depth_to_cloud, depth_to_cloud_pooled, voxel_downsample, CameraInfo, Crop, DepthImage, PixelBox,
+};
 use super::ekf::{invert_pose_covariance, EkfError, EkfParams, PoseEkf, TrackState, UpdateOutcome};
 use super::icp::{register_holding, Held, IcpParams, IcpTarget};
 use super::model::{sample_surface, visible_part, ModelCloud, ModelError};
@@ -75,6 +78,14 @@ pub struct TrackerParams {
     /// Voxel size of the crop at 1 m and nearer, metres; beyond, it grows
     /// in proportion to the depth of the seed (the pixel footprint does).
     pub voxel_m: f64,
+    /// Pool the crop over pixel blocks of the voxel's footprint (about
+    /// 3 x 3 pixels at 1 m and beyond, for a 615 px focal length), averaging
+    /// along the rays, instead of a voxel grid in space (see
+    /// `cloud::depth_to_cloud_pooled`).
+    pub pool_pixels: bool,
+    /// With `pool_pixels`, the block shrinks (to 1 pixel at least) where
+    /// the seed's box would be cut into fewer blocks than this.
+    pub pool_min_blocks: usize,
     /// Margin of the crop box, fraction of its size per side.
     pub crop_margin: f64,
     /// Depth kept in front of and behind the model's box at the seed, metres.
@@ -113,6 +124,8 @@ impl Default for TrackerParams {
                 max_distance: 0.04,
                 min_distance: 0.004,
                 distance_shrink: 0.7,
+                ray_scale: 0.5,
+                hold_slides: false,
                 ..IcpParams::default()
             },
             // The default linear densities; slower angular ones (the ICP
@@ -125,6 +138,8 @@ impl Default for TrackerParams {
                 ..EkfParams::default()
             },
             voxel_m: 0.005,
+            pool_pixels: true,
+            pool_min_blocks: 200,
             crop_margin: 0.15,
             depth_slack_m: 0.05,
             min_points: 30,
@@ -532,16 +547,38 @@ impl Tracker {
             let t1 = Instant::now();
             // Beyond 1 m the voxel grows with depth, as a pixel's footprint
             // does: about one voxel per 3 x 3 pixels at any range.
-            let voxel = p.voxel_m * seed.translation.vector.z.max(1.0);
+            let z_seed = seed.translation.vector.z.max(0.1);
+            let voxel = p.voxel_m * z_seed.max(1.0);
             let crop = Crop {
                 pixel_box: Some(b),
                 margin: p.crop_margin,
                 depth_min: (z0 - p.depth_slack_m).max(0.05),
                 depth_max: z1 + p.depth_slack_m,
             };
-            let cloud = depth_to_cloud(frame.depth, frame.rgb, &self.camera, &crop)
-                .ok()
-                .and_then(|c| voxel_downsample(&c, voxel).ok());
+            // Pooled over pixel blocks of the voxel's footprint rather than
+            // binned in space: the depth noise is along the rays (see
+            // `depth_to_cloud_pooled`). A block keeps the depths within
+            // three noise deviations (the final gate is one) plus the
+            // depth a surface at 80 degrees spans over the block.
+            // The block is the voxel's footprint, or smaller where the seed's
+            // box would give fewer than `pool_min_blocks` blocks (a small
+            // object far away: the ICP needs points more than less noise).
+            let footprint = (voxel * self.camera.fx / z_seed).round().max(1.0);
+            let area = (b.u_max - b.u_min + 1.0) * (b.v_max - b.v_min + 1.0);
+            let fit = (area / p.pool_min_blocks.max(1) as f64)
+                .sqrt()
+                .round()
+                .max(1.0);
+            let block = footprint.min(fit) as usize;
+            let spread = 3.0 * p.icp.min_distance * z_seed * z_seed + 6.0 * voxel;
+            let cloud = if p.pool_pixels {
+                depth_to_cloud_pooled(frame.depth, frame.rgb, &self.camera, &crop, block, spread)
+                    .ok()
+            } else {
+                depth_to_cloud(frame.depth, frame.rgb, &self.camera, &crop)
+                    .ok()
+                    .and_then(|c| voxel_downsample(&c, voxel).ok())
+            };
             times.cloud = t1.elapsed().as_secs_f64();
             if let Some(c) = cloud.filter(|c| c.len() >= p.min_points) {
                 let t2 = Instant::now();

@@ -98,8 +98,9 @@ pub struct Args {
     /// whose eigenvalue of the normalised ICP Hessian is below RATIO times
     /// the largest (a body of revolution seen without its handle: the turn
     /// about its axis), from frame to frame, with its rate held at 0.
-    /// 0.035 holds the mug's and pitcher's turn and the hammer's roll, and
-    /// none of the drill's directions; 0 turns it off (see BENCHMARKS.md).
+    /// 0.035 holds the mug's and pitcher's turn and the hammer's roll; 0
+    /// turns it off (see BENCHMARKS.md). Only turns are held: the sway
+    /// moves the object along what would be held slides.
     #[arg(
         long,
         value_name = "RATIO",
@@ -107,6 +108,18 @@ pub struct Args {
         allow_negative_numbers = true
     )]
     hold_degenerate: f64,
+    /// ICP correspondences in a metric that counts distance along the
+    /// camera's line of sight times S (1: Euclidean). The stereo depth
+    /// error is along the rays and, beyond about 1.5 m, larger than the
+    /// model's detail; 0.5 keeps the drill at 2 m within 5 mm and 2 deg
+    /// where 1 does not (see BENCHMARKS.md).
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 0.5,
+        allow_negative_numbers = true
+    )]
+    ray_scale: f64,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -245,6 +258,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             a.hold_degenerate
         );
     }
+    if !(a.ray_scale > 0.0 && a.ray_scale <= 1.0) {
+        bail!(
+            "--ray-scale {}: must be in (0, 1] (1: Euclidean)",
+            a.ray_scale
+        );
+    }
     if a.class.is_some() && a.model.is_none() {
         bail!("--class: needs --model (the detector whose class it names)");
     }
@@ -277,6 +296,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     }
     let mut params = TrackerParams::default();
     params.icp.degenerate_ratio = a.hold_degenerate;
+    params.icp.ray_scale = a.ray_scale;
     let mut tracker =
         Tracker::from_mesh(&m, cam, params).with_context(|| format!("{}", a.mesh.display()))?;
     let add_model: Vec<Point3<f64>> = tracker
@@ -532,6 +552,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "init_from_mocap": a.init_from_mocap,
             "ego_motion": a.ego_motion,
             "hold_degenerate": a.hold_degenerate,
+            "ray_scale": a.ray_scale,
             "frames_held": frames_held,
             "detector": a.model.as_ref().map(|p| json!({
                 "model": p.display().to_string(),
