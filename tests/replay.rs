@@ -726,33 +726,25 @@ mod pose_replay {
     fn hold_degenerate_or_ray_scale_out_of_range_exits_2_with_one_line() {
         let dir = tempfile::tempdir().unwrap();
         let bag = record(dir.path(), "0.2");
-        for r in ["1", "-0.1", "nan"] {
-            let o = aerograsp(&[
-                "pose-replay",
-                bag.to_str().unwrap(),
-                "--mesh",
-                shared_mesh(DRILL).to_str().unwrap(),
-                "--hold-degenerate",
-                r,
-            ]);
-            assert_eq!(o.status.code(), Some(2), "{r}: {}", stderr(&o));
-            let e = stderr(&o);
-            assert_eq!(e.lines().count(), 1, "{e}");
-            assert!(e.contains("--hold-degenerate"), "{e}");
-        }
-        for s in ["0", "1.5", "-1", "nan"] {
-            let o = aerograsp(&[
-                "pose-replay",
-                bag.to_str().unwrap(),
-                "--mesh",
-                shared_mesh(DRILL).to_str().unwrap(),
-                "--ray-scale",
-                s,
-            ]);
-            assert_eq!(o.status.code(), Some(2), "{s}: {}", stderr(&o));
-            let e = stderr(&o);
-            assert_eq!(e.lines().count(), 1, "{e}");
-            assert!(e.contains("--ray-scale"), "{e}");
+        let bad = [
+            ("--hold-degenerate", ["1", "-0.1", "nan"].as_slice()),
+            ("--ray-scale", ["0", "1.5", "-1", "nan"].as_slice()),
+        ];
+        for (flag, values) in bad {
+            for v in values {
+                let o = aerograsp(&[
+                    "pose-replay",
+                    bag.to_str().unwrap(),
+                    "--mesh",
+                    shared_mesh(DRILL).to_str().unwrap(),
+                    flag,
+                    v,
+                ]);
+                assert_eq!(o.status.code(), Some(2), "{flag} {v}: {}", stderr(&o));
+                let e = stderr(&o);
+                assert_eq!(e.lines().count(), 1, "{e}");
+                assert!(e.contains(flag), "{e}");
+            }
         }
     }
 }
