@@ -623,6 +623,40 @@ mod pose_replay {
     }
 
     #[test]
+    fn the_mug_at_1_5m_under_sway_meets_the_plain_bounds_with_ego_motion_holding_its_slide() {
+        // Upright, handle hidden: at 1.5 m the slide along its axis (camera
+        // y, the sway's direction) is barely seen. In the camera frame the
+        // sway moves the mug along it, so it is not held, and the estimate
+        // swings behind the sway (measured 5.78 mm, 5.49 mm of it in y, on
+        // this bag). With --ego-motion the filter runs in the world, where
+        // the mug is at rest: the slide is held, and 5 mm / 2 deg hold
+        // against the mocap (measured 1.38 mm / 0.65 deg).
+        let dir = tempfile::tempdir().unwrap();
+        let runs = replay_runs(
+            dir.path(),
+            "ycb_025_mug.stl",
+            &[
+                "--trajectory",
+                "front:1.5",
+                "--uav-oscillation",
+                "0.05,1",
+                "--duration",
+                "3",
+            ],
+            &[vec!["--ego-motion"], vec![]],
+        );
+        let (w, c) = (&runs[0], &runs[1]);
+        assert_eq!(w["ego_motion"], true, "{w}");
+        assert_eq!(w["frames_tracked"], w["frames"], "{w}");
+        let rp = w["rmse_position"].as_f64().unwrap();
+        let rr = w["rmse_rotation_deg"].as_f64().unwrap();
+        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {w}");
+        // The camera-frame run's error is along the axis, camera y.
+        let (wy, cy) = (w["rmse_y"].as_f64().unwrap(), c["rmse_y"].as_f64().unwrap());
+        assert!(cy > 3.0 * wy, "camera frame y {cy} m vs world {wy} m: {c}");
+    }
+
+    #[test]
     fn the_drill_at_2m_with_5cm_sway_meets_the_plain_bounds_with_ray_scaled_correspondences() {
         // At 2 m the D435's depth error (16.5 mm per pixel) is larger than
         // the drill's detail. The crop pooled over pixel blocks averages it

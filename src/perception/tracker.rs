@@ -112,6 +112,12 @@ pub struct TrackerParams {
     pub hold_release_factor: f64,
     /// See `hold_release_factor`.
     pub hold_release_frames: usize,
+    /// Hold degenerate slides as well as turns when the frames carry
+    /// `world_from_camera` (whatever `icp.hold_slides` says): the filter
+    /// then runs in a fixed frame, where an object at rest does not move
+    /// along them. In the camera frame of a swaying UAV it does, and a held
+    /// slide would pin the estimate (hence `icp.hold_slides` false).
+    pub hold_slides_with_reference: bool,
     /// Standard deviation of the zero-rate pseudo-measurement on each held
     /// motion after every accepted update (rad/s for a turn, m/s for a slide).
     pub held_rate_sigma: f64,
@@ -149,6 +155,7 @@ impl Default for TrackerParams {
             floor_rotation_rad: 0.035,
             hold_release_factor: 1.5,
             hold_release_frames: 15,
+            hold_slides_with_reference: true,
             held_rate_sigma: 0.01,
         }
     }
@@ -594,6 +601,7 @@ impl Tracker {
                     let icp = IcpParams {
                         min_distance: (p.icp.min_distance * z * z).max(p.icp.min_distance),
                         max_distance: (p.icp.max_distance * z * z).max(p.icp.max_distance),
+                        hold_slides: p.icp.hold_slides || (has_ref && p.hold_slides_with_reference),
                         ..p.icp
                     };
                     if let Ok(r) = register_holding(&c, &target, &seed.inverse(), &icp, &self.held)

@@ -99,8 +99,9 @@ pub struct Args {
     /// the largest (a body of revolution seen without its handle: the turn
     /// about its axis), from frame to frame, with its rate held at 0.
     /// 0.035 holds the mug's and pitcher's turn and the hammer's roll; 0
-    /// turns it off (see BENCHMARKS.md). Only turns are held: the sway
-    /// moves the object along what would be held slides.
+    /// turns it off (see BENCHMARKS.md). Only turns are held, unless
+    /// `--ego-motion`: in the camera frame the sway moves the object along
+    /// what would be held slides, in the world it does not.
     #[arg(
         long,
         value_name = "RATIO",
