@@ -1828,3 +1828,66 @@ fn ekf_hold_rate_zeroes_the_held_component_and_only_it() {
     f.hold_rate(&Vector3::x(), false, f64::NAN);
     assert_eq!(f.velocities(), before.velocities());
 }
+
+/// Line-of-sight correspondences against Euclidean ones on the real drill
+/// at 2 m, seen with noise along the camera's rays (6 mm: the D435's
+/// 16.5 mm at 2 m pooled over 3 x 3 pixels), registered from the truth
+/// with the tracker's gates at 2 m, 24 poses. A Euclidean nearest
+/// neighbour pairs a point pushed behind the surface with the nearest side
+/// wall: the pull turns the estimate away from the truth it started at.
+#[test]
+fn ray_scaled_correspondences_stay_at_the_truth_where_euclidean_ones_drift() {
+    let (mesh, _) = mesh::load(&shared_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
+    let model = sample_surface(&mesh, 4000, 1, |_| [0.5, 0.5, 0.5]).unwrap();
+    let dense = sample_surface(&mesh, 40000, 2, |_| [0.5, 0.5, 0.5]).unwrap();
+    let cam = camera();
+    let params = |ray_scale| IcpParams {
+        max_distance: 0.16,
+        min_distance: 0.016,
+        distance_shrink: 0.7,
+        ray_scale,
+        ..IcpParams::default()
+    };
+    let (mut euclid, mut ray) = (Vec::new(), Vec::new());
+    for k in 0..24u64 {
+        let mut rng = SplitMix64(40 + k);
+        let axis = [
+            rng.uniform() - 0.5,
+            rng.uniform() - 0.5,
+            rng.uniform() - 0.5,
+        ];
+        let camera_from_object = pose([0.0, 0.0, 2.0], axis, 180.0 * rng.uniform());
+        // About 250 scene points (a pooled crop's count), each moved along
+        // its ray by N(0, 6 mm).
+        let seen = visible_part(&dense, &cam, &camera_from_object, 2.0 * dense.spacing);
+        let step = (seen.len() / 250).max(1);
+        let mut scene = PointCloud::default();
+        for p in seen.points.iter().step_by(step) {
+            let c = camera_from_object * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let (a, b) = (rng.uniform().max(1e-12), rng.uniform());
+            let e = 0.006 * (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos();
+            let q = c.coords * (1.0 + e / c.coords.norm());
+            scene.points.push([q.x as f32, q.y as f32, q.z as f32]);
+        }
+        let target = IcpTarget::new(visible_part(
+            &model,
+            &cam,
+            &camera_from_object,
+            2.0 * model.spacing,
+        ))
+        .unwrap();
+        let truth = camera_from_object.inverse();
+        for (s, out) in [(1.0, &mut euclid), (0.5, &mut ray)] {
+            let r = register(&scene, &target, &truth, &params(s)).unwrap();
+            let (_, dr) = pose_error(&r.target_from_source.inverse(), &camera_from_object);
+            out.push(dr.to_degrees());
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    println!("rotation error (deg), Euclidean {euclid:?}, ray-scaled {ray:?}");
+    // Measured: 1.98 deg mean against 2.76, better in 20 of 24 poses. Were
+    // the two alike, 16 or more of 24 would happen 3 % of the time.
+    let better = ray.iter().zip(&euclid).filter(|(r, e)| r < e).count();
+    assert!(better >= 16, "{better}/24: {ray:?} vs {euclid:?}");
+    assert!(mean(&ray) < 0.85 * mean(&euclid), "{ray:?} vs {euclid:?}");
+}
