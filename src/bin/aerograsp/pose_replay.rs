@@ -112,8 +112,8 @@ pub struct Args {
     /// ICP correspondences in a metric that counts distance along the
     /// camera's line of sight times S (1: Euclidean). The stereo depth
     /// error is along the rays and, beyond about 1.5 m, larger than the
-    /// model's detail; 0.5 keeps the drill at 2 m within 5 mm and 2 deg
-    /// where 1 does not (see BENCHMARKS.md).
+    /// model's detail: the drill at 2 m under a 5 cm sway is at 4.14 mm /
+    /// 1.23 deg with 0.5 and 4.99 mm / 2.05 deg with 1 (see BENCHMARKS.md).
     #[arg(
         long,
         value_name = "S",
