@@ -622,6 +622,36 @@ mod pose_replay {
             .collect()
     }
 
+    /// [`replay_runs`] on a 3 s bag of `mesh` at `front:D` under the
+    /// issue's 5 cm / 1 Hz sway.
+    fn swaying_runs(
+        dir: &Path,
+        mesh: &str,
+        distance: &str,
+        runs: &[Vec<&str>],
+    ) -> Vec<serde_json::Value> {
+        let trajectory = format!("front:{distance}");
+        let record = [
+            "--trajectory",
+            trajectory.as_str(),
+            "--uav-oscillation",
+            "0.05,1",
+            "--duration",
+            "3",
+        ];
+        replay_runs(dir, mesh, &record, runs)
+    }
+
+    /// Every frame tracked and the 5 mm / 2 deg against the mocap;
+    /// the rotation RMSE (deg).
+    fn assert_plain_bounds(j: &serde_json::Value) -> f64 {
+        assert_eq!(j["frames_tracked"], j["frames"], "{j}");
+        let rp = j["rmse_position"].as_f64().unwrap();
+        let rr = j["rmse_rotation_deg"].as_f64().unwrap();
+        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {j}");
+        rr
+    }
+
     #[test]
     fn the_mug_at_1_5m_under_sway_meets_the_plain_bounds_with_ego_motion_holding_its_slide() {
         // Upright, handle hidden: at 1.5 m the slide along its axis (camera
@@ -632,28 +662,35 @@ mod pose_replay {
         // the mug is at rest: the slide is held, and 5 mm / 2 deg hold
         // against the mocap (measured 1.38 mm / 0.65 deg).
         let dir = tempfile::tempdir().unwrap();
-        let runs = replay_runs(
+        let runs = swaying_runs(
             dir.path(),
             "ycb_025_mug.stl",
-            &[
-                "--trajectory",
-                "front:1.5",
-                "--uav-oscillation",
-                "0.05,1",
-                "--duration",
-                "3",
-            ],
+            "1.5",
             &[vec!["--ego-motion"], vec![]],
         );
         let (w, c) = (&runs[0], &runs[1]);
         assert_eq!(w["ego_motion"], true, "{w}");
-        assert_eq!(w["frames_tracked"], w["frames"], "{w}");
-        let rp = w["rmse_position"].as_f64().unwrap();
-        let rr = w["rmse_rotation_deg"].as_f64().unwrap();
-        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {w}");
+        assert_plain_bounds(w);
         // The camera-frame run's error is along the axis, camera y.
         let (wy, cy) = (w["rmse_y"].as_f64().unwrap(), c["rmse_y"].as_f64().unwrap());
         assert!(cy > 3.0 * wy, "camera frame y {cy} m vs world {wy} m: {c}");
+    }
+
+    #[test]
+    fn the_pitcher_at_2_5m_under_sway_meets_the_plain_bounds_with_ego_motion() {
+        // The far end of the range, with its 5 cm / 1 Hz sway: the
+        // D435's error is 26 mm per pixel. In the world frame (the camera's
+        // pose from the UAV's mocap) the pooled, line-of-sight registration
+        // meets 5 mm / 2 deg against the object's mocap (measured 2.79 mm /
+        // 0.61 deg; 8.40 mm in the camera frame, BENCHMARKS.md).
+        let dir = tempfile::tempdir().unwrap();
+        let runs = swaying_runs(
+            dir.path(),
+            "ycb_019_pitcher_base.stl",
+            "2.5",
+            &[vec!["--ego-motion"]],
+        );
+        assert_plain_bounds(&runs[0]);
     }
 
     #[test]
@@ -667,25 +704,15 @@ mod pose_replay {
         // the estimate (measured 5.06 mm / 2.05 deg on this bag, against
         // 4.38 mm / 1.17 deg; BENCHMARKS.md).
         let dir = tempfile::tempdir().unwrap();
-        let runs = replay_runs(
+        let runs = swaying_runs(
             dir.path(),
             DRILL,
-            &[
-                "--trajectory",
-                "front:2.0",
-                "--uav-oscillation",
-                "0.05,1",
-                "--duration",
-                "3",
-            ],
+            "2.0",
             &[vec![], vec!["--ray-scale", "1"]],
         );
         let (d, e) = (&runs[0], &runs[1]);
         assert_eq!(d["ray_scale"], 0.5, "{d}");
-        assert_eq!(d["frames_tracked"], d["frames"], "{d}");
-        let rp = d["rmse_position"].as_f64().unwrap();
-        let rr = d["rmse_rotation_deg"].as_f64().unwrap();
-        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {d}");
+        let rr = assert_plain_bounds(d);
         let er = e["rmse_rotation_deg"].as_f64().unwrap();
         assert!(er > rr + 0.5, "Euclidean {er} deg vs {rr} deg: {e}");
     }
@@ -735,25 +762,13 @@ mod pose_replay {
         // (measured 4.59 mm / 4.48 deg on this bag); held, it meets the
         // issue's 5 mm / 2 degrees against the mocap.
         let dir = tempfile::tempdir().unwrap();
-        let runs = replay_ratios(
+        let runs = swaying_runs(
             dir.path(),
             "ycb_019_pitcher_base.stl",
-            &[
-                "--trajectory",
-                "front:1.5",
-                "--uav-oscillation",
-                "0.05,1",
-                "--duration",
-                "3",
-            ],
-            &["0.035"],
-            &[],
+            "1.5",
+            &[vec!["--hold-degenerate", "0.035"]],
         );
-        let h = &runs[0];
-        assert_eq!(h["lost_episodes"], 0, "{h}");
-        let rp = h["rmse_position"].as_f64().unwrap();
-        let rr = h["rmse_rotation_deg"].as_f64().unwrap();
-        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {h}");
+        assert_plain_bounds(&runs[0]);
     }
 
     #[test]
