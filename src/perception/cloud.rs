@@ -467,10 +467,7 @@ pub fn depth_to_cloud_pooled(
                 continue;
             }
             let mid = zs.len() / 2;
-            let zm = zs
-                .select_nth_unstable_by(mid, |a, b| a.0.total_cmp(&b.0))
-                .1
-                 .0;
+            let (_, &mut (zm, _), _) = zs.select_nth_unstable_by(mid, |a, b| a.0.total_cmp(&b.0));
             let (mut p, mut c, mut n) = (Vector3::zeros(), [0f32; 3], 0usize);
             for &(z, i) in zs.iter().filter(|(z, _)| (z - zm).abs() <= spread_m) {
                 p += camera.back_project((i % w) as f64, (i / w) as f64, z);

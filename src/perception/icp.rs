@@ -35,9 +35,10 @@
 //! few dozen, the first steps can throw a small object's pose out of every
 //! gate). With `ray_scale < 1` the nearest neighbour is found in a metric
 //! that discounts distance along the line of sight (anisotropic
-//! correspondences for a stereo camera's along-ray error). It stops once `d_k` has reached its floor and
-//! either the step is below both tolerances or the inlier count and RMSE
-//! have stopped changing (`relative_change`), or after `max_iterations`.
+//! correspondences for a stereo camera's along-ray error). It stops once
+//! `d_k` has reached its floor and either the step is below both
+//! tolerances or the inlier count and RMSE have stopped changing
+//! (`relative_change`), or after `max_iterations`.
 //!
 //! With `degenerate_ratio > 0` (ours, after Zhang, Kaess and Singh, ICRA
 //! 2016) the steps are degeneracy-aware: a first pass finds the motions its
@@ -436,7 +437,9 @@ pub fn register_holding(
     let color_l1 = params.color_l1.unwrap_or(f64::INFINITY) as f32;
     let oriented = params.normals_oriented;
     let cull = params.cull_back_faces;
-    if let Some(g) = target.grid.as_ref().filter(|_| params.ray_scale >= 1.0) {
+    // The closest-point grid answers in the Euclidean metric only.
+    let grid = target.grid.as_ref().filter(|_| params.ray_scale >= 1.0);
+    if let Some(g) = grid {
         if params.max_distance > g.band() {
             return Err(IcpError::BadParameter(format!(
                 "max distance {} m exceeds the target grid's band {} m",
@@ -463,11 +466,6 @@ pub fn register_holding(
         );
         (m, squeezed.tree())
     });
-    let grid = if aniso.is_some() {
-        None
-    } else {
-        target.grid.as_ref()
-    };
 
     let all: Vec<u32> = (0..source.len() as u32).collect();
     // While the distance gate is still shrinking, iterate on every
@@ -524,40 +522,37 @@ pub fn register_holding(
                         let rp = r * nalgebra::Vector3::new(p[0], p[1], p[2]);
                         let pt = rp + tf;
                         let query = [pt.x, pt.y, pt.z];
-                        let (j, dist2) = match (grid, &aniso) {
-                            (_, Some((m, tree))) => {
+                        // The nearest target point: in the squeezed metric,
+                        // from the grid (none within its band: a distance
+                        // rejection), or from the tree.
+                        let j = match (&aniso, grid) {
+                            (Some((m, tree)), _) => {
                                 let sq = m * pt;
                                 let nn = tree
                                     .nearest_one::<kiddo::SquaredEuclidean>(&[sq.x, sq.y, sq.z]);
-                                let j = nn.item as usize;
-                                let q = tgt.points[j];
-                                let d2 = (pt.x - q[0]).powi(2)
-                                    + (pt.y - q[1]).powi(2)
-                                    + (pt.z - q[2]).powi(2);
-                                (j, d2)
+                                Some(nn.item as usize)
                             }
-                            (Some(g), None) => match g.lookup(&query) {
-                                Some(j) => {
-                                    let q = tgt.points[j as usize];
-                                    let d2 = (pt.x - q[0]).powi(2)
-                                        + (pt.y - q[1]).powi(2)
-                                        + (pt.z - q[2]).powi(2);
-                                    (j as usize, d2)
-                                }
-                                None => (0, f32::INFINITY),
-                            },
-                            (None, None) => {
-                                let nn = target.tree.nearest_one::<kiddo::SquaredEuclidean>(&query);
-                                (nn.item as usize, nn.distance)
-                            }
+                            (None, Some(g)) => g.lookup(&query).map(|j| j as usize),
+                            (None, None) => Some(
+                                target
+                                    .tree
+                                    .nearest_one::<kiddo::SquaredEuclidean>(&query)
+                                    .item as usize,
+                            ),
                         };
+                        let Some(j) = j else {
+                            acc.rej[0] += 1;
+                            continue;
+                        };
+                        let q = tgt.points[j];
+                        let dist2 =
+                            (pt.x - q[0]).powi(2) + (pt.y - q[1]).powi(2) + (pt.z - q[2]).powi(2);
                         if dist2 > gate2 {
                             acc.rej[0] += 1;
                             continue;
                         }
                         let nq = t_normals[j];
                         if cull {
-                            let q = tgt.points[j];
                             let v = (q[0] - tf.x) * nq[0]
                                 + (q[1] - tf.y) * nq[1]
                                 + (q[2] - tf.z) * nq[2];
@@ -584,7 +579,6 @@ pub fn register_holding(
                                 continue;
                             }
                         }
-                        let q = tgt.points[j];
                         let n = Vector3::new(nq[0] as f64, nq[1] as f64, nq[2] as f64);
                         let d = Vector3::new(
                             (pt.x - q[0]) as f64,

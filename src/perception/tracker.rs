@@ -562,14 +562,14 @@ impl Tracker {
                 depth_min: (z0 - p.depth_slack_m).max(0.05),
                 depth_max: z1 + p.depth_slack_m,
             };
-            // Pooled over pixel blocks of the voxel's footprint rather than
-            // binned in space: the depth noise is along the rays (see
-            // `depth_to_cloud_pooled`). A block keeps the depths within
-            // three noise deviations (the final gate is one) plus the
-            // depth a surface at 80 degrees spans over the block.
-            // The block is the voxel's footprint, or smaller where the seed's
-            // box would give fewer than `pool_min_blocks` blocks (a small
-            // object far away: the ICP needs points more than less noise).
+            // Pooled over pixel blocks rather than binned in space: the
+            // depth noise is along the rays (see `depth_to_cloud_pooled`).
+            // The block is the voxel's footprint, or smaller where the
+            // seed's box would give fewer than `pool_min_blocks` blocks (a
+            // small object far away: the ICP needs points more than less
+            // noise). It keeps the depths within three noise deviations
+            // (the final gate is one) plus the depth a surface at 80
+            // degrees spans over it.
             let footprint = (voxel * self.camera.fx / z_seed).round().max(1.0);
             let area = (b.u_max - b.u_min + 1.0) * (b.v_max - b.v_min + 1.0);
             let fit = (area / p.pool_min_blocks.max(1) as f64)
@@ -597,10 +597,10 @@ impl Tracker {
                 if let Some(target) = target {
                     // Stereo depth noise grows with z^2: so do the gates
                     // (4 mm final gate at 1 m).
-                    let z = seed.translation.vector.z.max(0.1);
+                    let z2 = z_seed * z_seed;
                     let icp = IcpParams {
-                        min_distance: (p.icp.min_distance * z * z).max(p.icp.min_distance),
-                        max_distance: (p.icp.max_distance * z * z).max(p.icp.max_distance),
+                        min_distance: (p.icp.min_distance * z2).max(p.icp.min_distance),
+                        max_distance: (p.icp.max_distance * z2).max(p.icp.max_distance),
                         hold_slides: p.icp.hold_slides || (has_ref && p.hold_slides_with_reference),
                         ..p.icp
                     };
