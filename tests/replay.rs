@@ -744,14 +744,11 @@ mod pose_replay {
         // A turn about the axis never shows in the axis: never above the plain error.
         assert!(axis <= j["rmse_rotation_deg"].as_f64().unwrap() + 1e-9);
         assert_eq!(j["frames_held"], 0, "{j}");
-        assert_eq!(h["frames_tracked"], h["frames"], "{h}");
         assert!(
             h["frames_held"].as_u64().unwrap() * 10 >= 9 * h["frames"].as_u64().unwrap(),
             "{h}"
         );
-        let rp = h["rmse_position"].as_f64().unwrap();
-        let rr = h["rmse_rotation_deg"].as_f64().unwrap();
-        assert!(rp <= 0.005 && rr <= 2.0, "held: {rp} m, {rr} deg: {h}");
+        let rr = assert_plain_bounds(h);
         assert!(rr < j["rmse_rotation_deg"].as_f64().unwrap(), "{h} vs {j}");
     }
 
