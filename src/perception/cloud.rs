@@ -328,7 +328,7 @@ pub enum DepthImage<'a> {
 }
 
 impl DepthImage<'_> {
-    fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         match self {
             DepthImage::Millimetres(d) => d.len(),
             DepthImage::Metres(d) => d.len(),
@@ -336,7 +336,7 @@ impl DepthImage<'_> {
     }
 
     /// Depth in metres at index `i`, `None` where there is no valid reading.
-    fn metres(&self, i: usize) -> Option<f64> {
+    pub(crate) fn metres(&self, i: usize) -> Option<f64> {
         let z = match self {
             DepthImage::Millimetres(d) => d[i] as f64 * 1e-3,
             DepthImage::Metres(d) => d[i] as f64,

@@ -23,4 +23,5 @@ pub mod ekf;
 pub mod icp;
 pub mod model;
 pub mod nn_grid;
+pub mod refine;
 pub mod tracker;

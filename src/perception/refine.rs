@@ -1,0 +1,380 @@
+//! Projective refinement of a pose against the depth image: the mesh is
+//! rendered at the pose, and a few Gauss-Newton steps fit (a) each pixel's
+//! measured depth to the rendered depth along the same ray and (b) the
+//! rendered occluding contour to the measured silhouette (where the depth
+//! image passes from the object to the background).
+//!
+//! Why, after the ICP: stereo depth noise is along the rays and grows with
+//! `z^2` (26 mm per pixel at 2.5 m for a D435). Nearest-neighbour
+//! correspondences pair a noisy point with the model point nearest to it,
+//! which is biased where the noise is as large as the model's curvature
+//! (a mug is 4 cm in radius); pairing by pixel is not (the depth residual
+//! along a ray is the noise itself). And a small object far away fixes its
+//! position across the line of sight by its outline much better than by
+//! the shape of its surface under that noise: one pixel is 4 mm at 2.5 m,
+//! and the outline has a hundred of them. This is the generative
+//! measurement model of model-based depth trackers (render and compare).
+//!
+//! The measured silhouette: a pixel of the window is the object when its
+//! depth lies within the rendered depth range widened by a slack; the
+//! background when it has no depth or lies behind that range; unknown
+//! (an occluder) when it lies in front. The contour is searched along the
+//! rendered outline's normal, and accepted only where it passes from object
+//! to background with nothing unknown on the way. A D435 (and
+//! `sim::sensor`) reports no depth at the object's edge pixels: the
+//! measured outline is the true one eroded by `edge_erosion_px` (a square
+//! structuring element, so by `e (|nu_x| + |nu_y|)` along the normal `nu`).
+//!
+//! Owns: the two residuals, their Jacobians and the constrained step (the
+//! motions a degeneracy-aware ICP held stay held). Does not own: the
+//! rasteriser (`sim::render`, the one the simulator draws with), the ICP
+//! that gives the starting pose, or the filter. Pure.
+
+use nalgebra::{
+    Isometry3, Matrix6, Point3, SymmetricEigen, Translation3, UnitQuaternion, Vector3, Vector6,
+};
+
+use super::cloud::{CameraInfo, DepthImage, PixelBox};
+use super::icp::Held;
+use crate::mesh::Mesh;
+use crate::sim::camera::Intrinsics;
+use crate::sim::render::{render_depth_vertices, NO_FACE};
+
+/// Refinement settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RefineParams {
+    /// Gauss-Newton steps (each renders the mesh once).
+    pub iterations: usize,
+    /// Depth noise at 1 m, metres; it grows with `z^2`.
+    pub depth_sigma_1m: f64,
+    /// Standard deviation of a contour residual, pixels.
+    pub contour_sigma_px: f64,
+    /// Robust (Huber) threshold, in standard deviations.
+    pub huber: f64,
+    /// Depth residuals beyond this many standard deviations are dropped.
+    pub depth_gate: f64,
+    /// Pixels the sensor drops at the object's edge (0: none).
+    pub edge_erosion_px: f64,
+    /// Farthest the measured contour is searched from the rendered one, pixels.
+    pub search_px: usize,
+    /// Pixels rendered around the given box, per side.
+    pub window_margin_px: f64,
+    /// Depth beyond the rendered range (plus three noise deviations) that
+    /// still counts as the object, metres.
+    pub depth_slack_m: f64,
+    /// Fewest contour residuals for a result.
+    pub min_contour: usize,
+    /// Depth residuals are taken on a grid of every `k`-th pixel (weighted
+    /// `k^2`), `k` the smallest that leaves at most this many of the pixels
+    /// that see the mesh: near the camera an object covers 50 000 pixels,
+    /// and a few thousand fix its depth and tilt as well.
+    pub max_depth_pixels: usize,
+}
+
+impl Default for RefineParams {
+    fn default() -> Self {
+        RefineParams {
+            iterations: 3,
+            depth_sigma_1m: 0.0041,
+            contour_sigma_px: 1.0,
+            huber: 2.0,
+            depth_gate: 3.0,
+            edge_erosion_px: 1.0,
+            search_px: 6,
+            window_margin_px: 8.0,
+            depth_slack_m: 0.02,
+            min_contour: 20,
+            max_depth_pixels: 3000,
+        }
+    }
+}
+
+/// A refined pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refined {
+    /// The refined `camera_from_object`.
+    pub camera_from_object: Isometry3<f64>,
+    /// Information (inverse covariance) of the last step, in the
+    /// perturbation `p' = p + e_t`, `R' = exp(e_r) R` (camera frame), the
+    /// order `(tx, ty, tz, rx, ry, rz)`.
+    pub information: Matrix6<f64>,
+    /// Depth residuals of the last step.
+    pub depth_residuals: usize,
+    /// Contour residuals of the last step.
+    pub contour_residuals: usize,
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Class {
+    Object,
+    Background,
+    Unknown,
+}
+
+/// Refine `camera_from_object` of `mesh` against `depth` (registered to
+/// `camera`, whose distortion is ignored) over the pixels of `region`;
+/// `held` (object frame) are kept fixed. `None` when the mesh is not seen
+/// in the window or too little of its contour is found.
+pub fn refine(
+    mesh: &Mesh,
+    camera: &CameraInfo,
+    depth: DepthImage<'_>,
+    region: &PixelBox,
+    camera_from_object: &Isometry3<f64>,
+    held: &[Held],
+    params: &RefineParams,
+) -> Option<Refined> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    if w == 0 || h == 0 || depth.len() != w * h {
+        return None;
+    }
+    let m = params.window_margin_px;
+    let u0 = (region.u_min - m).floor().max(0.0) as usize;
+    let v0 = (region.v_min - m).floor().max(0.0) as usize;
+    let u1 = ((region.u_max + m).ceil().max(0.0) as usize).min(w - 1);
+    let v1 = ((region.v_max + m).ceil().max(0.0) as usize).min(h - 1);
+    if u0 > u1 || v0 > v1 {
+        return None;
+    }
+    let (ww, wh) = (u1 - u0 + 1, v1 - v0 + 1);
+    let intr = Intrinsics {
+        width: ww as u32,
+        height: wh as u32,
+        fx: camera.fx,
+        fy: camera.fy,
+        cx: camera.cx - u0 as f64,
+        cy: camera.cy - v0 as f64,
+    };
+    let ray = |u: usize, v: usize| {
+        Vector3::new(
+            ((u + u0) as f64 - camera.cx) / camera.fx,
+            ((v + v0) as f64 - camera.cy) / camera.fy,
+            1.0,
+        )
+    };
+    let measured: Vec<Option<f64>> = (0..wh)
+        .flat_map(|v| (0..ww).map(move |u| (v + v0) * w + u + u0))
+        .map(|i| depth.metres(i))
+        .collect();
+    let constraints: Vec<Vector6<f64>> = held
+        .iter()
+        .map(|hd| match hd {
+            Held::Turn(a) => {
+                let a = camera_from_object.rotation * a;
+                Vector6::new(0.0, 0.0, 0.0, a.x, a.y, a.z)
+            }
+            Held::Slide(s) => {
+                let s = camera_from_object.rotation * s;
+                Vector6::new(s.x, s.y, s.z, 0.0, 0.0, 0.0)
+            }
+        })
+        .collect();
+    let basis = free_basis(&constraints);
+    let mut pose = *camera_from_object;
+    let mut last = None;
+    for _ in 0..params.iterations.max(1) {
+        let verts: Vec<Point3<f64>> = mesh.vertices.iter().map(|p| pose * p).collect();
+        let r = render_depth_vertices(&verts, &mesh.faces, &intr, 0.05, false);
+        r.bbox?;
+        let stride = (r.covered() as f64 / params.max_depth_pixels.max(1) as f64)
+            .sqrt()
+            .ceil()
+            .max(1.0) as usize;
+        let stride_weight = (stride * stride) as f64;
+        let (mut zr0, mut zr1) = (f64::MAX, f64::MIN);
+        for &z in r.depth.iter().filter(|z| z.is_finite()) {
+            zr0 = zr0.min(z);
+            zr1 = zr1.max(z);
+        }
+        let sigma = |z: f64| params.depth_sigma_1m * z * z;
+        let slack = params.depth_slack_m + 3.0 * sigma(zr1);
+        let class = |u: usize, v: usize| match measured[v * ww + u] {
+            None => Class::Background,
+            Some(z) if z > zr1 + slack => Class::Background,
+            Some(z) if z < zr0 - slack => Class::Unknown,
+            Some(_) => Class::Object,
+        };
+        let covered = |u: isize, v: isize| {
+            u >= 0
+                && v >= 0
+                && (u as usize) < ww
+                && (v as usize) < wh
+                && r.face[v as usize * ww + u as usize] != NO_FACE
+        };
+        let p = pose.translation.vector;
+        let mut hm = Matrix6::zeros();
+        let mut g = Vector6::zeros();
+        let (mut nd, mut nc) = (0usize, 0usize);
+        let mut add = |j: Vector6<f64>, res: f64, s: f64, times: f64, hm: &mut Matrix6<f64>| {
+            let e = (res / s).abs();
+            let wt = times
+                * if e <= params.huber {
+                    1.0
+                } else {
+                    params.huber / e
+                }
+                / (s * s);
+            *hm += j * j.transpose() * wt;
+            g += j * (res * wt);
+        };
+        for v in 0..wh {
+            for u in 0..ww {
+                let i = v * ww + u;
+                let f = r.face[i];
+                if f == NO_FACE {
+                    continue;
+                }
+                let zr = r.depth[i];
+                let d = ray(u, v);
+                let x = d * zr;
+                let lever = x - p;
+                // (a) depth along the ray, on the grid.
+                let on_grid = u % stride == 0 && v % stride == 0;
+                if let Some(zm) = measured[i].filter(|_| on_grid) {
+                    let [a, b, c] = mesh.faces[f as usize].map(|k| verts[k as usize].coords);
+                    let n = (b - a).cross(&(c - a));
+                    let (s, res) = (sigma(zr), zm - zr);
+                    let nn = n.norm();
+                    if nn > 0.0 && res.abs() <= params.depth_gate * s {
+                        // Facing the camera (both sides are drawn).
+                        let n = if n.dot(&x) > 0.0 { -n / nn } else { n / nn };
+                        let c = n.dot(&d);
+                        if c.abs() > 0.3 * d.norm() {
+                            let rot = lever.cross(&n);
+                            let j = Vector6::new(n.x, n.y, n.z, rot.x, rot.y, rot.z) / c;
+                            add(j, res, s, stride_weight, &mut hm);
+                            nd += 1;
+                        }
+                    }
+                }
+                // (b) the outline.
+                let (ui, vi) = (u as isize, v as isize);
+                let edge = !covered(ui - 1, vi)
+                    || !covered(ui + 1, vi)
+                    || !covered(ui, vi - 1)
+                    || !covered(ui, vi + 1);
+                if !edge || u == 0 || v == 0 || u + 1 == ww || v + 1 == wh {
+                    continue;
+                }
+                let mut nu = (0.0f64, 0.0f64);
+                for dv in -1isize..=1 {
+                    for du in -1isize..=1 {
+                        if !covered(ui + du, vi + dv) {
+                            nu.0 += du as f64;
+                            nu.1 += dv as f64;
+                        }
+                    }
+                }
+                let len = (nu.0 * nu.0 + nu.1 * nu.1).sqrt();
+                if len < 0.5 {
+                    continue;
+                }
+                nu = (nu.0 / len, nu.1 / len);
+                let Some(s) = find_contour(ui, vi, nu, params.search_px as isize, ww, wh, &class)
+                else {
+                    continue;
+                };
+                let off = s + params.edge_erosion_px * (nu.0.abs() + nu.1.abs());
+                let a = Vector3::new(
+                    nu.0 * camera.fx / x.z,
+                    nu.1 * camera.fy / x.z,
+                    -(nu.0 * camera.fx * x.x + nu.1 * camera.fy * x.y) / (x.z * x.z),
+                );
+                let rot = lever.cross(&a);
+                let j = Vector6::new(a.x, a.y, a.z, rot.x, rot.y, rot.z);
+                add(j, off, params.contour_sigma_px, 1.0, &mut hm);
+                nc += 1;
+            }
+        }
+        if nc < params.min_contour {
+            return None;
+        }
+        let reg = 1e-9 * hm.trace().max(1e-12);
+        let hz = basis.transpose() * (hm + Matrix6::identity() * reg) * &basis;
+        let gz = basis.transpose() * g;
+        let y = hz.cholesky()?.solve(&gz);
+        let step = &basis * y;
+        let dt = Vector3::new(step[0], step[1], step[2]);
+        let dr = Vector3::new(step[3], step[4], step[5]);
+        pose = Isometry3::from_parts(
+            Translation3::from(p + dt),
+            UnitQuaternion::from_scaled_axis(dr) * pose.rotation,
+        );
+        last = Some((hm, nd, nc));
+        if dt.norm() < 1e-5 && dr.norm() < 1e-5 {
+            break;
+        }
+    }
+    let (information, depth_residuals, contour_residuals) = last?;
+    Some(Refined {
+        camera_from_object: pose,
+        information,
+        depth_residuals,
+        contour_residuals,
+    })
+}
+
+/// Offset (pixels along `nu`, 0 at `(u, v)`) of the last object pixel
+/// before the background on the line through `(u, v)` along `nu`, nearest
+/// to `(u, v)` within `reach`, with nothing unknown between.
+fn find_contour(
+    u: isize,
+    v: isize,
+    nu: (f64, f64),
+    reach: isize,
+    ww: usize,
+    wh: usize,
+    class: &impl Fn(usize, usize) -> Class,
+) -> Option<f64> {
+    let at = |k: isize| {
+        let uu = (u as f64 + k as f64 * nu.0).round() as isize;
+        let vv = (v as f64 + k as f64 * nu.1).round() as isize;
+        if uu < 0 || vv < 0 || uu as usize >= ww || vv as usize >= wh {
+            Class::Unknown
+        } else {
+            class(uu as usize, vv as usize)
+        }
+    };
+    let samples: Vec<Class> = (-reach..=reach + 1).map(at).collect();
+    let idx = |k: isize| (k + reach) as usize;
+    let mut best: Option<isize> = None;
+    for k in -reach..=reach {
+        if samples[idx(k)] == Class::Object && samples[idx(k + 1)] == Class::Background {
+            let nearer = best.is_none_or(|b| (k as f64 + 0.5).abs() < (b as f64 + 0.5).abs());
+            if nearer {
+                best = Some(k);
+            }
+        }
+    }
+    let k = best?;
+    let (lo, hi) = if k >= 0 { (0, k) } else { (k, 0) };
+    if (lo..=hi).any(|j| samples[idx(j)] == Class::Unknown) {
+        return None;
+    }
+    Some(k as f64)
+}
+
+/// An orthonormal basis (6 x m) of the motions orthogonal to every
+/// constraint row.
+fn free_basis(constraints: &[Vector6<f64>]) -> nalgebra::DMatrix<f64> {
+    let mut proj = Matrix6::identity();
+    let mut rows: Vec<Vector6<f64>> = Vec::new();
+    for c in constraints {
+        let mut c = *c;
+        for r in &rows {
+            c -= r * r.dot(&c);
+        }
+        if c.norm() > 1e-9 {
+            rows.push(c.normalize());
+        }
+    }
+    for r in &rows {
+        proj -= r * r.transpose();
+    }
+    let eig = SymmetricEigen::new(proj);
+    let cols: Vec<Vector6<f64>> = (0..6)
+        .filter(|&k| eig.eigenvalues[k] > 0.5)
+        .map(|k| eig.eigenvectors.column(k).into_owned())
+        .collect();
+    nalgebra::DMatrix::from_fn(6, cols.len(), |i, j| cols[j][i])
+}
