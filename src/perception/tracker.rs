@@ -37,6 +37,7 @@ use super::cloud::{
 use super::ekf::{invert_pose_covariance, EkfError, EkfParams, PoseEkf, TrackState, UpdateOutcome};
 use super::icp::{register_holding, Held, IcpParams, IcpTarget};
 use super::model::{sample_surface, visible_part, ModelCloud, ModelError};
+use super::refine::{refine, RefineParams};
 use crate::mesh::Mesh;
 
 /// Why the tracker refused a frame or could not be built.
@@ -121,6 +122,12 @@ pub struct TrackerParams {
     /// Standard deviation of the zero-rate pseudo-measurement on each held
     /// motion after every accepted update (rad/s for a turn, m/s for a slide).
     pub held_rate_sigma: f64,
+    /// Refine each accepted registration against the depth image with the
+    /// mesh rendered at it (`refine`: depth along the rays and the
+    /// silhouette), and give the filter the refinement's covariance; what
+    /// the ICP held stays held. Only a tracker made by
+    /// [`Tracker::from_mesh`] has the mesh; `None` turns it off.
+    pub refine: Option<RefineParams>,
 }
 
 impl Default for TrackerParams {
@@ -157,6 +164,7 @@ impl Default for TrackerParams {
             hold_release_frames: 15,
             hold_slides_with_reference: true,
             held_rate_sigma: 0.01,
+            refine: Some(RefineParams::default()),
         }
     }
 }
@@ -200,6 +208,8 @@ pub struct StageTimes {
     pub model: f64,
     /// Registration.
     pub icp: f64,
+    /// Projective refinement (rendering the mesh; 0 when off).
+    pub refine: f64,
     /// Filter prediction and update.
     pub filter: f64,
 }
@@ -207,7 +217,7 @@ pub struct StageTimes {
 impl StageTimes {
     /// The sum of the stages.
     pub fn total(&self) -> f64 {
-        self.region + self.cloud + self.model + self.icp + self.filter
+        self.region + self.cloud + self.model + self.icp + self.refine + self.filter
     }
     /// Adds `o` stage by stage.
     pub fn add(&mut self, o: &StageTimes) {
@@ -215,6 +225,7 @@ impl StageTimes {
         self.cloud += o.cloud;
         self.model += o.model;
         self.icp += o.icp;
+        self.refine += o.refine;
         self.filter += o.filter;
     }
 }
@@ -290,6 +301,8 @@ pub struct Tracker {
     held: Vec<Held>,
     /// Frames in a row on which every held motion was well observed.
     release_streak: usize,
+    /// The mesh, for the projective refinement.
+    mesh: Option<Mesh>,
 }
 
 /// Points sampled on the mesh for the model cloud by [`Tracker::from_mesh`].
@@ -323,6 +336,7 @@ impl Tracker {
             with_reference: None,
             held: Vec::new(),
             release_streak: 0,
+            mesh: None,
         }
     }
 
@@ -334,7 +348,9 @@ impl Tracker {
         params: TrackerParams,
     ) -> Result<Tracker, TrackerError> {
         let model = sample_surface(mesh, MODEL_SAMPLES, 1, |_| [0.5, 0.5, 0.5])?;
-        Ok(Tracker::new(model, camera, params))
+        let mut t = Tracker::new(model, camera, params);
+        t.mesh = Some(mesh.clone());
+        Ok(t)
     }
 
     /// The model cloud (object frame).
@@ -627,8 +643,29 @@ impl Tracker {
                             }
                         }
                         if good {
-                            let (pose, mut cov) =
+                            let (mut pose, mut cov) =
                                 invert_pose_covariance(&r.target_from_source, &r.covariance);
+                            if let (Some(mesh), Some(rp)) = (&self.mesh, &p.refine) {
+                                let t5 = Instant::now();
+                                let r = refine(
+                                    mesh,
+                                    &self.camera,
+                                    frame.depth,
+                                    &b,
+                                    &pose,
+                                    &self.held,
+                                    rp,
+                                );
+                                if let Some(r) = r {
+                                    pose = r.camera_from_object;
+                                    // Singular where nothing is seen (a turn
+                                    // about a mug's axis): the ICP's then.
+                                    if let Some(c) = r.information.try_inverse() {
+                                        cov = c;
+                                    }
+                                }
+                                times.refine = t5.elapsed().as_secs_f64();
+                            }
                             for k in 0..3 {
                                 cov[(k, k)] += p.floor_translation_m.powi(2);
                                 cov[(k + 3, k + 3)] += p.floor_rotation_rad.powi(2);
@@ -642,7 +679,7 @@ impl Tracker {
                         measurement = Measurement::RegistrationFailed;
                     }
                 }
-                times.icp = t3.elapsed().as_secs_f64();
+                times.icp = t3.elapsed().as_secs_f64() - times.refine;
             }
         }
         let t4 = Instant::now();
