@@ -653,27 +653,78 @@ mod pose_replay {
     }
 
     #[test]
-    fn the_mug_at_1_5m_under_sway_meets_the_plain_bounds_with_ego_motion_holding_its_slide() {
+    fn the_mug_at_1_5m_under_sway_meets_the_plain_bounds_by_its_outline_or_by_ego_motion() {
         // Upright, handle hidden: at 1.5 m the slide along its axis (camera
-        // y, the sway's direction) is barely seen. In the camera frame the
-        // sway moves the mug along it, so it is not held, and the estimate
-        // swings behind the sway (measured 5.78 mm, 5.49 mm of it in y, on
-        // this bag). With --ego-motion the filter runs in the world, where
-        // the mug is at rest: the slide is held, and 5 mm / 2 deg hold
-        // against the mocap (measured 1.38 mm / 0.65 deg).
+        // y, the sway's direction) is barely seen by the ICP. In the camera
+        // frame the sway moves the mug along it, so it is not held, and the
+        // ICP's estimate swings behind the sway (measured 5.78 mm, 5.49 mm
+        // of it in y, on this bag). With --ego-motion the filter runs in the
+        // world, where the mug is at rest: the slide is held, and 5 mm /
+        // 2 deg hold against the mocap (measured 1.38 mm / 0.65 deg). The
+        // default refinement sees the slide in the mug's outline (its rim
+        // and base): the bounds hold in the camera frame too.
         let dir = tempfile::tempdir().unwrap();
         let runs = swaying_runs(
             dir.path(),
             "ycb_025_mug.stl",
             "1.5",
-            &[vec!["--ego-motion"], vec![]],
+            &[
+                vec!["--ego-motion", "--refine", "false"],
+                vec!["--refine", "false"],
+                vec![],
+            ],
         );
-        let (w, c) = (&runs[0], &runs[1]);
+        let (w, c, r) = (&runs[0], &runs[1], &runs[2]);
         assert_eq!(w["ego_motion"], true, "{w}");
+        assert_eq!(
+            (c["refine"].clone(), r["refine"].clone()),
+            (false.into(), true.into())
+        );
         assert_plain_bounds(w);
-        // The camera-frame run's error is along the axis, camera y.
+        // The camera-frame ICP's error is along the axis, camera y.
         let (wy, cy) = (w["rmse_y"].as_f64().unwrap(), c["rmse_y"].as_f64().unwrap());
         assert!(cy > 3.0 * wy, "camera frame y {cy} m vs world {wy} m: {c}");
+        assert_plain_bounds(r);
+        let ry = r["rmse_y"].as_f64().unwrap();
+        assert!(ry < 0.6 * cy, "refined y {ry} m vs ICP {cy} m: {r}");
+    }
+
+    /// Most frames tracked (a registration may fail on a few at 2.5 m: 45
+    /// crop points) and the 5 mm / 2 deg against the mocap.
+    fn assert_far_bounds(j: &serde_json::Value) {
+        let (t, f) = (
+            j["frames_tracked"].as_u64().unwrap(),
+            j["frames"].as_u64().unwrap(),
+        );
+        assert!(t * 100 >= 95 * f, "{t} of {f} frames tracked: {j}");
+        let rp = j["rmse_position"].as_f64().unwrap();
+        let rr = j["rmse_rotation_deg"].as_f64().unwrap();
+        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {j}");
+    }
+
+    #[test]
+    fn the_mug_and_the_drill_at_2_5m_under_sway_meet_the_plain_bounds_in_the_camera_frame() {
+        // The far end of the range (26 mm of depth error per pixel)
+        // for its two smallest objects, in the camera frame of the swaying
+        // UAV. The ICP alone misses: 9.23 mm / 6.22 deg (mug) and 8.44 mm /
+        // 2.60 deg (drill) on 5 s bags (BENCHMARKS.md). Refined against the
+        // rendered mesh, depth along the rays and the outline, both hold.
+        for mesh in ["ycb_025_mug.stl", DRILL] {
+            let dir = tempfile::tempdir().unwrap();
+            let runs = swaying_runs(
+                dir.path(),
+                mesh,
+                "2.5",
+                &[vec![], vec!["--refine", "false"]],
+            );
+            let (r, c) = (&runs[0], &runs[1]);
+            assert_far_bounds(r);
+            let (rp, cp) = (
+                r["rmse_position"].as_f64().unwrap(),
+                c["rmse_position"].as_f64().unwrap(),
+            );
+            assert!(rp < 0.75 * cp, "{mesh}: refined {rp} m vs ICP {cp} m: {c}");
+        }
     }
 
     #[test]
@@ -695,8 +746,8 @@ mod pose_replay {
 
     #[test]
     fn the_drill_at_2m_with_5cm_sway_meets_the_plain_bounds_with_ray_scaled_correspondences() {
-        // At 2 m the D435's depth error (16.5 mm per pixel) is larger than
-        // the drill's detail. The crop pooled over pixel blocks averages it
+        // The ICP's own figures (--refine false). At 2 m the D435's depth
+        // error (16.5 mm per pixel) is larger than the drill's detail. The crop pooled over pixel blocks averages it
         // along the rays, and the default correspondences count distance
         // along the line of sight at half weight: the 5 mm / 2 deg
         // hold against the mocap. Euclidean correspondences (--ray-scale 1)
@@ -708,7 +759,10 @@ mod pose_replay {
             dir.path(),
             DRILL,
             "2.0",
-            &[vec![], vec!["--ray-scale", "1"]],
+            &[
+                vec!["--refine", "false"],
+                vec!["--refine", "false", "--ray-scale", "1"],
+            ],
         );
         let (d, e) = (&runs[0], &runs[1]);
         assert_eq!(d["ray_scale"], 0.5, "{d}");

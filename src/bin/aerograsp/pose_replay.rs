@@ -121,6 +121,15 @@ pub struct Args {
         allow_negative_numbers = true
     )]
     ray_scale: f64,
+    /// Refine each registration against the depth image with the mesh
+    /// rendered at it: each pixel's depth against the rendered depth along
+    /// the same ray, and the rendered outline against the measured
+    /// silhouette (the object's edge pixels, which the D435 leaves without
+    /// depth, taken into account). Far away this is what fixes a small
+    /// object across the line of sight: the mug at 2.5 m under a 5 cm sway
+    /// is at 9.23 mm / 6.22 deg without it (see BENCHMARKS.md).
+    #[arg(long, value_name = "BOOL", default_value_t = true, action = clap::ArgAction::Set)]
+    refine: bool,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -298,6 +307,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let mut params = TrackerParams::default();
     params.icp.degenerate_ratio = a.hold_degenerate;
     params.icp.ray_scale = a.ray_scale;
+    if !a.refine {
+        params.refine = None;
+    }
     let mut tracker =
         Tracker::from_mesh(&m, cam, params).with_context(|| format!("{}", a.mesh.display()))?;
     let add_model: Vec<Point3<f64>> = tracker
@@ -554,6 +566,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "ego_motion": a.ego_motion,
             "hold_degenerate": a.hold_degenerate,
             "ray_scale": a.ray_scale,
+            "refine": a.refine,
             "frames_held": frames_held,
             "detector": a.model.as_ref().map(|p| json!({
                 "model": p.display().to_string(),
@@ -578,6 +591,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 "cloud": per(st.cloud),
                 "model": per(st.model),
                 "icp": per(st.icp),
+                "refine": per(st.refine),
                 "filter": per(st.filter),
                 "total": ms_total,
                 "detector": per(times.detect),
@@ -610,12 +624,13 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             );
         }
         println!(
-            "ms/frame   decode {:.2} region {:.2} cloud {:.2} model {:.2} icp {:.2} filter {:.2} total {:.2}",
+            "ms/frame   decode {:.2} region {:.2} cloud {:.2} model {:.2} icp {:.2} refine {:.2} filter {:.2} total {:.2}",
             per(times.decode),
             per(st.region),
             per(st.cloud),
             per(st.model),
             per(st.icp),
+            per(st.refine),
             per(st.filter),
             ms_total
         );
