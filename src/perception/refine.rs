@@ -69,6 +69,11 @@ pub struct RefineParams {
     /// that see the mesh: near the camera an object covers 50 000 pixels,
     /// and a few thousand fix its depth and tilt as well.
     pub max_depth_pixels: usize,
+    /// The window is rendered and read on every `k`-th pixel, `k` the
+    /// smallest that leaves at most this many (an object at the gripper
+    /// fills the image; each sample then counts for `k^2` pixels, each
+    /// outline sample for `k`).
+    pub max_window_pixels: usize,
 }
 
 impl Default for RefineParams {
@@ -85,6 +90,7 @@ impl Default for RefineParams {
             depth_slack_m: 0.02,
             min_contour: 20,
             max_depth_pixels: 3000,
+            max_window_pixels: 40_000,
         }
     }
 }
@@ -136,24 +142,32 @@ pub fn refine(
     if u0 > u1 || v0 > v1 {
         return None;
     }
-    let (ww, wh) = (u1 - u0 + 1, v1 - v0 + 1);
+    // Window pixel (u, v) is image pixel (u0 + k u, v0 + k v): rendered
+    // with the intrinsics scaled by 1/k about the window's corner.
+    let (fw, fh) = (u1 - u0 + 1, v1 - v0 + 1);
+    let k = ((fw * fh) as f64 / params.max_window_pixels.max(1) as f64)
+        .sqrt()
+        .ceil()
+        .max(1.0) as usize;
+    let kf = k as f64;
+    let (ww, wh) = (fw.div_ceil(k), fh.div_ceil(k));
     let intr = Intrinsics {
         width: ww as u32,
         height: wh as u32,
-        fx: camera.fx,
-        fy: camera.fy,
-        cx: camera.cx - u0 as f64,
-        cy: camera.cy - v0 as f64,
+        fx: camera.fx / kf,
+        fy: camera.fy / kf,
+        cx: (camera.cx - u0 as f64) / kf,
+        cy: (camera.cy - v0 as f64) / kf,
     };
     let ray = |u: usize, v: usize| {
         Vector3::new(
-            ((u + u0) as f64 - camera.cx) / camera.fx,
-            ((v + v0) as f64 - camera.cy) / camera.fy,
+            ((u0 + k * u) as f64 - camera.cx) / camera.fx,
+            ((v0 + k * v) as f64 - camera.cy) / camera.fy,
             1.0,
         )
     };
     let measured: Vec<Option<f64>> = (0..wh)
-        .flat_map(|v| (0..ww).map(move |u| (v + v0) * w + u + u0))
+        .flat_map(|v| (0..ww).map(move |u| (v0 + k * v) * w + u0 + k * u))
         .map(|i| depth.metres(i))
         .collect();
     let constraints: Vec<Vector6<f64>> = held
@@ -180,7 +194,7 @@ pub fn refine(
             .sqrt()
             .ceil()
             .max(1.0) as usize;
-        let stride_weight = (stride * stride) as f64;
+        let stride_weight = (stride * stride * k * k) as f64;
         let (mut zr0, mut zr1) = (f64::MAX, f64::MIN);
         for &z in r.depth.iter().filter(|z| z.is_finite()) {
             zr0 = zr0.min(z);
@@ -270,11 +284,19 @@ pub fn refine(
                     continue;
                 }
                 nu = (nu.0 / len, nu.1 / len);
-                let Some(s) = find_contour(ui, vi, nu, params.search_px as isize, ww, wh, &class)
-                else {
+                let Some(s) = find_contour(
+                    ui,
+                    vi,
+                    nu,
+                    params.search_px.div_ceil(k) as isize,
+                    ww,
+                    wh,
+                    &class,
+                ) else {
                     continue;
                 };
-                let off = s + params.edge_erosion_px * (nu.0.abs() + nu.1.abs());
+                // In image pixels.
+                let off = kf * s + params.edge_erosion_px * (nu.0.abs() + nu.1.abs());
                 let a = Vector3::new(
                     nu.0 * camera.fx / x.z,
                     nu.1 * camera.fy / x.z,
@@ -282,7 +304,7 @@ pub fn refine(
                 );
                 let rot = lever.cross(&a);
                 let j = Vector6::new(a.x, a.y, a.z, rot.x, rot.y, rot.z);
-                add(j, off, params.contour_sigma_px, 1.0, &mut hm);
+                add(j, off, params.contour_sigma_px, kf, &mut hm);
                 nc += 1;
             }
         }
