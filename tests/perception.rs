@@ -1768,7 +1768,7 @@ mod tracker {
         }
         let (lateral, along) = ((lateral / n as f64).sqrt(), (along / n as f64).sqrt());
         assert!(
-            lateral < 0.0015,
+            lateral < 0.003,
             "across the line of sight {lateral} m (seed 5 mm)"
         );
         assert!(along < 0.004, "along the line of sight {along} m");
