@@ -1775,6 +1775,60 @@ mod tracker {
     }
 
     #[test]
+    fn refinement_of_a_near_drill_on_every_third_pixel_lands_where_every_pixel_does() {
+        // The drill at 0.5 m, lying across the view, fills a 335 x 122
+        // pixel window (the default reads it on every 2nd pixel). Read on
+        // every 3rd (at most 10 000 samples) and on every pixel, from a
+        // seed 4 mm and 1.5 deg off, both land within 1.5 mm / 1 deg of the
+        // scene's truth, and within 1 mm of each other.
+        use aerograsp::perception::refine::{refine, RefineParams};
+        let (m, rep) = mesh::load(&shared_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
+        let probe = Scene::new(m.clone(), ObjectTrajectory::Static(Isometry3::identity()));
+        let at = probe.world_from_camera(0.0) * Point3::new(0.0, 0.0, 0.5);
+        let mut scene = Scene::new(
+            m.clone(),
+            ObjectTrajectory::Static(Isometry3::translation(at.x, at.y, at.z)),
+        );
+        scene.closed_mesh = rep.watertight;
+        scene.seed = 3;
+        let i = scene.intrinsics;
+        let cam = CameraInfo::pinhole(i.width, i.height, i.fx, i.fy, i.cx, i.cy);
+        let tracker = Tracker::from_mesh(&m, cam, TrackerParams::default()).unwrap();
+        let third = RefineParams {
+            max_window_pixels: 10_000,
+            ..RefineParams::default()
+        };
+        let every = RefineParams {
+            max_window_pixels: usize::MAX,
+            ..RefineParams::default()
+        };
+        for k in 0..4u64 {
+            let f = scene.frame(k as f64 / 30.0, k);
+            let truth = f.camera_from_object;
+            let seed = Isometry3::translation(0.003, -0.002, 0.002)
+                * truth
+                * UnitQuaternion::from_scaled_axis(Vector3::x() * 1.5f64.to_radians());
+            let (b, _, _) = tracker.projected_box(&seed).unwrap();
+            // The window: the box and 8 pixels on each side.
+            let window = (b.u_max - b.u_min + 17.0) * (b.v_max - b.v_min + 17.0);
+            assert!(window > 4.0 * 10_000.0, "{b:?}");
+            let run = |p: &RefineParams| {
+                let depth = DepthImage::Millimetres(&f.depth_mm);
+                refine(&m, &cam, depth, &b, &seed, &[], p)
+                    .unwrap()
+                    .camera_from_object
+            };
+            let (sampled, full) = (run(&third), run(&every));
+            for r in [&sampled, &full] {
+                let (p, a) = errors(r, &truth);
+                assert!(p < 0.0015 && a < 1.0, "frame {k}: {p} m {a} deg");
+            }
+            let gap = (sampled.translation.vector - full.translation.vector).norm();
+            assert!(gap < 0.001, "frame {k}: {gap} m apart");
+        }
+    }
+
+    #[test]
     fn the_tracker_meets_5mm_and_2deg_on_a_far_mug_with_refinement_and_misses_without() {
         // The mug at 2.5 m in the camera frame of a swaying UAV: the ICP
         // alone is off across the line of sight (the depth error is 26 mm
