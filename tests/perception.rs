@@ -1709,24 +1709,36 @@ mod tracker {
         assert!(matches!(e, TrackerError::MixedReference), "{e}");
     }
 
-    /// A still mug 2.5 m in front of a camera swaying 5 cm at 1 Hz, and a
-    /// tracker of its mesh with `params`.
-    fn far_mug(params: TrackerParams) -> (Scene, Tracker) {
-        let (m, rep) = mesh::load(&shared_mesh("ycb_025_mug.stl"), Units::Metres).unwrap();
+    /// A still object (`mesh`, a shared file) `distance` metres in front of
+    /// the hover camera, swaying `sway` metres at 1 Hz, noise seed `seed`,
+    /// and a tracker of its mesh with `params`.
+    fn still_object(
+        mesh: &str,
+        distance: f64,
+        sway: f64,
+        seed: u64,
+        params: TrackerParams,
+    ) -> (Scene, Tracker) {
+        let (m, rep) = mesh::load(&shared_mesh(mesh), Units::Metres).unwrap();
         let probe = Scene::new(m.clone(), ObjectTrajectory::Static(Isometry3::identity()));
-        let at = probe.world_from_camera(0.0) * Point3::new(0.0, 0.0, 2.5);
+        let at = probe.world_from_camera(0.0) * Point3::new(0.0, 0.0, distance);
         let mut scene = Scene::new(
             m.clone(),
             ObjectTrajectory::Static(Isometry3::translation(at.x, at.y, at.z)),
         );
         scene.closed_mesh = rep.watertight;
-        scene.hover.amplitude_m = 0.05;
+        scene.hover.amplitude_m = sway;
         scene.hover.frequency_hz = 1.0;
-        scene.seed = 7;
+        scene.seed = seed;
         let i = scene.intrinsics;
         let cam = CameraInfo::pinhole(i.width, i.height, i.fx, i.fy, i.cx, i.cy);
         let tracker = Tracker::from_mesh(&m, cam, params).unwrap();
         (scene, tracker)
+    }
+
+    /// The mug 2.5 m away under the 5 cm sway.
+    fn far_mug(params: TrackerParams) -> (Scene, Tracker) {
+        still_object("ycb_025_mug.stl", 2.5, 0.05, 7, params)
     }
 
     #[test]
@@ -1739,7 +1751,7 @@ mod tracker {
         use aerograsp::perception::icp::Held;
         use aerograsp::perception::refine::{refine, RefineParams};
         let (scene, tracker) = far_mug(TrackerParams::default());
-        let (m, _) = mesh::load(&shared_mesh("ycb_025_mug.stl"), Units::Metres).unwrap();
+        let m = &scene.mesh;
         let (mut lateral, mut along, mut n) = (0.0, 0.0, 0);
         for k in 0..12u64 {
             let f = scene.frame(k as f64 / 30.0, k);
@@ -1749,7 +1761,7 @@ mod tracker {
                 .projected_box(&seed)
                 .unwrap_or_else(|| panic!("{seed}"));
             let r = refine(
-                &m,
+                m,
                 tracker.camera(),
                 DepthImage::Millimetres(&f.depth_mm),
                 &b,
@@ -1782,18 +1794,14 @@ mod tracker {
         // seed 4 mm and 1.5 deg off, both land within 1.5 mm / 1 deg of the
         // scene's truth, and within 1 mm of each other.
         use aerograsp::perception::refine::{refine, RefineParams};
-        let (m, rep) = mesh::load(&shared_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
-        let probe = Scene::new(m.clone(), ObjectTrajectory::Static(Isometry3::identity()));
-        let at = probe.world_from_camera(0.0) * Point3::new(0.0, 0.0, 0.5);
-        let mut scene = Scene::new(
-            m.clone(),
-            ObjectTrajectory::Static(Isometry3::translation(at.x, at.y, at.z)),
+        let (scene, tracker) = still_object(
+            "ycb_035_power_drill.stl",
+            0.5,
+            0.0,
+            3,
+            TrackerParams::default(),
         );
-        scene.closed_mesh = rep.watertight;
-        scene.seed = 3;
-        let i = scene.intrinsics;
-        let cam = CameraInfo::pinhole(i.width, i.height, i.fx, i.fy, i.cx, i.cy);
-        let tracker = Tracker::from_mesh(&m, cam, TrackerParams::default()).unwrap();
+        let (m, cam) = (&scene.mesh, tracker.camera());
         let third = RefineParams {
             max_window_pixels: 10_000,
             ..RefineParams::default()
@@ -1814,7 +1822,7 @@ mod tracker {
             assert!(window > 4.0 * 10_000.0, "{b:?}");
             let run = |p: &RefineParams| {
                 let depth = DepthImage::Millimetres(&f.depth_mm);
-                refine(&m, &cam, depth, &b, &seed, &[], p)
+                refine(m, cam, depth, &b, &seed, &[], p)
                     .unwrap()
                     .camera_from_object
             };
