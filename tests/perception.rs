@@ -1485,7 +1485,7 @@ mod tracker {
     use aerograsp::perception::cloud::{CameraInfo, DepthImage, PixelBox};
     use aerograsp::perception::ekf::TrackState;
     use aerograsp::perception::tracker::{
-        RegionSource, RgbdFrame, Tracker, TrackerError, TrackerParams,
+        Measurement, RegionSource, RgbdFrame, Tracker, TrackerError, TrackerParams,
     };
     use aerograsp::sim::motion::ObjectTrajectory;
     use aerograsp::sim::Scene;
@@ -1874,6 +1874,37 @@ mod tracker {
             p < 0.75 * p_icp,
             "refined {p} m, ICP alone {p_icp} m ({r_icp} deg)"
         );
+    }
+
+    #[test]
+    fn with_every_icp_fit_refused_the_refinement_from_the_seed_tracks_a_drill_at_2m() {
+        // The ICP's fits are all refused (fitness can never reach 1.1): each
+        // frame's measurement is then the refinement from the filter's
+        // prediction alone. It keeps the drill at 2 m under the 5 cm sway
+        // within the bounds against the scene's truth (measured
+        // 2.26 mm / 0.92 deg).
+        let params = TrackerParams {
+            min_fitness: 1.1,
+            ..TrackerParams::default()
+        };
+        let (scene, mut tracker) = still_object("ycb_035_power_drill.stl", 2.0, 0.05, 4, params);
+        tracker.init(scene.camera_from_object(0.0));
+        let (mut sq_p, mut sq_r, mut n) = (0.0, 0.0, 0);
+        for k in 0..60u64 {
+            let f = scene.frame(k as f64 / 30.0, k);
+            let out = tracker.step(&f.rgbd(None), None).unwrap();
+            assert!(
+                matches!(out.measurement, Measurement::RefinedFromSeed { .. }),
+                "frame {k}: {:?}",
+                out.measurement
+            );
+            let (p, r) = errors(&out.estimate.unwrap(), &f.camera_from_object);
+            sq_p += p * p;
+            sq_r += r * r;
+            n += 1;
+        }
+        let (p, r) = ((sq_p / n as f64).sqrt(), (sq_r / n as f64).sqrt());
+        assert!(p < 0.005 && r < 2.0, "{p} m {r} deg");
     }
 }
 

@@ -248,6 +248,12 @@ pub enum Measurement {
         /// ICP fitness.
         fitness: f64,
     },
+    /// The ICP failed or fit poorly, and the projective refinement from
+    /// the seed alone gave the measurement the filter took.
+    RefinedFromSeed {
+        /// ICP fitness (0 when it ran out of correspondences).
+        fitness: f64,
+    },
     /// The filter's gate rejected it (or it was not a valid measurement).
     Rejected {
         /// ICP fitness.
@@ -680,6 +686,37 @@ impl Tracker {
                     }
                 }
                 times.icp = t3.elapsed().as_secs_f64() - times.refine;
+                // Far away a small object leaves the ICP a few dozen points,
+                // and it fails on some frames: the refinement needs no
+                // correspondences, so it measures from the seed alone.
+                // Not at the image's edge: there the outline is the
+                // image's, and the seed alone would follow it out.
+                let (w, h) = (
+                    self.camera.width as f64 - 1.0,
+                    self.camera.height as f64 - 1.0,
+                );
+                let inside = b.u_min > 0.0 && b.v_min > 0.0 && b.u_max < w && b.v_max < h;
+                let fitness = match measurement {
+                    _ if !inside => None,
+                    Measurement::RegistrationFailed => Some(0.0),
+                    Measurement::PoorFit { fitness } => Some(fitness),
+                    _ => None,
+                };
+                if let (Some(fitness), Some(mesh), Some(rp)) = (fitness, &self.mesh, &p.refine) {
+                    let t5 = Instant::now();
+                    let r = refine(mesh, &self.camera, frame.depth, &b, &seed, &self.held, rp);
+                    if let Some((r, mut cov)) =
+                        r.and_then(|r| r.information.try_inverse().map(|c| (r, c)))
+                    {
+                        for k in 0..3 {
+                            cov[(k, k)] += p.floor_translation_m.powi(2);
+                            cov[(k + 3, k + 3)] += p.floor_rotation_rad.powi(2);
+                        }
+                        measured = Some((r.camera_from_object, cov));
+                        measurement = Measurement::RefinedFromSeed { fitness };
+                    }
+                    times.refine += t5.elapsed().as_secs_f64();
+                }
             }
         }
         let t4 = Instant::now();
@@ -699,7 +736,9 @@ impl Tracker {
         match measured {
             Some((pose, cov)) => match self.ekf.update(t, &pose, &cov) {
                 Ok(UpdateOutcome::Rejected { .. }) | Err(_) => {
-                    if let Measurement::Used { fitness } = measurement {
+                    if let Measurement::Used { fitness }
+                    | Measurement::RefinedFromSeed { fitness } = measurement
+                    {
                         measurement = Measurement::Rejected { fitness };
                     }
                 }

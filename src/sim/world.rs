@@ -693,7 +693,7 @@ impl VisionSource for SimWorld<'_> {
             ));
             use crate::perception::tracker::Measurement;
             let est = out.and_then(|o| match o.measurement {
-                Measurement::Used { .. } => o.estimate,
+                Measurement::Used { .. } | Measurement::RefinedFromSeed { .. } => o.estimate,
                 _ => None,
             });
             let seen = visible_center(&self.intrinsics, &c, range, self.min_range, self.max_range);

@@ -346,6 +346,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let mut times = Times::default();
     let (mut frames, mut tracked, mut no_truth, mut rejected, mut no_region) = (0, 0, 0, 0, 0);
     let mut failed = 0;
+    let mut refined_from_seed = 0;
     let (mut lost_episodes, mut reacquired) = (0usize, 0usize);
     let mut frames_held = 0usize;
     let (mut det_box, mut det_fallback, mut det_ignored) = (0usize, 0usize, 0usize);
@@ -437,6 +438,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             Measurement::NoRegion => no_region += 1,
             Measurement::RegistrationFailed => failed += 1,
             Measurement::Rejected { .. } => rejected += 1,
+            Measurement::RefinedFromSeed { .. } => refined_from_seed += 1,
             _ => {}
         }
         let state = out.state;
@@ -559,6 +561,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "frames_without_truth": no_truth,
             "frames_without_region": no_region,
             "frames_registration_failed": failed,
+            "frames_refined_from_seed": refined_from_seed,
             "measurements_rejected": rejected,
             "lost_episodes": lost_episodes,
             "reacquisitions": reacquired,
