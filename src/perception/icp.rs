@@ -915,29 +915,51 @@ fn solve_held(
     }
     // Rows of A in y: a turn about u is u . y_r, a slide along s is s . dt'.
     let hy_inv = damped(&hy).cholesky()?.inverse();
-    let mut ata = Matrix6::<f64>::zeros();
-    let mut information = Vec::with_capacity(held.len());
-    for hd in held {
+    let rows: Vec<Vector6<f64>> = held.iter().map(Held::row).collect();
+    let information = rows
+        .iter()
+        .map(|a| 1.0 / (a.dot(&(hy_inv * a)) * lmax))
+        .collect();
+    let y = solve_constrained(&hy, &(-gy), &rows)?;
+    Some((t * y, held.to_vec(), information))
+}
+
+impl Held {
+    /// The constraint row of this motion in a step `(dt, dtheta)`: a turn
+    /// about `u` is `u . dtheta`, a slide along `s` is `s . dt`.
+    pub(crate) fn row(&self) -> Vector6<f64> {
         let mut a = Vector6::zeros();
-        match hd {
+        match self {
             Held::Turn(u) => a.fixed_rows_mut::<3>(3).copy_from(u),
             Held::Slide(s) => a.fixed_rows_mut::<3>(0).copy_from(s),
         }
-        information.push(1.0 / (a.dot(&(hy_inv * a)) * lmax));
-        ata += a * a.transpose();
+        a
     }
-    // Z: the eigenvectors of A^T A with eigenvalue 0 (6 - k of them).
+}
+
+/// The `x` solving `h x = b` over the motions orthogonal to every row of
+/// `rows` (independent ones): `Z (Z^T h Z)^-1 Z^T b`, `Z` the eigenvectors
+/// of `A^T A` with eigenvalue 0 (6 - k of them); `None` where `Z^T h Z` is
+/// not positive definite.
+pub(crate) fn solve_constrained(
+    h: &Matrix6<f64>,
+    b: &Vector6<f64>,
+    rows: &[Vector6<f64>],
+) -> Option<Vector6<f64>> {
+    use nalgebra::DMatrix;
+    let ata: Matrix6<f64> = rows.iter().map(|a| a * a.transpose()).sum();
     let e2 = ata.symmetric_eigen();
     let mut idx: Vec<usize> = (0..6).collect();
     idx.sort_by(|&p, &q| e2.eigenvalues[p].total_cmp(&e2.eigenvalues[q]));
-    let free = DMatrix::from_fn(6, 6 - held.len(), |r, j| e2.eigenvectors[(r, idx[j])]);
-    let hyd = DMatrix::from_fn(6, 6, |r, q| hy[(r, q)]);
-    let gyd = DMatrix::from_fn(6, 1, |r, _| gy[r]);
-    let hz = free.transpose() * &hyd * &free;
-    let z = hz.cholesky()?.solve(&(-(free.transpose() * gyd)));
-    let yv = &free * z;
-    let y = Vector6::from_fn(|r, _| yv[(r, 0)]);
-    Some((t * y, held.to_vec(), information))
+    let free = DMatrix::from_fn(6, 6 - rows.len().min(6), |r, j| {
+        e2.eigenvectors[(r, idx[j])]
+    });
+    let hd = DMatrix::from_fn(6, 6, |r, q| h[(r, q)]);
+    let bd = DMatrix::from_fn(6, 1, |r, _| b[r]);
+    let hz = free.transpose() * &hd * &free;
+    let z = hz.cholesky()?.solve(&(free.transpose() * bd));
+    let xv = &free * z;
+    Some(Vector6::from_fn(|r, _| xv[(r, 0)]))
 }
 
 fn inverse(h: &Matrix6<f64>) -> Matrix6<f64> {
@@ -947,7 +969,8 @@ fn inverse(h: &Matrix6<f64>) -> Matrix6<f64> {
         .unwrap_or_else(|| Matrix6::identity() * f64::INFINITY)
 }
 
-fn damped(h: &Matrix6<f64>) -> Matrix6<f64> {
+/// `h` with `1e-9` of its mean diagonal added to the diagonal.
+pub(crate) fn damped(h: &Matrix6<f64>) -> Matrix6<f64> {
     let scale = h.trace() / 6.0;
     let mut d = *h;
     for k in 0..6 {

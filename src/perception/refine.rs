@@ -26,16 +26,15 @@
 //! structuring element, so by `e (|nu_x| + |nu_y|)` along the normal `nu`).
 //!
 //! Owns: the two residuals, their Jacobians and the constrained step (the
-//! motions a degeneracy-aware ICP held stay held). Does not own: the
+//! motions a degeneracy-aware ICP held stay held, through the ICP's own
+//! constrained solve). Does not own: the
 //! rasteriser (`sim::render`, the one the simulator draws with), the ICP
 //! that gives the starting pose, or the filter. Pure.
 
-use nalgebra::{
-    Isometry3, Matrix6, Point3, SymmetricEigen, Translation3, UnitQuaternion, Vector3, Vector6,
-};
+use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
 
 use super::cloud::{CameraInfo, DepthImage, PixelBox};
-use super::icp::Held;
+use super::icp::{damped, solve_constrained, Held};
 use crate::mesh::Mesh;
 use crate::sim::camera::Intrinsics;
 use crate::sim::render::{render_depth_vertices, NO_FACE};
@@ -170,20 +169,15 @@ pub fn refine(
         .flat_map(|v| (0..ww).map(move |u| (v0 + k * v) * w + u0 + k * u))
         .map(|i| depth.metres(i))
         .collect();
+    // The held motions, turned into the camera frame.
     let constraints: Vec<Vector6<f64>> = held
         .iter()
         .map(|hd| match hd {
-            Held::Turn(a) => {
-                let a = camera_from_object.rotation * a;
-                Vector6::new(0.0, 0.0, 0.0, a.x, a.y, a.z)
-            }
-            Held::Slide(s) => {
-                let s = camera_from_object.rotation * s;
-                Vector6::new(s.x, s.y, s.z, 0.0, 0.0, 0.0)
-            }
+            Held::Turn(a) => Held::Turn(camera_from_object.rotation * a),
+            Held::Slide(s) => Held::Slide(camera_from_object.rotation * s),
         })
+        .map(|hd| hd.row())
         .collect();
-    let basis = free_basis(&constraints);
     let mut pose = *camera_from_object;
     let mut last = None;
     for _ in 0..params.iterations.max(1) {
@@ -311,11 +305,7 @@ pub fn refine(
         if nc < params.min_contour {
             return None;
         }
-        let reg = 1e-9 * hm.trace().max(1e-12);
-        let hz = basis.transpose() * (hm + Matrix6::identity() * reg) * &basis;
-        let gz = basis.transpose() * g;
-        let y = hz.cholesky()?.solve(&gz);
-        let step = &basis * y;
+        let step = solve_constrained(&damped(&hm), &g, &constraints)?;
         let dt = Vector3::new(step[0], step[1], step[2]);
         let dr = Vector3::new(step[3], step[4], step[5]);
         pose = Isometry3::from_parts(
@@ -374,29 +364,4 @@ fn find_contour(
         return None;
     }
     Some(k as f64)
-}
-
-/// An orthonormal basis (6 x m) of the motions orthogonal to every
-/// constraint row.
-fn free_basis(constraints: &[Vector6<f64>]) -> nalgebra::DMatrix<f64> {
-    let mut proj = Matrix6::identity();
-    let mut rows: Vec<Vector6<f64>> = Vec::new();
-    for c in constraints {
-        let mut c = *c;
-        for r in &rows {
-            c -= r * r.dot(&c);
-        }
-        if c.norm() > 1e-9 {
-            rows.push(c.normalize());
-        }
-    }
-    for r in &rows {
-        proj -= r * r.transpose();
-    }
-    let eig = SymmetricEigen::new(proj);
-    let cols: Vec<Vector6<f64>> = (0..6)
-        .filter(|&k| eig.eigenvalues[k] > 0.5)
-        .map(|k| eig.eigenvectors.column(k).into_owned())
-        .collect();
-    nalgebra::DMatrix::from_fn(6, cols.len(), |i, j| cols[j][i])
 }
