@@ -37,7 +37,7 @@ use super::cloud::{
 use super::ekf::{invert_pose_covariance, EkfError, EkfParams, PoseEkf, TrackState, UpdateOutcome};
 use super::icp::{register_holding, Held, IcpParams, IcpTarget};
 use super::model::{sample_surface, visible_part, ModelCloud, ModelError};
-use super::refine::{refine, RefineParams};
+use super::refine::{refine, RefineParams, Refined};
 use crate::mesh::Mesh;
 
 /// Why the tracker refused a frame or could not be built.
@@ -504,6 +504,31 @@ impl Tracker {
         Some(Isometry3::from_parts(Translation3::from(t), rotation))
     }
 
+    /// The projective refinement of `start` over `region` (`None` without a
+    /// mesh, with `refine` off, or where it finds no outline), its time
+    /// added to `times.refine`.
+    fn refined(
+        &self,
+        frame: &RgbdFrame,
+        region: &PixelBox,
+        start: &Isometry3<f64>,
+        times: &mut StageTimes,
+    ) -> Option<Refined> {
+        let (mesh, rp) = (self.mesh.as_ref()?, self.params.refine.as_ref()?);
+        let t = Instant::now();
+        let r = refine(
+            mesh,
+            &self.camera,
+            frame.depth,
+            region,
+            start,
+            &self.held,
+            rp,
+        );
+        times.refine += t.elapsed().as_secs_f64();
+        r
+    }
+
     /// Track one frame. `region_hint` is a box in image pixels that holds
     /// the object (a detector's); without it the region is the model's box
     /// projected at the seed. The seed is the filter's prediction while
@@ -651,32 +676,15 @@ impl Tracker {
                         if good {
                             let (mut pose, mut cov) =
                                 invert_pose_covariance(&r.target_from_source, &r.covariance);
-                            if let (Some(mesh), Some(rp)) = (&self.mesh, &p.refine) {
-                                let t5 = Instant::now();
-                                let r = refine(
-                                    mesh,
-                                    &self.camera,
-                                    frame.depth,
-                                    &b,
-                                    &pose,
-                                    &self.held,
-                                    rp,
-                                );
-                                if let Some(r) = r {
-                                    pose = r.camera_from_object;
-                                    // Singular where nothing is seen (a turn
-                                    // about a mug's axis): the ICP's then.
-                                    if let Some(c) = r.information.try_inverse() {
-                                        cov = c;
-                                    }
+                            if let Some(r) = self.refined(frame, &b, &pose, &mut times) {
+                                pose = r.camera_from_object;
+                                // Singular where nothing is seen (a turn
+                                // about a mug's axis): the ICP's then.
+                                if let Some(c) = r.information.try_inverse() {
+                                    cov = c;
                                 }
-                                times.refine = t5.elapsed().as_secs_f64();
                             }
-                            for k in 0..3 {
-                                cov[(k, k)] += p.floor_translation_m.powi(2);
-                                cov[(k + 3, k + 3)] += p.floor_rotation_rad.powi(2);
-                            }
-                            measured = Some((pose, cov));
+                            measured = Some((pose, with_floors(cov, p)));
                             measurement = Measurement::Used { fitness: r.fitness };
                         } else {
                             measurement = Measurement::PoorFit { fitness: r.fitness };
@@ -702,20 +710,14 @@ impl Tracker {
                     Measurement::PoorFit { fitness } => Some(fitness),
                     _ => None,
                 };
-                if let (Some(fitness), Some(mesh), Some(rp)) = (fitness, &self.mesh, &p.refine) {
-                    let t5 = Instant::now();
-                    let r = refine(mesh, &self.camera, frame.depth, &b, &seed, &self.held, rp);
-                    if let Some((r, mut cov)) =
+                if let Some(fitness) = fitness {
+                    let r = self.refined(frame, &b, &seed, &mut times);
+                    if let Some((r, cov)) =
                         r.and_then(|r| r.information.try_inverse().map(|c| (r, c)))
                     {
-                        for k in 0..3 {
-                            cov[(k, k)] += p.floor_translation_m.powi(2);
-                            cov[(k + 3, k + 3)] += p.floor_rotation_rad.powi(2);
-                        }
-                        measured = Some((r.camera_from_object, cov));
+                        measured = Some((r.camera_from_object, with_floors(cov, p)));
                         measurement = Measurement::RefinedFromSeed { fitness };
                     }
-                    times.refine += t5.elapsed().as_secs_f64();
                 }
             }
         }
@@ -794,6 +796,16 @@ impl Tracker {
             times,
         })
     }
+}
+
+/// `cov` with the floors of `p` added to its diagonal (the registration's
+/// covariance sees the sensor noise only, not the model error).
+fn with_floors(mut cov: Matrix6<f64>, p: &TrackerParams) -> Matrix6<f64> {
+    for k in 0..3 {
+        cov[(k, k)] += p.floor_translation_m.powi(2);
+        cov[(k + 3, k + 3)] += p.floor_rotation_rad.powi(2);
+    }
+    cov
 }
 
 /// Intersection over union of two pixel boxes (0 when either is empty).
