@@ -642,14 +642,23 @@ mod pose_replay {
         replay_runs(dir, mesh, &record, runs)
     }
 
-    /// Every frame tracked and the 5 mm / 2 deg against the mocap;
-    /// the rotation RMSE (deg).
-    fn assert_plain_bounds(j: &serde_json::Value) -> f64 {
-        assert_eq!(j["frames_tracked"], j["frames"], "{j}");
+    /// At least `percent` of the frames tracked and the 5 mm /
+    /// 2 deg against the mocap; the rotation RMSE (deg).
+    fn assert_bounds(j: &serde_json::Value, percent: u64) -> f64 {
+        let (t, f) = (
+            j["frames_tracked"].as_u64().unwrap(),
+            j["frames"].as_u64().unwrap(),
+        );
+        assert!(t * 100 >= percent * f, "{t} of {f} frames tracked: {j}");
         let rp = j["rmse_position"].as_f64().unwrap();
         let rr = j["rmse_rotation_deg"].as_f64().unwrap();
         assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {j}");
         rr
+    }
+
+    /// Every frame tracked and the bounds.
+    fn assert_plain_bounds(j: &serde_json::Value) -> f64 {
+        assert_bounds(j, 100)
     }
 
     #[test]
@@ -689,19 +698,6 @@ mod pose_replay {
         assert!(ry < 0.6 * cy, "refined y {ry} m vs ICP {cy} m: {r}");
     }
 
-    /// Most frames tracked (a registration may fail on a few at 2.5 m: 45
-    /// crop points) and the 5 mm / 2 deg against the mocap.
-    fn assert_far_bounds(j: &serde_json::Value) {
-        let (t, f) = (
-            j["frames_tracked"].as_u64().unwrap(),
-            j["frames"].as_u64().unwrap(),
-        );
-        assert!(t * 100 >= 95 * f, "{t} of {f} frames tracked: {j}");
-        let rp = j["rmse_position"].as_f64().unwrap();
-        let rr = j["rmse_rotation_deg"].as_f64().unwrap();
-        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {j}");
-    }
-
     #[test]
     fn the_mug_and_the_drill_at_2_5m_under_sway_meet_the_plain_bounds_in_the_camera_frame() {
         // The far end of the range (26 mm of depth error per pixel)
@@ -718,7 +714,8 @@ mod pose_replay {
                 &[vec![], vec!["--refine", "false"]],
             );
             let (r, c) = (&runs[0], &runs[1]);
-            assert_far_bounds(r);
+            // A registration may fail on a few frames at 2.5 m (45 crop points).
+            assert_bounds(r, 95);
             let (rp, cp) = (
                 r["rmse_position"].as_f64().unwrap(),
                 c["rmse_position"].as_f64().unwrap(),
