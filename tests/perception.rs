@@ -1749,9 +1749,9 @@ mod tracker {
         // depths along the rays bring the pose back towards the truth
         // (measured 2.3 mm RMS across, single frames).
         use aerograsp::perception::icp::Held;
-        use aerograsp::perception::refine::{refine, RefineParams};
+        use aerograsp::perception::refine::{refine, RefineMesh, RefineParams};
         let (scene, tracker) = far_mug(TrackerParams::default());
-        let m = &scene.mesh;
+        let m = &RefineMesh::new(scene.mesh.clone());
         let (mut lateral, mut along, mut n) = (0.0, 0.0, 0);
         for k in 0..12u64 {
             let f = scene.frame(k as f64 / 30.0, k);
@@ -1793,7 +1793,7 @@ mod tracker {
         // every 3rd (at most 10 000 samples) and on every pixel, from a
         // seed 4 mm and 1.5 deg off, both land within 1.5 mm / 1 deg of the
         // scene's truth, and within 1 mm of each other.
-        use aerograsp::perception::refine::{refine, RefineParams};
+        use aerograsp::perception::refine::{refine, RefineMesh, RefineParams};
         let (scene, tracker) = still_object(
             "ycb_035_power_drill.stl",
             0.5,
@@ -1801,7 +1801,7 @@ mod tracker {
             3,
             TrackerParams::default(),
         );
-        let (m, cam) = (&scene.mesh, tracker.camera());
+        let (m, cam) = (&RefineMesh::new(scene.mesh.clone()), tracker.camera());
         let third = RefineParams {
             max_window_pixels: 10_000,
             ..RefineParams::default()

@@ -725,6 +725,29 @@ mod pose_replay {
     }
 
     #[test]
+    fn the_mug_and_the_drill_moving_at_2_5m_under_sway_meet_the_bounds_in_the_camera_frame() {
+        // A 15 cm circle at 0.24 m/s, 2.5 m away, under the 5 cm / 1 Hz
+        // sway, on 5 s bags. With the outline taken at edge pixels' centres
+        // the mug's tilt towards the camera followed its height in the
+        // image and missed the rotation bound (4.63 mm / 2.25 deg); on the
+        // silhouette edges' sub-pixel outline it holds (4.07 mm / 1.76 deg,
+        // the drill 3.95 mm / 1.36 deg, BENCHMARKS.md).
+        for mesh in ["ycb_025_mug.stl", DRILL] {
+            let dir = tempfile::tempdir().unwrap();
+            let record = [
+                "--trajectory",
+                "circle:2.6,0,1.45,0.15,4",
+                "--uav-oscillation",
+                "0.05,1",
+                "--duration",
+                "5",
+            ];
+            let runs = replay_runs(dir.path(), mesh, &record, &[vec![]]);
+            assert_bounds(&runs[0], 95);
+        }
+    }
+
+    #[test]
     fn the_pitcher_at_2_5m_under_sway_meets_the_plain_bounds_with_ego_motion() {
         // The far end of the range, with its 5 cm / 1 Hz sway: the
         // D435's error is 26 mm per pixel. In the world frame (the camera's

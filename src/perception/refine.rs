@@ -15,17 +15,30 @@
 //! and the outline has a hundred of them. This is the generative
 //! measurement model of model-based depth trackers (render and compare).
 //!
+//! The rendered outline, to sub-pixel precision: points on the mesh's
+//! silhouette edges (an edge between a face that faces the camera and one
+//! that does not, or an open mesh's border), projected, and per rendered
+//! edge pixel the outermost of those that leave it (the outline is their
+//! envelope: a disk seen edge-on has its far rim half a pixel inside its
+//! near one). Taking the edge pixels' centres instead makes the residual
+//! jump in whole pixels; with a mug's straight, axis-aligned sides that
+//! left its tilt towards the camera (which the outline barely shows at
+//! 2.5 m) wherever those jumps balanced, 3 to 4 degrees off with the
+//! object 15 cm above the optical axis, noise-free.
+//!
 //! The measured silhouette: a pixel of the window is the object when its
 //! depth lies within the rendered depth range widened by a slack; the
 //! background when it has no depth or lies behind that range; unknown
 //! (an occluder) when it lies in front. The contour is searched along the
-//! rendered outline's normal, and accepted only where it passes from object
-//! to background with nothing unknown on the way. A D435 (and
+//! rendered outline's normal; its edge is halfway between the last object
+//! pixel and the first background one, accepted only where nothing
+//! unknown lies on the way. A D435 (and
 //! `sim::sensor`) reports no depth at the object's edge pixels: the
 //! measured outline is the true one eroded by `edge_erosion_px` (a square
 //! structuring element, so by `e (|nu_x| + |nu_y|)` along the normal `nu`).
 //!
-//! Owns: the two residuals, their Jacobians and the constrained step (the
+//! Owns: [`RefineMesh`] (the edges, indexed once per mesh), the two
+//! residuals, their Jacobians and the constrained step (the
 //! motions a degeneracy-aware ICP held stay held, through the ICP's own
 //! constrained solve). Does not own: the
 //! rasteriser (`sim::render`, the one the simulator draws with), the ICP
@@ -42,7 +55,8 @@ use crate::sim::render::{render_depth_vertices, NO_FACE};
 /// Refinement settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RefineParams {
-    /// Gauss-Newton steps (each renders the mesh once).
+    /// Most Gauss-Newton steps (each renders the mesh once); they stop
+    /// early once a step moves less than 0.1 mm and 1 mrad.
     pub iterations: usize,
     /// Depth noise at 1 m, metres; it grows with `z^2`.
     pub depth_sigma_1m: f64,
@@ -61,7 +75,8 @@ pub struct RefineParams {
     /// Depth beyond the rendered range (plus three noise deviations) that
     /// still counts as the object, metres.
     pub depth_slack_m: f64,
-    /// Fewest contour residuals for a result.
+    /// Least length of outline matched in the measured silhouette for a
+    /// result, image pixels.
     pub min_contour: usize,
     /// Depth residuals are taken on a grid of every `k`-th pixel (weighted
     /// `k^2`), `k` the smallest that leaves at most this many of the pixels
@@ -78,7 +93,7 @@ pub struct RefineParams {
 impl Default for RefineParams {
     fn default() -> Self {
         RefineParams {
-            iterations: 3,
+            iterations: 5,
             depth_sigma_1m: 0.0041,
             contour_sigma_px: 1.0,
             huber: 2.0,
@@ -105,8 +120,64 @@ pub struct Refined {
     pub information: Matrix6<f64>,
     /// Depth residuals of the last step.
     pub depth_residuals: usize,
-    /// Contour residuals of the last step.
+    /// Outline samples of the last step (about one per window pixel of
+    /// outline).
     pub contour_residuals: usize,
+}
+
+/// A mesh prepared for [`refine`]: its edges, each with the faces on its
+/// two sides, from which the outline is found at every pose.
+#[derive(Debug, Clone)]
+pub struct RefineMesh {
+    mesh: Mesh,
+    edges: Vec<Edge>,
+}
+
+/// An edge and its faces (the second is `NO_FACE` on an open mesh's
+/// border; an edge shared by more than two faces appears once per pair of
+/// consecutive ones).
+#[derive(Debug, Clone, Copy)]
+struct Edge {
+    vertices: [u32; 2],
+    faces: [u32; 2],
+}
+
+impl RefineMesh {
+    /// Index the edges of `mesh` (metres).
+    pub fn new(mesh: Mesh) -> RefineMesh {
+        let mut half: Vec<([u32; 2], u32)> = Vec::with_capacity(3 * mesh.faces.len());
+        for (f, t) in mesh.faces.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if a != b {
+                    half.push(([a.min(b), a.max(b)], f as u32));
+                }
+            }
+        }
+        half.sort_unstable();
+        let mut edges = Vec::with_capacity(half.len() / 2 + 1);
+        for run in half.chunk_by(|x, y| x.0 == y.0) {
+            let vertices = run[0].0;
+            if run.len() == 1 {
+                edges.push(Edge {
+                    vertices,
+                    faces: [run[0].1, NO_FACE],
+                });
+            }
+            for w in run.windows(2) {
+                edges.push(Edge {
+                    vertices,
+                    faces: [w[0].1, w[1].1],
+                });
+            }
+        }
+        RefineMesh { mesh, edges }
+    }
+
+    /// The mesh.
+    pub fn mesh(&self) -> &Mesh {
+        &self.mesh
+    }
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -121,7 +192,7 @@ enum Class {
 /// `held` (object frame) are kept fixed. `None` when the mesh is not seen
 /// in the window or too little of its contour is found.
 pub fn refine(
-    mesh: &Mesh,
+    mesh: &RefineMesh,
     camera: &CameraInfo,
     depth: DepthImage<'_>,
     region: &PixelBox,
@@ -181,8 +252,8 @@ pub fn refine(
     let mut pose = *camera_from_object;
     let mut last = None;
     for _ in 0..params.iterations.max(1) {
-        let verts: Vec<Point3<f64>> = mesh.vertices.iter().map(|p| pose * p).collect();
-        let r = render_depth_vertices(&verts, &mesh.faces, &intr, 0.05, false);
+        let verts: Vec<Point3<f64>> = mesh.mesh.vertices.iter().map(|p| pose * p).collect();
+        let r = render_depth_vertices(&verts, &mesh.mesh.faces, &intr, 0.05, false);
         r.bbox?;
         let stride = (r.covered() as f64 / params.max_depth_pixels.max(1) as f64)
             .sqrt()
@@ -202,13 +273,6 @@ pub fn refine(
             Some(z) if z < zr0 - slack => Class::Unknown,
             Some(_) => Class::Object,
         };
-        let covered = |u: isize, v: isize| {
-            u >= 0
-                && v >= 0
-                && (u as usize) < ww
-                && (v as usize) < wh
-                && r.face[v as usize * ww + u as usize] != NO_FACE
-        };
         let p = pose.translation.vector;
         let mut hm = Matrix6::zeros();
         let mut g = Vector6::zeros();
@@ -225,8 +289,9 @@ pub fn refine(
             *hm += j * j.transpose() * wt;
             g += j * (res * wt);
         };
-        for v in 0..wh {
-            for u in 0..ww {
+        // (a) depth along the ray, on the grid.
+        for v in (0..wh).step_by(stride) {
+            for u in (0..ww).step_by(stride) {
                 let i = v * ww + u;
                 let f = r.face[i];
                 if f == NO_FACE {
@@ -236,10 +301,8 @@ pub fn refine(
                 let d = ray(u, v);
                 let x = d * zr;
                 let lever = x - p;
-                // (a) depth along the ray, on the grid.
-                let on_grid = u % stride == 0 && v % stride == 0;
-                if let Some(zm) = measured[i].filter(|_| on_grid) {
-                    let [a, b, c] = mesh.faces[f as usize].map(|k| verts[k as usize].coords);
+                if let Some(zm) = measured[i] {
+                    let [a, b, c] = mesh.mesh.faces[f as usize].map(|k| verts[k as usize].coords);
                     let n = (b - a).cross(&(c - a));
                     let (s, res) = (sigma(zr), zm - zr);
                     let nn = n.norm();
@@ -255,54 +318,112 @@ pub fn refine(
                         }
                     }
                 }
-                // (b) the outline.
-                let (ui, vi) = (u as isize, v as isize);
-                let edge = !covered(ui - 1, vi)
-                    || !covered(ui + 1, vi)
-                    || !covered(ui, vi - 1)
-                    || !covered(ui, vi + 1);
-                if !edge || u == 0 || v == 0 || u + 1 == ww || v + 1 == wh {
-                    continue;
-                }
-                let mut nu = (0.0f64, 0.0f64);
-                for dv in -1isize..=1 {
-                    for du in -1isize..=1 {
-                        if !covered(ui + du, vi + dv) {
-                            nu.0 += du as f64;
-                            nu.1 += dv as f64;
-                        }
-                    }
-                }
-                let len = (nu.0 * nu.0 + nu.1 * nu.1).sqrt();
-                if len < 0.5 {
-                    continue;
-                }
-                nu = (nu.0 / len, nu.1 / len);
-                let Some(s) = find_contour(
-                    ui,
-                    vi,
-                    nu,
-                    params.search_px.div_ceil(k) as isize,
-                    ww,
-                    wh,
-                    &class,
-                ) else {
-                    continue;
-                };
-                // In image pixels.
-                let off = kf * s + params.edge_erosion_px * (nu.0.abs() + nu.1.abs());
-                let a = Vector3::new(
-                    nu.0 * camera.fx / x.z,
-                    nu.1 * camera.fy / x.z,
-                    -(nu.0 * camera.fx * x.x + nu.1 * camera.fy * x.y) / (x.z * x.z),
-                );
-                let rot = lever.cross(&a);
-                let j = Vector6::new(a.x, a.y, a.z, rot.x, rot.y, rot.z);
-                add(j, off, params.contour_sigma_px, kf, &mut hm);
-                nc += 1;
             }
         }
-        if nc < params.min_contour {
+        // (b) the outline: sample points on the projected silhouette edges
+        // (sub-pixel, so the residual moves with the pose rather than in
+        // whole pixels), each searched along its normal in the measured
+        // silhouette.
+        let project =
+            |x: &Vector3<f64>| (intr.fx * x.x / x.z + intr.cx, intr.fy * x.y / x.z + intr.cy);
+        let facing: Vec<bool> = mesh
+            .mesh
+            .faces
+            .iter()
+            .map(|f| {
+                let [a, b, c] = f.map(|k| verts[k as usize].coords);
+                (b - a).cross(&(c - a)).dot(&a) < 0.0
+            })
+            .collect();
+        let pixel = |q: (f64, f64)| {
+            let (u, v) = (q.0.round(), q.1.round());
+            (u >= 0.0 && v >= 0.0 && u < ww as f64 && v < wh as f64)
+                .then(|| v as usize * ww + u as usize)
+        };
+        // Per rendered edge pixel, the outermost sample that leaves it
+        // (the outline is the envelope of the silhouette edges: a disk
+        // seen edge-on has its far rim just inside its near one).
+        let mut owner = vec![u32::MAX; ww * wh];
+        let mut kept: Vec<(f64, (f64, f64), (f64, f64), Vector3<f64>)> = Vec::new();
+        for e in &mesh.edges {
+            let outline = match e.faces {
+                [_, NO_FACE] => true,
+                [f, g] => facing[f as usize] != facing[g as usize],
+            };
+            if !outline {
+                continue;
+            }
+            let [a, b] = e.vertices.map(|k| verts[k as usize].coords);
+            if a.z < 0.05 || b.z < 0.05 {
+                continue;
+            }
+            let (pa, pb) = (project(&a), project(&b));
+            let (du, dv) = (pb.0 - pa.0, pb.1 - pa.1);
+            let len = (du * du + dv * dv).sqrt();
+            if !(len > 1e-9) {
+                continue;
+            }
+            let samples = len.ceil().max(1.0);
+            for j in 0..samples as usize {
+                let x = a + (b - a) * ((j as f64 + 0.5) / samples);
+                let q = project(&x);
+                let mut nu = (-dv / len, du / len);
+                let side =
+                    |s: f64| pixel((q.0 + s * nu.0, q.1 + s * nu.1)).map(|i| r.face[i] != NO_FACE);
+                match (side(1.0), side(-1.0)) {
+                    (Some(false), Some(true)) => {}
+                    (Some(true), Some(false)) => nu = (-nu.0, -nu.1),
+                    _ => continue,
+                }
+                let Some(i) =
+                    pixel((q.0 - 0.5 * nu.0, q.1 - 0.5 * nu.1)).filter(|&i| r.face[i] != NO_FACE)
+                else {
+                    continue;
+                };
+                // Hidden behind another part of the object (the body's
+                // outline behind a handle): not the silhouette.
+                if r.depth[i] < x.z - params.depth_slack_m {
+                    continue;
+                }
+                let (cu, cv) = ((i % ww) as f64, (i / ww) as f64);
+                // Its pixel must be on the rendered outline: an inner edge
+                // half a pixel inside the outer one is not.
+                if pixel((cu + nu.0, cv + nu.1)).is_none_or(|o| r.face[o] != NO_FACE) {
+                    continue;
+                }
+                let t = (q.0 - cu) * nu.0 + (q.1 - cv) * nu.1;
+                match owner[i] {
+                    u32::MAX => {
+                        owner[i] = kept.len() as u32;
+                        kept.push((t, q, nu, x));
+                    }
+                    o if t > kept[o as usize].0 => kept[o as usize] = (t, q, nu, x),
+                    _ => {}
+                }
+            }
+        }
+        let mut length = 0.0;
+        for &(_, q, nu, x) in &kept {
+            let Some(m) =
+                find_contour(q, nu, params.search_px.div_ceil(k) as isize, ww, wh, &class)
+            else {
+                continue;
+            };
+            // In image pixels.
+            let off = kf * m + params.edge_erosion_px * (nu.0.abs() + nu.1.abs());
+            let a = Vector3::new(
+                nu.0 * camera.fx / x.z,
+                nu.1 * camera.fy / x.z,
+                -(nu.0 * camera.fx * x.x + nu.1 * camera.fy * x.y) / (x.z * x.z),
+            );
+            let rot = (x - p).cross(&a);
+            let j = Vector6::new(a.x, a.y, a.z, rot.x, rot.y, rot.z);
+            // Each edge pixel stands for k image pixels of outline.
+            add(j, off, params.contour_sigma_px, kf, &mut hm);
+            nc += 1;
+            length += kf;
+        }
+        if length < params.min_contour as f64 {
             return None;
         }
         let step = solve_constrained(&damped(&hm), &g, &constraints)?;
@@ -313,7 +434,7 @@ pub fn refine(
             UnitQuaternion::from_scaled_axis(dr) * pose.rotation,
         );
         last = Some((hm, nd, nc));
-        if dt.norm() < 1e-5 && dr.norm() < 1e-5 {
+        if dt.norm() < 1e-4 && dr.norm() < 1e-3 {
             break;
         }
     }
@@ -326,12 +447,12 @@ pub fn refine(
     })
 }
 
-/// Offset (pixels along `nu`, 0 at `(u, v)`) of the last object pixel
-/// before the background on the line through `(u, v)` along `nu`, nearest
-/// to `(u, v)` within `reach`, with nothing unknown between.
+/// Offset along `nu` from `q` (window pixels) of the measured silhouette's
+/// edge on the line through `q` along `nu`: halfway between the centres of
+/// the last object pixel and the first background pixel, the transition
+/// nearest to `q` within `reach`, with nothing unknown between.
 fn find_contour(
-    u: isize,
-    v: isize,
+    q: (f64, f64),
     nu: (f64, f64),
     reach: isize,
     ww: usize,
@@ -339,29 +460,31 @@ fn find_contour(
     class: &impl Fn(usize, usize) -> Class,
 ) -> Option<f64> {
     let at = |k: isize| {
-        let uu = (u as f64 + k as f64 * nu.0).round() as isize;
-        let vv = (v as f64 + k as f64 * nu.1).round() as isize;
-        if uu < 0 || vv < 0 || uu as usize >= ww || vv as usize >= wh {
+        let uu = (q.0 + k as f64 * nu.0).round();
+        let vv = (q.1 + k as f64 * nu.1).round();
+        let c = if uu < 0.0 || vv < 0.0 || uu >= ww as f64 || vv >= wh as f64 {
             Class::Unknown
         } else {
             class(uu as usize, vv as usize)
-        }
+        };
+        (c, (uu - q.0) * nu.0 + (vv - q.1) * nu.1)
     };
-    let samples: Vec<Class> = (-reach..=reach + 1).map(at).collect();
+    let samples: Vec<(Class, f64)> = (-reach..=reach + 1).map(at).collect();
     let idx = |k: isize| (k + reach) as usize;
-    let mut best: Option<isize> = None;
+    let mut best: Option<(isize, f64)> = None;
     for k in -reach..=reach {
-        if samples[idx(k)] == Class::Object && samples[idx(k + 1)] == Class::Background {
-            let nearer = best.is_none_or(|b| (k as f64 + 0.5).abs() < (b as f64 + 0.5).abs());
-            if nearer {
-                best = Some(k);
+        let ((c0, o0), (c1, o1)) = (samples[idx(k)], samples[idx(k + 1)]);
+        if c0 == Class::Object && c1 == Class::Background {
+            let m = 0.5 * (o0 + o1);
+            if best.is_none_or(|(_, b)| m.abs() < b.abs()) {
+                best = Some((k, m));
             }
         }
     }
-    let k = best?;
+    let (k, m) = best?;
     let (lo, hi) = if k >= 0 { (0, k) } else { (k, 0) };
-    if (lo..=hi).any(|j| samples[idx(j)] == Class::Unknown) {
+    if (lo..=hi).any(|j| samples[idx(j)].0 == Class::Unknown) {
         return None;
     }
-    Some(k as f64)
+    Some(m)
 }

@@ -37,7 +37,7 @@ use super::cloud::{
 use super::ekf::{invert_pose_covariance, EkfError, EkfParams, PoseEkf, TrackState, UpdateOutcome};
 use super::icp::{register_holding, Held, IcpParams, IcpTarget};
 use super::model::{sample_surface, visible_part, ModelCloud, ModelError};
-use super::refine::{refine, RefineParams, Refined};
+use super::refine::{refine, RefineMesh, RefineParams, Refined};
 use crate::mesh::Mesh;
 
 /// Why the tracker refused a frame or could not be built.
@@ -308,7 +308,7 @@ pub struct Tracker {
     /// Frames in a row on which every held motion was well observed.
     release_streak: usize,
     /// The mesh, for the projective refinement.
-    mesh: Option<Mesh>,
+    mesh: Option<RefineMesh>,
 }
 
 /// Points sampled on the mesh for the model cloud by [`Tracker::from_mesh`].
@@ -355,7 +355,7 @@ impl Tracker {
     ) -> Result<Tracker, TrackerError> {
         let model = sample_surface(mesh, MODEL_SAMPLES, 1, |_| [0.5, 0.5, 0.5])?;
         let mut t = Tracker::new(model, camera, params);
-        t.mesh = Some(mesh.clone());
+        t.mesh = Some(RefineMesh::new(mesh.clone()));
         Ok(t)
     }
 
