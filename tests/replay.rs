@@ -730,8 +730,8 @@ mod pose_replay {
         // sway, on 5 s bags. With the outline taken at edge pixels' centres
         // the mug's tilt towards the camera followed its height in the
         // image and missed the rotation bound (4.63 mm / 2.25 deg); on the
-        // silhouette edges' sub-pixel outline it holds (4.07 mm / 1.76 deg,
-        // the drill 3.95 mm / 1.36 deg, BENCHMARKS.md).
+        // silhouette edges' sub-pixel outline, compared where the sensor
+        // sees it, it holds (BENCHMARKS.md).
         for mesh in ["ycb_025_mug.stl", DRILL] {
             let dir = tempfile::tempdir().unwrap();
             let record = [
@@ -745,6 +745,27 @@ mod pose_replay {
             let runs = replay_runs(dir.path(), mesh, &record, &[vec![]]);
             assert_bounds(&runs[0], 95);
         }
+    }
+
+    #[test]
+    fn the_mug_15cm_above_the_optical_axis_at_2_5m_meets_the_bounds_in_the_camera_frame() {
+        // Seen 3.4 deg from below, its bottom spans 5 cm of depth within a
+        // pixel and the sensor drops it. The outline compared there made
+        // the estimate tilt its bottom out of view (4.39 mm / 2.18 deg;
+        // 4.99 / 2.99 with the outline at edge pixels' centres); compared
+        // only where the sensor sees the surface just inside the outline,
+        // the bounds hold (BENCHMARKS.md).
+        let dir = tempfile::tempdir().unwrap();
+        let record = [
+            "--trajectory",
+            "static:2.6,0,1.60",
+            "--uav-oscillation",
+            "0.05,1",
+            "--duration",
+            "5",
+        ];
+        let runs = replay_runs(dir.path(), "ycb_025_mug.stl", &record, &[vec![]]);
+        assert_bounds(&runs[0], 95);
     }
 
     #[test]

@@ -32,7 +32,12 @@
 //! (an occluder) when it lies in front. The contour is searched along the
 //! rendered outline's normal; its edge is halfway between the last object
 //! pixel and the first background one, accepted only where nothing
-//! unknown lies on the way. A D435 (and
+//! unknown lies on the way. The outline is compared only where the
+//! sensor sees the surface just inside it: not where that surface is
+//! grazing or steep (the bottom of a mug seen from slightly below spans
+//! 5 cm of depth within a pixel, and the sensor drops it), or the
+//! estimate tilts until the rendered outline loses what the sensor does
+//! not show (1.5 deg at 2.5 m with the mug 15 cm off the axis). A D435 (and
 //! `sim::sensor`) reports no depth at the object's edge pixels: the
 //! measured outline is the true one eroded by `edge_erosion_px` (a square
 //! structuring element, so by `e (|nu_x| + |nu_y|)` along the normal `nu`).
@@ -68,6 +73,12 @@ pub struct RefineParams {
     pub depth_gate: f64,
     /// Pixels the sensor drops at the object's edge (0: none).
     pub edge_erosion_px: f64,
+    /// A depth jump between neighbouring pixels beyond which the sensor
+    /// reports neither (metres; `sim::sensor`'s `edge_jump_m`).
+    pub edge_jump_m: f64,
+    /// Surfaces seen at a smaller |cos| between normal and ray have no
+    /// depth (`sim::sensor`'s `grazing_cos`).
+    pub grazing_cos: f64,
     /// Farthest the measured contour is searched from the rendered one, pixels.
     pub search_px: usize,
     /// Pixels rendered around the given box, per side.
@@ -99,6 +110,8 @@ impl Default for RefineParams {
             huber: 2.0,
             depth_gate: 3.0,
             edge_erosion_px: 1.0,
+            edge_jump_m: 0.03,
+            grazing_cos: 0.17,
             search_px: 6,
             window_margin_px: 8.0,
             depth_slack_m: 0.02,
@@ -277,7 +290,12 @@ pub fn refine(
         let mut hm = Matrix6::zeros();
         let mut g = Vector6::zeros();
         let (mut nd, mut nc) = (0usize, 0usize);
-        let mut add = |j: Vector6<f64>, res: f64, s: f64, times: f64, hm: &mut Matrix6<f64>| {
+        let add = |j: Vector6<f64>,
+                   res: f64,
+                   s: f64,
+                   times: f64,
+                   hm: &mut Matrix6<f64>,
+                   g: &mut Vector6<f64>| {
             let e = (res / s).abs();
             let wt = times
                 * if e <= params.huber {
@@ -287,7 +305,7 @@ pub fn refine(
                 }
                 / (s * s);
             *hm += j * j.transpose() * wt;
-            g += j * (res * wt);
+            *g += j * (res * wt);
         };
         // (a) depth along the ray, on the grid.
         for v in (0..wh).step_by(stride) {
@@ -313,7 +331,7 @@ pub fn refine(
                         if c.abs() > 0.3 * d.norm() {
                             let rot = lever.cross(&n);
                             let j = Vector6::new(n.x, n.y, n.z, rot.x, rot.y, rot.z) / c;
-                            add(j, res, s, stride_weight, &mut hm);
+                            add(j, res, s, stride_weight, &mut hm, &mut g);
                             nd += 1;
                         }
                     }
@@ -344,7 +362,7 @@ pub fn refine(
         // (the outline is the envelope of the silhouette edges: a disk
         // seen edge-on has its far rim just inside its near one).
         let mut owner = vec![u32::MAX; ww * wh];
-        let mut kept: Vec<(f64, (f64, f64), (f64, f64), Vector3<f64>)> = Vec::new();
+        let mut kept: Vec<(f64, usize, (f64, f64), (f64, f64), Vector3<f64>)> = Vec::new();
         for e in &mesh.edges {
             let outline = match e.faces {
                 [_, NO_FACE] => true,
@@ -395,15 +413,44 @@ pub fn refine(
                 match owner[i] {
                     u32::MAX => {
                         owner[i] = kept.len() as u32;
-                        kept.push((t, q, nu, x));
+                        kept.push((t, i, q, nu, x));
                     }
-                    o if t > kept[o as usize].0 => kept[o as usize] = (t, q, nu, x),
+                    o if t > kept[o as usize].0 => kept[o as usize] = (t, i, q, nu, x),
                     _ => {}
                 }
             }
         }
         let mut length = 0.0;
-        for &(_, q, nu, x) in &kept {
+        // The sensor shows the object up to one pixel inside its edge only
+        // where the surface just inside is neither grazing nor steep (the
+        // bottom of a mug seen from below spans 5 cm of depth in a pixel):
+        // elsewhere it drops more, and that outline is not compared.
+        let jump = params.edge_jump_m * kf;
+        let seen_inside = |i: usize, nu: (f64, f64)| {
+            let (cu, cv) = ((i % ww) as f64, (i / ww) as f64);
+            let (Some(a), Some(b)) = (
+                pixel((cu - nu.0, cv - nu.1)),
+                pixel((cu - 2.0 * nu.0, cv - 2.0 * nu.1)),
+            ) else {
+                return false;
+            };
+            let f = r.face[a];
+            if f == NO_FACE
+                || r.face[b] == NO_FACE
+                || (r.depth[a] - r.depth[i]).abs() > jump
+                || (r.depth[b] - r.depth[a]).abs() > jump
+            {
+                return false;
+            }
+            let [p0, p1, p2] = mesh.mesh.faces[f as usize].map(|k| verts[k as usize].coords);
+            let n = (p1 - p0).cross(&(p2 - p0));
+            let d = ray(a % ww, a / ww);
+            n.dot(&d).abs() >= params.grazing_cos * n.norm() * d.norm()
+        };
+        for &(_, i, q, nu, x) in &kept {
+            if !seen_inside(i, nu) {
+                continue;
+            }
             let Some(m) =
                 find_contour(q, nu, params.search_px.div_ceil(k) as isize, ww, wh, &class)
             else {
@@ -419,7 +466,7 @@ pub fn refine(
             let rot = (x - p).cross(&a);
             let j = Vector6::new(a.x, a.y, a.z, rot.x, rot.y, rot.z);
             // Each edge pixel stands for k image pixels of outline.
-            add(j, off, params.contour_sigma_px, kf, &mut hm);
+            add(j, off, params.contour_sigma_px, kf, &mut hm, &mut g);
             nc += 1;
             length += kf;
         }
