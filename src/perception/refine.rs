@@ -193,6 +193,18 @@ impl RefineMesh {
     }
 }
 
+/// A point of the rendered outline: how far it lies outside the centre of
+/// its edge pixel along `nu` (`t`), that pixel, its window position `q`,
+/// the outward normal `nu` and the point in the camera frame.
+#[derive(Clone, Copy)]
+struct OutlineSample {
+    t: f64,
+    pixel: usize,
+    q: (f64, f64),
+    nu: (f64, f64),
+    x: Vector3<f64>,
+}
+
 #[derive(Clone, Copy, PartialEq)]
 enum Class {
     Object,
@@ -362,7 +374,7 @@ pub fn refine(
         // (the outline is the envelope of the silhouette edges: a disk
         // seen edge-on has its far rim just inside its near one).
         let mut owner = vec![u32::MAX; ww * wh];
-        let mut kept: Vec<(f64, usize, (f64, f64), (f64, f64), Vector3<f64>)> = Vec::new();
+        let mut kept: Vec<OutlineSample> = Vec::new();
         for e in &mesh.edges {
             let outline = match e.faces {
                 [_, NO_FACE] => true,
@@ -378,7 +390,7 @@ pub fn refine(
             let (pa, pb) = (project(&a), project(&b));
             let (du, dv) = (pb.0 - pa.0, pb.1 - pa.1);
             let len = (du * du + dv * dv).sqrt();
-            if !(len > 1e-9) {
+            if len.is_nan() || len <= 1e-9 {
                 continue;
             }
             let samples = len.ceil().max(1.0);
@@ -413,9 +425,23 @@ pub fn refine(
                 match owner[i] {
                     u32::MAX => {
                         owner[i] = kept.len() as u32;
-                        kept.push((t, i, q, nu, x));
+                        kept.push(OutlineSample {
+                            t,
+                            pixel: i,
+                            q,
+                            nu,
+                            x,
+                        });
                     }
-                    o if t > kept[o as usize].0 => kept[o as usize] = (t, i, q, nu, x),
+                    o if t > kept[o as usize].t => {
+                        kept[o as usize] = OutlineSample {
+                            t,
+                            pixel: i,
+                            q,
+                            nu,
+                            x,
+                        }
+                    }
                     _ => {}
                 }
             }
@@ -447,7 +473,10 @@ pub fn refine(
             let d = ray(a % ww, a / ww);
             n.dot(&d).abs() >= params.grazing_cos * n.norm() * d.norm()
         };
-        for &(_, i, q, nu, x) in &kept {
+        for &OutlineSample {
+            pixel: i, q, nu, x, ..
+        } in &kept
+        {
             if !seen_inside(i, nu) {
                 continue;
             }
