@@ -733,17 +733,10 @@ mod pose_replay {
         // silhouette edges' sub-pixel outline, compared where the sensor
         // sees it, it holds (BENCHMARKS.md).
         for mesh in ["ycb_025_mug.stl", DRILL] {
-            let dir = tempfile::tempdir().unwrap();
-            let record = [
-                "--trajectory",
-                "circle:2.6,0,1.45,0.15,4",
-                "--uav-oscillation",
-                "0.05,1",
-                "--duration",
-                "5",
-            ];
-            let runs = replay_runs(dir.path(), mesh, &record, &[vec![]]);
-            assert_bounds(&runs[0], 95);
+            assert_bounds(
+                &default_run_on_5s_sway(mesh, "circle:2.6,0,1.45,0.15,4"),
+                95,
+            );
         }
     }
 
@@ -755,17 +748,23 @@ mod pose_replay {
         // 4.99 / 2.99 with the outline at edge pixels' centres); compared
         // only where the sensor sees the surface just inside the outline,
         // the bounds hold (BENCHMARKS.md).
+        let j = default_run_on_5s_sway("ycb_025_mug.stl", "static:2.6,0,1.60");
+        assert_bounds(&j, 95);
+    }
+
+    /// `pose-replay` with its defaults on a 5 s bag of `mesh` along
+    /// `trajectory` under the 5 cm / 1 Hz sway.
+    fn default_run_on_5s_sway(mesh: &str, trajectory: &str) -> serde_json::Value {
         let dir = tempfile::tempdir().unwrap();
         let record = [
             "--trajectory",
-            "static:2.6,0,1.60",
+            trajectory,
             "--uav-oscillation",
             "0.05,1",
             "--duration",
             "5",
         ];
-        let runs = replay_runs(dir.path(), "ycb_025_mug.stl", &record, &[vec![]]);
-        assert_bounds(&runs[0], 95);
+        replay_runs(dir.path(), mesh, &record, &[vec![]]).remove(0)
     }
 
     #[test]
