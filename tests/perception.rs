@@ -1747,7 +1747,7 @@ mod tracker {
         // frame on its own (no ICP, no filter): the outline (a pixel is
         // 4 mm at 2.5 m; about 75 outline pixels, 330 with depth) and the
         // depths along the rays bring the pose back towards the truth
-        // (measured 2.3 mm RMS across, single frames).
+        // (measured 2.8 mm RMS across, single frames).
         use aerograsp::perception::icp::Held;
         use aerograsp::perception::refine::{refine, RefineMesh, RefineParams};
         let (scene, tracker) = far_mug(TrackerParams::default());
@@ -1842,7 +1842,7 @@ mod tracker {
         // alone is off across the line of sight (the depth error is 26 mm
         // per pixel, as large as the mug's curvature); refined against the
         // rendered mesh, the bounds hold against the scene's truth
-        // (measured 2.8 mm / 1.5 deg, against 10.7 mm / 7.3 deg).
+        // (measured 2.5 mm / 1.7 deg, against 10.7 mm / 7.3 deg).
         let run = |params: TrackerParams| {
             let (scene, mut tracker) = far_mug(params);
             tracker.init(scene.camera_from_object(0.0));
@@ -1882,7 +1882,7 @@ mod tracker {
         // frame's measurement is then the refinement from the filter's
         // prediction alone. It keeps the drill at 2 m under the 5 cm sway
         // within the bounds against the scene's truth (measured
-        // 2.26 mm / 0.92 deg).
+        // 1.66 mm / 0.61 deg).
         let params = TrackerParams {
             min_fitness: 1.1,
             ..TrackerParams::default()
