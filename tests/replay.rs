@@ -725,14 +725,17 @@ mod pose_replay {
     }
 
     #[test]
-    fn the_mug_and_the_drill_moving_at_2_5m_under_sway_meet_the_bounds_in_the_camera_frame() {
+    fn the_mug_drill_and_hammer_moving_at_2_5m_under_sway_meet_the_bounds_in_the_camera_frame() {
         // A 15 cm circle at 0.24 m/s, 2.5 m away, under the 5 cm / 1 Hz
         // sway, on 5 s bags. With the outline taken at edge pixels' centres
         // the mug's tilt towards the camera followed its height in the
         // image and missed the rotation bound (4.63 mm / 2.25 deg); on the
         // silhouette edges' sub-pixel outline, compared where the sensor
-        // sees it, it holds (BENCHMARKS.md).
-        for mesh in ["ycb_025_mug.stl", DRILL] {
+        // sees it, it holds. The hammer, lying across the view, leaves the
+        // ICP under 30 points on some frames: the track coasted off at the
+        // end of the bag (141 of 150 frames tracked, 12.1 mm) until those
+        // frames were refined from the seed (BENCHMARKS.md).
+        for mesh in ["ycb_025_mug.stl", DRILL, "ycb_048_hammer.stl"] {
             assert_bounds(
                 &default_run_on_5s_sway(mesh, "circle:2.6,0,1.45,0.15,4"),
                 95,

@@ -248,10 +248,11 @@ pub enum Measurement {
         /// ICP fitness.
         fitness: f64,
     },
-    /// The ICP failed or fit poorly, and the projective refinement from
-    /// the seed alone gave the measurement the filter took.
+    /// The crop had too few points, or the ICP failed or fit poorly, and
+    /// the projective refinement from the seed alone gave the measurement
+    /// the filter took.
     RefinedFromSeed {
-        /// ICP fitness (0 when it ran out of correspondences).
+        /// ICP fitness (0 when it did not run or ran out of correspondences).
         fitness: f64,
     },
     /// The filter's gate rejected it (or it was not a valid measurement).
@@ -694,30 +695,31 @@ impl Tracker {
                     }
                 }
                 times.icp = t3.elapsed().as_secs_f64() - times.refine;
-                // Far away a small object leaves the ICP a few dozen points,
-                // and it fails on some frames: the refinement needs no
-                // correspondences, so it measures from the seed alone.
-                // Not at the image's edge: there the outline is the
-                // image's, and the seed alone would follow it out.
-                let (w, h) = (
-                    self.camera.width as f64 - 1.0,
-                    self.camera.height as f64 - 1.0,
-                );
-                let inside = b.u_min > 0.0 && b.v_min > 0.0 && b.u_max < w && b.v_max < h;
-                let fitness = match measurement {
-                    _ if !inside => None,
-                    Measurement::RegistrationFailed => Some(0.0),
-                    Measurement::PoorFit { fitness } => Some(fitness),
-                    _ => None,
-                };
-                if let Some(fitness) = fitness {
-                    let r = self.refined(frame, &b, &seed, &mut times);
-                    if let Some((r, cov)) =
-                        r.and_then(|r| r.information.try_inverse().map(|c| (r, c)))
-                    {
-                        measured = Some((r.camera_from_object, with_floors(cov, p)));
-                        measurement = Measurement::RefinedFromSeed { fitness };
-                    }
+            }
+            // Far away a small object leaves the ICP a few dozen points
+            // (a hammer lying across the view at 2.5 m: under the 30 it
+            // needs on some frames), and it fails on some frames: the
+            // refinement needs no correspondences, so it measures from
+            // the seed alone.
+            // Not at the image's edge: there the outline is the
+            // image's, and the seed alone would follow it out.
+            let (w, h) = (
+                self.camera.width as f64 - 1.0,
+                self.camera.height as f64 - 1.0,
+            );
+            let inside = b.u_min > 0.0 && b.v_min > 0.0 && b.u_max < w && b.v_max < h;
+            let fitness = match measurement {
+                _ if !inside => None,
+                Measurement::NoRegion | Measurement::RegistrationFailed => Some(0.0),
+                Measurement::PoorFit { fitness } => Some(fitness),
+                _ => None,
+            };
+            if let Some(fitness) = fitness {
+                let r = self.refined(frame, &b, &seed, &mut times);
+                if let Some((r, cov)) = r.and_then(|r| r.information.try_inverse().map(|c| (r, c)))
+                {
+                    measured = Some((r.camera_from_object, with_floors(cov, p)));
+                    measurement = Measurement::RefinedFromSeed { fitness };
                 }
             }
         }
