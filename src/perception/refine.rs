@@ -57,6 +57,7 @@ use super::icp::{damped, solve_constrained, Held};
 use crate::mesh::Mesh;
 use crate::sim::camera::Intrinsics;
 use crate::sim::render::{render_depth_vertices, NO_FACE};
+use crate::sim::sensor::face_normals_in_camera;
 
 /// Refinement settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -187,11 +188,6 @@ impl RefineMesh {
         }
         RefineMesh { mesh, edges }
     }
-
-    /// The mesh.
-    pub fn mesh(&self) -> &Mesh {
-        &self.mesh
-    }
 }
 
 /// A point of the rendered outline: how far it lies outside the centre of
@@ -255,13 +251,6 @@ pub fn refine(
         cx: (camera.cx - u0 as f64) / kf,
         cy: (camera.cy - v0 as f64) / kf,
     };
-    let ray = |u: usize, v: usize| {
-        Vector3::new(
-            ((u0 + k * u) as f64 - camera.cx) / camera.fx,
-            ((v0 + k * v) as f64 - camera.cy) / camera.fy,
-            1.0,
-        )
-    };
     let measured: Vec<Option<f64>> = (0..wh)
         .flat_map(|v| (0..ww).map(move |u| (v0 + k * v) * w + u0 + k * u))
         .map(|i| depth.metres(i))
@@ -281,6 +270,7 @@ pub fn refine(
         let verts: Vec<Point3<f64>> = mesh.mesh.vertices.iter().map(|p| pose * p).collect();
         let r = render_depth_vertices(&verts, &mesh.mesh.faces, &intr, 0.05, false);
         r.bbox?;
+        let normals = face_normals_in_camera(&verts, &mesh.mesh.faces);
         let stride = (r.covered() as f64 / params.max_depth_pixels.max(1) as f64)
             .sqrt()
             .ceil()
@@ -328,25 +318,23 @@ pub fn refine(
                 if f == NO_FACE {
                     continue;
                 }
+                let Some(zm) = measured[i] else {
+                    continue;
+                };
                 let zr = r.depth[i];
-                let d = ray(u, v);
+                let d = intr.ray(u as f64, v as f64);
                 let x = d * zr;
-                let lever = x - p;
-                if let Some(zm) = measured[i] {
-                    let [a, b, c] = mesh.mesh.faces[f as usize].map(|k| verts[k as usize].coords);
-                    let n = (b - a).cross(&(c - a));
-                    let (s, res) = (sigma(zr), zm - zr);
-                    let nn = n.norm();
-                    if nn > 0.0 && res.abs() <= params.depth_gate * s {
-                        // Facing the camera (both sides are drawn).
-                        let n = if n.dot(&x) > 0.0 { -n / nn } else { n / nn };
-                        let c = n.dot(&d);
-                        if c.abs() > 0.3 * d.norm() {
-                            let rot = lever.cross(&n);
-                            let j = Vector6::new(n.x, n.y, n.z, rot.x, rot.y, rot.z) / c;
-                            add(j, res, s, stride_weight, &mut hm, &mut g);
-                            nd += 1;
-                        }
+                let n = normals[f as usize];
+                let (s, res) = (sigma(zr), zm - zr);
+                if n != Vector3::zeros() && res.abs() <= params.depth_gate * s {
+                    // Facing the camera (both sides are drawn).
+                    let n = if n.dot(&x) > 0.0 { -n } else { n };
+                    let c = n.dot(&d);
+                    if c.abs() > 0.3 * d.norm() {
+                        let rot = (x - p).cross(&n);
+                        let j = Vector6::new(n.x, n.y, n.z, rot.x, rot.y, rot.z) / c;
+                        add(j, res, s, stride_weight, &mut hm, &mut g);
+                        nd += 1;
                     }
                 }
             }
@@ -355,16 +343,9 @@ pub fn refine(
         // (sub-pixel, so the residual moves with the pose rather than in
         // whole pixels), each searched along its normal in the measured
         // silhouette.
-        let project =
-            |x: &Vector3<f64>| (intr.fx * x.x / x.z + intr.cx, intr.fy * x.y / x.z + intr.cy);
-        let facing: Vec<bool> = mesh
-            .mesh
-            .faces
-            .iter()
-            .map(|f| {
-                let [a, b, c] = f.map(|k| verts[k as usize].coords);
-                (b - a).cross(&(c - a)).dot(&a) < 0.0
-            })
+        let project = |x: &Vector3<f64>| intr.project(&Point3::from(*x));
+        let facing: Vec<bool> = (mesh.mesh.faces.iter().zip(&normals))
+            .map(|(f, n)| n.dot(&verts[f[0] as usize].coords) < 0.0)
             .collect();
         let pixel = |q: (f64, f64)| {
             let (u, v) = (q.0.round(), q.1.round());
@@ -388,7 +369,9 @@ pub fn refine(
             if a.z < 0.05 || b.z < 0.05 {
                 continue;
             }
-            let (pa, pb) = (project(&a), project(&b));
+            let (Some(pa), Some(pb)) = (project(&a), project(&b)) else {
+                continue;
+            };
             let (du, dv) = (pb.0 - pa.0, pb.1 - pa.1);
             let len = (du * du + dv * dv).sqrt();
             if len.is_nan() || len <= 1e-9 {
@@ -397,7 +380,9 @@ pub fn refine(
             let samples = len.ceil().max(1.0);
             for j in 0..samples as usize {
                 let x = a + (b - a) * ((j as f64 + 0.5) / samples);
-                let q = project(&x);
+                let Some(q) = project(&x) else {
+                    continue;
+                };
                 let mut nu = (-dv / len, du / len);
                 let side =
                     |s: f64| pixel((q.0 + s * nu.0, q.1 + s * nu.1)).map(|i| r.face[i] != NO_FACE);
@@ -469,10 +454,8 @@ pub fn refine(
             {
                 return false;
             }
-            let [p0, p1, p2] = mesh.mesh.faces[f as usize].map(|k| verts[k as usize].coords);
-            let n = (p1 - p0).cross(&(p2 - p0));
-            let d = ray(a % ww, a / ww);
-            n.dot(&d).abs() >= params.grazing_cos * n.norm() * d.norm()
+            let d = intr.ray((a % ww) as f64, (a / ww) as f64);
+            normals[f as usize].dot(&d).abs() >= params.grazing_cos * d.norm()
         };
         for &OutlineSample {
             pixel: i, q, nu, x, ..

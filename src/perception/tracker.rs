@@ -696,12 +696,11 @@ impl Tracker {
                 }
                 times.icp = t3.elapsed().as_secs_f64() - times.refine;
             }
-            // Far away a small object leaves the ICP a few dozen points
-            // (a hammer lying across the view at 2.5 m: under the 30 it
-            // needs on some frames), and it fails on some frames: the
-            // refinement needs no correspondences, so it measures from
-            // the seed alone.
-            // Not at the image's edge: there the outline is the
+            // Far away a small object leaves a few dozen crop points: on
+            // some frames fewer than the ICP needs (a hammer lying across
+            // the view at 2.5 m), or the ICP fails or fits poorly. The
+            // refinement needs no correspondences, so it measures from the
+            // seed alone. Not at the image's edge: there the outline is the
             // image's, and the seed alone would follow it out.
             let (w, h) = (
                 self.camera.width as f64 - 1.0,
