@@ -6,7 +6,7 @@
 #   benches/detector_compare.sh BIN PYTHON [RUNS_FASTESTDET] [RUNS_YOLO] [ROUNDS]
 set -euo pipefail
 BIN=$1; PY=$2; RF=${3:-300}; RY=${4:-60}
-M=../shared/data/models
+M=datasets/models
 DS=$(mktemp -d); cp $M/fastestdet_test_3.jpg "$DS/"
 for round in $(seq ${5:-2}); do
   for t in 1 2; do

@@ -23,8 +23,7 @@ fn colour(p: &Point3<f64>) -> [f32; 3] {
 }
 
 fn bench(c: &mut Criterion) {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/meshes/ycb_019_pitcher_base.stl");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("datasets/ycb_019_pitcher_base.stl");
     let Ok((mesh, _)) = mesh::load(&path, Units::Metres) else {
         return;
     };

@@ -16,7 +16,7 @@ use nalgebra::{Isometry3, Vector3};
 fn bench(c: &mut Criterion) {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let Ok((m, _)) = mesh::load(
-        &root.join("../shared/data/meshes/ycb_052_extra_large_clamp.stl"),
+        &root.join("datasets/ycb_052_extra_large_clamp.stl"),
         Units::Metres,
     ) else {
         return;

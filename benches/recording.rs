@@ -14,7 +14,7 @@ use nalgebra::Isometry3;
 
 fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/meshes")
+        .join("datasets")
         .join(name)
 }
 

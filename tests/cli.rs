@@ -2,12 +2,12 @@
 //! checked against the peers' counts), the contact CSV, exit code 2 with one
 //! line for every bad input, and no panic anywhere.
 
-use crate::util::{aerograsp, json, root, shared_mesh, stderr};
+use crate::util::{aerograsp, json, root, stderr, ycb_mesh};
 
 #[test]
 fn graspgen_json_reports_the_documented_fields() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = shared_mesh("ycb_019_pitcher_base.stl");
+    let mesh = ycb_mesh("ycb_019_pitcher_base.stl");
     let o = aerograsp(&[
         "graspgen",
         mesh.to_str().unwrap(),
@@ -52,7 +52,7 @@ fn graspgen_json_reports_the_documented_fields() {
 fn exported_contacts_lie_on_their_rays() {
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("hits.csv");
-    let mesh = shared_mesh("ycb_050_medium_clamp.ply");
+    let mesh = ycb_mesh("ycb_050_medium_clamp.ply");
     let o = aerograsp(&[
         "graspgen",
         mesh.to_str().unwrap(),
@@ -132,7 +132,7 @@ fn every_bad_input_exits_2_with_one_line() {
     assert!(stderr(&missing).contains("/nonexistent/x.stl"));
     let bad_res = aerograsp(&[
         "graspgen",
-        shared_mesh("ycb_048_hammer.stl").to_str().unwrap(),
+        ycb_mesh("ycb_048_hammer.stl").to_str().unwrap(),
         "--resolution=-1",
         "--db",
         db.path().to_str().unwrap(),
@@ -146,7 +146,7 @@ fn every_bad_input_exits_2_with_one_line() {
     let not_db = aerograsp(&[
         "db",
         "check",
-        shared_mesh("ycb_048_hammer.stl").to_str().unwrap(),
+        ycb_mesh("ycb_048_hammer.stl").to_str().unwrap(),
     ]);
     assert_eq!(not_db.status.code(), Some(2));
     assert!(stderr(&not_db).contains("not an aerograsp contact database"));
@@ -157,7 +157,7 @@ fn units_flag_and_warnings_reach_the_user() {
     let db = tempfile::tempdir().unwrap();
     let o = aerograsp(&[
         "graspgen",
-        shared_mesh("ycb_048_hammer.stl").to_str().unwrap(),
+        ycb_mesh("ycb_048_hammer.stl").to_str().unwrap(),
         "--units",
         "mm",
         "--resolution",

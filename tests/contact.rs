@@ -7,7 +7,7 @@ use aerograsp::mesh::{self, Mesh, Units};
 use nalgebra::Vector3;
 
 use crate::util::{
-    brute_force_hits, root, shared_mesh, subdivided_cube, torus, u_prism, uv_sphere, YCB,
+    brute_force_hits, root, subdivided_cube, torus, u_prism, uv_sphere, ycb_mesh, YCB,
 };
 
 fn cast(m: &Mesh, resolution: f64, box_kind: BoxKind) -> ContactSet {
@@ -206,7 +206,7 @@ fn eq4_pairs_on_a_u_prism() {
 
 #[test]
 fn eq4_holds_on_every_ray_of_the_extra_large_clamp() {
-    let (m, r) = mesh::load(&shared_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres).unwrap();
+    let (m, r) = mesh::load(&ycb_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres).unwrap();
     assert!(r.watertight);
     let set = cast(&m, 0.002, BoxKind::Aabb);
     assert_alternating(&set, "clamp");
@@ -238,7 +238,7 @@ fn eq4_holds_on_every_ray_of_the_extra_large_clamp() {
 #[test]
 fn rasteriser_agrees_with_brute_force_on_real_meshes() {
     for name in ["ycb_019_pitcher_base.stl", "ycb_050_medium_clamp.ply"] {
-        let (m, _) = mesh::load(&shared_mesh(name), Units::Metres).unwrap();
+        let (m, _) = mesh::load(&ycb_mesh(name), Units::Metres).unwrap();
         for box_kind in [BoxKind::Aabb, BoxKind::Pca] {
             let set = cast(&m, 0.004, box_kind);
             let (mut rays, mut mismatched) = (0, 0);
@@ -275,7 +275,7 @@ fn watertight_real_meshes_have_even_counts_at_1mm() {
         "ycb_052_extra_large_clamp.stl",
         "ycb_050_medium_clamp.ply",
     ] {
-        let (m, r) = mesh::load(&shared_mesh(name), Units::Metres).unwrap();
+        let (m, r) = mesh::load(&ycb_mesh(name), Units::Metres).unwrap();
         for box_kind in [BoxKind::Aabb, BoxKind::Pca] {
             let s = cast(&m, 0.001, box_kind).stats();
             if r.watertight {
@@ -297,7 +297,7 @@ fn hit_counts_match_embree_and_open3d_on_the_same_rays() {
     for name in YCB {
         let stem = name.rsplit_once('.').unwrap().0;
         let peer = &v["meshes"][stem];
-        let (m, r) = mesh::load(&shared_mesh(name), Units::Metres).unwrap();
+        let (m, r) = mesh::load(&ycb_mesh(name), Units::Metres).unwrap();
         let s = cast(&m, res, BoxKind::Aabb).stats();
         for engine in ["embree", "open3d"] {
             let p = &peer[engine];

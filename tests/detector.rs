@@ -18,7 +18,7 @@ use aerograsp::perception::detector::{
 use crate::util::{aerograsp, json, root, stderr};
 
 fn model(name: &str) -> PathBuf {
-    root().join("../shared/data/models").join(name)
+    root().join("datasets/models").join(name)
 }
 
 fn bad(name: &str) -> PathBuf {
@@ -823,7 +823,7 @@ fn detector_cli_bag_runs_on_a_sim_record_bag_and_refuses_bad_inputs() {
     use aerograsp::recording::{topics, Bag};
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("rec.mcap");
-    let mesh = crate::util::shared_mesh("ycb_019_pitcher_base.stl");
+    let mesh = crate::util::ycb_mesh("ycb_019_pitcher_base.stl");
     let o = aerograsp(&[
         "sim-record",
         "--mesh",
@@ -871,8 +871,7 @@ fn detector_cli_bag_runs_on_a_sim_record_bag_and_refuses_bad_inputs() {
 
     // Bad inputs: exit 2, one line naming the file; nothing written.
     let fd = fd.to_str().unwrap();
-    let nav2 = root().join("../shared/data/bags/nav2_turtlebot.mcap");
-    let nav2 = nav2.to_str().unwrap();
+    let rec = rec.to_str().unwrap();
     let bad_out = dir.path().join("never.mcap");
     let bo = bad_out.to_str().unwrap();
     let base = ["detect", "--backend", "tract", "--model", fd];
@@ -884,14 +883,20 @@ fn detector_cli_bag_runs_on_a_sim_record_bag_and_refuses_bad_inputs() {
         "/nonexistent/in.mcap",
     );
     assert_exit2_one_line(
-        &with(&base, &["--bag", nav2, "--out", bo]),
-        "no topic /camera/color/image_raw",
+        &with(
+            &base,
+            &["--bag", rec, "--topic", "/no/such/image", "--out", bo],
+        ),
+        "no topic /no/such/image",
     );
     assert_exit2_one_line(
-        &with(&base, &["--bag", nav2, "--topic", "/odom", "--out", bo]),
-        "nav_msgs/msg/Odometry",
+        &with(
+            &base,
+            &["--bag", rec, "--topic", topics::MOCAP_OBJECT, "--out", bo],
+        ),
+        "geometry_msgs/msg/PoseStamped",
     );
-    assert_exit2_one_line(&with(&base, &["--bag", nav2]), "needs --out");
+    assert_exit2_one_line(&with(&base, &["--bag", rec]), "needs --out");
     assert_exit2_one_line(&with(&base, &[]), "give an IMAGE or --bag");
     assert!(!bad_out.exists());
     let names: Vec<_> = std::fs::read_dir(dir.path())

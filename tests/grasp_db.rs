@@ -6,7 +6,7 @@ use aerograsp::contact::{self, BoxKind, GridParams};
 use aerograsp::grasp_db::{self, DbKey, DbPayload, MeshSummary, HEADER_LEN};
 use sha2::{Digest, Sha256};
 
-use crate::util::{aerograsp, shared_mesh, stderr, u_prism};
+use crate::util::{aerograsp, stderr, u_prism, ycb_mesh};
 
 fn small_db() -> (DbKey, DbPayload, Vec<u8>) {
     let m = u_prism(0.01);
@@ -135,7 +135,7 @@ fn db_file(dir: &std::path::Path) -> std::path::PathBuf {
 #[test]
 fn cache_hit_then_corruption_is_reported_and_regenerated() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = shared_mesh("ycb_052_extra_large_clamp.stl");
+    let mesh = ycb_mesh("ycb_052_extra_large_clamp.stl");
     let args = |extra: &[&str]| {
         let mut a = vec![
             "graspgen",
@@ -193,7 +193,7 @@ fn cache_hit_then_corruption_is_reported_and_regenerated() {
 #[test]
 fn killing_graspgen_never_leaves_a_valid_looking_wrong_file() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = shared_mesh("ycb_019_pitcher_base.stl");
+    let mesh = ycb_mesh("ycb_019_pitcher_base.stl");
     let reference = tempfile::tempdir().unwrap();
     let ok = aerograsp(&[
         "graspgen",

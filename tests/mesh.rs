@@ -4,12 +4,12 @@
 
 use aerograsp::mesh::{self, Mesh, MeshProblem, Units};
 
-use crate::util::{root, shared_mesh, YCB};
+use crate::util::{root, ycb_mesh, YCB};
 
 #[test]
 fn all_six_ycb_meshes_load_and_weld() {
     for name in YCB {
-        let (m, r) = mesh::load(&shared_mesh(name), Units::Metres).expect(name);
+        let (m, r) = mesh::load(&ycb_mesh(name), Units::Metres).expect(name);
         // Every YCB scan has 16,384 triangles in the file.
         assert_eq!(r.file_faces, 16_384, "{name}");
         assert_eq!(r.faces + r.degenerate_faces, 16_384, "{name}");
@@ -40,7 +40,7 @@ fn watertight_meshes_are_closed_and_the_dirty_ones_are_reported() {
         "ycb_052_extra_large_clamp.stl",
         "ycb_048_hammer.stl",
     ] {
-        let (m, r) = mesh::load(&shared_mesh(name), Units::Metres).unwrap();
+        let (m, r) = mesh::load(&ycb_mesh(name), Units::Metres).unwrap();
         assert!(r.watertight, "{name}: {r:?}");
         assert!(r.warnings.is_empty(), "{name}: {:?}", r.warnings);
         // Euler characteristic of a closed surface: V - E + F = 2 - 2g.
@@ -52,12 +52,12 @@ fn watertight_meshes_are_closed_and_the_dirty_ones_are_reported() {
         }
         assert!(r.volume > 0.0, "{name}: outward orientation");
     }
-    let (_, mug) = mesh::load(&shared_mesh("ycb_025_mug.stl"), Units::Metres).unwrap();
+    let (_, mug) = mesh::load(&ycb_mesh("ycb_025_mug.stl"), Units::Metres).unwrap();
     assert!(
         mug.degenerate_faces > 0 && !mug.warnings.is_empty(),
         "{mug:?}"
     );
-    let (_, drill) = mesh::load(&shared_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
+    let (_, drill) = mesh::load(&ycb_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
     assert!(!drill.watertight && drill.degenerate_faces > 0, "{drill:?}");
 }
 
@@ -65,7 +65,7 @@ fn watertight_meshes_are_closed_and_the_dirty_ones_are_reported() {
 fn pitcher_volume_matches_its_extent() {
     // Independent sanity: the pitcher base (0.15 x 0.14 x 0.24 m box) is a
     // hollow-ish jug: its volume must lie between 20 % and 80 % of the box.
-    let (_, r) = mesh::load(&shared_mesh("ycb_019_pitcher_base.stl"), Units::Metres).unwrap();
+    let (_, r) = mesh::load(&ycb_mesh("ycb_019_pitcher_base.stl"), Units::Metres).unwrap();
     let boxv = r.extent[0] * r.extent[1] * r.extent[2];
     assert!(
         r.volume > 0.2 * boxv && r.volume < 0.8 * boxv,
@@ -78,7 +78,7 @@ fn pitcher_volume_matches_its_extent() {
 /// five must load to the same canonical mesh and the same content hash.
 #[test]
 fn every_format_gives_the_same_canonical_mesh() {
-    let (m, _) = mesh::load(&shared_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres).unwrap();
+    let (m, _) = mesh::load(&ycb_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let f32s = |p: &nalgebra::Point3<f64>| [p.x as f32, p.y as f32, p.z as f32];
     // OBJ
@@ -131,7 +131,7 @@ fn every_format_gives_the_same_canonical_mesh() {
     }
     std::fs::write(dir.path().join("a.ply"), ascii).unwrap();
     std::fs::write(dir.path().join("b.ply"), bin).unwrap();
-    let reference = mesh::load(&shared_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres)
+    let reference = mesh::load(&ycb_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres)
         .unwrap()
         .0;
     for f in ["m.obj", "a.stl", "a.ply", "b.ply"] {
@@ -144,7 +144,7 @@ fn every_format_gives_the_same_canonical_mesh() {
 #[test]
 fn millimetre_files_convert_and_wrong_units_warn() {
     let dir = tempfile::tempdir().unwrap();
-    let (m, _) = mesh::load(&shared_mesh("ycb_048_hammer.stl"), Units::Metres).unwrap();
+    let (m, _) = mesh::load(&ycb_mesh("ycb_048_hammer.stl"), Units::Metres).unwrap();
     let mut obj = String::new();
     for v in &m.vertices {
         obj += &format!("v {} {} {}\n", v.x * 1000.0, v.y * 1000.0, v.z * 1000.0);
@@ -165,7 +165,7 @@ fn millimetre_files_convert_and_wrong_units_warn() {
         "{:?}",
         as_m.warnings
     );
-    let (_, as_mm) = mesh::load(&shared_mesh("ycb_048_hammer.stl"), Units::Millimetres).unwrap();
+    let (_, as_mm) = mesh::load(&ycb_mesh("ycb_048_hammer.stl"), Units::Millimetres).unwrap();
     assert!(
         as_mm.warnings.iter().any(|w| w.contains("--units m")),
         "{:?}",

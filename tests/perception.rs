@@ -19,7 +19,7 @@ use aerograsp::perception::icp::{pose_error, register, Held, IcpError, IcpParams
 use aerograsp::perception::model::{sample_surface, visible_indices, visible_part, SplitMix64};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-use crate::util::{aerograsp, json, shared_mesh, stderr, subdivided_cube};
+use crate::util::{aerograsp, json, stderr, subdivided_cube, ycb_mesh};
 
 // ---------------------------------------------------------------- helpers
 
@@ -634,7 +634,7 @@ fn icp_input_errors_are_typed() {
 fn closest_point_grid_answers_within_a_voxel_of_the_true_nearest() {
     use aerograsp::perception::nn_grid::ClosestPointGrid;
     // Samples of a real mesh; random queries in the band; brute force truth.
-    let (mesh, _) = mesh::load(&shared_mesh("ycb_025_mug.stl"), Units::Metres).unwrap();
+    let (mesh, _) = mesh::load(&ycb_mesh("ycb_025_mug.stl"), Units::Metres).unwrap();
     let model = sample_surface(&mesh, 5000, 3, |_| [1.0; 3]).unwrap();
     let pts = &model.cloud.points;
     let (voxel, band) = (0.002, 0.01);
@@ -893,7 +893,7 @@ fn ycb_trials(
     params: &IcpParams,
     use_grid: bool,
 ) -> (usize, usize, Vec<Trial>) {
-    let (mesh, _) = mesh::load(&shared_mesh(name), Units::Metres).unwrap();
+    let (mesh, _) = mesh::load(&ycb_mesh(name), Units::Metres).unwrap();
     let model = sample_surface(&mesh, 20000, 1, ycb_colour).unwrap();
     let mut ok = 0;
     let mut rows = Vec::new();
@@ -1411,7 +1411,7 @@ fn tracking_loop_follows_a_moving_ycb_object() {
     // its inverted result and covariance update the filter. The position
     // error against the truth must stay well under the paper's 2 cm RMSE
     // (measured: 0.25 mm, 30 of 30 updates accepted; asserted: < 5 mm).
-    let (mesh, _) = mesh::load(&shared_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
+    let (mesh, _) = mesh::load(&ycb_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
     let model = sample_surface(&mesh, 20000, 1, ycb_colour).unwrap();
     let scene0 = make_scene(&mesh, 4000, 0.002, 0.2, 500, false);
     let start = scene0.camera_from_object;
@@ -1491,10 +1491,10 @@ mod tracker {
     use aerograsp::sim::Scene;
     use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
-    use crate::util::shared_mesh;
+    use crate::util::ycb_mesh;
 
     fn drill_scene(radius: f64) -> (Scene, Tracker) {
-        let (m, rep) = mesh::load(&shared_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
+        let (m, rep) = mesh::load(&ycb_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
         let object = ObjectTrajectory::Circle {
             center: Point3::new(1.1, 0.0, 1.45),
             radius,
@@ -1709,7 +1709,7 @@ mod tracker {
         assert!(matches!(e, TrackerError::MixedReference), "{e}");
     }
 
-    /// A still object (`mesh`, a shared file) `distance` metres in front of
+    /// A still object (`mesh`, a file in datasets/) `distance` metres in front of
     /// the hover camera, swaying `sway` metres at 1 Hz, noise seed `seed`,
     /// and a tracker of its mesh with `params`.
     fn still_object(
@@ -1719,7 +1719,7 @@ mod tracker {
         seed: u64,
         params: TrackerParams,
     ) -> (Scene, Tracker) {
-        let (m, rep) = mesh::load(&shared_mesh(mesh), Units::Metres).unwrap();
+        let (m, rep) = mesh::load(&ycb_mesh(mesh), Units::Metres).unwrap();
         let probe = Scene::new(m.clone(), ObjectTrajectory::Static(Isometry3::identity()));
         let at = probe.world_from_camera(0.0) * Point3::new(0.0, 0.0, distance);
         let mut scene = Scene::new(
@@ -2035,7 +2035,7 @@ fn ekf_hold_rate_zeroes_the_held_component_and_only_it() {
 /// wall: the pull turns the estimate away from the truth it started at.
 #[test]
 fn ray_scaled_correspondences_stay_at_the_truth_where_euclidean_ones_drift() {
-    let (mesh, _) = mesh::load(&shared_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
+    let (mesh, _) = mesh::load(&ycb_mesh("ycb_035_power_drill.stl"), Units::Metres).unwrap();
     let model = sample_surface(&mesh, 4000, 1, |_| [0.5, 0.5, 0.5]).unwrap();
     let dense = sample_surface(&mesh, 40000, 2, |_| [0.5, 0.5, 0.5]).unwrap();
     let cam = camera();

@@ -7,7 +7,7 @@ use aerograsp::kinematics::model_file;
 use aerograsp::mesh::{self, Mesh, Units};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
-use crate::util::{aerograsp, json, root, shared_mesh, stderr};
+use crate::util::{aerograsp, json, root, stderr, ycb_mesh};
 
 const CLAMP_POSE_6DOF: &str = "0.25,0,-0.25,0,0,0,1";
 const PITCHER_POSE_6DOF: &str = "0.309,0,-0.228,-0.3278286,0.9251469,0.1037491,0.1608344";
@@ -121,7 +121,7 @@ fn rank_and_recheck(
     let mesh_path = if mesh_name.starts_with('/') {
         std::path::PathBuf::from(mesh_name)
     } else {
-        shared_mesh(mesh_name)
+        ycb_mesh(mesh_name)
     };
     let o = aerograsp(&[
         "rank",
@@ -249,7 +249,7 @@ fn clamp_4dof_grasps_recheck() {
 #[test]
 fn out_of_reach_is_exit_1_and_bad_input_is_exit_2() {
     let dir = tempfile::tempdir().unwrap();
-    let clamp = shared_mesh("ycb_052_extra_large_clamp.stl");
+    let clamp = ycb_mesh("ycb_052_extra_large_clamp.stl");
     let d = dir.path().to_str().unwrap();
     let far = aerograsp(&[
         "rank",
@@ -266,7 +266,7 @@ fn out_of_reach_is_exit_1_and_bad_input_is_exit_2() {
         stderr(&far)
     );
     // a database of another mesh
-    let hammer = shared_mesh("ycb_048_hammer.stl");
+    let hammer = ycb_mesh("ycb_048_hammer.stl");
     let g = json(&aerograsp(&[
         "graspgen",
         hammer.to_str().unwrap(),

@@ -7,7 +7,6 @@
 //! Python that has them.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 
 use aerograsp::recording::cdr::{CdrReader, CdrWriter};
 use aerograsp::recording::msgs::*;
@@ -15,10 +14,6 @@ use aerograsp::recording::{Bag, BagWriter, RecordingProblem, WriteOptions};
 use serde_json::Value;
 
 use crate::util::root;
-
-fn nav2_bag() -> PathBuf {
-    root().join("../shared/data/bags/nav2_turtlebot.mcap")
-}
 
 fn reference() -> Value {
     let text = std::fs::read_to_string(root().join("tests/ref/nav2_bag_dump.json")).unwrap();
@@ -64,7 +59,11 @@ fn check_pose(p: &Pose, r: &Value, what: &str) {
 
 #[test]
 fn nav2_bag_topics_and_counts_match_the_python_reader() {
-    let bag = Bag::open(&nav2_bag()).unwrap();
+    let Some(nav2) = crate::util::nav2_bag("nav2_bag_topics_and_counts_match_the_python_reader")
+    else {
+        return;
+    };
+    let bag = Bag::open(&nav2).unwrap();
     assert_eq!(bag.warning(), None);
     assert_eq!(bag.profile(), "ros2");
     let r = reference();
@@ -93,7 +92,11 @@ fn nav2_bag_topics_and_counts_match_the_python_reader() {
 
 #[test]
 fn nav2_bag_amcl_pose_decodes_as_python_decodes_it() {
-    let bag = Bag::open(&nav2_bag()).unwrap();
+    let Some(nav2) = crate::util::nav2_bag("nav2_bag_amcl_pose_decodes_as_python_decodes_it")
+    else {
+        return;
+    };
+    let bag = Bag::open(&nav2).unwrap();
     let r = reference();
     let ours: Vec<_> = bag
         .read::<PoseWithCovarianceStamped>("/amcl_pose")
@@ -115,7 +118,10 @@ fn nav2_bag_amcl_pose_decodes_as_python_decodes_it() {
 
 #[test]
 fn nav2_bag_odom_decodes_as_python_decodes_it() {
-    let bag = Bag::open(&nav2_bag()).unwrap();
+    let Some(nav2) = crate::util::nav2_bag("nav2_bag_odom_decodes_as_python_decodes_it") else {
+        return;
+    };
+    let bag = Bag::open(&nav2).unwrap();
     let r = reference();
     let ours: Vec<_> = bag
         .read::<Odometry>("/odom")
@@ -160,7 +166,10 @@ fn nav2_bag_odom_decodes_as_python_decodes_it() {
 
 #[test]
 fn nav2_bag_tf_decodes_as_python_decodes_it() {
-    let bag = Bag::open(&nav2_bag()).unwrap();
+    let Some(nav2) = crate::util::nav2_bag("nav2_bag_tf_decodes_as_python_decodes_it") else {
+        return;
+    };
+    let bag = Bag::open(&nav2).unwrap();
     let r = reference();
     for topic in ["/tf", "/tf_static"] {
         let ours: Vec<_> = bag
@@ -191,7 +200,12 @@ fn nav2_bag_tf_decodes_as_python_decodes_it() {
 
 #[test]
 fn nav2_bag_every_message_decodes_and_wrong_types_are_refused() {
-    let bag = Bag::open(&nav2_bag()).unwrap();
+    let Some(nav2) =
+        crate::util::nav2_bag("nav2_bag_every_message_decodes_and_wrong_types_are_refused")
+    else {
+        return;
+    };
+    let bag = Bag::open(&nav2).unwrap();
     for t in bag.topics() {
         assert_eq!(bag.check_topic(&t.topic).unwrap(), t.count, "{}", t.topic);
     }
@@ -265,7 +279,10 @@ fn schema_text_is_in_the_rosbag2_layout() {
         .map(|b| b.lines().next().unwrap().strip_prefix("MSG: ").unwrap())
         .collect();
     // Every type the real bag's TFMessage schema lists, each once.
-    let bag = Bag::open(&nav2_bag()).unwrap();
+    let Some(nav2) = crate::util::nav2_bag("schema_text_is_in_the_rosbag2_layout") else {
+        return;
+    };
+    let bag = Bag::open(&nav2).unwrap();
     let real = bag.schema_text("/tf").unwrap();
     let mut real_names: Vec<&str> = real
         .lines()

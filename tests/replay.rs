@@ -9,7 +9,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use crate::util::{aerograsp, json, root, stderr};
 
 fn traj(name: &str) -> std::path::PathBuf {
-    root().join("../shared/data/trajectories").join(name)
+    root().join("datasets/trajectories").join(name)
 }
 
 #[test]
@@ -179,7 +179,7 @@ mod pose_replay {
     use nalgebra::Isometry3;
     use std::path::{Path, PathBuf};
 
-    use crate::util::{aerograsp, json, shared_mesh, stderr};
+    use crate::util::{aerograsp, json, stderr, ycb_mesh};
 
     const DRILL: &str = "ycb_035_power_drill.stl";
 
@@ -192,7 +192,7 @@ mod pose_replay {
         let o = aerograsp(&[
             "sim-record",
             "--mesh",
-            shared_mesh(DRILL).to_str().unwrap(),
+            ycb_mesh(DRILL).to_str().unwrap(),
             "--trajectory",
             trajectory,
             "--duration",
@@ -252,7 +252,7 @@ mod pose_replay {
             "pose-replay",
             bag_path.to_str().unwrap(),
             "--mesh",
-            shared_mesh(DRILL).to_str().unwrap(),
+            ycb_mesh(DRILL).to_str().unwrap(),
             "--tum",
             tum_dir.to_str().unwrap(),
             "--out",
@@ -343,7 +343,7 @@ mod pose_replay {
         let dir = tempfile::tempdir().unwrap();
         let bag_path = record(dir.path(), "0.1");
         let b = bag_path.to_str().unwrap();
-        let m = shared_mesh(DRILL);
+        let m = ycb_mesh(DRILL);
         let m = m.to_str().unwrap();
         let cases: Vec<(Vec<&str>, &str)> = vec![
             (
@@ -396,7 +396,7 @@ mod pose_replay {
             "pose-replay",
             bag.to_str().unwrap(),
             "--mesh",
-            shared_mesh(DRILL).to_str().unwrap(),
+            ycb_mesh(DRILL).to_str().unwrap(),
             "--json",
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
@@ -433,7 +433,7 @@ mod pose_replay {
             "pose-replay",
             cut.to_str().unwrap(),
             "--mesh",
-            shared_mesh(DRILL).to_str().unwrap(),
+            ycb_mesh(DRILL).to_str().unwrap(),
             "--json",
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
@@ -449,7 +449,7 @@ mod pose_replay {
         let o = aerograsp(&[
             "sim-record",
             "--mesh",
-            shared_mesh(DRILL).to_str().unwrap(),
+            ycb_mesh(DRILL).to_str().unwrap(),
             "--trajectory",
             "circle:1.1,0,1.45,0.15,4",
             "--uav-oscillation",
@@ -489,7 +489,7 @@ mod pose_replay {
         assert_eq!(gaps + ks[0] + (89 - ks[ks.len() - 1]), dropped);
         // Filtered in the camera frame, and in the world (--ego-motion).
         for ego in [None, Some("--ego-motion")] {
-            let mesh = shared_mesh(DRILL);
+            let mesh = ycb_mesh(DRILL);
             let mut args = vec![
                 "pose-replay",
                 out.to_str().unwrap(),
@@ -515,8 +515,8 @@ mod pose_replay {
     fn replay_with_the_fastestdet_detector_runs_and_counts_its_fallbacks() {
         let dir = tempfile::tempdir().unwrap();
         let bag = record(dir.path(), "0.5");
-        let model = crate::util::root().join("../shared/data/models/FastestDet.onnx");
-        let mesh = shared_mesh(DRILL);
+        let model = crate::util::root().join("datasets/models/FastestDet.onnx");
+        let mesh = ycb_mesh(DRILL);
         let run = |extra: &[&str]| {
             let mut args = vec![
                 "pose-replay",
@@ -560,7 +560,7 @@ mod pose_replay {
                 "pose-replay",
                 bag.to_str().unwrap(),
                 "--mesh",
-                shared_mesh(DRILL).to_str().unwrap(),
+                ycb_mesh(DRILL).to_str().unwrap(),
                 "--model",
                 model.to_str().unwrap(),
                 "--class",
@@ -598,7 +598,7 @@ mod pose_replay {
         record: &[&str],
         runs: &[Vec<&str>],
     ) -> Vec<serde_json::Value> {
-        let mesh = shared_mesh(mesh);
+        let mesh = ycb_mesh(mesh);
         let bag = dir.join("bag.mcap");
         let mut args = vec!["sim-record", "--mesh", mesh.to_str().unwrap()];
         args.extend(record);
@@ -879,7 +879,7 @@ mod pose_replay {
                     "pose-replay",
                     bag.to_str().unwrap(),
                     "--mesh",
-                    shared_mesh(DRILL).to_str().unwrap(),
+                    ycb_mesh(DRILL).to_str().unwrap(),
                     flag,
                     v,
                 ]);

@@ -17,9 +17,7 @@ use aerograsp::sim::sensor::{depth_image_mm, face_normals_in_camera, DepthNoise}
 use aerograsp::sim::Scene;
 use nalgebra::{Isometry3, Point3, Vector3};
 
-use crate::util::{
-    aerograsp, brute_force_hits, json, mesh_of, root, shared_mesh, stderr, uv_sphere,
-};
+use crate::util::{aerograsp, brute_force_hits, json, mesh_of, root, stderr, uv_sphere, ycb_mesh};
 
 /// A square of half-size `h` in the plane through `center` with normal
 /// `normal`, split into 2 n^2 triangles, in the camera frame.
@@ -143,7 +141,7 @@ fn depth_of_a_sphere_equals_the_closed_form() {
 #[test]
 fn depth_of_a_real_mesh_matches_the_brute_force_caster() {
     let k = d435();
-    let (m, _) = mesh::load(&shared_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres).unwrap();
+    let (m, _) = mesh::load(&ycb_mesh("ycb_052_extra_large_clamp.stl"), Units::Metres).unwrap();
     let camera_from_object =
         Isometry3::new(Vector3::new(0.02, 0.01, 0.6), Vector3::new(0.4, -0.7, 0.2));
     let r = render_depth(&m, &camera_from_object, &k, 0.01);
@@ -349,8 +347,8 @@ fn tum_files_with_nan_or_unsorted_stamps_are_refused() {
     assert!(tum::parse("# only\n").is_err());
     // The real TUM ground truth parses, and a sim trajectory from it starts
     // at the anchor and moves with the file.
-    let real = tum::read(&root().join("../shared/data/trajectories/freiburg1_xyz-groundtruth.txt"))
-        .unwrap();
+    let real =
+        tum::read(&root().join("datasets/trajectories/freiburg1_xyz-groundtruth.txt")).unwrap();
     assert_eq!(real.len(), 3000);
     let anchor = Isometry3::translation(1.1, 0.0, 1.45);
     let tr = ObjectTrajectory::from_tum(&real, &anchor);
@@ -591,7 +589,9 @@ fn sim_record_10s_at_30hz_reads_back_with_every_topic() {
 
 #[test]
 fn bag_info_reports_the_real_bag() {
-    let bag = root().join("../shared/data/bags/nav2_turtlebot.mcap");
+    let Some(bag) = crate::util::nav2_bag("bag_info_reports_the_real_bag") else {
+        return;
+    };
     let o = aerograsp(&["bag", "info", bag.to_str().unwrap(), "--decode", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
@@ -619,7 +619,7 @@ fn bag_info_reports_the_real_bag() {
 }
 
 fn mesh_path() -> std::path::PathBuf {
-    shared_mesh("ycb_048_hammer.stl")
+    ycb_mesh("ycb_048_hammer.stl")
 }
 
 #[test]
@@ -673,7 +673,7 @@ fn yolo_boxes(path: &Path, w: f64, h: f64) -> Vec<(usize, [f64; 4])> {
 fn sim_dataset(meshes: &[&str], count: &str, seed: &str, out: &Path, extra: &[&str]) {
     let paths: Vec<String> = meshes
         .iter()
-        .map(|m| shared_mesh(m).to_str().unwrap().to_string())
+        .map(|m| ycb_mesh(m).to_str().unwrap().to_string())
         .collect();
     let mut args = vec!["sim-dataset", "--mesh"];
     args.extend(paths.iter().map(String::as_str));
@@ -705,7 +705,7 @@ fn sim_dataset_labels_are_the_object_pixels_box_and_load_with_our_loader() {
     assert_eq!(names, ["ycb_019_pitcher_base", "ycb_048_hammer"]);
     let loaded: Vec<Mesh> = meshes
         .iter()
-        .map(|m| mesh::load(&shared_mesh(m), Units::Metres).unwrap().0)
+        .map(|m| mesh::load(&ycb_mesh(m), Units::Metres).unwrap().0)
         .collect();
     let poses = std::fs::read_to_string(dir.join("poses.csv")).unwrap();
     let poses: Vec<Vec<String>> = poses
@@ -811,7 +811,7 @@ fn sim_dataset_labels_are_the_object_pixels_box_and_load_with_our_loader() {
         }
     }
     // detect-bench runs on it.
-    let fd = root().join("../shared/data/models/FastestDet.onnx");
+    let fd = root().join("datasets/models/FastestDet.onnx");
     let o = aerograsp(&[
         "detect-bench",
         "--model",
@@ -899,7 +899,7 @@ fn sim_dataset_is_deterministic_from_its_seed_and_refuses_bad_input() {
         assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
         assert!(e.contains(needle), "{args:?}: {e}");
     };
-    let hammer = shared_mesh("ycb_048_hammer.stl");
+    let hammer = ycb_mesh("ycb_048_hammer.stl");
     let hammer = hammer.to_str().unwrap();
     let fresh = tmp.path().join("fresh");
     let fresh = fresh.to_str().unwrap();

@@ -1,6 +1,7 @@
 //! The one integration-test binary. Each module holds the tests of one room
 //! of the library (or of the CLI); shared helpers live in `util`.
-//! Fixture paths come from `CARGO_MANIFEST_DIR`; real data from `../shared/data`.
+//! Fixture paths come from `CARGO_MANIFEST_DIR`; real data from `datasets/`
+//! (the GPL-3.0 nav2 bag from outside the repository, see `util::nav2_bag`).
 
 mod cli;
 mod collision;

@@ -11,8 +11,28 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-pub fn shared_mesh(name: &str) -> PathBuf {
-    root().join("../shared/data/meshes").join(name)
+/// A YCB mesh copied into `datasets/` (CC BY 4.0, attribution there).
+pub fn ycb_mesh(name: &str) -> PathBuf {
+    root().join("datasets").join(name)
+}
+
+/// The real ROS 2 bag `nav2_turtlebot.mcap` (evo's test data, GPL-3.0), which
+/// is not copied into the repository: `AEROGRASP_NAV2_BAG`, or
+/// `../shared/data/bags/` beside the clone. When it is absent the test that
+/// asked (`who`) prints one line naming what it skipped and gets `None`.
+pub fn nav2_bag(who: &str) -> Option<PathBuf> {
+    let path = std::env::var_os("AEROGRASP_NAV2_BAG")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("../shared/data/bags/nav2_turtlebot.mcap"));
+    if path.is_file() {
+        Some(path)
+    } else {
+        eprintln!(
+            "skipped: {who}: needs nav2_turtlebot.mcap (GPL-3.0, not in the repository) at {} or AEROGRASP_NAV2_BAG",
+            path.display()
+        );
+        None
+    }
 }
 
 pub const YCB: [&str; 6] = [
@@ -230,7 +250,7 @@ pub fn clamp_6dof() -> (
     use aerograsp::kinematics::{model_file, platform::DualArm};
     use aerograsp::planner::{Gripper, Planner, PlannerOptions};
     let (m, report) = aerograsp::mesh::load(
-        &shared_mesh("ycb_052_extra_large_clamp.stl"),
+        &ycb_mesh("ycb_052_extra_large_clamp.stl"),
         aerograsp::mesh::Units::Metres,
     )
     .unwrap();
