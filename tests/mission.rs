@@ -419,26 +419,47 @@ fn scen_path(name: &str) -> String {
         .to_string()
 }
 
-#[test]
-fn fly_cli_monte_carlo_200_runs_succeeds_at_least_95_percent() {
+/// `fly --runs RUNS` on the moving clamp: the Monte Carlo report, checked
+/// for the paper's >= 95 % success and no safety event.
+fn monte_carlo(runs: u64, min_rate: f64) -> serde_json::Value {
     let db = tempfile::tempdir().unwrap();
     let o = fly_cli(&[
         "--scenario",
         &scen_path("clamp_moving.toml"),
         "--runs",
-        "200",
+        &runs.to_string(),
         "--db-dir",
         db.path().to_str().unwrap(),
         "--json",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
-    assert_eq!(j["runs"], 200);
+    assert_eq!(j["runs"], runs);
     let rate = j["success_rate"].as_f64().unwrap();
-    assert!(rate >= 0.95, "success {rate}: {}", j["failures"]);
+    assert!(rate >= min_rate, "success {rate}: {}", j["failures"]);
     assert_eq!(j["safety_events"], 0);
     assert!(j["time_to_grasp_s"]["p95"].as_f64().unwrap() > 0.0);
     assert!(j["sim_over_wall"].as_f64().unwrap() > 0.0);
+    j
+}
+
+/// The smoke test of the campaign below: 12 seeded runs, of which at most
+/// one may fail (the campaign's 95 %, rounded for 12).
+#[test]
+fn fly_cli_monte_carlo_12_runs_succeeds_in_11() {
+    monte_carlo(12, 11.0 / 12.0);
+}
+
+/// The figure of BENCHMARKS.md (about 90 s on 2 cores):
+/// `cargo test --release -- --ignored fly_cli_monte_carlo_200`.
+#[test]
+#[ignore = "long campaign: cargo test --release -- --ignored"]
+fn fly_cli_monte_carlo_200_runs_succeeds_at_least_95_percent() {
+    let j = monte_carlo(200, 0.95);
+    eprintln!(
+        "fly --runs 200 clamp_moving: success {} time to grasp mean {} p95 {} s",
+        j["success_rate"], j["time_to_grasp_s"]["mean"], j["time_to_grasp_s"]["p95"]
+    );
 }
 
 #[test]
