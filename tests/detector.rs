@@ -30,7 +30,7 @@ fn backends() -> Vec<BackendKind> {
     let mut v = vec![BackendKind::Tract];
     match std::env::var_os("ORT_DYLIB_PATH") {
         Some(_) => v.push(BackendKind::Ort),
-        None => eprintln!("note: ORT_DYLIB_PATH not set: ort backend tests skipped"),
+        None => crate::util::skip("note: ORT_DYLIB_PATH not set: ort backend tests skipped"),
     }
     v
 }
@@ -783,7 +783,7 @@ fn detector_cli_bag_writes_detection2d_arrays_equal_to_detect_on_each_image() {
 
     // The Python readers decode the same file.
     let Some(py) = std::env::var_os("AEROGRASP_PY") else {
-        eprintln!("note: AEROGRASP_PY not set; skipping the Python reader check");
+        crate::util::skip("note: AEROGRASP_PY not set; skipping the Python reader check");
         return;
     };
     let o = std::process::Command::new(py)

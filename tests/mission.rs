@@ -550,7 +550,7 @@ fn fly_cli_writes_a_foxglove_log_and_the_joint_plot() {
             joints.len()
         );
     } else {
-        eprintln!("note: AEROGRASP_PY not set; skipping the Python reader check");
+        crate::util::skip("note: AEROGRASP_PY not set; skipping the Python reader check");
     }
 }
 

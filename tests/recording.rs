@@ -573,7 +573,7 @@ fn foreign_and_wrongly_encoded_files_are_clear_errors() {
 #[test]
 fn written_bag_opens_in_the_python_readers() {
     let Some(py) = std::env::var_os("AEROGRASP_PY") else {
-        eprintln!("note: AEROGRASP_PY not set; skipping the Python round trip");
+        crate::util::skip("note: AEROGRASP_PY not set; skipping the Python round trip");
         return;
     };
     let dir = tempfile::tempdir().unwrap();

@@ -583,7 +583,7 @@ fn sim_record_10s_at_30hz_reads_back_with_every_topic() {
         let p = &j["topics"][topics::MOCAP_OBJECT]["first"]["pose"]["position"];
         assert!((p["x"].as_f64().unwrap() - x).abs() < 0.002);
     } else {
-        eprintln!("note: AEROGRASP_PY not set; skipping the Python reader check");
+        crate::util::skip("note: AEROGRASP_PY not set; skipping the Python reader check");
     }
 }
 

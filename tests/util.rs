@@ -16,6 +16,14 @@ pub fn ycb_mesh(name: &str) -> PathBuf {
     root().join("datasets").join(name)
 }
 
+/// One line on the real stderr saying what a test skipped: written past
+/// libtest's capture (which hides `eprintln!` of passing tests), so the
+/// line shows in a plain `cargo test` run.
+pub fn skip(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
+
 /// The real ROS 2 bag `nav2_turtlebot.mcap` (evo's test data, GPL-3.0), which
 /// is not copied into the repository: `AEROGRASP_NAV2_BAG`, or
 /// `../shared/data/bags/` beside the clone. When it is absent the test that
@@ -27,10 +35,10 @@ pub fn nav2_bag(who: &str) -> Option<PathBuf> {
     if path.is_file() {
         Some(path)
     } else {
-        eprintln!(
+        skip(&format!(
             "skipped: {who}: needs nav2_turtlebot.mcap (GPL-3.0, not in the repository) at {} or AEROGRASP_NAV2_BAG",
             path.display()
-        );
+        ));
         None
     }
 }
