@@ -126,6 +126,22 @@ pub enum ContactError {
 /// Most grid lines (all three axes) one generation may use.
 pub const MAX_LINES: u64 = 100_000_000;
 
+/// Bytes a generation holds per hit at its peak: the contact (48), the
+/// per-band sort (2 x 24), and the encoded database with its file bytes.
+pub const BYTES_PER_HIT: u64 = 150;
+
+/// The hits a grid of spacing `resolution` (m) is expected to find on
+/// `mesh`: each face's area projected on the three grid planes, over the
+/// area of one grid cell (exact in expectation for the axis-aligned box,
+/// within a few percent for the PCA box). With [`BYTES_PER_HIT`] it sizes
+/// a generation before it starts.
+pub fn expected_hits(mesh: &Mesh, resolution: f64) -> f64 {
+    let projected: f64 = (0..mesh.faces.len())
+        .map(|f| mesh.face_cross(f).abs().sum() / 2.0)
+        .sum();
+    projected / (resolution * resolution)
+}
+
 /// One intersection of a grid line with the mesh.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Contact {
@@ -329,6 +345,126 @@ impl ContactSet {
             }
         }
         out
+    }
+
+    /// Checks that the set is one [`generate`] could have made for `mesh`:
+    /// three axes in order, `offsets` of `nu * nv + 1` entries from 0,
+    /// monotone, ending at the number of hits; every hit on a face of
+    /// `mesh`, with that face's normal, on its grid line, on the face's
+    /// plane, sorted along the line, with the entry flag the normal gives.
+    /// A database whose CRC was recomputed over a changed payload fails
+    /// here instead of planning on wrong contacts. The error names the
+    /// first thing wrong.
+    pub fn validate(&self, mesh: &Mesh) -> Result<(), String> {
+        // Geometry tolerance (m): far above the rounding of a hit (1e-16 m),
+        // far below any change that moves a grasp.
+        const TOL: f64 = 1e-6;
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let grid_ok = self.resolution.is_finite()
+            && self.resolution > 0.0
+            && finite(&self.mesh_from_box_rotation)
+            && finite(&self.mesh_from_box_translation)
+            && finite(&self.box_min)
+            && finite(&self.box_max)
+            && self.margin.is_finite();
+        if !grid_ok {
+            return Err("grid parameters are not finite".into());
+        }
+        if self.lines.len() != 3 {
+            return Err(format!("{} axes of lines, expected 3", self.lines.len()));
+        }
+        let nverts = mesh.vertices.len();
+        if let Some(f) = mesh
+            .faces
+            .iter()
+            .position(|f| f.iter().any(|&v| v as usize >= nverts))
+        {
+            return Err(format!(
+                "face {f} names a vertex beyond the {nverts} vertices"
+            ));
+        }
+        if !mesh.vertices.iter().all(|v| finite(v.coords.as_slice())) {
+            return Err("a vertex is not finite".into());
+        }
+        let rot = self.mesh_from_box_rotation();
+        let origin = Vector3::from(self.mesh_from_box_translation);
+        let normals: Vec<[f32; 3]> = (0..mesh.faces.len())
+            .map(|f| {
+                let n = mesh.face_normal(f);
+                [n.x as f32, n.y as f32, n.z as f32]
+            })
+            .collect();
+        for (k, l) in self.lines.iter().enumerate() {
+            if l.axis as usize != k || !l.u0.is_finite() || !l.v0.is_finite() {
+                return Err(format!("axis {k}: bad line header"));
+            }
+            let n = (l.nu as usize)
+                .checked_mul(l.nv as usize)
+                .and_then(|n| n.checked_add(1));
+            if n != Some(l.offsets.len()) {
+                return Err(format!(
+                    "axis {k}: {} offsets for a {}x{} grid",
+                    l.offsets.len(),
+                    l.nu,
+                    l.nv
+                ));
+            }
+            let (ua, va) = l.uv_axes();
+            let nv = l.nv as usize;
+            for (line, w) in l.offsets.windows(2).enumerate() {
+                let (a, b) = (w[0] as usize, w[1] as usize);
+                if a > b || b > self.hits.len() {
+                    return Err(format!(
+                        "axis {k} line {line}: offsets {a}..{b} out of order"
+                    ));
+                }
+                let u = l.u0 + (line / nv) as f64 * self.resolution;
+                let v = l.v0 + (line % nv) as f64 * self.resolution;
+                let mut along = f64::NEG_INFINITY;
+                for (i, h) in self.hits[a..b].iter().enumerate() {
+                    let what = || format!("axis {k} line {line} hit {i}");
+                    let f = h.face as usize;
+                    if f >= mesh.faces.len() {
+                        return Err(format!("{}: face {f} of {}", what(), mesh.faces.len()));
+                    }
+                    if h.normal != normals[f] {
+                        return Err(format!("{}: normal is not face {f}'s", what()));
+                    }
+                    let pm = Vector3::from(h.point);
+                    if !finite(&h.point) {
+                        return Err(format!("{}: point is not finite", what()));
+                    }
+                    let pb = rot.transpose() * (pm - origin);
+                    if (pb[ua] - u).abs() > TOL || (pb[va] - v).abs() > TOL {
+                        return Err(format!("{}: point is off its grid line", what()));
+                    }
+                    if pb[k] < along - TOL {
+                        return Err(format!("{}: hits are not sorted along the line", what()));
+                    }
+                    along = along.max(pb[k]);
+                    let nm = mesh.face_normal(f);
+                    let v0 = mesh.vertices[mesh.faces[f][0] as usize].coords;
+                    if nm.dot(&(pm - v0)).abs() > TOL {
+                        return Err(format!("{}: point is off face {f}", what()));
+                    }
+                    let n_along = (rot.transpose() * nm)[k];
+                    if n_along.abs() > TOL && (n_along < 0.0) != h.enters_forward {
+                        return Err(format!("{}: entry flag disagrees with face {f}", what()));
+                    }
+                }
+            }
+        }
+        if self.lines[0].offsets.first() != Some(&0)
+            || self.lines[2].offsets.last().map(|&o| o as usize) != Some(self.hits.len())
+            || self.lines[0].offsets.last() != self.lines[1].offsets.first()
+            || self.lines[1].offsets.last() != self.lines[2].offsets.first()
+        {
+            return Err(format!(
+                "line offsets do not cover the {} hits",
+                self.hits.len()
+            ));
+        }
+        Ok(())
     }
 
     /// Ray, hit, fold and pair counts.

@@ -156,6 +156,10 @@ pub enum DbProblem {
     /// The payload does not decode.
     #[error("corrupt payload: {0}")]
     Decode(String),
+    /// The payload decodes but its contacts are not the mesh's (a changed
+    /// payload under a recomputed checksum).
+    #[error("corrupt contacts: {0}; regenerate it with graspgen")]
+    BadContacts(String),
     /// The stored mesh does not hash to the header's mesh hash.
     #[error("corrupt: the stored mesh does not match the header's mesh hash; regenerate it with graspgen")]
     MeshHashMismatch,
@@ -257,9 +261,14 @@ pub fn decode(bytes: &[u8]) -> Result<(DbKey, DbPayload), DbProblem> {
             "header and payload disagree on the grid".into(),
         ));
     }
-    if payload.mesh().content_hash() != key.mesh_hash {
+    let mesh = payload.mesh();
+    if mesh.content_hash() != key.mesh_hash {
         return Err(DbProblem::MeshHashMismatch);
     }
+    payload
+        .contacts
+        .validate(&mesh)
+        .map_err(DbProblem::BadContacts)?;
     Ok((key, payload))
 }
 
@@ -368,6 +377,44 @@ pub enum GenerateError {
     Db(#[from] DbError),
 }
 
+/// A temporary file of [`write_atomic`] lives for one write (seconds); one
+/// older than this was left by a killed writer.
+pub const ORPHAN_AGE: std::time::Duration = std::time::Duration::from_secs(600);
+
+/// Removes the temporary files that killed writers of `path` left beside
+/// it (`.<name>.*.tmp`, older than [`ORPHAN_AGE`]); a live writer's
+/// younger file is left alone. Best effort: nothing here is an error.
+pub fn remove_orphans(path: &Path) {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
+        return;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let prefix = format!(".{}.", name.to_string_lossy());
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let n = e.file_name();
+        let n = n.to_string_lossy();
+        if !(n.starts_with(&prefix) && n.ends_with(".tmp")) {
+            continue;
+        }
+        let old = e
+            .metadata()
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|m| m.elapsed().ok())
+            .is_some_and(|age| age > ORPHAN_AGE);
+        if old {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// The `graspgen` policy: load the cached database of this mesh and these
 /// parameters from `dir` when it is valid, otherwise cast the rays and write
 /// it atomically. A file that fails verification or belongs to another key
@@ -385,6 +432,7 @@ pub fn load_or_generate(
         params: *params,
     };
     let path = dir.join(cache_file_name(stem, &key));
+    remove_orphans(&path);
     let mut replaced = None;
     if path.exists() {
         match read(&path) {
