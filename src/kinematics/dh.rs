@@ -255,6 +255,12 @@ pub fn derive_standard_dh(chain: &Chain) -> Result<DhModel, KinematicsError> {
         });
     }
     let n = chain.dof();
+    if n == 0 {
+        return Err(KinematicsError::Model {
+            origin: chain.name.clone(),
+            problem: "DH derivation needs at least one revolute joint; every joint is fixed".into(),
+        });
+    }
     let q0 = vec![0.0; n];
     let mut f = super::chain::Frames::default();
     chain.fk_into(&q0, &mut f);

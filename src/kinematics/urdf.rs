@@ -16,19 +16,96 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use super::chain::{Chain, JointKind, Link};
 use super::KinematicsError;
 
+/// The deepest element nesting a URDF may have: a robot, its links and
+/// joints, their visuals and geometry are 5 deep. The XML reader recurses
+/// per level, so a deeper file is refused before it overflows the stack.
+pub const MAX_XML_DEPTH: usize = 64;
+
+/// Checks the XML outline before it is parsed: the root element is
+/// `<robot>` and no element nests deeper than [`MAX_XML_DEPTH`].
+fn xml_outline(text: &str) -> Result<(), String> {
+    let b = text.as_bytes();
+    let (mut depth, mut root): (usize, Option<&str>) = (0, None);
+    let mut i = 0;
+    while let Some(off) = b[i..].iter().position(|&c| c == b'<') {
+        let start = i + off;
+        let rest = &text[start..];
+        // Comments, CDATA, declarations and processing instructions.
+        let skip_to = |end: &str| rest.find(end).map(|e| start + e + end.len());
+        let next = if rest.starts_with("<!--") {
+            skip_to("-->")
+        } else if rest.starts_with("<![CDATA[") {
+            skip_to("]]>")
+        } else if rest.starts_with("<?") {
+            skip_to("?>")
+        } else if rest.starts_with("<!") {
+            skip_to(">")
+        } else {
+            let close = rest.find('>').map(|e| start + e);
+            if let Some(close) = close {
+                let tag = &text[start + 1..close];
+                if tag.starts_with('/') {
+                    depth = depth.saturating_sub(1);
+                } else {
+                    if root.is_none() {
+                        let name = tag
+                            .split(|c: char| c.is_whitespace() || c == '/')
+                            .next()
+                            .unwrap_or("");
+                        if name != "robot" {
+                            return Err(format!("the root element is <{name}>, expected <robot>"));
+                        }
+                        root = Some(name);
+                    }
+                    if !tag.ends_with('/') {
+                        depth += 1;
+                        if depth > MAX_XML_DEPTH {
+                            return Err(format!(
+                                "elements nest deeper than {MAX_XML_DEPTH} levels"
+                            ));
+                        }
+                    }
+                }
+            }
+            close.map(|c| c + 1)
+        };
+        match next {
+            Some(n) if n > start => i = n,
+            // An unclosed construct: the XML reader reports it.
+            _ => break,
+        }
+    }
+    if root.is_none() {
+        return Err("no <robot> element".into());
+    }
+    Ok(())
+}
+
 /// Parse URDF text into a chain; `origin` names the file in errors.
 pub fn chain_from_urdf_str(text: &str, origin: &str) -> Result<Chain, KinematicsError> {
     let bad = |problem: String| KinematicsError::Model {
         origin: origin.to_string(),
         problem,
     };
+    xml_outline(text).map_err(bad)?;
     let robot = urdf_rs::read_from_string(text).map_err(|e| {
         bad(format!(
             "not a valid URDF: {}",
             e.to_string().replace('\n', " ")
         ))
     })?;
-    let link_names: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
+    let mut link_names: HashSet<&str> = HashSet::new();
+    for l in &robot.links {
+        if !link_names.insert(l.name.as_str()) {
+            return Err(bad(format!("two links are named {:?}", l.name)));
+        }
+    }
+    let mut joint_names: HashSet<&str> = HashSet::new();
+    for j in &robot.joints {
+        if !joint_names.insert(j.name.as_str()) {
+            return Err(bad(format!("two joints are named {:?}", j.name)));
+        }
+    }
     let mut child_of: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
     let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
     for j in &robot.joints {

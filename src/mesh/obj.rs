@@ -13,6 +13,21 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshProblem> {
             msg: "OBJ file is not text".into(),
         });
     }
+    // tobj drops an 'f' line of 1 or 2 vertices as a point or a line; the
+    // OBJ format gives a face at least 3, so such a line is an error here.
+    let text = String::from_utf8_lossy(bytes);
+    for (i, line) in text.lines().enumerate() {
+        let mut tok = line.split_whitespace();
+        if tok.next() == Some("f") {
+            let n = tok.count();
+            if n < 3 {
+                return Err(MeshProblem::Parse {
+                    line: Some(i + 1),
+                    msg: format!("an 'f' line has {n} vertices; a face needs at least 3"),
+                });
+            }
+        }
+    }
     let opts = tobj::LoadOptions {
         single_index: false,
         triangulate: true,

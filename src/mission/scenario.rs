@@ -35,6 +35,14 @@ pub enum ScenarioError {
     },
 }
 
+/// A 3-vector that must be given as exactly 3 numbers (serde's array
+/// reader alone would take the first 3 of a longer list).
+fn three<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+    let v = Vec::<f64>::deserialize(d)?;
+    <[f64; 3]>::try_from(v.as_slice())
+        .map_err(|_| serde::de::Error::custom(format!("expected 3 numbers, got {}", v.len())))
+}
+
 /// The whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -70,6 +78,7 @@ pub struct ObjectSpec {
     /// Mass (kg).
     pub mass_kg: f64,
     /// World position at t = 0 (m).
+    #[serde(deserialize_with = "three")]
     pub position: [f64; 3],
     /// Heading about world z at t = 0 (deg).
     pub yaw_deg: f64,
@@ -79,6 +88,7 @@ pub struct ObjectSpec {
     /// Uniform random offset of the start heading per seed (deg).
     pub yaw_jitter_deg: f64,
     /// World velocity while moving (m/s).
+    #[serde(deserialize_with = "three")]
     pub velocity: [f64; 3],
     /// Turn rate about world z while moving (deg/s).
     pub yaw_rate_deg_s: f64,
@@ -93,6 +103,7 @@ pub struct ObjectSpec {
 #[serde(deny_unknown_fields, default)]
 pub struct UavSpec {
     /// Where the body starts and lands (world, m).
+    #[serde(deserialize_with = "three")]
     pub home: [f64; 3],
     /// Take-off height above home (m).
     pub takeoff_height_m: f64,
@@ -114,6 +125,7 @@ pub struct UavSpec {
     pub pose_sigma_m: f64,
     /// Where the object sits in the body frame when the UAV observes it
     /// from the initial waypoint (m).
+    #[serde(deserialize_with = "three")]
     pub observe_offset: [f64; 3],
 }
 
@@ -129,6 +141,7 @@ pub struct ArmsSpec {
     /// (the emergency stop is exempt: it freezes the joints at once).
     pub max_joint_accel: f64,
     /// Where the UAV holds the object in its body frame while grasping (m).
+    #[serde(deserialize_with = "three")]
     pub grasp_position: [f64; 3],
     /// The object's heading in the body frame while grasping (deg): the UAV
     /// turns to it before the approach.
@@ -337,74 +350,135 @@ impl Scenario {
             value,
             why: why.into(),
         };
-        let finite3 = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
-        let positive: [(&str, f64); 12] = [
-            ("object.mass_kg", self.object.mass_kg),
-            ("uav.takeoff_height_m", self.uav.takeoff_height_m),
-            ("uav.max_speed", self.uav.max_speed),
-            ("uav.max_accel", self.uav.max_accel),
-            ("uav.gust_tau_s", self.uav.gust_tau_s),
-            ("arms.max_joint_speed", self.arms.max_joint_speed),
-            ("arms.max_joint_accel", self.arms.max_joint_accel),
-            ("gripper.force_n", self.gripper.force_n),
-            ("gripper.close_time_s", self.gripper.close_time_s),
-            ("camera.rate_hz", self.camera.rate_hz),
-            ("mission.control_hz", self.mission.control_hz),
-            ("mission.timeout_s", self.mission.timeout_s),
+        // Every number has a range that a real flight could have: a value
+        // outside it is refused here, with its key, instead of flying a
+        // simulation that never ends (1e300 Hz) or never moves (1e-6 m/s).
+        // (key, value, low, high); a low of 0 is exclusive for `positive`.
+        let positive: [(&str, f64, f64); 12] = [
+            ("object.mass_kg", self.object.mass_kg, 100.0),
+            ("uav.takeoff_height_m", self.uav.takeoff_height_m, 100.0),
+            ("uav.gust_tau_s", self.uav.gust_tau_s, 100.0),
+            ("arms.max_joint_speed", self.arms.max_joint_speed, 100.0),
+            ("arms.max_joint_accel", self.arms.max_joint_accel, 1e4),
+            ("gripper.force_n", self.gripper.force_n, 1000.0),
+            ("gripper.close_time_s", self.gripper.close_time_s, 60.0),
+            ("mission.timeout_s", self.mission.timeout_s, 3600.0),
+            ("camera.min_range_m", self.camera.min_range_m, 100.0),
+            ("camera.max_range_m", self.camera.max_range_m, 100.0),
+            ("mission.check_hz", self.mission.check_hz, 1000.0),
+            ("mission.resolution_m", self.mission.resolution_m, 0.1),
         ];
-        for (k, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(bad(k, v.to_string(), "must be a positive number"));
+        for (k, v, hi) in positive {
+            if !(v.is_finite() && v > 0.0 && v <= hi) {
+                return Err(bad(
+                    k,
+                    v.to_string(),
+                    &format!("must be a positive number up to {hi}"),
+                ));
             }
         }
-        let non_negative: [(&str, f64); 9] = [
-            ("object.position_jitter_m", self.object.position_jitter_m),
-            ("object.yaw_jitter_deg", self.object.yaw_jitter_deg),
-            ("object.motion_start_s", self.object.motion_start_s),
-            ("object.motion_duration_s", self.object.motion_duration_s),
-            ("uav.oscillation_m", self.uav.oscillation_m),
-            ("uav.oscillation_hz", self.uav.oscillation_hz),
-            ("uav.gust_accel", self.uav.gust_accel),
-            ("uav.pose_sigma_m", self.uav.pose_sigma_m),
-            ("vision.position_sigma_m", self.vision.position_sigma_m),
-        ];
-        for (k, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(bad(k, v.to_string(), "must be a number >= 0"));
-            }
-        }
-        for (k, v) in [
-            ("vision.drop_rate", self.vision.drop_rate),
-            ("vision.outlier_rate", self.vision.outlier_rate),
-        ] {
-            if !(0.0..1.0).contains(&v) {
-                return Err(bad(k, v.to_string(), "must be in [0, 1)"));
-            }
-        }
-        for (k, v) in [
-            ("object.position", &self.object.position),
-            ("object.velocity", &self.object.velocity),
-            ("uav.home", &self.uav.home),
-            ("uav.observe_offset", &self.uav.observe_offset),
-            ("arms.grasp_position", &self.arms.grasp_position),
-        ] {
-            if !finite3(v) {
-                return Err(bad(k, format!("{v:?}"), "must be 3 finite numbers"));
-            }
-        }
-        for (k, v) in [
-            ("object.yaw_deg", self.object.yaw_deg),
-            ("object.yaw_rate_deg_s", self.object.yaw_rate_deg_s),
-            ("arms.grasp_yaw_deg", self.arms.grasp_yaw_deg),
-            ("camera.pitch_deg", self.camera.pitch_deg),
+        let ranged: [(&str, f64, f64, f64); 23] = [
+            ("uav.max_speed", self.uav.max_speed, 0.05, 20.0),
+            ("uav.max_accel", self.uav.max_accel, 0.1, 50.0),
+            ("camera.rate_hz", self.camera.rate_hz, 1.0, 120.0),
+            ("mission.control_hz", self.mission.control_hz, 10.0, 1000.0),
+            (
+                "object.position_jitter_m",
+                self.object.position_jitter_m,
+                0.0,
+                10.0,
+            ),
+            (
+                "object.yaw_jitter_deg",
+                self.object.yaw_jitter_deg,
+                0.0,
+                180.0,
+            ),
+            (
+                "object.motion_start_s",
+                self.object.motion_start_s,
+                0.0,
+                1e9,
+            ),
+            (
+                "object.motion_duration_s",
+                self.object.motion_duration_s,
+                0.0,
+                1e9,
+            ),
+            ("object.yaw_deg", self.object.yaw_deg, -360.0, 360.0),
+            (
+                "object.yaw_rate_deg_s",
+                self.object.yaw_rate_deg_s,
+                -360.0,
+                360.0,
+            ),
+            ("uav.oscillation_m", self.uav.oscillation_m, 0.0, 1.0),
+            ("uav.oscillation_hz", self.uav.oscillation_hz, 0.0, 20.0),
+            ("uav.gust_accel", self.uav.gust_accel, 0.0, 20.0),
+            ("uav.pose_sigma_m", self.uav.pose_sigma_m, 0.0, 1.0),
+            ("arms.grasp_yaw_deg", self.arms.grasp_yaw_deg, -360.0, 360.0),
+            ("camera.pitch_deg", self.camera.pitch_deg, -90.0, 90.0),
+            (
+                "vision.position_sigma_m",
+                self.vision.position_sigma_m,
+                0.0,
+                1.0,
+            ),
             (
                 "vision.position_sigma_per_m",
                 self.vision.position_sigma_per_m,
+                0.0,
+                1.0,
             ),
-            ("vision.rotation_sigma_deg", self.vision.rotation_sigma_deg),
+            (
+                "vision.rotation_sigma_deg",
+                self.vision.rotation_sigma_deg,
+                0.0,
+                180.0,
+            ),
+            ("vision.drop_rate", self.vision.drop_rate, 0.0, 0.999),
+            ("vision.outlier_rate", self.vision.outlier_rate, 0.0, 0.999),
+            (
+                "mission.switch_dwell_s",
+                self.mission.switch_dwell_s,
+                0.0,
+                3600.0,
+            ),
+            (
+                "mission.estop_at_s",
+                self.mission.estop_at_s.unwrap_or(0.0),
+                0.0,
+                3600.0,
+            ),
+        ];
+        for (k, v, lo, hi) in ranged {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(bad(k, v.to_string(), &format!("must be in [{lo}, {hi}]")));
+            }
+        }
+        for (k, v, hi) in [
+            ("object.position", &self.object.position, 1000.0),
+            ("object.velocity", &self.object.velocity, 20.0),
+            ("uav.home", &self.uav.home, 1000.0),
+            ("uav.observe_offset", &self.uav.observe_offset, 10.0),
+            ("arms.grasp_position", &self.arms.grasp_position, 10.0),
         ] {
-            if !v.is_finite() {
-                return Err(bad(k, v.to_string(), "must be a finite number"));
+            if !v.iter().all(|x| x.is_finite() && x.abs() <= hi) {
+                return Err(bad(
+                    k,
+                    format!("{v:?}"),
+                    &format!("must be 3 finite numbers within +-{hi}"),
+                ));
+            }
+        }
+        for (k, v, hi) in [
+            ("mission.top", self.mission.top, 1000),
+            ("mission.switch_after", self.mission.switch_after, 10_000),
+            ("mission.grasp_attempts", self.mission.grasp_attempts, 1000),
+        ] {
+            if v == 0 || v > hi {
+                return Err(bad(k, v.to_string(), &format!("must be 1 to {hi}")));
             }
         }
         if !(self.camera.min_range_m > 0.0 && self.camera.max_range_m > self.camera.min_range_m) {
@@ -428,38 +502,12 @@ impl Scenario {
                 "must be \"m\" or \"mm\"",
             ));
         }
-        if self.mission.top == 0 || self.mission.switch_after == 0 {
-            return Err(bad(
-                "mission.top / mission.switch_after",
-                format!("{} / {}", self.mission.top, self.mission.switch_after),
-                "must be at least 1",
-            ));
-        }
-        if self.mission.grasp_attempts == 0 {
-            return Err(bad(
-                "mission.grasp_attempts",
-                "0".into(),
-                "must be at least 1",
-            ));
-        }
-        if !(self.mission.check_hz > 0.0 && self.mission.check_hz <= self.mission.control_hz) {
+        if self.mission.check_hz > self.mission.control_hz {
             return Err(bad(
                 "mission.check_hz",
                 self.mission.check_hz.to_string(),
                 "must be in (0, mission.control_hz]",
             ));
-        }
-        if !(self.mission.resolution_m > 0.0 && self.mission.resolution_m < 0.1) {
-            return Err(bad(
-                "mission.resolution_m",
-                self.mission.resolution_m.to_string(),
-                "must be in (0, 0.1) m",
-            ));
-        }
-        if let Some(t) = self.mission.estop_at_s {
-            if !(t.is_finite() && t >= 0.0) {
-                return Err(bad("mission.estop_at_s", t.to_string(), "must be >= 0"));
-            }
         }
         Ok(())
     }

@@ -235,9 +235,14 @@ impl CameraInfo {
         }
     }
 
-    fn check(&self) -> Result<(), CloudError> {
+    /// Refuses a camera no pixel can be projected through: zero width or
+    /// height, a focal length that is not finite and positive, a principal
+    /// point or distortion coefficient that is not finite.
+    pub fn check(&self) -> Result<(), CloudError> {
         let ok = |v: f64| v.is_finite();
-        let fine = self.fx > 0.0
+        let fine = self.width > 0
+            && self.height > 0
+            && self.fx > 0.0
             && self.fy > 0.0
             && ok(self.fx)
             && ok(self.fy)
@@ -246,8 +251,8 @@ impl CameraInfo {
             && self.distortion.iter().all(|d| d.is_finite());
         if !fine {
             return Err(CloudError::BadCamera(format!(
-                "fx {} fy {} cx {} cy {} D {:?}",
-                self.fx, self.fy, self.cx, self.cy, self.distortion
+                "{}x{} fx {} fy {} cx {} cy {} D {:?}",
+                self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.distortion
             )));
         }
         Ok(())

@@ -186,6 +186,23 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PointCloud, PlyProblem> {
         _ => 1.0,
     });
     let n = hd.vertices;
+    // Guard against absurd header counts before allocating: a binary vertex
+    // takes its stride, an ASCII one at least a digit and a separator per
+    // property.
+    let stride: usize = hd.props.iter().map(|(_, t)| t.size()).sum();
+    let min_vertex = if hd.binary {
+        stride
+    } else {
+        2 * hd.props.len()
+    }
+    .max(1);
+    let body_len = bytes.len().saturating_sub(hd.data_start);
+    if n.saturating_mul(min_vertex) > body_len {
+        return Err(PlyProblem::Truncated {
+            expected: n,
+            got: body_len / min_vertex,
+        });
+    }
     let mut points = Vec::with_capacity(n);
     let mut normals = has_n.then(|| Vec::with_capacity(n));
     let mut colors = has_c.then(|| Vec::with_capacity(n));
@@ -204,7 +221,6 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PointCloud, PlyProblem> {
     };
     let data = &bytes[hd.data_start..];
     if hd.binary {
-        let stride: usize = hd.props.iter().map(|(_, t)| t.size()).sum();
         let body = data.get(hd.skip_bytes..).unwrap_or(&[]);
         let got = body.len() / stride.max(1);
         if got < n {

@@ -23,6 +23,12 @@ use crate::collision::Capsule;
 /// The built-in gripper, `models/gripper_strong.json`.
 pub const STRONG_GRIPPER_JSON: &str = include_str!("../../models/gripper_strong.json");
 
+/// The largest length (m) a gripper file may give: no hand of a small
+/// aerial arm comes near it, and it keeps the collision queries finite.
+pub const MAX_LENGTH_M: f64 = 2.0;
+/// The most roll angles a gripper file may ask to sample (one per degree).
+pub const MAX_ROLL_SAMPLES: usize = 360;
+
 /// A parallel-jaw gripper (lengths in metres).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -85,7 +91,8 @@ impl Gripper {
         Gripper::from_json_str(STRONG_GRIPPER_JSON, "built-in strong gripper")
     }
 
-    /// Parse and validate a gripper description.
+    /// Parse and validate a gripper description: lengths in (0, 2] m,
+    /// friction, torsion and distances in [0, 2], `roll_samples` 1 to 360.
     pub fn from_json_str(text: &str, origin: &str) -> Result<Gripper, GripperError> {
         let err = |msg: String| GripperError::Parse {
             origin: origin.to_string(),
@@ -101,8 +108,10 @@ impl Gripper {
             ("palm_radius", g.palm_radius),
         ];
         for (name, v) in lengths {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(err(format!("{name} must be a positive length, got {v}")));
+            if !(v.is_finite() && v > 0.0 && v <= MAX_LENGTH_M) {
+                return Err(err(format!(
+                    "{name} must be a positive length up to {MAX_LENGTH_M} m, got {v}"
+                )));
             }
         }
         for (name, v) in [
@@ -112,15 +121,20 @@ impl Gripper {
             ("mu", g.mu),
             ("torsion", g.torsion),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(err(format!("{name} must be >= 0, got {v}")));
+            if !(v.is_finite() && (0.0..=MAX_LENGTH_M).contains(&v)) {
+                return Err(err(format!(
+                    "{name} must be in [0, {MAX_LENGTH_M}], got {v}"
+                )));
             }
         }
         if g.min_opening >= g.max_opening {
             return Err(err("min_opening must be below max_opening".into()));
         }
-        if g.roll_samples == 0 {
-            return Err(err("roll_samples must be at least 1".into()));
+        if g.roll_samples == 0 || g.roll_samples > MAX_ROLL_SAMPLES {
+            return Err(err(format!(
+                "roll_samples must be 1 to {MAX_ROLL_SAMPLES}, got {}",
+                g.roll_samples
+            )));
         }
         Ok(g)
     }

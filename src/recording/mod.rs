@@ -474,6 +474,17 @@ impl Bag {
             )
         };
         let body = &buf[body_start..body_end];
+        // The compression string's length is read from the file: check it
+        // against the body before the mcap crate allocates that much.
+        // Layout: start, end, uncompressed size (u64 x 3), uncompressed CRC
+        // (u32), compression (u32 length + bytes), compressed size (u64).
+        let clen = body
+            .get(28..32)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+            .ok_or_else(|| bad(mcap::McapError::UnexpectedEoc))?;
+        if clen.saturating_add(40) > body.len() {
+            return Err(bad(mcap::McapError::UnexpectedEoc));
+        }
         let rec = mcap::read::parse_record(mcap::records::op::CHUNK, body).map_err(bad)?;
         let mcap::records::Record::Chunk { header, data } = rec else {
             return Err(bad(mcap::McapError::BadIndex));
@@ -482,6 +493,18 @@ impl Bag {
             // Records lie in the file as they are: index them in place.
             let records_start = body_start + 40 + header.compression.len();
             let records_end = records_start + header.compressed_size as usize;
+            // zstd and lz4 chunks are checked by the crate; an uncompressed
+            // chunk's CRC (0 = not written) is checked here.
+            if header.uncompressed_crc != 0 {
+                let calculated =
+                    crc32fast::hash(buf.get(records_start..records_end).unwrap_or(&[]));
+                if calculated != header.uncompressed_crc {
+                    return Err(bad(mcap::McapError::BadChunkCrc {
+                        saved: header.uncompressed_crc,
+                        calculated,
+                    }));
+                }
+            }
             return match self.scan(buf, records_start, records_end, true)? {
                 ScanEnd::Complete => Ok(()),
                 _ => Err(bad(mcap::McapError::UnexpectedEoc)),

@@ -597,6 +597,14 @@ pub enum ImageError {
         /// Encodings accepted.
         expected: &'static str,
     },
+    /// An image with no pixel: zero width or zero height.
+    #[error("image of {width}x{height} has no pixel")]
+    Empty {
+        /// Columns.
+        width: u32,
+        /// Rows.
+        height: u32,
+    },
     /// `data`, `step`, `width` and `height` disagree.
     #[error(
         "image of {width}x{height}, step {step} has {len} data bytes (needs rows of {row} bytes)"
@@ -647,6 +655,12 @@ impl Image {
     }
 
     fn rows(&self, bytes_per_pixel: usize) -> Result<(), ImageError> {
+        if self.width == 0 || self.height == 0 {
+            return Err(ImageError::Empty {
+                width: self.width,
+                height: self.height,
+            });
+        }
         let row = self.width as usize * bytes_per_pixel;
         if (self.step as usize) < row || self.data.len() < self.step as usize * self.height as usize
         {

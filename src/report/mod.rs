@@ -123,7 +123,11 @@ pub fn umeyama_se3(x: &[Vector3<f64>], y: &[Vector3<f64>]) -> Option<Isometry3<f
         cov += (b - my) * (a - mx).transpose();
     }
     cov /= n;
-    let svd = cov.svd(true, true);
+    if !cov.iter().all(|c| c.is_finite()) {
+        return None;
+    }
+    // Bounded: a 3x3 SVD converges in a few sweeps; 200 is a stop, not a tune.
+    let svd = cov.try_svd(true, true, f64::EPSILON, 200)?;
     let (u, v_t) = (svd.u?, svd.v_t?);
     // Rank below 2: the rotation is not determined.
     let mut sv: Vec<f64> = svd.singular_values.iter().copied().collect();
@@ -135,8 +139,13 @@ pub fn umeyama_se3(x: &[Vector3<f64>], y: &[Vector3<f64>]) -> Option<Isometry3<f
     if u.determinant() * v_t.determinant() < 0.0 {
         s[(2, 2)] = -1.0;
     }
-    let r = u * s * v_t;
-    let rot = UnitQuaternion::from_matrix(&r);
+    // u and v_t are orthonormal, so r is a rotation: no iterative
+    // re-orthonormalisation (whose loop has no bound on bad input).
+    let r = nalgebra::Rotation3::from_matrix_unchecked(u * s * v_t);
+    let rot = UnitQuaternion::from_rotation_matrix(&r);
+    if !rot.coords.iter().all(|c| c.is_finite()) {
+        return None;
+    }
     let t = my - rot * mx;
     Some(Isometry3::from_parts(Translation3::from(t), rot))
 }
@@ -159,6 +168,18 @@ pub enum ApeError {
         /// The association window (s).
         max_diff: f64,
     },
+    /// A position too far out for the error statistics to stay finite.
+    #[error("{which} pose {index} (t = {stamp}): a coordinate of {norm:e} m is beyond the {MAX_POSITION_M:e} m an APE accepts")]
+    OutOfRange {
+        /// "reference" or "estimate".
+        which: &'static str,
+        /// Index of the pose in its list.
+        index: usize,
+        /// Its stamp (s).
+        stamp: f64,
+        /// Its largest coordinate, in absolute value (m).
+        norm: f64,
+    },
     /// Alignment needs at least 3 non-collinear matched positions.
     #[error("cannot align: {matched} matched poses, need at least 3 not on one line")]
     Degenerate {
@@ -166,6 +187,11 @@ pub enum ApeError {
         matched: usize,
     },
 }
+
+/// The largest position (m) [`ape`] accepts: 1e9 m is wider than any
+/// trajectory (UTM northings are below 1e7 m), and keeps every squared
+/// error finite.
+pub const MAX_POSITION_M: f64 = 1e9;
 
 /// Absolute pose error of an estimate against a reference.
 #[derive(Debug, Clone, PartialEq)]
@@ -191,6 +217,20 @@ pub fn ape(
     align: Align,
     max_diff: f64,
 ) -> Result<Ape, ApeError> {
+    for (which, list) in [("reference", reference), ("estimate", estimate)] {
+        for (index, p) in list.iter().enumerate() {
+            // The largest coordinate: a norm would overflow to inf first.
+            let norm = p.pose.translation.vector.amax();
+            if norm.is_nan() || norm > MAX_POSITION_M {
+                return Err(ApeError::OutOfRange {
+                    which,
+                    index,
+                    stamp: p.t,
+                    norm,
+                });
+            }
+        }
+    }
     let pairs = associate(reference, estimate, max_diff);
     if pairs.is_empty() {
         return Err(ApeError::NoMatches { max_diff });

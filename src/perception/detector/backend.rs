@@ -140,6 +140,37 @@ pub fn ort_library(explicit: Option<&Path>) -> Option<PathBuf> {
         .or_else(|| std::env::var_os("ORT_DYLIB_PATH").map(PathBuf::from))
 }
 
+/// Refuses a file that cannot be ONNX Runtime's shared library before it
+/// reaches the loader: an ELF, Mach-O or PE file that names `OrtGetApiBase`.
+fn looks_like_onnxruntime(lib: &Path) -> Result<(), DetectorError> {
+    let bytes = std::fs::read(lib)
+        .map_err(|e| DetectorError::OrtLibrary(format!("{}: cannot read: {e}", lib.display())))?;
+    let magic = bytes.get(..4).unwrap_or(&[]);
+    let binary = magic == b"\x7fELF"
+        || magic.starts_with(b"MZ")
+        || [
+            [0xcf, 0xfa, 0xed, 0xfe],
+            [0xce, 0xfa, 0xed, 0xfe],
+            [0xca, 0xfe, 0xba, 0xbe],
+        ]
+        .iter()
+        .any(|m| magic == m);
+    if !binary {
+        return Err(DetectorError::OrtLibrary(format!(
+            "{}: not a shared library (pass --ort-lib PATH or set ORT_DYLIB_PATH to libonnxruntime.so)",
+            lib.display()
+        )));
+    }
+    let symbol: &[u8] = b"OrtGetApiBase";
+    if !bytes.windows(symbol.len()).any(|w| w == symbol) {
+        return Err(DetectorError::OrtLibrary(format!(
+            "{}: a shared library, but not ONNX Runtime (no OrtGetApiBase)",
+            lib.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Load the ONNX Runtime library (once per process; later calls must name
 /// the same file or none).
 pub fn init_ort(explicit: Option<&Path>) -> Result<(), DetectorError> {
@@ -166,6 +197,9 @@ pub fn init_ort(explicit: Option<&Path>) -> Result<(), DetectorError> {
             lib.display()
         )));
     }
+    // ort leaves its library cell half-initialised when a load fails, and
+    // the next ort call then waits on it forever: look at the file first.
+    looks_like_onnxruntime(&lib)?;
     let builder = ort::init_from(&lib).map_err(|e| {
         DetectorError::OrtLibrary(format!("{}: cannot load ONNX Runtime: {e}", lib.display()))
     })?;

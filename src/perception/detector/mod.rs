@@ -224,6 +224,15 @@ impl OnnxDetector {
                 })
             }
         };
+        if h == 0 || w == 0 || h > spec::MAX_INPUT_SIDE || w > spec::MAX_INPUT_SIDE {
+            return Err(DetectorError::Input {
+                path: path.to_path_buf(),
+                problem: format!(
+                    "size {w}x{h}: each side must be 1 to {}",
+                    spec::MAX_INPUT_SIDE
+                ),
+            });
+        }
         let zeros = vec![0f32; 3 * h * w];
         let outs = be.run(&zeros)?;
         let shapes = outs
@@ -238,6 +247,10 @@ impl OnnxDetector {
         if let Some(s) = opts.nms_iou {
             spec.nms_iou = s;
         }
+        spec.check().map_err(|problem| DetectorError::Sidecar {
+            path: sidecar.clone().unwrap_or_else(|| path.to_path_buf()),
+            problem,
+        })?;
         Ok(Self {
             backend: be,
             spec,
@@ -309,6 +322,20 @@ pub fn load_image(path: &Path) -> Result<image::RgbImage, DetectorError> {
         path: path.to_path_buf(),
         source,
     })?;
+    // The JPEG decoder fills a truncated scan with grey and says nothing:
+    // a JPEG must end with its end-of-image marker (padding aside).
+    if bytes.starts_with(&[0xFF, 0xD8]) {
+        let end = bytes
+            .iter()
+            .rposition(|&b| b != 0 && !b.is_ascii_whitespace())
+            .map_or(0, |i| i + 1);
+        if !bytes[..end].ends_with(&[0xFF, 0xD9]) {
+            return Err(DetectorError::Image {
+                path: path.to_path_buf(),
+                problem: "truncated JPEG: no end-of-image marker".into(),
+            });
+        }
+    }
     let img = image::load_from_memory(&bytes).map_err(|e| DetectorError::Image {
         path: path.to_path_buf(),
         problem: e.to_string().replace('\n', " "),

@@ -79,6 +79,20 @@ impl Sidecar {
             let f = path.parent().unwrap_or(Path::new(".")).join(f);
             s.classes = Some(read_names(&f)?);
         }
+        let bad = |problem: String| DetectorError::Sidecar {
+            path: path.to_path_buf(),
+            problem,
+        };
+        if s.classes.as_ref().is_some_and(Vec::is_empty) {
+            return Err(bad("classes is empty".into()));
+        }
+        for (name, v) in [("width", s.width), ("height", s.height)] {
+            if let Some(v) = v {
+                if v == 0 || v > MAX_INPUT_SIDE {
+                    return Err(bad(format!("{name} {v} must be 1 to {MAX_INPUT_SIDE}")));
+                }
+            }
+        }
         Ok(s)
     }
 
@@ -87,6 +101,11 @@ impl Sidecar {
         Some((self.width?, self.height?))
     }
 }
+
+/// The largest input side (pixels) a detector may ask for: 4096 x 4096 x 3
+/// floats is 200 MB; a model declaring 30000 x 30000 is refused before its
+/// input is allocated.
+pub const MAX_INPUT_SIDE: usize = 4096;
 
 /// The sidecar to use: `explicit`, else `<stem>.detector.json` beside the
 /// model if it exists.
@@ -196,6 +215,41 @@ impl ModelSpec {
             nms_iou: s.nms_iou.unwrap_or(0.45),
             max_detections: s.max_detections.unwrap_or(300),
         })
+    }
+
+    /// Refuses what no detector can run with: thresholds outside [0, 1] or
+    /// not finite, a zero or non-finite `std`, `scale`, `mean` or pad value,
+    /// an empty class list, no detection allowed. The error names the field.
+    pub fn check(&self) -> Result<(), String> {
+        let unit = |name: &str, v: f32| {
+            if v.is_finite() && (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{name} {v} must be in [0, 1]"))
+            }
+        };
+        unit("score threshold", self.score_threshold)?;
+        unit("NMS IoU", self.nms_iou)?;
+        let p = &self.pre;
+        if !p.std.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err(format!("std {:?} must be 3 positive numbers", p.std));
+        }
+        if !(p.scale.is_finite() && p.scale > 0.0) {
+            return Err(format!("scale {} must be a positive number", p.scale));
+        }
+        if !p.mean.iter().all(|m| m.is_finite()) || !p.pad_value.is_finite() {
+            return Err(format!(
+                "mean {:?} and pad_value {} must be finite",
+                p.mean, p.pad_value
+            ));
+        }
+        if self.classes.is_empty() && self.layout.num_classes().is_some_and(|n| n > 0) {
+            return Err("classes is empty".into());
+        }
+        if self.max_detections == 0 {
+            return Err("max_detections must be at least 1".into());
+        }
+        Ok(())
     }
 
     /// The name of class `id` (`class<id>` past the list).
