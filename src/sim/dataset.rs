@@ -353,6 +353,31 @@ pub fn write_dataset(
             dir.display()
         )));
     }
+    // Everything is written into a staging folder beside `dir` and renamed
+    // onto it at the end: a full disk or a kill leaves no half dataset at
+    // `dir` (the staging folder is removed when this returns an error).
+    let final_dir = dir;
+    let parent = dir
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let io = |source: std::io::Error| {
+        SimError::Dataset(crate::perception::detector::DetectorError::Io {
+            path: final_dir.to_path_buf(),
+            source,
+        })
+    };
+    std::fs::create_dir_all(parent).map_err(io)?;
+    let stem_name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "dataset".into());
+    let staging = tempfile::Builder::new()
+        .prefix(&format!(".{stem_name}."))
+        .suffix(".tmp")
+        .tempdir_in(parent)
+        .map_err(io)?;
+    let dir = staging.path();
     let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
     let digits = (cfg.count.saturating_sub(1)).to_string().len().max(6);
     let ext = match encoding {
@@ -439,6 +464,16 @@ pub fn write_dataset(
     }
     ds::write_file(&dir.join("data.yaml"), yaml.as_bytes())?;
     ds::write_file(&dir.join("poses.csv"), poses.as_bytes())?;
+    // An empty `final_dir` is replaced by the rename; a non-empty one was
+    // refused above.
+    let staged = staging.keep();
+    if let Err(e) = std::fs::rename(&staged, final_dir) {
+        let _ = std::fs::remove_dir_all(&staged);
+        return Err(io(e));
+    }
+    if let Ok(d) = std::fs::File::open(parent) {
+        let _ = d.sync_all();
+    }
     Ok(summary)
 }
 
