@@ -15,6 +15,16 @@
 //! parses command lines and never
 //! picks exit codes: it returns typed errors (thiserror) and plain values.
 #![warn(missing_docs)]
+// The library reports every failure as a typed error: no unwrap, expect,
+// panic or unimplemented (the tests and the binary may; so the lint lives
+// here, on the library crate, rather than in Cargo.toml's [lints], which
+// would apply to every target).
+#![deny(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::unimplemented
+)]
 
 pub mod collision;
 pub mod contact;
