@@ -66,20 +66,20 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "rotation_deg": r.rotation_deg,
         }))?;
     } else {
-        println!(
+        outln!(
             "APE translation (m), {} of {} estimate poses matched to {} reference poses:",
             r.pairs.len(),
             est.len(),
             gt.len()
         );
-        println!("  rmse   {:.6}", s.rmse);
-        println!("  mean   {:.6}", s.mean);
-        println!("  median {:.6}", s.median);
-        println!("  std    {:.6}", s.std);
-        println!("  min    {:.6}", s.min);
-        println!("  max    {:.6}", s.max);
-        println!("  sse    {:.6}", s.sse);
-        println!("APE rotation (deg): rmse {:.4}", r.rotation_deg.rmse);
+        outln!("  rmse   {:.6}", s.rmse);
+        outln!("  mean   {:.6}", s.mean);
+        outln!("  median {:.6}", s.median);
+        outln!("  std    {:.6}", s.std);
+        outln!("  min    {:.6}", s.min);
+        outln!("  max    {:.6}", s.max);
+        outln!("  sse    {:.6}", s.sse);
+        outln!("APE rotation (deg): rmse {:.4}", r.rotation_deg.rmse);
     }
     Ok(Outcome::Success)
 }

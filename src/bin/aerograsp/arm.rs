@@ -191,7 +191,7 @@ fn info(c: &Common, derive_dh: bool) -> anyhow::Result<Outcome> {
     let chain = load(c)?;
     if derive_dh {
         let m = dh::derive_standard_dh(&chain)?;
-        println!("{}", m.to_json_string());
+        outln!("{}", m.to_json_string());
         return Ok(Outcome::Success);
     }
     let home = chain.fk(&chain.q_home);
@@ -212,7 +212,7 @@ fn info(c: &Common, derive_dh: bool) -> anyhow::Result<Outcome> {
             "joints": joints, "q_home": chain.q_home, "home_tool_pose": pose_json(&home),
         }))?;
     } else {
-        println!(
+        outln!(
             "{} ({}): {} joints, {} links",
             chain.name,
             c.arm,
@@ -221,17 +221,17 @@ fn info(c: &Common, derive_dh: bool) -> anyhow::Result<Outcome> {
         );
         for l in chain.joints() {
             match l.limits {
-                Some((lo, hi)) => println!(
+                Some((lo, hi)) => outln!(
                     "  {:4} -> {:20} [{:8.2}, {:8.2}] deg",
                     l.joint_name,
                     l.name,
                     lo.to_degrees(),
                     hi.to_degrees()
                 ),
-                None => println!("  {:4} -> {:20} unlimited", l.joint_name, l.name),
+                None => outln!("  {:4} -> {:20} unlimited", l.joint_name, l.name),
             }
         }
-        println!("home tool pose: {}", pose_text(&home));
+        outln!("home tool pose: {}", pose_text(&home));
     }
     Ok(Outcome::Success)
 }
@@ -259,10 +259,10 @@ fn fk(c: &Common, joints: &str, deg: bool, all: bool) -> anyhow::Result<Outcome>
     } else {
         if all {
             for (l, f) in chain.links.iter().zip(&frames) {
-                println!("{:20} {}", l.name, pose_text(f));
+                outln!("{:20} {}", l.name, pose_text(f));
             }
         }
-        println!("tool {}", pose_text(&tool));
+        outln!("tool {}", pose_text(&tool));
     }
     Ok(Outcome::Success)
 }
@@ -299,10 +299,14 @@ fn ik_one(
         }))?;
     } else {
         let q: Vec<String> = sol.joints.iter().map(|v| format!("{v:.6}")).collect();
-        println!("joints {}", q.join(","));
-        println!(
+        outln!("joints {}", q.join(","));
+        outln!(
             "residual {:.3e} m, {:.3e} rad; {} iterations, {} starts; converged {}",
-            sol.position_error, sol.rotation_error, sol.iterations, sol.starts, sol.converged
+            sol.position_error,
+            sol.rotation_error,
+            sol.iterations,
+            sol.starts,
+            sol.converged
         );
     }
     Ok(if sol.converged {
@@ -418,7 +422,7 @@ fn ik_batch(
     if c.json {
         print_json(&rec)?;
     } else {
-        println!(
+        outln!(
             "{}: {} targets, task {}: success {:.2} %, mean iterations {:.1}, mean starts {:.2}, {:.1} us/solve",
             chain.name,
             targets.len(),
@@ -461,7 +465,7 @@ fn reach(
             "plot": plot.as_ref().map(|p| p.display().to_string()),
         }))?;
     } else {
-        println!(
+        outln!(
             "reach ({} samples/arm, {} m voxels): left {:.4} m^3, right {:.4} m^3, both {:.4} m^3 (in front and below: {:.4} m^3); refused by keep-out: {} / {}",
             r.samples, r.voxel, r.volume_m3[0], r.volume_m3[1], r.both_m3, r.both_front_below_m3, r.refused[0], r.refused[1]
         );
@@ -472,10 +476,25 @@ fn reach(
 /// Side view (x right, z up) on the left half, top view (x right, y up) on
 /// the right half; 0.1 m grid, body origin axes darker, keep-out box grey,
 /// left arm blue, right arm red. No text (no fonts bundled).
-fn draw_reach(path: &PathBuf, p: &DualArm, r: &kinematics::platform::Reach) -> anyhow::Result<()> {
-    use plotters::prelude::*;
+fn draw_reach(
+    path: &std::path::Path,
+    p: &DualArm,
+    r: &kinematics::platform::Reach,
+) -> anyhow::Result<()> {
     let (w, h) = (1400u32, 700u32);
-    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    draw_reach_into(&mut buf, (w, h), p, r)?;
+    crate::output::save_png(path, w, h, buf)
+}
+
+fn draw_reach_into(
+    buf: &mut [u8],
+    (w, h): (u32, u32),
+    p: &DualArm,
+    r: &kinematics::platform::Reach,
+) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    let root = BitMapBackend::with_buffer(buf, (w, h)).into_drawing_area();
     let e = |e: plotters::drawing::DrawingAreaErrorKind<_>| anyhow!("plot: {e}");
     root.fill(&WHITE).map_err(e)?;
     let (lo, hi) = (-0.7f64, 0.7f64);

@@ -90,17 +90,17 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "topics": list,
         }))?;
     } else {
-        println!("file       {}", file.display());
-        println!("profile    {} ({})", bag.profile(), bag.library());
+        outln!("file       {}", file.display());
+        outln!("profile    {} ({})", bag.profile(), bag.library());
         match range {
-            Some((s, e)) => println!(
+            Some((s, e)) => outln!(
                 "messages   {} over {:.3} s ({:.3} .. {:.3})",
                 bag.message_count(),
                 secs(e - s),
                 secs(s),
                 secs(e)
             ),
-            None => println!("messages   0"),
+            None => outln!("messages   0"),
         }
         let width = topics.iter().map(|t| t.topic.len()).max().unwrap_or(5);
         for (t, d) in topics.iter().zip(&decoded) {
@@ -109,13 +109,31 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 Some(Err(e)) => format!("  (not decoded: {e})"),
                 None => String::new(),
             };
-            println!(
+            outln!(
                 "  {:<width$}  {:>7}  {}{extra}",
-                t.topic, t.count, t.type_name
+                t.topic,
+                t.count,
+                t.type_name
             );
         }
     }
-    let failed = decoded.iter().any(|d| matches!(d, Some(Err(_))));
+    let failures: Vec<String> = topics
+        .iter()
+        .zip(&decoded)
+        .filter_map(|(t, d)| match d {
+            Some(Err(e)) => Some(format!("{}: {e}", t.topic)),
+            _ => None,
+        })
+        .collect();
+    let failed = !failures.is_empty();
+    if failed {
+        eprintln!(
+            "{}: {} topic(s) did not decode: {}",
+            file.display(),
+            failures.len(),
+            failures.join("; ")
+        );
+    }
     Ok(if failed {
         Outcome::CheckFailed
     } else {

@@ -46,7 +46,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                     "pairs": s.pairs,
                 }))?;
             } else {
-                println!(
+                outln!(
                     "{}: valid (format {}, mesh {}, {} m {} grid, {} hits, {} pairs)",
                     file.display(),
                     grasp_db::FORMAT_VERSION,

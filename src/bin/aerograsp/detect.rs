@@ -89,11 +89,11 @@ pub struct Args {
     /// Sidecar file describing the model (default: <model stem>.detector.json beside it).
     #[arg(long)]
     spec: Option<PathBuf>,
-    /// Score threshold (default: the model's).
-    #[arg(long)]
+    /// Score threshold in [0, 1] (default: the model's).
+    #[arg(long, value_parser = crate::output::unit_interval)]
     score: Option<f32>,
-    /// NMS IoU threshold (default 0.45).
-    #[arg(long)]
+    /// NMS IoU threshold in [0, 1] (default 0.45).
+    #[arg(long, value_parser = crate::output::unit_interval)]
     iou: Option<f32>,
     /// Print every candidate above the threshold, before NMS.
     #[arg(long)]
@@ -159,7 +159,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }))?;
     } else {
         for d in &dets {
-            println!(
+            outln!(
                 "{:.2} {} {:.0} {:.0} {:.0} {:.0}",
                 d.score,
                 det.spec.class_name(d.class_id),
@@ -228,10 +228,10 @@ fn run_bag(
             "ms_mean": { "pre": pre, "inference": inf, "post": post },
         }))?;
     } else {
-        println!("out        {} ({})", out.display(), a.out_topic);
-        println!("images     {} from {}", s.images, a.topic);
-        println!("detections {}", s.detections);
-        println!(
+        outln!("out        {} ({})", out.display(), a.out_topic);
+        outln!("images     {} from {}", s.images, a.topic);
+        outln!("detections {}", s.detections);
+        outln!(
             "time       {seconds:.2} s (mean ms: pre {pre:.1}, inference {inf:.1}, post {post:.1})"
         );
     }

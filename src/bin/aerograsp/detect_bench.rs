@@ -66,8 +66,8 @@ pub struct Args {
     /// ONNX Runtime library (default: $ORT_DYLIB_PATH).
     #[arg(long)]
     ort_lib: Option<PathBuf>,
-    /// Score threshold for mAP and timing (default: the model's).
-    #[arg(long)]
+    /// Score threshold in [0, 1] for mAP and timing (default: the model's).
+    #[arg(long, value_parser = crate::output::unit_interval)]
     score: Option<f32>,
     /// Print one JSON object on stdout.
     #[arg(long)]
@@ -245,13 +245,13 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }))
         .context("writing JSON")?;
     } else {
-        print_table(&rows);
+        print_table(&rows)?;
     }
     Ok(Outcome::Success)
 }
 
-fn print_table(rows: &[Value]) {
-    println!(
+fn print_table(rows: &[Value]) -> std::io::Result<()> {
+    outln!(
         "{:<32} {:<6} {:<5} {:>3} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>6} {:>8}",
         "model",
         "backend",
@@ -278,7 +278,7 @@ fn print_table(rows: &[Value]) {
             })
             .unwrap_or_default();
         if let Some(why) = r["skipped"].as_str() {
-            println!(
+            outln!(
                 "{:<32} {:<6} {:<5} {:>3} skipped: {why}",
                 name,
                 r["backend"].as_str().unwrap_or(""),
@@ -292,7 +292,7 @@ fn print_table(rows: &[Value]) {
             Some(v) => format!("{v:.3}"),
             None => "-".into(),
         };
-        println!(
+        outln!(
             "{:<32} {:<6} {:<5} {:>3} {:>7.3} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>7.1} {:>6} {:>8}",
             name,
             r["backend"].as_str().unwrap_or(""),
@@ -310,4 +310,5 @@ fn print_table(rows: &[Value]) {
             m("map50_95"),
         );
     }
+    Ok(())
 }

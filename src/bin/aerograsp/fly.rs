@@ -184,17 +184,7 @@ fn plot_joints(dir: &Path, series: &Series, switches: &[f64]) -> anyhow::Result<
         }
         root.present().map_err(e)?;
     }
-    let img = image::RgbImage::from_raw(w, h, buf).context("plot buffer")?;
-    let mut tmp = tempfile::NamedTempFile::new_in(dir)
-        .with_context(|| format!("{}: cannot write", dir.display()))?;
-    img.write_to(
-        &mut std::io::BufWriter::new(tmp.as_file_mut()),
-        image::ImageFormat::Png,
-    )
-    .with_context(|| format!("{}: cannot encode PNG", path.display()))?;
-    tmp.as_file().sync_all()?;
-    tmp.persist(&path)
-        .with_context(|| format!("{}: cannot write", path.display()))?;
+    crate::output::save_png(&path, w, h, buf)?;
     Ok(path)
 }
 
@@ -404,7 +394,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         let r = &all[0].1;
         if runs == 1 {
             for tr in &r.transitions {
-                println!(
+                outln!(
                     "{:>7.2} s  {:<8} {} -> {}  ({})",
                     tr.t,
                     format!("{:?}", tr.machine).to_lowercase(),
@@ -414,20 +404,22 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 );
             }
         }
-        println!(
+        outln!(
             "{runs} run(s): {successes} succeeded ({:.1} %), time to grasp mean {} s, p95 {} s, {switches} grasp switch(es) in {runs_with_switch} run(s), {safety} safety event(s)",
             100.0 * successes as f64 / runs as f64,
             ttg_mean.map_or("-".into(), |v| format!("{v:.2}")),
             ttg_p95.map_or("-".into(), |v| format!("{v:.2}")),
         );
-        println!(
+        outln!(
             "sim time {sim_time:.1} s in {wall_s:.2} s wall = {:.0}x real time",
             sim_time / wall_s.max(1e-9)
         );
         for f in &failures {
-            println!(
+            outln!(
                 "failed: seed {} {} ({})",
-                f["seed"], f["outcome"], f["reason"]
+                f["seed"],
+                f["outcome"],
+                f["reason"]
             );
         }
     }

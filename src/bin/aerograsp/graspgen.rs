@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use aerograsp::contact::{BoxKind, GridParams};
+use aerograsp::contact::{self, BoxKind, GridParams};
 use aerograsp::grasp_db::{self, MeshSummary};
 use aerograsp::mesh::{self, Units};
 use anyhow::Context;
@@ -62,6 +62,10 @@ pub struct Args {
     /// Write every ray (ox,oy,oz,dx,dy,dz) to this CSV file, for peer ray casters.
     #[arg(long, value_name = "FILE.csv")]
     export_rays: Option<PathBuf>,
+    /// Refuse a generation expected to need more memory than this (GB);
+    /// the estimate is the mesh's projected area over the grid cell.
+    #[arg(long, value_name = "GB", default_value_t = 2.0)]
+    max_memory: f64,
     /// Print one JSON object on stdout instead of the summary.
     #[arg(long)]
     json: bool,
@@ -81,6 +85,24 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         },
         ..GridParams::default()
     };
+    if !(a.max_memory.is_finite() && a.max_memory > 0.0) {
+        anyhow::bail!(
+            "--max-memory {}: must be a positive number of GB",
+            a.max_memory
+        );
+    }
+    // A resolution that is not a positive number is the library's to refuse.
+    let hits = contact::expected_hits(&m, a.resolution);
+    let gb = hits * contact::BYTES_PER_HIT as f64 / 1e9;
+    if a.resolution > 0.0 && gb > a.max_memory {
+        anyhow::bail!(
+            "{}: --resolution {} m would find about {:.1} M hits and need about {gb:.1} GB, over --max-memory {} GB: use a coarser resolution or raise --max-memory",
+            a.mesh.display(),
+            a.resolution,
+            hits / 1e6,
+            a.max_memory
+        );
+    }
     let stem = a
         .mesh
         .file_stem()
@@ -145,8 +167,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "db": g.path.display().to_string(),
         }))?;
     } else {
-        println!("mesh       {}", a.mesh.display());
-        println!(
+        outln!("mesh       {}", a.mesh.display());
+        outln!(
             "faces      {} ({} degenerate dropped, {})",
             report.faces,
             report.degenerate_faces,
@@ -156,27 +178,29 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 "NOT watertight"
             }
         );
-        println!(
+        outln!(
             "grid       {} m, {} box, {} rays, {} hit",
             params.resolution,
             params.box_kind.name(),
             s.rays,
             s.rays_hit
         );
-        println!(
+        outln!(
             "hits       {} ({} odd rays, up to {} folds)",
-            s.hits, s.odd_rays, s.max_folds
+            s.hits,
+            s.odd_rays,
+            s.max_folds
         );
-        println!("pairs      {} (eq. 4, one per grid line)", s.pairs);
+        outln!("pairs      {} (eq. 4, one per grid line)", s.pairs);
         if g.cache == grasp_db::CacheStatus::Miss {
-            println!(
+            outln!(
                 "cast       {:.4} s, {:.0} rays/s on {} threads",
                 g.cast_seconds,
                 rays_per_second,
                 rayon::current_num_threads()
             );
         }
-        println!("db         {} (cache {})", g.path.display(), g.cache.name());
+        outln!("db         {} (cache {})", g.path.display(), g.cache.name());
     }
     Ok(Outcome::Success)
 }

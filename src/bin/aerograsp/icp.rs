@@ -224,11 +224,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "seconds": reg_s,
         }))?;
     } else {
-        println!(
+        outln!(
             "target_from_source: t = [{:.6}, {:.6}, {:.6}] m, q (x,y,z,w) = [{:.6}, {:.6}, {:.6}, {:.6}]",
             p.translation.x, p.translation.y, p.translation.z, q.x, q.y, q.z, q.w
         );
-        println!(
+        outln!(
             "{} iterations ({}), {} inliers of {} (fitness {:.3}), inlier RMSE {:.3} mm, rejected: distance {}, normal {}, colour {}",
             r.iterations,
             if r.converged { "converged" } else { "not converged" },
@@ -240,7 +240,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             r.rejected.normal,
             r.rejected.color
         );
-        println!(
+        outln!(
             "time: {:.2} ms per registration ({:.2} ms preparation), {:.1} ms reading",
             reg_s * 1e3,
             prep_s * 1e3,

@@ -4,6 +4,15 @@
 //! (one line on stderr naming the file and the problem). A closed stdout
 //! (broken pipe) exits 0.
 
+/// `println!` that hands a failed write (a closed stdout) back with `?`
+/// instead of panicking; `main` turns a broken pipe into a quiet exit 0.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*)?
+    }};
+}
+
 mod ape;
 mod arm;
 mod bag;
@@ -69,8 +78,49 @@ pub enum Outcome {
     CheckFailed,
 }
 
+/// Every (sub)command takes negative numbers as values (`--resolution -1`
+/// is a bad resolution, not an unknown flag).
+fn negatives(c: clap::Command) -> clap::Command {
+    c.allow_negative_numbers(true).mut_subcommands(negatives)
+}
+
+/// Parse the arguments; a usage error is one line on stderr and exit 2,
+/// `--help` and `--version` print in full and exit 0.
+fn parse() -> Result<Cli, ExitCode> {
+    use clap::error::ErrorKind;
+    use clap::{CommandFactory, FromArgMatches};
+    let parsed = negatives(Cli::command())
+        .try_get_matches()
+        .and_then(|m| Cli::from_arg_matches(&m));
+    match parsed {
+        Ok(cli) => Ok(cli),
+        Err(e) if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) => {
+            let _ = e.print();
+            Err(ExitCode::SUCCESS)
+        }
+        Err(e) => {
+            let text = e.render().to_string();
+            let first = text
+                .lines()
+                .map(str::trim)
+                .find(|l| !l.is_empty())
+                .unwrap_or("error: bad arguments");
+            let first = if first.starts_with("error:") {
+                first.to_string()
+            } else {
+                format!("error: {first}")
+            };
+            eprintln!("{first} (see --help)");
+            Err(ExitCode::from(2))
+        }
+    }
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match parse() {
+        Ok(cli) => cli,
+        Err(code) => return code,
+    };
     let result = match cli.command {
         Command::Graspgen(a) => graspgen::run(a),
         Command::Db(a) => db::run(a),
@@ -86,6 +136,9 @@ fn main() -> ExitCode {
         Command::PoseReplay(a) => pose_replay::run(a),
         Command::Fly(a) => fly::run(a),
     };
+    if result.is_ok() {
+        output::flush_warnings();
+    }
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
         Ok(Outcome::CheckFailed) => ExitCode::from(1),
@@ -96,8 +149,28 @@ fn main() -> ExitCode {
             }) {
                 return ExitCode::SUCCESS;
             }
-            let msg = format!("{e:#}").replace('\n', " ");
-            eprintln!("error: {msg}");
+            // The chain, each cause once: an error whose text already
+            // holds its source (thiserror's "{0}") does not repeat it.
+            let mut msg = String::new();
+            for cause in e.chain() {
+                let s = cause.to_string();
+                if !msg.contains(&s) {
+                    if !msg.is_empty() {
+                        msg.push_str(": ");
+                    }
+                    msg.push_str(&s);
+                }
+            }
+            let msg = msg.replace('\n', " ");
+            let warnings = output::take_warnings();
+            match warnings.as_slice() {
+                [] => eprintln!("error: {msg}"),
+                [w] => eprintln!("error: {msg} (after a warning: {w})"),
+                [w, rest @ ..] => eprintln!(
+                    "error: {msg} (after {} warnings, the first: {w})",
+                    rest.len() + 1
+                ),
+            }
             ExitCode::from(2)
         }
     }

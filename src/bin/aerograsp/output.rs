@@ -1,6 +1,14 @@
 //! Shared output helpers: JSON on stdout, warnings and progress on stderr.
+//! Warnings are held until the command ends: printed when it succeeds, and
+//! folded into the one error line when it fails (exit 2 prints one line).
 
 use std::io::{IsTerminal, Write};
+use std::path::Path;
+use std::sync::Mutex;
+
+use anyhow::Context;
+
+static WARNINGS: Mutex<Vec<String>> = Mutex::new(Vec::new());
 
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -13,9 +21,44 @@ pub fn print_json(v: &serde_json::Value) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One warning line on stderr.
+/// Write an RGB image (`w x h`, 3 bytes a pixel, rows top to bottom) as a
+/// PNG, atomically: encoded in memory, then a temporary file, fsync and
+/// rename, so that a full disk or a kill leaves no partial PNG at `path`.
+pub fn save_png(path: &Path, w: u32, h: u32, rgb: Vec<u8>) -> anyhow::Result<()> {
+    let img = image::RgbImage::from_raw(w, h, rgb)
+        .with_context(|| format!("{}: plot buffer is not {w}x{h}", path.display()))?;
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .with_context(|| format!("{}: cannot encode PNG", path.display()))?;
+    aerograsp::grasp_db::write_atomic(path, &png)
+        .with_context(|| format!("{}: cannot write", path.display()))
+}
+
+/// A clap parser for a number in [0, 1] (a score or IoU threshold).
+pub fn unit_interval(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        Ok(v) => Err(format!("{v} is not in [0, 1]")),
+        Err(e) => Err(format!("{s:?}: {e}")),
+    }
+}
+
+/// A warning, printed as one `warning:` line on stderr when the command ends.
 pub fn warn(msg: &str) {
-    eprintln!("warning: {msg}");
+    let mut w = WARNINGS.lock().unwrap_or_else(|p| p.into_inner());
+    w.push(msg.replace('\n', " "));
+}
+
+/// The warnings held so far, emptied.
+pub fn take_warnings() -> Vec<String> {
+    std::mem::take(&mut *WARNINGS.lock().unwrap_or_else(|p| p.into_inner()))
+}
+
+/// Print the held warnings, one line each.
+pub fn flush_warnings() {
+    for w in take_warnings() {
+        eprintln!("warning: {w}");
+    }
 }
 
 /// A progress bar on stderr, hidden unless stderr is a terminal.

@@ -220,6 +220,8 @@ fn camera_of(bag: &Bag, topic: &str) -> anyhow::Result<CameraInfo> {
     for (i, d) in m.d.iter().take(5).enumerate() {
         c.distortion[i] = *d;
     }
+    c.check()
+        .with_context(|| format!("{}: {topic}", bag.path().display()))?;
     Ok(c)
 }
 
@@ -601,12 +603,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             },
         }))?;
     } else {
-        println!("frames     {frames} ({tracked} tracked, {scored} scored, {lost_episodes} lost episodes, {reacquired} re-acquired)");
+        outln!("frames     {frames} ({tracked} tracked, {scored} scored, {lost_episodes} lost episodes, {reacquired} re-acquired)");
         if detector.is_some() {
-            println!("detector   {det_box} frames on its box, {det_fallback} on the projected box ({det_ignored} boxes off the prediction ignored)");
+            outln!("detector   {det_box} frames on its box, {det_fallback} on the projected box ({det_ignored} boxes off the prediction ignored)");
         }
         let mm = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.2} mm", x * 1e3));
-        println!(
+        outln!(
             "rmse       x {}  y {}  z {}  position {}",
             mm(rmse(&ex)),
             mm(rmse(&ey)),
@@ -614,19 +616,19 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             mm(rp)
         );
         let deg = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.3}"));
-        println!(
+        outln!(
             "rotation   {} deg rmse, ADD-S {}",
             deg(rmse(&er)),
             mm(mean(&eadd))
         );
         if symmetry_axis.is_some() {
-            println!(
+            outln!(
                 "symmetric  axis direction {} deg rmse, axis point {} rmse",
                 deg(rmse(&er_sym)),
                 mm(rmse(&ep_axis))
             );
         }
-        println!(
+        outln!(
             "ms/frame   decode {:.2} region {:.2} cloud {:.2} model {:.2} icp {:.2} refine {:.2} filter {:.2} total {:.2}",
             per(times.decode),
             per(st.region),
@@ -638,7 +640,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             ms_total
         );
         if detector.is_some() {
-            println!(
+            outln!(
                 "detector   {:.2} ms/frame (not in the total)",
                 per(times.detect)
             );
@@ -757,14 +759,20 @@ fn plot(dir: &std::path::Path, truth: &[TumPose], est: &[TumPose]) -> anyhow::Re
             .collect()
     };
     let path = dir.join("axes.png");
-    let root = BitMapBackend::new(&path, (1200, 900)).into_drawing_area();
-    let e =
-        |e: plotters::drawing::DrawingAreaErrorKind<_>| anyhow::anyhow!("{}: {e}", path.display());
-    root.fill(&WHITE).map_err(e)?;
-    for (k, area) in root.split_evenly((3, 1)).iter().enumerate() {
-        draw_series(area, &axis(truth, k), &axis(est, k), false)?;
+    let (w, h) = (1200u32, 900u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let e = |e: plotters::drawing::DrawingAreaErrorKind<_>| {
+            anyhow::anyhow!("{}: {e}", path.display())
+        };
+        root.fill(&WHITE).map_err(e)?;
+        for (k, area) in root.split_evenly((3, 1)).iter().enumerate() {
+            draw_series(area, &axis(truth, k), &axis(est, k), false)?;
+        }
+        root.present().map_err(e)?;
     }
-    root.present().map_err(e)?;
+    crate::output::save_png(&path, w, h, buf)?;
     let plane = |v: &[TumPose], a: usize, b: usize, flip: f64| -> Series {
         v.iter()
             .map(|p| {
@@ -774,24 +782,29 @@ fn plot(dir: &std::path::Path, truth: &[TumPose], est: &[TumPose]) -> anyhow::Re
             .collect()
     };
     let path = dir.join("trajectory.png");
-    let root = BitMapBackend::new(&path, (1400, 700)).into_drawing_area();
-    let e =
-        |e: plotters::drawing::DrawingAreaErrorKind<_>| anyhow::anyhow!("{}: {e}", path.display());
-    root.fill(&WHITE).map_err(e)?;
-    let (left, right) = root.split_horizontally(700);
-    // Top view: x right, z (depth) up. Side view: z right, y down (so -y up).
-    draw_series(
-        &left,
-        &plane(truth, 0, 2, 1.0),
-        &plane(est, 0, 2, 1.0),
-        true,
-    )?;
-    draw_series(
-        &right,
-        &plane(truth, 2, 1, -1.0),
-        &plane(est, 2, 1, -1.0),
-        true,
-    )?;
-    root.present().map_err(e)?;
-    Ok(())
+    let (w, h) = (1400u32, 700u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let e = |e: plotters::drawing::DrawingAreaErrorKind<_>| {
+            anyhow::anyhow!("{}: {e}", path.display())
+        };
+        root.fill(&WHITE).map_err(e)?;
+        let (left, right) = root.split_horizontally(700);
+        // Top view: x right, z (depth) up. Side view: z right, y down (so -y up).
+        draw_series(
+            &left,
+            &plane(truth, 0, 2, 1.0),
+            &plane(est, 0, 2, 1.0),
+            true,
+        )?;
+        draw_series(
+            &right,
+            &plane(truth, 2, 1, -1.0),
+            &plane(est, 2, 1, -1.0),
+            true,
+        )?;
+        root.present().map_err(e)?;
+    }
+    crate::output::save_png(&path, w, h, buf)
 }

@@ -281,7 +281,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.json {
         print_json(&out)?;
     } else {
-        println!(
+        outln!(
             "{} candidates; feasible left {}, right {}; {} pairs, {} collision-free, {} force closure",
             stats.candidates,
             stats.feasible_left,
@@ -290,9 +290,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             stats.collision_free_pairs,
             stats.force_closure_pairs
         );
-        println!("rank  score   epsilon  g-margin balance  widths (m)");
+        outln!("rank  score   epsilon  g-margin balance  widths (m)");
         for d in &grasps {
-            println!(
+            outln!(
                 "{:>4}  {:.3}  {:.4}   {:.3}    {:.2}     {:.3} / {:.3}",
                 d.rank,
                 d.score,

@@ -145,15 +145,18 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "seconds": seconds,
         }))?;
     } else {
-        println!("out        {}", a.out.display());
-        println!(
+        outln!("out        {}", a.out.display());
+        outln!(
             "images     {} ({}x{}), {} boxes",
-            s.images, cfg.intrinsics.width, cfg.intrinsics.height, s.boxes
+            s.images,
+            cfg.intrinsics.width,
+            cfg.intrinsics.height,
+            s.boxes
         );
         for (o, n) in objects.iter().zip(&s.per_class) {
-            println!("class      {} ({n} images)", o.name);
+            outln!("class      {} ({n} images)", o.name);
         }
-        println!("time       {seconds:.2} s");
+        outln!("time       {seconds:.2} s");
     }
     Ok(Outcome::Success)
 }

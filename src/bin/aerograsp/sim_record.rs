@@ -159,8 +159,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "topics": [topics::COLOR, topics::DEPTH, topics::CAMERA_INFO, topics::MOCAP_OBJECT, topics::MOCAP_UAV, topics::TF_STATIC],
         }))?;
     } else {
-        println!("out        {}", a.out.display());
-        println!(
+        outln!("out        {}", a.out.display());
+        outln!(
             "frames     {} at {} Hz ({}x{}, {} dropped), {} mocap samples at {} Hz",
             s.frames,
             a.fps,
@@ -170,8 +170,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             s.mocap_samples,
             a.mocap_hz
         );
-        println!("messages   {} ({:.1} MB)", s.messages, s.bytes as f64 / 1e6);
-        println!(
+        outln!("messages   {} ({:.1} MB)", s.messages, s.bytes as f64 / 1e6);
+        outln!(
             "time       {:.2} s ({:.1}x real time on {} threads)",
             seconds,
             realtime,
