@@ -15,6 +15,7 @@ mod perception;
 mod planner;
 mod quality;
 mod recording;
+mod reliability;
 mod replay;
 mod sim;
 mod util;
