@@ -208,17 +208,26 @@ pub fn load(path: &Path, units: Units) -> Result<(Mesh, MeshReport), MeshError> 
         .and_then(|e| e.to_str())
         .map(|e| e.to_ascii_lowercase());
     let bytes = std::fs::read(path).map_err(|e| err(MeshProblem::Io(e)))?;
+    from_bytes(&bytes, ext.as_deref().unwrap_or(""), units).map_err(err)
+}
+
+/// Parse the bytes of a mesh file of `format` (`"stl"`, `"ply"` or
+/// `"obj"`, lower case) in the given units: [`load`] without the file.
+pub fn from_bytes(
+    bytes: &[u8],
+    format: &str,
+    units: Units,
+) -> Result<(Mesh, MeshReport), MeshProblem> {
     if bytes.is_empty() {
-        return Err(err(MeshProblem::Empty));
+        return Err(MeshProblem::Empty);
     }
-    let raw = match ext.as_deref() {
-        Some("stl") => stl::parse(&bytes),
-        Some("ply") => ply::parse(&bytes),
-        Some("obj") => obj::parse(&bytes),
+    let raw = match format {
+        "stl" => stl::parse(bytes),
+        "ply" => ply::parse(bytes),
+        "obj" => obj::parse(bytes),
         _ => Err(MeshProblem::UnknownFormat),
-    }
-    .map_err(err)?;
-    canonicalize(raw, units).map_err(err)
+    }?;
+    canonicalize(raw, units)
 }
 
 /// Validate, convert, weld and orient raw triangles (see the module docs).
