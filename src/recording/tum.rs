@@ -2,8 +2,11 @@
 //! comments), the format of the TUM RGB-D benchmark and of evo: parsing
 //! with the checks a user needs (finite numbers, strictly increasing stamps,
 //! non-zero quaternions), and writing. [`parse`] is pure; [`read`] and
-//! [`write`] touch the file. No interpolation or alignment (`sim` plays a
-//! trajectory, `report` compares them).
+//! [`write`] touch the file. [`TumPose`] lists are the one stamped-pose
+//! stream of the crate, and [`interpolate`] / [`interpolate_clamped`] the
+//! one interpolation (linear + SLERP) that `report`, `sim::motion`,
+//! `recording::tf` and `pose-replay` use. No alignment (`report` compares
+//! trajectories).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -17,6 +20,48 @@ pub struct TumPose {
     pub t: f64,
     /// The pose.
     pub pose: Isometry3<f64>,
+}
+
+/// Interpolate a pose at time `t` in a time-sorted list of stamped poses:
+/// linear in position, SLERP in rotation between the two neighbours.
+/// `None` outside the list's time span, or when the neighbours are more
+/// than `max_gap` seconds apart (a motion-capture dropout: no truth there
+/// rather than a made-up one).
+pub fn interpolate(poses: &[TumPose], t: f64, max_gap: f64) -> Option<Isometry3<f64>> {
+    let k = poses.partition_point(|p| p.t < t);
+    if let Some(p) = poses.get(k) {
+        if p.t == t {
+            return Some(p.pose);
+        }
+    }
+    if k == 0 || k >= poses.len() {
+        return None;
+    }
+    let (a, b) = (&poses[k - 1], &poses[k]);
+    if b.t - a.t > max_gap {
+        return None;
+    }
+    let s = (t - a.t) / (b.t - a.t);
+    let pos = a
+        .pose
+        .translation
+        .vector
+        .lerp(&b.pose.translation.vector, s);
+    let rot = a.pose.rotation.slerp(&b.pose.rotation, s);
+    Some(Isometry3::from_parts(Translation3::from(pos), rot))
+}
+
+/// The pose at `t`, clamped to the first and last sample outside their
+/// span, any gap bridged; `None` only for an empty list.
+pub fn interpolate_clamped(poses: &[TumPose], t: f64) -> Option<Isometry3<f64>> {
+    let (first, last) = (poses.first()?, poses.last()?);
+    if t <= first.t {
+        return Some(first.pose);
+    }
+    if t >= last.t {
+        return Some(last.pose);
+    }
+    interpolate(poses, t, f64::INFINITY)
 }
 
 /// What is wrong with a TUM file.

@@ -297,31 +297,6 @@ pub fn add_s(
     Some(sum / model.len() as f64)
 }
 
-/// Interpolate a pose at time `t` in a time-sorted list of stamped poses:
-/// linear in position, SLERP in rotation between the two neighbours.
-/// `None` outside the list's time span, or when the neighbours are more
-/// than `max_gap` seconds apart (a motion-capture dropout: no truth there
-/// rather than a made-up one).
-pub fn interpolate(poses: &[TumPose], t: f64, max_gap: f64) -> Option<Isometry3<f64>> {
-    let k = poses.partition_point(|p| p.t < t);
-    if let Some(p) = poses.get(k) {
-        if p.t == t {
-            return Some(p.pose);
-        }
-    }
-    if k == 0 || k >= poses.len() {
-        return None;
-    }
-    let (a, b) = (&poses[k - 1], &poses[k]);
-    if b.t - a.t > max_gap {
-        return None;
-    }
-    let s = (t - a.t) / (b.t - a.t);
-    let pos = a
-        .pose
-        .translation
-        .vector
-        .lerp(&b.pose.translation.vector, s);
-    let rot = a.pose.rotation.slerp(&b.pose.rotation, s);
-    Some(Isometry3::from_parts(Translation3::from(pos), rot))
-}
+/// Pose interpolation lives with the pose stream type (`recording::tum`);
+/// re-exported here, where the metrics use it.
+pub use crate::recording::tum::interpolate;

@@ -110,27 +110,10 @@ impl ObjectTrajectory {
     }
 }
 
-/// The pose at `t` between samples (clamped to the first and last).
+/// The pose at `t` between samples (clamped to the first and last;
+/// identity for no sample): `recording::tum::interpolate_clamped`.
 pub fn interpolate(samples: &[TumPose], t: f64) -> Isometry3<f64> {
-    let (Some(first), Some(last)) = (samples.first(), samples.last()) else {
-        return Isometry3::identity();
-    };
-    if t <= first.t {
-        return first.pose;
-    }
-    if t >= last.t {
-        return last.pose;
-    }
-    let i = samples.partition_point(|s| s.t <= t); // samples[i - 1].t <= t < samples[i].t
-    let (a, b) = (&samples[i - 1], &samples[i]);
-    let s = (t - a.t) / (b.t - a.t);
-    let p = a
-        .pose
-        .translation
-        .vector
-        .lerp(&b.pose.translation.vector, s);
-    let r = a.pose.rotation.slerp(&b.pose.rotation, s);
-    Isometry3::from_parts(Translation3::from(p), r)
+    crate::recording::tum::interpolate_clamped(samples, t).unwrap_or_else(Isometry3::identity)
 }
 
 /// A `--trajectory` SPEC before any file is read.
