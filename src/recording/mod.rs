@@ -19,6 +19,7 @@
 
 pub mod cdr;
 pub mod msgs;
+pub mod tf;
 pub mod tum;
 
 use std::collections::{BTreeMap, HashMap};
