@@ -675,31 +675,31 @@ impl Image {
         Ok(())
     }
 
-    /// Pixels as `[r, g, b]` rows top to bottom (rgb8 or bgr8).
+    /// Pixels as `[r, g, b]` rows top to bottom: rgb8, bgr8, rgba8, bgra8
+    /// (alpha dropped) or mono8 (grey to all three).
     pub fn rgb8(&self) -> Result<Vec<[u8; 3]>, ImageError> {
-        let swap = match self.encoding.as_str() {
-            encoding::RGB8 => false,
-            encoding::BGR8 => true,
+        let (bpp, order): (usize, [usize; 3]) = match self.encoding.as_str() {
+            encoding::RGB8 => (3, [0, 1, 2]),
+            encoding::BGR8 => (3, [2, 1, 0]),
+            "rgba8" => (4, [0, 1, 2]),
+            "bgra8" => (4, [2, 1, 0]),
+            "mono8" => (1, [0, 0, 0]),
             _ => {
                 return Err(ImageError::Encoding {
                     got: self.encoding.clone(),
-                    expected: "rgb8 or bgr8",
+                    expected: "rgb8, bgr8, rgba8, bgra8 or mono8",
                 })
             }
         };
-        self.rows(3)?;
+        self.rows(bpp)?;
         let mut out = Vec::with_capacity(self.width as usize * self.height as usize);
         for row in self
             .data
             .chunks(self.step as usize)
             .take(self.height as usize)
         {
-            for p in row[..self.width as usize * 3].chunks_exact(3) {
-                out.push(if swap {
-                    [p[2], p[1], p[0]]
-                } else {
-                    [p[0], p[1], p[2]]
-                });
+            for p in row[..self.width as usize * bpp].chunks_exact(bpp) {
+                out.push([p[order[0]], p[order[1]], p[order[2]]]);
             }
         }
         Ok(out)
