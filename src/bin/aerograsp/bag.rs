@@ -127,12 +127,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .collect();
     let failed = !failures.is_empty();
     if failed {
-        eprintln!(
+        crate::output::check_failed(format!(
             "{}: {} topic(s) did not decode: {}",
             file.display(),
             failures.len(),
             failures.join("; ")
-        );
+        ));
     }
     Ok(if failed {
         Outcome::CheckFailed

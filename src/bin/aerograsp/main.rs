@@ -136,8 +136,10 @@ fn main() -> ExitCode {
         Command::PoseReplay(a) => pose_replay::run(a),
         Command::Fly(a) => fly::run(a),
     };
-    if result.is_ok() {
-        output::flush_warnings();
+    match (&result, output::take_check_failed()) {
+        (Ok(Outcome::CheckFailed), Some(reason)) => eprintln!("{}", output::with_warnings(&reason)),
+        (Ok(_), _) => output::flush_warnings(),
+        (Err(_), _) => {}
     }
     match result {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
@@ -162,15 +164,7 @@ fn main() -> ExitCode {
                 }
             }
             let msg = msg.replace('\n', " ");
-            let warnings = output::take_warnings();
-            match warnings.as_slice() {
-                [] => eprintln!("error: {msg}"),
-                [w] => eprintln!("error: {msg} (after a warning: {w})"),
-                [w, rest @ ..] => eprintln!(
-                    "error: {msg} (after {} warnings, the first: {w})",
-                    rest.len() + 1
-                ),
-            }
+            eprintln!("{}", output::with_warnings(&format!("error: {msg}")));
             ExitCode::from(2)
         }
     }

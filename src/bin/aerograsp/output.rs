@@ -9,6 +9,7 @@ use std::sync::Mutex;
 use anyhow::Context;
 
 static WARNINGS: Mutex<Vec<String>> = Mutex::new(Vec::new());
+static FAILED_CHECK: Mutex<Option<String>> = Mutex::new(None);
 
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -52,6 +53,30 @@ pub fn warn(msg: &str) {
 /// The warnings held so far, emptied.
 pub fn take_warnings() -> Vec<String> {
     std::mem::take(&mut *WARNINGS.lock().unwrap_or_else(|p| p.into_inner()))
+}
+
+/// Why a requested check failed (exit 1): printed by `main` as the one
+/// stderr line, with the held warnings folded into it.
+pub fn check_failed(reason: String) {
+    *FAILED_CHECK.lock().unwrap_or_else(|p| p.into_inner()) = Some(reason.replace('\n', " "));
+}
+
+/// The reason given to [`check_failed`], taken.
+pub fn take_check_failed() -> Option<String> {
+    FAILED_CHECK
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .take()
+}
+
+/// One line: `line`, with the held warnings folded in (taken).
+pub fn with_warnings(line: &str) -> String {
+    let warnings = take_warnings();
+    match warnings.as_slice() {
+        [] => line.to_string(),
+        [w] => format!("{line} (after a warning: {w})"),
+        [w, rest @ ..] => format!("{line} (after {} warnings, the first: {w})", rest.len() + 1),
+    }
 }
 
 /// Print the held warnings, one line each.

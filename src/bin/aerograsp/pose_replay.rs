@@ -28,6 +28,7 @@ use aerograsp::recording::msgs::{
     CameraInfo as CameraInfoMsg, Header, Image, PointCloud2, PoseStamped, TfMessage, Transform,
     TransformStamped,
 };
+use aerograsp::recording::tf::TfTree;
 use aerograsp::recording::tum::{self, TumPose};
 use aerograsp::recording::{topics, Bag, BagWriter, WriteOptions};
 use aerograsp::report::{self, Stats};
@@ -51,9 +52,20 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = UnitsArg::M)]
     units: UnitsArg,
     /// Topic overrides, KEY=TOPIC comma-separated; keys: color, depth,
-    /// camera_info, mocap_object, mocap_uav, tf_static. Defaults: sim-record's.
+    /// camera_info, mocap_object, mocap_uav, tf_static, tf. Defaults:
+    /// sim-record's. The motion capture may be PoseStamped,
+    /// TransformStamped or Odometry.
     #[arg(long, value_name = "KEY=TOPIC,...")]
     topics: Option<String>,
+    /// The TF frame the UAV's motion capture tracks (default: `body` when
+    /// the TF tree has it, else the root of the camera frame's tree, e.g.
+    /// realsense-ros's `base_link` or `camera_link`).
+    #[arg(long, value_name = "FRAME")]
+    body_frame: Option<String>,
+    /// The camera's optical frame (default: the depth image's
+    /// `header.frame_id`).
+    #[arg(long, value_name = "FRAME")]
+    camera_frame: Option<String>,
     /// Seed the first frame (and re-acquisition after Lost) from the
     /// motion-capture truth. On by default; off, a track starts from the
     /// detector's box (`--model`) or the last estimate.
@@ -64,9 +76,11 @@ pub struct Args {
     /// sway is not taken for object motion. Off by default.
     #[arg(long)]
     ego_motion: bool,
-    /// Largest motion-capture gap (s) bridged by interpolation.
-    #[arg(long, value_name = "S", default_value_t = 0.05)]
-    max_gap: f64,
+    /// Largest motion-capture gap (s) bridged by interpolation (default:
+    /// 1.5 times the slower mocap stream's median sample interval, at
+    /// least 0.05 s: 0.05 s for 100 Hz mocap, 0.15 s for 10 Hz).
+    #[arg(long, value_name = "S")]
+    max_gap: Option<f64>,
     /// Write estimate.tum and truth.tum (camera_from_object) here.
     #[arg(long, value_name = "DIR")]
     tum: Option<PathBuf>,
@@ -142,6 +156,7 @@ struct Topics {
     mocap_object: String,
     mocap_uav: String,
     tf_static: String,
+    tf: String,
 }
 
 fn parse_topics(s: Option<&str>) -> anyhow::Result<Topics> {
@@ -152,6 +167,7 @@ fn parse_topics(s: Option<&str>) -> anyhow::Result<Topics> {
         mocap_object: topics::MOCAP_OBJECT.into(),
         mocap_uav: topics::MOCAP_UAV.into(),
         tf_static: topics::TF_STATIC.into(),
+        tf: "/tf".into(),
     };
     for kv in s.unwrap_or("").split(',').filter(|x| !x.trim().is_empty()) {
         let Some((k, v)) = kv.split_once('=') else {
@@ -164,19 +180,50 @@ fn parse_topics(s: Option<&str>) -> anyhow::Result<Topics> {
             "mocap_object" => &mut t.mocap_object,
             "mocap_uav" => &mut t.mocap_uav,
             "tf_static" => &mut t.tf_static,
-            other => bail!("--topics: unknown key {other:?} (color, depth, camera_info, mocap_object, mocap_uav, tf_static)"),
+            "tf" => &mut t.tf,
+            other => bail!("--topics: unknown key {other:?} (color, depth, camera_info, mocap_object, mocap_uav, tf_static, tf)"),
         };
         *slot = v.trim().to_string();
     }
     Ok(t)
 }
 
-fn read_mocap(bag: &Bag, topic: &str) -> anyhow::Result<Vec<TumPose>> {
+/// The poses of a motion-capture topic, and the frame they track when the
+/// message names it (TransformStamped's and Odometry's `child_frame_id`).
+fn read_mocap(bag: &Bag, topic: &str) -> anyhow::Result<(Vec<TumPose>, Option<String>)> {
+    use aerograsp::recording::msgs::{Odometry, RosMessage};
+    let ty = bag
+        .topics()
+        .into_iter()
+        .find(|i| i.topic == topic)
+        .map(|i| i.type_name);
+    let mut raw: Vec<(f64, Option<Isometry3<f64>>)> = Vec::new();
+    let mut child: Option<String> = None;
+    match ty.as_deref() {
+        Some(TransformStamped::TYPE) => {
+            for m in bag.read::<TransformStamped>(topic)? {
+                let m = m?.msg;
+                child.get_or_insert_with(|| m.child_frame_id.trim_start_matches('/').to_string());
+                raw.push((m.header.stamp.to_secs(), m.transform.to_isometry()));
+            }
+        }
+        Some(Odometry::TYPE) => {
+            for m in bag.read::<Odometry>(topic)? {
+                let m = m?.msg;
+                child.get_or_insert_with(|| m.child_frame_id.trim_start_matches('/').to_string());
+                raw.push((m.header.stamp.to_secs(), m.pose.pose.to_isometry()));
+            }
+        }
+        _ => {
+            for m in bag.read::<PoseStamped>(topic)? {
+                let m = m?.msg;
+                raw.push((m.header.stamp.to_secs(), m.pose.to_isometry()));
+            }
+        }
+    }
     let mut out: Vec<TumPose> = Vec::new();
-    for m in bag.read::<PoseStamped>(topic)? {
-        let m = m?;
-        let t = m.msg.header.stamp.to_secs();
-        let Some(pose) = m.msg.pose.to_isometry() else {
+    for (t, pose) in raw {
+        let Some(pose) = pose else {
             continue;
         };
         if out.last().is_some_and(|p| t <= p.t) {
@@ -190,25 +237,17 @@ fn read_mocap(bag: &Bag, topic: &str) -> anyhow::Result<Vec<TumPose>> {
             bag.path().display()
         );
     }
-    Ok(out)
+    Ok((out, child.filter(|c| !c.is_empty())))
 }
 
-fn body_from_camera(bag: &Bag, topic: &str) -> anyhow::Result<Isometry3<f64>> {
-    for m in bag.read::<TfMessage>(topic)? {
-        for tf in m?.msg.transforms {
-            if tf.header.frame_id == topics::BODY && tf.child_frame_id == topics::CAMERA {
-                if let Some(p) = tf.transform.to_isometry() {
-                    return Ok(p);
-                }
-            }
-        }
+/// The median sample interval (s) of a pose stream (`None` for one sample).
+fn median_interval(poses: &[TumPose]) -> Option<f64> {
+    let mut d: Vec<f64> = poses.windows(2).map(|w| w[1].t - w[0].t).collect();
+    if d.is_empty() {
+        return None;
     }
-    bail!(
-        "{}: no {} -> {} transform on {topic}",
-        bag.path().display(),
-        topics::BODY,
-        topics::CAMERA
-    )
+    d.sort_by(f64::total_cmp);
+    Some(d[d.len() / 2])
 }
 
 fn camera_of(bag: &Bag, topic: &str) -> anyhow::Result<CameraInfo> {
@@ -258,10 +297,14 @@ fn class_index(det: &OnnxDetector, class: Option<&str>) -> anyhow::Result<Option
 }
 
 pub fn run(a: Args) -> anyhow::Result<Outcome> {
-    if !(a.max_gap.is_finite() && a.max_gap > 0.0) {
+    if let Some(g) = a.max_gap {
+        if !(g.is_finite() && g > 0.0) {
+            bail!("--max-gap {g}: must be a positive number of seconds");
+        }
+    }
+    if !a.init_from_mocap && a.model.is_none() {
         bail!(
-            "--max-gap {}: must be a positive number of seconds",
-            a.max_gap
+            "--init-from-mocap false needs --model: without the truth or a detector's box nothing can start a track"
         );
     }
     if !(0.0..1.0).contains(&a.hold_degenerate) {
@@ -299,9 +342,59 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         warn(w);
     }
     let cam = camera_of(&bag, &tp.camera_info)?;
-    let object_mocap = read_mocap(&bag, &tp.mocap_object)?;
-    let uav_mocap = read_mocap(&bag, &tp.mocap_uav)?;
-    let body_from_camera = body_from_camera(&bag, &tp.tf_static)?;
+    let (object_mocap, _) = read_mocap(&bag, &tp.mocap_object)?;
+    let (uav_mocap, uav_frame) = read_mocap(&bag, &tp.mocap_uav)?;
+    // The gap bridged: measured against the mocap streams' own rates.
+    let max_gap = a.max_gap.unwrap_or_else(|| {
+        let slow = [&object_mocap, &uav_mocap]
+            .iter()
+            .filter_map(|s| median_interval(s))
+            .fold(0.0, f64::max);
+        (1.5 * slow).max(0.05)
+    });
+    let tree = TfTree::from_bag(&bag, &tp.tf_static, &tp.tf)?;
+    let camera_frame = match &a.camera_frame {
+        Some(f) => f.clone(),
+        None => bag
+            .read::<Image>(&tp.depth)?
+            .next()
+            .transpose()?
+            .map(|m| m.msg.header.frame_id.trim_start_matches('/').to_string())
+            .filter(|f| !f.is_empty())
+            .unwrap_or_else(|| topics::CAMERA.to_string()),
+    };
+    // The UAV's frame: as given; `body`; the frame the UAV's mocap message
+    // names; else the root of the TF tree when it has only one.
+    let frames = tree.frames();
+    let roots: Vec<&String> = frames.iter().filter(|f| tree.parent(f).is_none()).collect();
+    let body_frame = match (&a.body_frame, uav_frame) {
+        (Some(f), _) => f.clone(),
+        _ if frames.contains(topics::BODY) => topics::BODY.to_string(),
+        (None, Some(f)) if frames.contains(&f) => f,
+        _ if roots.len() == 1 => roots[0].clone(),
+        _ => bail!(
+            "{}: which TF frame does the UAV's motion capture track? name it with --body-frame (TF roots: {})",
+            bag.path().display(),
+            roots.iter().map(|r| r.as_str()).collect::<Vec<_>>().join(", ")
+        ),
+    };
+    let tf_static_chain = tree.is_static_between(&body_frame, &camera_frame);
+    if tf_static_chain.is_none() {
+        let frames: Vec<&String> = frames.iter().collect();
+        bail!(
+            "{}: no TF path from {body_frame} to {camera_frame} on {} and {} (frames: {}); name them with --body-frame and --camera-frame",
+            bag.path().display(),
+            tp.tf_static,
+            tp.tf,
+            if frames.is_empty() {
+                "none".to_string()
+            } else {
+                frames.iter().map(|f| f.as_str()).collect::<Vec<_>>().join(", ")
+            }
+        );
+    }
+    // A static chain is one pose; a chain through /tf is looked up per frame.
+    let body_from_camera_at = |t: f64| tree.lookup(&body_frame, &camera_frame, t, max_gap);
     let (m, rep) = mesh::load(&a.mesh, Units::from(a.units))?;
     for w in &rep.warnings {
         warn(&format!("{}: {w}", a.mesh.display()));
@@ -323,9 +416,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
         .collect();
     let truth_at = |t: f64| -> Option<Isometry3<f64>> {
-        let wo = report::interpolate(&object_mocap, t, a.max_gap)?;
-        let wb = report::interpolate(&uav_mocap, t, a.max_gap)?;
-        Some((wb * body_from_camera).inverse() * wo)
+        let wo = report::interpolate(&object_mocap, t, max_gap)?;
+        let wb = report::interpolate(&uav_mocap, t, max_gap)?;
+        Some((wb * body_from_camera_at(t)?).inverse() * wo)
     };
     let depth_n = bag
         .topics()
@@ -364,10 +457,14 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         let d = d?;
         let stamp_ns = d.msg.header.stamp.to_nanos();
         let t = d.msg.header.stamp.to_secs();
-        let depth_mm = d
-            .msg
-            .depth_mm()
-            .with_context(|| format!("{}: {} at {stamp_ns} ns", a.bag.display(), tp.depth))?;
+        // 16UC1 millimetres as they are; 32FC1 metres (Azure Kinect, many
+        // ROS 2 pipelines) through depth_m.
+        let depth_ctx = || format!("{}: {} at {stamp_ns} ns", a.bag.display(), tp.depth);
+        let (depth_mm, depth_m) = if d.msg.encoding == "32FC1" {
+            (Vec::new(), d.msg.depth_m().with_context(depth_ctx)?)
+        } else {
+            (d.msg.depth_mm().with_context(depth_ctx)?, Vec::new())
+        };
         // The colour frame with the same stamp, if any.
         while colors.peek().is_some_and(|c| {
             c.as_ref()
@@ -417,11 +514,16 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
         let frame = RgbdFrame {
             t,
-            depth: DepthImage::Millimetres(&depth_mm),
+            depth: if depth_m.is_empty() {
+                DepthImage::Millimetres(&depth_mm)
+            } else {
+                DepthImage::Metres(&depth_m)
+            },
             rgb: rgb.as_deref(),
             world_from_camera: a
                 .ego_motion
-                .then(|| held_pose(&uav_mocap, t) * body_from_camera),
+                .then(|| body_from_camera_at(t).map(|bc| held_pose(&uav_mocap, t) * bc))
+                .flatten(),
         };
         let out = tracker
             .step(&frame, hint)
@@ -568,6 +670,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "lost_episodes": lost_episodes,
             "reacquisitions": reacquired,
             "init_from_mocap": a.init_from_mocap,
+            "max_gap_s": max_gap,
+            "frames_tf": {"body": body_frame, "camera": camera_frame, "static": tf_static_chain},
             "ego_motion": a.ego_motion,
             "hold_degenerate": a.hold_degenerate,
             "ray_scale": a.ray_scale,
@@ -646,19 +750,21 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             );
         }
     }
+    if scored == 0 {
+        // Never a silent success with empty metrics.
+        crate::output::check_failed(format!(
+            "{}: no frame could be scored: {frames} frames, {no_truth} without motion-capture truth within --max-gap {max_gap} s, {tracked} tracked",
+            a.bag.display()
+        ));
+        return Ok(Outcome::CheckFailed);
+    }
     Ok(Outcome::Success)
 }
 
 /// The pose at `t` from sorted samples: interpolated inside their span
 /// (across any gap), the first or last one outside it.
 fn held_pose(samples: &[TumPose], t: f64) -> Isometry3<f64> {
-    report::interpolate(samples, t, f64::INFINITY).unwrap_or_else(|| {
-        if t < samples[0].t {
-            samples[0].pose
-        } else {
-            samples[samples.len() - 1].pose
-        }
-    })
+    tum::interpolate_clamped(samples, t).unwrap_or_else(Isometry3::identity)
 }
 
 /// `--symmetry-axis [PX,PY,PZ,]DX,DY,DZ` (object frame): a point on the

@@ -310,13 +310,13 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .iter()
             .map(|(k, v)| format!("{k} {v}"))
             .collect();
-        eprintln!(
+        crate::output::check_failed(format!(
             "no feasible dual grasp at this object pose ({} candidates; {} left and {} right feasible; refused: {})",
             stats.candidates,
             stats.feasible_left,
             stats.feasible_right,
             why.join(", ")
-        );
+        ));
         return Ok(Outcome::CheckFailed);
     }
     Ok(Outcome::Success)
