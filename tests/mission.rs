@@ -129,7 +129,10 @@ fn scenario_files_parse_and_bad_keys_or_ranges_are_one_line_errors() {
     let e = Scenario::from_toml_str("[uav]\nmax_speed = -1.0\n", "s.toml")
         .unwrap_err()
         .to_string();
-    assert!(e.contains("uav.max_speed") && e.contains("[0.05, 20]"), "{e}");
+    assert!(
+        e.contains("uav.max_speed") && e.contains("[0.05, 20]"),
+        "{e}"
+    );
     let e = Scenario::from_toml_str("[vision]\ndrop_rate = 1.5\n", "s.toml")
         .unwrap_err()
         .to_string();

@@ -7,6 +7,7 @@ mod cli;
 mod collision;
 mod contact;
 mod detector;
+mod foreign_bags;
 mod fuzz;
 mod grasp_db;
 mod kinematics;

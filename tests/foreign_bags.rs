@@ -1,0 +1,311 @@
+//! Recordings laid out as other drivers write them (issue 19): a
+//! `sim-record` bag rewritten the way realsense-ros 4.x and a mocap node
+//! publish it: `/camera/camera/...` topics, bgr8 colour, 32FC1 depth in
+//! metres, a `base_link -> camera_link -> camera_color_frame ->
+//! camera_color_optical_frame` TF chain with one link on `/tf` (time
+//! stamped), and motion capture at 10 Hz as nav_msgs/Odometry (the UAV) and
+//! geometry_msgs/TransformStamped (the object). `pose-replay` must find
+//! the frames, bridge the 10 Hz mocap and track as on the original bag.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use aerograsp::recording::msgs::{
+    CameraInfo, Header, Image, Odometry, PoseStamped, PoseWithCovariance, TfMessage, Transform,
+    TransformStamped,
+};
+use aerograsp::recording::{topics, Bag, BagWriter, WriteOptions};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+use crate::util::{aerograsp, json, stderr, ycb_mesh};
+
+const DRILL: &str = "ycb_035_power_drill.stl";
+const COLOR: &str = "/camera/camera/color/image_raw";
+const DEPTH: &str = "/camera/camera/aligned_depth_to_color/image_raw";
+const INFO: &str = "/camera/camera/color/camera_info";
+const OPTICAL: &str = "camera_color_optical_frame";
+
+fn record(dir: &Path) -> PathBuf {
+    let out = dir.join("drill.mcap");
+    let o = aerograsp(&[
+        "sim-record",
+        "--mesh",
+        ycb_mesh(DRILL).to_str().unwrap(),
+        "--trajectory",
+        "front:1.0",
+        "--duration",
+        "1.5",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    out
+}
+
+fn tf(parent: &str, child: &str, ns: u64, pose: &Isometry3<f64>) -> TransformStamped {
+    TransformStamped {
+        header: Header::new(ns, parent),
+        child_frame_id: child.into(),
+        transform: Transform::from(pose),
+    }
+}
+
+/// Rewrites `src` realsense-style into `dst`; `drop_link` leaves the
+/// `camera_link -> camera_color_frame` link out (a tree without a path).
+fn rewrite(src: &Path, dst: &Path, drop_link: bool) {
+    let bag = Bag::open(src).unwrap();
+    let body_from_optical = bag
+        .read::<TfMessage>(topics::TF_STATIC)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .msg
+        .transforms[0]
+        .transform
+        .to_isometry()
+        .unwrap();
+    // The realsense chain: camera_link -> color frame 15 mm to the side,
+    // color frame -> optical frame the ROS optical rotation.
+    let link_from_color = Isometry3::from_parts(
+        Translation3::new(0.0, 0.015, 0.0),
+        UnitQuaternion::identity(),
+    );
+    let color_from_optical = Isometry3::from_parts(
+        Translation3::identity(),
+        UnitQuaternion::from_euler_angles(
+            -std::f64::consts::FRAC_PI_2,
+            0.0,
+            -std::f64::consts::FRAC_PI_2,
+        ),
+    );
+    let base_from_link = body_from_optical * (link_from_color * color_from_optical).inverse();
+    let mut w = BagWriter::create(dst, WriteOptions::default()).unwrap();
+    let m = BTreeMap::new();
+    let tc = w.add_topic::<Image>(COLOR, &m).unwrap();
+    let td = w.add_topic::<Image>(DEPTH, &m).unwrap();
+    let ti = w.add_topic::<CameraInfo>(INFO, &m).unwrap();
+    let ts = w.add_topic::<TfMessage>("/tf_static", &m).unwrap();
+    let tt = w.add_topic::<TfMessage>("/tf", &m).unwrap();
+    let tu = w
+        .add_topic::<Odometry>("/mocap/base_link/odom", &m)
+        .unwrap();
+    let to = w.add_topic::<TransformStamped>("/mocap/drill", &m).unwrap();
+    let statics = TfMessage {
+        transforms: vec![
+            tf("base_link", "camera_link", 0, &base_from_link),
+            tf("camera_color_frame", OPTICAL, 0, &color_from_optical),
+        ],
+    };
+    w.write(ts, 0, &statics).unwrap();
+    for c in bag.read::<Image>(topics::COLOR).unwrap() {
+        let c = c.unwrap();
+        let mut img = c.msg.clone();
+        for p in img.data.chunks_exact_mut(3) {
+            p.swap(0, 2);
+        }
+        img.encoding = "bgr8".into();
+        img.header.frame_id = OPTICAL.into();
+        w.write(tc, c.log_time, &img).unwrap();
+        if !drop_link {
+            let dynamic = TfMessage {
+                transforms: vec![tf(
+                    "camera_link",
+                    "camera_color_frame",
+                    img.header.stamp.to_nanos(),
+                    &link_from_color,
+                )],
+            };
+            w.write(tt, c.log_time, &dynamic).unwrap();
+        }
+    }
+    for d in bag.read::<Image>(topics::DEPTH).unwrap() {
+        let d = d.unwrap();
+        let mm = d.msg.depth_mm().unwrap();
+        let data: Vec<u8> = mm
+            .iter()
+            .flat_map(|&v| (v as f32 / 1000.0).to_le_bytes())
+            .collect();
+        let img = Image {
+            header: Header::new(d.msg.header.stamp.to_nanos(), OPTICAL),
+            height: d.msg.height,
+            width: d.msg.width,
+            encoding: "32FC1".into(),
+            is_bigendian: 0,
+            step: d.msg.width * 4,
+            data,
+        };
+        w.write(td, d.log_time, &img).unwrap();
+    }
+    for c in bag.read::<CameraInfo>(topics::CAMERA_INFO).unwrap() {
+        let c = c.unwrap();
+        w.write(ti, c.log_time, &c.msg).unwrap();
+    }
+    // Motion capture at 10 Hz (every 12th of the 120 Hz samples), stamped
+    // 5 ms after the camera's clock, as a separate mocap computer would.
+    let uav: Vec<_> = bag
+        .read::<PoseStamped>(topics::MOCAP_UAV)
+        .unwrap()
+        .collect();
+    let obj: Vec<_> = bag
+        .read::<PoseStamped>(topics::MOCAP_OBJECT)
+        .unwrap()
+        .collect();
+    for (u, o) in uav.iter().zip(&obj).step_by(12) {
+        let (u, o) = (u.as_ref().unwrap(), o.as_ref().unwrap());
+        let late = |ns: u64| ns + 5_000_000;
+        let odom = Odometry {
+            header: Header::new(late(u.msg.header.stamp.to_nanos()), "world"),
+            child_frame_id: "base_link".into(),
+            pose: PoseWithCovariance {
+                pose: u.msg.pose,
+                covariance: [0.0; 36],
+            },
+            ..Odometry::default()
+        };
+        w.write(tu, u.log_time, &odom).unwrap();
+        let wo = o.msg.pose.to_isometry().unwrap();
+        w.write(
+            to,
+            o.log_time,
+            &tf("world", "drill", o.msg.header.stamp.to_nanos(), &wo),
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+fn replay(bag: &Path, extra: &[&str]) -> std::process::Output {
+    let topics = format!(
+        "color={COLOR},depth={DEPTH},camera_info={INFO},mocap_uav=/mocap/base_link/odom,mocap_object=/mocap/drill"
+    );
+    let mesh = ycb_mesh(DRILL);
+    let mut args = vec![
+        "pose-replay",
+        bag.to_str().unwrap(),
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--topics",
+        &topics,
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    aerograsp(&args)
+}
+
+#[test]
+fn a_realsense_style_bag_with_a_tf_chain_and_10hz_odometry_mocap_replays_like_our_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let ours = record(dir.path());
+    let theirs = dir.path().join("realsense.mcap");
+    rewrite(&ours, &theirs, false);
+    let o = aerograsp(&[
+        "pose-replay",
+        ours.to_str().unwrap(),
+        "--mesh",
+        ycb_mesh(DRILL).to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let a = json(&o);
+    let o = replay(&theirs, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let b = json(&o);
+    // The frames found: the camera from the depth header, the body the
+    // root of its tree, the chain through /tf time-dependent.
+    assert_eq!(b["frames_tf"]["camera"], OPTICAL);
+    assert_eq!(b["frames_tf"]["body"], "base_link");
+    assert_eq!(b["frames_tf"]["static"], false);
+    // 10 Hz mocap: the gap bridged is 1.5 intervals.
+    let gap = b["max_gap_s"].as_f64().unwrap();
+    assert!((gap - 0.15).abs() < 0.01, "max_gap {gap}");
+    let frames = b["frames"].as_u64().unwrap();
+    assert_eq!(frames, a["frames"].as_u64().unwrap());
+    assert!(
+        b["frames_scored"].as_u64().unwrap() >= frames * 9 / 10,
+        "{b}"
+    );
+    // The same track: bgr8 and 32FC1 carry the same pixels, the chain the
+    // same mount, and a still drill's 10 Hz truth the same pose.
+    let (pa, pb) = (
+        a["rmse_position"].as_f64().unwrap(),
+        b["rmse_position"].as_f64().unwrap(),
+    );
+    assert!(pb < 0.02, "rmse {pb}");
+    assert!((pa - pb).abs() < 5e-4, "ours {pa} vs realsense-style {pb}");
+    // A gap narrower than the mocap's interval leaves no frame scored:
+    // exit 1 with one line, not nulls and exit 0.
+    let o = replay(&theirs, &["--max-gap", "0.05"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(e.contains("no frame could be scored"), "{e}");
+}
+
+#[test]
+fn a_tf_tree_without_a_path_and_a_track_with_nothing_to_start_it_are_one_line_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let ours = record(dir.path());
+    let broken = dir.path().join("broken.mcap");
+    rewrite(&ours, &broken, true);
+    let o = replay(&broken, &[]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(
+        e.contains("no TF path from") && e.contains("camera_color_frame"),
+        "{e}"
+    );
+    let o = aerograsp(&[
+        "pose-replay",
+        ours.to_str().unwrap(),
+        "--mesh",
+        ycb_mesh(DRILL).to_str().unwrap(),
+        "--init-from-mocap",
+        "false",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("needs --model"), "{}", stderr(&o));
+}
+
+#[test]
+fn tf_lookups_compose_static_and_interpolated_links() {
+    use aerograsp::recording::tf::TfTree;
+    let mut tree = TfTree::default();
+    let a_from_b = Isometry3::from_parts(
+        Translation3::new(1.0, 0.0, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3),
+    );
+    tree.add(&tf("a", "b", 0, &a_from_b), true);
+    // b -> c moves 0 to 2 m along x between t = 1 s and t = 2 s.
+    for (s, x) in [(1u64, 0.0), (2, 2.0)] {
+        let p = Isometry3::translation(x, 0.0, 0.0);
+        tree.add(&tf("b", "c", s * 1_000_000_000, &p), false);
+    }
+    tree.add(
+        &tf("a", "d", 0, &Isometry3::translation(0.0, 5.0, 0.0)),
+        true,
+    );
+    tree.sort();
+    let got = tree.lookup("d", "c", 1.5, 2.0).unwrap();
+    // Closed form: d_from_c = (a_from_d)^-1 * a_from_b * b_from_c(1.5).
+    let want = Isometry3::translation(0.0, 5.0, 0.0).inverse()
+        * a_from_b
+        * Isometry3::translation(1.0, 0.0, 0.0);
+    assert!((got.translation.vector - want.translation.vector).norm() < 1e-12);
+    assert!(got.rotation.angle_to(&want.rotation) < 1e-12);
+    assert_eq!(tree.is_static_between("a", "d"), Some(true));
+    assert_eq!(tree.is_static_between("d", "c"), Some(false));
+    assert_eq!(tree.root_of("c"), "a");
+    // Outside the samples, across a too-wide gap, or to a stranger: none.
+    assert!(tree.lookup("d", "c", 3.0, 2.0).is_none());
+    assert!(tree.lookup("d", "c", 1.5, 0.5).is_none());
+    assert!(tree.lookup("d", "nowhere", 1.5, 2.0).is_none());
+    // A second parent and a cycle are refused.
+    tree.add(&tf("d", "b", 0, &Isometry3::identity()), true);
+    tree.add(&tf("c", "a", 0, &Isometry3::identity()), true);
+    assert_eq!(tree.parent("b"), Some("a"));
+    assert_eq!(tree.parent("a"), None);
+}
