@@ -11,8 +11,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use aerograsp::recording::msgs::{
-    CameraInfo, Header, Image, Odometry, PoseStamped, PoseWithCovariance, TfMessage, Transform,
-    TransformStamped,
+    CameraInfo, CompressedImage, Header, Image, Odometry, PoseStamped, PoseWithCovariance,
+    TfMessage, Transform, TransformStamped,
 };
 use aerograsp::recording::{topics, Bag, BagWriter, WriteOptions};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -52,9 +52,28 @@ fn tf(parent: &str, child: &str, ns: u64, pose: &Isometry3<f64>) -> TransformSta
     }
 }
 
-/// Rewrites `src` realsense-style into `dst`; `drop_link` leaves the
-/// `camera_link -> camera_color_frame` link out (a tree without a path).
-fn rewrite(src: &Path, dst: &Path, drop_link: bool) {
+/// How [`rewrite`] lays the bag out.
+#[derive(Clone, Copy, Default)]
+struct Layout {
+    /// Leave the `camera_link -> camera_color_frame` link out.
+    drop_link: bool,
+    /// Colour as CompressedImage PNG and depth as compressedDepth PNG
+    /// (16UC1) instead of raw bgr8 and 32FC1.
+    compressed: bool,
+    /// Add a second depth topic as good as the first (ambiguous).
+    second_depth: bool,
+}
+
+fn png(img: image::DynamicImage) -> Vec<u8> {
+    let mut out = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
+        .unwrap();
+    out
+}
+
+/// Rewrites `src` realsense-style into `dst`.
+fn rewrite(src: &Path, dst: &Path, layout: Layout) {
+    let drop_link = layout.drop_link;
     let bag = Bag::open(src).unwrap();
     let body_from_optical = bag
         .read::<TfMessage>(topics::TF_STATIC)
@@ -86,6 +105,15 @@ fn rewrite(src: &Path, dst: &Path, drop_link: bool) {
     let m = BTreeMap::new();
     let tc = w.add_topic::<Image>(COLOR, &m).unwrap();
     let td = w.add_topic::<Image>(DEPTH, &m).unwrap();
+    let tcc = w
+        .add_topic::<CompressedImage>(&format!("{COLOR}/compressed"), &m)
+        .unwrap();
+    let tdc = w
+        .add_topic::<CompressedImage>(&format!("{DEPTH}/compressedDepth"), &m)
+        .unwrap();
+    let td2 = w
+        .add_topic::<Image>("/camera/camera2/aligned_depth_to_color/image_raw", &m)
+        .unwrap();
     let ti = w.add_topic::<CameraInfo>(INFO, &m).unwrap();
     let ts = w.add_topic::<TfMessage>("/tf_static", &m).unwrap();
     let tt = w.add_topic::<TfMessage>("/tf", &m).unwrap();
@@ -108,7 +136,17 @@ fn rewrite(src: &Path, dst: &Path, drop_link: bool) {
         }
         img.encoding = "bgr8".into();
         img.header.frame_id = OPTICAL.into();
-        w.write(tc, c.log_time, &img).unwrap();
+        if layout.compressed {
+            let rgb = image::RgbImage::from_raw(img.width, img.height, c.msg.data.clone()).unwrap();
+            let msg = CompressedImage {
+                header: img.header.clone(),
+                format: "bgr8; png compressed bgr8".into(),
+                data: png(rgb.into()),
+            };
+            w.write(tcc, c.log_time, &msg).unwrap();
+        } else {
+            w.write(tc, c.log_time, &img).unwrap();
+        }
         if !drop_link {
             let dynamic = TfMessage {
                 transforms: vec![tf(
@@ -137,7 +175,28 @@ fn rewrite(src: &Path, dst: &Path, drop_link: bool) {
             step: d.msg.width * 4,
             data,
         };
-        w.write(td, d.log_time, &img).unwrap();
+        if layout.compressed {
+            let l16 = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(
+                img.width,
+                img.height,
+                mm.clone(),
+            )
+            .unwrap();
+            // compressed_depth_image_transport: a 12-byte header, then PNG.
+            let mut data = vec![0u8; 12];
+            data.extend(png(l16.into()));
+            let msg = CompressedImage {
+                header: img.header.clone(),
+                format: "16UC1; compressedDepth png".into(),
+                data,
+            };
+            w.write(tdc, d.log_time, &msg).unwrap();
+        } else {
+            w.write(td, d.log_time, &img).unwrap();
+        }
+        if layout.second_depth {
+            w.write(td2, d.log_time, &img).unwrap();
+        }
     }
     for c in bag.read::<CameraInfo>(topics::CAMERA_INFO).unwrap() {
         let c = c.unwrap();
@@ -177,10 +236,10 @@ fn rewrite(src: &Path, dst: &Path, drop_link: bool) {
     w.finish().unwrap();
 }
 
+/// pose-replay naming only the mocap topics: images and camera info are
+/// found by type and name.
 fn replay(bag: &Path, extra: &[&str]) -> std::process::Output {
-    let topics = format!(
-        "color={COLOR},depth={DEPTH},camera_info={INFO},mocap_uav=/mocap/base_link/odom,mocap_object=/mocap/drill"
-    );
+    let topics = "mocap_uav=/mocap/base_link/odom,mocap_object=/mocap/drill".to_string();
     let mesh = ycb_mesh(DRILL);
     let mut args = vec![
         "pose-replay",
@@ -200,7 +259,7 @@ fn a_realsense_style_bag_with_a_tf_chain_and_10hz_odometry_mocap_replays_like_ou
     let dir = tempfile::tempdir().unwrap();
     let ours = record(dir.path());
     let theirs = dir.path().join("realsense.mcap");
-    rewrite(&ours, &theirs, false);
+    rewrite(&ours, &theirs, Layout::default());
     let o = aerograsp(&[
         "pose-replay",
         ours.to_str().unwrap(),
@@ -218,6 +277,9 @@ fn a_realsense_style_bag_with_a_tf_chain_and_10hz_odometry_mocap_replays_like_ou
     assert_eq!(b["frames_tf"]["camera"], OPTICAL);
     assert_eq!(b["frames_tf"]["body"], "base_link");
     assert_eq!(b["frames_tf"]["static"], false);
+    assert_eq!(b["topics"]["color"], COLOR);
+    assert_eq!(b["topics"]["depth"], DEPTH);
+    assert_eq!(b["topics"]["camera_info"], INFO);
     // 10 Hz mocap: the gap bridged is 1.5 intervals.
     let gap = b["max_gap_s"].as_f64().unwrap();
     assert!((gap - 0.15).abs() < 0.01, "max_gap {gap}");
@@ -242,6 +304,46 @@ fn a_realsense_style_bag_with_a_tf_chain_and_10hz_odometry_mocap_replays_like_ou
     let e = stderr(&o);
     assert_eq!(e.trim_end().lines().count(), 1, "{e}");
     assert!(e.contains("no frame could be scored"), "{e}");
+    // Compressed colour (PNG) and compressedDepth (16-bit PNG): found by
+    // type, decoded losslessly, the same track.
+    let packed = dir.path().join("compressed.mcap");
+    rewrite(
+        &ours,
+        &packed,
+        Layout {
+            compressed: true,
+            ..Layout::default()
+        },
+    );
+    let o = replay(&packed, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = json(&o);
+    assert_eq!(c["topics"]["color"], format!("{COLOR}/compressed"));
+    assert_eq!(c["topics"]["depth"], format!("{DEPTH}/compressedDepth"));
+    assert_eq!(c["frames_undecoded_depth"], 0);
+    let pc = c["rmse_position"].as_f64().unwrap();
+    eprintln!(
+        "rmse ours {pa} raw {pb} compressed {pc}; decode ms/frame ours {} raw {} compressed {}",
+        a["ms_per_frame"]["decode"], b["ms_per_frame"]["decode"], c["ms_per_frame"]["decode"]
+    );
+    assert!((pa - pc).abs() < 5e-4, "ours {pa} vs compressed {pc}");
+    // Two depth topics equally good: exit 2 naming both.
+    let two = dir.path().join("two.mcap");
+    rewrite(
+        &ours,
+        &two,
+        Layout {
+            second_depth: true,
+            ..Layout::default()
+        },
+    );
+    let o = replay(&two, &[]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("which depth topic") && e.contains("camera2"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -249,7 +351,14 @@ fn a_tf_tree_without_a_path_and_a_track_with_nothing_to_start_it_are_one_line_er
     let dir = tempfile::tempdir().unwrap();
     let ours = record(dir.path());
     let broken = dir.path().join("broken.mcap");
-    rewrite(&ours, &broken, true);
+    rewrite(
+        &ours,
+        &broken,
+        Layout {
+            drop_link: true,
+            ..Layout::default()
+        },
+    );
     let o = replay(&broken, &[]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let e = stderr(&o);

@@ -597,6 +597,14 @@ pub enum ImageError {
         /// Encodings accepted.
         expected: &'static str,
     },
+    /// A compressed image that does not decode.
+    #[error("{format:?} image does not decode: {problem}")]
+    Decode {
+        /// The message's `format`.
+        format: String,
+        /// What the decoder said.
+        problem: String,
+    },
     /// An image with no pixel: zero width or zero height.
     #[error("image of {width}x{height} has no pixel")]
     Empty {
@@ -840,6 +848,76 @@ pub struct CompressedImage {
     pub format: String,
     /// The compressed bytes.
     pub data: Vec<u8>,
+}
+
+impl CompressedImage {
+    /// Decodes to an [`Image`]: colour JPEG or PNG (`format` "jpeg", "png",
+    /// "rgb8; jpeg compressed bgr8", ...) as rgb8, and
+    /// compressed_depth_image_transport's "16UC1; compressedDepth png" (a
+    /// 12-byte header, then a 16-bit PNG) as 16UC1, or its 32FC1 form (an
+    /// inverse-depth quantised PNG, `depth = a / (v - b)`) as 32FC1.
+    pub fn decode(&self) -> Result<Image, ImageError> {
+        let bad = |problem: String| ImageError::Decode {
+            format: self.format.clone(),
+            problem,
+        };
+        const PNG: &[u8] = b"\x89PNG";
+        let depth = self.format.contains("compressedDepth");
+        let body = if depth && !self.data.starts_with(PNG) {
+            self.data.get(12..).unwrap_or(&[])
+        } else {
+            &self.data[..]
+        };
+        let img = image::load_from_memory(body).map_err(|e| bad(e.to_string()))?;
+        let (width, height) = (img.width(), img.height());
+        if width == 0 || height == 0 {
+            return Err(ImageError::Empty { width, height });
+        }
+        let header = self.header.clone();
+        if !depth {
+            let data = img.into_rgb8().into_raw();
+            return Ok(Image::from_rgb8(header, width, height, data));
+        }
+        let raw = img.into_luma16().into_raw();
+        if self.format.starts_with("32FC1") {
+            let f = |k: usize| {
+                self.data
+                    .get(4 + 4 * k..8 + 4 * k)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .unwrap_or(f32::NAN)
+            };
+            let (qa, qb) = (f(0), f(1));
+            let data = raw
+                .iter()
+                .flat_map(|&v| {
+                    let d = if v == 0 {
+                        f32::NAN
+                    } else {
+                        qa / (v as f32 - qb)
+                    };
+                    d.to_le_bytes()
+                })
+                .collect();
+            return Ok(Image {
+                header,
+                height,
+                width,
+                encoding: encoding::DEPTH32F.into(),
+                is_bigendian: 0,
+                step: width * 4,
+                data,
+            });
+        }
+        Ok(Image {
+            header,
+            height,
+            width,
+            encoding: encoding::MONO16_DEPTH.into(),
+            is_bigendian: 0,
+            step: width * 2,
+            data: raw.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        })
+    }
 }
 
 impl Cdr for CompressedImage {

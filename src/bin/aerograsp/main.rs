@@ -3,6 +3,8 @@
 //! 0 success, 1 the work ran but a requested check failed, 2 bad input
 //! (one line on stderr naming the file and the problem). A closed stdout
 //! (broken pipe) exits 0.
+// pose-replay's one JSON object has more keys than json!'s default depth.
+#![recursion_limit = "256"]
 
 /// `println!` that hands a failed write (a closed stdout) back with `?`
 /// instead of panicking; `main` turns a broken pipe into a quiet exit 0.

@@ -159,7 +159,9 @@ struct Topics {
     tf: String,
 }
 
-fn parse_topics(s: Option<&str>) -> anyhow::Result<Topics> {
+/// The topics of `--topics` (sim-record's defaults for the rest), and
+/// which keys were given.
+fn parse_topics(s: Option<&str>) -> anyhow::Result<(Topics, Vec<String>)> {
     let mut t = Topics {
         color: topics::COLOR.into(),
         depth: topics::DEPTH.into(),
@@ -169,6 +171,7 @@ fn parse_topics(s: Option<&str>) -> anyhow::Result<Topics> {
         tf_static: topics::TF_STATIC.into(),
         tf: "/tf".into(),
     };
+    let mut given = Vec::new();
     for kv in s.unwrap_or("").split(',').filter(|x| !x.trim().is_empty()) {
         let Some((k, v)) = kv.split_once('=') else {
             bail!("--topics {kv:?}: expected KEY=TOPIC");
@@ -184,8 +187,96 @@ fn parse_topics(s: Option<&str>) -> anyhow::Result<Topics> {
             other => bail!("--topics: unknown key {other:?} (color, depth, camera_info, mocap_object, mocap_uav, tf_static, tf)"),
         };
         *slot = v.trim().to_string();
+        given.push(k.trim().to_string());
     }
-    Ok(t)
+    Ok((t, given))
+}
+
+/// Picks the colour, depth and camera-info topics that `--topics` did not
+/// give and whose default is not in the bag, by message type and by the
+/// names realsense-ros (`.../color/image_raw`,
+/// `.../aligned_depth_to_color/image_raw`), Azure Kinect
+/// (`/rgb/image_raw`, `/depth_to_rgb/image_raw`) and OAK
+/// (`/oak/rgb/image_raw`, `/oak/stereo/image_raw`) drivers give them.
+/// Two equally good candidates are an error listing them.
+fn discover_topics(bag: &Bag, tp: &mut Topics, given: &[String]) -> anyhow::Result<()> {
+    use aerograsp::recording::msgs::{CompressedImage, RosMessage};
+    // Topics with messages only: a channel announced and never used is no
+    // candidate.
+    let all: Vec<_> = bag.topics().into_iter().filter(|i| i.count > 0).collect();
+    let present = |t: &str| all.iter().any(|i| i.topic == t);
+    let images: Vec<(&str, bool)> = all
+        .iter()
+        .filter(|i| i.type_name == Image::TYPE || i.type_name == CompressedImage::TYPE)
+        .map(|i| (i.topic.as_str(), i.type_name == CompressedImage::TYPE))
+        .collect();
+    let pick = |key: &str, scored: Vec<(i32, &str)>| -> anyhow::Result<Option<String>> {
+        let Some(best) = scored.iter().map(|s| s.0).max() else {
+            return Ok(None);
+        };
+        let top: Vec<&str> = scored.iter().filter(|s| s.0 == best).map(|s| s.1).collect();
+        if top.len() > 1 {
+            bail!(
+                "{}: which {key} topic? candidates: {}; name one with --topics {key}=TOPIC",
+                bag.path().display(),
+                top.join(", ")
+            );
+        }
+        Ok(Some(top[0].to_string()))
+    };
+    let is_depth = |n: &str| n.contains("depth") || n.contains("/stereo/");
+    let unwanted = |n: &str| {
+        ["/ir", "infra", "mask", "label", "confidence"]
+            .iter()
+            .any(|w| n.contains(w))
+    };
+    if !given.iter().any(|g| g == "depth") && !present(&tp.depth) {
+        let scored = images
+            .iter()
+            .filter(|(n, _)| is_depth(n) && !unwanted(n))
+            .map(|&(n, compressed)| {
+                let aligned = n.contains("aligned_depth_to_color") || n.contains("depth_to_rgb");
+                (4 * i32::from(aligned) + 2 * i32::from(!compressed) + 1, n)
+            })
+            .collect();
+        if let Some(t) = pick("depth", scored)? {
+            tp.depth = t;
+        }
+    }
+    if !given.iter().any(|g| g == "color") && !present(&tp.color) {
+        let scored = images
+            .iter()
+            .filter(|(n, _)| !is_depth(n) && !unwanted(n))
+            .map(|&(n, compressed)| {
+                let colour = n.contains("color") || n.contains("rgb");
+                let rect = n.contains("rect");
+                (
+                    4 * i32::from(colour) + 2 * i32::from(!compressed) - i32::from(rect),
+                    n,
+                )
+            })
+            .collect();
+        if let Some(t) = pick("color", scored)? {
+            tp.color = t;
+        }
+    }
+    if !given.iter().any(|g| g == "camera_info") && !present(&tp.camera_info) {
+        // The camera info beside the colour image (same namespace) first.
+        let ns = tp.color.rsplit_once('/').map_or("", |(a, _)| a);
+        let ns = ns.strip_suffix("/image_raw").unwrap_or(ns);
+        let scored = all
+            .iter()
+            .filter(|i| i.type_name == CameraInfoMsg::TYPE)
+            .map(|i| {
+                let near = !ns.is_empty() && i.topic.starts_with(&format!("{ns}/"));
+                (i32::from(near), i.topic.as_str())
+            })
+            .collect();
+        if let Some(t) = pick("camera_info", scored)? {
+            tp.camera_info = t;
+        }
+    }
+    Ok(())
 }
 
 /// The poses of a motion-capture topic, and the frame they track when the
@@ -240,6 +331,37 @@ fn read_mocap(bag: &Bag, topic: &str) -> anyhow::Result<(Vec<TumPose>, Option<St
     Ok((out, child.filter(|c| !c.is_empty())))
 }
 
+/// A topic's images, each with its header: sensor_msgs/Image as it is,
+/// CompressedImage decoded (`Err` with the reason where it does not
+/// decode, so that the caller counts it instead of stopping).
+type ImageItem = Result<(Header, Result<Image, String>), aerograsp::recording::RecordingError>;
+
+fn image_stream<'a>(
+    bag: &'a Bag,
+    topic: &str,
+) -> anyhow::Result<Box<dyn Iterator<Item = ImageItem> + 'a>> {
+    use aerograsp::recording::msgs::{CompressedImage, RosMessage};
+    let compressed = bag
+        .topics()
+        .iter()
+        .any(|i| i.topic == topic && i.type_name == CompressedImage::TYPE);
+    Ok(if compressed {
+        Box::new(bag.read::<CompressedImage>(topic)?.map(|m| {
+            m.map(|m| {
+                (
+                    m.msg.header.clone(),
+                    m.msg.decode().map_err(|e| e.to_string()),
+                )
+            })
+        }))
+    } else {
+        Box::new(
+            bag.read::<Image>(topic)?
+                .map(|m| m.map(|m| (m.msg.header.clone(), Ok(m.msg)))),
+        )
+    })
+}
+
 /// The median sample interval (s) of a pose stream (`None` for one sample).
 fn median_interval(poses: &[TumPose]) -> Option<f64> {
     let mut d: Vec<f64> = poses.windows(2).map(|w| w[1].t - w[0].t).collect();
@@ -256,8 +378,26 @@ fn camera_of(bag: &Bag, topic: &str) -> anyhow::Result<CameraInfo> {
     };
     let m = m?.msg;
     let mut c = CameraInfo::pinhole(m.width, m.height, m.k[0], m.k[4], m.k[2], m.k[5]);
-    for (i, d) in m.d.iter().take(5).enumerate() {
-        c.distortion[i] = *d;
+    // plumb_bob's [k1, k2, p1, p2, k3] are the model's; rational_polynomial
+    // shares its first five and adds k4-k6, which are not applied; any
+    // other model's coefficients mean something else and none is applied.
+    let model = m.distortion_model.as_str();
+    let plumb = matches!(model, "" | "plumb_bob" | "rational_polynomial");
+    if plumb {
+        for (i, d) in m.d.iter().take(5).enumerate() {
+            c.distortion[i] = *d;
+        }
+    }
+    let ignored: Vec<f64> = if plumb {
+        m.d.iter().skip(5).copied().collect()
+    } else {
+        m.d.clone()
+    };
+    if ignored.iter().any(|d| *d != 0.0) {
+        warn(&format!(
+            "{}: {topic}: distortion model {model:?}: coefficients {ignored:?} are not applied (only plumb_bob's k1 k2 p1 p2 k3 are)",
+            bag.path().display()
+        ));
     }
     c.check()
         .with_context(|| format!("{}: {topic}", bag.path().display()))?;
@@ -322,7 +462,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.class.is_some() && a.model.is_none() {
         bail!("--class: needs --model (the detector whose class it names)");
     }
-    let tp = parse_topics(a.topics.as_deref())?;
+    let (mut tp, given) = parse_topics(a.topics.as_deref())?;
     let mut detector = match &a.model {
         Some(p) => {
             let opts = LoadOptions {
@@ -338,6 +478,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         None => None,
     };
     let bag = Bag::open(&a.bag)?;
+    discover_topics(&bag, &mut tp, &given)?;
     if let Some(w) = bag.warning() {
         warn(w);
     }
@@ -355,11 +496,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let tree = TfTree::from_bag(&bag, &tp.tf_static, &tp.tf)?;
     let camera_frame = match &a.camera_frame {
         Some(f) => f.clone(),
-        None => bag
-            .read::<Image>(&tp.depth)?
+        None => image_stream(&bag, &tp.depth)?
             .next()
             .transpose()?
-            .map(|m| m.msg.header.frame_id.trim_start_matches('/').to_string())
+            .map(|(h, _)| h.frame_id.trim_start_matches('/').to_string())
             .filter(|f| !f.is_empty())
             .unwrap_or_else(|| topics::CAMERA.to_string()),
     };
@@ -425,8 +565,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .iter()
         .find(|t| t.topic == tp.depth)
         .map_or(0, |t| t.count);
-    let mut colors = bag.read::<Image>(&tp.color)?.peekable();
-    let depths = bag.read::<Image>(&tp.depth)?;
+    let mut colors = image_stream(&bag, &tp.color)?.peekable();
+    let depths = image_stream(&bag, &tp.depth)?;
+    let (mut undecoded_depth, mut undecoded_color) = (0usize, 0usize);
     let mut writer = match &a.out {
         Some(p) => {
             let mut w = BagWriter::create(p, WriteOptions::default())?;
@@ -454,28 +595,53 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let mut since_reacq: Option<usize> = None;
     for d in depths {
         let t0 = Instant::now();
-        let d = d?;
-        let stamp_ns = d.msg.header.stamp.to_nanos();
-        let t = d.msg.header.stamp.to_secs();
+        let (dh, d) = d?;
+        let stamp_ns = dh.stamp.to_nanos();
+        let t = dh.stamp.to_secs();
+        let d = match d {
+            Ok(d) => d,
+            Err(e) => {
+                undecoded_depth += 1;
+                if undecoded_depth == 1 {
+                    warn(&format!(
+                        "{}: {} at {stamp_ns} ns: {e} (such frames are counted and skipped)",
+                        a.bag.display(),
+                        tp.depth
+                    ));
+                }
+                continue;
+            }
+        };
         // 16UC1 millimetres as they are; 32FC1 metres (Azure Kinect, many
         // ROS 2 pipelines) through depth_m.
         let depth_ctx = || format!("{}: {} at {stamp_ns} ns", a.bag.display(), tp.depth);
-        let (depth_mm, depth_m) = if d.msg.encoding == "32FC1" {
-            (Vec::new(), d.msg.depth_m().with_context(depth_ctx)?)
+        let (depth_mm, depth_m) = if d.encoding == "32FC1" {
+            (Vec::new(), d.depth_m().with_context(depth_ctx)?)
         } else {
-            (d.msg.depth_mm().with_context(depth_ctx)?, Vec::new())
+            (d.depth_mm().with_context(depth_ctx)?, Vec::new())
         };
         // The colour frame with the same stamp, if any.
-        while colors.peek().is_some_and(|c| {
-            c.as_ref()
-                .is_ok_and(|c| c.msg.header.stamp.to_nanos() < stamp_ns)
-        }) {
+        while colors
+            .peek()
+            .is_some_and(|c| c.as_ref().is_ok_and(|(h, _)| h.stamp.to_nanos() < stamp_ns))
+        {
             colors.next();
         }
         let rgb: Option<Vec<u8>> = match colors.peek() {
-            Some(Ok(c)) if c.msg.header.stamp.to_nanos() == stamp_ns => {
-                c.msg.rgb8().ok().map(|v| v.into_iter().flatten().collect())
-            }
+            Some(Ok((h, c))) if h.stamp.to_nanos() == stamp_ns => match c {
+                Ok(c) => c.rgb8().ok().map(|v| v.into_iter().flatten().collect()),
+                Err(e) => {
+                    undecoded_color += 1;
+                    if undecoded_color == 1 {
+                        warn(&format!(
+                            "{}: {} at {stamp_ns} ns: {e} (such frames are tracked without colour)",
+                            a.bag.display(),
+                            tp.color
+                        ));
+                    }
+                    None
+                }
+            },
             _ => None,
         };
         frames += 1;
@@ -663,6 +829,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "frames_tracked": tracked,
             "frames_scored": scored,
             "frames_without_truth": no_truth,
+            "frames_undecoded_depth": undecoded_depth,
+            "frames_undecoded_color": undecoded_color,
             "frames_without_region": no_region,
             "frames_registration_failed": failed,
             "frames_refined_from_seed": refined_from_seed,
@@ -671,6 +839,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "reacquisitions": reacquired,
             "init_from_mocap": a.init_from_mocap,
             "max_gap_s": max_gap,
+            "topics": {
+                "color": tp.color, "depth": tp.depth, "camera_info": tp.camera_info,
+                "mocap_object": tp.mocap_object, "mocap_uav": tp.mocap_uav,
+            },
             "frames_tf": {"body": body_frame, "camera": camera_frame, "static": tf_static_chain},
             "ego_motion": a.ego_motion,
             "hold_degenerate": a.hold_degenerate,
