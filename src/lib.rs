@@ -26,8 +26,10 @@
     clippy::unimplemented
 )]
 
+pub mod camera;
 pub mod collision;
 pub mod contact;
+pub mod fs;
 pub mod grasp_db;
 pub mod kinematics;
 pub mod mesh;

@@ -11,6 +11,7 @@ mod foreign_bags;
 mod fuzz;
 mod grasp_db;
 mod kinematics;
+mod layering;
 mod mesh;
 mod mission;
 mod perception;

@@ -11,7 +11,6 @@
 //! `vertex` are allowed after it and ignored; before it only elements without
 //! list properties are skipped.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::cloud::PointCloud;
@@ -338,19 +337,11 @@ pub fn ply_bytes(cloud: &PointCloud, format: PlyFormat) -> Vec<u8> {
     out
 }
 
-/// Writes a cloud as PLY (see [`ply_bytes`]); the file is written in one go
-/// through a temporary file and renamed into place.
+/// Writes a cloud as PLY (see [`ply_bytes`]) with `fs::write_atomic`.
 pub fn write_ply(path: &Path, cloud: &PointCloud, format: PlyFormat) -> Result<(), PlyError> {
     let err = |e: std::io::Error| PlyError {
         path: path.to_path_buf(),
         problem: PlyProblem::Io(e),
     };
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(err)?;
-    tmp.write_all(&ply_bytes(cloud, format)).map_err(err)?;
-    tmp.persist(path).map_err(|e| err(e.error))?;
-    Ok(())
+    crate::fs::write_atomic(path, &ply_bytes(cloud, format)).map_err(err)
 }

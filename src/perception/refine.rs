@@ -47,17 +47,16 @@
 //! residuals, their Jacobians and the constrained step (the
 //! motions a degeneracy-aware ICP held stay held, through the ICP's own
 //! constrained solve). Does not own: the
-//! rasteriser (`sim::render`, the one the simulator draws with), the ICP
+//! rasteriser (`camera::render`, the one the simulator draws with), the ICP
 //! that gives the starting pose, or the filter. Pure.
 
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
 
 use super::cloud::{CameraInfo, DepthImage, PixelBox};
 use super::icp::{damped, solve_constrained, Held};
+use crate::camera::render::{face_normals_in_camera, render_depth_vertices, NO_FACE};
+use crate::camera::Intrinsics;
 use crate::mesh::Mesh;
-use crate::sim::camera::Intrinsics;
-use crate::sim::render::{render_depth_vertices, NO_FACE};
-use crate::sim::sensor::face_normals_in_camera;
 
 /// Refinement settings.
 #[derive(Debug, Clone, Copy, PartialEq)]

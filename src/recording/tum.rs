@@ -201,7 +201,7 @@ pub fn format(poses: &[TumPose]) -> String {
 
 /// Write poses as a TUM file, atomically.
 pub fn write(path: &Path, poses: &[TumPose]) -> Result<(), TumError> {
-    crate::grasp_db::write_atomic(path, format(poses).as_bytes()).map_err(|x| TumError {
+    crate::fs::write_atomic(path, format(poses).as_bytes()).map_err(|x| TumError {
         path: path.to_path_buf(),
         problem: x.into(),
     })

@@ -18,12 +18,14 @@
 //! Frames: world (mocap, z up) -> body (UAV: x forward, y left, z up) ->
 //! camera (optical: z forward, x right, y down); poses are `a_from_b`.
 
-pub mod camera;
+/// The camera room, re-exported where the simulator's users found it.
+pub use crate::camera;
 pub mod dataset;
 pub mod flight_log;
 pub mod motion;
 pub mod record;
-pub mod render;
+/// The rasteriser, re-exported where the simulator's users found it.
+pub use crate::camera::render;
 pub mod rng;
 pub mod sensor;
 pub mod world;

@@ -16,7 +16,7 @@
 //!   include background or a depth jump larger than `edge_jump_m`;
 //! - the background is out of range (no depth), as if far behind.
 
-use nalgebra::{Point3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::camera::Intrinsics;
@@ -73,22 +73,7 @@ impl DepthNoise {
     }
 }
 
-/// Unit face normals of the mesh in the optical frame (zero for a degenerate face).
-pub fn face_normals_in_camera(
-    vertices_in_camera: &[Point3<f64>],
-    faces: &[[u32; 3]],
-) -> Vec<Vector3<f64>> {
-    faces
-        .iter()
-        .map(|f| {
-            let [a, b, c] = f.map(|i| vertices_in_camera[i as usize]);
-            (b - a)
-                .cross(&(c - a))
-                .try_normalize(0.0)
-                .unwrap_or_else(Vector3::zeros)
-        })
-        .collect()
-}
+pub use crate::camera::render::face_normals_in_camera;
 
 /// The depth image in millimetres (0 = no depth) the sensor reports for a
 /// render; `normals` are [`face_normals_in_camera`]; `frame` selects the

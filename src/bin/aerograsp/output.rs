@@ -31,7 +31,7 @@ pub fn save_png(path: &Path, w: u32, h: u32, rgb: Vec<u8>) -> anyhow::Result<()>
     let mut png = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .with_context(|| format!("{}: cannot encode PNG", path.display()))?;
-    aerograsp::grasp_db::write_atomic(path, &png)
+    aerograsp::fs::write_atomic(path, &png)
         .with_context(|| format!("{}: cannot write", path.display()))
 }
 

@@ -345,7 +345,7 @@ pub fn names_text(class_names: &[String]) -> String {
 /// Write `bytes` to `path` atomically (temporary file beside it, fsync,
 /// rename); the error names the file.
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), DetectorError> {
-    crate::grasp_db::write_atomic(path, bytes).map_err(|source| DetectorError::Io {
+    crate::fs::write_atomic(path, bytes).map_err(|source| DetectorError::Io {
         path: path.to_path_buf(),
         source,
     })

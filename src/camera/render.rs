@@ -12,7 +12,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
-use super::camera::Intrinsics;
+use super::Intrinsics;
 use crate::mesh::Mesh;
 
 /// `face` value of a pixel that sees no surface.
@@ -253,4 +253,21 @@ fn project_triangle(
         c,
         face: fi,
     })
+}
+
+/// Unit face normals of the mesh in the optical frame (zero for a degenerate face).
+pub fn face_normals_in_camera(
+    vertices_in_camera: &[Point3<f64>],
+    faces: &[[u32; 3]],
+) -> Vec<Vector3<f64>> {
+    faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|i| vertices_in_camera[i as usize]);
+            (b - a)
+                .cross(&(c - a))
+                .try_normalize(0.0)
+                .unwrap_or_else(Vector3::zeros)
+        })
+        .collect()
 }

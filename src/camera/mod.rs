@@ -1,7 +1,9 @@
-//! Pinhole camera maths shared by the simulator and perception: intrinsics,
-//! projection of points in the optical frame to pixels and back, the ray of
-//! a pixel. Pure functions, no I/O, no noise (the sensor model is in
-//! `sim::sensor`).
+//! The camera room, on the ground floor: pinhole camera maths shared by
+//! the simulator and perception (intrinsics, projection of points in the
+//! optical frame to pixels and back, the ray of a pixel) and the exact
+//! z-buffer rasteriser of a mesh ([`render`]). Pure functions, no I/O, no
+//! noise (the sensor model is in `sim::sensor`). `sim` and `perception`
+//! both build on it; it names neither.
 //!
 //! Conventions: the optical frame has z forward, x right, y down (ROS
 //! `*_optical_frame`). Pixel (column `u`, row `v`) has its centre at
@@ -9,6 +11,8 @@
 //! convention: integer coordinates are pixel centres, so the image spans
 //! u in [-0.5, width - 0.5]). No distortion (the D435's colour stream is
 //! published rectified with plumb_bob coefficients of zero).
+
+pub mod render;
 
 use nalgebra::{Point3, Vector3};
 
