@@ -586,19 +586,175 @@ fn orphan_temporary_files_of_killed_db_writers_are_removed() {
     };
     let db = run();
     let name = db.file_name().unwrap().to_string_lossy().into_owned();
-    let old = dir.path().join(format!(".{name}.killed1.tmp"));
-    let young = dir.path().join(format!(".{name}.writing.tmp"));
-    for p in [&old, &young] {
+    let killed = dir.path().join(format!(".{name}.killed1.tmp"));
+    let live = dir.path().join(format!(".{name}.writing.tmp"));
+    for p in [&killed, &live] {
         std::fs::write(p, b"partial").unwrap();
     }
-    let hour_ago = std::time::SystemTime::now() - Duration::from_secs(3600);
-    std::fs::File::options()
-        .write(true)
-        .open(&old)
-        .unwrap()
-        .set_modified(hour_ago)
-        .unwrap();
+    // A live writer holds its temporary file locked; a killed one's lock
+    // died with it.
+    let held = std::fs::File::open(&live).unwrap();
+    held.lock().unwrap();
+    std::thread::sleep(aerograsp::fs::ORPHAN_AGE * 2);
     assert_eq!(run(), db);
-    assert!(!old.exists(), "an hour-old orphan is removed");
-    assert!(young.exists(), "a live writer's file is left alone");
+    assert!(!killed.exists(), "a killed writer's file is removed");
+    assert!(live.exists(), "a live writer's file is left alone");
+    drop(held);
+}
+
+/// Kills `args` with SIGKILL after `delay` and checks that `out` is absent
+/// or whole (`whole`).
+fn kill_at(args: &[&str], delay: Duration, out: &Path, whole: &dyn Fn(&Path) -> bool) {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(delay);
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(
+        !out.exists() || whole(out),
+        "{args:?} killed after {delay:?} left a partial {}",
+        out.display()
+    );
+}
+
+/// No `.*.tmp` file or folder left in `dir`.
+fn assert_no_orphan(dir: &Path) {
+    let left: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.') && n.ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "{}: {left:?}", dir.display());
+}
+
+/// `trials` kills spread over one run of each writer: graspgen, sim-record,
+/// sim-dataset and pose-replay --out. No partial file at any output path,
+/// and the next complete run leaves no orphan.
+fn kill_campaign(trials: u32) {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let hammer = ycb_mesh("ycb_048_hammer.stl");
+    let drill = ycb_mesh("ycb_035_power_drill.stl");
+    let (hammer, drill) = (hammer.to_str().unwrap(), drill.to_str().unwrap());
+    let db = d.join("db");
+    let bag = d.join("rec.mcap");
+    let data = d.join("data");
+    let est = d.join("est.mcap");
+    let (dbs, bags, datas, ests) = (
+        db.to_str().unwrap(),
+        bag.to_str().unwrap(),
+        data.to_str().unwrap(),
+        est.to_str().unwrap(),
+    );
+    let db_whole = |p: &Path| {
+        std::fs::read_dir(p).unwrap().flatten().all(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            !n.ends_with(".agdb") || grasp_db::read(&e.path()).is_ok()
+        })
+    };
+    let bag_whole = |p: &Path| Bag::open(p).is_ok_and(|b| b.warning().is_none());
+    let data_whole = |p: &Path| {
+        p.join("poses.csv").is_file()
+            && p.join("data.yaml").is_file()
+            && std::fs::read_dir(p.join("images")).map_or(0, |r| r.count()) == 12
+    };
+    type Whole<'a> = &'a dyn Fn(&Path) -> bool;
+    let jobs: Vec<(Vec<&str>, &Path, Whole, Option<&Path>)> = vec![
+        (
+            vec!["graspgen", hammer, "--resolution", "0.001", "--db", dbs],
+            &db,
+            &db_whole,
+            Some(&db),
+        ),
+        (
+            vec![
+                "sim-record",
+                "--mesh",
+                drill,
+                "--trajectory",
+                "front:1.0",
+                "--duration",
+                "1",
+                "--out",
+                bags,
+            ],
+            &bag,
+            &bag_whole,
+            None,
+        ),
+        (
+            vec![
+                "sim-dataset",
+                "--mesh",
+                drill,
+                "--count",
+                "12",
+                "--out",
+                datas,
+            ],
+            &data,
+            &data_whole,
+            Some(&data),
+        ),
+        (
+            vec!["pose-replay", bags, "--mesh", drill, "--out", ests],
+            &est,
+            &bag_whole,
+            None,
+        ),
+    ];
+    for (args, out, whole, clear) in &jobs {
+        // One whole run, timed, gives the spread of the kills.
+        let t0 = Instant::now();
+        let o = run_bounded(args, Duration::from_secs(300));
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let span = t0.elapsed();
+        for i in 0..trials {
+            if let Some(c) = clear {
+                let _ = std::fs::remove_dir_all(c);
+            }
+            let delay = span.mul_f64((i as f64 + 0.5) / trials as f64);
+            kill_at(args, delay, out, *whole);
+        }
+        std::thread::sleep(aerograsp::fs::ORPHAN_AGE * 2);
+        if let Some(c) = clear {
+            if !whole(c) {
+                let _ = std::fs::remove_dir_all(c);
+            }
+        }
+        if args[0] == "sim-dataset" {
+            let _ = std::fs::remove_dir_all(&data);
+        }
+        let o = run_bounded(args, Duration::from_secs(300));
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(whole(out));
+        assert_no_orphan(d);
+        if out.is_dir() {
+            assert_no_orphan(out);
+        }
+    }
+}
+
+#[test]
+fn killed_writers_leave_no_partial_output_and_no_orphan_after_the_next_run() {
+    kill_campaign(3);
+}
+
+#[test]
+#[ignore = "long campaign: cargo test --release -- --ignored kill_campaign_100"]
+fn kill_campaign_100() {
+    kill_campaign(25);
 }

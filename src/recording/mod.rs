@@ -885,20 +885,9 @@ impl BagWriter {
     /// Start a recording that [`BagWriter::finish`] will place at `path`.
     pub fn create(path: &Path, options: WriteOptions) -> Result<BagWriter, RecordingError> {
         let io = |e: std::io::Error| err(path, e.into());
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        std::fs::create_dir_all(&dir).map_err(io)?;
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = tempfile::Builder::new()
-            .prefix(&format!(".{name}."))
-            .suffix(".tmp")
-            .tempfile_in(&dir)
-            .map_err(io)?;
+        // Locked while written; a killed recorder's file is removed by the
+        // next writer of the same path.
+        let tmp = crate::fs::temp_beside(path).map_err(io)?;
         let mut opts = mcap::WriteOptions::new()
             .profile("ros2")
             .library(concat!(

@@ -367,16 +367,8 @@ pub fn write_dataset(
             source,
         })
     };
-    std::fs::create_dir_all(parent).map_err(io)?;
-    let stem_name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "dataset".into());
-    let staging = tempfile::Builder::new()
-        .prefix(&format!(".{stem_name}."))
-        .suffix(".tmp")
-        .tempdir_in(parent)
-        .map_err(io)?;
+    // Locked while written; a killed run's folder is removed by the next.
+    let (staging, lock) = crate::fs::temp_dir_beside(dir).map_err(io)?;
     let dir = staging.path();
     let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
     let digits = (cfg.count.saturating_sub(1)).to_string().len().max(6);
@@ -466,6 +458,7 @@ pub fn write_dataset(
     ds::write_file(&dir.join("poses.csv"), poses.as_bytes())?;
     // An empty `final_dir` is replaced by the rename; a non-empty one was
     // refused above.
+    drop(lock);
     let staged = staging.keep();
     if let Err(e) = std::fs::rename(&staged, final_dir) {
         let _ = std::fs::remove_dir_all(&staged);
