@@ -693,3 +693,108 @@ fn fly_cli_bad_inputs_are_exit_2_or_an_aborted_report_never_a_hang() {
     let o = fly_cli(&["--mesh", clamp.to_str().unwrap(), "--db-dir", d, "--log", d]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
+
+/// The faults of a campaign: every kind `[faults]` has, and gusts 1.5x the
+/// moving scenario's.
+fn faulted(name: &str) -> Scenario {
+    let mut sc = scenario(name);
+    sc.faults = aerograsp::mission::scenario::FaultSpec {
+        frozen_frame_rate: 0.1,
+        camera_blackout_s: 3.0,
+        estimate_glitch_rate: 0.01,
+        estimate_glitch_m: 0.05,
+        servo_stall_rate: 0.05,
+        servo_stall_s: 0.5,
+        command_latency_s: 0.01,
+        slip_rate: 0.2,
+        estop_rate: 0.2,
+    };
+    sc.uav.gust_accel *= 1.5;
+    sc
+}
+
+/// Flies `seeds` of the faulted moving clamp, checking every invariant
+/// tick by tick (joint limits, speed, keep-out, the monitor, and an E-stop
+/// that holds the arms from the tick after it); returns the outcome counts
+/// (success, failed, aborted, e-stopped, timed out).
+fn faulted_campaign(seeds: std::ops::Range<u64>) -> [usize; 5] {
+    use rayon::prelude::*;
+    let s = clamp_setup();
+    let sc = faulted("clamp_moving.toml");
+    let flight = flight(&s, &sc);
+    let dt = 1.0 / sc.mission.control_hz;
+    let results: Vec<(u64, Outcome, Vec<String>, usize)> = seeds
+        .into_par_iter()
+        .map(|seed| {
+            let mut inv = Invariants {
+                prev: None,
+                violations: Vec::new(),
+                vmax: sc.arms.max_joint_speed,
+                dt,
+            };
+            let mut late = Vec::new();
+            let r = flight
+                .fly(seed, |m, w| {
+                    inv.check(&s.planner.platform, w);
+                    if let Some(te) = m.estop_time() {
+                        if w.now() > te + 1.5 * dt {
+                            for arm in 0..2 {
+                                if w.joints(arm) != &m.frozen_joints()[arm][..] {
+                                    late.push(format!(
+                                        "t {}: arm {arm} moved after the E-stop",
+                                        w.now()
+                                    ));
+                                }
+                            }
+                        }
+                    }
+                })
+                .unwrap();
+            inv.violations.extend(late);
+            if std::env::var_os("AEROGRASP_FAULT_REASONS").is_some() {
+                eprintln!("seed {seed}: {:?} {:?}", r.outcome, r.reason);
+            }
+            (seed, r.outcome, inv.violations, r.safety.len())
+        })
+        .collect();
+    let mut counts = [0usize; 5];
+    for (seed, outcome, v, monitor) in &results {
+        assert!(v.is_empty(), "seed {seed}: {:?}", &v[..v.len().min(3)]);
+        assert_eq!(*monitor, 0, "seed {seed}: the monitor saw violations");
+        let k = match outcome {
+            Outcome::Success => 0,
+            Outcome::Failed => 1,
+            Outcome::Aborted => 2,
+            Outcome::EStopped => 3,
+            Outcome::TimedOut => 4,
+        };
+        counts[k] += 1;
+    }
+    counts
+}
+
+#[test]
+fn faulted_missions_may_fail_but_never_break_an_invariant() {
+    let c = faulted_campaign(0..10);
+    // The faults must bite: not every run succeeds; and they must not
+    // make the mission useless: some still grasp.
+    assert!(c[0] > 0 && c[0] < 10, "{c:?}");
+}
+
+/// The figure of BENCHMARKS.md: `cargo test --release -- --ignored
+/// faulted_missions_1000 --nocapture`.
+#[test]
+#[ignore = "long campaign: cargo test --release -- --ignored faulted_missions_1000"]
+fn faulted_missions_1000() {
+    let t0 = std::time::Instant::now();
+    let c = faulted_campaign(0..1000);
+    eprintln!(
+        "1000 faulted missions: success {} failed {} aborted {} e-stopped {} timed out {}, 0 invariant violations, {:.0} s",
+        c[0],
+        c[1],
+        c[2],
+        c[3],
+        c[4],
+        t0.elapsed().as_secs_f64()
+    );
+}

@@ -82,6 +82,12 @@ pub trait ArmBackend {
     fn slip_reason(&self) -> Option<String> {
         None
     }
+    /// Emergency stop: hold `arm` at `q` now, ahead of any command still
+    /// in flight (the servos' own stop on hardware; the default is a plain
+    /// command).
+    fn freeze_joints(&mut self, arm: usize, q: &[f64]) {
+        self.command_joints(arm, q);
+    }
 }
 
 /// One pose estimate of the object from a camera frame.

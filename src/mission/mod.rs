@@ -566,7 +566,7 @@ impl<'a> Mission<'a> {
             self.frozen[arm] = b.joints(arm).to_vec();
             self.q_cmd[arm] = self.frozen[arm].clone();
             self.v_cmd[arm].iter_mut().for_each(|v| *v = 0.0);
-            b.command_joints(arm, &self.frozen[arm]);
+            b.freeze_joints(arm, &self.frozen[arm]);
         }
         self.uav_cmd(b, UavCommand::Hold);
         self.estop_t = Some(t);

@@ -63,6 +63,55 @@ pub struct Scenario {
     pub vision: VisionSpec,
     /// Mission limits and grasp switching.
     pub mission: MissionSpec,
+    /// Faults injected into the simulated world (all off by default).
+    pub faults: FaultSpec,
+}
+
+/// Faults the simulated world injects, for robustness campaigns: each one
+/// may fail a mission, none may break an invariant. Rates are per camera
+/// frame, per control tick or per run as the key says; all are seeded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FaultSpec {
+    /// Share of camera frames that repeat the previous estimate, restamped
+    /// (a frozen driver).
+    pub frozen_frame_rate: f64,
+    /// One camera blackout of this length (s), starting at a seeded time in
+    /// the first half of the mission time limit.
+    pub camera_blackout_s: f64,
+    /// Share of control ticks whose UAV state estimate jumps by
+    /// `estimate_glitch_m` in a random direction.
+    pub estimate_glitch_rate: f64,
+    /// Size of an estimate glitch (m).
+    pub estimate_glitch_m: f64,
+    /// Servo stalls per second and arm: one joint holds where it is for
+    /// `servo_stall_s`.
+    pub servo_stall_rate: f64,
+    /// Length of a stall (s).
+    pub servo_stall_s: f64,
+    /// Joint commands take effect this late (s).
+    pub command_latency_s: f64,
+    /// Share of grasps that slip whatever the contacts (a pad that gives).
+    pub slip_rate: f64,
+    /// Share of runs with an emergency stop at a seeded time within the
+    /// mission time limit.
+    pub estop_rate: f64,
+}
+
+impl Default for FaultSpec {
+    fn default() -> Self {
+        FaultSpec {
+            frozen_frame_rate: 0.0,
+            camera_blackout_s: 0.0,
+            estimate_glitch_rate: 0.0,
+            estimate_glitch_m: 0.0,
+            servo_stall_rate: 0.0,
+            servo_stall_s: 0.0,
+            command_latency_s: 0.0,
+            slip_rate: 0.0,
+            estop_rate: 0.0,
+        }
+    }
 }
 
 /// The object: mesh, mass, pose and motion (a crawler moving along a pipe is
@@ -327,6 +376,7 @@ impl Default for Scenario {
             camera: CameraSpec::default(),
             vision: VisionSpec::default(),
             mission: MissionSpec::default(),
+            faults: FaultSpec::default(),
         }
     }
 }
@@ -377,7 +427,22 @@ impl Scenario {
                 ));
             }
         }
-        let ranged: [(&str, f64, f64, f64); 23] = [
+        let f = &self.faults;
+        let ranged: [(&str, f64, f64, f64); 32] = [
+            ("faults.frozen_frame_rate", f.frozen_frame_rate, 0.0, 1.0),
+            ("faults.camera_blackout_s", f.camera_blackout_s, 0.0, 3600.0),
+            (
+                "faults.estimate_glitch_rate",
+                f.estimate_glitch_rate,
+                0.0,
+                1.0,
+            ),
+            ("faults.estimate_glitch_m", f.estimate_glitch_m, 0.0, 10.0),
+            ("faults.servo_stall_rate", f.servo_stall_rate, 0.0, 100.0),
+            ("faults.servo_stall_s", f.servo_stall_s, 0.0, 60.0),
+            ("faults.command_latency_s", f.command_latency_s, 0.0, 1.0),
+            ("faults.slip_rate", f.slip_rate, 0.0, 1.0),
+            ("faults.estop_rate", f.estop_rate, 0.0, 1.0),
             ("uav.max_speed", self.uav.max_speed, 0.05, 20.0),
             ("uav.max_accel", self.uav.max_accel, 0.1, 50.0),
             ("camera.rate_hz", self.camera.rate_hz, 1.0, 120.0),

@@ -56,6 +56,7 @@ const GUST_STREAM: u64 = 0x6775_7374;
 const VISION_STREAM: u64 = 0x7669_7369;
 const TELEMETRY_STREAM: u64 = 0x7465_6c65;
 const START_STREAM: u64 = 0x7374_6172;
+const FAULT_STREAM: u64 = 0x6661_756c;
 /// Gravity (m/s^2).
 pub const G: f64 = 9.81;
 
@@ -163,6 +164,13 @@ pub struct SimWorld<'a> {
     min_range: f64,
     max_range: f64,
     rng_vision: Rng,
+    // faults (scenario `[faults]`)
+    faults: crate::mission::scenario::FaultSpec,
+    rng_fault: Rng,
+    blackout: (f64, f64),
+    last_observation: Option<Isometry3<f64>>,
+    stalled_until: [Vec<f64>; 2],
+    pending: std::collections::VecDeque<(f64, usize, Vec<f64>)>,
 }
 
 /// The rendered vision of `vision.mode = "pipeline"`: every camera frame
@@ -319,6 +327,19 @@ impl<'a> SimWorld<'a> {
             min_range: scenario.camera.min_range_m,
             max_range: scenario.camera.max_range_m,
             rng_vision: stream(seed, VISION_STREAM, 0),
+            faults: scenario.faults.clone(),
+            rng_fault: stream(seed, FAULT_STREAM, 0),
+            blackout: {
+                let mut r = stream(seed, FAULT_STREAM, 1);
+                let start = r.uniform() * scenario.mission.timeout_s / 2.0;
+                (start, start + scenario.faults.camera_blackout_s)
+            },
+            last_observation: None,
+            stalled_until: [
+                vec![0.0; platform.arms[0].q_home.len()],
+                vec![0.0; platform.arms[1].q_home.len()],
+            ],
+            pending: std::collections::VecDeque::new(),
         }
     }
 
@@ -549,8 +570,27 @@ impl<'a> SimWorld<'a> {
 
     fn step_arms(&mut self, dt: f64) {
         let cap = self.max_joint_speed * dt * (1.0 + 1e-9);
+        // Faults: commands that arrive late, servos that stall.
+        while self
+            .pending
+            .front()
+            .is_some_and(|(at, _, _)| *at <= self.t + 1e-12)
+        {
+            if let Some((_, arm, q)) = self.pending.pop_front() {
+                self.q_cmd[arm].copy_from_slice(&q);
+            }
+        }
+        let stall_p = self.faults.servo_stall_rate * dt;
         for arm in 0..2 {
+            if stall_p > 0.0 && self.rng_fault.uniform() < stall_p {
+                let n = self.q[arm].len();
+                let j = ((self.rng_fault.uniform() * n as f64) as usize).min(n - 1);
+                self.stalled_until[arm][j] = self.t + self.faults.servo_stall_s;
+            }
             for (j, q) in self.q[arm].iter_mut().enumerate() {
+                if self.t < self.stalled_until[arm][j] {
+                    continue;
+                }
                 let (lo, hi) = self.limits[arm][j];
                 let target = self.q_cmd[arm][j].clamp(lo, hi);
                 *q += (target - *q).clamp(-cap, cap);
@@ -568,7 +608,10 @@ impl<'a> SimWorld<'a> {
         }
         let both_closed = self.progress.iter().all(|&p| p >= 1.0);
         if both_closed && !both_were_closed && self.held.is_none() {
-            let v = self.grasp_verdict();
+            let mut v = self.grasp_verdict();
+            if self.faults.slip_rate > 0.0 && self.rng_fault.uniform() < self.faults.slip_rate {
+                v = GraspVerdict::Slips("a pad gave way (injected fault)".into());
+            }
             if matches!(v, GraspVerdict::Holds { .. }) {
                 let world_from_object = self.motion.world_from_object(self.t);
                 self.held = Some(self.world_from_tool(0).inverse() * world_from_object);
@@ -616,6 +659,13 @@ impl UavBackend for SimWorld<'_> {
             let n = Vector3::new(r.normal(), r.normal(), r.normal()) * self.pose_sigma;
             est.translation.vector += n;
         }
+        if self.faults.estimate_glitch_rate > 0.0 {
+            let mut r = stream(self.seed ^ FAULT_STREAM, self.tick, 2);
+            if r.uniform() < self.faults.estimate_glitch_rate {
+                let d = Vector3::new(r.normal(), r.normal(), r.normal());
+                est.translation.vector += d.normalize() * self.faults.estimate_glitch_m;
+            }
+        }
         UavTelemetry {
             world_from_body: est,
             velocity: self.v + dv,
@@ -627,11 +677,23 @@ impl UavBackend for SimWorld<'_> {
 
 impl ArmBackend for SimWorld<'_> {
     fn command_joints(&mut self, arm: usize, q: &[f64]) {
-        self.q_cmd[arm].copy_from_slice(q);
+        if self.faults.command_latency_s > 0.0 {
+            self.pending
+                .push_back((self.t + self.faults.command_latency_s, arm, q.to_vec()));
+        } else {
+            self.q_cmd[arm].copy_from_slice(q);
+        }
     }
 
     fn joints(&self, arm: usize) -> &[f64] {
         &self.q[arm]
+    }
+
+    fn freeze_joints(&mut self, arm: usize, q: &[f64]) {
+        // Commands in flight (command latency) are dropped and stalls end:
+        // the stop acts at the next servo cycle.
+        self.pending.retain(|(_, a, _)| *a != arm);
+        self.q_cmd[arm].copy_from_slice(q);
     }
 
     fn command_gripper(&mut self, arm: usize, close: bool) {
@@ -703,6 +765,24 @@ impl VisionSource for SimWorld<'_> {
                 covariance: cov,
             });
         }
+        // Faults: a blackout sends nothing, a frozen frame the last estimate.
+        if self.faults.camera_blackout_s > 0.0 && (self.blackout.0..self.blackout.1).contains(&t) {
+            return Some(Observation {
+                t,
+                camera_from_object: None,
+                covariance: cov,
+            });
+        }
+        if self.faults.frozen_frame_rate > 0.0
+            && self.rng_fault.uniform() < self.faults.frozen_frame_rate
+            && self.last_observation.is_some()
+        {
+            return Some(Observation {
+                t,
+                camera_from_object: self.last_observation,
+                covariance: cov,
+            });
+        }
         let r = &mut self.rng_vision;
         let visible = visible_center(&self.intrinsics, &c, range, self.min_range, self.max_range);
         let (drop, outlier) = (r.uniform(), r.uniform());
@@ -719,6 +799,7 @@ impl VisionSource for SimWorld<'_> {
             });
         }
         let est = displaced(&camera_from_object, &dp, &dr);
+        self.last_observation = Some(est);
         Some(Observation {
             t,
             camera_from_object: Some(est),
@@ -809,7 +890,16 @@ impl<'a> Flight<'a> {
         observe: impl FnMut(&crate::mission::Mission<'_>, &SimWorld<'_>),
     ) -> Result<crate::mission::MissionReport, FlightError> {
         let mut world = self.world(seed)?;
-        let mut m = self.mission();
+        let mut params = crate::mission::MissionParams::from_scenario(self.scenario);
+        // Fault: an emergency stop at a seeded time in a share of the runs.
+        let f = self.scenario.faults.estop_rate;
+        if f > 0.0 {
+            let mut r = stream(seed, FAULT_STREAM, 3);
+            if r.uniform() < f {
+                params.estop_at = Some(r.uniform() * self.scenario.mission.timeout_s);
+            }
+        }
+        let mut m = crate::mission::Mission::new(params, self.planner, self.object);
         Ok(crate::mission::run(&mut m, &mut world, observe))
     }
 }
