@@ -321,27 +321,7 @@ fn all_targets(iters: usize) {
     );
     // The contact database, with its CRC recomputed after each mutation
     // so that the payload's own checks are reached.
-    let params = aerograsp::contact::GridParams {
-        resolution: 0.004,
-        ..Default::default()
-    };
-    let contacts = aerograsp::contact::generate(&prism, &params, &|_, _| {}).unwrap();
-    let key = grasp_db::DbKey {
-        mesh_hash: prism.content_hash(),
-        params,
-    };
-    let payload = grasp_db::DbPayload {
-        mesh: grasp_db::MeshSummary {
-            vertices: prism.vertices.len() as u32,
-            faces: prism.faces.len() as u32,
-            watertight: true,
-            extent: prism.extent(),
-            volume: prism.signed_volume(),
-        },
-        vertices: prism.vertices.iter().map(|p| [p.x, p.y, p.z]).collect(),
-        faces: prism.faces.clone(),
-        contacts,
-    };
+    let (key, payload) = crate::util::db_of(&prism, 0.004);
     let db = grasp_db::encode(&key, &payload);
     fuzz("db", std::slice::from_ref(&db), iters, &|b| {
         let mut b = b.to_vec();

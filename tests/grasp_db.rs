@@ -2,36 +2,13 @@
 //! single-bit flip and every truncation detected, atomic writes that
 //! survive being killed, and the cache policy.
 
-use aerograsp::contact::{self, BoxKind, GridParams};
-use aerograsp::grasp_db::{self, DbKey, DbPayload, MeshSummary, HEADER_LEN};
+use aerograsp::grasp_db::{self, DbKey, DbPayload, HEADER_LEN};
 use sha2::{Digest, Sha256};
 
 use crate::util::{aerograsp, stderr, u_prism, ycb_mesh};
 
 fn small_db() -> (DbKey, DbPayload, Vec<u8>) {
-    let m = u_prism(0.01);
-    let params = GridParams {
-        resolution: 0.004,
-        box_kind: BoxKind::Aabb,
-        ..GridParams::default()
-    };
-    let contacts = contact::generate(&m, &params, &|_, _| {}).unwrap();
-    let key = DbKey {
-        mesh_hash: m.content_hash(),
-        params,
-    };
-    let payload = DbPayload {
-        mesh: MeshSummary {
-            vertices: m.vertices.len() as u32,
-            faces: m.faces.len() as u32,
-            watertight: true,
-            extent: m.extent(),
-            volume: m.signed_volume(),
-        },
-        vertices: m.vertices.iter().map(|p| [p.x, p.y, p.z]).collect(),
-        faces: m.faces.clone(),
-        contacts,
-    };
+    let (key, payload) = crate::util::db_of(&u_prism(0.01), 0.004);
     let bytes = grasp_db::encode(&key, &payload);
     (key, payload, bytes)
 }

@@ -73,6 +73,16 @@ struct Invariants {
 }
 
 impl Invariants {
+    /// The checker for a scenario's arm speed limit and control rate.
+    fn new(sc: &Scenario) -> Invariants {
+        Invariants {
+            prev: None,
+            violations: Vec::new(),
+            vmax: sc.arms.max_joint_speed,
+            dt: 1.0 / sc.mission.control_hz,
+        }
+    }
+
     fn check(&mut self, p: &DualArm, w: &SimWorld<'_>) {
         let now = [w.joints(0).to_vec(), w.joints(1).to_vec()];
         let b = &p.keep_out_in_body;
@@ -293,12 +303,7 @@ fn missions_succeed_with_oscillation_and_a_moving_object_and_keep_every_invarian
     let results: Vec<(u64, Outcome, Vec<String>, usize)> = (100..120u64)
         .into_par_iter()
         .map(|seed| {
-            let mut inv = Invariants {
-                prev: None,
-                violations: Vec::new(),
-                vmax: sc.arms.max_joint_speed,
-                dt: 1.0 / sc.mission.control_hz,
-            };
+            let mut inv = Invariants::new(&sc);
             let r = flight
                 .fly(seed, |_, w| inv.check(&s.planner.platform, w))
                 .unwrap();
@@ -726,12 +731,7 @@ fn faulted_campaign(seeds: std::ops::Range<u64>) -> [usize; 5] {
     let results: Vec<(u64, Outcome, Vec<String>, usize)> = seeds
         .into_par_iter()
         .map(|seed| {
-            let mut inv = Invariants {
-                prev: None,
-                violations: Vec::new(),
-                vmax: sc.arms.max_joint_speed,
-                dt,
-            };
+            let mut inv = Invariants::new(&sc);
             let mut late = Vec::new();
             let r = flight
                 .fly(seed, |m, w| {

@@ -9,13 +9,12 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use aerograsp::contact::{self, BoxKind, GridParams};
-use aerograsp::grasp_db::{self, DbKey, DbPayload, DbProblem, MeshSummary};
+use aerograsp::grasp_db::{self, DbKey, DbPayload, DbProblem};
 use aerograsp::mesh::{self, Units};
 use aerograsp::recording::msgs::{CameraInfo, Header, Image, StringMsg};
 use aerograsp::recording::{topics, Bag, BagWriter, WriteOptions};
 
-use crate::util::{root, u_prism, ycb_mesh};
+use crate::util::{db_of, root, u_prism, ycb_mesh};
 
 const BIN: &str = env!("CARGO_BIN_EXE_aerograsp");
 
@@ -134,31 +133,6 @@ fn images_with_no_pixel_are_errors_not_panics() {
     assert!(!out.exists());
 }
 
-fn db_of(m: &aerograsp::mesh::Mesh, resolution: f64) -> (DbKey, DbPayload) {
-    let params = GridParams {
-        resolution,
-        box_kind: BoxKind::Aabb,
-        ..GridParams::default()
-    };
-    let contacts = contact::generate(m, &params, &|_, _| {}).unwrap();
-    let key = DbKey {
-        mesh_hash: m.content_hash(),
-        params,
-    };
-    let payload = DbPayload {
-        mesh: MeshSummary {
-            vertices: m.vertices.len() as u32,
-            faces: m.faces.len() as u32,
-            watertight: true,
-            extent: m.extent(),
-            volume: m.signed_volume(),
-        },
-        vertices: m.vertices.iter().map(|p| [p.x, p.y, p.z]).collect(),
-        faces: m.faces.clone(),
-        contacts,
-    };
-    (key, payload)
-}
 
 fn refused(key: &DbKey, p: &DbPayload) -> bool {
     matches!(

@@ -271,3 +271,36 @@ pub fn clamp_6dof() -> (
     let object = planner.object_model(&m, &set).unwrap();
     (m, report.watertight, planner, object)
 }
+
+/// The database `graspgen` would write for `m` at `resolution` (axis-aligned
+/// box), as its key and payload.
+pub fn db_of(
+    m: &Mesh,
+    resolution: f64,
+) -> (aerograsp::grasp_db::DbKey, aerograsp::grasp_db::DbPayload) {
+    use aerograsp::contact::{self, BoxKind, GridParams};
+    use aerograsp::grasp_db::{DbKey, DbPayload, MeshSummary};
+    let params = GridParams {
+        resolution,
+        box_kind: BoxKind::Aabb,
+        ..GridParams::default()
+    };
+    let contacts = contact::generate(m, &params, &|_, _| {}).expect("contacts");
+    let key = DbKey {
+        mesh_hash: m.content_hash(),
+        params,
+    };
+    let payload = DbPayload {
+        mesh: MeshSummary {
+            vertices: m.vertices.len() as u32,
+            faces: m.faces.len() as u32,
+            watertight: true,
+            extent: m.extent(),
+            volume: m.signed_volume(),
+        },
+        vertices: m.vertices.iter().map(|p| [p.x, p.y, p.z]).collect(),
+        faces: m.faces.clone(),
+        contacts,
+    };
+    (key, payload)
+}

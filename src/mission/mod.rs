@@ -1294,8 +1294,23 @@ impl<'a> Mission<'a> {
                 next[j] = (self.q_cmd[arm][j] + step).clamp(lo, hi);
                 vel[j] = (next[j] - self.q_cmd[arm][j]) / dt;
             }
+            // Where the servos will be: a joint that lags its command by
+            // more than a tick's step (stalled, or late) stays where it is
+            // measured while the others go on. That mixture was never
+            // checked, so it is checked too: a stalled servo must not let
+            // the others carry the arm into the keep-out box.
+            let measured = b.joints(arm);
+            let lag_tol = vmax * dt * 1.01;
+            let reach: Vec<f64> = next
+                .iter()
+                .zip(measured)
+                .zip(&self.q_cmd[arm])
+                .map(|((&n, &m), &c)| if (m - c).abs() > lag_tol { m } else { n })
+                .collect();
+            self.planner.platform.arms[arm].fk_into(&reach, &mut self.frames);
+            let reach_bad = self.planner.platform.violates_keep_out(arm, &self.frames);
             self.planner.platform.arms[arm].fk_into(&next, &mut self.frames);
-            if self.planner.platform.violates_keep_out(arm, &self.frames) {
+            if reach_bad || self.planner.platform.violates_keep_out(arm, &self.frames) {
                 if !self.refusing[arm] {
                     self.log.push(Transition {
                         t,
