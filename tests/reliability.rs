@@ -133,7 +133,6 @@ fn images_with_no_pixel_are_errors_not_panics() {
     assert!(!out.exists());
 }
 
-
 fn refused(key: &DbKey, p: &DbPayload) -> bool {
     matches!(
         grasp_db::decode(&grasp_db::encode(key, p)),
