@@ -120,7 +120,7 @@ impl DbPayload {
 #[derive(Debug, thiserror::Error)]
 pub enum DbProblem {
     /// The file could not be read or written.
-    #[error("{0}")]
+    #[error(transparent)]
     Io(#[from] std::io::Error),
     /// Shorter than a header.
     #[error("truncated: {len} bytes is shorter than the {HEADER_LEN}-byte header; regenerate it with graspgen")]

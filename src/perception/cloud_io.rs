@@ -19,7 +19,7 @@ use super::cloud::PointCloud;
 #[derive(Debug, thiserror::Error)]
 pub enum PlyProblem {
     /// The file could not be read or written.
-    #[error("{0}")]
+    #[error(transparent)]
     Io(#[from] std::io::Error),
     /// The header is malformed or uses something this reader does not support.
     #[error("bad PLY header: {0}")]

@@ -207,7 +207,7 @@ pub enum IcpError {
     #[error("bad ICP parameter: {0}")]
     BadParameter(String),
     /// A cloud's arrays disagree in length.
-    #[error("{0}")]
+    #[error(transparent)]
     Cloud(#[from] super::cloud::CloudError),
 }
 

@@ -60,7 +60,7 @@ pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingProblem {
     /// The file could not be read or written.
-    #[error("{0}")]
+    #[error(transparent)]
     Io(#[from] std::io::Error),
     /// The file does not start with the MCAP magic.
     #[error("not an MCAP file (no MCAP magic bytes at the start)")]

@@ -68,7 +68,7 @@ pub fn interpolate_clamped(poses: &[TumPose], t: f64) -> Option<Isometry3<f64>> 
 #[derive(Debug, thiserror::Error)]
 pub enum TumProblem {
     /// The file could not be read or written.
-    #[error("{0}")]
+    #[error(transparent)]
     Io(#[from] std::io::Error),
     /// A line without 8 numbers.
     #[error("line {line}: expected 8 numbers (t tx ty tz qx qy qz qw), found {found} fields")]

@@ -832,7 +832,7 @@ pub enum FlightError {
     #[error("vision.mode = \"pipeline\" needs the object mesh")]
     NoMesh,
     /// The tracker's model cloud.
-    #[error("{0}")]
+    #[error(transparent)]
     Tracker(#[from] crate::perception::tracker::TrackerError),
 }
 
