@@ -28,16 +28,23 @@ fn temp_prefix(path: &Path) -> String {
     format!(".{name}.")
 }
 
+/// Creates the folder of `path`, removes the orphans of its killed
+/// writers, and gives the folder and the prefix of a new temporary entry.
+fn prepare_beside(path: &Path) -> std::io::Result<(PathBuf, String)> {
+    let dir = folder_of(path);
+    std::fs::create_dir_all(&dir)?;
+    remove_orphans(path);
+    Ok((dir, temp_prefix(path)))
+}
+
 /// A temporary file beside `path` (`.<name>.XXXXXX.tmp`, folder created),
 /// locked (an advisory exclusive lock) for as long as it is open: the mark
 /// of a live writer that [`remove_orphans`] leaves alone. The orphans of
 /// earlier, killed writers of `path` are removed first.
 pub fn temp_beside(path: &Path) -> std::io::Result<tempfile::NamedTempFile> {
-    let dir = folder_of(path);
-    std::fs::create_dir_all(&dir)?;
-    remove_orphans(path);
+    let (dir, prefix) = prepare_beside(path)?;
     let tmp = tempfile::Builder::new()
-        .prefix(&temp_prefix(path))
+        .prefix(&prefix)
         .suffix(".tmp")
         .tempfile_in(&dir)?;
     // Where advisory locks are not supported the file is still written;
@@ -49,11 +56,9 @@ pub fn temp_beside(path: &Path) -> std::io::Result<tempfile::NamedTempFile> {
 /// A temporary folder beside `path`, locked like [`temp_beside`]'s files
 /// (the lock is held by the returned handle on the folder).
 pub fn temp_dir_beside(path: &Path) -> std::io::Result<(tempfile::TempDir, Option<std::fs::File>)> {
-    let dir = folder_of(path);
-    std::fs::create_dir_all(&dir)?;
-    remove_orphans(path);
+    let (dir, prefix) = prepare_beside(path)?;
     let tmp = tempfile::Builder::new()
-        .prefix(&temp_prefix(path))
+        .prefix(&prefix)
         .suffix(".tmp")
         .tempdir_in(&dir)?;
     let lock = std::fs::File::open(tmp.path())

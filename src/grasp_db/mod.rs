@@ -369,18 +369,20 @@ pub fn load_or_generate(
         params: *params,
     };
     let path = dir.join(cache_file_name(stem, &key));
-    remove_orphans(&path);
     let mut replaced = None;
     if path.exists() {
         match read(&path) {
             Ok((k, payload)) if k == key => {
+                // A hit writes nothing, so it clears a killed writer's
+                // leftovers here (a miss does it in write_atomic).
+                remove_orphans(&path);
                 return Ok(Generated {
                     payload,
                     cache: CacheStatus::Hit,
                     path,
                     replaced: None,
                     cast_seconds: 0.0,
-                })
+                });
             }
             Ok(_) => {
                 replaced = Some(format!(

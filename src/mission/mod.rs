@@ -1307,8 +1307,11 @@ impl<'a> Mission<'a> {
                 .zip(&self.q_cmd[arm])
                 .map(|((&n, &m), &c)| if (m - c).abs() > lag_tol { m } else { n })
                 .collect();
-            self.planner.platform.arms[arm].fk_into(&reach, &mut self.frames);
-            let reach_bad = self.planner.platform.violates_keep_out(arm, &self.frames);
+            // Without a lagging joint `reach` is `next`: one check serves.
+            let reach_bad = reach != next && {
+                self.planner.platform.arms[arm].fk_into(&reach, &mut self.frames);
+                self.planner.platform.violates_keep_out(arm, &self.frames)
+            };
             self.planner.platform.arms[arm].fk_into(&next, &mut self.frames);
             if reach_bad || self.planner.platform.violates_keep_out(arm, &self.frames) {
                 if !self.refusing[arm] {
