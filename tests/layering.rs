@@ -56,7 +56,7 @@ fn one_atomic_write_and_one_pose_interpolation() {
     let hits = code_lines_with("src", "persist(");
     assert!(
         hits.iter()
-            .all(|h| h.contains("src/fs.rs") || h.contains("src/recording/mod.rs")),
+            .all(|h| h.contains("src/fs.rs") || h.contains("src/recording/write.rs")),
         "a temp-file rename outside fs::write_atomic and the streaming MCAP writer: {hits:#?}"
     );
     let hits = code_lines_with("src", ".slerp(");
