@@ -252,3 +252,134 @@ fn out_of_range_index_is_caught_before_welding() {
         "{e}"
     );
 }
+
+/// The textured clamp's OBJ parsed by hand here: `v`, `vt` and `f v/vt`
+/// lines, one triangle per `f` line (the YCB files are triangles).
+/// Positions, texture coordinates, and per face its corners' `(v, vt)` indices.
+type ObjTables = (Vec<[f64; 3]>, Vec<[f32; 2]>, Vec<[(usize, usize); 3]>);
+
+fn hand_parsed_obj(text: &str) -> ObjTables {
+    let (mut v, mut vt, mut f) = (Vec::new(), Vec::new(), Vec::new());
+    for line in text.lines() {
+        let t: Vec<&str> = line.split_whitespace().collect();
+        match t.first() {
+            Some(&"v") => v.push([1, 2, 3].map(|k| t[k].parse::<f64>().unwrap())),
+            Some(&"vt") => vt.push([1, 2].map(|k| t[k].parse::<f32>().unwrap())),
+            Some(&"f") => {
+                assert_eq!(t.len(), 4, "a triangle per f line: {line}");
+                f.push([1, 2, 3].map(|k| {
+                    let mut s = t[k].split('/');
+                    let a: usize = s.next().unwrap().parse().unwrap();
+                    let b: usize = s.next().unwrap().parse().unwrap();
+                    (a - 1, b - 1)
+                }));
+            }
+            _ => {}
+        }
+    }
+    (v, vt, f)
+}
+
+#[test]
+fn a_textured_obj_gives_each_welded_face_its_file_uvs_and_texture_colour() {
+    use aerograsp::mesh::appearance::load_with_appearance;
+    let dir = root().join("datasets/textured/ycb_051_large_clamp");
+    let obj = dir.join("textured.obj");
+    let (m, _, look) = load_with_appearance(&obj, Units::Metres).unwrap();
+    let look = look.expect("an OBJ with a material library has an appearance");
+    assert!(look.is_textured());
+    assert_eq!(look.corner_uv.len(), m.faces.len());
+    assert_eq!(look.face_material.len(), m.faces.len());
+    // The same geometry as the plain loader.
+    let (plain, _) = mesh::load(&obj, Units::Metres).unwrap();
+    assert_eq!(plain.faces, m.faces);
+    // Every welded face against the file, matched by its corner positions.
+    let (v, vt, f) = hand_parsed_obj(&std::fs::read_to_string(&obj).unwrap());
+    let key = |p: [f64; 3]| p.map(f64::to_bits);
+    let mut by_corners = std::collections::HashMap::new();
+    for (i, tri) in f.iter().enumerate() {
+        let mut k = tri.map(|(a, _)| key(v[a]));
+        k.sort();
+        by_corners.entry(k).or_insert_with(Vec::new).push(i);
+    }
+    let tex = image::open(dir.join("texture_map.png"))
+        .unwrap()
+        .into_rgb8();
+    let mut checked = 0;
+    for (fi, face) in m.faces.iter().enumerate() {
+        let corners = face.map(|i| {
+            let p = m.vertices[i as usize];
+            [p.x, p.y, p.z]
+        });
+        let mut k = corners.map(key);
+        k.sort();
+        // (Two faces of this scan repeat the same three corners: either
+        // file face may be the one kept.)
+        let fits = by_corners[&k].iter().any(|&s| {
+            corners.iter().enumerate().all(|(c, p)| {
+                let (_, ti) = f[s]
+                    .iter()
+                    .copied()
+                    .find(|&(a, _)| key(v[a]) == key(*p))
+                    .unwrap();
+                look.corner_uv[fi][c] == vt[ti]
+            })
+        });
+        assert!(
+            fits,
+            "face {fi}: UVs {:?} are no file face's",
+            look.corner_uv[fi]
+        );
+        // At a corner, the colour is the texture's at that UV (the texel
+        // under it, read by the image crate; bilinear within 1/255 of a
+        // neighbour's spread on this smooth scan, so compare loosely).
+        if fi % 97 == 0 {
+            let uv = look.corner_uv[fi][0];
+            let (w, h) = (tex.width() as f32, tex.height() as f32);
+            let x = ((uv[0].rem_euclid(1.0) * w) as u32).min(tex.width() - 1);
+            let y = (((1.0 - uv[1].rem_euclid(1.0)) * h) as u32).min(tex.height() - 1);
+            let want = tex.get_pixel(x, y).0;
+            let got = look.colour(fi, [1.0, 0.0, 0.0]);
+            let near = (-1i64..=1).any(|dy| {
+                (-1i64..=1).any(|dx| {
+                    let q = tex
+                        .get_pixel(
+                            (x as i64 + dx).clamp(0, w as i64 - 1) as u32,
+                            (y as i64 + dy).clamp(0, h as i64 - 1) as u32,
+                        )
+                        .0;
+                    (0..3).all(|k| (got[k] * 255.0 - f32::from(q[k])).abs() <= 40.0)
+                })
+            });
+            assert!(near, "face {fi}: colour {got:?} vs texel {want:?}");
+            checked += 1;
+        }
+    }
+    assert!(checked > 100);
+    // A missing texture is an error that names it.
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::copy(&obj, tmp.path().join("textured.obj")).unwrap();
+    std::fs::copy(dir.join("textured.mtl"), tmp.path().join("textured.mtl")).unwrap();
+    let e = load_with_appearance(&tmp.path().join("textured.obj"), Units::Metres).unwrap_err();
+    assert!(e.to_string().contains("texture_map.png"), "{e}");
+}
+
+#[test]
+fn barycentric_at_a_pixel_is_the_projected_point_s_weights() {
+    use aerograsp::camera::{render::barycentric_at, Intrinsics};
+    use nalgebra::Point3;
+    let intr = Intrinsics::d435();
+    let vs = [
+        Point3::new(-0.1, -0.05, 0.8),
+        Point3::new(0.12, -0.02, 1.1),
+        Point3::new(0.0, 0.15, 0.9),
+    ];
+    for w in [[0.2, 0.3, 0.5], [0.9, 0.05, 0.05], [1.0 / 3.0; 3]] {
+        let p = Point3::from(vs[0].coords * w[0] + vs[1].coords * w[1] + vs[2].coords * w[2]);
+        let (u, v) = intr.project(&p).unwrap();
+        let b = barycentric_at(&vs, &[0, 1, 2], &intr, u, v).unwrap();
+        for k in 0..3 {
+            assert!((b[k] - w[k]).abs() < 1e-9, "{b:?} vs {w:?}");
+        }
+    }
+}

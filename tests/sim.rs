@@ -696,7 +696,13 @@ fn sim_dataset_labels_are_the_object_pixels_box_and_load_with_our_loader() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("ds");
     let meshes = ["ycb_019_pitcher_base.stl", "ycb_048_hammer.stl"];
-    sim_dataset(&meshes, "6", "3", &dir, &["--format", "both"]);
+    sim_dataset(
+        &meshes,
+        "6",
+        "3",
+        &dir,
+        &["--format", "both", "--randomize", "none"],
+    );
     let names: Vec<String> = std::fs::read_to_string(dir.join("names.txt"))
         .unwrap()
         .lines()
@@ -954,4 +960,110 @@ fn sim_dataset_is_deterministic_from_its_seed_and_refuses_bad_input() {
         "distance",
     );
     assert!(!Path::new(fresh).exists());
+}
+
+/// Full domain randomisation: every label is the box of its instance's
+/// pixels in the mask file (read back here), objects of a class that are
+/// seen enough are labelled and distractors never are, and the images hold
+/// clutter, occlusion and truncation.
+#[test]
+fn sim_dataset_with_clutter_labels_every_seen_class_object_by_its_mask() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("ds");
+    let textured = root().join("datasets/textured/ycb_051_large_clamp/textured.obj");
+    let fork = ycb_mesh("ycb_030_fork.stl");
+    let hammer = ycb_mesh("ycb_048_hammer.stl");
+    let o = aerograsp(&[
+        "sim-dataset",
+        "--mesh",
+        textured.to_str().unwrap(),
+        fork.to_str().unwrap(),
+        "--distractor",
+        hammer.to_str().unwrap(),
+        "--count",
+        "40",
+        "--seed",
+        "11",
+        "--format",
+        "yolo",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(
+        j["classes"][0]["name"], "ycb_051_large_clamp",
+        "named by folder"
+    );
+    assert_eq!(j["classes"][0]["textured"], true);
+    assert_eq!(j["classes"][1]["textured"], false);
+    let poses = std::fs::read_to_string(dir.join("poses.csv")).unwrap();
+    let rows: Vec<Vec<String>> = poses
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    let (w, h) = (640.0, 480.0);
+    let (mut several, mut occluded, mut truncated, mut distractor_seen) = (0, 0, 0, 0);
+    for i in 0..40 {
+        let stem = format!("{i:06}");
+        let mask = image::open(dir.join(format!("masks/{stem}.png")))
+            .unwrap()
+            .into_luma8();
+        let mut labels = yolo_boxes(&dir.join(format!("labels/{stem}.txt")), w, h);
+        let mine: Vec<&Vec<String>> = rows
+            .iter()
+            .filter(|r| r[0] == format!("{stem}.png"))
+            .collect();
+        several += usize::from(mine.len() > 1);
+        for r in &mine {
+            let inst: u8 = r[9].parse().unwrap();
+            let labelled = r[10] == "1";
+            let visible: usize = r[11].parse().unwrap();
+            let alone: usize = r[12].parse().unwrap();
+            let mut count = 0;
+            let mut b: Option<[u32; 4]> = None;
+            for (x, y, p) in mask.enumerate_pixels() {
+                if p.0[0] == inst {
+                    count += 1;
+                    let e = b.get_or_insert([x, y, x, y]);
+                    *e = [e[0].min(x), e[1].min(y), e[2].max(x), e[3].max(y)];
+                }
+            }
+            assert_eq!(count, visible, "{stem} instance {inst}");
+            assert!(visible <= alone);
+            occluded += usize::from(visible > 0 && visible < alone);
+            if r[1] == "-1" {
+                assert!(!labelled, "{stem}: a distractor is never labelled");
+                distractor_seen += usize::from(visible > 0);
+                continue;
+            }
+            if !labelled {
+                assert!(
+                    visible < 40 || (visible as f64) < 0.3 * alone as f64,
+                    "{stem}"
+                );
+                continue;
+            }
+            let [c0, r0, c1, r1] = b.unwrap();
+            let want = [c0 as f64, r0 as f64, c1 as f64 + 1.0, r1 as f64 + 1.0];
+            truncated +=
+                usize::from(want[0] == 0.0 || want[1] == 0.0 || want[2] == w || want[3] == h);
+            let class: usize = r[1].parse().unwrap();
+            let k = labels
+                .iter()
+                .position(|(c, l)| *c == class && (0..4).all(|q| (l[q] - want[q]).abs() < 0.01))
+                .unwrap_or_else(|| panic!("{stem}: no label {class} {want:?} in {labels:?}"));
+            labels.remove(k);
+        }
+        assert!(
+            labels.is_empty(),
+            "{stem}: labels without an instance: {labels:?}"
+        );
+    }
+    assert!(several >= 10, "{several} images with more than one object");
+    assert!(occluded >= 3, "{occluded} occluded instances");
+    assert!(truncated >= 2, "{truncated} labels cut by the border");
+    assert!(distractor_seen >= 3, "{distractor_seen} distractors seen");
 }

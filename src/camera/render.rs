@@ -271,3 +271,29 @@ pub fn face_normals_in_camera(
         })
         .collect()
 }
+
+/// Perspective-correct barycentric weights (of corners 0, 1, 2) of the
+/// point where the ray through pixel centre `(col, row)` meets the plane of
+/// `face` (vertices in the optical frame): what a pixel of a
+/// [`DepthRender`] sees on its face, for texturing. `None` when the ray is
+/// parallel to the plane.
+pub fn barycentric_at(
+    vertices_in_camera: &[Point3<f64>],
+    face: &[u32; 3],
+    intr: &Intrinsics,
+    col: f64,
+    row: f64,
+) -> Option<[f64; 3]> {
+    let [a, b, c] = face.map(|i| vertices_in_camera[i as usize]);
+    let n = (b - a).cross(&(c - a));
+    let d = intr.ray(col, row);
+    let den = n.dot(&d);
+    let nn = n.norm_squared();
+    if den == 0.0 || nn == 0.0 || !den.is_finite() {
+        return None;
+    }
+    let p = Point3::from(d * (n.dot(&a.coords) / den));
+    let w0 = n.dot(&(b - p).cross(&(c - p))) / nn;
+    let w1 = n.dot(&(c - p).cross(&(a - p))) / nn;
+    Some([w0, w1, 1.0 - w0 - w1])
+}

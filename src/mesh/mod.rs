@@ -17,6 +17,7 @@
 //! 5. a closed mesh whose signed volume is negative has every face flipped, so
 //!    that normals point outward.
 
+pub mod appearance;
 mod obj;
 pub(crate) mod ply;
 mod stl;
@@ -232,6 +233,16 @@ pub fn from_bytes(
 
 /// Validate, convert, weld and orient raw triangles (see the module docs).
 pub fn canonicalize(raw: RawMesh, units: Units) -> Result<(Mesh, MeshReport), MeshProblem> {
+    canonicalize_tracked(raw, units).map(|(m, r, _)| (m, r))
+}
+
+/// [`canonicalize`], also giving for each kept face the index of the raw
+/// face it came from (faces keep their order; when `report.flipped` every
+/// face's corners 1 and 2 were swapped).
+pub(crate) fn canonicalize_tracked(
+    raw: RawMesh,
+    units: Units,
+) -> Result<(Mesh, MeshReport, Vec<u32>), MeshProblem> {
     let n = raw.positions.len();
     for (i, p) in raw.positions.iter().enumerate() {
         if !p.iter().all(|c| c.is_finite()) {
@@ -290,7 +301,8 @@ pub fn canonicalize(raw: RawMesh, units: Units) -> Result<(Mesh, MeshReport), Me
     let mut new_id = vec![u32::MAX; n];
     let mut vertices: Vec<Point3<f64>> = Vec::new();
     let mut faces: Vec<[u32; 3]> = Vec::with_capacity(raw.faces.len());
-    for tri in &raw.faces {
+    let mut kept: Vec<u32> = Vec::with_capacity(raw.faces.len());
+    for (raw_face, tri) in raw.faces.iter().enumerate() {
         let w = tri.map(|i| weld_of[i as usize]);
         if w[0] == w[1] || w[1] == w[2] || w[0] == w[2] {
             degenerate += 1;
@@ -312,6 +324,7 @@ pub fn canonicalize(raw: RawMesh, units: Units) -> Result<(Mesh, MeshReport), Me
             face[k] = new_id[wi];
         }
         faces.push(face);
+        kept.push(raw_face as u32);
     }
     if faces.is_empty() {
         return Err(MeshProblem::NoFaces { degenerate });
@@ -366,7 +379,7 @@ pub fn canonicalize(raw: RawMesh, units: Units) -> Result<(Mesh, MeshReport), Me
         volume,
         warnings,
     };
-    Ok((mesh, report))
+    Ok((mesh, report, kept))
 }
 
 /// Exact test: are three points collinear (zero-area triangle)?

@@ -1,29 +1,41 @@
 //! Labelled images for training and scoring detectors (`aerograsp
-//! sim-dataset`): each image shows one of the given meshes, rendered by the
-//! exact z-buffer of [`super::render`] at a random pose, over a random
-//! background, under random lighting; its label is the box of the pixels
-//! that see the object.
+//! sim-dataset`): each image shows one of the given meshes, with others
+//! around it, rendered by the exact z-buffer of [`super::render`] at random
+//! poses, over a random background, under random lighting, through a
+//! randomised camera; its labels are the boxes of the pixels that see each
+//! labelled object.
 //!
 //! Per image `index` (every draw from `rng::stream(seed, DATASET_STREAM,
 //! index)`, so the bytes depend on the seed only, not on threads):
-//! - class `index % meshes` (classes stay balanced);
-//! - the object's bounding-box centre at depth `z` uniform in
-//!   [`DatasetConfig::distance_m`] (0.4-2.5 m), on the ray of a uniform
-//!   pixel kept far enough from the border for the object to fit, with a
-//!   uniformly random rotation; redrawn (up to [`POSE_TRIES`] times) until
-//!   the object is seen and touches no image border;
-//! - a background: a solid colour, a linear gradient between two colours at
-//!   a random angle, or value noise (random colours on a grid of 8-64 px
-//!   cells, bilinearly blended), one third each;
-//! - Lambert shading with a random albedo, ambient fraction (0.1-0.5), gain
-//!   (0.7-1.2) and light direction (in the hemisphere in front of the
-//!   camera), then +-`noise_levels` of uniform sensor noise per channel.
+//! - the main object of class `index % meshes` (classes stay balanced): its
+//!   bounding-box centre at depth `z` uniform in [`DatasetConfig::distance_m`]
+//!   (0.4-2.5 m) with a uniformly random rotation, on the ray of a uniform
+//!   pixel kept far enough from the border for the object to fit (redrawn up
+//!   to [`POSE_TRIES`] times until it touches no border), or, with chance
+//!   [`Randomize::truncation`], of any pixel (it may be cut by the border);
+//! - up to [`Randomize::max_extras`] more objects, drawn from the other
+//!   classes and the distractors, anywhere in the image or, with chance
+//!   [`Randomize::occlusion`], over the main object's box and nearer;
+//! - a background: a solid colour, a linear gradient, value noise (random
+//!   colours on a grid of 8-64 px cells, bilinearly blended) or a crop of
+//!   one of the objects' textures, with random rectangles and discs on half;
+//! - each surface's colour from its texture (perspective-correct texture
+//!   coordinates, `mesh::appearance`), or a random uniform albedo for a mesh
+//!   without one; Lambert shading with an ambient fraction (0.1-0.5), gain
+//!   (0.7-1.2) and a light direction in the hemisphere in front of the camera;
+//! - the camera: Gaussian blur on half the images, an exposure gain, a
+//!   per-channel white balance, Gaussian noise and +-`noise_levels` of
+//!   uniform noise per channel.
 //!
 //! Labels: the box `[c0, r0, c1 + 1, r1 + 1]` of the first and last columns
-//! and rows that see the object, in pixels of an image spanning
-//! `[0, width] x [0, height]` (COCO's convention). The exact depth of those
-//! pixels is kept with the image ([`Sample::depth_mm`]): a coverage mask to
-//! check the labels against, and depth for RGB-D work.
+//! and rows that see an object, in pixels of an image spanning
+//! `[0, width] x [0, height]` (COCO's convention), for each object of a
+//! class with at least [`MIN_LABEL_PIXELS`] seen and at least
+//! [`Randomize::min_visible`] of its own pixels in the image. The exact
+//! depth ([`Sample::depth_mm`]) and the instance of every pixel
+//! ([`Sample::mask`]) are kept with the image, to check the labels against
+//! and for RGB-D work. [`Randomize::NONE`] gives one whole object per image
+//! and no camera effects but the uniform noise.
 //!
 //! Pure except [`write_dataset`], which writes the files through
 //! `perception::detector::dataset` (the layout its loader reads).
@@ -36,7 +48,8 @@ use rayon::prelude::*;
 use super::camera::Intrinsics;
 use super::render::{self, NO_FACE};
 use super::rng::{stream, Rng};
-use super::{sensor, SimError};
+use super::SimError;
+use crate::mesh::appearance::{Appearance, Texture};
 use crate::mesh::Mesh;
 use crate::perception::detector::dataset::{self as ds, LabelledImage};
 use crate::perception::detector::map::GtBox;
@@ -47,15 +60,69 @@ const DATASET_STREAM: u64 = 4;
 /// Poses drawn per image before the last one is kept as it is.
 pub const POSE_TRIES: usize = 32;
 
-/// One class of the dataset: a mesh and its name.
+/// One object of the dataset: a mesh, its look and its name.
 #[derive(Debug, Clone)]
 pub struct DatasetObject {
     /// The mesh (metres, its own frame).
     pub mesh: Mesh,
     /// Closed and oriented outward (`MeshReport::watertight`): back faces culled.
     pub closed: bool,
-    /// Class name (labels, names file, COCO categories).
+    /// Class name (labels, names file, COCO categories); the file stem of a distractor.
     pub name: String,
+    /// Its texture and materials (OBJ + MTL); `None`: a random uniform
+    /// colour per image.
+    pub appearance: Option<Appearance>,
+}
+
+/// Domain randomisation beyond pose, background and lighting.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Randomize {
+    /// Up to this many more objects per image (uniform 0..=n), drawn from
+    /// the other classes (labelled) and the distractors (not labelled).
+    pub max_extras: usize,
+    /// Chance that an extra object is put between the camera and the main
+    /// object, over its box (partial occlusion).
+    pub occlusion: f64,
+    /// Chance that the main object is placed anywhere in the image, so it
+    /// may be cut by the border (truncation); otherwise it is kept whole in view.
+    pub truncation: f64,
+    /// Largest Gaussian blur (sigma, pixels), applied to half the images.
+    pub blur_px: f64,
+    /// Range of the exposure gain.
+    pub exposure: (f64, f64),
+    /// Largest sigma of Gaussian sensor noise (grey levels), with a per-channel white balance.
+    pub noise_sigma: f64,
+    /// An object is labelled when at least this fraction of its own pixels
+    /// in the image is seen (and [`MIN_LABEL_PIXELS`]).
+    pub min_visible: f64,
+}
+
+/// Fewest seen pixels of a labelled object.
+pub const MIN_LABEL_PIXELS: usize = 40;
+
+impl Randomize {
+    /// One whole object per image, in view; no blur, exposure or Gaussian noise.
+    pub const NONE: Randomize = Randomize {
+        max_extras: 0,
+        occlusion: 0.0,
+        truncation: 0.0,
+        blur_px: 0.0,
+        exposure: (1.0, 1.0),
+        noise_sigma: 0.0,
+        min_visible: 0.0,
+    };
+    /// For training: up to 3 extra objects, 30 % occluders, 25 % truncated,
+    /// blur up to 1.5 px, exposure 0.6-1.4, noise up to 4 levels (a D435's
+    /// colour noise in daylight is 1-3 levels), labels from 30 % visible.
+    pub const FULL: Randomize = Randomize {
+        max_extras: 3,
+        occlusion: 0.3,
+        truncation: 0.25,
+        blur_px: 1.5,
+        exposure: (0.6, 1.4),
+        noise_sigma: 4.0,
+        min_visible: 0.3,
+    };
 }
 
 /// How the images are made.
@@ -73,11 +140,13 @@ pub struct DatasetConfig {
     pub noise_levels: f64,
     /// Faces closer than this (m) are not drawn.
     pub near_m: f64,
+    /// Clutter, occlusion, truncation and camera effects.
+    pub randomize: Randomize,
 }
 
 impl Default for DatasetConfig {
     /// 100 images, seed 0, the D435 colour camera (640x480), 0.4-2.5 m,
-    /// +-2 levels of noise.
+    /// +-2 levels of noise, [`Randomize::FULL`].
     fn default() -> Self {
         DatasetConfig {
             count: 100,
@@ -86,26 +155,47 @@ impl Default for DatasetConfig {
             distance_m: (0.4, 2.5),
             noise_levels: 2.0,
             near_m: 0.05,
+            randomize: Randomize::FULL,
         }
     }
+}
+
+/// One object placed in an image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Instance {
+    /// Class id, `None` for a distractor.
+    pub class_id: Option<usize>,
+    /// `camera_from_object`.
+    pub camera_from_object: Isometry3<f64>,
+    /// `[x1, y1, x2, y2]` of its seen pixels (COCO convention), `None` when none.
+    pub bbox: Option<[u32; 4]>,
+    /// Pixels that see it in the image.
+    pub visible: usize,
+    /// Its pixels in the image with nothing in front.
+    pub alone: usize,
+    /// Written as a label.
+    pub labelled: bool,
 }
 
 /// One rendered, labelled image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sample {
-    /// Class id (index into the objects).
+    /// Class id of the main object (index into the objects).
     pub class_id: usize,
-    /// `camera_from_object` (the mesh frame in the optical frame).
+    /// `camera_from_object` of the main object.
     pub camera_from_object: Isometry3<f64>,
     /// rgb8, rows top to bottom.
     pub rgb: Vec<u8>,
-    /// Exact depth in millimetres of the pixels that see the object
+    /// Exact depth in millimetres of the pixels that see an object
     /// (rounded, at least 1), 0 elsewhere: no noise, no holes.
     pub depth_mm: Vec<u16>,
-    /// `[x1, y1, x2, y2]` of the object's pixels (see the module doc);
-    /// `None` when no pixel sees it (only if every pose try failed).
+    /// Per pixel: 0 for background, `k + 1` where instance `k` is seen.
+    pub mask: Vec<u8>,
+    /// `[x1, y1, x2, y2]` of the main object's seen pixels; `None` when none.
     pub bbox: Option<[u32; 4]>,
-    /// Pose tries used.
+    /// Every object in the image, the main one first.
+    pub instances: Vec<Instance>,
+    /// Pose tries used for the main object.
     pub tries: usize,
 }
 
@@ -126,9 +216,13 @@ fn random_color(rng: &mut Rng) -> [f64; 3] {
     [rng.uniform(), rng.uniform(), rng.uniform()]
 }
 
-/// A background image (linear 0..1 colours, row-major).
-fn background(rng: &mut Rng, w: usize, h: usize) -> Vec<[f64; 3]> {
-    match rng.next_u64() % 3 {
+/// A background image (0..1 colours, row-major): one of a solid colour, a
+/// linear gradient, value noise, a crop of one of `textures` (photographic
+/// structure that is no object), each overlaid, half the time, with up to 8
+/// random rectangles and discs.
+fn background(rng: &mut Rng, w: usize, h: usize, textures: &[&Texture]) -> Vec<[f64; 3]> {
+    let kinds = if textures.is_empty() { 3 } else { 4 };
+    let mut out = match rng.next_u64() % kinds {
         0 => vec![random_color(rng); w * h],
         1 => {
             let (a, b) = (random_color(rng), random_color(rng));
@@ -153,7 +247,7 @@ fn background(rng: &mut Rng, w: usize, h: usize) -> Vec<[f64; 3]> {
             }
             out
         }
-        _ => {
+        2 => {
             let cell = 8 + (rng.next_u64() % 57) as usize;
             let (gw, gh) = (w / cell + 2, h / cell + 2);
             let grid: Vec<[f64; 3]> = (0..gw * gh).map(|_| random_color(rng)).collect();
@@ -180,50 +274,226 @@ fn background(rng: &mut Rng, w: usize, h: usize) -> Vec<[f64; 3]> {
             }
             out
         }
+        _ => {
+            let t = textures[(rng.next_u64() % textures.len() as u64) as usize];
+            // A window of 1/8 to 1/2 of the texture, at a random place.
+            let span = uniform_in(rng, 0.125, 0.5) as f32;
+            let (u0, v0) = (rng.uniform() as f32, rng.uniform() as f32);
+            let step = span / w.max(h) as f32;
+            let mut out = Vec::with_capacity(w * h);
+            for v in 0..h {
+                for u in 0..w {
+                    let c = t.sample([u0 + u as f32 * step, v0 - v as f32 * step]);
+                    out.push(c.map(f64::from));
+                }
+            }
+            out
+        }
+    };
+    if rng.uniform() < 0.5 {
+        for _ in 0..(rng.next_u64() % 9) {
+            let col = random_color(rng);
+            let (cx, cy) = (
+                uniform_in(rng, 0.0, w as f64),
+                uniform_in(rng, 0.0, h as f64),
+            );
+            let (rx, ry) = (
+                uniform_in(rng, 5.0, w as f64 / 4.0),
+                uniform_in(rng, 5.0, h as f64 / 4.0),
+            );
+            let disc = rng.uniform() < 0.5;
+            let (c0, c1) = ((cx - rx).max(0.0) as usize, ((cx + rx) as usize).min(w));
+            let (r0, r1) = ((cy - ry).max(0.0) as usize, ((cy + ry) as usize).min(h));
+            for v in r0..r1 {
+                for u in c0..c1 {
+                    let (dx, dy) = ((u as f64 - cx) / rx, (v as f64 - cy) / ry);
+                    if !disc || dx * dx + dy * dy <= 1.0 {
+                        out[v * w + u] = col;
+                    }
+                }
+            }
+        }
     }
+    out
 }
 
-/// Render image `index` of the dataset. `objects` must not be empty.
-pub fn render_sample(objects: &[DatasetObject], cfg: &DatasetConfig, index: u64) -> Sample {
+/// Where an object may be put in the image.
+#[derive(Clone, Copy)]
+enum Place {
+    /// Its projected bounding sphere inside the image.
+    Inside,
+    /// Its centre anywhere in the image (it may be cut by the border).
+    Anywhere,
+    /// Its centre on a pixel of this box, nearer than `max_z`.
+    Over([u32; 4], f64),
+}
+
+/// An object at a random pose, rendered alone.
+struct Placed {
+    pose: Isometry3<f64>,
+    vertices: Vec<Point3<f64>>,
+    render: render::DepthRender,
+}
+
+fn place(obj: &DatasetObject, cfg: &DatasetConfig, rng: &mut Rng, where_: Place) -> Placed {
     let intr = &cfg.intrinsics;
-    let (w, h) = (intr.width as usize, intr.height as usize);
-    let mut rng = stream(cfg.seed, DATASET_STREAM, index);
-    let class_id = (index % objects.len().max(1) as u64) as usize;
-    let obj = &objects[class_id];
+    let (w, h) = (intr.width as f64, intr.height as f64);
     let (lo, hi) = obj.mesh.aabb();
     let centre = Point3::from((lo.coords + hi.coords) / 2.0);
     let radius = obj.mesh.max_distance_from(&centre);
-    let mut tries = 0;
-    let (pose, r) = loop {
-        tries += 1;
-        let z = uniform_in(&mut rng, cfg.distance_m.0, cfg.distance_m.1);
-        // Keep the centre's pixel a projected radius (plus 2 px) from the border.
-        let margin =
-            |f: f64, size: f64| (f * radius / (z - radius).max(1e-3) + 2.0).min(size / 2.0);
-        let (mu, mv) = (margin(intr.fx, w as f64), margin(intr.fy, h as f64));
-        let u = uniform_in(&mut rng, mu - 0.5, w as f64 - 0.5 - mu);
-        let v = uniform_in(&mut rng, mv - 0.5, h as f64 - 0.5 - mv);
-        let rot = random_rotation(&mut rng);
-        let centre_in_camera = intr.unproject(u, v, z);
-        // camera_from_object = T(centre_in_camera) * R * T(-centre).
-        let pose = Isometry3::from_parts(Translation3::from(centre_in_camera.coords), rot)
-            * Translation3::from(-centre.coords);
-        let r = render::render_depth_vertices(
-            &render::vertices_in_camera(&obj.mesh, &pose),
-            &obj.mesh.faces,
-            intr,
-            cfg.near_m,
-            obj.closed,
-        );
-        let inside = r
-            .bbox
-            .is_some_and(|[c0, r0, c1, r1]| c0 > 0 && r0 > 0 && c1 + 1 < w && r1 + 1 < h);
-        if inside || tries >= POSE_TRIES {
-            break (pose, r);
+    let (dlo, dhi) = cfg.distance_m;
+    let (z, u, v) = match where_ {
+        Place::Inside | Place::Anywhere => {
+            let z = uniform_in(rng, dlo, dhi);
+            let (mu, mv) = match where_ {
+                // Keep the centre's pixel a projected radius (plus 2 px) from the border.
+                Place::Inside => {
+                    let margin = |f: f64, size: f64| {
+                        (f * radius / (z - radius).max(1e-3) + 2.0).min(size / 2.0)
+                    };
+                    (margin(intr.fx, w), margin(intr.fy, h))
+                }
+                _ => (0.5, 0.5),
+            };
+            (
+                z,
+                uniform_in(rng, mu - 0.5, w - 0.5 - mu),
+                uniform_in(rng, mv - 0.5, h - 0.5 - mv),
+            )
+        }
+        Place::Over([x1, y1, x2, y2], max_z) => {
+            let z_lo = (cfg.near_m + radius + 0.02).max(dlo.min(max_z) * 0.5);
+            let z = uniform_in(rng, z_lo, max_z.max(z_lo));
+            (
+                z,
+                uniform_in(rng, f64::from(x1), f64::from(x2)),
+                uniform_in(rng, f64::from(y1), f64::from(y2)),
+            )
         }
     };
-    // Lighting.
-    let albedo = [0, 1, 2].map(|_| uniform_in(&mut rng, 0.1, 0.95));
+    let rot = random_rotation(rng);
+    let centre_in_camera = intr.unproject(u, v, z);
+    // camera_from_object = T(centre_in_camera) * R * T(-centre).
+    let pose = Isometry3::from_parts(Translation3::from(centre_in_camera.coords), rot)
+        * Translation3::from(-centre.coords);
+    let vertices = render::vertices_in_camera(&obj.mesh, &pose);
+    let render =
+        render::render_depth_vertices(&vertices, &obj.mesh.faces, intr, cfg.near_m, obj.closed);
+    Placed {
+        pose,
+        vertices,
+        render,
+    }
+}
+
+/// Separable Gaussian blur of a row-major colour image.
+fn blur(img: &mut [[f64; 3]], w: usize, h: usize, sigma: f64) {
+    let r = (3.0 * sigma).ceil() as i64;
+    if r < 1 {
+        return;
+    }
+    let k: Vec<f64> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let s: f64 = k.iter().sum();
+    let k: Vec<f64> = k.iter().map(|x| x / s).collect();
+    let mut tmp = vec![[0.0; 3]; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = [0.0; 3];
+            for (j, kv) in k.iter().enumerate() {
+                let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
+                let p = img[y * w + xx];
+                for c in 0..3 {
+                    acc[c] += kv * p[c];
+                }
+            }
+            tmp[y * w + x] = acc;
+        }
+    }
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = [0.0; 3];
+            for (j, kv) in k.iter().enumerate() {
+                let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
+                let p = tmp[yy * w + x];
+                for c in 0..3 {
+                    acc[c] += kv * p[c];
+                }
+            }
+            img[y * w + x] = acc;
+        }
+    }
+}
+
+/// Render image `index` of the dataset: the main object of class
+/// `index % objects.len()`, then (with [`Randomize::max_extras`]) others
+/// from the other classes and `distractors`. `objects` must not be empty.
+pub fn render_sample(
+    objects: &[DatasetObject],
+    distractors: &[DatasetObject],
+    cfg: &DatasetConfig,
+    index: u64,
+) -> Sample {
+    let intr = &cfg.intrinsics;
+    let rz = &cfg.randomize;
+    let (w, h) = (intr.width as usize, intr.height as usize);
+    let mut rng = stream(cfg.seed, DATASET_STREAM, index);
+    let class_id = (index % objects.len().max(1) as u64) as usize;
+    let truncate = rz.truncation > 0.0 && rng.uniform() < rz.truncation;
+    let mut tries = 0;
+    let main = loop {
+        tries += 1;
+        let p = place(
+            &objects[class_id],
+            cfg,
+            &mut rng,
+            if truncate {
+                Place::Anywhere
+            } else {
+                Place::Inside
+            },
+        );
+        let ok = if truncate {
+            p.render.covered() >= 4 * MIN_LABEL_PIXELS
+        } else {
+            p.render
+                .bbox
+                .is_some_and(|[c0, r0, c1, r1]| c0 > 0 && r0 > 0 && c1 + 1 < w && r1 + 1 < h)
+        };
+        if ok || tries >= POSE_TRIES {
+            break p;
+        }
+    };
+    let mut placed: Vec<(Option<usize>, &DatasetObject, Placed)> =
+        vec![(Some(class_id), &objects[class_id], main)];
+    let pool: Vec<(Option<usize>, &DatasetObject)> = (0..objects.len())
+        .filter(|&c| c != class_id)
+        .map(|c| (Some(c), &objects[c]))
+        .chain(distractors.iter().map(|d| (None, d)))
+        .collect();
+    if rz.max_extras > 0 && !pool.is_empty() {
+        let extras = (rng.next_u64() % (rz.max_extras as u64 + 1)) as usize;
+        for _ in 0..extras {
+            let (class, obj) = pool[(rng.next_u64() % pool.len() as u64) as usize];
+            let main_z = placed[0].2.pose.translation.vector.z;
+            let over = placed[0]
+                .2
+                .render
+                .bbox
+                .filter(|_| rng.uniform() < rz.occlusion);
+            let where_ = match over {
+                Some([c0, r0, c1, r1]) if main_z - 0.1 > cfg.near_m + 0.1 => Place::Over(
+                    [c0 as u32, r0 as u32, c1 as u32 + 1, r1 as u32 + 1],
+                    main_z - 0.1,
+                ),
+                _ => Place::Anywhere,
+            };
+            let p = place(obj, cfg, &mut rng, where_);
+            placed.push((class, obj, p));
+        }
+    }
+    // Lighting, shared by the image.
     let ambient = uniform_in(&mut rng, 0.1, 0.5);
     let gain = uniform_in(&mut rng, 0.7, 1.2);
     let light = loop {
@@ -233,44 +503,127 @@ pub fn render_sample(objects: &[DatasetObject], cfg: &DatasetConfig, index: u64)
             break d;
         }
     };
-    let bg = background(&mut rng, w, h);
-    let vertices = render::vertices_in_camera(&obj.mesh, &pose);
-    let normals = sensor::face_normals_in_camera(&vertices, &obj.mesh.faces);
+    let albedos: Vec<[f64; 3]> = placed
+        .iter()
+        .map(|_| [0, 1, 2].map(|_| uniform_in(&mut rng, 0.1, 0.95)))
+        .collect();
+    let textures: Vec<&Texture> = objects
+        .iter()
+        .chain(distractors)
+        .filter_map(|o| o.appearance.as_ref())
+        .flat_map(|a| a.materials.iter().filter_map(|m| m.texture.as_ref()))
+        .collect();
+    let bg = background(&mut rng, w, h, &textures);
+    let normals: Vec<Vec<Vector3<f64>>> = placed
+        .iter()
+        .map(|(_, o, p)| render::face_normals_in_camera(&p.vertices, &o.mesh.faces))
+        .collect();
+    // Composite: the nearest instance per pixel.
+    let mut mask = vec![0u8; w * h];
+    let mut depth_mm = vec![0u16; w * h];
+    let mut img: Vec<[f64; 3]> = bg;
+    let mut visible = vec![0usize; placed.len()];
+    let mut boxes: Vec<Option<[usize; 4]>> = vec![None; placed.len()];
+    for i in 0..w * h {
+        let mut best: Option<(usize, f64)> = None;
+        for (k, (_, _, p)) in placed.iter().enumerate() {
+            let z = p.render.depth[i];
+            if p.render.face[i] != NO_FACE && best.is_none_or(|(_, b)| z < b) {
+                best = Some((k, z));
+            }
+        }
+        let Some((k, z)) = best else { continue };
+        let (_, obj, p) = &placed[k];
+        let f = p.render.face[i];
+        let (col, row) = ((i % w) as f64, (i / w) as f64);
+        let ray: Vector3<f64> = intr.ray(col, row);
+        let mut n = normals[k][f as usize];
+        if n.dot(&ray) > 0.0 {
+            n = -n;
+        }
+        let shade = gain * (ambient + (1.0 - ambient) * (-n.dot(&light)).max(0.0));
+        let surface = match &obj.appearance {
+            Some(a) => {
+                let bary = render::barycentric_at(
+                    &p.vertices,
+                    &obj.mesh.faces[f as usize],
+                    intr,
+                    col,
+                    row,
+                )
+                .unwrap_or([1.0 / 3.0; 3]);
+                a.colour(f as usize, bary).map(f64::from)
+            }
+            None => albedos[k],
+        };
+        img[i] = surface.map(|a| a * shade);
+        mask[i] = (k + 1).min(255) as u8;
+        depth_mm[i] = (z * 1000.0).round().clamp(1.0, 65535.0) as u16;
+        visible[k] += 1;
+        let (c, r) = (i % w, i / w);
+        boxes[k] = Some(match boxes[k] {
+            None => [c, r, c, r],
+            Some([c0, r0, c1, r1]) => [c0.min(c), r0.min(r), c1.max(c), r1.max(r)],
+        });
+    }
+    // The camera: blur, exposure, white balance, noise.
+    if rz.blur_px > 0.0 && rng.uniform() < 0.5 {
+        let sigma = uniform_in(&mut rng, 0.3, rz.blur_px.max(0.3));
+        blur(&mut img, w, h, sigma);
+    }
+    let exposure = uniform_in(&mut rng, rz.exposure.0, rz.exposure.1);
+    let balance = if rz.noise_sigma > 0.0 {
+        [0, 1, 2].map(|_| uniform_in(&mut rng, 0.9, 1.1))
+    } else {
+        [1.0; 3]
+    };
+    let sigma = uniform_in(&mut rng, 0.0, rz.noise_sigma);
     let levels = cfg.noise_levels.round().clamp(0.0, 64.0) as i64;
     let mut rgb = Vec::with_capacity(w * h * 3);
-    let mut depth_mm = vec![0u16; w * h];
-    for i in 0..w * h {
-        let f = r.face[i];
-        let c = if f == NO_FACE {
-            bg[i]
-        } else {
-            let ray: Vector3<f64> = intr.ray((i % w) as f64, (i / w) as f64);
-            let mut n = normals[f as usize];
-            if n.dot(&ray) > 0.0 {
-                n = -n;
-            }
-            let k = gain * (ambient + (1.0 - ambient) * (-n.dot(&light)).max(0.0));
-            depth_mm[i] = (r.depth[i] * 1000.0).round().clamp(1.0, 65535.0) as u16;
-            albedo.map(|a| a * k)
-        };
-        for ch in c {
-            let noise = if levels > 0 {
-                (rng.next_u64() % (2 * levels as u64 + 1)) as i64 - levels
+    for px in &img {
+        for (ch, c) in px.iter().enumerate() {
+            let mut noise = if levels > 0 {
+                ((rng.next_u64() % (2 * levels as u64 + 1)) as i64 - levels) as f64
             } else {
-                0
+                0.0
             };
-            let v = (ch.clamp(0.0, 1.0) * 255.0).round() as i64 + noise;
-            rgb.push(v.clamp(0, 255) as u8);
+            if sigma > 0.0 {
+                noise += sigma * rng.normal();
+            }
+            let v = (c * exposure * balance[ch]).clamp(0.0, 1.0) * 255.0 + noise;
+            rgb.push(v.round().clamp(0.0, 255.0) as u8);
         }
     }
+    let instances: Vec<Instance> = placed
+        .iter()
+        .enumerate()
+        .map(|(k, (class, _, p))| {
+            let alone = p.render.covered();
+            let bbox = boxes[k]
+                .map(|[c0, r0, c1, r1]| [c0 as u32, r0 as u32, c1 as u32 + 1, r1 as u32 + 1]);
+            let seen = visible[k];
+            Instance {
+                class_id: *class,
+                camera_from_object: p.pose,
+                bbox,
+                visible: seen,
+                alone,
+                labelled: class.is_some()
+                    && bbox.is_some()
+                    && (k == 0 && rz.max_extras == 0 && !truncate
+                        || seen >= MIN_LABEL_PIXELS
+                            && seen as f64 >= rz.min_visible * alone as f64),
+            }
+        })
+        .collect();
     Sample {
         class_id,
-        camera_from_object: pose,
+        camera_from_object: instances[0].camera_from_object,
         rgb,
         depth_mm,
-        bbox: r
-            .bbox
-            .map(|[c0, r0, c1, r1]| [c0 as u32, r0 as u32, c1 as u32 + 1, r1 as u32 + 1]),
+        mask,
+        bbox: instances[0].bbox,
+        instances,
         tries,
     }
 }
@@ -315,10 +668,14 @@ const BATCH: usize = 16;
 /// or absent): `images/<n>.png|jpg`, `depth/<n>.png` (16-bit, millimetres,
 /// 0 = background: [`Sample::depth_mm`]), `labels/<n>.txt` (YOLO) and/or
 /// `annotations.json` (COCO), `names.txt`, `data.yaml` (ultralytics) and
-/// `poses.csv` (`file,class,tx,ty,tz,qx,qy,qz,qw`: `camera_from_object`).
+/// `masks/<n>.png` (8-bit: 0 = background, `k` = the `k`-th instance),
+/// `poses.csv` (`file,class,tx,ty,tz,qx,qy,qz,qw,instance,labelled,
+/// visible_px,alone_px`: one row per instance, `camera_from_object`, class
+/// -1 for a distractor).
 /// `progress(done, total)` after each batch.
 pub fn write_dataset(
     objects: &[DatasetObject],
+    distractors: &[DatasetObject],
     cfg: &DatasetConfig,
     dir: &Path,
     labels: LabelFormats,
@@ -378,7 +735,8 @@ pub fn write_dataset(
     };
     let (w, h) = (cfg.intrinsics.width, cfg.intrinsics.height);
     let mut listed: Vec<LabelledImage> = Vec::with_capacity(cfg.count);
-    let mut poses = String::from("file,class,tx,ty,tz,qx,qy,qz,qw\n");
+    let mut poses =
+        String::from("file,class,tx,ty,tz,qx,qy,qz,qw,instance,labelled,visible_px,alone_px\n");
     let mut summary = DatasetSummary {
         images: 0,
         boxes: 0,
@@ -389,35 +747,41 @@ pub fn write_dataset(
         |sub: &str, stem: &str, e: &str| -> PathBuf { dir.join(sub).join(format!("{stem}.{e}")) };
     for start in (0..cfg.count).step_by(BATCH) {
         let end = (start + BATCH).min(cfg.count);
-        let batch: Vec<(Sample, Vec<u8>, Vec<u8>)> = (start..end)
+        let batch: Vec<(Sample, Encoded)> = (start..end)
             .into_par_iter()
             .map(|i| {
-                let s = render_sample(objects, cfg, i as u64);
-                let (img, depth) = encode(&s, w, h, encoding)
+                let s = render_sample(objects, distractors, cfg, i as u64);
+                let files = encode(&s, w, h, encoding)
                     .map_err(|e| SimError::Config(format!("image {i}: cannot encode: {e}")))?;
-                Ok((s, img, depth))
+                Ok((s, files))
             })
             .collect::<Result<_, SimError>>()?;
-        for (k, (s, img, depth)) in batch.into_iter().enumerate() {
+        for (k, (s, Encoded { img, depth, mask })) in batch.into_iter().enumerate() {
             let i = start + k;
             let stem = format!("{i:0digits$}");
             let file_name = format!("{stem}.{ext}");
             ds::write_file(&path("images", &stem, ext), &img)?;
             ds::write_file(&path("depth", &stem, "png"), &depth)?;
+            ds::write_file(&path("masks", &stem, "png"), &mask)?;
             let boxes: Vec<GtBox> = s
-                .bbox
-                .map(|b| GtBox {
-                    class_id: s.class_id,
-                    bbox: b.map(|v| v as f32),
+                .instances
+                .iter()
+                .filter(|i| i.labelled)
+                .filter_map(|i| {
+                    Some(GtBox {
+                        class_id: i.class_id?,
+                        bbox: i.bbox?.map(|v| v as f32),
+                    })
                 })
-                .into_iter()
                 .collect();
             let inside = s
                 .bbox
                 .is_some_and(|[x1, y1, x2, y2]| x1 > 0 && y1 > 0 && x2 < w && y2 < h);
             summary.clipped += usize::from(!inside);
             summary.boxes += boxes.len();
-            summary.per_class[s.class_id] += 1;
+            for b in &boxes {
+                summary.per_class[b.class_id] += 1;
+            }
             let im = LabelledImage {
                 file_name: file_name.clone(),
                 width: w,
@@ -430,12 +794,25 @@ pub fn write_dataset(
                     ds::yolo_label_text(&im).as_bytes(),
                 )?;
             }
-            let t = s.camera_from_object.translation.vector;
-            let q = s.camera_from_object.rotation.coords;
-            poses.push_str(&format!(
-                "{file_name},{},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}\n",
-                s.class_id, t.x, t.y, t.z, q.x, q.y, q.z, q.w
-            ));
+            for (n, inst) in s.instances.iter().enumerate() {
+                let t = inst.camera_from_object.translation.vector;
+                let q = inst.camera_from_object.rotation.coords;
+                let class = inst.class_id.map_or(-1, |c| c as i64);
+                poses.push_str(&format!(
+                    "{file_name},{class},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{},{},{},{}\n",
+                    t.x,
+                    t.y,
+                    t.z,
+                    q.x,
+                    q.y,
+                    q.z,
+                    q.w,
+                    n + 1,
+                    u8::from(inst.labelled),
+                    inst.visible,
+                    inst.alone
+                ));
+            }
             listed.push(im);
             summary.images += 1;
         }
@@ -470,13 +847,19 @@ pub fn write_dataset(
     Ok(summary)
 }
 
-/// The image and depth files of a sample, encoded in memory.
+/// The image, depth and mask files of a sample, encoded in memory.
+struct Encoded {
+    img: Vec<u8>,
+    depth: Vec<u8>,
+    mask: Vec<u8>,
+}
+
 fn encode(
     s: &Sample,
     w: u32,
     h: u32,
     encoding: ImageEncoding,
-) -> Result<(Vec<u8>, Vec<u8>), image::ImageError> {
+) -> Result<Encoded, image::ImageError> {
     use image::ImageEncoder;
     let mut img = Vec::new();
     match encoding {
@@ -498,5 +881,12 @@ fn encode(
         h,
         image::ExtendedColorType::L16,
     )?;
-    Ok((img, depth))
+    let mut mask = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut mask).write_image(
+        &s.mask,
+        w,
+        h,
+        image::ExtendedColorType::L8,
+    )?;
+    Ok(Encoded { img, depth, mask })
 }

@@ -4,8 +4,10 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use aerograsp::mesh::{self, Units};
-use aerograsp::sim::dataset::{self, DatasetConfig, DatasetObject, ImageEncoding, LabelFormats};
+use aerograsp::mesh::{appearance, Units};
+use aerograsp::sim::dataset::{
+    self, DatasetConfig, DatasetObject, ImageEncoding, LabelFormats, Randomize,
+};
 use serde_json::json;
 
 use crate::graspgen::UnitsArg;
@@ -32,11 +34,30 @@ pub enum ImageArg {
     Jpg,
 }
 
+/// Domain randomisation.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RandomizeArg {
+    /// For training: up to 3 more objects per image (other classes and
+    /// distractors), 30 % occluders, 25 % cut by the border, blur, exposure,
+    /// white balance and Gaussian noise.
+    Full,
+    /// One whole object per image, in view, no camera effects.
+    None,
+}
+
 #[derive(clap::Args)]
 pub struct Args {
-    /// Object meshes (.obj, .stl, .ply), one class each (named by file stem).
+    /// Object meshes (.obj with .mtl and texture, .stl, .ply), one class
+    /// each, named by file stem (by the folder for `textured.obj` or
+    /// `model.obj`); a mesh without a texture gets a random colour per image.
     #[arg(long, num_args = 1.., required = true)]
     mesh: Vec<PathBuf>,
+    /// Meshes drawn into the images but never labelled (clutter).
+    #[arg(long, num_args = 1.., value_name = "MESH")]
+    distractor: Vec<PathBuf>,
+    /// Domain randomisation.
+    #[arg(long, value_enum, default_value = "full")]
+    randomize: RandomizeArg,
     /// Images to render (classes in turn).
     #[arg(long)]
     count: usize,
@@ -76,32 +97,17 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .ok_or_else(|| {
             anyhow::anyhow!("--distance {:?}: expected MIN,MAX in metres", a.distance)
         })?;
-    let mut objects: Vec<DatasetObject> = Vec::new();
-    for path in &a.mesh {
-        let (m, report) = mesh::load(path, Units::from(a.units))?;
-        for w in &report.warnings {
-            warn(&format!("{}: {w}", path.display()));
-        }
-        let stem = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "object".into());
-        let mut name = stem.clone();
-        let mut k = 2;
-        while objects.iter().any(|o| o.name == name) {
-            name = format!("{stem}_{k}");
-            k += 1;
-        }
-        objects.push(DatasetObject {
-            mesh: m,
-            closed: report.watertight,
-            name,
-        });
-    }
+    let units = Units::from(a.units);
+    let objects = load_objects(&a.mesh, units)?;
+    let distractors = load_objects(&a.distractor, units)?;
     let cfg = DatasetConfig {
         count: a.count,
         seed: a.seed,
         distance_m: (d[0], d[1]),
+        randomize: match a.randomize {
+            RandomizeArg::Full => Randomize::FULL,
+            RandomizeArg::None => Randomize::NONE,
+        },
         ..DatasetConfig::default()
     };
     let labels = match a.format {
@@ -114,11 +120,17 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         ImageArg::Jpg => ImageEncoding::Jpeg,
     };
     let pb = progress_bar(a.count as u64, "rendering");
-    let s = dataset::write_dataset(&objects, &cfg, &a.out, labels, encoding, &|done, _| {
-        pb.set_position(done as u64)
-    })?;
+    let s = dataset::write_dataset(
+        &objects,
+        &distractors,
+        &cfg,
+        &a.out,
+        labels,
+        encoding,
+        &|done, _| pb.set_position(done as u64),
+    )?;
     pb.finish_and_clear();
-    if s.clipped > 0 {
+    if s.clipped > 0 && a.randomize == RandomizeArg::None {
         warn(&format!(
             "{}: in {} of {} images the object touches the image border (its label is the visible part)",
             a.out.display(),
@@ -130,7 +142,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let classes: Vec<_> = objects
         .iter()
         .zip(&s.per_class)
-        .map(|(o, n)| json!({ "name": o.name, "images": n }))
+        .map(|(o, n)| json!({ "name": o.name, "boxes": n, "textured": o.appearance.as_ref().is_some_and(|a| a.is_textured()) }))
         .collect();
     if a.json {
         print_json(&json!({
@@ -140,6 +152,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "clipped": s.clipped,
             "classes": classes,
             "seed": a.seed,
+            "randomize": match a.randomize { RandomizeArg::Full => "full", RandomizeArg::None => "none" },
+            "distractors": distractors.iter().map(|o| o.name.clone()).collect::<Vec<_>>(),
             "width": cfg.intrinsics.width,
             "height": cfg.intrinsics.height,
             "seconds": seconds,
@@ -154,9 +168,50 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             s.boxes
         );
         for (o, n) in objects.iter().zip(&s.per_class) {
-            outln!("class      {} ({n} images)", o.name);
+            outln!("class      {} ({n} boxes)", o.name);
         }
         outln!("time       {seconds:.2} s");
     }
     Ok(Outcome::Success)
+}
+
+/// File stems that name a file format's convention, not the object: such a
+/// mesh is named by its folder (`ycb_051_large_clamp/textured.obj`).
+const GENERIC_STEMS: [&str; 5] = [
+    "textured",
+    "model",
+    "mesh",
+    "nontextured",
+    "textured_simple",
+];
+
+/// Load meshes with their appearance, named by stem (or folder), unique.
+fn load_objects(paths: &[PathBuf], units: Units) -> anyhow::Result<Vec<DatasetObject>> {
+    let mut objects: Vec<DatasetObject> = Vec::new();
+    for path in paths {
+        let (m, report, look) = appearance::load_with_appearance(path, units)?;
+        for w in &report.warnings {
+            warn(&format!("{}: {w}", path.display()));
+        }
+        let stem = |p: &std::path::Path| p.file_stem().map(|s| s.to_string_lossy().into_owned());
+        let mut base = stem(path).unwrap_or_else(|| "object".into());
+        if GENERIC_STEMS.contains(&base.to_ascii_lowercase().as_str()) {
+            if let Some(dir) = path.parent().and_then(|d| d.file_name()) {
+                base = dir.to_string_lossy().into_owned();
+            }
+        }
+        let mut name = base.clone();
+        let mut k = 2;
+        while objects.iter().any(|o| o.name == name) {
+            name = format!("{base}_{k}");
+            k += 1;
+        }
+        objects.push(DatasetObject {
+            mesh: m,
+            closed: report.watertight,
+            name,
+            appearance: look,
+        });
+    }
+    Ok(objects)
 }
