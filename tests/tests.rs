@@ -4,6 +4,7 @@
 //! (the GPL-3.0 nav2 bag from outside the repository, see `util::nav2_bag`).
 
 mod cli;
+mod coldstart;
 mod collision;
 mod contact;
 mod detector;

@@ -18,6 +18,7 @@
 
 pub mod cloud;
 pub mod cloud_io;
+pub mod coldstart;
 pub mod detector;
 pub mod ekf;
 pub mod icp;

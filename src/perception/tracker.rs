@@ -32,8 +32,10 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3};
 
 use super::cloud::{
-    depth_to_cloud, depth_to_cloud_pooled, voxel_downsample, CameraInfo, Crop, DepthImage, PixelBox,
+    depth_to_cloud, depth_to_cloud_pooled, voxel_downsample, CameraInfo, Crop, DepthImage,
+    PixelBox, PointCloud,
 };
+use super::coldstart::{cold_start, ColdStart, ColdStartParams, View};
 use super::ekf::{invert_pose_covariance, EkfError, EkfParams, PoseEkf, TrackState, UpdateOutcome};
 use super::icp::{register_holding, Held, IcpParams, IcpTarget};
 use super::model::{sample_surface, visible_part, ModelCloud, ModelError};
@@ -128,6 +130,11 @@ pub struct TrackerParams {
     /// the ICP held stays held. Only a tracker made by
     /// [`Tracker::from_mesh`] has the mesh; `None` turns it off.
     pub refine: Option<RefineParams>,
+    /// With no seed from outside and a caller's box (first frame, after
+    /// Lost), find the pose from the box's crop alone by multi-hypothesis
+    /// ICP ([`super::coldstart`]); `None`: one guess, the last estimate's
+    /// rotation (or none) at the crop.
+    pub cold_start: Option<ColdStartParams>,
 }
 
 impl Default for TrackerParams {
@@ -165,6 +172,7 @@ impl Default for TrackerParams {
             hold_slides_with_reference: true,
             held_rate_sigma: 0.01,
             refine: Some(RefineParams::default()),
+            cold_start: Some(ColdStartParams::default()),
         }
     }
 }
@@ -286,6 +294,9 @@ pub struct TrackOutput {
     /// `IcpParams::degenerate_ratio`; 0 when that is off or nothing was
     /// registered).
     pub held: usize,
+    /// The cold start this frame ran (its seed, fitness, hypotheses) and
+    /// its seconds, if one ran.
+    pub cold_start: Option<(ColdStart, f64)>,
     /// Per-stage seconds.
     pub times: StageTimes,
 }
@@ -310,6 +321,8 @@ pub struct Tracker {
     release_streak: usize,
     /// The mesh, for the projective refinement.
     mesh: Option<RefineMesh>,
+    /// The whole model's search structure, for cold starts (built on first use).
+    whole: Option<std::sync::Arc<IcpTarget>>,
 }
 
 /// Points sampled on the mesh for the model cloud by [`Tracker::from_mesh`].
@@ -344,6 +357,7 @@ impl Tracker {
             held: Vec::new(),
             release_streak: 0,
             mesh: None,
+            whole: None,
         }
     }
 
@@ -460,6 +474,36 @@ impl Tracker {
         Ok(())
     }
 
+    /// The crop's nearest surface in box `b`: the points within the
+    /// model's box diagonal of the median depth (camera frame, no colour).
+    fn nearest_surface(&self, frame: &RgbdFrame, b: &PixelBox) -> Option<PointCloud> {
+        let crop = Crop {
+            pixel_box: Some(*b),
+            margin: 0.0,
+            depth_min: 0.05,
+            depth_max: 10.0,
+        };
+        let c = depth_to_cloud(frame.depth, None, &self.camera, &crop).ok()?;
+        if c.points.is_empty() {
+            return None;
+        }
+        let mut z: Vec<f32> = c.points.iter().map(|p| p[2]).collect();
+        let mid = z.len() / 2;
+        let (_, zm, _) = z.select_nth_unstable_by(mid, f32::total_cmp);
+        let zm = *zm;
+        let size = (self.corners[7] - self.corners[0]).norm() as f32;
+        let points: Vec<[f32; 3]> = c
+            .points
+            .into_iter()
+            .filter(|p| (p[2] - zm).abs() < size)
+            .collect();
+        (!points.is_empty()).then_some(PointCloud {
+            points,
+            normals: None,
+            colors: None,
+        })
+    }
+
     /// A seed from the crop alone (a box and no pose): the model turned as
     /// `rotation`, its box centre behind the centroid of the crop's nearest
     /// surface by a quarter of the box's extent along the camera's z.
@@ -469,29 +513,12 @@ impl Tracker {
         b: &PixelBox,
         rotation: UnitQuaternion<f64>,
     ) -> Option<Isometry3<f64>> {
-        let crop = Crop {
-            pixel_box: Some(*b),
-            margin: 0.0,
-            depth_min: 0.05,
-            depth_max: 10.0,
-        };
-        let c = depth_to_cloud(frame.depth, None, &self.camera, &crop).ok()?;
-        // The nearest surface in the box: median depth, then the points
-        // within the object's size of it.
-        let mut z: Vec<f32> = c.points.iter().map(|p| p[2]).collect();
-        let mid = z.len() / 2;
-        let (_, zm, _) = z.select_nth_unstable_by(mid, f32::total_cmp);
-        let zm = *zm as f64;
-        let size = (self.corners[7] - self.corners[0]).norm();
-        let near: Vec<Vector3<f64>> = c
+        let near: Vec<Vector3<f64>> = self
+            .nearest_surface(frame, b)?
             .points
             .iter()
             .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
-            .filter(|p| (p.z - zm).abs() < size)
             .collect();
-        if near.is_empty() {
-            return None;
-        }
         let centroid = near.iter().sum::<Vector3<f64>>() / near.len() as f64;
         let centre = (self.corners[0] + self.corners[7]) / 2.0;
         // The seen surface is the near side: the box centre lies behind
@@ -564,6 +591,7 @@ impl Tracker {
         // else the init pose, else a pose from the caller's box (the
         // object as last seen turned, at the crop), else the last estimate.
         let mut seed_from_hint = false;
+        let mut cold_started: Option<(ColdStart, f64)> = None;
         let last_in_camera = self.last_estimate.map(|e| camera_from_ref * e);
         let seed = if !self.needs_init() {
             let mut f = self.ekf.clone();
@@ -572,8 +600,39 @@ impl Tracker {
         } else if let Some(s) = self.init {
             Some(s)
         } else if let Some(b) = &region_hint {
-            let r = last_in_camera.map_or(UnitQuaternion::identity(), |e| e.rotation);
-            let s = self.seed_from_box(frame, b, r);
+            let s = match p.cold_start {
+                Some(cs) => {
+                    let t_cs = Instant::now();
+                    let extra: Vec<UnitQuaternion<f64>> =
+                        last_in_camera.map(|e| e.rotation).into_iter().collect();
+                    let found = self.nearest_surface(frame, b).and_then(|crop| {
+                        if self.whole.is_none() {
+                            // A closest-point grid over the first gate's band:
+                            // hundreds of registrations per cold start.
+                            let diag = (self.corners[7] - self.corners[0]).norm();
+                            let band = (cs.gate_fraction * diag).max(0.05);
+                            let voxel = self.model.spacing.max(0.002);
+                            self.whole =
+                                IcpTarget::with_grid(self.model.cloud.clone(), voxel, band)
+                                    .ok()
+                                    .map(std::sync::Arc::new);
+                        }
+                        let view = View {
+                            crop: &crop,
+                            depth: frame.depth,
+                            camera: &self.camera,
+                        };
+                        let whole = self.whole.as_deref()?;
+                        cold_start(&view, &self.model, whole, &self.corners, &extra, &cs)
+                    });
+                    cold_started = found.map(|c| (c, t_cs.elapsed().as_secs_f64()));
+                    found.map(|c| c.camera_from_object)
+                }
+                None => {
+                    let r = last_in_camera.map_or(UnitQuaternion::identity(), |e| e.rotation);
+                    self.seed_from_box(frame, b, r)
+                }
+            };
             seed_from_hint = s.is_some();
             s
         } else {
@@ -794,6 +853,7 @@ impl Tracker {
             became_lost,
             reacquired,
             held,
+            cold_start: cold_started,
             times,
         })
     }
