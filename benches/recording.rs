@@ -47,7 +47,7 @@ fn bench(c: &mut Criterion) {
     });
     let rot = scene.world_from_camera(0.0).rotation;
     g.bench_function("color_image", |b| {
-        b.iter(|| sensor::color_image(&r, &normals, &intr, &rot, &scene.shading, 1, 2).len())
+        b.iter(|| sensor::color_image(&r, &normals, &intr, &rot, &scene.shading, None, 1, 2).len())
     });
     g.bench_function("whole_frame", |b| {
         b.iter(|| scene.frame(0.0, 3).depth_pixels)

@@ -243,6 +243,8 @@ fn replay(bag: &Path, extra: &[&str]) -> std::process::Output {
     let mesh = ycb_mesh(DRILL);
     let mut args = vec![
         "pose-replay",
+        "--init-from-mocap",
+        "true",
         bag.to_str().unwrap(),
         "--mesh",
         mesh.to_str().unwrap(),
@@ -262,6 +264,8 @@ fn a_realsense_style_bag_with_a_tf_chain_and_10hz_odometry_mocap_replays_like_ou
     rewrite(&ours, &theirs, Layout::default());
     let o = aerograsp(&[
         "pose-replay",
+        "--init-from-mocap",
+        "true",
         ours.to_str().unwrap(),
         "--mesh",
         ycb_mesh(DRILL).to_str().unwrap(),
@@ -376,7 +380,11 @@ fn a_tf_tree_without_a_path_and_a_track_with_nothing_to_start_it_are_one_line_er
         "false",
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("needs --model"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no detector: give --model"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]

@@ -477,6 +477,8 @@ fn pose_replay_refuses_a_camera_with_no_focal_length() {
     assert_exit2(
         &[
             "pose-replay",
+            "--init-from-mocap",
+            "true",
             bag.to_str().unwrap(),
             "--mesh",
             mesh.to_str().unwrap(),
@@ -675,7 +677,16 @@ fn kill_campaign(trials: u32) {
             Some(&data),
         ),
         (
-            vec!["pose-replay", bags, "--mesh", drill, "--out", ests],
+            vec![
+                "pose-replay",
+                "--init-from-mocap",
+                "true",
+                bags,
+                "--mesh",
+                drill,
+                "--out",
+                ests,
+            ],
             &est,
             &bag_whole,
             None,

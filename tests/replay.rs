@@ -250,6 +250,8 @@ mod pose_replay {
         let out = dir.path().join("est.mcap");
         let o = aerograsp(&[
             "pose-replay",
+            "--init-from-mocap",
+            "true",
             bag_path.to_str().unwrap(),
             "--mesh",
             ycb_mesh(DRILL).to_str().unwrap(),
@@ -376,7 +378,7 @@ mod pose_replay {
             ),
         ];
         for (args, needle) in cases {
-            let mut all = vec!["pose-replay"];
+            let mut all = vec!["pose-replay", "--init-from-mocap", "true"];
             all.extend(args);
             let o = aerograsp(&all);
             let e = stderr(&o);
@@ -394,6 +396,8 @@ mod pose_replay {
         let bag = record_along(dir.path(), "4", "circle:1.1,0,1.45,0.45,4");
         let o = aerograsp(&[
             "pose-replay",
+            "--init-from-mocap",
+            "true",
             bag.to_str().unwrap(),
             "--mesh",
             ycb_mesh(DRILL).to_str().unwrap(),
@@ -431,6 +435,8 @@ mod pose_replay {
         std::fs::write(&cut, &bytes[..bytes.len() * 3 / 4]).unwrap();
         let o = aerograsp(&[
             "pose-replay",
+            "--init-from-mocap",
+            "true",
             cut.to_str().unwrap(),
             "--mesh",
             ycb_mesh(DRILL).to_str().unwrap(),
@@ -492,6 +498,8 @@ mod pose_replay {
             let mesh = ycb_mesh(DRILL);
             let mut args = vec![
                 "pose-replay",
+                "--init-from-mocap",
+                "true",
                 out.to_str().unwrap(),
                 "--mesh",
                 mesh.to_str().unwrap(),
@@ -517,47 +525,87 @@ mod pose_replay {
         let bag = record(dir.path(), "0.5");
         let model = crate::util::root().join("datasets/models/FastestDet.onnx");
         let mesh = ycb_mesh(DRILL);
-        let run = |extra: &[&str]| {
-            let mut args = vec![
+        let o = aerograsp(&[
+            "pose-replay",
+            "--init-from-mocap",
+            "true",
+            bag.to_str().unwrap(),
+            "--mesh",
+            mesh.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let plain = json(&o);
+        assert!(plain["detector"].is_null());
+        // With no --class the object's class is the mesh's name: the COCO
+        // model has none, and says which it has.
+        let o = aerograsp(&[
+            "pose-replay",
+            bag.to_str().unwrap(),
+            "--mesh",
+            mesh.to_str().unwrap(),
+            "--model",
+            model.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        let e = stderr(&o);
+        let lines: Vec<&str> = e.lines().filter(|l| !l.starts_with("warning")).collect();
+        assert_eq!(lines.len(), 1, "{e}");
+        assert!(
+            lines[0].contains("no class \"ycb_035_power_drill\"") && lines[0].contains("person"),
+            "{e}"
+        );
+        for class in ["person", "bottle", "0"] {
+            let args = vec![
                 "pose-replay",
+                "--init-from-mocap",
+                "true",
                 bag.to_str().unwrap(),
                 "--mesh",
                 mesh.to_str().unwrap(),
                 "--json",
+                "--model",
+                model.to_str().unwrap(),
+                "--class",
+                class,
             ];
-            args.extend(extra);
             let o = aerograsp(&args);
-            assert!(o.status.success(), "{args:?}: {}", stderr(&o));
-            json(&o)
-        };
-        let plain = run(&[]);
-        assert!(plain["detector"].is_null());
-        for class in [None, Some("person")] {
-            let mut extra = vec!["--model", model.to_str().unwrap()];
-            if let Some(c) = class {
-                extra.extend(["--class", c]);
+            if o.status.code() == Some(1) {
+                // Never detected: one line that says so, no metrics.
+                let e = stderr(&o);
+                assert!(e.contains("the detector never found"), "{e}");
+                assert!(
+                    o.stdout.is_empty(),
+                    "{}",
+                    String::from_utf8_lossy(&o.stdout)
+                );
+                continue;
             }
-            let j = run(&extra);
+            assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+            let j = json(&o);
             let d = &j["detector"];
             let (boxes, fallback) = (
                 d["frames_with_box"].as_u64().unwrap(),
                 d["frames_fallback"].as_u64().unwrap(),
             );
+            assert!(boxes > 0, "{j}");
             assert_eq!(boxes + fallback, j["frames"].as_u64().unwrap(), "{j}");
+            assert!(
+                d["frames_detector_missed"].as_u64().unwrap() <= fallback,
+                "{j}"
+            );
             assert!(j["ms_per_frame"]["detector"].as_f64().unwrap() > 0.0);
             // Boxes on the drill or ignored as off the prediction: the
-            // estimate stays on the truth; with every frame on the fallback
-            // the pipeline is the plain one, estimate for estimate.
+            // estimate stays on the truth.
             let rp = j["rmse_position"].as_f64().unwrap();
             assert!(rp < 0.005, "{class:?}: {j}");
-            if boxes == 0 {
-                assert_eq!(j["rmse_position"], plain["rmse_position"], "{j}");
-            }
         }
         // A class the model does not have, and an index past its list.
         for c in ["no_such_class", "999"] {
             let o = aerograsp(&[
                 "pose-replay",
+                "--init-from-mocap",
+                "true",
                 bag.to_str().unwrap(),
                 "--mesh",
                 ycb_mesh(DRILL).to_str().unwrap(),
@@ -609,6 +657,8 @@ mod pose_replay {
             .map(|extra| {
                 let mut args = vec![
                     "pose-replay",
+                    "--init-from-mocap",
+                    "true",
                     bag.to_str().unwrap(),
                     "--mesh",
                     mesh.to_str().unwrap(),
@@ -877,6 +927,8 @@ mod pose_replay {
             for v in values {
                 let o = aerograsp(&[
                     "pose-replay",
+                    "--init-from-mocap",
+                    "true",
                     bag.to_str().unwrap(),
                     "--mesh",
                     ycb_mesh(DRILL).to_str().unwrap(),

@@ -1067,3 +1067,52 @@ fn sim_dataset_with_clutter_labels_every_seen_class_object_by_its_mask() {
     assert!(truncated >= 2, "{truncated} labels cut by the border");
     assert!(distractor_seen >= 3, "{distractor_seen} distractors seen");
 }
+
+/// A textured OBJ is rendered in its texture's colours: the chromaticity
+/// of the object's pixels is the texture's (read here from the PNG), not
+/// the default albedo's.
+#[test]
+fn scene_frames_show_a_textured_object_in_its_texture_colours() {
+    use aerograsp::mesh::appearance::load_with_appearance;
+    let dir = root().join("datasets/textured/ycb_051_large_clamp");
+    let (m, _, look) = load_with_appearance(&dir.join("textured.obj"), Units::Metres).unwrap();
+    let mut scene = Scene::new(
+        m,
+        ObjectTrajectory::Static(Isometry3::translation(0.8, 0.0, 1.45)),
+    );
+    scene.appearance = look.map(std::sync::Arc::new);
+    scene.noise.noisy = false;
+    let f = scene.frame(0.0, 0);
+    let mut sum = [0.0f64; 3];
+    let mut n = 0.0;
+    for (i, d) in f.depth_mm.iter().enumerate() {
+        if *d != 0 {
+            for k in 0..3 {
+                sum[k] += f64::from(f.rgb[3 * i + k]);
+            }
+            n += 1.0;
+        }
+    }
+    assert!(n > 500.0, "{n} object pixels");
+    let chroma = |c: [f64; 3]| {
+        let s = c[0] + c[1] + c[2];
+        c.map(|x| x / s)
+    };
+    let seen = chroma(sum);
+    let tex = image::open(dir.join("texture_map.png"))
+        .unwrap()
+        .into_rgb8();
+    let mut t = [0.0f64; 3];
+    for p in tex.pixels() {
+        for k in 0..3 {
+            t[k] += f64::from(p.0[k]);
+        }
+    }
+    let want = chroma(t);
+    let orange = chroma([0.85, 0.35, 0.12]);
+    let dist = |a: [f64; 3], b: [f64; 3]| (0..3).map(|k| (a[k] - b[k]).abs()).sum::<f64>();
+    assert!(
+        dist(seen, want) < 0.1 && dist(seen, orange) > 0.3,
+        "seen {seen:?}, texture {want:?}, orange {orange:?}"
+    );
+}

@@ -198,6 +198,31 @@ const MAX_PLAUSIBLE_METRES: f64 = 5.0;
 /// Smallest extent (m) below which millimetres look like metres.
 const MIN_PLAUSIBLE_MM_EXTENT: f64 = 0.005;
 
+/// File stems that name a file format's convention, not the object: such a
+/// mesh is named by its folder (`ycb_051_large_clamp/textured.obj`).
+pub const GENERIC_STEMS: [&str; 5] = [
+    "textured",
+    "model",
+    "mesh",
+    "nontextured",
+    "textured_simple",
+];
+
+/// The object's name for a mesh file: its stem, or its folder's name for a
+/// [`GENERIC_STEMS`] file (detector classes and dataset labels use it).
+pub fn object_name(path: &Path) -> String {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "object".into());
+    if GENERIC_STEMS.contains(&stem.to_ascii_lowercase().as_str()) {
+        if let Some(dir) = path.parent().and_then(|d| d.file_name()) {
+            return dir.to_string_lossy().into_owned();
+        }
+    }
+    stem
+}
+
 /// Load a mesh file (format from its extension) in the given units.
 pub fn load(path: &Path, units: Units) -> Result<(Mesh, MeshReport), MeshError> {
     let err = |problem| MeshError {

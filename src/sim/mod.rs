@@ -90,6 +90,8 @@ pub struct Scene {
     pub closed_mesh: bool,
     /// Seed of every random draw.
     pub seed: u64,
+    /// The object's texture (an OBJ with its MTL); `None`: `shading.albedo`.
+    pub appearance: Option<std::sync::Arc<crate::mesh::appearance::Appearance>>,
 }
 
 /// One rendered camera frame.
@@ -141,6 +143,7 @@ impl Scene {
             near_m: 0.05,
             closed_mesh: false,
             seed: 0,
+            appearance: None,
         }
     }
 
@@ -200,6 +203,11 @@ impl Scene {
             &self.intrinsics,
             &world_from_camera.rotation,
             &self.shading,
+            self.appearance.as_deref().map(|a| sensor::Surface {
+                appearance: a,
+                vertices_in_camera: &vertices,
+                faces: &self.mesh.faces,
+            }),
             self.seed,
             index,
         );

@@ -16,12 +16,13 @@
 //!   include background or a depth jump larger than `edge_jump_m`;
 //! - the background is out of range (no depth), as if far behind.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::camera::Intrinsics;
 use super::render::{DepthRender, NO_FACE};
 use super::rng::{hash01, stream};
+use crate::mesh::appearance::Appearance;
 
 /// Purpose codes of the noise streams.
 const DEPTH_STREAM: u64 = 1;
@@ -176,16 +177,30 @@ impl Default for Shading {
     }
 }
 
+/// A textured surface for [`color_image`]: the mesh's look and its
+/// vertices in the optical frame (the render's faces index them).
+#[derive(Debug, Clone, Copy)]
+pub struct Surface<'a> {
+    /// Materials and texture coordinates per face.
+    pub appearance: &'a Appearance,
+    /// The mesh's vertices in the optical frame.
+    pub vertices_in_camera: &'a [Point3<f64>],
+    /// The mesh's faces.
+    pub faces: &'a [[u32; 3]],
+}
+
 /// The rgb8 image (rows top to bottom) for a render: the object Lambert-
-/// shaded in its albedo, over a checker-and-noise texture fixed to the world
-/// at infinity (it turns with the camera, `world_from_camera_rotation`, but
-/// shows no parallax).
+/// shaded in its albedo, or in its texture's colour with `surface`, over a
+/// checker-and-noise texture fixed to the world at infinity (it turns with
+/// the camera, `world_from_camera_rotation`, but shows no parallax).
+#[allow(clippy::too_many_arguments)]
 pub fn color_image(
     render: &DepthRender,
     normals: &[Vector3<f64>],
     intr: &Intrinsics,
     world_from_camera_rotation: &UnitQuaternion<f64>,
     shading: &Shading,
+    surface: Option<Surface>,
     seed: u64,
     frame: u64,
 ) -> Vec<u8> {
@@ -226,7 +241,21 @@ pub fn color_image(
                         let lambert = (-n.dot(&shading.light_in_camera)).max(0.0);
                         let k = shading.ambient + (1.0 - shading.ambient) * lambert;
                         let at = ((row - r0) * w + col) * 3;
-                        lines[at..at + 3].copy_from_slice(&shading.albedo.map(|a| to_u8(a * k)));
+                        let albedo = match &surface {
+                            Some(s) => {
+                                let bary = crate::camera::render::barycentric_at(
+                                    s.vertices_in_camera,
+                                    &s.faces[f as usize],
+                                    intr,
+                                    col as f64,
+                                    row as f64,
+                                )
+                                .unwrap_or([1.0 / 3.0; 3]);
+                                s.appearance.colour(f as usize, bary).map(f64::from)
+                            }
+                            None => shading.albedo,
+                        };
+                        lines[at..at + 3].copy_from_slice(&albedo.map(|a| to_u8(a * k)));
                     }
                 }
             }

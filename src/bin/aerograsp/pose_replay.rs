@@ -67,9 +67,10 @@ pub struct Args {
     #[arg(long, value_name = "FRAME")]
     camera_frame: Option<String>,
     /// Seed the first frame (and re-acquisition after Lost) from the
-    /// motion-capture truth. On by default; off, a track starts from the
-    /// detector's box (`--model`) or the last estimate.
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
+    /// motion-capture truth, to score the tracker alone. Off by default:
+    /// a track starts from the detector's box (`--model`) by a cold start
+    /// (multi-hypothesis ICP, no initial pose), and the truth only scores.
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set, value_name = "BOOL")]
     init_from_mocap: bool,
     /// Give the tracker the camera's pose from the UAV's motion capture (and
     /// the mount's TF), so its filter runs in the world frame and the UAV's
@@ -98,7 +99,9 @@ pub struct Args {
     #[arg(long, value_name = "M.onnx")]
     model: Option<PathBuf>,
     /// The detector class that is the object: a name from the model's
-    /// class list or an index (default: the best box of any class).
+    /// class list or an index (default: the mesh's name, its file stem or,
+    /// for `textured.obj` / `model.obj`, its folder; exit 2 when the model
+    /// has no such class).
     #[arg(long, value_name = "NAME|ID")]
     class: Option<String>,
     /// The object's axis of rotational symmetry (object frame; a point on
@@ -412,6 +415,25 @@ struct Times {
     stages: StageTimes,
 }
 
+/// The detector's class named like the mesh (file stem, or the folder of a
+/// `textured.obj` / `model.obj`), case-insensitive; an error naming the
+/// classes it has when there is none.
+fn class_of_mesh(det: &OnnxDetector, mesh: &std::path::Path) -> anyhow::Result<usize> {
+    let name = aerograsp::mesh::object_name(mesh);
+    let names = det.class_names();
+    names
+        .iter()
+        .position(|n| n.eq_ignore_ascii_case(&name))
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: the detector has no class {name:?} for {} (its classes: {}); train one for this mesh or name the class with --class",
+                det.path().display(),
+                mesh.display(),
+                if names.is_empty() { "none named".to_string() } else { names.join(", ") }
+            )
+        })
+}
+
 /// The `--class` of the detector: an index into its class names.
 fn class_index(det: &OnnxDetector, class: Option<&str>) -> anyhow::Result<Option<usize>> {
     let Some(c) = class else { return Ok(None) };
@@ -444,7 +466,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     }
     if !a.init_from_mocap && a.model.is_none() {
         bail!(
-            "--init-from-mocap false needs --model: without the truth or a detector's box nothing can start a track"
+            "no detector: give --model (a detector of the object, e.g. models/ycb_tools.onnx) or --init-from-mocap true (seed from the truth, to score the tracker alone)"
         );
     }
     if !(0.0..1.0).contains(&a.hold_degenerate) {
@@ -474,7 +496,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         None => None,
     };
     let class = match &detector {
-        Some(d) => class_index(d, a.class.as_deref())?,
+        Some(d) => match a.class.as_deref() {
+            Some(c) => class_index(d, Some(c))?,
+            None => Some(class_of_mesh(d, &a.mesh)?),
+        },
         None => None,
     };
     let bag = Bag::open(&a.bag)?;
@@ -583,6 +608,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let (mut frames, mut tracked, mut no_truth, mut rejected, mut no_region) = (0, 0, 0, 0, 0);
     let mut failed = 0;
     let mut refined_from_seed = 0;
+    // Cold starts (seconds each) and frames where the detector found no box.
+    let mut cold_start_s: Vec<f64> = Vec::new();
+    let mut det_missed = 0usize;
+    let mut first_lock: Option<f64> = None;
+    let mut first_seen: Option<f64> = None;
     let (mut lost_episodes, mut reacquired) = (0usize, 0usize);
     let mut frames_held = 0usize;
     let (mut det_box, mut det_fallback, mut det_ignored) = (0usize, 0usize, 0usize);
@@ -677,6 +707,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                     v_max: d.bbox[3] as f64,
                 });
             times.detect += t1.elapsed().as_secs_f64();
+            det_missed += usize::from(hint.is_none());
         }
         let frame = RgbdFrame {
             t,
@@ -695,6 +726,15 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .step(&frame, hint)
             .with_context(|| format!("{}: frame at {stamp_ns} ns", a.bag.display()))?;
         times.stages.add(&out.times);
+        if let Some((_, secs)) = out.cold_start {
+            cold_start_s.push(secs);
+        }
+        if truth.is_some_and(|g| tracker.projected_box(&g).is_some()) {
+            first_seen.get_or_insert(t);
+        }
+        if out.state == TrackState::Tracking {
+            first_lock.get_or_insert(t);
+        }
         if detector.is_some() {
             match out.region_source {
                 RegionSource::Hint => det_box += 1,
@@ -798,6 +838,22 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if frames == 0 {
         bail!("{}: topic {} has no frames", a.bag.display(), tp.depth);
     }
+    if detector.is_some() && det_box == 0 {
+        // The object never detected: a failed check, not empty metrics.
+        crate::output::check_failed(format!(
+            "{}: the detector never found {} in {frames} frames ({})",
+            a.bag.display(),
+            class
+                .and_then(|c| detector
+                    .as_ref()
+                    .and_then(|d| d.class_names().get(c).cloned()))
+                .map_or("the object".to_string(), |n| format!("class {n:?}")),
+            a.model
+                .as_ref()
+                .map_or(String::new(), |p| p.display().to_string())
+        ));
+        return Ok(Outcome::CheckFailed);
+    }
     if let Some((w, ..)) = writer {
         w.finish()?;
     }
@@ -838,6 +894,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "lost_episodes": lost_episodes,
             "reacquisitions": reacquired,
             "init_from_mocap": a.init_from_mocap,
+            "seed": if a.init_from_mocap { "mocap" } else { "detector_cold_start" },
+            "cold_starts": cold_start_s.len(),
+            "cold_start_ms": Stats::of(&cold_start_s).map(|s| json!({"mean": s.mean * 1e3, "max": s.max * 1e3})),
+            "first_visible_s": first_seen,
+            "first_lock_s": first_lock,
+            "lock_delay_s": first_seen.zip(first_lock).map(|(a, b)| b - a),
             "max_gap_s": max_gap,
             "topics": {
                 "color": tp.color, "depth": tp.depth, "camera_info": tp.camera_info,
@@ -853,6 +915,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 "model": p.display().to_string(),
                 "class": class,
                 "frames_with_box": det_box,
+                "frames_detector_missed": det_missed,
                 "frames_fallback": det_fallback,
                 "boxes_ignored": det_ignored,
             })),

@@ -175,16 +175,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     Ok(Outcome::Success)
 }
 
-/// File stems that name a file format's convention, not the object: such a
-/// mesh is named by its folder (`ycb_051_large_clamp/textured.obj`).
-const GENERIC_STEMS: [&str; 5] = [
-    "textured",
-    "model",
-    "mesh",
-    "nontextured",
-    "textured_simple",
-];
-
 /// Load meshes with their appearance, named by stem (or folder), unique.
 fn load_objects(paths: &[PathBuf], units: Units) -> anyhow::Result<Vec<DatasetObject>> {
     let mut objects: Vec<DatasetObject> = Vec::new();
@@ -193,13 +183,7 @@ fn load_objects(paths: &[PathBuf], units: Units) -> anyhow::Result<Vec<DatasetOb
         for w in &report.warnings {
             warn(&format!("{}: {w}", path.display()));
         }
-        let stem = |p: &std::path::Path| p.file_stem().map(|s| s.to_string_lossy().into_owned());
-        let mut base = stem(path).unwrap_or_else(|| "object".into());
-        if GENERIC_STEMS.contains(&base.to_ascii_lowercase().as_str()) {
-            if let Some(dir) = path.parent().and_then(|d| d.file_name()) {
-                base = dir.to_string_lossy().into_owned();
-            }
-        }
+        let base = aerograsp::mesh::object_name(path);
         let mut name = base.clone();
         let mut k = 2;
         while objects.iter().any(|o| o.name == name) {

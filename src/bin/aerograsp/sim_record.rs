@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use aerograsp::mesh::{self, Units};
+use aerograsp::mesh::Units;
 use aerograsp::recording::{topics, tum, WriteOptions};
 use aerograsp::sim::motion::{self, ObjectTrajectory, TrajectorySpec};
 use aerograsp::sim::record::{self, RecordConfig};
@@ -93,11 +93,14 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             ObjectTrajectory::from_tum(&poses, &Isometry3::translation(x, y, z))
         }
     };
-    let (m, report) = mesh::load(&a.mesh, Units::from(a.units))?;
+    let (m, report, look) =
+        aerograsp::mesh::appearance::load_with_appearance(&a.mesh, Units::from(a.units))?;
     for w in &report.warnings {
         warn(&format!("{}: {w}", a.mesh.display()));
     }
     let mut scene = Scene::new(m, object);
+    // A textured OBJ is rendered in its texture's colours.
+    scene.appearance = look.map(std::sync::Arc::new);
     scene.seed = a.seed;
     scene.closed_mesh = report.watertight;
     scene.hover.amplitude_m = amplitude;
