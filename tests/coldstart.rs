@@ -116,3 +116,60 @@ fn a_cold_start_from_the_box_alone_finds_the_pose() {
     }
     assert!(fails.is_empty(), "{fails:?}");
 }
+
+/// `pose-replay` with its defaults on a `sim-record` bag of the textured
+/// large clamp under a 5 cm / 1 Hz sway: the committed detector's box and
+/// the cold start begin the track, the truth only scores it.
+#[test]
+fn pose_replay_starts_from_the_committed_detector_with_no_truth_in_the_loop() {
+    use crate::util::{aerograsp, json, root, stderr};
+    let tmp = tempfile::tempdir().unwrap();
+    let bag = tmp.path().join("clamp.mcap");
+    let mesh = root().join("datasets/textured/ycb_051_large_clamp/textured.obj");
+    let model = root().join("models/ycb_051_large_clamp.onnx");
+    let o = aerograsp(&[
+        "sim-record",
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--trajectory",
+        "front:1.0",
+        "--duration",
+        "3",
+        "--uav-oscillation",
+        "0.05,1",
+        "--seed",
+        "4",
+        "--out",
+        bag.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = aerograsp(&[
+        "pose-replay",
+        bag.to_str().unwrap(),
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    eprintln!(
+        "pose-replay from the detector: lock delay {} s, RMSE {} m / {} deg, cold starts {}, detector missed {} of {} frames, cold start {}",
+        j["lock_delay_s"], j["rmse_position"], j["rmse_rotation_deg"], j["cold_starts"],
+        j["detector"]["frames_detector_missed"], j["frames"], j["cold_start_ms"]
+    );
+    assert_eq!(j["init_from_mocap"], false);
+    assert_eq!(j["seed"], "detector_cold_start");
+    assert_eq!(j["detector"]["class"], 0, "ycb_051_large_clamp: {j}");
+    assert!(j["cold_starts"].as_u64().unwrap() >= 1, "{j}");
+    let delay = j["lock_delay_s"].as_f64().unwrap();
+    assert!(
+        delay <= 1.0,
+        "locked {delay} s after the object was first in view: {j}"
+    );
+    let rp = j["rmse_position"].as_f64().unwrap();
+    assert!(rp <= 0.005, "position RMSE {rp} m: {j}");
+    let rr = j["rmse_rotation_deg"].as_f64().unwrap();
+    assert!(rr <= 2.0, "rotation RMSE {rr} deg: {j}");
+}

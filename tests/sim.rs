@@ -1087,8 +1087,8 @@ fn scene_frames_show_a_textured_object_in_its_texture_colours() {
     let mut n = 0.0;
     for (i, d) in f.depth_mm.iter().enumerate() {
         if *d != 0 {
-            for k in 0..3 {
-                sum[k] += f64::from(f.rgb[3 * i + k]);
+            for (k, v) in sum.iter_mut().enumerate() {
+                *v += f64::from(f.rgb[3 * i + k]);
             }
             n += 1.0;
         }
@@ -1104,8 +1104,8 @@ fn scene_frames_show_a_textured_object_in_its_texture_colours() {
         .into_rgb8();
     let mut t = [0.0f64; 3];
     for p in tex.pixels() {
-        for k in 0..3 {
-            t[k] += f64::from(p.0[k]);
+        for (v, c) in t.iter_mut().zip(p.0) {
+            *v += f64::from(c);
         }
     }
     let want = chroma(t);

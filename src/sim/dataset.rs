@@ -398,30 +398,36 @@ fn blur(img: &mut [[f64; 3]], w: usize, h: usize, sigma: f64) {
     let s: f64 = k.iter().sum();
     let k: Vec<f64> = k.iter().map(|x| x / s).collect();
     let mut tmp = vec![[0.0; 3]; w * h];
+    blur_pass(img, &mut tmp, w, h, &k, r, true);
+    blur_pass(&tmp, img, w, h, &k, r, false);
+}
+
+/// One 1-D pass of [`blur`] along rows (`horizontal`) or columns, clamping
+/// at the border.
+fn blur_pass(
+    src: &[[f64; 3]],
+    dst: &mut [[f64; 3]],
+    w: usize,
+    h: usize,
+    k: &[f64],
+    r: i64,
+    horizontal: bool,
+) {
     for y in 0..h {
         for x in 0..w {
             let mut acc = [0.0; 3];
             for (j, kv) in k.iter().enumerate() {
-                let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
-                let p = img[y * w + xx];
+                let o = j as i64 - r;
+                let i = if horizontal {
+                    y * w + (x as i64 + o).clamp(0, w as i64 - 1) as usize
+                } else {
+                    (y as i64 + o).clamp(0, h as i64 - 1) as usize * w + x
+                };
                 for c in 0..3 {
-                    acc[c] += kv * p[c];
+                    acc[c] += kv * src[i][c];
                 }
             }
-            tmp[y * w + x] = acc;
-        }
-    }
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = [0.0; 3];
-            for (j, kv) in k.iter().enumerate() {
-                let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
-                let p = tmp[yy * w + x];
-                for c in 0..3 {
-                    acc[c] += kv * p[c];
-                }
-            }
-            img[y * w + x] = acc;
+            dst[y * w + x] = acc;
         }
     }
 }
