@@ -173,3 +173,34 @@ fn pose_replay_starts_from_the_committed_detector_with_no_truth_in_the_loop() {
     let rr = j["rmse_rotation_deg"].as_f64().unwrap();
     assert!(rr <= 2.0, "rotation RMSE {rr} deg: {j}");
 }
+
+/// The campaign behind BENCHMARKS.md: 100 seeded cold starts per object of
+/// issue 17 (the seven tools and the scenarios' clamp), one table.
+/// `cargo test --release -- --ignored cold_start_campaign --nocapture`.
+#[test]
+#[ignore = "a campaign for BENCHMARKS.md (about 2 minutes), not a check"]
+fn cold_start_campaign_100_per_object() {
+    println!("| object | within 10 % of diameter | within 5 mm | median ms | max ms |");
+    println!("|---|---|---|---|---|");
+    for name in [
+        "ycb_050_medium_clamp.ply",
+        "ycb_051_large_clamp.stl",
+        "ycb_052_extra_large_clamp.stl",
+        "ycb_030_fork.stl",
+        "ycb_032_knife.stl",
+        "ycb_033_spatula.stl",
+        "ycb_043_phillips_screwdriver.stl",
+        "ycb_044_flat_screwdriver.stl",
+    ] {
+        let (r, diameter) = cold_starts(name, 100);
+        let good = r.iter().filter(|(e, _)| *e < 0.1 * diameter).count();
+        let within_5mm = r.iter().filter(|(e, _)| *e < 0.005).count();
+        let mut t: Vec<f64> = r.iter().map(|x| x.1).filter(|x| x.is_finite()).collect();
+        t.sort_by(f64::total_cmp);
+        println!(
+            "| {name} | {good}/100 | {within_5mm}/100 | {:.0} | {:.0} |",
+            t.get(t.len() / 2).copied().unwrap_or(f64::NAN) * 1e3,
+            t.last().copied().unwrap_or(f64::NAN) * 1e3
+        );
+    }
+}
