@@ -906,3 +906,41 @@ fn detector_cli_bag_runs_on_a_sim_record_bag_and_refuses_bad_inputs() {
         .collect();
     assert!(names.is_empty(), "{names:?}");
 }
+
+/// A sidecar whose class list disagrees with the model's output (the
+/// committed one-class clamp detector given three names): exit 2, one line
+/// naming the sidecar.
+#[test]
+fn a_sidecar_with_the_wrong_number_of_classes_is_refused() {
+    use crate::util::{aerograsp, root, stderr};
+    let tmp = tempfile::tempdir().unwrap();
+    let model = tmp.path().join("m.onnx");
+    std::fs::copy(root().join("models/ycb_051_large_clamp.onnx"), &model).unwrap();
+    let side: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join("models/ycb_051_large_clamp.detector.json")).unwrap(),
+    )
+    .unwrap();
+    let mut side = side.as_object().unwrap().clone();
+    side.insert("classes".into(), serde_json::json!(["a", "b", "c"]));
+    std::fs::write(
+        tmp.path().join("m.detector.json"),
+        serde_json::to_string(&side).unwrap(),
+    )
+    .unwrap();
+    let img = root().join("datasets/models/fastestdet_test_3.jpg");
+    let o = aerograsp(&[
+        "detect",
+        "--backend",
+        "tract",
+        "--model",
+        model.to_str().unwrap(),
+        img.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(
+        e.contains("m.detector.json") && e.contains("3 names") && e.contains("1 classes"),
+        "{e}"
+    );
+}

@@ -219,7 +219,8 @@ impl ModelSpec {
 
     /// Refuses what no detector can run with: thresholds outside [0, 1] or
     /// not finite, a zero or non-finite `std`, `scale`, `mean` or pad value,
-    /// an empty class list, no detection allowed. The error names the field.
+    /// an empty class list or one whose length is not the output's class
+    /// count, no detection allowed. The error names the field.
     pub fn check(&self) -> Result<(), String> {
         let unit = |name: &str, v: f32| {
             if v.is_finite() && (0.0..=1.0).contains(&v) {
@@ -245,6 +246,14 @@ impl ModelSpec {
         }
         if self.classes.is_empty() && self.layout.num_classes().is_some_and(|n| n > 0) {
             return Err("classes is empty".into());
+        }
+        if let Some(n) = self.layout.num_classes() {
+            if self.classes.len() != n {
+                return Err(format!(
+                    "the class list has {} names but the model's output has {n} classes",
+                    self.classes.len()
+                ));
+            }
         }
         if self.max_detections == 0 {
             return Err("max_detections must be at least 1".into());
