@@ -13,6 +13,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
 use super::Intrinsics;
+use crate::mesh::appearance::Appearance;
 use crate::mesh::Mesh;
 
 /// `face` value of a pixel that sees no surface.
@@ -296,4 +297,22 @@ pub fn barycentric_at(
     let w0 = n.dot(&(b - p).cross(&(c - p))) / nn;
     let w1 = n.dot(&(c - p).cross(&(a - p))) / nn;
     Some([w0, w1, 1.0 - w0 - w1])
+}
+
+/// The surface colour (0..1) that pixel centre `(col, row)` sees on `face`
+/// of a textured mesh (vertices in the optical frame): its texture at the
+/// pixel's perspective-correct coordinates ([`barycentric_at`]; the face's
+/// centre where the ray is parallel to it).
+pub fn surface_colour(
+    appearance: &Appearance,
+    vertices_in_camera: &[Point3<f64>],
+    faces: &[[u32; 3]],
+    face: u32,
+    intr: &Intrinsics,
+    col: f64,
+    row: f64,
+) -> [f32; 3] {
+    let bary = barycentric_at(vertices_in_camera, &faces[face as usize], intr, col, row)
+        .unwrap_or([1.0 / 3.0; 3]);
+    appearance.colour(face as usize, bary)
 }

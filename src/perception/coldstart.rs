@@ -243,12 +243,13 @@ pub fn cold_start(
     };
     // Stage 2 scored as the answer is: crop on the model, model on the
     // depth image, tightly.
-    let score = |fitness: f64, rmse: f64, object_from_camera: &Isometry3<f64>| {
-        let support = model_support(model, view, &object_from_camera.inverse(), final_gate);
+    let score = |fitness: f64, rmse: f64, camera_from_object: &Isometry3<f64>| {
+        let support = model_support(model, view, camera_from_object, final_gate);
         // RMSE breaks ties only (a hundredth of a fraction at the gate).
         (fitness * support - 0.01 * rmse / final_gate, support)
     };
-    let mut scored: Vec<(f64, f64, Isometry3<f64>)> = scored
+    // (score, fitness, inlier RMSE, object_from_camera), best first.
+    let mut stage2: Vec<(f64, f64, f64, Isometry3<f64>)> = scored
         .iter()
         .take(8 * params.finalists.max(1))
         .map(|&(f, e, pose)| {
@@ -256,10 +257,10 @@ pub fn cold_start(
                 Ok(res) => (res.fitness, res.inlier_rmse, res.target_from_source),
                 Err(_) => (f, e, pose),
             };
-            (score(f, e, &pose).0, 0.0, pose)
+            (score(f, e, &pose.inverse()).0, f, e, pose)
         })
         .collect();
-    rank(&mut scored);
+    stage2.sort_by(|a, b| b.0.total_cmp(&a.0));
     let fine = IcpParams {
         max_distance: 3.0 * final_gate,
         max_iterations: 30,
@@ -270,10 +271,10 @@ pub fn cold_start(
     // The finalists on a denser subsample, scored by how much of the crop
     // lies on the model, how much of the model lies on the depth image,
     // and how tightly.
-    let finals: Vec<(f64, ColdStart)> = scored
+    let finals: Vec<(f64, ColdStart)> = stage2
         .iter()
         .take(params.finalists.max(1))
-        .map(|&(fitness, inlier_rmse, object_from_camera)| {
+        .map(|&(_, fitness, inlier_rmse, object_from_camera)| {
             let found = match register(crop, target, &object_from_camera, &fine) {
                 Ok(res) => ColdStart {
                     camera_from_object: res.target_from_source.inverse(),
@@ -291,11 +292,8 @@ pub fn cold_start(
                     hypotheses,
                 },
             };
-            let (score, support) = score(
-                found.fitness,
-                found.inlier_rmse,
-                &found.camera_from_object.inverse(),
-            );
+            let (score, support) =
+                score(found.fitness, found.inlier_rmse, &found.camera_from_object);
             (
                 score,
                 ColdStart {

@@ -180,10 +180,6 @@ pub struct Instance {
 /// One rendered, labelled image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sample {
-    /// Class id of the main object (index into the objects).
-    pub class_id: usize,
-    /// `camera_from_object` of the main object.
-    pub camera_from_object: Isometry3<f64>,
     /// rgb8, rows top to bottom.
     pub rgb: Vec<u8>,
     /// Exact depth in millimetres of the pixels that see an object
@@ -191,12 +187,17 @@ pub struct Sample {
     pub depth_mm: Vec<u16>,
     /// Per pixel: 0 for background, `k + 1` where instance `k` is seen.
     pub mask: Vec<u8>,
-    /// `[x1, y1, x2, y2]` of the main object's seen pixels; `None` when none.
-    pub bbox: Option<[u32; 4]>,
-    /// Every object in the image, the main one first.
+    /// Every object in the image, the main one (of class `index % classes`) first.
     pub instances: Vec<Instance>,
     /// Pose tries used for the main object.
     pub tries: usize,
+}
+
+impl Sample {
+    /// The main object.
+    pub fn main(&self) -> &Instance {
+        &self.instances[0]
+    }
 }
 
 fn uniform_in(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
@@ -549,17 +550,8 @@ pub fn render_sample(
         }
         let shade = gain * (ambient + (1.0 - ambient) * (-n.dot(&light)).max(0.0));
         let surface = match &obj.appearance {
-            Some(a) => {
-                let bary = render::barycentric_at(
-                    &p.vertices,
-                    &obj.mesh.faces[f as usize],
-                    intr,
-                    col,
-                    row,
-                )
-                .unwrap_or([1.0 / 3.0; 3]);
-                a.colour(f as usize, bary).map(f64::from)
-            }
+            Some(a) => render::surface_colour(a, &p.vertices, &obj.mesh.faces, f, intr, col, row)
+                .map(f64::from),
             None => albedos[k],
         };
         img[i] = surface.map(|a| a * shade);
@@ -623,12 +615,9 @@ pub fn render_sample(
         })
         .collect();
     Sample {
-        class_id,
-        camera_from_object: instances[0].camera_from_object,
         rgb,
         depth_mm,
         mask,
-        bbox: instances[0].bbox,
         instances,
         tries,
     }
@@ -781,6 +770,7 @@ pub fn write_dataset(
                 })
                 .collect();
             let inside = s
+                .main()
                 .bbox
                 .is_some_and(|[x1, y1, x2, y2]| x1 > 0 && y1 > 0 && x2 < w && y2 < h);
             summary.clipped += usize::from(!inside);

@@ -242,17 +242,16 @@ pub fn color_image(
                         let k = shading.ambient + (1.0 - shading.ambient) * lambert;
                         let at = ((row - r0) * w + col) * 3;
                         let albedo = match &surface {
-                            Some(s) => {
-                                let bary = crate::camera::render::barycentric_at(
-                                    s.vertices_in_camera,
-                                    &s.faces[f as usize],
-                                    intr,
-                                    col as f64,
-                                    row as f64,
-                                )
-                                .unwrap_or([1.0 / 3.0; 3]);
-                                s.appearance.colour(f as usize, bary).map(f64::from)
-                            }
+                            Some(s) => crate::camera::render::surface_colour(
+                                s.appearance,
+                                s.vertices_in_camera,
+                                s.faces,
+                                f,
+                                intr,
+                                col as f64,
+                                row as f64,
+                            )
+                            .map(f64::from),
                             None => shading.albedo,
                         };
                         lines[at..at + 3].copy_from_slice(&albedo.map(|a| to_u8(a * k)));
