@@ -37,22 +37,24 @@
 //! and for RGB-D work. [`Randomize::NONE`] gives one whole object per image
 //! and no camera effects but the uniform noise.
 //!
-//! Pure except [`write_dataset`], which writes the files through
-//! `perception::detector::dataset` (the layout its loader reads).
-
-use std::path::{Path, PathBuf};
+//! Pure except [`write_dataset`] (`write.rs`), which writes the files
+//! through `perception::detector::dataset` (the layout its loader reads);
+//! backgrounds and blur are in `look.rs`.
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use rayon::prelude::*;
+
+mod look;
+mod write;
+
+pub use write::{write_dataset, DatasetSummary, ImageEncoding, LabelFormats};
+
+use look::{background, blur};
 
 use super::camera::Intrinsics;
 use super::render::{self, NO_FACE};
 use super::rng::{stream, Rng};
-use super::SimError;
 use crate::mesh::appearance::{Appearance, Texture};
 use crate::mesh::Mesh;
-use crate::perception::detector::dataset::{self as ds, LabelledImage};
-use crate::perception::detector::map::GtBox;
 
 /// Purpose code of the dataset streams.
 const DATASET_STREAM: u64 = 4;
@@ -200,7 +202,7 @@ impl Sample {
     }
 }
 
-fn uniform_in(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
+pub(super) fn uniform_in(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * rng.uniform()
 }
 
@@ -211,111 +213,6 @@ fn random_rotation(rng: &mut Rng) -> UnitQuaternion<f64> {
             return UnitQuaternion::from_quaternion(q);
         }
     }
-}
-
-fn random_color(rng: &mut Rng) -> [f64; 3] {
-    [rng.uniform(), rng.uniform(), rng.uniform()]
-}
-
-/// A background image (0..1 colours, row-major): one of a solid colour, a
-/// linear gradient, value noise, a crop of one of `textures` (photographic
-/// structure that is no object), each overlaid, half the time, with up to 8
-/// random rectangles and discs.
-fn background(rng: &mut Rng, w: usize, h: usize, textures: &[&Texture]) -> Vec<[f64; 3]> {
-    let kinds = if textures.is_empty() { 3 } else { 4 };
-    let mut out = match rng.next_u64() % kinds {
-        0 => vec![random_color(rng); w * h],
-        1 => {
-            let (a, b) = (random_color(rng), random_color(rng));
-            let angle = uniform_in(rng, 0.0, std::f64::consts::TAU);
-            let (c, s) = (angle.cos(), angle.sin());
-            // Project the corners to find the span of u c + v s.
-            let proj = |u: f64, v: f64| u * c + v * s;
-            let ends = [
-                proj(0.0, 0.0),
-                proj(w as f64, 0.0),
-                proj(0.0, h as f64),
-                proj(w as f64, h as f64),
-            ];
-            let lo = ends.iter().cloned().fold(f64::INFINITY, f64::min);
-            let hi = ends.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-            let mut out = Vec::with_capacity(w * h);
-            for v in 0..h {
-                for u in 0..w {
-                    let t = (proj(u as f64 + 0.5, v as f64 + 0.5) - lo) / (hi - lo).max(1e-9);
-                    out.push([0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * t));
-                }
-            }
-            out
-        }
-        2 => {
-            let cell = 8 + (rng.next_u64() % 57) as usize;
-            let (gw, gh) = (w / cell + 2, h / cell + 2);
-            let grid: Vec<[f64; 3]> = (0..gw * gh).map(|_| random_color(rng)).collect();
-            let mut out = Vec::with_capacity(w * h);
-            for v in 0..h {
-                let fy = v as f64 / cell as f64;
-                let (gy, ty) = (fy as usize, fy.fract());
-                for u in 0..w {
-                    let fx = u as f64 / cell as f64;
-                    let (gx, tx) = (fx as usize, fx.fract());
-                    let at = |x: usize, y: usize| grid[y * gw + x];
-                    let (c00, c10, c01, c11) = (
-                        at(gx, gy),
-                        at(gx + 1, gy),
-                        at(gx, gy + 1),
-                        at(gx + 1, gy + 1),
-                    );
-                    out.push([0, 1, 2].map(|k| {
-                        let top = c00[k] + (c10[k] - c00[k]) * tx;
-                        let bottom = c01[k] + (c11[k] - c01[k]) * tx;
-                        top + (bottom - top) * ty
-                    }));
-                }
-            }
-            out
-        }
-        _ => {
-            let t = textures[(rng.next_u64() % textures.len() as u64) as usize];
-            // A window of 1/8 to 1/2 of the texture, at a random place.
-            let span = uniform_in(rng, 0.125, 0.5) as f32;
-            let (u0, v0) = (rng.uniform() as f32, rng.uniform() as f32);
-            let step = span / w.max(h) as f32;
-            let mut out = Vec::with_capacity(w * h);
-            for v in 0..h {
-                for u in 0..w {
-                    let c = t.sample([u0 + u as f32 * step, v0 - v as f32 * step]);
-                    out.push(c.map(f64::from));
-                }
-            }
-            out
-        }
-    };
-    if rng.uniform() < 0.5 {
-        for _ in 0..(rng.next_u64() % 9) {
-            let col = random_color(rng);
-            let (cx, cy) = (
-                uniform_in(rng, 0.0, w as f64),
-                uniform_in(rng, 0.0, h as f64),
-            );
-            let (rx, ry) = (
-                uniform_in(rng, 5.0, w as f64 / 4.0),
-                uniform_in(rng, 5.0, h as f64 / 4.0),
-            );
-            let disc = rng.uniform() < 0.5;
-            let (c0, c1) = ((cx - rx).max(0.0) as usize, ((cx + rx) as usize).min(w));
-            let (r0, r1) = ((cy - ry).max(0.0) as usize, ((cy + ry) as usize).min(h));
-            for v in r0..r1 {
-                for u in c0..c1 {
-                    let (dx, dy) = ((u as f64 - cx) / rx, (v as f64 - cy) / ry);
-                    if !disc || dx * dx + dy * dy <= 1.0 {
-                        out[v * w + u] = col;
-                    }
-                }
-            }
-        }
-    }
-    out
 }
 
 /// Where an object may be put in the image.
@@ -384,52 +281,6 @@ fn place(obj: &DatasetObject, cfg: &DatasetConfig, rng: &mut Rng, where_: Place)
         pose,
         vertices,
         render,
-    }
-}
-
-/// Separable Gaussian blur of a row-major colour image.
-fn blur(img: &mut [[f64; 3]], w: usize, h: usize, sigma: f64) {
-    let r = (3.0 * sigma).ceil() as i64;
-    if r < 1 {
-        return;
-    }
-    let k: Vec<f64> = (-r..=r)
-        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
-        .collect();
-    let s: f64 = k.iter().sum();
-    let k: Vec<f64> = k.iter().map(|x| x / s).collect();
-    let mut tmp = vec![[0.0; 3]; w * h];
-    blur_pass(img, &mut tmp, w, h, &k, r, true);
-    blur_pass(&tmp, img, w, h, &k, r, false);
-}
-
-/// One 1-D pass of [`blur`] along rows (`horizontal`) or columns, clamping
-/// at the border.
-fn blur_pass(
-    src: &[[f64; 3]],
-    dst: &mut [[f64; 3]],
-    w: usize,
-    h: usize,
-    k: &[f64],
-    r: i64,
-    horizontal: bool,
-) {
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = [0.0; 3];
-            for (j, kv) in k.iter().enumerate() {
-                let o = j as i64 - r;
-                let i = if horizontal {
-                    y * w + (x as i64 + o).clamp(0, w as i64 - 1) as usize
-                } else {
-                    (y as i64 + o).clamp(0, h as i64 - 1) as usize * w + x
-                };
-                for c in 0..3 {
-                    acc[c] += kv * src[i][c];
-                }
-            }
-            dst[y * w + x] = acc;
-        }
     }
 }
 
@@ -621,268 +472,4 @@ pub fn render_sample(
         instances,
         tries,
     }
-}
-
-/// Which label files to write.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LabelFormats {
-    /// `labels/<stem>.txt` only.
-    Yolo,
-    /// `annotations.json` only.
-    Coco,
-    /// Both.
-    Both,
-}
-
-/// Image file encoding.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ImageEncoding {
-    /// Lossless PNG.
-    Png,
-    /// JPEG at quality 95.
-    Jpeg,
-}
-
-/// What [`write_dataset`] wrote.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DatasetSummary {
-    /// Images written.
-    pub images: usize,
-    /// Labelled boxes (images whose object was seen).
-    pub boxes: usize,
-    /// Images where no pose try put the whole object in view.
-    pub clipped: usize,
-    /// Images per class.
-    pub per_class: Vec<usize>,
-}
-
-/// Images rendered (in parallel) before they are written.
-const BATCH: usize = 16;
-
-/// Render `cfg.count` images and write, under `dir` (created; must be empty
-/// or absent): `images/<n>.png|jpg`, `depth/<n>.png` (16-bit, millimetres,
-/// 0 = background: [`Sample::depth_mm`]), `labels/<n>.txt` (YOLO) and/or
-/// `annotations.json` (COCO), `names.txt`, `data.yaml` (ultralytics) and
-/// `masks/<n>.png` (8-bit: 0 = background, `k` = the `k`-th instance),
-/// `poses.csv` (`file,class,tx,ty,tz,qx,qy,qz,qw,instance,labelled,
-/// visible_px,alone_px`: one row per instance, `camera_from_object`, class
-/// -1 for a distractor).
-/// `progress(done, total)` after each batch.
-pub fn write_dataset(
-    objects: &[DatasetObject],
-    distractors: &[DatasetObject],
-    cfg: &DatasetConfig,
-    dir: &Path,
-    labels: LabelFormats,
-    encoding: ImageEncoding,
-    progress: &dyn Fn(usize, usize),
-) -> Result<DatasetSummary, SimError> {
-    if objects.is_empty() {
-        return Err(SimError::Config(
-            "no mesh given: at least one --mesh".into(),
-        ));
-    }
-    if cfg.count == 0 {
-        return Err(SimError::Config("--count 0: at least one image".into()));
-    }
-    let (dlo, dhi) = cfg.distance_m;
-    if !(dlo.is_finite() && dhi.is_finite() && dlo > cfg.near_m && dhi >= dlo) {
-        return Err(SimError::Config(format!(
-            "distance range {dlo}-{dhi} m must be finite, increasing and beyond {} m",
-            cfg.near_m
-        )));
-    }
-    if let Ok(mut rd) = std::fs::read_dir(dir) {
-        if rd.next().is_some() {
-            return Err(SimError::Config(format!(
-                "{}: the folder exists and is not empty; remove it or choose another --out",
-                dir.display()
-            )));
-        }
-    } else if dir.exists() {
-        return Err(SimError::Config(format!(
-            "{}: exists and is not a folder",
-            dir.display()
-        )));
-    }
-    // Everything is written into a staging folder beside `dir` and renamed
-    // onto it at the end: a full disk or a kill leaves no half dataset at
-    // `dir` (the staging folder is removed when this returns an error).
-    let final_dir = dir;
-    let parent = dir
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let io = |source: std::io::Error| {
-        SimError::Dataset(crate::perception::detector::DetectorError::Io {
-            path: final_dir.to_path_buf(),
-            source,
-        })
-    };
-    // Locked while written; a killed run's folder is removed by the next.
-    let (staging, lock) = crate::fs::temp_dir_beside(dir).map_err(io)?;
-    let dir = staging.path();
-    let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
-    let digits = (cfg.count.saturating_sub(1)).to_string().len().max(6);
-    let ext = match encoding {
-        ImageEncoding::Png => "png",
-        ImageEncoding::Jpeg => "jpg",
-    };
-    let (w, h) = (cfg.intrinsics.width, cfg.intrinsics.height);
-    let mut listed: Vec<LabelledImage> = Vec::with_capacity(cfg.count);
-    let mut poses =
-        String::from("file,class,tx,ty,tz,qx,qy,qz,qw,instance,labelled,visible_px,alone_px\n");
-    let mut summary = DatasetSummary {
-        images: 0,
-        boxes: 0,
-        clipped: 0,
-        per_class: vec![0; objects.len()],
-    };
-    let path =
-        |sub: &str, stem: &str, e: &str| -> PathBuf { dir.join(sub).join(format!("{stem}.{e}")) };
-    for start in (0..cfg.count).step_by(BATCH) {
-        let end = (start + BATCH).min(cfg.count);
-        let batch: Vec<(Sample, Encoded)> = (start..end)
-            .into_par_iter()
-            .map(|i| {
-                let s = render_sample(objects, distractors, cfg, i as u64);
-                let files = encode(&s, w, h, encoding)
-                    .map_err(|e| SimError::Config(format!("image {i}: cannot encode: {e}")))?;
-                Ok((s, files))
-            })
-            .collect::<Result<_, SimError>>()?;
-        for (k, (s, Encoded { img, depth, mask })) in batch.into_iter().enumerate() {
-            let i = start + k;
-            let stem = format!("{i:0digits$}");
-            let file_name = format!("{stem}.{ext}");
-            ds::write_file(&path("images", &stem, ext), &img)?;
-            ds::write_file(&path("depth", &stem, "png"), &depth)?;
-            ds::write_file(&path("masks", &stem, "png"), &mask)?;
-            let boxes: Vec<GtBox> = s
-                .instances
-                .iter()
-                .filter(|i| i.labelled)
-                .filter_map(|i| {
-                    Some(GtBox {
-                        class_id: i.class_id?,
-                        bbox: i.bbox?.map(|v| v as f32),
-                    })
-                })
-                .collect();
-            let inside = s
-                .main()
-                .bbox
-                .is_some_and(|[x1, y1, x2, y2]| x1 > 0 && y1 > 0 && x2 < w && y2 < h);
-            summary.clipped += usize::from(!inside);
-            summary.boxes += boxes.len();
-            for b in &boxes {
-                summary.per_class[b.class_id] += 1;
-            }
-            let im = LabelledImage {
-                file_name: file_name.clone(),
-                width: w,
-                height: h,
-                boxes,
-            };
-            if labels != LabelFormats::Coco {
-                ds::write_file(
-                    &path("labels", &stem, "txt"),
-                    ds::yolo_label_text(&im).as_bytes(),
-                )?;
-            }
-            for (n, inst) in s.instances.iter().enumerate() {
-                let t = inst.camera_from_object.translation.vector;
-                let q = inst.camera_from_object.rotation.coords;
-                let class = inst.class_id.map_or(-1, |c| c as i64);
-                poses.push_str(&format!(
-                    "{file_name},{class},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{},{},{},{}\n",
-                    t.x,
-                    t.y,
-                    t.z,
-                    q.x,
-                    q.y,
-                    q.z,
-                    q.w,
-                    n + 1,
-                    u8::from(inst.labelled),
-                    inst.visible,
-                    inst.alone
-                ));
-            }
-            listed.push(im);
-            summary.images += 1;
-        }
-        progress(end, cfg.count);
-    }
-    if labels != LabelFormats::Yolo {
-        ds::write_file(
-            &dir.join("annotations.json"),
-            ds::coco_json(&listed, &names).as_bytes(),
-        )?;
-    }
-    ds::write_file(&dir.join("names.txt"), ds::names_text(&names).as_bytes())?;
-    let mut yaml = String::from(
-        "# ultralytics dataset file (sim-dataset)\npath: .\ntrain: images\nval: images\nnames:\n",
-    );
-    for (i, n) in names.iter().enumerate() {
-        yaml.push_str(&format!("  {i}: {n:?}\n"));
-    }
-    ds::write_file(&dir.join("data.yaml"), yaml.as_bytes())?;
-    ds::write_file(&dir.join("poses.csv"), poses.as_bytes())?;
-    // An empty `final_dir` is replaced by the rename; a non-empty one was
-    // refused above.
-    drop(lock);
-    let staged = staging.keep();
-    if let Err(e) = std::fs::rename(&staged, final_dir) {
-        let _ = std::fs::remove_dir_all(&staged);
-        return Err(io(e));
-    }
-    if let Ok(d) = std::fs::File::open(parent) {
-        let _ = d.sync_all();
-    }
-    Ok(summary)
-}
-
-/// The image, depth and mask files of a sample, encoded in memory.
-struct Encoded {
-    img: Vec<u8>,
-    depth: Vec<u8>,
-    mask: Vec<u8>,
-}
-
-fn encode(
-    s: &Sample,
-    w: u32,
-    h: u32,
-    encoding: ImageEncoding,
-) -> Result<Encoded, image::ImageError> {
-    use image::ImageEncoder;
-    let mut img = Vec::new();
-    match encoding {
-        ImageEncoding::Png => image::codecs::png::PngEncoder::new(&mut img).write_image(
-            &s.rgb,
-            w,
-            h,
-            image::ExtendedColorType::Rgb8,
-        )?,
-        ImageEncoding::Jpeg => image::codecs::jpeg::JpegEncoder::new_with_quality(&mut img, 95)
-            .write_image(&s.rgb, w, h, image::ExtendedColorType::Rgb8)?,
-    }
-    // `image` takes 16-bit samples in native byte order.
-    let depth_ne: Vec<u8> = s.depth_mm.iter().flat_map(|d| d.to_ne_bytes()).collect();
-    let mut depth = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut depth).write_image(
-        &depth_ne,
-        w,
-        h,
-        image::ExtendedColorType::L16,
-    )?;
-    let mut mask = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut mask).write_image(
-        &s.mask,
-        w,
-        h,
-        image::ExtendedColorType::L8,
-    )?;
-    Ok(Encoded { img, depth, mask })
 }
