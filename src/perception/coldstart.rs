@@ -17,13 +17,14 @@
 //! slid along itself). The caller's own guesses (the last estimate's rotation) join
 //! the hypotheses.
 //!
-//! Owns the hypotheses and their scoring. Not the crop (the tracker cuts it
-//! from its box), the gated ICP and filter that follow (`super::tracker`),
+//! Owns the crop's nearest surface in a box ([`nearest_surface`]), the
+//! hypotheses and their scoring. Not the box (the detector's, through the
+//! tracker), the gated ICP and filter that follow (`super::tracker`),
 //! nor the detector.
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
-use super::cloud::{CameraInfo, DepthImage, PointCloud};
+use super::cloud::{depth_to_cloud, CameraInfo, Crop, DepthImage, PixelBox, PointCloud};
 use super::icp::{register, IcpParams, IcpTarget};
 use super::model::{visible_part, ModelCloud};
 
@@ -128,6 +129,42 @@ pub struct View<'a> {
     pub depth: DepthImage<'a>,
     /// The camera.
     pub camera: &'a CameraInfo,
+}
+
+/// The object's nearest surface in box `b`: the box's points (camera
+/// frame, no colour) within `size` (the model's box diagonal) of their
+/// median depth. `None` when none.
+pub fn nearest_surface(
+    depth: DepthImage,
+    camera: &CameraInfo,
+    b: &PixelBox,
+    size: f64,
+) -> Option<PointCloud> {
+    let crop = Crop {
+        pixel_box: Some(*b),
+        margin: 0.0,
+        depth_min: 0.05,
+        depth_max: 10.0,
+    };
+    let c = depth_to_cloud(depth, None, camera, &crop).ok()?;
+    if c.points.is_empty() {
+        return None;
+    }
+    let mut z: Vec<f32> = c.points.iter().map(|p| p[2]).collect();
+    let mid = z.len() / 2;
+    let (_, zm, _) = z.select_nth_unstable_by(mid, f32::total_cmp);
+    let zm = *zm;
+    let size = size as f32;
+    let points: Vec<[f32; 3]> = c
+        .points
+        .into_iter()
+        .filter(|p| (p[2] - zm).abs() < size)
+        .collect();
+    (!points.is_empty()).then_some(PointCloud {
+        points,
+        normals: None,
+        colors: None,
+    })
 }
 
 /// The fraction of the model's points visible at `camera_from_object` that

@@ -35,7 +35,7 @@ use super::cloud::{
     depth_to_cloud, depth_to_cloud_pooled, voxel_downsample, CameraInfo, Crop, DepthImage,
     PixelBox, PointCloud,
 };
-use super::coldstart::{cold_start, ColdStart, ColdStartParams, View};
+use super::coldstart::{cold_start, nearest_surface, ColdStart, ColdStartParams, View};
 use super::ekf::{invert_pose_covariance, EkfError, EkfParams, PoseEkf, TrackState, UpdateOutcome};
 use super::icp::{register_holding, Held, IcpParams, IcpTarget};
 use super::model::{sample_surface, visible_part, ModelCloud, ModelError};
@@ -474,34 +474,49 @@ impl Tracker {
         Ok(())
     }
 
-    /// The crop's nearest surface in box `b`: the points within the
-    /// model's box diagonal of the median depth (camera frame, no colour).
+    /// The crop's nearest surface in box `b` ([`nearest_surface`] within
+    /// the model's box diagonal).
     fn nearest_surface(&self, frame: &RgbdFrame, b: &PixelBox) -> Option<PointCloud> {
-        let crop = Crop {
-            pixel_box: Some(*b),
-            margin: 0.0,
-            depth_min: 0.05,
-            depth_max: 10.0,
-        };
-        let c = depth_to_cloud(frame.depth, None, &self.camera, &crop).ok()?;
-        if c.points.is_empty() {
-            return None;
+        let size = (self.corners[7] - self.corners[0]).norm();
+        nearest_surface(frame.depth, &self.camera, b, size)
+    }
+
+    /// A cold start from box `b` (and the last estimate's rotation), with
+    /// its seconds; the whole model's closest-point grid, over the first
+    /// gate's band, is built on first use.
+    fn cold_start_in(
+        &mut self,
+        frame: &RgbdFrame,
+        b: &PixelBox,
+        last_in_camera: Option<Isometry3<f64>>,
+        cs: &ColdStartParams,
+    ) -> Option<(ColdStart, f64)> {
+        let t0 = Instant::now();
+        let extra: Vec<UnitQuaternion<f64>> =
+            last_in_camera.map(|e| e.rotation).into_iter().collect();
+        let crop = self.nearest_surface(frame, b)?;
+        if self.whole.is_none() {
+            let diag = (self.corners[7] - self.corners[0]).norm();
+            let band = (cs.gate_fraction * diag).max(0.05);
+            let voxel = self.model.spacing.max(0.002);
+            self.whole = IcpTarget::with_grid(self.model.cloud.clone(), voxel, band)
+                .ok()
+                .map(std::sync::Arc::new);
         }
-        let mut z: Vec<f32> = c.points.iter().map(|p| p[2]).collect();
-        let mid = z.len() / 2;
-        let (_, zm, _) = z.select_nth_unstable_by(mid, f32::total_cmp);
-        let zm = *zm;
-        let size = (self.corners[7] - self.corners[0]).norm() as f32;
-        let points: Vec<[f32; 3]> = c
-            .points
-            .into_iter()
-            .filter(|p| (p[2] - zm).abs() < size)
-            .collect();
-        (!points.is_empty()).then_some(PointCloud {
-            points,
-            normals: None,
-            colors: None,
-        })
+        let view = View {
+            crop: &crop,
+            depth: frame.depth,
+            camera: &self.camera,
+        };
+        let found = cold_start(
+            &view,
+            &self.model,
+            self.whole.as_deref()?,
+            &self.corners,
+            &extra,
+            cs,
+        )?;
+        Some((found, t0.elapsed().as_secs_f64()))
     }
 
     /// A seed from the crop alone (a box and no pose): the model turned as
@@ -585,7 +600,7 @@ impl Tracker {
             }));
         }
         let mut times = StageTimes::default();
-        let p = &self.params;
+        let p = self.params;
         let t0 = Instant::now();
         // The seed: the filter's prediction while Tracking or Coasting;
         // else the init pose, else a pose from the caller's box (the
@@ -602,31 +617,8 @@ impl Tracker {
         } else if let Some(b) = &region_hint {
             let s = match p.cold_start {
                 Some(cs) => {
-                    let t_cs = Instant::now();
-                    let extra: Vec<UnitQuaternion<f64>> =
-                        last_in_camera.map(|e| e.rotation).into_iter().collect();
-                    let found = self.nearest_surface(frame, b).and_then(|crop| {
-                        if self.whole.is_none() {
-                            // A closest-point grid over the first gate's band:
-                            // hundreds of registrations per cold start.
-                            let diag = (self.corners[7] - self.corners[0]).norm();
-                            let band = (cs.gate_fraction * diag).max(0.05);
-                            let voxel = self.model.spacing.max(0.002);
-                            self.whole =
-                                IcpTarget::with_grid(self.model.cloud.clone(), voxel, band)
-                                    .ok()
-                                    .map(std::sync::Arc::new);
-                        }
-                        let view = View {
-                            crop: &crop,
-                            depth: frame.depth,
-                            camera: &self.camera,
-                        };
-                        let whole = self.whole.as_deref()?;
-                        cold_start(&view, &self.model, whole, &self.corners, &extra, &cs)
-                    });
-                    cold_started = found.map(|c| (c, t_cs.elapsed().as_secs_f64()));
-                    found.map(|c| c.camera_from_object)
+                    cold_started = self.cold_start_in(frame, b, last_in_camera, &cs);
+                    cold_started.map(|c| c.0.camera_from_object)
                 }
                 None => {
                     let r = last_in_camera.map_or(UnitQuaternion::identity(), |e| e.rotation);
@@ -744,7 +736,7 @@ impl Tracker {
                                     cov = c;
                                 }
                             }
-                            measured = Some((pose, with_floors(cov, p)));
+                            measured = Some((pose, with_floors(cov, &p)));
                             measurement = Measurement::Used { fitness: r.fitness };
                         } else {
                             measurement = Measurement::PoorFit { fitness: r.fitness };
@@ -776,7 +768,7 @@ impl Tracker {
                 let r = self.refined(frame, &b, &seed, &mut times);
                 if let Some((r, cov)) = r.and_then(|r| r.information.try_inverse().map(|c| (r, c)))
                 {
-                    measured = Some((r.camera_from_object, with_floors(cov, p)));
+                    measured = Some((r.camera_from_object, with_floors(cov, &p)));
                     measurement = Measurement::RefinedFromSeed { fitness };
                 }
             }
