@@ -45,12 +45,24 @@ pub struct ColdStartParams {
     pub gate_fraction: f64,
     /// Final distance gate at 1 m, metres (grows with z^2, as stereo noise).
     pub final_gate_m: f64,
+    /// Least fitness (crop share within the final gate) of a cold start
+    /// the track may start from.
+    pub min_fitness: f64,
+    /// Least model support (see [`ColdStart::model_support`]) of a cold
+    /// start the track may start from.
+    pub min_support: f64,
 }
 
 impl Default for ColdStartParams {
     /// 24 directions x 8 turns (192 hypotheses, 22 degrees apart at most
     /// about the line of sight), 200 points, 12 iterations, 6 finalists,
-    /// a first gate of a quarter of the diagonal, 6 mm at 1 m at the end.
+    /// a first gate of a quarter of the diagonal, 6 mm at 1 m at the end;
+    /// a track starts only from a fit of fitness at least 0.3 and model
+    /// support at least 0.15. Measured on the 48 poses of `tests/coldstart.rs` and the
+    /// frames of a `fly` approach (the extra-large clamp at 0.3-1.6 m): the
+    /// fits below were 16-30 mm off (small or border-cut views) but for
+    /// one fork pose (8 mm, at fitness 0.294); every fit above both was
+    /// within a tenth of the object's diameter.
     fn default() -> Self {
         ColdStartParams {
             axes: 24,
@@ -60,6 +72,8 @@ impl Default for ColdStartParams {
             finalists: 6,
             gate_fraction: 0.25,
             final_gate_m: 0.006,
+            min_fitness: 0.3,
+            min_support: 0.15,
         }
     }
 }

@@ -297,6 +297,12 @@ pub struct TrackOutput {
     /// The cold start this frame ran (its seed, fitness, hypotheses) and
     /// its seconds, if one ran.
     pub cold_start: Option<(ColdStart, f64)>,
+    /// This frame's own measurement, when the filter took it
+    /// (`Measurement::Used` or `RefinedFromSeed`): `camera_from_object`
+    /// and its 6x6 covariance in the camera frame (position m^2, rotation
+    /// rad^2, the floors included). Unfiltered, so a second filter (the
+    /// mission's) can fuse it without counting a frame twice.
+    pub measured: Option<(Isometry3<f64>, Matrix6<f64>)>,
     /// Per-stage seconds.
     pub times: StageTimes,
 }
@@ -516,7 +522,9 @@ impl Tracker {
             &extra,
             cs,
         )?;
-        Some((found, t0.elapsed().as_secs_f64()))
+        // A poor fit is no seed: the next frame tries again.
+        (found.fitness >= cs.min_fitness && found.model_support >= cs.min_support)
+            .then(|| (found, t0.elapsed().as_secs_f64()))
     }
 
     /// A seed from the crop alone (a box and no pose): the model turned as
@@ -774,6 +782,7 @@ impl Tracker {
             }
         }
         let t4 = Instant::now();
+        let in_camera = measured;
         // Into the filter's frame: pose and covariance (both blocks turn
         // with the reference's rotation, see `ekf`'s perturbation).
         let measured = measured.map(|(pose, cov)| {
@@ -846,6 +855,12 @@ impl Tracker {
             reacquired,
             held,
             cold_start: cold_started,
+            measured: in_camera.filter(|_| {
+                matches!(
+                    measurement,
+                    Measurement::Used { .. } | Measurement::RefinedFromSeed { .. }
+                )
+            }),
             times,
         })
     }
