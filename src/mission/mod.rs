@@ -55,6 +55,12 @@ pub use backend::{
 };
 pub use scenario::{Scenario, ScenarioError};
 
+/// Final-approach tolerance of the tools before closing (m, rad).
+const CLOSE_TOLERANCE: (f64, f64) = (0.008, 0.0873);
+/// Share of the gripper's force the weight may need at the estimated
+/// contacts when a closure starts.
+const GRIP_SHARE: f64 = 0.9;
+
 /// Which state machine.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -246,6 +252,10 @@ pub struct MissionParams {
     pub max_joint_accel: f64,
     /// Emergency stop at this time (s).
     pub estop_at: Option<f64>,
+    /// The object's mass (kg), for the grip a closure needs.
+    pub object_mass_kg: f64,
+    /// The largest normal force of one gripper (N).
+    pub grip_force_n: f64,
 }
 
 impl MissionParams {
@@ -268,6 +278,8 @@ impl MissionParams {
             max_joint_speed: s.arms.max_joint_speed,
             max_joint_accel: s.arms.max_joint_accel,
             estop_at: s.mission.estop_at_s,
+            object_mass_kg: s.object.mass_kg,
+            grip_force_n: s.gripper.force_n,
         }
     }
 }
@@ -285,8 +297,14 @@ pub struct MissionReport {
     pub switches: Vec<SwitchEvent>,
     /// Plans made (the first one and re-plans).
     pub plans: usize,
-    /// Grasp closures tried.
+    /// Grasp closures tried (closed to the end).
     pub grasp_attempts: usize,
+    /// Closures stopped and reopened before the jaws met, because a tool
+    /// left the final-approach tolerance while closing (measured joints
+    /// against the estimate's grasp; no truth).
+    pub closures_aborted: usize,
+    /// Closures that closed and did not hold (the slips).
+    pub slips: usize,
     /// Arm commands refused by the keep-out check.
     pub refused_commands: usize,
     /// Broken invariants (must be empty).
@@ -344,6 +362,15 @@ pub struct Mission<'a> {
     last_plan: f64,
     plan_tries: usize,
     settled_since: Option<f64>,
+    /// Closures stopped before the jaws met (the tools left the tolerance).
+    closures_aborted: usize,
+    /// Of those, in a row on the current grasp.
+    aborted_here: usize,
+    /// Closures that closed and did not hold.
+    slips: usize,
+    /// The current grasp failed (it slipped, or its closures kept being
+    /// stopped): the next re-check switches away from it.
+    force_switch: bool,
     switches: Vec<SwitchEvent>,
     plans: usize,
     attempts: usize,
@@ -446,6 +473,10 @@ impl<'a> Mission<'a> {
             last_plan: f64::NEG_INFINITY,
             plan_tries: 0,
             settled_since: None,
+            closures_aborted: 0,
+            aborted_here: 0,
+            slips: 0,
+            force_switch: false,
             switches: Vec::new(),
             plans: 0,
             attempts: 0,
@@ -511,6 +542,11 @@ impl<'a> Mission<'a> {
     /// controller's limits).
     pub fn targets(&self) -> &[Option<Vec<f64>>; 2] {
         &self.targets
+    }
+
+    /// The two arms' grasp being servoed to (or held), if any.
+    pub fn current_grasp(&self) -> Option<&[ArmGrasp; 2]> {
+        self.current_arms.as_ref()
     }
 
     /// The filtered `world_from_object`, while Found.
@@ -1031,15 +1067,21 @@ impl<'a> Mission<'a> {
         let Some(current) = self.ranked.get(self.current) else {
             return;
         };
-        match self.planner.still_feasible(self.object, current, &bo) {
-            Some(arms) => {
-                self.bad_checks = 0;
-                self.current_arms = Some(arms);
+        if self.force_switch {
+            // Failed where it was tried: not tried again now, whatever the
+            // re-check says.
+            self.bad_checks = self.p.switch_after;
+        } else {
+            match self.planner.still_feasible(self.object, current, &bo) {
+                Some(arms) => {
+                    self.bad_checks = 0;
+                    self.current_arms = Some(arms);
+                }
+                None => self.bad_checks += 1,
             }
-            None => self.bad_checks += 1,
-        }
-        if self.bad_checks < self.p.switch_after || t - self.last_switch < self.p.switch_dwell {
-            return;
+            if self.bad_checks < self.p.switch_after || t - self.last_switch < self.p.switch_dwell {
+                return;
+            }
         }
         let from_rank = self.ranked[self.current].rank;
         let mut found = None;
@@ -1064,6 +1106,7 @@ impl<'a> Mission<'a> {
             return;
         }
         self.bad_checks = 0;
+        self.force_switch = false;
         self.last_switch = t;
         self.settled_since = None;
         self.switches.push(SwitchEvent {
@@ -1153,6 +1196,66 @@ impl<'a> Mission<'a> {
         self.target_ok.iter().all(|&ok| ok)
     }
 
+    /// Whether both grippers' jaws, closing from the measured joints, would
+    /// land on the object at the latest estimate (see
+    /// [`Mission::jaw_contacts`]).
+    fn jaws_land<B: Backend>(&self, b: &B) -> bool {
+        self.jaw_contacts(b).is_some()
+    }
+
+    /// The four contacts (object frame) of both grippers closing from the
+    /// measured joints on the object at the latest estimate, by the
+    /// gripper's rule: each jaw travels half the opening along the tool x
+    /// axis to meet the surface, the width at least the minimum opening,
+    /// the normals within the friction cone. `None` where a jaw would close
+    /// on nothing or outside the cone. The mission's own check, from its
+    /// estimate and encoders, never the truth.
+    fn jaw_contacts<B: Backend>(&self, b: &B) -> Option<Vec<crate::quality::ContactPoint>> {
+        let object_from_body = self.body_from_object?.inverse();
+        let g = &self.planner.gripper;
+        let half = g.max_opening / 2.0;
+        let cos_cone = (1.0 / (1.0 + g.mu * g.mu)).sqrt();
+        let shape = &self.object.shape;
+        let mut contacts = Vec::with_capacity(4);
+        for arm in 0..2 {
+            let body_from_tool = self.planner.platform.body_from_base[arm]
+                * self.planner.platform.arms[arm].fk(b.joints(arm));
+            let ot = object_from_body * body_from_tool;
+            let x = ot.rotation * Vector3::x();
+            let o = Point3::from(ot.translation.vector);
+            let (ta, na) = shape.first_hit(&(o - x * half), &x, half)?;
+            let (tb, nb) = shape.first_hit(&(o + x * half), &-x, half)?;
+            let width = 2.0 * half - ta - tb;
+            if width < g.min_opening || (-na).dot(&x) < cos_cone || nb.dot(&x) < cos_cone {
+                return None;
+            }
+            contacts.push(crate::quality::ContactPoint {
+                point: (o - x * (half - ta)).coords,
+                normal_in: -na,
+            });
+            contacts.push(crate::quality::ContactPoint {
+                point: (o + x * (half - tb)).coords,
+                normal_in: -nb,
+            });
+        }
+        Some(contacts)
+    }
+
+    /// Whether the grip the object's weight needs at the jaw contacts of
+    /// the measured joints (at the estimate) is within `share` of the
+    /// gripper's force: the world's hold rule, from the mission's own
+    /// estimate.
+    fn grip_suffices<B: Backend>(&self, b: &B, share: f64) -> bool {
+        let (Some(contacts), Some(wo)) = (self.jaw_contacts(b), self.world_from_object) else {
+            return false;
+        };
+        let gravity_in_object = wo.rotation.inverse() * Vector3::new(0.0, 0.0, -1.0);
+        let q = crate::quality::evaluate(&contacts, &self.object.contact_model, &gravity_in_object);
+        q.force_closure
+            && q.gravity_margin > 0.0
+            && self.p.object_mass_kg * 9.81 / q.gravity_margin <= share * self.p.grip_force_n
+    }
+
     /// Whether both tools (measured joints) are within `pos` metres and
     /// `rot` radians of their desired poses.
     fn settled<B: Backend>(&mut self, b: &B, pos: f64, rot: f64) -> bool {
@@ -1209,9 +1312,13 @@ impl<'a> Mission<'a> {
                 let (pos, rot) = if approach {
                     (0.015, 6f64.to_radians())
                 } else {
-                    (0.008, 5f64.to_radians())
+                    CLOSE_TOLERANCE
                 };
-                let ok = converged && self.settled(b, pos, rot);
+                // The closure starts only where the jaws, closed from the
+                // measured joints, land on the object at the estimate and
+                // the weight's grip is within the gripper's force.
+                let lands = approach || (self.jaws_land(b) && self.grip_suffices(b, GRIP_SHARE));
+                let ok = converged && lands && self.settled(b, pos, rot);
                 if ok {
                     let since = *self.settled_since.get_or_insert(t);
                     let hold = if approach { 0.3 } else { 0.05 };
@@ -1221,7 +1328,6 @@ impl<'a> Mission<'a> {
                             self.set_planner(t, PlannerState::Grasp, "at the approach pose");
                         } else {
                             self.gripper_cmd = [true, true];
-                            self.attempts += 1;
                             self.set_planner(t, PlannerState::Closing, "at the grasp: closing");
                         }
                     }
@@ -1231,13 +1337,40 @@ impl<'a> Mission<'a> {
             }
             PlannerState::Closing => {
                 let _ = self.servo_targets(false);
-                if (0..2).all(|k| b.gripper_closed(k)) {
+                let closed = (0..2).all(|k| b.gripper_closed(k));
+                // Without an estimate (a frame gap) nothing says they
+                // would miss: the closure goes on.
+                if !closed && self.body_from_object.is_some() && !self.jaws_land(b) {
+                    // A tool moved off before the jaws met (its jaws would
+                    // close beside the object at the estimate): reopen and
+                    // settle again rather than close on nothing.
+                    // After three in a row on one grasp, that grasp counts
+                    // as infeasible here and the re-check switches.
+                    self.gripper_cmd = [false, false];
+                    self.closures_aborted += 1;
+                    self.aborted_here += 1;
+                    if self.aborted_here >= 3 {
+                        self.aborted_here = 0;
+                        self.force_switch = true;
+                        self.next_check = t;
+                    }
+                    self.set_planner(
+                        t,
+                        PlannerState::Grasp,
+                        "closure stopped: the jaws would miss",
+                    );
+                    return;
+                }
+                if closed {
+                    self.aborted_here = 0;
+                    self.attempts += 1;
                     if b.holding_object() {
                         self.time_to_grasp = Some(t);
                         self.targets = [Some(b.joints(0).to_vec()), Some(b.joints(1).to_vec())];
                         self.set_planner(t, PlannerState::Holding, "grippers closed: holding");
                     } else {
                         self.gripper_cmd = [false, false];
+                        self.slips += 1;
                         let why = b.slip_reason().unwrap_or_else(|| "no hold".into());
                         self.set_planner(
                             t,
@@ -1254,7 +1387,11 @@ impl<'a> Mission<'a> {
                         self.reason = Some(format!("the grasp slipped {} times", self.attempts));
                         self.set_planner(t, PlannerState::Failed, "attempts exhausted");
                     } else {
-                        self.set_planner(t, PlannerState::Servo, "retry");
+                        // Not the same miss again: the next re-check
+                        // switches to another grasp (or re-plans).
+                        self.force_switch = true;
+                        self.next_check = t;
+                        self.set_planner(t, PlannerState::Servo, "retry with another grasp");
                     }
                 }
             }
@@ -1360,6 +1497,8 @@ impl<'a> Mission<'a> {
             switches: self.switches.clone(),
             plans: self.plans,
             grasp_attempts: self.attempts,
+            closures_aborted: self.closures_aborted,
+            slips: self.slips,
             refused_commands: self.refused,
             safety,
             transitions: self.log.clone(),
