@@ -17,13 +17,17 @@ use aerograsp::sim::world::{Flight, GraspVerdict, SimWorld};
 
 use crate::util::{aerograsp, json, root, stderr};
 
+/// A shipped scenario with the calibrated vision model (fast: the tests of
+/// the planner, servo and safety; the pipeline's own tests set "pipeline").
 fn scenario(name: &str) -> Scenario {
     let p = root().join("datasets/scenarios").join(name);
-    Scenario::from_toml_str(
+    let mut sc = Scenario::from_toml_str(
         &std::fs::read_to_string(&p).unwrap(),
         &p.display().to_string(),
     )
-    .unwrap()
+    .unwrap();
+    sc.vision.mode = "model".into();
+    sc
 }
 
 struct Setup {
@@ -43,13 +47,26 @@ fn clamp_setup() -> Setup {
     }
 }
 
+/// What the pipeline vision of the clamp renders: the untextured STL, no
+/// detector (the prior's box at the scenario's object position).
+fn visual<'a>(s: &'a Setup, sc: &Scenario) -> aerograsp::sim::world::Visual<'a> {
+    aerograsp::sim::world::Visual {
+        mesh: &s.mesh,
+        closed: s.watertight,
+        appearance: None,
+        detector: None,
+        prior_radius_m: sc.vision.prior_radius_m,
+        prior: nalgebra::Point3::from(sc.object.position),
+    }
+}
+
 /// A flight of the clamp in `sc` (the calibrated vision: no mesh needed).
 fn flight<'a>(s: &'a Setup, sc: &'a Scenario) -> Flight<'a> {
     Flight {
         scenario: sc,
         planner: &s.planner,
         object: &s.object,
-        mesh: None,
+        visual: None,
     }
 }
 
@@ -164,6 +181,10 @@ fn grasp_rule_holds_at_a_planned_grasp_and_slips_when_the_tools_are_off() {
             mass_kg: 0.2,
             ..Default::default()
         },
+        vision: aerograsp::mission::scenario::VisionSpec {
+            mode: "model".into(),
+            ..Default::default()
+        },
         ..Scenario::default()
     };
     let flight = flight(&s, &sc);
@@ -180,6 +201,10 @@ fn grasp_rule_holds_at_a_planned_grasp_and_slips_when_the_tools_are_off() {
         object: aerograsp::mission::scenario::ObjectSpec {
             position: [wo.translation.x, wo.translation.y, wo.translation.z],
             mass_kg: 0.2,
+            ..Default::default()
+        },
+        vision: aerograsp::mission::scenario::VisionSpec {
+            mode: "model".into(),
             ..Default::default()
         },
         ..Scenario::default()
@@ -370,18 +395,21 @@ fn missions_are_deterministic_from_the_seed() {
 
 #[test]
 fn the_rendered_pipeline_vision_flies_the_mission_too() {
-    // Every camera frame rendered and tracked (crop, ICP, EKF) instead of
-    // the calibrated model; the mission must still grasp, and the tracked
-    // estimates must be close to the truth (checked on the log-free path:
-    // the filtered world pose against the true object pose each tick).
+    // Every camera frame rendered and perceived (prior box, cold start,
+    // tracker: no truth in the loop) instead of the calibrated model; the
+    // mission must still grasp, and the filtered estimate must be close to
+    // the truth each tick while grasping, by ADD-S (the clamp seen in depth
+    // alone is nearly symmetric: a pose turned half about it is as good a
+    // fit, and as good a grasp, so the frame origin may be far off).
     let s = clamp_setup();
+    let model: Vec<nalgebra::Point3<f64>> = s.mesh.vertices.iter().step_by(4).copied().collect();
     let mut sc = scenario("clamp_hover.toml");
     sc.vision.mode = "pipeline".into();
     let flight = Flight {
         scenario: &sc,
         planner: &s.planner,
         object: &s.object,
-        mesh: Some((&s.mesh, s.watertight)),
+        visual: Some(visual(&s, &sc)),
     };
     let mut worst: f64 = 0.0;
     let mut n = 0;
@@ -389,7 +417,8 @@ fn the_rendered_pipeline_vision_flies_the_mission_too() {
         .fly(2, |mi, w| {
             if let (Some(e), GlobalState::Grasp) = (mi.estimate(), mi.global) {
                 let t = w.world_from_object();
-                worst = worst.max((e.translation.vector - t.translation.vector).norm());
+                let err = aerograsp::report::add_s(&model, &t, &e).unwrap_or(f64::INFINITY);
+                worst = worst.max(err);
                 n += 1;
             }
         })
@@ -398,7 +427,7 @@ fn the_rendered_pipeline_vision_flies_the_mission_too() {
     assert!(n > 100);
     assert!(
         worst < 0.02,
-        "worst estimate error while grasping {worst} m"
+        "worst estimate ADD-S while grasping {worst} m"
     );
     assert!(
         r.vision_frames[1] > r.vision_frames[0] / 2,
@@ -407,15 +436,21 @@ fn the_rendered_pipeline_vision_flies_the_mission_too() {
     );
     // Without a mesh the pipeline cannot run: a clean error.
     let no_mesh = Flight {
-        mesh: None,
+        visual: None,
         ..flight
     };
     assert!(no_mesh.world(1).is_err());
 }
 
+/// `fly ARGS`, with the calibrated vision model unless ARGS name one (the
+/// CLI tests of reports, logs and bad inputs; the pipeline is flown by the
+/// main job's test).
 fn fly_cli(args: &[&str]) -> std::process::Output {
     let mut v = vec!["fly"];
     v.extend_from_slice(args);
+    if !args.contains(&"--vision") {
+        v.extend_from_slice(&["--vision", "model"]);
+    }
     aerograsp(&v)
 }
 
@@ -775,10 +810,13 @@ fn faulted_campaign(seeds: std::ops::Range<u64>) -> [usize; 5] {
 
 #[test]
 fn faulted_missions_may_fail_but_never_break_an_invariant() {
-    let c = faulted_campaign(0..10);
+    // 20 runs: under these faults about 15 % grasp (the closure waits for
+    // jaws that land, and the camera keeps losing the object), so 10 runs
+    // could all fail by chance (0.85^10 = 20 %; 0.85^20 = 4 %).
+    let c = faulted_campaign(0..20);
     // The faults must bite: not every run succeeds; and they must not
     // make the mission useless: some still grasp.
-    assert!(c[0] > 0 && c[0] < 10, "{c:?}");
+    assert!(c[0] > 0 && c[0] < 20, "{c:?}");
 }
 
 /// The figure of BENCHMARKS.md: `cargo test --release -- --ignored
@@ -797,4 +835,35 @@ fn faulted_missions_1000() {
         c[4],
         t0.elapsed().as_secs_f64()
     );
+}
+
+/// The README's main job, as a new user runs it: `fly --scenario
+/// clamp_moving.toml` with the defaults flies the pipeline vision (every
+/// frame rendered and perceived; the track starts from a cold start in the
+/// prior's box) and grasps without a slip.
+#[test]
+fn the_readme_main_job_flies_the_pipeline_and_grasps_without_a_slip() {
+    let db = tempfile::tempdir().unwrap();
+    let o = aerograsp(&[
+        "fly",
+        "--scenario",
+        &scen_path("clamp_moving.toml"),
+        "--db-dir",
+        db.path().to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["vision_mode"], "pipeline");
+    assert_eq!(j["seed_box"], "prior");
+    assert_eq!(
+        j["first_run"]["outcome"], "success",
+        "{}",
+        j["first_run"]["reason"]
+    );
+    assert_eq!(j["slips"], 0, "{}", j["first_run"]["transitions"]);
+    assert_eq!(j["safety_events"], 0);
+    assert!(j["cold_starts"]["count"].as_u64().unwrap() >= 1);
+    let f = &j["first_run"]["vision_frames"];
+    assert!(f[1].as_u64().unwrap() > f[0].as_u64().unwrap() / 2, "{f}");
 }

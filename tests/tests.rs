@@ -16,6 +16,7 @@ mod layering;
 mod mesh;
 mod mission;
 mod perception;
+mod pipeline;
 mod planner;
 mod quality;
 mod recording;

@@ -170,8 +170,13 @@ pub struct UavSpec {
     pub max_speed: f64,
     /// Position controller acceleration limit (m/s^2).
     pub max_accel: f64,
-    /// Standard deviation of the autopilot's position estimate (m).
+    /// Standard deviation of the autopilot's position estimate (m), white
+    /// per control tick.
     pub pose_sigma_m: f64,
+    /// Drift of the autopilot's position estimate: a random walk per axis
+    /// (m per square-root second). The camera's pose comes from this
+    /// estimate, never from the truth.
+    pub pose_drift_m_per_sqrt_s: f64,
     /// Where the object sits in the body frame when the UAV observes it
     /// from the initial waypoint (m).
     #[serde(deserialize_with = "three")]
@@ -228,9 +233,11 @@ pub struct CameraSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VisionSpec {
-    /// "model": the calibrated error model below (fast; Monte Carlo);
-    /// "pipeline": render every frame and track it with
-    /// `perception::tracker` (crop, ICP, EKF), as pose-replay does.
+    /// "pipeline" (the default): render every frame and perceive it with
+    /// `perception::pipeline` (detector or prior box, cold start, tracker)
+    /// from the images and the autopilot's estimate alone, as pose-replay
+    /// does on a bag; "model": the calibrated error model below (fast;
+    /// Monte Carlo).
     pub mode: String,
     /// Position noise per axis at 0 m (m).
     pub position_sigma_m: f64,
@@ -242,6 +249,17 @@ pub struct VisionSpec {
     pub drop_rate: f64,
     /// Share of frames with a wrong estimate (5 cm / 20 deg off).
     pub outlier_rate: f64,
+    /// "pipeline": the detector (ONNX, relative to the scenario file) whose
+    /// best box of `class` seeds a cold start. Without one the box is the
+    /// prior region's (`prior_radius_m` about `object.position`, projected
+    /// through the estimated camera pose).
+    pub detector: Option<String>,
+    /// "pipeline": the detector's class that is the object (default: the
+    /// class named like the mesh).
+    pub class: Option<String>,
+    /// "pipeline" without a detector: how far from `object.position` the
+    /// object may be (m), besides its own radius.
+    pub prior_radius_m: f64,
 }
 
 /// Mission limits and the grasp-switching policy.
@@ -298,6 +316,7 @@ impl Default for UavSpec {
             max_speed: 1.0,
             max_accel: 2.0,
             pose_sigma_m: 0.0,
+            pose_drift_m_per_sqrt_s: 0.0,
             observe_offset: [0.8, 0.0, -0.6],
         }
     }
@@ -339,12 +358,15 @@ impl Default for CameraSpec {
 impl Default for VisionSpec {
     fn default() -> Self {
         VisionSpec {
-            mode: "model".into(),
+            mode: "pipeline".into(),
             position_sigma_m: 0.0015,
             position_sigma_per_m: 0.0015,
             rotation_sigma_deg: 0.5,
             drop_rate: 0.05,
             outlier_rate: 0.01,
+            detector: None,
+            class: None,
+            prior_radius_m: 0.3,
         }
     }
 }
@@ -428,7 +450,7 @@ impl Scenario {
             }
         }
         let f = &self.faults;
-        let ranged: [(&str, f64, f64, f64); 32] = [
+        let ranged: [(&str, f64, f64, f64); 34] = [
             ("faults.frozen_frame_rate", f.frozen_frame_rate, 0.0, 1.0),
             ("faults.camera_blackout_s", f.camera_blackout_s, 0.0, 3600.0),
             (
@@ -482,6 +504,18 @@ impl Scenario {
             ("uav.oscillation_hz", self.uav.oscillation_hz, 0.0, 20.0),
             ("uav.gust_accel", self.uav.gust_accel, 0.0, 20.0),
             ("uav.pose_sigma_m", self.uav.pose_sigma_m, 0.0, 1.0),
+            (
+                "uav.pose_drift_m_per_sqrt_s",
+                self.uav.pose_drift_m_per_sqrt_s,
+                0.0,
+                1.0,
+            ),
+            (
+                "vision.prior_radius_m",
+                self.vision.prior_radius_m,
+                0.01,
+                10.0,
+            ),
             ("arms.grasp_yaw_deg", self.arms.grasp_yaw_deg, -360.0, 360.0),
             ("camera.pitch_deg", self.camera.pitch_deg, -90.0, 90.0),
             (

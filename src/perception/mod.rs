@@ -6,7 +6,9 @@
 //! gates ([`icp`]) and its closest-point grid ([`nn_grid`]), the
 //! constant-velocity pose filter on SE(3) ([`ekf`]), the per-frame loop
 //! that ties them into one object's track ([`tracker`]; it takes the
-//! detector's box as a hint), the PLY point-cloud file boundary
+//! detector's box as a hint), the chain from frames to measurements with
+//! no truth in it ([`pipeline`]: detector or prior box, cold start,
+//! tracker), the PLY point-cloud file boundary
 //! ([`cloud_io`]) and the ONNX object detectors ([`detector`]: models,
 //! images, labelled datasets, detections over recordings); those two are
 //! the only parts here that touch the file system. Does not own:
@@ -24,5 +26,6 @@ pub mod ekf;
 pub mod icp;
 pub mod model;
 pub mod nn_grid;
+pub mod pipeline;
 pub mod refine;
 pub mod tracker;

@@ -30,6 +30,13 @@
 //!   the four contacts are in force closure, and the grip force the weight
 //!   needs, `m g / gravity_margin`, is within the gripper's force. The object
 //!   then moves with the left tool until the grippers open.
+//! - Vision, `vision.mode = "pipeline"` (the default): every camera frame is
+//!   rendered from the true poses (textured where the mesh has a texture)
+//!   and handed, with the autopilot's *estimated* `world_from_camera`, to a
+//!   `perception::pipeline::Perceiver` (detector or prior box, cold start,
+//!   tracker). That is all the vision side is given: it never sees a true
+//!   pose, and what it reports (the tracker's own measurement and
+//!   covariance, or nothing) is a function of the images and the estimate.
 //! - Vision (the calibrated model): one estimate per camera frame when the
 //!   object's centre projects into the image at a range inside the camera's
 //!   limits; per-axis Gaussian noise of `position_sigma_m + range *
@@ -129,6 +136,10 @@ pub struct SimWorld<'a> {
     gust_sigma: f64,
     gust_tau: f64,
     pose_sigma: f64,
+    drift_sigma: f64,
+    /// The position estimate's drift (a random walk, see `uav_telemetry`).
+    drift: Vector3<f64>,
+    rng_drift: Rng,
     p: Vector3<f64>,
     v: Vector3<f64>,
     yaw: f64,
@@ -168,23 +179,69 @@ pub struct SimWorld<'a> {
     faults: crate::mission::scenario::FaultSpec,
     rng_fault: Rng,
     blackout: (f64, f64),
-    last_observation: Option<Isometry3<f64>>,
+    last_observation: Option<(Isometry3<f64>, Matrix6<f64>)>,
     stalled_until: [Vec<f64>; 2],
     pending: std::collections::VecDeque<(f64, usize, Vec<f64>)>,
 }
 
-/// The rendered vision of `vision.mode = "pipeline"`: every camera frame
-/// is rendered (the sim-record camera: D435 depth noise, shading) from the
-/// true poses and tracked by `perception::tracker` (crop, gated ICP, EKF in
-/// the world frame through the autopilot's pose), as pose-replay does on a
-/// bag. The first frame, and any frame after the track is lost, is seeded
-/// with the true pose perturbed by 3 cm and 10 degrees (what a detector and
-/// the mission's prior give; no detector is trained for the object).
+/// The rendered vision of `vision.mode = "pipeline"`, in two halves that
+/// share nothing but the frame: the camera (`scene`: the sim-record
+/// renderer, D435 depth noise, shading, the mesh's texture) renders from the
+/// true poses; the vision (`perceiver`) is handed the rendered frame and the
+/// autopilot's estimated `world_from_camera`, as pose-replay is handed a
+/// bag. A track starts, and restarts after a loss, by a cold start in the
+/// detector's box (or the prior's, without a detector).
 pub struct Pipeline {
     scene: super::Scene,
-    tracker: crate::perception::tracker::Tracker,
-    /// Milliseconds spent rendering and tracking, per frame.
+    perceiver: crate::perception::pipeline::Perceiver,
+    /// Milliseconds spent rendering and perceiving, per frame.
     pub ms: Vec<(f64, f64)>,
+    /// Cold starts run and their seconds.
+    pub cold_starts: Vec<f64>,
+    /// Frames the detector ran on and found nothing.
+    pub detector_missed: usize,
+    keep_frames: bool,
+    frames: Vec<HandedFrame>,
+}
+
+/// One frame as the vision was handed it (kept for tests, see
+/// [`SimWorld::keep_handed_frames`]).
+#[derive(Debug, Clone)]
+pub struct HandedFrame {
+    /// The rendered frame (its `camera_from_object` is the truth, which the
+    /// vision is not given: only `rgb`, `depth_mm` and `t`).
+    pub frame: super::Frame,
+    /// The estimated `world_from_camera` handed with it.
+    pub world_from_camera: Isometry3<f64>,
+}
+
+/// A detector for the pipeline vision: the model, how to load it, and the
+/// class that is the object. Loaded once per flight's world.
+#[derive(Debug, Clone)]
+pub struct DetectorSpec {
+    /// The ONNX file.
+    pub model: std::path::PathBuf,
+    /// Backend, threads, sidecar.
+    pub options: crate::perception::detector::LoadOptions,
+    /// The object's class id (`None`: the best box of any class).
+    pub class: Option<usize>,
+}
+
+/// What the pipeline vision renders and how it starts a track.
+#[derive(Clone, Copy)]
+pub struct Visual<'a> {
+    /// The object mesh (metres).
+    pub mesh: &'a crate::mesh::Mesh,
+    /// The mesh is closed and oriented (back faces skipped).
+    pub closed: bool,
+    /// Its texture, if it has one.
+    pub appearance: Option<&'a std::sync::Arc<crate::mesh::appearance::Appearance>>,
+    /// The detector whose box seeds a cold start; `None`: the prior's box.
+    pub detector: Option<&'a DetectorSpec>,
+    /// The prior region's radius beyond the object's own (m).
+    pub prior_radius_m: f64,
+    /// The prior's centre (world): the mission's waypoint target.
+    pub prior: Point3<f64>,
 }
 
 /// The camera mount of a scenario: the default mount pitched down by
@@ -287,6 +344,9 @@ impl<'a> SimWorld<'a> {
             gust_sigma: scenario.uav.gust_accel,
             gust_tau: scenario.uav.gust_tau_s,
             pose_sigma: scenario.uav.pose_sigma_m,
+            drift_sigma: scenario.uav.pose_drift_m_per_sqrt_s,
+            drift: Vector3::zeros(),
+            rng_drift: stream(seed, TELEMETRY_STREAM, 7),
             p: home.coords,
             v: Vector3::zeros(),
             yaw: 0.0,
@@ -404,33 +464,63 @@ impl<'a> SimWorld<'a> {
 
     /// Use the rendered pipeline (see [`Pipeline`]) instead of the
     /// calibrated error model.
-    pub fn use_pipeline(
-        &mut self,
-        mesh: &crate::mesh::Mesh,
-        closed_mesh: bool,
-    ) -> Result<(), crate::perception::tracker::TrackerError> {
+    pub fn use_pipeline(&mut self, v: &Visual<'_>) -> Result<(), FlightError> {
         let mut scene = super::Scene::new(
-            mesh.clone(),
+            v.mesh.clone(),
             super::motion::ObjectTrajectory::Static(Isometry3::identity()),
         );
         scene.body_from_camera = self.body_from_camera;
-        scene.closed_mesh = closed_mesh;
+        scene.closed_mesh = v.closed;
         scene.seed = self.seed;
-        let i = &scene.intrinsics;
-        let cam = crate::perception::cloud::CameraInfo::pinhole(
-            i.width, i.height, i.fx, i.fy, i.cx, i.cy,
-        );
-        let tracker = crate::perception::tracker::Tracker::from_mesh(
-            mesh,
-            cam,
-            crate::perception::tracker::TrackerParams::default(),
-        )?;
+        scene.appearance = v.appearance.cloned();
+        let perceiver = perceiver(v, &self.center_in_object)?;
         self.pipeline = Some(Box::new(Pipeline {
             scene,
-            tracker,
+            perceiver,
             ms: Vec::new(),
+            cold_starts: Vec::new(),
+            detector_missed: 0,
+            keep_frames: false,
+            frames: Vec::new(),
         }));
         Ok(())
+    }
+
+    /// Keep every frame handed to the pipeline vision (for tests: a
+    /// replay of them into a fresh perceiver must give the same outputs).
+    pub fn keep_handed_frames(&mut self) {
+        if let Some(p) = self.pipeline.as_mut() {
+            p.keep_frames = true;
+        }
+    }
+
+    /// The frames handed to the pipeline vision, when kept.
+    pub fn handed_frames(&self) -> &[HandedFrame] {
+        self.pipeline.as_ref().map_or(&[], |p| p.frames.as_slice())
+    }
+
+    /// The pipeline vision's cold starts (seconds each) and the frames its
+    /// detector found nothing on.
+    pub fn pipeline_cold_starts(&self) -> Option<(&[f64], usize)> {
+        self.pipeline
+            .as_ref()
+            .map(|p| (p.cold_starts.as_slice(), p.detector_missed))
+    }
+
+    /// Move the unheld object to `world_from_object` now (tests and drills:
+    /// the vision must only learn of it through the images).
+    pub fn place_object(&mut self, world_from_object: &Isometry3<f64>) {
+        if self.held.is_none() {
+            let (_, _, yaw) = world_from_object.rotation.euler_angles();
+            self.motion = ObjectMotion {
+                start: Point3::from(world_from_object.translation.vector),
+                yaw,
+                velocity: Vector3::zeros(),
+                yaw_rate: 0.0,
+                start_s: 0.0,
+                duration_s: 0.0,
+            };
+        }
     }
 
     /// The rendered pipeline's per-frame (render, track) milliseconds.
@@ -634,6 +724,47 @@ impl<'a> SimWorld<'a> {
     }
 }
 
+/// The vision side of the pipeline for `v`: a tracker of the mesh seen by
+/// the simulated D435, seeded by the detector or, without one, by the
+/// prior region (`v.prior_radius_m` plus the object's own radius about
+/// `center_in_object`). What [`SimWorld::use_pipeline`] hands the frames
+/// to; a fresh one fed the same frames gives the same outputs.
+pub fn perceiver(
+    v: &Visual<'_>,
+    center_in_object: &Point3<f64>,
+) -> Result<crate::perception::pipeline::Perceiver, FlightError> {
+    use crate::perception::pipeline::{Perceiver, Prior, Seeding};
+    let i = Intrinsics::d435();
+    let cam =
+        crate::perception::cloud::CameraInfo::pinhole(i.width, i.height, i.fx, i.fy, i.cx, i.cy);
+    let tracker = crate::perception::tracker::Tracker::from_mesh(
+        v.mesh,
+        cam,
+        crate::perception::tracker::TrackerParams::default(),
+    )?;
+    let seeding = match v.detector {
+        Some(d) => Seeding::Detector {
+            detector: Box::new(crate::perception::detector::OnnxDetector::load(
+                &d.model, &d.options,
+            )?),
+            class: d.class,
+        },
+        None => {
+            let own = v
+                .mesh
+                .vertices
+                .iter()
+                .map(|p| (p - center_in_object).norm())
+                .fold(0.0, f64::max);
+            Seeding::Prior(Prior {
+                world_point: v.prior,
+                radius_m: v.prior_radius_m + own,
+            })
+        }
+    };
+    Ok(Perceiver::new(tracker, seeding))
+}
+
 impl UavBackend for SimWorld<'_> {
     fn command_uav(&mut self, cmd: UavCommand) {
         if matches!(cmd, UavCommand::Hold | UavCommand::Idle)
@@ -653,6 +784,7 @@ impl UavBackend for SimWorld<'_> {
         let dv = rz * (b.translation.vector - a.translation.vector) / (2.0 * h);
         let dw = rz * ((b.rotation * a.rotation.inverse()).scaled_axis() / (2.0 * h));
         let mut est = w;
+        est.translation.vector += self.drift;
         if self.pose_sigma > 0.0 {
             // Deterministic per tick: one noise stream per control tick.
             let mut r = stream(self.seed ^ TELEMETRY_STREAM, self.tick, 1);
@@ -725,7 +857,8 @@ impl VisionSource for SimWorld<'_> {
         self.frame_index += 1;
         let t = self.t;
         let world_from_camera = self.world_from_body() * self.body_from_camera;
-        let camera_from_object = world_from_camera.inverse() * self.world_from_object();
+        let world_from_object = self.world_from_object();
+        let camera_from_object = world_from_camera.inverse() * world_from_object;
         let c = camera_from_object * self.center_in_object;
         let range = c.coords.norm();
         let s = &self.vision;
@@ -736,42 +869,16 @@ impl VisionSource for SimWorld<'_> {
             cov[(k, k)] = sp.max(1e-4).powi(2);
             cov[(3 + k, 3 + k)] = sr * sr;
         }
-        let world_from_object = self.world_from_object();
-        if let Some(p) = self.pipeline.as_mut() {
-            let t0 = std::time::Instant::now();
-            let f = p
-                .scene
-                .frame_at(&world_from_camera, &world_from_object, t, self.frame_index);
-            let t1 = std::time::Instant::now();
-            if p.tracker.needs_init() {
-                let (dp, dr) = displacement(&mut self.rng_vision, 0.03, 10f64.to_radians(), true);
-                p.tracker.init(displaced(&camera_from_object, &dp, &dr));
-            }
-            let frame = f.rgbd(Some(world_from_camera));
-            let out = p.tracker.step(&frame, None).ok();
-            p.ms.push((
-                (t1 - t0).as_secs_f64() * 1e3,
-                t1.elapsed().as_secs_f64() * 1e3,
-            ));
-            use crate::perception::tracker::Measurement;
-            let est = out.and_then(|o| match o.measurement {
-                Measurement::Used { .. } | Measurement::RefinedFromSeed { .. } => o.estimate,
-                _ => None,
-            });
-            let seen = visible_center(&self.intrinsics, &c, range, self.min_range, self.max_range);
-            return Some(Observation {
-                t,
-                camera_from_object: if seen { est } else { None },
-                covariance: cov,
-            });
-        }
-        // Faults: a blackout sends nothing, a frozen frame the last estimate.
-        if self.faults.camera_blackout_s > 0.0 && (self.blackout.0..self.blackout.1).contains(&t) {
-            return Some(Observation {
+        let none = |covariance| {
+            Some(Observation {
                 t,
                 camera_from_object: None,
-                covariance: cov,
-            });
+                covariance,
+            })
+        };
+        // Faults: a blackout sends nothing, a frozen frame the last estimate.
+        if self.faults.camera_blackout_s > 0.0 && (self.blackout.0..self.blackout.1).contains(&t) {
+            return none(cov);
         }
         if self.faults.frozen_frame_rate > 0.0
             && self.rng_fault.uniform() < self.faults.frozen_frame_rate
@@ -779,9 +886,47 @@ impl VisionSource for SimWorld<'_> {
         {
             return Some(Observation {
                 t,
-                camera_from_object: self.last_observation,
-                covariance: cov,
+                camera_from_object: self.last_observation.map(|o| o.0),
+                covariance: self.last_observation.map_or(cov, |o| o.1),
             });
+        }
+        if self.pipeline.is_some() {
+            // The camera's pose as the vision knows it: the autopilot's
+            // estimate, never the truth.
+            let estimated = self.uav_telemetry().world_from_body * self.body_from_camera;
+            let p = self.pipeline.as_mut()?;
+            let t0 = std::time::Instant::now();
+            // The camera renders from the truth ...
+            let f = p
+                .scene
+                .frame_at(&world_from_camera, &world_from_object, t, self.frame_index);
+            let t1 = std::time::Instant::now();
+            // ... and the vision sees only the frame and the estimate.
+            let percept = p.perceiver.step(&f.rgbd(Some(estimated))).ok();
+            p.ms.push((
+                (t1 - t0).as_secs_f64() * 1e3,
+                t1.elapsed().as_secs_f64() * 1e3,
+            ));
+            if let Some(cs) = percept.as_ref().and_then(|q| q.output.cold_start) {
+                p.cold_starts.push(cs.1);
+            }
+            p.detector_missed += usize::from(percept.as_ref().is_some_and(|q| q.detector_missed));
+            if p.keep_frames {
+                p.frames.push(HandedFrame {
+                    frame: f,
+                    world_from_camera: estimated,
+                });
+            }
+            let measured = percept.and_then(|q| q.output.measured);
+            self.last_observation = measured.or(self.last_observation);
+            return match measured {
+                Some((pose, covariance)) => Some(Observation {
+                    t,
+                    camera_from_object: Some(pose),
+                    covariance,
+                }),
+                None => none(cov),
+            };
         }
         let r = &mut self.rng_vision;
         let visible = visible_center(&self.intrinsics, &c, range, self.min_range, self.max_range);
@@ -792,14 +937,10 @@ impl VisionSource for SimWorld<'_> {
             displacement(r, sp, sr, false)
         };
         if !visible || drop < s.drop_rate {
-            return Some(Observation {
-                t,
-                camera_from_object: None,
-                covariance: cov,
-            });
+            return none(cov);
         }
         let est = displaced(&camera_from_object, &dp, &dr);
-        self.last_observation = Some(est);
+        self.last_observation = Some((est, cov));
         Some(Observation {
             t,
             camera_from_object: Some(est),
@@ -818,6 +959,11 @@ impl Clock for SimWorld<'_> {
     }
 
     fn advance(&mut self, dt: f64) {
+        if self.drift_sigma > 0.0 {
+            let r = &mut self.rng_drift;
+            let n = Vector3::new(r.normal(), r.normal(), r.normal());
+            self.drift += n * (self.drift_sigma * dt.sqrt());
+        }
         self.step_uav(dt);
         self.step_arms(dt);
         self.t += dt;
@@ -834,6 +980,9 @@ pub enum FlightError {
     /// The tracker's model cloud.
     #[error(transparent)]
     Tracker(#[from] crate::perception::tracker::TrackerError),
+    /// The pipeline's detector could not be loaded.
+    #[error(transparent)]
+    Detector(#[from] crate::perception::detector::DetectorError),
 }
 
 /// What a simulated flight needs besides the seed.
@@ -845,9 +994,9 @@ pub struct Flight<'a> {
     pub planner: &'a crate::planner::Planner,
     /// The object (shape, candidates, contact model).
     pub object: &'a crate::planner::ObjectModel,
-    /// The mesh and whether it is closed, for `vision.mode = "pipeline"`
-    /// (rendered frames); unused by the calibrated model.
-    pub mesh: Option<(&'a crate::mesh::Mesh, bool)>,
+    /// What `vision.mode = "pipeline"` renders and how it seeds a track;
+    /// unused by the calibrated model.
+    pub visual: Option<Visual<'a>>,
 }
 
 impl<'a> Flight<'a> {
@@ -865,10 +1014,10 @@ impl<'a> Flight<'a> {
             Point3::from(self.object.contact_model.center),
         );
         if self.scenario.vision.mode == "pipeline" {
-            let Some((mesh, closed)) = self.mesh else {
+            let Some(v) = self.visual else {
                 return Err(FlightError::NoMesh);
             };
-            w.use_pipeline(mesh, closed)?;
+            w.use_pipeline(&v)?;
         }
         Ok(w)
     }

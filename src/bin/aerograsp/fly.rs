@@ -44,9 +44,10 @@ pub struct Args {
     /// Folder of cached contact databases.
     #[arg(long, default_value = "grasp-db")]
     db_dir: PathBuf,
-    /// Vision of the simulated camera: "model" (the calibrated error
-    /// model, default) or "pipeline" (render and track every frame);
-    /// overrides the scenario's vision.mode.
+    /// Vision of the simulated camera: "pipeline" (render every frame and
+    /// perceive it: detector or prior box, cold start, tracker; no truth in
+    /// the loop; the default) or "model" (the calibrated error model, fast,
+    /// for Monte Carlo); overrides the scenario's vision.mode.
     #[arg(long)]
     vision: Option<String>,
     /// Emergency stop at this sim time (s): a drill of the E-stop from
@@ -89,6 +90,8 @@ fn run_json(seed: u64, r: &MissionReport) -> Value {
         "switches": r.switches,
         "plans": r.plans,
         "grasp_attempts": r.grasp_attempts,
+        "closures_aborted": r.closures_aborted,
+        "slips": r.slips,
         "refused_commands": r.refused_commands,
         "safety_events": r.safety,
         "transitions": r.transitions,
@@ -261,11 +264,47 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             planner.gripper.mu
         );
     }
+    // The pipeline vision: the mesh's texture, and the detector if the
+    // scenario names one (tract unless ONNX Runtime is at hand).
+    let appearance = if scenario.vision.mode == "pipeline" {
+        let (m, _, look) = aerograsp::mesh::appearance::load_with_appearance(&mesh_path, units)?;
+        look.filter(|_| m.faces.len() == mesh.faces.len())
+            .map(std::sync::Arc::new)
+    } else {
+        None
+    };
+    let detector = match (&scenario.vision.detector, scenario.vision.mode.as_str()) {
+        (Some(d), "pipeline") => {
+            let model = resolve(base, d);
+            let options = aerograsp::perception::detector::LoadOptions {
+                backend: crate::detect::auto_backend(None),
+                ..Default::default()
+            };
+            let det = aerograsp::perception::detector::OnnxDetector::load(&model, &options)?;
+            let class = match scenario.vision.class.as_deref() {
+                Some(c) => crate::pose_replay::class_index(&det, Some(c))?,
+                None => Some(crate::pose_replay::class_of_mesh(&det, &mesh_path)?),
+            };
+            Some(aerograsp::sim::world::DetectorSpec {
+                model,
+                options,
+                class,
+            })
+        }
+        _ => None,
+    };
     let flight = Flight {
         scenario: &scenario,
         planner: &planner,
         object: &object,
-        mesh: Some((&mesh, watertight)),
+        visual: Some(aerograsp::sim::world::Visual {
+            mesh: &mesh,
+            closed: watertight,
+            appearance: appearance.as_ref(),
+            detector: detector.as_ref(),
+            prior_radius_m: scenario.vision.prior_radius_m,
+            prior: nalgebra::Point3::from(scenario.object.position),
+        }),
     };
     let setup_s = t_start.elapsed().as_secs_f64();
 
@@ -301,6 +340,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
     });
     let pipeline_ms = world.pipeline_times().map(<[(f64, f64)]>::to_vec);
+    let cold_starts = world
+        .pipeline_cold_starts()
+        .map(|(c, missed)| (c.to_vec(), missed));
     pb.inc(1);
     if let Some(e) = log_err {
         return Err(e).context("--log");
@@ -340,6 +382,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let runs_with_switch = all.iter().filter(|(_, r)| !r.switches.is_empty()).count();
     let safety: usize = all.iter().map(|(_, r)| r.safety.len()).sum();
     let refused: usize = all.iter().map(|(_, r)| r.refused_commands).sum();
+    let closures: usize = all.iter().map(|(_, r)| r.grasp_attempts).sum();
+    let slips: usize = all.iter().map(|(_, r)| r.slips).sum();
+    let aborted: usize = all.iter().map(|(_, r)| r.closures_aborted).sum();
     let sim_time: f64 = all.iter().map(|(_, r)| r.sim_time_s).sum();
     let mut outcomes = std::collections::BTreeMap::<String, usize>::new();
     for (_, r) in &all {
@@ -368,6 +413,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         "runs_with_switch": runs_with_switch,
         "safety_events": safety,
         "refused_commands": refused,
+        "closures": closures,
+        "slips": slips,
+        "closures_aborted": aborted,
         "sim_time_s": sim_time,
         "wall_s": wall_s,
         "setup_s": setup_s,
@@ -380,9 +428,19 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             json!({
                 "frames": v.len(),
                 "render": v.iter().map(|x| x.0).sum::<f64>() / n,
-                "track": v.iter().map(|x| x.1).sum::<f64>() / n,
+                "perceive": v.iter().map(|x| x.1).sum::<f64>() / n,
             })
         }),
+        "seed_box": match (&scenario.vision.mode[..], &detector) {
+            ("pipeline", Some(_)) => Some("detector"),
+            ("pipeline", None) => Some("prior"),
+            _ => None,
+        },
+        "cold_starts": cold_starts.as_ref().map(|(c, missed)| json!({
+            "count": c.len(),
+            "ms_mean": c.iter().sum::<f64>() * 1e3 / c.len().max(1) as f64,
+            "frames_detector_missed": missed,
+        })),
         "first_run": run_json(all[0].0, &all[0].1),
         "log": a.log.as_ref().map(|p| p.display().to_string()),
         "log_messages": log_summary.map(|s| s.0),
@@ -405,7 +463,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             }
         }
         outln!(
-            "{runs} run(s): {successes} succeeded ({:.1} %), time to grasp mean {} s, p95 {} s, {switches} grasp switch(es) in {runs_with_switch} run(s), {safety} safety event(s)",
+            "{runs} run(s): {successes} succeeded ({:.1} %), time to grasp mean {} s, p95 {} s, {switches} grasp switch(es) in {runs_with_switch} run(s), {slips} slip(s) in {closures} closure(s) ({aborted} stopped before the jaws met), {safety} safety event(s)",
             100.0 * successes as f64 / runs as f64,
             ttg_mean.map_or("-".into(), |v| format!("{v:.2}")),
             ttg_p95.map_or("-".into(), |v| format!("{v:.2}")),

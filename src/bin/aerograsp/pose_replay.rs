@@ -18,7 +18,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use aerograsp::mesh::{self, Units};
-use aerograsp::perception::cloud::{CameraInfo, DepthImage, PixelBox};
+use aerograsp::perception::cloud::{CameraInfo, DepthImage};
 use aerograsp::perception::detector::{Detector, LoadOptions, OnnxDetector};
 use aerograsp::perception::ekf::TrackState;
 use aerograsp::perception::tracker::{
@@ -418,7 +418,7 @@ struct Times {
 /// The detector's class named like the mesh (file stem, or the folder of a
 /// `textured.obj` / `model.obj`), case-insensitive; an error naming the
 /// classes it has when there is none.
-fn class_of_mesh(det: &OnnxDetector, mesh: &std::path::Path) -> anyhow::Result<usize> {
+pub(crate) fn class_of_mesh(det: &OnnxDetector, mesh: &std::path::Path) -> anyhow::Result<usize> {
     let name = aerograsp::mesh::object_name(mesh);
     let names = det.class_names();
     names
@@ -435,7 +435,10 @@ fn class_of_mesh(det: &OnnxDetector, mesh: &std::path::Path) -> anyhow::Result<u
 }
 
 /// The `--class` of the detector: an index into its class names.
-fn class_index(det: &OnnxDetector, class: Option<&str>) -> anyhow::Result<Option<usize>> {
+pub(crate) fn class_index(
+    det: &OnnxDetector,
+    class: Option<&str>,
+) -> anyhow::Result<Option<usize>> {
     let Some(c) = class else { return Ok(None) };
     let names = det.class_names();
     if let Ok(id) = c.trim().parse::<usize>() {
@@ -696,16 +699,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 },
             )?;
             let (dets, _) = det.detect(&img)?;
-            hint = dets
-                .iter()
-                .filter(|d| class.is_none_or(|c| d.class_id == c))
-                .max_by(|x, y| x.score.total_cmp(&y.score))
-                .map(|d| PixelBox {
-                    u_min: d.bbox[0] as f64,
-                    v_min: d.bbox[1] as f64,
-                    u_max: d.bbox[2] as f64,
-                    v_max: d.bbox[3] as f64,
-                });
+            hint = aerograsp::perception::pipeline::best_box(&dets, class);
             times.detect += t1.elapsed().as_secs_f64();
             det_missed += usize::from(hint.is_none());
         }
