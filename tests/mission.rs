@@ -352,11 +352,14 @@ fn a_turning_object_forces_a_grasp_switch_and_the_mission_still_succeeds() {
     let fly = |sc: &Scenario| flight(&s, sc).fly(2, |_, _| {}).unwrap();
     let r = fly(&turning);
     assert_eq!(r.outcome, Outcome::Success, "{:?}", r.reason);
+    // The turn (30 deg over 1.5 s) makes the grasp infeasible: a switch
+    // within 5 s of its start (after 8 failed re-checks in a row; with the
+    // error model calibrated on the pipeline, 4.6 s on this seed).
     let t0 = turning.object.motion_start_s;
     let during: Vec<_> = r
         .switches
         .iter()
-        .filter(|sw| sw.t >= t0 && sw.t <= t0 + 3.0)
+        .filter(|sw| sw.t >= t0 && sw.t <= t0 + 5.0)
         .collect();
     assert!(
         !during.is_empty(),
@@ -367,7 +370,7 @@ fn a_turning_object_forces_a_grasp_switch_and_the_mission_still_succeeds() {
     let q = fly(&still);
     assert_eq!(q.outcome, Outcome::Success);
     assert!(
-        !q.switches.iter().any(|sw| sw.t >= t0 && sw.t <= t0 + 3.0),
+        !q.switches.iter().any(|sw| sw.t >= t0 && sw.t <= t0 + 5.0),
         "{:?}",
         q.switches
     );

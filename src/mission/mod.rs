@@ -342,6 +342,8 @@ pub struct Mission<'a> {
     /// Camera frames, estimates in them, estimates rejected by the gate.
     vision_counts: [usize; 3],
     world_from_object: Option<Isometry3<f64>>,
+    /// Where the object was last seen (world), while Found.
+    last_seen: Option<Point3<f64>>,
     object_velocity: Vector3<f64>,
     body_from_object: Option<Isometry3<f64>>,
     body_from_object_next: Option<Isometry3<f64>>,
@@ -456,6 +458,7 @@ impl<'a> Mission<'a> {
             accepted: 0,
             vision_counts: [0; 3],
             world_from_object: None,
+            last_seen: None,
             object_velocity: Vector3::zeros(),
             body_from_object: None,
             body_from_object_next: None,
@@ -699,6 +702,9 @@ impl<'a> Mission<'a> {
         if self.vision == VisionState::Found {
             let w = self.ekf.pose().ok();
             self.world_from_object = w;
+            if let Some(w) = w {
+                self.last_seen = Some(Point3::from(w.translation.vector));
+            }
             self.object_velocity = self.ekf.velocities().0;
             if let Some(w) = w {
                 let body = tel.world_from_body;
@@ -930,15 +936,47 @@ impl<'a> Mission<'a> {
                         "lost",
                     );
                     self.in_place_since = None;
+                    // Back off to where the camera saw the whole object:
+                    // the observing pose about where it was last seen (from
+                    // near by, the camera may see none of it, or only a
+                    // part that no cold start can place).
+                    if let Some(w) = self.last_seen {
+                        let rz = UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw);
+                        self.waypoint = w - rz * self.p.observe_offset;
+                        set_state(
+                            &mut self.log,
+                            t,
+                            Machine::Uav,
+                            &mut self.uav,
+                            UavState::Waypoint,
+                            "lost: back to the observing pose",
+                        );
+                    }
                     UavCommand::Hold
                 } else if let (Some(w), Some(bo)) = (self.world_from_object, self.body_from_object)
                 {
                     // Until Approach is sent, turn so that the object's
                     // heading in the body frame is the nominal one; then
                     // keep the heading (no yaw with the arms out).
+                    // Of the two headings that put the object's x axis
+                    // along the nominal one (either way: the plan covers
+                    // both sides, and a near-symmetric object's estimate
+                    // may flip between them), the nearer: a flip must not
+                    // turn the UAV, and the object out of view, by 180 deg.
                     if !self.approach_sent {
                         let x = w.rotation * Vector3::x();
-                        self.yaw = x.y.atan2(x.x) - self.p.grasp_yaw;
+                        let want = x.y.atan2(x.x) - self.p.grasp_yaw;
+                        let wrap = |a: f64| {
+                            (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                                - std::f64::consts::PI
+                        };
+                        let d = wrap(want - self.yaw);
+                        let d = if d.abs() > std::f64::consts::FRAC_PI_2 {
+                            wrap(d + std::f64::consts::PI)
+                        } else {
+                            d
+                        };
+                        self.yaw += d;
                     }
                     let rz = UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw);
                     let target = Point3::from(w.translation.vector) - rz * self.p.grasp_position;

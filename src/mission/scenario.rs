@@ -228,8 +228,15 @@ pub struct CameraSpec {
     pub max_range_m: f64,
 }
 
-/// The vision model of the simulated camera (see `sim::world`): the
-/// pose-replay pipeline's errors, as measured on sim-record bags.
+/// The vision of the simulated camera (see `sim::world`). The error
+/// model's defaults are the pipeline's own errors in `fly`, fitted by
+/// `sim::world::VisionErrors::calibration` over `aerograsp fly --scenario
+/// datasets/scenarios/clamp_moving.toml --runs 10 --json`
+/// (`vision_calibration`: 6,429 measurements in 6,595 frames in view;
+/// 0.077 mm + 0.106 mm/m per axis, 0.042 deg, 2.5 % dropped, 3.0 %
+/// outliers, and 13 % half turns of the near-symmetric clamp, which the
+/// model leaves out), rounded up. The renderer's depth noise is the D435
+/// model's; a real camera's errors are larger (BENCHMARKS.md, pose replay).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VisionSpec {
@@ -359,11 +366,12 @@ impl Default for VisionSpec {
     fn default() -> Self {
         VisionSpec {
             mode: "pipeline".into(),
-            position_sigma_m: 0.0015,
-            position_sigma_per_m: 0.0015,
-            rotation_sigma_deg: 0.5,
-            drop_rate: 0.05,
-            outlier_rate: 0.01,
+            // Calibrated on the pipeline (see VisionSpec's doc).
+            position_sigma_m: 0.0001,
+            position_sigma_per_m: 0.0001,
+            rotation_sigma_deg: 0.05,
+            drop_rate: 0.025,
+            outlier_rate: 0.03,
             detector: None,
             class: None,
             prior_radius_m: 0.3,

@@ -215,18 +215,18 @@ impl Perceiver {
                 b.map(|b| (b, BoxSource::Detector))
             }
             Seeding::Prior(prior) => {
-                let region = match self.last_seen {
-                    Some((p, t)) => Prior {
-                        world_point: p,
-                        radius_m: (self.radius + LOST_SPEED * (frame.t - t).max(0.0))
-                            .min(prior.radius_m),
-                    },
-                    None => *prior,
-                };
-                frame
-                    .world_from_camera
-                    .and_then(|wc| prior_box(&region, &wc, &cam))
-                    .map(|b| (b, BoxSource::Prior))
+                let last = self.last_seen.map(|(p, t)| Prior {
+                    world_point: p,
+                    radius_m: (self.radius + LOST_SPEED * (frame.t - t).max(0.0))
+                        .min(prior.radius_m),
+                });
+                // Where it was last tracked, else (never tracked, or that
+                // region out of view) the prior region.
+                frame.world_from_camera.and_then(|wc| {
+                    last.and_then(|l| prior_box(&l, &wc, &cam))
+                        .or_else(|| prior_box(prior, &wc, &cam))
+                        .map(|b| (b, BoxSource::Prior))
+                })
             }
         };
         Ok((hint, missed, secs))

@@ -9,7 +9,7 @@ use aerograsp::mesh::Units;
 use aerograsp::mission::{MissionReport, Outcome as MissionOutcome, Scenario};
 use aerograsp::planner::{Gripper, Planner, PlannerOptions};
 use aerograsp::sim::flight_log::FlightLog;
-use aerograsp::sim::world::Flight;
+use aerograsp::sim::world::{Flight, VisionErrors};
 use anyhow::{bail, Context};
 use rayon::prelude::*;
 use serde_json::{json, Value};
@@ -343,6 +343,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let cold_starts = world
         .pipeline_cold_starts()
         .map(|(c, missed)| (c.to_vec(), missed));
+    let mut scores = world.vision_errors().cloned();
     pb.inc(1);
     if let Some(e) = log_err {
         return Err(e).context("--log");
@@ -358,14 +359,20 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
         None => None,
     };
-    let rest: Vec<(u64, MissionReport)> = (a.seed + 1..a.seed + a.runs)
+    let rest: Vec<(u64, MissionReport, Option<VisionErrors>)> = (a.seed + 1..a.seed + a.runs)
         .into_par_iter()
         .map(|s| {
-            let r = flight.fly(s, |_, _| {});
+            let r = flight.fly_scored(s, |_, _| {});
             pb.inc(1);
-            r.map(|r| (s, r))
+            r.map(|(r, e)| (s, r, e))
         })
         .collect::<Result<_, _>>()?;
+    for (_, _, e) in &rest {
+        if let (Some(all), Some(e)) = (scores.as_mut(), e) {
+            all.merge(e);
+        }
+    }
+    let rest: Vec<(u64, MissionReport)> = rest.into_iter().map(|(s, r, _)| (s, r)).collect();
     pb.finish_and_clear();
     let wall_s = t_runs.elapsed().as_secs_f64();
     let mut all = vec![(a.seed, first)];
@@ -436,6 +443,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             ("pipeline", None) => Some("prior"),
             _ => None,
         },
+        "vision_calibration": scores.as_ref().map(VisionErrors::calibration),
         "cold_starts": cold_starts.as_ref().map(|(c, missed)| json!({
             "count": c.len(),
             "ms_mean": c.iter().sum::<f64>() * 1e3 / c.len().max(1) as f64,
