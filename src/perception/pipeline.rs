@@ -182,6 +182,13 @@ impl Perceiver {
         &self.tracker
     }
 
+    /// Whether the next frame's colour image is read: only by the detector,
+    /// which runs only while the track needs a seed (the tracker reads
+    /// depth alone). A camera that can skip colour may then skip it.
+    pub fn wants_colour(&self) -> bool {
+        matches!(self.seeding, Seeding::Detector { .. }) && self.tracker.needs_init()
+    }
+
     /// The box a cold start searches this frame, if any: the detector's
     /// best box, or the prior region (about where the object was last
     /// tracked, once it was, grown by [`LOST_SPEED`] since). A cold start

@@ -121,7 +121,7 @@ impl Frame {
         crate::perception::tracker::RgbdFrame {
             t: self.t,
             depth: crate::perception::cloud::DepthImage::Millimetres(&self.depth_mm),
-            rgb: Some(&self.rgb),
+            rgb: (!self.rgb.is_empty()).then_some(self.rgb.as_slice()),
             world_from_camera,
         }
     }
@@ -178,6 +178,20 @@ impl Scene {
         t: f64,
         index: u64,
     ) -> Frame {
+        self.frame_with(world_from_camera, world_from_object, t, index, true)
+    }
+
+    /// [`Scene::frame_at`] with the colour image only when `colour`
+    /// (else `rgb` is empty): for a consumer that reads depth alone on
+    /// this frame. The depth image is the same either way.
+    pub fn frame_with(
+        &self,
+        world_from_camera: &Isometry3<f64>,
+        world_from_object: &Isometry3<f64>,
+        t: f64,
+        index: u64,
+        colour: bool,
+    ) -> Frame {
         let world_from_camera = *world_from_camera;
         let camera_from_object = world_from_camera.inverse() * world_from_object;
         let vertices = render::vertices_in_camera(&self.mesh, &camera_from_object);
@@ -197,20 +211,24 @@ impl Scene {
             self.seed,
             index,
         );
-        let rgb = sensor::color_image(
-            &r,
-            &normals,
-            &self.intrinsics,
-            &world_from_camera.rotation,
-            &self.shading,
-            self.appearance.as_deref().map(|a| sensor::Surface {
-                appearance: a,
-                vertices_in_camera: &vertices,
-                faces: &self.mesh.faces,
-            }),
-            self.seed,
-            index,
-        );
+        let rgb = if !colour {
+            Vec::new()
+        } else {
+            sensor::color_image(
+                &r,
+                &normals,
+                &self.intrinsics,
+                &world_from_camera.rotation,
+                &self.shading,
+                self.appearance.as_deref().map(|a| sensor::Surface {
+                    appearance: a,
+                    vertices_in_camera: &vertices,
+                    faces: &self.mesh.faces,
+                }),
+                self.seed,
+                index,
+            )
+        };
         Frame {
             t,
             camera_from_object,

@@ -1030,9 +1030,15 @@ impl VisionSource for SimWorld<'_> {
             let p = self.pipeline.as_mut()?;
             let t0 = std::time::Instant::now();
             // The camera renders from the truth ...
-            let f = p
-                .scene
-                .frame_at(&world_from_camera, &world_from_object, t, self.frame_index);
+            // (colour only when the vision reads it: the detector's).
+            let colour = p.perceiver.wants_colour() || p.keep_frames;
+            let f = p.scene.frame_with(
+                &world_from_camera,
+                &world_from_object,
+                t,
+                self.frame_index,
+                colour,
+            );
             let t1 = std::time::Instant::now();
             // ... and the vision sees only the frame and the estimate.
             let percept = p.perceiver.step(&f.rgbd(Some(estimated))).ok();
