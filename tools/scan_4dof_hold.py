@@ -31,10 +31,12 @@ def main():
                     [binary, "rank", "--mesh", mesh, "--object-pose",
                      f"{x},0,{z},0,0,{qz},{qw}", "--arms", "4dof", "--json"],
                     capture_output=True, text=True, check=False)
-                if out.returncode != 0:
+                # Exit 1 (no feasible pair) still prints the JSON report.
+                try:
+                    c = json.loads(out.stdout)["counts"]
+                except (json.JSONDecodeError, KeyError):
                     print(f"{x} {z} {yaw}: {out.stderr.strip()}", file=sys.stderr)
                     continue
-                c = json.loads(out.stdout)["counts"]
                 rows.append((c["force_closure_pairs"], c["feasible_left"],
                              c["feasible_right"], x, z, yaw, c["rejected"]))
     rows.sort(key=lambda r: r[:3], reverse=True)
