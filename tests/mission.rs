@@ -870,3 +870,71 @@ fn the_readme_main_job_flies_the_pipeline_and_grasps_without_a_slip() {
     let f = &j["first_run"]["vision_frames"];
     assert!(f[1].as_u64().unwrap() > f[0].as_u64().unwrap() / 2, "{f}");
 }
+
+/// Closest distance between segments `p0 p1` and `q0 q1`, by dense
+/// sampling of one and the closed-form point-segment distance to the
+/// other (independent of the library's segment-segment routine).
+fn segment_distance(
+    p0: &nalgebra::Point3<f64>,
+    p1: &nalgebra::Point3<f64>,
+    q0: &nalgebra::Point3<f64>,
+    q1: &nalgebra::Point3<f64>,
+) -> f64 {
+    let d = q1 - q0;
+    let l2 = d.norm_squared().max(1e-18);
+    (0..=200)
+        .map(|k| {
+            let x = p0 + (p1 - p0) * (k as f64 / 200.0);
+            let s = ((x - q0).dot(&d) / l2).clamp(0.0, 1.0);
+            (x - (q0 + d * s)).norm()
+        })
+        .fold(f64::MAX, f64::min)
+}
+
+#[test]
+fn the_arms_links_collide_check_agrees_with_a_hand_distance() {
+    // Random joint pairs (seeded): where the two arms' link polylines (link
+    // origins, the palm's segment left out) come closer than 30 mm (the
+    // capsules are 2 x 20 mm thick), the planner's check must say they
+    // touch; at home, 100 mm or more apart, that they do not.
+    use aerograsp::rng::{stream, SplitMix64};
+    let (_, _, planner, _) = crate::util::clamp_6dof();
+    let p = &planner.platform;
+    let home = [p.arms[0].q_home.clone(), p.arms[1].q_home.clone()];
+    let gap = |q: [&[f64]; 2]| {
+        let a = link_points(p, 0, q[0]);
+        let b = link_points(p, 1, q[1]);
+        let (a, b) = (&a[..a.len() - 1], &b[..b.len() - 1]);
+        let mut g = f64::MAX;
+        for x in a.windows(2) {
+            for y in b.windows(2) {
+                g = g.min(segment_distance(&x[0], &x[1], &y[0], &y[1]));
+            }
+        }
+        g
+    };
+    assert!(gap([&home[0], &home[1]]) > 0.1);
+    assert!(!planner.links_collide_at([&home[0], &home[1]]));
+    let mut rng: SplitMix64 = stream(5, 11, 0);
+    let mut close = 0;
+    for _ in 0..20_000 {
+        let q: Vec<Vec<f64>> = (0..2)
+            .map(|arm| {
+                p.arms[arm]
+                    .limits(false)
+                    .iter()
+                    .map(|&(lo, hi)| lo + (hi - lo) * rng.uniform())
+                    .collect()
+            })
+            .collect();
+        if gap([&q[0], &q[1]]) < 0.03 {
+            close += 1;
+            assert!(
+                planner.links_collide_at([&q[0], &q[1]]),
+                "links {} m apart, not flagged",
+                gap([&q[0], &q[1]])
+            );
+        }
+    }
+    assert!(close > 10, "only {close} close pairs sampled");
+}

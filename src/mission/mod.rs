@@ -195,7 +195,7 @@ pub struct SwitchEvent {
 pub struct SafetyEvent {
     /// Sim time (s).
     pub t: f64,
-    /// `keep_out`, `joint_limit`, `joint_speed` or `estop`.
+    /// `keep_out`, `arm_collision`, `joint_limit`, `joint_speed` or `estop`.
     pub kind: String,
     /// What exactly.
     pub detail: String,
@@ -1488,14 +1488,31 @@ impl<'a> Mission<'a> {
                 self.planner.platform.violates_keep_out(arm, &self.frames)
             };
             self.planner.platform.arms[arm].fk_into(&next, &mut self.frames);
-            if reach_bad || self.planner.platform.violates_keep_out(arm, &self.frames) {
+            let keep_out = reach_bad || self.planner.platform.violates_keep_out(arm, &self.frames);
+            // The other arm where it is commanded now (arm 0 is checked
+            // against arm 1's last command, arm 1 against arm 0's new one).
+            let other = &self.q_cmd[1 - arm];
+            let pair: [&[f64]; 2] = if arm == 0 {
+                [&next, other]
+            } else {
+                [other, &next]
+            };
+            let touches = !keep_out && self.planner.links_collide_at(pair);
+            if keep_out || touches {
                 if !self.refusing[arm] {
                     self.log.push(Transition {
                         t,
                         machine: Machine::Arm,
                         from: "Active".into(),
                         to: "Active".into(),
-                        cause: format!("arm {arm}: command refused, it enters the keep-out box"),
+                        cause: format!(
+                            "arm {arm}: command refused, {}",
+                            if keep_out {
+                                "it enters the keep-out box"
+                            } else {
+                                "the arms' links would touch"
+                            }
+                        ),
                     });
                 }
                 self.refusing[arm] = true;
@@ -1547,6 +1564,12 @@ impl<'a> Mission<'a> {
     }
 }
 
+/// Whether the two arms' links at the measured joints touch
+/// (`Planner::links_collide_at`).
+fn platform_planner_collide(m: &Mission<'_>, q: [&[f64]; 2]) -> bool {
+    m.planner.links_collide_at(q)
+}
+
 /// Checks the safety invariants at every control tick from what the
 /// backend measures, independently of the mission's own bookkeeping: joints
 /// within limits, joint speed within the limit, no link in the keep-out box,
@@ -1596,6 +1619,13 @@ impl SafetyMonitor {
                     t,
                     kind: "keep_out".into(),
                     detail: format!("arm {arm} enters the keep-out box"),
+                });
+            }
+            if arm == 1 && platform_planner_collide(m, [&now[0], &now[1]]) {
+                self.events.push(SafetyEvent {
+                    t,
+                    kind: "arm_collision".into(),
+                    detail: "the arms' links touch each other".into(),
                 });
             }
             if let Some(te) = m.estop_time() {

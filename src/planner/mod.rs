@@ -699,6 +699,35 @@ impl Planner {
         })
     }
 
+    /// Whether the two arms' links at joints `q` touch each other: their
+    /// link capsules (the planner's link radius, from the base to the back
+    /// of the palm) intersect, with no margin. The grippers are left out:
+    /// two grippers on one object come close by design, and their shape
+    /// depends on how far they are open. What the mission checks on every
+    /// servo command and its safety monitor on every tick.
+    pub fn links_collide_at(&self, q: [&[f64]; 2]) -> bool {
+        let mut frames = Frames::default();
+        let caps: Vec<Vec<Capsule>> = (0..2)
+            .map(|arm| {
+                self.platform.arms[arm].fk_into(q[arm], &mut frames);
+                let mut c = segment_capsules(
+                    &self.platform.body_from_base[arm],
+                    &frames,
+                    &self.gripper,
+                    self.gripper.max_opening,
+                    self.options.link_radius,
+                );
+                c.truncate(c.len() - self.gripper.capsules_in_tool(0.0).len());
+                c
+            })
+            .collect();
+        caps[0].iter().any(|x| {
+            caps[1]
+                .iter()
+                .any(|y| collision::intersects_capsule_capsule(x, y, 0.0))
+        })
+    }
+
     /// Whether the two arm grasps collide with each other (grasp or approach).
     pub fn arms_collide(&self, a: &ArmGrasp, b: &ArmGrasp) -> bool {
         let m = self.options.margin;
