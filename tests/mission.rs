@@ -57,6 +57,7 @@ fn visual<'a>(s: &'a Setup, sc: &Scenario) -> aerograsp::sim::world::Visual<'a> 
         detector: None,
         prior_radius_m: sc.vision.prior_radius_m,
         prior: nalgebra::Point3::from(sc.object.position),
+        refine: sc.vision.refine,
     }
 }
 

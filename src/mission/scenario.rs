@@ -231,10 +231,10 @@ pub struct CameraSpec {
 /// The vision of the simulated camera (see `sim::world`). The error
 /// model's defaults are the pipeline's own errors in `fly`, fitted by
 /// `sim::world::VisionErrors::calibration` over `aerograsp fly --scenario
-/// datasets/scenarios/clamp_moving.toml --runs 10 --json`
-/// (`vision_calibration`: 6,429 measurements in 6,595 frames in view;
-/// 0.077 mm + 0.106 mm/m per axis, 0.042 deg, 2.5 % dropped, 3.0 %
-/// outliers, and 13 % half turns of the near-symmetric clamp, which the
+/// datasets/scenarios/clamp_moving.toml --runs 40 --json`
+/// (`vision_calibration`: 32,201 measurements in 33,113 frames in view;
+/// 0.45 mm + 0.11 mm/m per axis, 0.134 deg, 2.8 % dropped, 3.4 %
+/// outliers, and 36 % half turns of the near-symmetric clamp, which the
 /// model leaves out), rounded up. The renderer's depth noise is the D435
 /// model's; a real camera's errors are larger (BENCHMARKS.md, pose replay).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -267,6 +267,14 @@ pub struct VisionSpec {
     /// "pipeline" without a detector: how far from `object.position` the
     /// object may be (m), besides its own radius.
     pub prior_radius_m: f64,
+    /// "pipeline": run the tracker's projective refinement after the ICP
+    /// (pose-replay's default, for range). Off by default here: on
+    /// `fly --runs 10` of clamp_moving it took 6 of the 8 ms a frame was
+    /// perceived in, and without it the measurements were as good to grasp
+    /// by (0.37 mm per axis, 0.2 % outliers, against 0.08 mm + 0.11 mm/m
+    /// and 3 % with it; 10 of 10 grasped either way; 40 runs without it:
+    /// 39 grasped, 3.3x real time per core).
+    pub refine: bool,
 }
 
 /// Mission limits and the grasp-switching policy.
@@ -367,14 +375,15 @@ impl Default for VisionSpec {
         VisionSpec {
             mode: "pipeline".into(),
             // Calibrated on the pipeline (see VisionSpec's doc).
-            position_sigma_m: 0.0001,
-            position_sigma_per_m: 0.0001,
-            rotation_sigma_deg: 0.05,
-            drop_rate: 0.025,
-            outlier_rate: 0.03,
+            position_sigma_m: 0.0005,
+            position_sigma_per_m: 0.0002,
+            rotation_sigma_deg: 0.15,
+            drop_rate: 0.03,
+            outlier_rate: 0.035,
             detector: None,
             class: None,
             prior_radius_m: 0.3,
+            refine: false,
         }
     }
 }

@@ -369,6 +369,8 @@ pub struct Visual<'a> {
     pub prior_radius_m: f64,
     /// The prior's centre (world): the mission's waypoint target.
     pub prior: Point3<f64>,
+    /// Run the tracker's projective refinement (`vision.refine`).
+    pub refine: bool,
 }
 
 /// The camera mount of a scenario: the default mount pitched down by
@@ -870,11 +872,11 @@ pub fn perceiver(
     let i = Intrinsics::d435();
     let cam =
         crate::perception::cloud::CameraInfo::pinhole(i.width, i.height, i.fx, i.fy, i.cx, i.cy);
-    let tracker = crate::perception::tracker::Tracker::from_mesh(
-        v.mesh,
-        cam,
-        crate::perception::tracker::TrackerParams::default(),
-    )?;
+    let mut tp = crate::perception::tracker::TrackerParams::default();
+    if !v.refine {
+        tp.refine = None;
+    }
+    let tracker = crate::perception::tracker::Tracker::from_mesh(v.mesh, cam, tp)?;
     let seeding = match v.detector {
         Some(d) => Seeding::Detector {
             detector: Box::new(crate::perception::detector::OnnxDetector::load(

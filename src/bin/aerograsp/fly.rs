@@ -304,6 +304,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             detector: detector.as_ref(),
             prior_radius_m: scenario.vision.prior_radius_m,
             prior: nalgebra::Point3::from(scenario.object.position),
+            refine: scenario.vision.refine,
         }),
     };
     let setup_s = t_start.elapsed().as_secs_f64();
