@@ -1243,38 +1243,22 @@ impl<'a> Mission<'a> {
 
     /// The four contacts (object frame) of both grippers closing from the
     /// measured joints on the object at the latest estimate, by the
-    /// gripper's rule: each jaw travels half the opening along the tool x
-    /// axis to meet the surface, the width at least the minimum opening,
-    /// the normals within the friction cone. `None` where a jaw would close
-    /// on nothing or outside the cone. The mission's own check, from its
-    /// estimate and encoders, never the truth.
+    /// gripper's jaw rule (`Gripper::jaw_contacts`, the world's own);
+    /// `None` where a jaw would close on nothing, too narrow or outside the
+    /// cone. The mission's own check, from its estimate and encoders, never
+    /// the truth.
     fn jaw_contacts<B: Backend>(&self, b: &B) -> Option<Vec<crate::quality::ContactPoint>> {
         let object_from_body = self.body_from_object?.inverse();
-        let g = &self.planner.gripper;
-        let half = g.max_opening / 2.0;
-        let cos_cone = (1.0 / (1.0 + g.mu * g.mu)).sqrt();
-        let shape = &self.object.shape;
         let mut contacts = Vec::with_capacity(4);
         for arm in 0..2 {
             let body_from_tool = self.planner.platform.body_from_base[arm]
                 * self.planner.platform.arms[arm].fk(b.joints(arm));
-            let ot = object_from_body * body_from_tool;
-            let x = ot.rotation * Vector3::x();
-            let o = Point3::from(ot.translation.vector);
-            let (ta, na) = shape.first_hit(&(o - x * half), &x, half)?;
-            let (tb, nb) = shape.first_hit(&(o + x * half), &-x, half)?;
-            let width = 2.0 * half - ta - tb;
-            if width < g.min_opening || (-na).dot(&x) < cos_cone || nb.dot(&x) < cos_cone {
-                return None;
-            }
-            contacts.push(crate::quality::ContactPoint {
-                point: (o - x * (half - ta)).coords,
-                normal_in: -na,
-            });
-            contacts.push(crate::quality::ContactPoint {
-                point: (o + x * (half - tb)).coords,
-                normal_in: -nb,
-            });
+            let c = self
+                .planner
+                .gripper
+                .jaw_contacts(&self.object.shape, &(object_from_body * body_from_tool))
+                .ok()?;
+            contacts.extend(c);
         }
         Some(contacts)
     }
@@ -1288,10 +1272,13 @@ impl<'a> Mission<'a> {
             return false;
         };
         let gravity_in_object = wo.rotation.inverse() * Vector3::new(0.0, 0.0, -1.0);
-        let q = crate::quality::evaluate(&contacts, &self.object.contact_model, &gravity_in_object);
-        q.force_closure
-            && q.gravity_margin > 0.0
-            && self.p.object_mass_kg * 9.81 / q.gravity_margin <= share * self.p.grip_force_n
+        crate::planner::gripper::grip_needed(
+            &contacts,
+            &self.object.contact_model,
+            &gravity_in_object,
+            self.p.object_mass_kg * crate::planner::gripper::GRAVITY,
+        )
+        .is_some_and(|need| need <= share * self.p.grip_force_n)
     }
 
     /// Whether both tools (measured joints) are within `pos` metres and
@@ -1564,12 +1551,6 @@ impl<'a> Mission<'a> {
     }
 }
 
-/// Whether the two arms' links at the measured joints touch
-/// (`Planner::links_collide_at`).
-fn platform_planner_collide(m: &Mission<'_>, q: [&[f64]; 2]) -> bool {
-    m.planner.links_collide_at(q)
-}
-
 /// Checks the safety invariants at every control tick from what the
 /// backend measures, independently of the mission's own bookkeeping: joints
 /// within limits, joint speed within the limit, no link in the keep-out box,
@@ -1621,7 +1602,7 @@ impl SafetyMonitor {
                     detail: format!("arm {arm} enters the keep-out box"),
                 });
             }
-            if arm == 1 && platform_planner_collide(m, [&now[0], &now[1]]) {
+            if arm == 1 && m.planner.links_collide_at([&now[0], &now[1]]) {
                 self.events.push(SafetyEvent {
                     t,
                     kind: "arm_collision".into(),

@@ -159,15 +159,9 @@ const LOST_SPEED: f64 = 0.5;
 impl Perceiver {
     /// A perceiver of the tracker's object, seeded by `seeding`.
     pub fn new(tracker: Tracker, seeding: Seeding) -> Perceiver {
-        let pts = &tracker.model().cloud.points;
-        let (mut lo, mut hi) = (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN));
-        for p in pts {
-            let v = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-            lo = lo.inf(&v);
-            hi = hi.sup(&v);
-        }
-        let centre = Point3::from((lo + hi) / 2.0);
-        let radius = (hi - lo).norm() / 2.0;
+        let c = tracker.box_corners();
+        let centre = Point3::from((c[0] + c[7]) / 2.0);
+        let radius = (c[7] - c[0]).norm() / 2.0;
         Perceiver {
             tracker,
             seeding,

@@ -385,6 +385,12 @@ impl Tracker {
         &self.model
     }
 
+    /// The corners of the model's bounding box (object frame; corner `k`
+    /// takes the high side of x, y, z where bits 0, 1, 2 of `k` are set).
+    pub fn box_corners(&self) -> &[Vector3<f64>; 8] {
+        &self.corners
+    }
+
     /// The camera.
     pub fn camera(&self) -> &CameraInfo {
         &self.camera

@@ -1,9 +1,12 @@
 //! The parallel-jaw gripper model: opening range, finger and palm
 //! geometry for collision, pad friction, the approach distance.
 //!
-//! Owns: the gripper data (JSON, `models/gripper_strong.json` is built in)
-//! and its collision capsules in the tool frame. Does not own: reading
-//! files (the caller passes the text).
+//! Owns: the gripper data (JSON, `models/gripper_strong.json` is built in),
+//! its collision capsules in the tool frame, and the jaw rule (where the
+//! closing jaws meet a shape, [`Gripper::jaw_contacts`], and the grip the
+//! weight then needs, [`grip_needed`]), used by the simulated world to
+//! decide a grasp and by the mission to check one before closing. Does not
+//! own: reading files (the caller passes the text).
 //!
 //! Tool frame (the arm's tool point): origin midway between the two pads,
 //! `+z` the approach direction (from the palm toward the object), `+x` the
@@ -15,10 +18,39 @@
 //! (the pads stand proud of the fingers); the palm is a capsule across `x`
 //! behind the fingers.
 
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::collision::Capsule;
+use crate::collision::{Capsule, ObjectShape};
+use crate::quality::{self, ContactModel, ContactPoint};
+
+/// Gravity (m/s^2), for the weight a grip holds.
+pub const GRAVITY: f64 = 9.81;
+
+/// Why closing jaws do not grip (see [`Gripper::jaw_contacts`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum JawMiss {
+    /// A jaw meets no surface within half the opening.
+    Nothing,
+    /// The jaws meet closer than the minimum opening (the width, m).
+    TooNarrow(f64),
+    /// A contact normal is outside the friction cone about the closing axis.
+    OutsideCone,
+}
+
+/// The grip force (N per gripper) that holds `weight_n` at `contacts`
+/// (object frame) against gravity along `gravity_in_object`: the weight over
+/// the grasp's gravity margin; `None` when the contacts are not in force
+/// closure or have no margin.
+pub fn grip_needed(
+    contacts: &[ContactPoint],
+    model: &ContactModel,
+    gravity_in_object: &Vector3<f64>,
+    weight_n: f64,
+) -> Option<f64> {
+    let q = quality::evaluate(contacts, model, gravity_in_object);
+    (q.force_closure && q.gravity_margin > 0.0).then(|| weight_n / q.gravity_margin)
+}
 
 /// The built-in gripper, `models/gripper_strong.json`.
 pub const STRONG_GRIPPER_JSON: &str = include_str!("../../models/gripper_strong.json");
@@ -142,6 +174,49 @@ impl Gripper {
     /// Whether an object width fits between the jaws (with clearance).
     pub fn fits(&self, width: f64) -> bool {
         width >= self.min_opening && width + self.clearance <= self.max_opening
+    }
+
+    /// Where the jaws, closing along the tool x axis at `object_from_tool`,
+    /// meet `shape` (object frame): each jaw starts at half the maximum
+    /// opening and travels to the tool origin; they grip when both meet the
+    /// surface, at least the minimum opening apart, with the inward normals
+    /// within the friction cone about the closing axis. The contacts are
+    /// the `-x` jaw's, then the `+x` jaw's.
+    pub fn jaw_contacts(
+        &self,
+        shape: &ObjectShape,
+        object_from_tool: &Isometry3<f64>,
+    ) -> Result<[ContactPoint; 2], JawMiss> {
+        let half = self.max_opening / 2.0;
+        let cos_cone = (1.0 / (1.0 + self.mu * self.mu)).sqrt();
+        let o = Point3::from(object_from_tool.translation.vector);
+        let x = object_from_tool.rotation * Vector3::x();
+        let (a0, b0) = (o - x * half, o + x * half);
+        let (Some((ta, na)), Some((tb, nb))) = (
+            shape.first_hit(&a0, &x, half),
+            shape.first_hit(&b0, &-x, half),
+        ) else {
+            return Err(JawMiss::Nothing);
+        };
+        let (pa, pb) = (a0 + x * ta, b0 - x * tb);
+        let width = (pb - pa).norm();
+        if width < self.min_opening {
+            return Err(JawMiss::TooNarrow(width));
+        }
+        let (na_in, nb_in) = (-na, -nb);
+        if na_in.dot(&x) < cos_cone || nb_in.dot(&-x) < cos_cone {
+            return Err(JawMiss::OutsideCone);
+        }
+        Ok([
+            ContactPoint {
+                point: pa.coords,
+                normal_in: na_in,
+            },
+            ContactPoint {
+                point: pb.coords,
+                normal_in: nb_in,
+            },
+        ])
     }
 
     /// Collision capsules in the tool frame at jaw opening `opening`.

@@ -13,7 +13,9 @@
 //! (a whole sequence into a ROS 2 bag), [`dataset`] (labelled images for
 //! detectors, written through `perception::detector::dataset`), [`world`]
 //! (the `fly` mission's world: UAV dynamics, arm servos, grippers, the
-//! grasp rule, vision model) and [`flight_log`] (its MCAP log).
+//! grasp rule, vision model), [`vision_score`] (the pipeline vision scored
+//! against the truth, the error model fitted to it) and [`flight_log`] (its
+//! MCAP log).
 //!
 //! Frames: world (mocap, z up) -> body (UAV: x forward, y left, z up) ->
 //! camera (optical: z forward, x right, y down); poses are `a_from_b`.
@@ -28,6 +30,7 @@ pub mod record;
 pub use crate::camera::render;
 pub mod rng;
 pub mod sensor;
+pub mod vision_score;
 pub mod world;
 
 use nalgebra::Isometry3;

@@ -49,6 +49,7 @@ use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3
 use super::camera::Intrinsics;
 use super::motion::{body_from_camera_default, Hover};
 use super::rng::{stream, Rng};
+pub use super::vision_score::{VisionCalibration, VisionErrors, OUTLIER_DEG, OUTLIER_M};
 use crate::collision::ObjectShape;
 use crate::kinematics::chain::Frames;
 use crate::kinematics::platform::DualArm;
@@ -57,7 +58,7 @@ use crate::mission::backend::{
 };
 use crate::mission::scenario::Scenario;
 use crate::planner::Gripper;
-use crate::quality::{self, ContactModel, ContactPoint};
+use crate::quality::ContactModel;
 
 const GUST_STREAM: u64 = 0x6775_7374;
 const VISION_STREAM: u64 = 0x7669_7369;
@@ -65,7 +66,7 @@ const TELEMETRY_STREAM: u64 = 0x7465_6c65;
 const START_STREAM: u64 = 0x7374_6172;
 const FAULT_STREAM: u64 = 0x6661_756c;
 /// Gravity (m/s^2).
-pub const G: f64 = 9.81;
+pub const G: f64 = crate::planner::gripper::GRAVITY;
 
 /// The object's motion: start pose, then constant velocity and yaw rate
 /// over a time window.
@@ -204,131 +205,6 @@ pub struct Pipeline {
     frames: Vec<HandedFrame>,
     /// The measurements scored against the truth (evaluation only).
     pub errors: VisionErrors,
-}
-
-/// The pipeline vision's measurements scored against the truth after the
-/// vision is done with each frame (evaluation only: nothing of it goes back
-/// into the loop). What calibrates the error model of `vision.mode =
-/// "model"` ([`VisionErrors::calibration`]).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct VisionErrors {
-    /// Frames with the object's centre in the image and the depth range
-    /// (the error model's visibility rule).
-    pub in_view: usize,
-    /// Of those, frames with a measurement.
-    pub measured: usize,
-    /// Per measured frame in view: range of the centre (m), the centre's
-    /// error in the camera frame (m), the rotation error (rad).
-    pub samples: Vec<(f64, [f64; 3], f64)>,
-}
-
-/// The error model's parameters fitted to [`VisionErrors`].
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct VisionCalibration {
-    /// Frames in view.
-    pub frames_in_view: usize,
-    /// Measurements scored.
-    pub measurements: usize,
-    /// `vision.position_sigma_m`: per-axis sigma at 0 m (m).
-    pub position_sigma_m: f64,
-    /// `vision.position_sigma_per_m`: its growth per metre of range.
-    pub position_sigma_per_m: f64,
-    /// `vision.rotation_sigma_deg`: per-axis rotation sigma (deg).
-    pub rotation_sigma_deg: f64,
-    /// `vision.drop_rate`: in-view frames without a measurement.
-    pub drop_rate: f64,
-    /// `vision.outlier_rate`: measurements off by more than
-    /// [`OUTLIER_M`] at the centre or [`OUTLIER_DEG`] in rotation (after
-    /// a half turn is taken out).
-    pub outlier_rate: f64,
-    /// Measurements turned by more than 90 degrees from the truth: a
-    /// near-symmetric object seen in depth (the clamp) fits as well turned
-    /// half about an axis, a pose as good to grasp by. Their rotation error
-    /// is taken from the half turn (`pi - angle`); not in the error model.
-    pub half_turn_rate: f64,
-}
-
-/// A measurement's centre error beyond which it is an outlier (m).
-pub const OUTLIER_M: f64 = 0.03;
-/// A measurement's rotation error beyond which it is an outlier (deg).
-pub const OUTLIER_DEG: f64 = 20.0;
-
-impl VisionErrors {
-    /// Add another run's scores.
-    pub fn merge(&mut self, o: &VisionErrors) {
-        self.in_view += o.in_view;
-        self.measured += o.measured;
-        self.samples.extend_from_slice(&o.samples);
-    }
-
-    /// Fit the error model: outliers counted and left out; the per-axis
-    /// centre errors' absolute values regressed on range by least squares
-    /// (for a zero-mean Gaussian E|e| = sigma sqrt(2/pi)), the rotation's
-    /// per-axis sigma from the RMS angle (angle^2 sums three axes).
-    pub fn calibration(&self) -> VisionCalibration {
-        let half = std::f64::consts::FRAC_PI_2;
-        let turned = self.samples.iter().filter(|s| s.2 > half).count();
-        let folded: Vec<(f64, [f64; 3], f64)> = self
-            .samples
-            .iter()
-            .map(|&(d, e, r)| {
-                (
-                    d,
-                    e,
-                    if r > half {
-                        std::f64::consts::PI - r
-                    } else {
-                        r
-                    },
-                )
-            })
-            .collect();
-        let inliers: Vec<&(f64, [f64; 3], f64)> = folded
-            .iter()
-            .filter(|(_, e, r)| {
-                Vector3::from(*e).norm() <= OUTLIER_M && r.to_degrees() <= OUTLIER_DEG
-            })
-            .collect();
-        let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for (range, e, _) in &inliers {
-            for a in e {
-                n += 1.0;
-                sx += range;
-                sy += a.abs();
-                sxx += range * range;
-                sxy += range * a.abs();
-            }
-        }
-        let k = (std::f64::consts::PI / 2.0).sqrt();
-        let den = n * sxx - sx * sx;
-        let (a, b) = if n >= 2.0 && den.abs() > 1e-12 {
-            let b = (n * sxy - sx * sy) / den;
-            ((sy - b * sx) / n, b)
-        } else {
-            (sy / n.max(1.0), 0.0)
-        };
-        // A negative intercept or slope is clipped, the other refitted.
-        let (a, b) = if a < 0.0 {
-            (0.0, sxy / sxx.max(1e-12))
-        } else if b < 0.0 {
-            (sy / n.max(1.0), 0.0)
-        } else {
-            (a, b)
-        };
-        let rot_ms =
-            inliers.iter().map(|(_, _, r)| r * r).sum::<f64>() / inliers.len().max(1) as f64;
-        let m = self.samples.len();
-        VisionCalibration {
-            frames_in_view: self.in_view,
-            measurements: m,
-            position_sigma_m: k * a,
-            position_sigma_per_m: k * b,
-            rotation_sigma_deg: (rot_ms / 3.0).sqrt().to_degrees(),
-            drop_rate: 1.0 - self.measured as f64 / self.in_view.max(1) as f64,
-            outlier_rate: (m - inliers.len()) as f64 / m.max(1) as f64,
-            half_turn_rate: turned as f64 / m.max(1) as f64,
-        }
-    }
 }
 
 /// One frame as the vision was handed it (kept for tests, see
@@ -666,53 +542,39 @@ impl<'a> SimWorld<'a> {
     /// Cast both jaw lines at the object's true pose (the rule in the
     /// module doc).
     pub fn grasp_verdict(&self) -> GraspVerdict {
+        use crate::planner::gripper::{grip_needed, JawMiss};
         let world_from_object = self.motion.world_from_object(self.t);
         let object_from_world = world_from_object.inverse();
-        let half = self.gripper.max_opening / 2.0;
-        let cos_cone = (1.0 / (1.0 + self.gripper.mu * self.gripper.mu)).sqrt();
         let mut contacts = Vec::with_capacity(4);
         for arm in 0..2 {
             let object_from_tool = object_from_world * self.world_from_tool(arm);
-            let o = Point3::from(object_from_tool.translation.vector);
-            let x = object_from_tool.rotation * Vector3::x();
-            let a0 = o - x * half;
-            let b0 = o + x * half;
-            let (Some((ta, na)), Some((tb, nb))) = (
-                self.shape.first_hit(&a0, &x, half),
-                self.shape.first_hit(&b0, &-x, half),
-            ) else {
-                return GraspVerdict::Slips(format!(
-                    "{} jaws close on nothing",
-                    if arm == 0 { "left" } else { "right" }
-                ));
-            };
-            let pa = a0 + x * ta;
-            let pb = b0 - x * tb;
-            let width = (pb - pa).norm();
-            let (na_in, nb_in) = (-na, -nb);
-            if width < self.gripper.min_opening {
-                return GraspVerdict::Slips(format!("arm {arm}: width {width:.4} m too small"));
+            match self.gripper.jaw_contacts(self.shape, &object_from_tool) {
+                Ok(c) => contacts.extend(c),
+                Err(JawMiss::Nothing) => {
+                    return GraspVerdict::Slips(format!(
+                        "{} jaws close on nothing",
+                        if arm == 0 { "left" } else { "right" }
+                    ))
+                }
+                Err(JawMiss::TooNarrow(width)) => {
+                    return GraspVerdict::Slips(format!("arm {arm}: width {width:.4} m too small"))
+                }
+                Err(JawMiss::OutsideCone) => {
+                    return GraspVerdict::Slips(format!(
+                        "arm {arm}: a contact normal is outside the friction cone"
+                    ))
+                }
             }
-            if na_in.dot(&x) < cos_cone || nb_in.dot(&-x) < cos_cone {
-                return GraspVerdict::Slips(format!(
-                    "arm {arm}: a contact normal is outside the friction cone"
-                ));
-            }
-            contacts.push(ContactPoint {
-                point: pa.coords,
-                normal_in: na_in,
-            });
-            contacts.push(ContactPoint {
-                point: pb.coords,
-                normal_in: nb_in,
-            });
         }
         let gravity_in_object = object_from_world.rotation * Vector3::new(0.0, 0.0, -1.0);
-        let q = quality::evaluate(&contacts, &self.contact_model, &gravity_in_object);
-        if !q.force_closure || q.gravity_margin <= 0.0 {
+        let Some(need) = grip_needed(
+            &contacts,
+            &self.contact_model,
+            &gravity_in_object,
+            self.mass_kg * G,
+        ) else {
             return GraspVerdict::Slips("the four contacts are not in force closure".into());
-        }
-        let need = self.mass_kg * G / q.gravity_margin;
+        };
         if need > self.grip_force_n {
             return GraspVerdict::Slips(format!(
                 "needs {need:.1} N of grip, the gripper has {:.1} N",
