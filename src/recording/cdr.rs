@@ -5,6 +5,11 @@
 //! NUL, the bytes and the NUL; sequences as a `u32` element count then the
 //! elements; fixed arrays as the elements alone.
 //!
+//! [`CdrReader::ros1`] reads the ROS 1 serialisation of the same types
+//! with the same calls: no header, no alignment, strings as a `u32` length
+//! and the bytes (no NUL), and a `seq` in every std_msgs/Header (the
+//! message types ask [`CdrReader::is_ros1`]).
+//!
 //! Owns the byte layout only: no file I/O, no message types (those are in
 //! `msgs`). [`CdrReader`] borrows its input and never panics on bad input: a
 //! short or malformed buffer is a [`CdrError`].
@@ -156,6 +161,7 @@ pub struct CdrReader<'a> {
     data: &'a [u8],
     pos: usize,
     big_endian: bool,
+    ros1: bool,
 }
 
 impl<'a> CdrReader<'a> {
@@ -174,7 +180,25 @@ impl<'a> CdrReader<'a> {
             data: &buf[4..],
             pos: 0,
             big_endian,
+            ros1: false,
         })
+    }
+
+    /// A reader of the ROS 1 serialisation (little endian, packed, no
+    /// header): a ROS 1 bag's message data.
+    pub fn ros1(buf: &'a [u8]) -> Self {
+        CdrReader {
+            data: buf,
+            pos: 0,
+            big_endian: false,
+            ros1: true,
+        }
+    }
+
+    /// Whether this reads the ROS 1 serialisation (std_msgs/Header then
+    /// starts with a `uint32 seq`).
+    pub fn is_ros1(&self) -> bool {
+        self.ros1
     }
 
     /// Bytes left after the current position.
@@ -183,6 +207,7 @@ impl<'a> CdrReader<'a> {
     }
 
     fn take(&mut self, align: usize, n: usize, what: &'static str) -> Result<&'a [u8], CdrError> {
+        let align = if self.ros1 { 1 } else { align };
         let start = self.pos.div_ceil(align) * align;
         let end = start.checked_add(n).ok_or(CdrError::Invalid(what))?;
         if end > self.data.len() {
@@ -242,7 +267,8 @@ impl<'a> CdrReader<'a> {
     pub fn f64(&mut self, what: &'static str) -> Result<f64, CdrError> {
         Ok(f64::from_le_bytes(self.arr(what)?))
     }
-    /// A `string` (length counts the NUL; a zero length is read as empty).
+    /// A `string` (length counts the NUL; a zero length is read as empty;
+    /// in ROS 1 the length counts the bytes alone).
     pub fn string(&mut self, what: &'static str) -> Result<String, CdrError> {
         let n = self.u32(what)? as usize;
         if n == 0 {
@@ -250,6 +276,11 @@ impl<'a> CdrReader<'a> {
         }
         let at = self.pos;
         let s = self.take(1, n, what)?;
+        if self.ros1 {
+            return std::str::from_utf8(s)
+                .map(str::to_owned)
+                .map_err(|_| CdrError::BadString(at));
+        }
         match s.split_last() {
             Some((0, body)) => std::str::from_utf8(body)
                 .map(str::to_owned)

@@ -1,6 +1,8 @@
 //! Recordings: ROS 2 MCAP files (profile `ros2`, `ros2msg` schemas, CDR
 //! messages) read and written, as `ros2 bag record` makes them and Foxglove
-//! shows them.
+//! shows them; ROS 1 bags (format 2.0, chunks plain, bz2 or lz4) read
+//! into the same index, their types named as in ROS 2 and their messages
+//! decoded by the same types ([`cdr::CdrReader::ros1`]).
 //!
 //! Owns moving timestamped messages between files and typed values: [`Bag`]
 //! reads a file (every chunk, zstd-compressed or not) into an index of raw
@@ -14,8 +16,8 @@
 //!
 //! A truncated file is not an error: [`Bag::open`] keeps every whole message
 //! (also those of a partly written uncompressed chunk) and reports one
-//! warning in [`Bag::warning`]. A topic whose encoding is not CDR, whose
-//! schema is not `ros2msg` or whose type is not the one asked for is an
+//! warning in [`Bag::warning`]. A topic whose encoding is not CDR (or ROS
+//! 1), whose schema is not `ros2msg` (or `ros1msg`) or whose type is not the one asked for is an
 //! error naming the topic.
 
 pub mod cdr;
@@ -69,9 +71,13 @@ pub enum RecordingProblem {
     /// The file could not be read or written.
     #[error(transparent)]
     Io(#[from] std::io::Error),
-    /// The file does not start with the MCAP magic.
-    #[error("not an MCAP file (no MCAP magic bytes at the start)")]
+    /// The file does not start with the MCAP magic nor the ROS 1 bag's.
+    #[error("not an MCAP file nor a ROS 1 bag (no MCAP magic bytes and no \"#ROSBAG V2.0\" at the start)")]
     NotMcap,
+    /// A ROS 1 bag the rosbag crate rejects, or one cut off before its
+    /// index was written.
+    #[error("bad ROS 1 bag: {0}")]
+    Ros1(String),
     /// A record the mcap crate rejects.
     #[error("bad MCAP record at byte {offset}: {source}")]
     Mcap {
@@ -99,16 +105,17 @@ pub enum RecordingProblem {
         /// Topics present, comma-separated.
         available: String,
     },
-    /// The topic's message encoding is not CDR.
-    #[error("topic {topic} has message encoding {encoding:?}; only \"cdr\" (ROS 2) is supported")]
+    /// The topic's message encoding is neither CDR nor ROS 1.
+    #[error("topic {topic} has message encoding {encoding:?}; only \"cdr\" (ROS 2) and \"ros1\" are supported")]
     Encoding {
         /// Topic.
         topic: String,
         /// Its encoding.
         encoding: String,
     },
-    /// The topic's schema is missing or not `ros2msg`.
-    #[error("topic {topic} has schema encoding {encoding:?}; only \"ros2msg\" is supported")]
+    /// The topic's schema is missing or not `ros2msg` (`ros1msg` for ROS 1
+    /// messages).
+    #[error("topic {topic} has schema encoding {encoding:?}; only \"ros2msg\" and \"ros1msg\" are supported")]
     SchemaEncoding {
         /// Topic.
         topic: String,

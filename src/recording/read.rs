@@ -1,6 +1,8 @@
 //! Reading: [`Bag`] opens an MCAP file (every chunk, zstd-compressed or
-//! not, a truncated file kept to its last whole message), indexes its raw
-//! messages and decodes a topic lazily, in log-time order.
+//! not, a truncated file kept to its last whole message) or a ROS 1 bag
+//! (through the `rosbag` crate, which parses the records and inflates bz2
+//! and lz4 chunks), indexes its raw messages and decodes a topic lazily, in
+//! log-time order.
 
 use super::*;
 
@@ -91,6 +93,33 @@ fn message_header(body: &[u8]) -> Option<(u16, u32, u64, u64)> {
     ))
 }
 
+/// The first bytes of a ROS 1 bag (format 2.0).
+const ROS1_MAGIC: &[u8] = b"#ROSBAG V2.0\n";
+
+/// The `index_pos` field of a ROS 1 bag's header record (the record right
+/// after the magic: header length, `name=value` fields each with its own
+/// length), or `None` when there is no such record.
+fn ros1_index_pos(bytes: &[u8]) -> Option<u64> {
+    let u32_at = |i: usize| -> Option<usize> {
+        let b = bytes.get(i..i + 4)?;
+        Some(u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+    };
+    let start = ROS1_MAGIC.len();
+    let header_len = u32_at(start)?;
+    let end = (start + 4).checked_add(header_len)?;
+    let mut pos = start + 4;
+    while pos + 4 <= end {
+        let n = u32_at(pos)?;
+        let field = bytes.get(pos + 4..(pos + 4).checked_add(n)?)?;
+        if let Some(v) = field.strip_prefix(b"index_pos=") {
+            let v: [u8; 8] = v.try_into().ok()?;
+            return Some(u64::from_le_bytes(v));
+        }
+        pos += 4 + n;
+    }
+    None
+}
+
 /// How a scan of a run of records ended.
 enum ScanEnd {
     /// Every byte consumed.
@@ -106,9 +135,90 @@ impl Bag {
     /// record the MCAP specification forbids; a file that ends early (a
     /// recording cut off) is read up to its last whole message and
     /// [`Bag::warning`] says so.
+    ///
+    /// A ROS 1 bag (`#ROSBAG V2.0`) is read whole: its connections become
+    /// channels with `ros1` message encoding and a `ros1msg` schema named
+    /// as in ROS 2 ([`msgs::ros2_name_of_ros1`]), its message times the log
+    /// and publish times. One cut off before its index was written (the
+    /// header's `index_pos` not set) is an error that says so.
     pub fn open(path: &Path) -> Result<Bag, RecordingError> {
         let bytes = std::fs::read(path).map_err(|e| err(path, e.into()))?;
+        if bytes.starts_with(ROS1_MAGIC) {
+            return Self::from_ros1(path, &bytes);
+        }
         Self::from_bytes(path, bytes)
+    }
+
+    fn from_ros1(path: &Path, bytes: &[u8]) -> Result<Bag, RecordingError> {
+        let bad = |m: String| err(path, RecordingProblem::Ros1(m));
+        // The rosbag crate slices up to the header's index_pos unchecked: a
+        // bag whose recording was cut off has 0 there.
+        let index_pos = ros1_index_pos(bytes).ok_or_else(|| bad("no bag header record".into()))?;
+        if index_pos < ROS1_MAGIC.len() as u64 + 4 || index_pos > bytes.len() as u64 {
+            return Err(bad(format!(
+                "the header's index position {index_pos} is outside the file's {} bytes (a recording cut off before its index was written; `rosbag reindex` repairs it)",
+                bytes.len()
+            )));
+        }
+        let rb = rosbag::RosBag::new(path).map_err(|e| bad(e.to_string()))?;
+        let mut bag = Bag {
+            path: path.to_path_buf(),
+            bytes: Vec::new(),
+            owned: Vec::new(),
+            profile: "ros1".into(),
+            library: "ROS 1 bag format 2.0".into(),
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            entries: Vec::new(),
+            warning: None,
+        };
+        let mut sequence = 0u32;
+        for rec in rb.chunk_records() {
+            let rosbag::ChunkRecord::Chunk(chunk) = rec.map_err(|e| bad(e.to_string()))? else {
+                continue; // index data: the chunk's own records are read instead
+            };
+            for m in chunk.messages() {
+                match m.map_err(|e| bad(e.to_string()))? {
+                    rosbag::MessageRecord::Connection(c) => {
+                        let id = u16::try_from(c.id)
+                            .map_err(|_| bad(format!("connection id {} over 65535", c.id)))?;
+                        bag.schemas.entry(id).or_insert_with(|| SchemaDef {
+                            name: msgs::ros2_name_of_ros1(c.tp),
+                            encoding: "ros1msg".into(),
+                            data: c.message_definition.as_bytes().to_vec(),
+                        });
+                        bag.channels.entry(id).or_insert_with(|| ChannelDef {
+                            topic: c.topic.to_string(),
+                            schema_id: id,
+                            message_encoding: "ros1".into(),
+                        });
+                    }
+                    rosbag::MessageRecord::MessageData(d) => {
+                        let channel = u16::try_from(d.conn_id)
+                            .map_err(|_| bad(format!("connection id {} over 65535", d.conn_id)))?;
+                        if !bag.channels.contains_key(&channel) {
+                            return Err(bad(format!(
+                                "a message refers to connection {channel}, which no record before it defines"
+                            )));
+                        }
+                        // ROS 1 time: u32 seconds in the low half, u32 ns.
+                        let log_time = (d.time & 0xffff_ffff) * 1_000_000_000 + (d.time >> 32);
+                        let start = bag.owned.len();
+                        bag.owned.extend_from_slice(d.data);
+                        bag.entries.push(Entry {
+                            channel,
+                            sequence,
+                            log_time,
+                            publish_time: log_time,
+                            loc: Loc::Owned(start..bag.owned.len()),
+                        });
+                        sequence = sequence.wrapping_add(1);
+                    }
+                }
+            }
+        }
+        bag.entries.sort_by_key(|e| e.log_time);
+        Ok(bag)
     }
 
     /// Like [`Bag::open`] for bytes already in memory; `path` names them in errors.
@@ -408,7 +518,12 @@ impl Bag {
             let s = self.schemas.get(&c.schema_id);
             by_topic.entry(&c.topic).or_insert_with(|| TopicInfo {
                 topic: c.topic.clone(),
-                type_name: s.map(|s| s.name.clone()).unwrap_or_default(),
+                type_name: s
+                    .map(|s| match s.encoding.as_str() {
+                        "ros1msg" => msgs::ros2_name_of_ros1(&s.name),
+                        _ => s.name.clone(),
+                    })
+                    .unwrap_or_default(),
                 message_encoding: c.message_encoding.clone(),
                 schema_encoding: s.map(|s| s.encoding.clone()).unwrap_or_default(),
                 count: 0,
@@ -448,13 +563,14 @@ impl Bag {
         )
     }
 
-    /// The type name of a topic after checking it is CDR with a `ros2msg`
-    /// schema: the one check every decoder makes.
+    /// The type name of a topic (ROS 2 style) after checking it is CDR
+    /// with a `ros2msg` schema or ROS 1 with a `ros1msg` one: the one check
+    /// every decoder makes.
     pub fn ros2_type(&self, topic: &str) -> Result<String, RecordingError> {
         let Some(c) = self.channels.values().find(|c| c.topic == topic) else {
             return Err(self.no_topic(topic));
         };
-        if c.message_encoding != "cdr" {
+        if c.message_encoding != "cdr" && c.message_encoding != "ros1" {
             return Err(err(
                 &self.path,
                 RecordingProblem::Encoding {
@@ -465,7 +581,11 @@ impl Bag {
         }
         let s = self.schemas.get(&c.schema_id);
         match s {
-            Some(s) if s.encoding == "ros2msg" => Ok(s.name.clone()),
+            Some(s) if s.encoding == "ros2msg" && c.message_encoding == "cdr" => Ok(s.name.clone()),
+            // MCAP files converted from ROS 1 bags carry ROS 1 names.
+            Some(s) if s.encoding == "ros1msg" && c.message_encoding == "ros1" => {
+                Ok(msgs::ros2_name_of_ros1(&s.name))
+            }
             _ => Err(err(
                 &self.path,
                 RecordingProblem::SchemaEncoding {
@@ -507,7 +627,7 @@ impl Bag {
 
     /// The messages of a topic decoded as `T`, in log-time order, each
     /// decoded only when the iterator reaches it. Fails at once if the topic
-    /// is missing, not CDR, or not of type `T`.
+    /// is missing, neither CDR nor ROS 1, or not of type `T`.
     pub fn read<T: RosMessage>(
         &self,
         topic: &str,
@@ -524,25 +644,33 @@ impl Bag {
             ));
         }
         let topic = topic.to_string();
+        let ros1 = self
+            .channels
+            .values()
+            .any(|c| c.topic == topic && c.message_encoding == "ros1");
         Ok(self.raw(&topic)?.enumerate().map(move |(index, m)| {
-            T::decode(m.data)
-                .map(|msg| Stamped {
-                    log_time: m.log_time,
-                    publish_time: m.publish_time,
-                    msg,
-                })
-                .map_err(|source| {
-                    err(
-                        &self.path,
-                        RecordingProblem::Decode {
-                            topic: topic.clone(),
-                            index,
-                            log_time: m.log_time,
-                            type_name: T::TYPE,
-                            source,
-                        },
-                    )
-                })
+            let msg = if ros1 {
+                T::decode_ros1(m.data)
+            } else {
+                T::decode(m.data)
+            };
+            msg.map(|msg| Stamped {
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+                msg,
+            })
+            .map_err(|source| {
+                err(
+                    &self.path,
+                    RecordingProblem::Decode {
+                        topic: topic.clone(),
+                        index,
+                        log_time: m.log_time,
+                        type_name: T::TYPE,
+                        source,
+                    },
+                )
+            })
         }))
     }
 
@@ -569,6 +697,7 @@ impl Bag {
             TransformStamped::TYPE => all::<TransformStamped>(self, topic),
             TfMessage::TYPE => all::<TfMessage>(self, topic),
             Odometry::TYPE => all::<Odometry>(self, topic),
+            RigidBodies::TYPE => all::<RigidBodies>(self, topic),
             PointCloud2::TYPE => all::<PointCloud2>(self, topic),
             Detection2DArray::TYPE => all::<Detection2DArray>(self, topic),
             _ => Err(err(

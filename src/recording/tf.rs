@@ -165,6 +165,27 @@ impl TfTree {
         Some(edges_static(&pa) && edges_static(&pb))
     }
 
+    /// The frames from `a` to `b`: up from `a` to their nearest common
+    /// ancestor, then down to `b`; `None` when they are not connected.
+    pub fn path(&self, a: &str, b: &str) -> Option<Vec<String>> {
+        let (pa, pb) = (self.chain(a), self.chain(b));
+        let common = pa.iter().position(|f| pb.contains(f))?;
+        let down = pb.iter().position(|f| *f == pa[common])?;
+        let mut out: Vec<String> = pa[..=common].to_vec();
+        out.extend(pb[..down].iter().rev().cloned());
+        Some(out)
+    }
+
+    /// The stamps (s) of `frame`'s own time-stamped edge to its parent:
+    /// when the node publishing it (a motion-capture node's TF) sampled
+    /// it. Empty for a static edge or a frame without a parent.
+    pub fn stamps(&self, frame: &str) -> Vec<f64> {
+        match self.edges.get(frame.trim_start_matches('/')) {
+            Some((_, Edge::Dynamic(v))) => v.iter().map(|p| p.t).collect(),
+            _ => Vec::new(),
+        }
+    }
+
     /// `frame`, its parent, its grandparent, ... up to the root.
     fn chain(&self, frame: &str) -> Vec<String> {
         let mut out = vec![frame.to_string()];

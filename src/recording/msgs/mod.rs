@@ -12,8 +12,8 @@
 //! This file holds the traits, builtin_interfaces and std_msgs/Header,
 //! geometry's Point and Vector3, and the schema text of every type; the
 //! messages are in one file per package group: `geometry` (with tf2 and
-//! nav), `images` (Image, CompressedImage), `sensor` (the rest of
-//! sensor_msgs, std_msgs/String), `vision`. All are re-exported here.
+//! nav), `images` (Image, CompressedImage), `mocap` (mocap4r2_msgs),
+//! `sensor` (the rest of sensor_msgs, std_msgs/String), `vision`. All are re-exported here.
 
 use nalgebra::{
     Isometry3, Quaternion as NaQuaternion, Translation3, UnitQuaternion, Vector3 as NaVector3,
@@ -46,6 +46,14 @@ pub trait RosMessage: Cdr {
     fn decode(buf: &[u8]) -> Result<Self, CdrError> {
         let mut r = CdrReader::new(buf)?;
         Self::read_cdr(&mut r)
+    }
+
+    /// Decode the ROS 1 serialisation of the same message (a ROS 1 bag's
+    /// message data): the ROS 1 and ROS 2 definitions of every type here
+    /// have the same fields in the same order, std_msgs/Header's `seq`
+    /// aside.
+    fn decode_ros1(buf: &[u8]) -> Result<Self, CdrError> {
+        Self::read_cdr(&mut CdrReader::ros1(buf))
     }
 
     /// The `ros2msg` schema text for [`RosMessage::TYPE`].
@@ -122,6 +130,9 @@ impl Cdr for Header {
         w.string(&self.frame_id);
     }
     fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        if r.is_ros1() {
+            r.u32("header.seq")?; // ROS 1 only; not kept
+        }
         Ok(Header {
             stamp: Time::read_cdr(r)?,
             frame_id: r.string("header.frame_id")?,
@@ -181,13 +192,29 @@ xyz_type!(Vector3, "geometry_msgs/Vector3: a free vector.");
 
 mod geometry;
 mod images;
+mod mocap;
 mod sensor;
 mod vision;
 
 pub use geometry::*;
 pub use images::*;
+pub use mocap::*;
 pub use sensor::*;
 pub use vision::*;
+
+/// The ROS 2 name of a ROS 1 message type (`sensor_msgs/Image` ->
+/// `sensor_msgs/msg/Image`); ROS 1's `tf/tfMessage` is
+/// `tf2_msgs/msg/TFMessage`, the same layout. A name that already has the
+/// `msg` part is returned as it is.
+pub fn ros2_name_of_ros1(type_name: &str) -> String {
+    match type_name {
+        "tf/tfMessage" | "tf2_msgs/TFMessage" => "tf2_msgs/msg/TFMessage".to_string(),
+        t => match t.split_once('/') {
+            Some((pkg, name)) if !name.contains('/') => format!("{pkg}/msg/{name}"),
+            _ => t.to_string(),
+        },
+    }
+}
 
 // ---------------------------------------------------------------------------
 // Schema text
@@ -245,6 +272,21 @@ const DEFINITIONS: &[Definition] = &[
         name: "geometry_msgs/PoseStamped",
         text: "std_msgs/Header header\nPose pose\n",
         deps: &["std_msgs/Header", "geometry_msgs/Pose"],
+    },
+    Definition {
+        name: "mocap4r2_msgs/RigidBodies",
+        text: "std_msgs/Header header\nuint32 frame_number\nmocap4r2_msgs/RigidBody[] rigidbodies\n",
+        deps: &["std_msgs/Header", "mocap4r2_msgs/RigidBody"],
+    },
+    Definition {
+        name: "mocap4r2_msgs/RigidBody",
+        text: "string rigid_body_name\nmocap4r2_msgs/Marker[] markers\ngeometry_msgs/Pose pose\n",
+        deps: &["mocap4r2_msgs/Marker", "geometry_msgs/Pose"],
+    },
+    Definition {
+        name: "mocap4r2_msgs/Marker",
+        text: "int8 USE_INDEX=0\nint8 USE_NAME=1\nint8 id_type\nint32 marker_index\nstring marker_name\ngeometry_msgs/Point translation\n",
+        deps: &["geometry_msgs/Point"],
     },
     Definition {
         name: "geometry_msgs/PoseWithCovariance",
