@@ -140,7 +140,7 @@ fn back_projection_matches_hand_computed_pixels() {
 #[test]
 fn distortion_round_trip_and_projection() {
     let mut cam = CameraInfo::pinhole(640, 480, 615.0, 615.0, 320.0, 240.0);
-    cam.distortion = [-0.28, 0.09, 0.0012, -0.0008, -0.01];
+    cam.distortion = [-0.28, 0.09, 0.0012, -0.0008, -0.01, 0.0, 0.0, 0.0];
     // A known value of the plumb-bob model: x = 0.2, y = -0.1, r2 = 0.05.
     let (xd, yd) = cam.distort(0.2, -0.1);
     let r2: f64 = 0.05;

@@ -1,7 +1,7 @@
 //! Coloured point clouds: the [`PointCloud`] type, back-projection of a depth
 //! image (16-bit millimetres or 32-bit float metres) plus RGB through a
-//! pinhole camera with plumb-bob distortion ([`CameraInfo`], as in ROS
-//! `sensor_msgs/CameraInfo`), cropping by a 2-D box with margin and a depth
+//! pinhole camera with plumb-bob or rational-polynomial distortion
+//! ([`CameraInfo`], as in ROS `sensor_msgs/CameraInfo`), cropping by a 2-D box with margin and a depth
 //! range, pooling over pixel blocks (noise averaged along the rays),
 //! voxel-grid downsampling, and normals by k-nearest-neighbour PCA.
 //!
@@ -200,9 +200,11 @@ pub fn to_f32(v: &Vector3<f64>) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
-/// Pinhole intrinsics with plumb-bob distortion, as in ROS
-/// `sensor_msgs/CameraInfo` (`K = [fx 0 cx; 0 fy cy; 0 0 1]`,
-/// `D = [k1, k2, t1, t2, k3]`; the model of OpenCV and Brown-Conrady).
+/// Pinhole intrinsics with distortion, as in ROS `sensor_msgs/CameraInfo`
+/// (`K = [fx 0 cx; 0 fy cy; 0 0 1]`): OpenCV's rational model,
+/// `D = [k1, k2, t1, t2, k3, k4, k5, k6]` (ROS `rational_polynomial`, the
+/// Azure Kinect's), of which plumb-bob (Brown-Conrady, the D435's) is the
+/// case `k4 = k5 = k6 = 0`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CameraInfo {
     /// Image width, pixels.
@@ -217,8 +219,9 @@ pub struct CameraInfo {
     pub cx: f64,
     /// Principal point y, pixels.
     pub cy: f64,
-    /// Plumb-bob coefficients `[k1, k2, t1, t2, k3]` (all zero: no distortion).
-    pub distortion: [f64; 5],
+    /// Coefficients `[k1, k2, t1, t2, k3, k4, k5, k6]` (all zero: no
+    /// distortion; plumb-bob's five and three zeros for a plumb-bob camera).
+    pub distortion: [f64; 8],
 }
 
 impl CameraInfo {
@@ -231,8 +234,24 @@ impl CameraInfo {
             fy,
             cx,
             cy,
-            distortion: [0.0; 5],
+            distortion: [0.0; 8],
         }
+    }
+
+    /// Whether any distortion coefficient is set.
+    pub fn is_distorted(&self) -> bool {
+        self.distortion.iter().any(|d| *d != 0.0)
+    }
+
+    /// The radial factor `(1 + k1 r2 + k2 r4 + k3 r6) / (1 + k4 r2 + k5 r4
+    /// + k6 r6)` at `r2` and its derivative with respect to `r2`.
+    fn radial(&self, r2: f64) -> (f64, f64) {
+        let [k1, k2, _, _, k3, k4, k5, k6] = self.distortion;
+        let n = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        let d = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6));
+        let dn = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
+        let dd = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2);
+        (n / d, (dn * d - n * dd) / (d * d))
     }
 
     /// Refuses a camera no pixel can be projected through: zero width or
@@ -258,12 +277,12 @@ impl CameraInfo {
         Ok(())
     }
 
-    /// Applies the plumb-bob model to normalised image coordinates
+    /// Applies the distortion model to normalised image coordinates
     /// `(x, y) = (X/Z, Y/Z)`: returns the distorted normalised coordinates.
     pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
-        let [k1, k2, t1, t2, k3] = self.distortion;
+        let [_, _, t1, t2, ..] = self.distortion;
         let r2 = x * x + y * y;
-        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        let (radial, _) = self.radial(r2);
         (
             x * radial + 2.0 * t1 * x * y + t2 * (r2 + 2.0 * x * x),
             y * radial + t1 * (r2 + 2.0 * y * y) + 2.0 * t2 * x * y,
@@ -274,10 +293,10 @@ impl CameraInfo {
     /// Jacobian, at most 20 steps, stops below 1e-12): distorted normalised
     /// coordinates to undistorted ones.
     pub fn undistort(&self, xd: f64, yd: f64) -> (f64, f64) {
-        if self.distortion.iter().all(|d| *d == 0.0) {
+        if !self.is_distorted() {
             return (xd, yd);
         }
-        let [k1, k2, t1, t2, k3] = self.distortion;
+        let [_, _, t1, t2, ..] = self.distortion;
         let (mut x, mut y) = (xd, yd);
         for _ in 0..20 {
             let (fx, fy) = self.distort(x, y);
@@ -286,8 +305,7 @@ impl CameraInfo {
                 break;
             }
             let r2 = x * x + y * y;
-            let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-            let dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2); // d radial / d r2
+            let (radial, dradial) = self.radial(r2); // and d radial / d r2
             let j11 = radial + 2.0 * x * x * dradial + 2.0 * t1 * y + 6.0 * t2 * x;
             let j12 = 2.0 * x * y * dradial + 2.0 * t1 * x + 2.0 * t2 * y;
             let j21 = 2.0 * x * y * dradial + 2.0 * t1 * x + 2.0 * t2 * y;

@@ -8,7 +8,8 @@
 //! that ties them into one object's track ([`tracker`]; it takes the
 //! detector's box as a hint), the chain from frames to measurements with
 //! no truth in it ([`pipeline`]: detector or prior box, cold start,
-//! tracker), the PLY point-cloud file boundary
+//! tracker), undistorting images onto a pinhole camera ([`undistort`]),
+//! the PLY point-cloud file boundary
 //! ([`cloud_io`]) and the ONNX object detectors ([`detector`]: models,
 //! images, labelled datasets, detections over recordings); those two are
 //! the only parts here that touch the file system. Does not own:
@@ -29,3 +30,4 @@ pub mod nn_grid;
 pub mod pipeline;
 pub mod refine;
 pub mod tracker;
+pub mod undistort;
