@@ -2,7 +2,9 @@
 //! way evo does: timestamp association ([`associate`]), Umeyama alignment
 //! without scale ([`umeyama_se3`]), absolute pose error statistics
 //! ([`ape`]), plus the pose-tracking figures of `pose-replay` (per-axis
-//! RMSE, rotation error, ADD-S: [`add_s`], [`Stats`]).
+//! RMSE, rotation error, ADD-S: [`add_s`], [`Stats`]) and the clock and
+//! rigid-body offsets of a recording's motion capture, estimated from the
+//! track ([`calibrate`](calibrate::calibrate)).
 //!
 //! Owns: pure functions on poses and stamps. Doesn't own: file I/O (TUM
 //! files are read and written by `recording::tum`), the perception pipeline
@@ -11,6 +13,8 @@
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use crate::recording::tum::TumPose;
+
+pub mod calibrate;
 
 /// Summary statistics of a list of non-negative errors, as evo prints them
 /// (`std` is the population standard deviation, like `numpy.std`).
