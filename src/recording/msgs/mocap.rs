@@ -8,7 +8,7 @@ use super::*;
 /// mocap4r2_msgs/Marker: one marker of a rigid body.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct MocapMarker {
-    /// How the marker is identified (`USE_INDEX` 0 or `USE_NAME` 1).
+    /// How the marker is identified (`USE_NAME` 0, `USE_INDEX` 1, `USE_BOTH` 2).
     pub id_type: i8,
     /// Its index.
     pub marker_index: i32,

@@ -285,7 +285,7 @@ const DEFINITIONS: &[Definition] = &[
     },
     Definition {
         name: "mocap4r2_msgs/Marker",
-        text: "int8 USE_INDEX=0\nint8 USE_NAME=1\nint8 id_type\nint32 marker_index\nstring marker_name\ngeometry_msgs/Point translation\n",
+        text: "int8 USE_NAME=0\nint8 USE_INDEX=1\nint8 USE_BOTH=2\nint8 id_type\nint32 marker_index\nstring marker_name\ngeometry_msgs/Point translation\n",
         deps: &["geometry_msgs/Point"],
     },
     Definition {
