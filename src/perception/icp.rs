@@ -318,6 +318,14 @@ pub struct IcpResult {
     /// eigenvalue of `H_y` (0 for a motion the data does not see at all;
     /// near `degenerate_ratio` for one that was just found).
     pub held_information: Vec<f64>,
+    /// The motions the last linearisation does not fix, held or not:
+    /// turns and slides (target frame) whose eigenvalue of the normalised
+    /// Hessian is below `degenerate_ratio` (or [`OBSERVABILITY_RATIO`] when
+    /// that is 0) of the largest. A flat target's in-plane slides and turn,
+    /// a body of revolution's turn about its axis. What the geometry
+    /// leaves to the seed, whether the registration held it or let noise
+    /// move it.
+    pub unobserved: Vec<Held>,
 }
 
 /// Per-chunk sums of one iteration.
@@ -672,6 +680,14 @@ pub fn register_holding(
         break;
     }
     let h = unpack(&last.h);
+    let ratio = if params.degenerate_ratio > 0.0 {
+        params.degenerate_ratio
+    } else {
+        OBSERVABILITY_RATIO
+    };
+    let tn = normaliser(&last);
+    let unobserved =
+        classify(&(tn.transpose() * h * tn).symmetric_eigen(), ratio, true).unwrap_or_default();
     let dof = (last.n as f64 - 6.0).max(1.0);
     let sigma2 = last.r2 / dof;
     let covariance = inverse(&h) * sigma2;
@@ -694,6 +710,7 @@ pub fn register_holding(
         // What the last step held (none when it fell back to the plain step).
         held: held.filter(|_| !information.is_empty()).unwrap_or_default(),
         held_information: information,
+        unobserved,
     })
 }
 
@@ -868,15 +885,7 @@ fn solve_held(
     hold_slides: bool,
     held: Option<&[Held]>,
 ) -> Option<(Vector6<f64>, Vec<Held>, Vec<f64>)> {
-    use nalgebra::DMatrix;
-    let n = acc.n as f64;
-    let c = Vector3::from_column_slice(&acc.s1) / n;
-    let l = (acc.s2 / n - c.norm_squared()).max(1e-12).sqrt();
-    let mut t = Matrix6::<f64>::identity();
-    t.fixed_view_mut::<3, 3>(0, 3)
-        .copy_from(&(c.cross_matrix() / l));
-    t.fixed_view_mut::<3, 3>(3, 3)
-        .copy_from(&(Matrix3::identity() / l));
+    let t = normaliser(acc);
     let hy = t.transpose() * h * t;
     let gy = t.transpose() * g;
     let eig = hy.symmetric_eigen();
@@ -888,25 +897,7 @@ fn solve_held(
     let held = match held {
         Some(hd) => hd,
         None => {
-            let cols: Vec<usize> = (0..6)
-                .filter(|&i| eig.eigenvalues[i] < ratio * lmax)
-                .collect();
-            let null = DMatrix::from_fn(6, cols.len(), |r, j| eig.eigenvectors[(r, cols[j])]);
-            let mut out = Vec::new();
-            if !cols.is_empty() {
-                let svd = null.rows(3, 3).into_owned().svd(true, true);
-                let (u, v_t) = (svd.u?, svd.v_t?);
-                for (j, &sv) in svd.singular_values.iter().enumerate() {
-                    if sv >= 0.5 {
-                        out.push(Held::Turn(Vector3::new(u[(0, j)], u[(1, j)], u[(2, j)])));
-                    } else if hold_slides {
-                        let tr = null.rows(0, 3) * v_t.row(j).transpose();
-                        let tr = Vector3::new(tr[0], tr[1], tr[2]);
-                        out.push(Held::Slide(tr.try_normalize(1e-12)?));
-                    }
-                }
-            }
-            found = out;
+            found = classify(&eig, ratio, hold_slides)?;
             &found[..]
         }
     };
@@ -923,6 +914,63 @@ fn solve_held(
     let y = solve_constrained(&hy, &(-gy), &rows)?;
     Some((t * y, held.to_vec(), information))
 }
+
+/// `T` of the twist normalisation (see [`solve_held`]): `x = T y`, `y =
+/// (dt', l dtheta)` about the centroid `c` of the inliers' levers, `l`
+/// their RMS radius.
+fn normaliser(acc: &Acc) -> Matrix6<f64> {
+    let n = acc.n as f64;
+    let c = Vector3::from_column_slice(&acc.s1) / n;
+    let l = (acc.s2 / n - c.norm_squared()).max(1e-12).sqrt();
+    let mut t = Matrix6::<f64>::identity();
+    t.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(c.cross_matrix() / l));
+    t.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(Matrix3::identity() / l));
+    t
+}
+
+/// The motions the normalised Hessian `H_y` (eigen-decomposed) does not
+/// fix: its eigenvectors below `ratio` of the largest eigenvalue, each
+/// direction of their span that is mostly a turn (a singular value of its
+/// rotation rows of at least 1/2) as a turn about that axis, the rest (with
+/// `slides`) as a slide along it. `None` when `H_y` is not positive.
+fn classify(
+    eig: &nalgebra::SymmetricEigen<f64, nalgebra::U6>,
+    ratio: f64,
+    slides: bool,
+) -> Option<Vec<Held>> {
+    use nalgebra::DMatrix;
+    let lmax = eig.eigenvalues.max();
+    if !(lmax > 0.0 && lmax.is_finite()) {
+        return None;
+    }
+    let cols: Vec<usize> = (0..6)
+        .filter(|&i| eig.eigenvalues[i] < ratio * lmax)
+        .collect();
+    let mut out = Vec::new();
+    if cols.is_empty() {
+        return Some(out);
+    }
+    let null = DMatrix::from_fn(6, cols.len(), |r, j| eig.eigenvectors[(r, cols[j])]);
+    let svd = null.rows(3, 3).into_owned().svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    for (j, &sv) in svd.singular_values.iter().enumerate() {
+        if sv >= 0.5 {
+            out.push(Held::Turn(Vector3::new(u[(0, j)], u[(1, j)], u[(2, j)])));
+        } else if slides {
+            let tr = null.rows(0, 3) * v_t.row(j).transpose();
+            let tr = Vector3::new(tr[0], tr[1], tr[2]);
+            out.push(Held::Slide(tr.try_normalize(1e-12)?));
+        }
+    }
+    Some(out)
+}
+
+/// The ratio below which [`IcpResult::unobserved`] reports a motion when
+/// the registration holds none (`degenerate_ratio` 0): the tracker's
+/// default hold ratio.
+pub const OBSERVABILITY_RATIO: f64 = 0.035;
 
 impl Held {
     /// The constraint row of this motion in a step `(dt, dtheta)`: a turn

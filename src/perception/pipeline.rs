@@ -76,7 +76,7 @@ pub enum BoxSource {
 }
 
 /// The result of one frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Percept {
     /// The tracker's output (its `measured` is this frame's measurement).
     pub output: TrackOutput,

@@ -271,7 +271,7 @@ pub enum Measurement {
 }
 
 /// The result of one [`Tracker::step`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TrackOutput {
     /// The filtered `camera_from_object` while Tracking or Coasting.
     pub estimate: Option<Isometry3<f64>>,
@@ -294,6 +294,10 @@ pub struct TrackOutput {
     /// `IcpParams::degenerate_ratio`; 0 when that is off or nothing was
     /// registered).
     pub held: usize,
+    /// The motions this frame's registration could not fix (object frame;
+    /// see `IcpResult::unobserved`) and those it held at the prediction;
+    /// empty when nothing was registered.
+    pub unobserved: Vec<Held>,
     /// The cold start this frame ran (its seed, fitness, hypotheses) and
     /// its seconds, if one ran.
     pub cold_start: Option<(ColdStart, f64)>,
@@ -663,6 +667,7 @@ impl Tracker {
         let mut measurement = Measurement::NoRegion;
         let mut measured: Option<(Isometry3<f64>, Matrix6<f64>)> = None;
         let mut held = 0;
+        let mut unobserved: Vec<Held> = Vec::new();
         if let (Some(seed), Some((b, z0, z1))) = (seed, region) {
             let t1 = Instant::now();
             // Beyond 1 m the voxel grows with depth, as a pixel's footprint
@@ -720,6 +725,14 @@ impl Tracker {
                     if let Ok(r) = register_holding(&c, &target, &seed.inverse(), &icp, &self.held)
                     {
                         held = r.held.len();
+                        // What it held came from the prediction, not the
+                        // data: unfixed by this frame too.
+                        unobserved.clone_from(&r.unobserved);
+                        for h in &r.held {
+                            if !unobserved.iter().any(|u| same_motion(u, h)) {
+                                unobserved.push(*h);
+                            }
+                        }
                         let good = r.fitness >= p.min_fitness && r.inliers >= p.min_points;
                         if good && icp.degenerate_ratio > 0.0 {
                             if self.held.is_empty() {
@@ -860,6 +873,7 @@ impl Tracker {
             became_lost,
             reacquired,
             held,
+            unobserved,
             cold_start: cold_started,
             measured: in_camera.filter(|_| {
                 matches!(
@@ -869,6 +883,15 @@ impl Tracker {
             }),
             times,
         })
+    }
+}
+
+/// Whether two held or unfixed motions are the same kind about nearly the
+/// same axis (within about 8 degrees, either sign).
+fn same_motion(a: &Held, b: &Held) -> bool {
+    match (a, b) {
+        (Held::Turn(u), Held::Turn(v)) | (Held::Slide(u), Held::Slide(v)) => u.dot(v).abs() > 0.99,
+        _ => false,
     }
 }
 
