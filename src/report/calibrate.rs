@@ -8,9 +8,16 @@
 //! at mocap time `t + dt` (`dt`: the mocap clock minus the camera's), and
 //! `X = marker_from_mesh`. For a given `dt` the best `X` is closed form,
 //! the mean of `A_i^-1 E_i` (hand-eye calibration, `AX = XB`, reduced to
-//! absolute poses, which the mocap gives): the chordal mean of the
-//! rotations and the mean of the translations, over the frames whose
-//! residual is not among the worst fifth, twice. `dt` is the one that
+//! absolute poses, which the mocap gives): the mean of the rotations (on
+//! the tangent space of their chordal mean) and of the translations, over
+//! the frames whose residual is not among the worst fifth, three times.
+//! Each frame counts only along the motions its geometry fixed: the turns
+//! and slides its registration could not fix (the weak turn of a drill or
+//! a clamp seen from the front, held at the tracker's prediction, which a
+//! seed from the uncalibrated truth biases) are projected out of its
+//! terms. A direction fewer than a quarter of the frames fixed is not
+//! estimated: it stays at the plain mean and is reported
+//! ([`Offsets::undetermined_turns`]). `dt` is the one that
 //! minimises the trimmed RMS residual left, searched on a 2 ms grid over
 //! the range asked and refined by golden section to 0.05 ms. This is the
 //! agreement of the tracked motion with the mocap motion: a wrong `dt`
@@ -22,9 +29,49 @@
 //! poses it trusts, e.g. the tracker's unfiltered measurements, which lag
 //! no filter).
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
-use crate::recording::tum::TumPose;
+/// One tracked frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// Camera stamp (s).
+    pub t: f64,
+    /// The tracked `camera_from_mesh`.
+    pub camera_from_mesh: Isometry3<f64>,
+    /// Unit axes (mesh frame) of the turns this frame's geometry did not fix.
+    pub unfixed_turns: Vec<Vector3<f64>>,
+    /// Unit directions (mesh frame) of the slides it did not fix.
+    pub unfixed_slides: Vec<Vector3<f64>>,
+}
+
+impl Sample {
+    /// A frame that fixed every motion.
+    pub fn new(t: f64, camera_from_mesh: Isometry3<f64>) -> Sample {
+        Sample {
+            t,
+            camera_from_mesh,
+            unfixed_turns: Vec::new(),
+            unfixed_slides: Vec::new(),
+        }
+    }
+}
+
+/// The projector onto the complement of the span of `dirs`.
+fn complement(dirs: &[Vector3<f64>]) -> Matrix3<f64> {
+    let mut basis: Vec<Vector3<f64>> = Vec::new();
+    for d in dirs {
+        let mut v = *d;
+        for b in &basis {
+            v -= b * b.dot(&v);
+        }
+        if let Some(v) = v.try_normalize(1e-6) {
+            basis.push(v);
+        }
+    }
+    basis
+        .iter()
+        .fold(Matrix3::identity(), |m, b| m - b * b.transpose())
+}
 
 /// What to estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,12 +100,18 @@ impl Default for CalibrateOptions {
 }
 
 /// The estimated offsets.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Offsets {
     /// The mocap clock minus the camera clock (s).
     pub clock_s: f64,
     /// The mesh's frame in the mocap rigid body's.
     pub marker_from_mesh: Isometry3<f64>,
+    /// Axes (mesh frame) about which fewer than [`DETERMINED_SHARE`] of the
+    /// frames fixed a turn: the offset's rotation about them is the plain
+    /// mean of the frames, which carries whatever the tracker held there.
+    pub undetermined_turns: Vec<Vector3<f64>>,
+    /// Directions (mesh frame) along which too few frames fixed a slide.
+    pub undetermined_slides: Vec<Vector3<f64>>,
     /// Trimmed RMS residual at the estimate (position and lever-weighted
     /// rotation, metres).
     pub residual_m: f64,
@@ -69,13 +122,13 @@ pub struct Offsets {
 /// Fewest frames a calibration is made from.
 pub const MIN_FRAMES: usize = 10;
 
-/// Estimates the offsets (see the module doc) from the tracked poses
-/// `estimates` (camera time, `camera_from_mesh`) and `truth(t)`, the
-/// mocap's `camera_from_marker` at mocap time `t` (`None` where it has no
-/// sample). Only frames with truth over the whole clock range are used;
-/// `None` with fewer than [`MIN_FRAMES`] of them.
+/// Estimates the offsets (see the module doc) from the tracked frames
+/// `estimates` and `truth(t)`, the mocap's `camera_from_marker` at mocap
+/// time `t` (`None` where it has no sample). Only frames with truth over
+/// the whole clock range are used; `None` with fewer than [`MIN_FRAMES`]
+/// of them.
 pub fn calibrate(
-    estimates: &[TumPose],
+    estimates: &[Sample],
     truth: impl Fn(f64) -> Option<Isometry3<f64>>,
     opts: &CalibrateOptions,
 ) -> Option<Offsets> {
@@ -83,7 +136,7 @@ pub fn calibrate(
     if !(lo <= hi && lo.is_finite() && hi.is_finite()) {
         return None;
     }
-    let frames: Vec<&TumPose> = estimates
+    let frames: Vec<&Sample> = estimates
         .iter()
         .filter(|e| {
             [lo, hi, 0.5 * (lo + hi)]
@@ -94,10 +147,23 @@ pub fn calibrate(
     if frames.len() < MIN_FRAMES {
         return None;
     }
-    let fit = |dt: f64| -> (f64, Isometry3<f64>) {
-        let pairs: Vec<(Isometry3<f64>, Isometry3<f64>)> = frames
+    // Per frame: the projectors of its fixed turns and slides (mesh frame).
+    let weights: Vec<(Matrix3<f64>, Matrix3<f64>)> = frames
+        .iter()
+        .map(|e| (complement(&e.unfixed_turns), complement(&e.unfixed_slides)))
+        .collect();
+    let fit = |dt: f64| -> (f64, Isometry3<f64>, [Vec<Vector3<f64>>; 2]) {
+        let pairs: Vec<Pair> = frames
             .iter()
-            .filter_map(|e| Some((truth(e.t + dt)?, e.pose)))
+            .zip(&weights)
+            .filter_map(|(e, w)| {
+                Some(Pair {
+                    a: truth(e.t + dt)?,
+                    e: e.camera_from_mesh,
+                    turns: w.0,
+                    slides: w.1,
+                })
+            })
             .collect();
         solve_object(&pairs, opts)
     };
@@ -122,29 +188,38 @@ pub fn calibrate(
             )
         }
     };
-    let (residual_m, marker_from_mesh) = fit(clock_s);
+    let (residual_m, marker_from_mesh, [undetermined_turns, undetermined_slides]) = fit(clock_s);
     Some(Offsets {
         clock_s,
         marker_from_mesh,
+        undetermined_turns,
+        undetermined_slides,
         residual_m,
         frames: frames.len(),
     })
 }
 
-/// The residual of each pair under `x`: `|E.t - (A X).t|^2 + (lever
-/// angle)^2`.
-fn residuals2(
-    pairs: &[(Isometry3<f64>, Isometry3<f64>)],
-    x: &Isometry3<f64>,
-    lever: f64,
-) -> Vec<f64> {
+/// A tracked frame against its truth: `A` (`camera_from_marker`), `E`
+/// (`camera_from_mesh`) and the projectors onto the turns and slides (mesh
+/// frame) its geometry fixed.
+struct Pair {
+    a: Isometry3<f64>,
+    e: Isometry3<f64>,
+    turns: Matrix3<f64>,
+    slides: Matrix3<f64>,
+}
+
+/// The squared residual of each pair under `x`, over the motions it
+/// fixed: the position `(A X)^-1 E` and its rotation times `lever`, both
+/// in the mesh frame.
+fn residuals2(pairs: &[Pair], x: &Isometry3<f64>, lever: f64) -> Vec<f64> {
     pairs
         .iter()
-        .map(|(a, e)| {
-            let p = a * x;
-            let dp = (e.translation.vector - p.translation.vector).norm_squared();
-            let ang = (p.rotation.inverse() * e.rotation).angle() * lever;
-            dp + ang * ang
+        .map(|p| {
+            let r = (p.a * x).inverse() * p.e;
+            let dp = p.slides * r.translation.vector;
+            let dr = p.turns * r.rotation.scaled_axis() * lever;
+            dp.norm_squared() + dr.norm_squared()
         })
         .collect()
 }
@@ -156,25 +231,23 @@ fn trimmed_rms(mut r2: Vec<f64>) -> f64 {
     (r2[..keep].iter().sum::<f64>() / keep as f64).sqrt()
 }
 
-/// The best `X` for the pairs `(A_i, E_i)` and its trimmed RMS residual.
+/// The best `X` for the pairs, its trimmed RMS residual, and the turns and
+/// slides it could not determine.
 fn solve_object(
-    pairs: &[(Isometry3<f64>, Isometry3<f64>)],
+    pairs: &[Pair],
     opts: &CalibrateOptions,
-) -> (f64, Isometry3<f64>) {
+) -> (f64, Isometry3<f64>, [Vec<Vector3<f64>>; 2]) {
     let mut x = Isometry3::identity();
+    let mut weak = [Vec::new(), Vec::new()];
     if pairs.is_empty() {
-        return (f64::INFINITY, x);
+        return (f64::INFINITY, x, weak);
     }
     if opts.object {
         let mut keep: Vec<bool> = vec![true; pairs.len()];
         for _ in 0..3 {
-            x = mean_pose(
-                pairs
-                    .iter()
-                    .zip(&keep)
-                    .filter(|(_, k)| **k)
-                    .map(|((a, e), _)| a.inverse() * e),
-            );
+            let (xx, wt, ws) = mean_object(pairs, &keep);
+            x = xx;
+            weak = [wt, ws];
             let r2 = residuals2(pairs, &x, opts.lever_m);
             let mut s = r2.clone();
             s.sort_by(f64::total_cmp);
@@ -182,7 +255,76 @@ fn solve_object(
             keep = r2.iter().map(|r| *r <= cut).collect();
         }
     }
-    (trimmed_rms(residuals2(pairs, &x, opts.lever_m)), x)
+    (trimmed_rms(residuals2(pairs, &x, opts.lever_m)), x, weak)
+}
+
+/// The solution of `w x = b` over the directions at least
+/// [`DETERMINED_SHARE`] of `n` frames fixed (eigenvectors of `w`), zero
+/// along the rest, and those other directions.
+fn solve_determined(
+    w: &Matrix3<f64>,
+    b: &Vector3<f64>,
+    n: usize,
+) -> (Vector3<f64>, Vec<Vector3<f64>>) {
+    let eig = w.symmetric_eigen();
+    let (mut x, mut weak) = (Vector3::zeros(), Vec::new());
+    for k in 0..3 {
+        let v: Vector3<f64> = eig.eigenvectors.column(k).into_owned();
+        if eig.eigenvalues[k] >= DETERMINED_SHARE * n as f64 {
+            x += v * (v.dot(b) / eig.eigenvalues[k]);
+        } else {
+            weak.push(v);
+        }
+    }
+    (x, weak)
+}
+
+/// The share of the frames that must fix a direction for the offset along
+/// it to be estimated (else it stays at the plain mean and is reported).
+pub const DETERMINED_SHARE: f64 = 0.25;
+
+/// The `X` that best explains the kept pairs over the motions each fixed,
+/// and the turns and slides (mesh frame) too few of them fixed: from the
+/// chordal mean of `A^-1 E`, weighted Gauss-Newton steps on the rotation
+/// (right perturbation, mesh frame) and the weighted mean of the
+/// translations, over the directions enough frames fixed; along the
+/// others `X` stays at the chordal mean.
+fn mean_object(
+    pairs: &[Pair],
+    keep: &[bool],
+) -> (Isometry3<f64>, Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+    let kept = || pairs.iter().zip(keep).filter(|(_, k)| **k).map(|(p, _)| p);
+    let n = kept().count();
+    let x0 = mean_pose(kept().map(|p| p.a.inverse() * p.e));
+    let mut rot = x0.rotation;
+    let mut weak_turns = Vec::new();
+    for _ in 0..2 {
+        let (mut w, mut b) = (Matrix3::zeros(), Vector3::zeros());
+        for p in kept() {
+            let xi = (p.a.inverse() * p.e).rotation;
+            w += p.turns;
+            b += p.turns * (rot.inverse() * xi).scaled_axis();
+        }
+        let (step, weak) = solve_determined(&w, &b, n);
+        weak_turns = weak;
+        rot *= UnitQuaternion::from_scaled_axis(step);
+    }
+    // Translations: X.t_i = (A^-1 E).t in the marker frame; a slide along
+    // s (mesh frame) moves it along X.R s. Solved about the plain mean.
+    let (mut w, mut b) = (Matrix3::zeros(), Vector3::zeros());
+    let r = rot.to_rotation_matrix();
+    for p in kept() {
+        let ws = r * p.slides * r.transpose();
+        w += ws;
+        b += ws * ((p.a.inverse() * p.e).translation.vector - x0.translation.vector);
+    }
+    let (dt, weak) = solve_determined(&w, &b, n);
+    let weak_slides = weak.iter().map(|v| r.transpose() * v).collect();
+    (
+        Isometry3::from_parts(Translation3::from(x0.translation.vector + dt), rot),
+        weak_turns,
+        weak_slides,
+    )
 }
 
 /// The chordal mean of the rotations (quaternions sign-aligned to the
