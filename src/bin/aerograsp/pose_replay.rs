@@ -21,6 +21,7 @@ use aerograsp::mesh::{self, Units};
 use aerograsp::perception::cloud::{CameraInfo, DepthImage};
 use aerograsp::perception::detector::{Detector, LoadOptions, OnnxDetector};
 use aerograsp::perception::ekf::TrackState;
+use aerograsp::perception::icp::{Held, OBSERVABILITY_RATIO};
 use aerograsp::perception::tracker::{
     Measurement, RegionSource, RgbdFrame, StageTimes, Tracker, TrackerParams,
 };
@@ -53,8 +54,11 @@ pub struct Args {
     units: UnitsArg,
     /// Topic overrides, KEY=TOPIC comma-separated; keys: color, depth,
     /// camera_info, mocap_object, mocap_uav, tf_static, tf. Defaults:
-    /// sim-record's. The motion capture may be PoseStamped,
-    /// TransformStamped or Odometry.
+    /// sim-record's, and colour, depth and camera info found by type and
+    /// driver naming. The motion capture may be PoseStamped,
+    /// TransformStamped or Odometry, or `TOPIC#NAME`: rigid body NAME of a
+    /// mocap4r2_msgs/RigidBodies topic, or TF frame NAME of a TF topic
+    /// (e.g. `mocap_uav=/tf#kinect`).
     #[arg(long, value_name = "KEY=TOPIC,...")]
     topics: Option<String>,
     /// The TF frame the UAV's motion capture tracks (default: `body` when
@@ -66,6 +70,16 @@ pub struct Args {
     /// `header.frame_id`).
     #[arg(long, value_name = "FRAME")]
     camera_frame: Option<String>,
+    /// The motion capture's world frame, for motion capture given as TF
+    /// (`--topics mocap_object=/tf#FRAME`): the frame the poses are taken
+    /// in (default: the root of the tracked frame's TF tree).
+    #[arg(long, value_name = "FRAME")]
+    world_frame: Option<String>,
+    /// The camera's optical frame in the UAV's mocap body frame, for a
+    /// recording with no TF between them: `x,y,z,qx,qy,qz,qw` (metres,
+    /// quaternion). Overrides the TF tree.
+    #[arg(long, value_name = "X,Y,Z,QX,QY,QZ,QW", allow_negative_numbers = true)]
+    body_from_camera: Option<String>,
     /// Seed the first frame (and re-acquisition after Lost) from the
     /// motion-capture truth, to score the tracker alone. Off by default:
     /// a track starts from the detector's box (`--model`) by a cold start
@@ -147,6 +161,20 @@ pub struct Args {
     /// is at 9.23 mm / 6.22 deg without it (see BENCHMARKS.md).
     #[arg(long, value_name = "BOOL", default_value_t = true, action = clap::ArgAction::Set)]
     refine: bool,
+    /// The motion capture's clock minus the camera's, in seconds: a number,
+    /// or `auto` to estimate it from the track (the offset under which the
+    /// tracked motion best agrees with the mocap motion, searched within
+    /// --max-time-offset; with --calibrate-object, jointly). Default 0.
+    #[arg(long, value_name = "S|auto", allow_negative_numbers = true)]
+    time_offset: Option<String>,
+    /// The widest clock offset `--time-offset auto` searches (s, either way).
+    #[arg(long, value_name = "S", default_value_t = 0.3)]
+    max_time_offset: f64,
+    /// Estimate the constant offset between the mocap rigid body and the
+    /// mesh's frame from the track (`marker_from_mesh`, hand-eye style), and
+    /// score against the truth corrected by it. Reported in the JSON.
+    #[arg(long)]
+    calibrate_object: bool,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -282,18 +310,89 @@ fn discover_topics(bag: &Bag, tp: &mut Topics, given: &[String]) -> anyhow::Resu
     Ok(())
 }
 
-/// The poses of a motion-capture topic, and the frame they track when the
-/// message names it (TransformStamped's and Odometry's `child_frame_id`).
-fn read_mocap(bag: &Bag, topic: &str) -> anyhow::Result<(Vec<TumPose>, Option<String>)> {
-    use aerograsp::recording::msgs::{Odometry, RosMessage};
+/// The poses of a motion-capture stream, and the frame they track when the
+/// message names it (TransformStamped's and Odometry's `child_frame_id`,
+/// the TF frame or rigid body of `TOPIC#NAME`). `spec` is a topic of
+/// PoseStamped, TransformStamped or Odometry, or `TOPIC#NAME`: the rigid
+/// body NAME of a mocap4r2_msgs/RigidBodies topic, or the TF frame NAME of
+/// a tf2_msgs/TFMessage topic (a mocap node's TF), taken in `world` (default:
+/// the root of its tree) at the stamps of its own TF samples.
+fn read_mocap(
+    bag: &Bag,
+    spec: &str,
+    tf_topic: &str,
+    tree: &TfTree,
+    world: Option<&str>,
+) -> anyhow::Result<(Vec<TumPose>, Option<String>)> {
+    use aerograsp::recording::msgs::{Odometry, RigidBodies, RosMessage};
+    let (topic, name) = match spec.split_once('#') {
+        Some((t, n)) => (t, Some(n.trim_start_matches('/'))),
+        None => (spec, None),
+    };
     let ty = bag
         .topics()
         .into_iter()
         .find(|i| i.topic == topic)
         .map(|i| i.type_name);
+    let path = bag.path().display();
     let mut raw: Vec<(f64, Option<Isometry3<f64>>)> = Vec::new();
     let mut child: Option<String> = None;
+    let needs_name = |what: &str| -> anyhow::Result<&str> {
+        name.ok_or_else(|| {
+            anyhow::anyhow!(
+                "{path}: {topic} carries {what}: name the one the motion capture tracks as {topic}#NAME in --topics"
+            )
+        })
+    };
     match ty.as_deref() {
+        Some(TfMessage::TYPE) => {
+            let name = needs_name("TF frames")?;
+            // The TF topic pose-replay reads anyway is in `tree`; another
+            // one (a mocap node's own) is read here.
+            let own;
+            let tree = if topic == tf_topic {
+                tree
+            } else {
+                own = TfTree::from_bag(bag, "", topic)?;
+                &own
+            };
+            let stamps = tree.stamps(name);
+            if stamps.is_empty() {
+                bail!(
+                    "{path}: {topic} has no time-stamped TF frame {name:?} (frames: {})",
+                    tree.frames().into_iter().collect::<Vec<_>>().join(", ")
+                );
+            }
+            let world = world.unwrap_or_else(|| tree.root_of(name));
+            for t in stamps {
+                raw.push((t, tree.lookup(world, name, t, f64::INFINITY)));
+            }
+            child = Some(name.to_string());
+        }
+        Some(RigidBodies::TYPE) => {
+            let name = needs_name("rigid bodies")?;
+            let mut seen: std::collections::BTreeSet<String> = Default::default();
+            for m in bag.read::<RigidBodies>(topic)? {
+                let m = m?.msg;
+                let t = m.header.stamp.to_secs();
+                match m.rigidbodies.iter().find(|b| b.rigid_body_name == name) {
+                    // An untracked body (NaN or zero quaternion) is skipped.
+                    Some(b) => raw.push((t, b.pose.to_isometry())),
+                    None => seen.extend(m.rigidbodies.iter().map(|b| b.rigid_body_name.clone())),
+                }
+            }
+            if raw.is_empty() {
+                bail!(
+                    "{path}: {topic} has no rigid body {name:?} (bodies: {})",
+                    seen.into_iter().collect::<Vec<_>>().join(", ")
+                );
+            }
+            child = Some(name.to_string());
+        }
+        _ if name.is_some() => bail!(
+            "{path}: {topic}: `#NAME` picks a rigid body of mocap4r2_msgs/RigidBodies or a frame of tf2_msgs/TFMessage, not of {}",
+            ty.as_deref().unwrap_or("a missing topic")
+        ),
         Some(TransformStamped::TYPE) => {
             for m in bag.read::<TransformStamped>(topic)? {
                 let m = m?.msg;
@@ -326,10 +425,7 @@ fn read_mocap(bag: &Bag, topic: &str) -> anyhow::Result<(Vec<TumPose>, Option<St
         out.push(TumPose { t, pose });
     }
     if out.is_empty() {
-        bail!(
-            "{}: topic {topic} has no motion-capture poses",
-            bag.path().display()
-        );
+        bail!("{path}: {spec} has no motion-capture poses");
     }
     Ok((out, child.filter(|c| !c.is_empty())))
 }
@@ -381,30 +477,148 @@ fn camera_of(bag: &Bag, topic: &str) -> anyhow::Result<CameraInfo> {
     };
     let m = m?.msg;
     let mut c = CameraInfo::pinhole(m.width, m.height, m.k[0], m.k[4], m.k[2], m.k[5]);
-    // plumb_bob's [k1, k2, p1, p2, k3] are the model's; rational_polynomial
-    // shares its first five and adds k4-k6, which are not applied; any
-    // other model's coefficients mean something else and none is applied.
+    // plumb_bob's [k1, k2, p1, p2, k3] and rational_polynomial's [k1, k2,
+    // p1, p2, k3, k4, k5, k6] are the model's; any other model's
+    // coefficients mean something else and none is applied.
     let model = m.distortion_model.as_str();
-    let plumb = matches!(model, "" | "plumb_bob" | "rational_polynomial");
-    if plumb {
-        for (i, d) in m.d.iter().take(5).enumerate() {
-            c.distortion[i] = *d;
-        }
-    }
-    let ignored: Vec<f64> = if plumb {
-        m.d.iter().skip(5).copied().collect()
-    } else {
-        m.d.clone()
+    let known = match model {
+        "" | "plumb_bob" => Some(5),
+        "rational_polynomial" => Some(8),
+        _ => None,
     };
+    let n = known.unwrap_or(0).min(m.d.len());
+    c.distortion[..n].copy_from_slice(&m.d[..n]);
+    let ignored = &m.d[n..];
     if ignored.iter().any(|d| *d != 0.0) {
         warn(&format!(
-            "{}: {topic}: distortion model {model:?}: coefficients {ignored:?} are not applied (only plumb_bob's k1 k2 p1 p2 k3 are)",
+            "{}: {topic}: distortion model {model:?}: coefficients {ignored:?} are not applied (plumb_bob and rational_polynomial are)",
             bag.path().display()
         ));
     }
     c.check()
         .with_context(|| format!("{}: {topic}", bag.path().display()))?;
     Ok(c)
+}
+
+/// A motion the geometry left unfixed, over the frames.
+struct Unfixed {
+    /// A turn (else a slide).
+    turn: bool,
+    /// Its axis or direction in the object frame (sign arbitrary).
+    axis: Vector3<f64>,
+    /// Frames it was unfixed on.
+    frames: usize,
+    /// `frames` over the registered frames.
+    share: f64,
+}
+
+/// The unfixed motions of a replay, grouped by kind and direction.
+struct Observability {
+    ratio: f64,
+    registered: usize,
+    with_unfixed: usize,
+    motions: Vec<Unfixed>,
+}
+
+/// Groups the frames' unfixed motions: one group per kind and direction
+/// (within 20 degrees, either sign), each counted once per frame.
+fn observability(recs: &[FrameRec], ratio: f64) -> Observability {
+    let cos = 20f64.to_radians().cos();
+    let mut motions: Vec<Unfixed> = Vec::new();
+    let (mut registered, mut with_unfixed) = (0, 0);
+    for r in recs.iter().filter(|r| r.registered) {
+        registered += 1;
+        with_unfixed += usize::from(!r.unobserved.is_empty());
+        let mut seen: Vec<usize> = Vec::new();
+        for h in &r.unobserved {
+            let (turn, d) = match h {
+                Held::Turn(u) => (true, *u),
+                Held::Slide(s) => (false, *s),
+            };
+            let k = match motions
+                .iter()
+                .position(|m| m.turn == turn && m.axis.dot(&d).abs() >= cos)
+            {
+                Some(k) => k,
+                None => {
+                    motions.push(Unfixed {
+                        turn,
+                        axis: d,
+                        frames: 0,
+                        share: 0.0,
+                    });
+                    motions.len() - 1
+                }
+            };
+            if !seen.contains(&k) {
+                seen.push(k);
+                motions[k].frames += 1;
+            }
+        }
+    }
+    for m in &mut motions {
+        m.share = m.frames as f64 / registered.max(1) as f64;
+    }
+    motions.sort_by_key(|m| std::cmp::Reverse(m.frames));
+    Observability {
+        ratio,
+        registered,
+        with_unfixed,
+        motions,
+    }
+}
+
+impl Observability {
+    fn to_json(&self, recs: &[FrameRec]) -> serde_json::Value {
+        let v3 = |v: &Vector3<f64>| json!([v.x, v.y, v.z]);
+        let per_frame: Vec<serde_json::Value> = recs
+            .iter()
+            .filter(|r| !r.unobserved.is_empty())
+            .map(|r| {
+                let pick = |turn: bool| -> Vec<serde_json::Value> {
+                    r.unobserved
+                        .iter()
+                        .filter_map(|h| match (h, turn) {
+                            (Held::Turn(u), true) | (Held::Slide(u), false) => Some(v3(u)),
+                            _ => None,
+                        })
+                        .collect()
+                };
+                json!({"t": r.t, "turns": pick(true), "slides": pick(false)})
+            })
+            .collect();
+        json!({
+            "ratio": self.ratio,
+            "frames_registered": self.registered,
+            "frames_with_unfixed_motion": self.with_unfixed,
+            "unfixed_motions": self.motions.iter().map(|m| json!({
+                "kind": if m.turn { "turn" } else { "slide" },
+                "axis_object": v3(&m.axis),
+                "frames": m.frames,
+                "share": m.share,
+            })).collect::<Vec<_>>(),
+            "per_frame": per_frame,
+        })
+    }
+}
+
+/// What one frame gave, scored after the replay (once the clock and
+/// rigid-body offsets are known).
+struct FrameRec {
+    /// Camera stamp (s).
+    t: f64,
+    /// The filtered estimate.
+    estimate: Option<Isometry3<f64>>,
+    /// The frame's own measurement, when the filter took one.
+    measured: Option<Isometry3<f64>>,
+    /// A registration ran on this frame.
+    registered: bool,
+    /// What it could not fix (object frame).
+    unobserved: Vec<Held>,
+    /// Tracking after this frame.
+    tracking: bool,
+    /// Five frames or more after a re-acquisition, still Tracking.
+    settled: bool,
 }
 
 /// Per-frame seconds outside the tracker.
@@ -511,8 +725,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         warn(w);
     }
     let cam = camera_of(&bag, &tp.camera_info)?;
-    let (object_mocap, _) = read_mocap(&bag, &tp.mocap_object)?;
-    let (uav_mocap, uav_frame) = read_mocap(&bag, &tp.mocap_uav)?;
+    let tree = TfTree::from_bag(&bag, &tp.tf_static, &tp.tf)?;
+    let world = a.world_frame.as_deref();
+    let (object_mocap, _) = read_mocap(&bag, &tp.mocap_object, &tp.tf, &tree, world)?;
+    let (uav_mocap, uav_frame) = read_mocap(&bag, &tp.mocap_uav, &tp.tf, &tree, world)?;
     // The gap bridged: measured against the mocap streams' own rates.
     let max_gap = a.max_gap.unwrap_or_else(|| {
         let slow = [&object_mocap, &uav_mocap]
@@ -521,7 +737,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .fold(0.0, f64::max);
         (1.5 * slow).max(0.05)
     });
-    let tree = TfTree::from_bag(&bag, &tp.tf_static, &tp.tf)?;
     let camera_frame = match &a.camera_frame {
         Some(f) => f.clone(),
         None => image_stream(&bag, &tp.depth)?
@@ -531,8 +746,15 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .filter(|f| !f.is_empty())
             .unwrap_or_else(|| topics::CAMERA.to_string()),
     };
+    let fixed_mount = a
+        .body_from_camera
+        .as_deref()
+        .map(parse_pose)
+        .transpose()
+        .context("--body-from-camera")?;
     // The UAV's frame: as given; `body`; the frame the UAV's mocap message
-    // names; else the root of the TF tree when it has only one.
+    // names; else the root of the TF tree when it has only one (with
+    // --body-from-camera the name only labels the output).
     let frames = tree.frames();
     let roots: Vec<&String> = frames.iter().filter(|f| tree.parent(f).is_none()).collect();
     let body_frame = match (&a.body_frame, uav_frame) {
@@ -540,13 +762,21 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         _ if frames.contains(topics::BODY) => topics::BODY.to_string(),
         (None, Some(f)) if frames.contains(&f) => f,
         _ if roots.len() == 1 => roots[0].clone(),
+        (None, f) if fixed_mount.is_some() => f.unwrap_or_else(|| topics::BODY.to_string()),
         _ => bail!(
             "{}: which TF frame does the UAV's motion capture track? name it with --body-frame (TF roots: {})",
             bag.path().display(),
             roots.iter().map(|r| r.as_str()).collect::<Vec<_>>().join(", ")
         ),
     };
-    let tf_static_chain = tree.is_static_between(&body_frame, &camera_frame);
+    let tf_static_chain = match fixed_mount {
+        Some(_) => Some(true),
+        None => tree.is_static_between(&body_frame, &camera_frame),
+    };
+    let tf_chain = match fixed_mount {
+        Some(_) => vec![body_frame.clone(), camera_frame.clone()],
+        None => tree.path(&body_frame, &camera_frame).unwrap_or_default(),
+    };
     if tf_static_chain.is_none() {
         let frames: Vec<&String> = frames.iter().collect();
         bail!(
@@ -562,7 +792,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         );
     }
     // A static chain is one pose; a chain through /tf is looked up per frame.
-    let body_from_camera_at = |t: f64| tree.lookup(&body_frame, &camera_frame, t, max_gap);
+    let body_from_camera_at = |t: f64| match fixed_mount {
+        Some(p) => Some(p),
+        None => tree.lookup(&body_frame, &camera_frame, t, max_gap),
+    };
     let (m, rep) = mesh::load(&a.mesh, Units::from(a.units))?;
     for w in &rep.warnings {
         warn(&format!("{}: {w}", a.mesh.display()));
@@ -573,6 +806,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if !a.refine {
         params.refine = None;
     }
+    // A distorted camera's images are remapped onto its pinhole twin before
+    // anything looks at them: the cloud, the refinement's rendering and the
+    // detector then share one pinhole camera.
+    let undistorter = aerograsp::perception::undistort::Undistorter::new(&cam);
+    let cam = undistorter.as_ref().map_or(cam, |u| u.camera());
     let mut tracker =
         Tracker::from_mesh(&m, cam, params).with_context(|| format!("{}", a.mesh.display()))?;
     let add_model: Vec<Point3<f64>> = tracker
@@ -583,11 +821,22 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .step_by(8) // 500 points: ADD-S and the --out cloud
         .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
         .collect();
-    let truth_at = |t: f64| -> Option<Isometry3<f64>> {
-        let wo = report::interpolate(&object_mocap, t, max_gap)?;
-        let wb = report::interpolate(&uav_mocap, t, max_gap)?;
+    // camera_from_marker at camera time t with the mocap clock `clock`
+    // seconds ahead (the mount's TF is on the camera's clock).
+    let truth_shifted = |t: f64, clock: f64| -> Option<Isometry3<f64>> {
+        let wo = report::interpolate(&object_mocap, t + clock, max_gap)?;
+        let wb = report::interpolate(&uav_mocap, t + clock, max_gap)?;
         Some((wb * body_from_camera_at(t)?).inverse() * wo)
     };
+    let given_clock = match a.time_offset.as_deref() {
+        None | Some("auto") => 0.0,
+        Some(v) => v
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| anyhow::anyhow!("--time-offset {v:?}: seconds, or auto"))?,
+    };
+    let truth_at = |t: f64| truth_shifted(t, given_clock);
     let depth_n = bag
         .topics()
         .iter()
@@ -619,12 +868,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let (mut lost_episodes, mut reacquired) = (0usize, 0usize);
     let mut frames_held = 0usize;
     let (mut det_box, mut det_fallback, mut det_ignored) = (0usize, 0usize, 0usize);
-    let (mut ex, mut ey, mut ez, mut ep, mut er, mut eadd) =
-        (vec![], vec![], vec![], vec![], vec![], vec![]);
-    let (mut er_sym, mut ep_axis, mut ep_after_reacq) = (vec![], vec![], vec![]);
     let symmetry_axis = a.symmetry_axis.as_deref().map(parse_axis).transpose()?;
-    let (mut est_tum, mut truth_tum) = (vec![], vec![]);
-    let mut ep_tracking = vec![];
+    let mut est_tum = vec![];
+    let mut recs: Vec<FrameRec> = Vec::new();
     let mut since_reacq: Option<usize> = None;
     for d in depths {
         let t0 = Instant::now();
@@ -648,11 +894,28 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         // 16UC1 millimetres as they are; 32FC1 metres (Azure Kinect, many
         // ROS 2 pipelines) through depth_m.
         let depth_ctx = || format!("{}: {} at {stamp_ns} ns", a.bag.display(), tp.depth);
-        let (depth_mm, depth_m) = if d.encoding == "32FC1" {
+        let (mut depth_mm, mut depth_m) = if d.encoding == "32FC1" {
             (Vec::new(), d.depth_m().with_context(depth_ctx)?)
         } else {
             (d.depth_mm().with_context(depth_ctx)?, Vec::new())
         };
+        if let Some(u) = &undistorter {
+            let size = || {
+                anyhow::anyhow!(
+                    "{}: the image is {}x{}, the camera info {}x{}",
+                    depth_ctx(),
+                    d.width,
+                    d.height,
+                    cam.width,
+                    cam.height
+                )
+            };
+            if depth_m.is_empty() {
+                depth_mm = u.depth(&depth_mm, 0).ok_or_else(size)?;
+            } else {
+                depth_m = u.depth(&depth_m, f32::NAN).ok_or_else(size)?;
+            }
+        }
         // The colour frame with the same stamp, if any.
         while colors
             .peek()
@@ -662,7 +925,13 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
         let rgb: Option<Vec<u8>> = match colors.peek() {
             Some(Ok((h, c))) if h.stamp.to_nanos() == stamp_ns => match c {
-                Ok(c) => c.rgb8().ok().map(|v| v.into_iter().flatten().collect()),
+                Ok(c) => c.rgb8().ok().and_then(|v| {
+                    let flat: Vec<u8> = v.into_iter().flatten().collect();
+                    match &undistorter {
+                        Some(u) => u.rgb(&flat),
+                        None => Some(flat),
+                    }
+                }),
                 Err(e) => {
                     undecoded_color += 1;
                     if undecoded_color == 1 {
@@ -794,35 +1063,19 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 w.write(*cloud_t, stamp_ns, &cloud)?;
             }
         }
-        match truth {
-            Some(g) => {
-                truth_tum.push(TumPose { t, pose: g });
-                if let Some(e) = estimate {
-                    let d = e.translation.vector - g.translation.vector;
-                    ex.push(d.x.abs());
-                    ey.push(d.y.abs());
-                    ez.push(d.z.abs());
-                    ep.push(d.norm());
-                    if state == TrackState::Tracking {
-                        ep_tracking.push(d.norm());
-                    }
-                    // Settled after re-acquisition: from the 5th frame on,
-                    // until the track next stops Tracking.
-                    if since_reacq.is_some_and(|k| k >= 5) {
-                        ep_after_reacq.push(d.norm());
-                    }
-                    er.push((g.rotation.inverse() * e.rotation).angle().to_degrees());
-                    if let Some((point, axis)) = &symmetry_axis {
-                        er_sym.push(axis_error_deg(&g, &e, axis));
-                        ep_axis.push((g * point - e * point).norm());
-                    }
-                    if let Some(v) = report::add_s(&add_model, &g, &e) {
-                        eadd.push(v);
-                    }
-                }
-            }
-            None => no_truth += 1,
-        }
+        let registered = !matches!(
+            out.measurement,
+            Measurement::NoRegion | Measurement::RegistrationFailed
+        );
+        recs.push(FrameRec {
+            t,
+            estimate,
+            registered,
+            unobserved: out.unobserved.clone(),
+            measured: out.measured.map(|m| m.0),
+            tracking: state == TrackState::Tracking,
+            settled: since_reacq.is_some_and(|k| k >= 5),
+        });
         if let Some(k) = since_reacq.as_mut() {
             *k += 1;
         }
@@ -851,6 +1104,99 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if let Some((w, ..)) = writer {
         w.finish()?;
     }
+    // The mocap's clock and rigid-body offsets, from the track's own
+    // measurements (unfiltered: no filter lag in them).
+    let calibration = if a.time_offset.as_deref() == Some("auto") || a.calibrate_object {
+        // Each counts along the motions its geometry fixed only.
+        let measured: Vec<report::calibrate::Sample> = recs
+            .iter()
+            .filter_map(|r| {
+                let mut s = report::calibrate::Sample::new(r.t, r.measured?);
+                for h in &r.unobserved {
+                    match h {
+                        Held::Turn(u) => s.unfixed_turns.push(*u),
+                        Held::Slide(d) => s.unfixed_slides.push(*d),
+                    }
+                }
+                Some(s)
+            })
+            .collect();
+        let opts = report::calibrate::CalibrateOptions {
+            clock_range_s: (a.time_offset.as_deref() == Some("auto"))
+                .then_some((-a.max_time_offset, a.max_time_offset)),
+            clock_s: given_clock,
+            object: a.calibrate_object,
+            ..Default::default()
+        };
+        match report::calibrate::calibrate(&measured, |t| truth_shifted(t, 0.0), &opts) {
+            Some(c) => Some(c),
+            None => {
+                crate::output::check_failed(format!(
+                    "{}: cannot calibrate: {} measured frames have motion-capture truth over the whole clock range (at least {} needed)",
+                    a.bag.display(),
+                    measured.len(),
+                    report::calibrate::MIN_FRAMES
+                ));
+                return Ok(Outcome::CheckFailed);
+            }
+        }
+    } else {
+        None
+    };
+    let clock = calibration.as_ref().map_or(given_clock, |c| c.clock_s);
+    let marker_from_mesh = calibration
+        .as_ref()
+        .map_or(Isometry3::identity(), |c| c.marker_from_mesh);
+    if let Some(c) = calibration.as_ref().filter(|_| a.calibrate_object) {
+        for (kind, dirs) in [
+            ("turn about", &c.undetermined_turns),
+            ("slide along", &c.undetermined_slides),
+        ] {
+            for d in dirs {
+                warn(&format!(
+                    "{}: --calibrate-object: too few frames fix a {kind} the object's ({:.2}, {:.2}, {:.2}): that part of the offset is the plain mean of the track, not determined by it",
+                    a.bag.display(),
+                    d.x,
+                    d.y,
+                    d.z
+                ));
+            }
+        }
+    }
+    let (mut ex, mut ey, mut ez, mut ep, mut er, mut eadd) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    let (mut er_sym, mut ep_axis, mut ep_after_reacq) = (vec![], vec![], vec![]);
+    let mut truth_tum = vec![];
+    let mut ep_tracking = vec![];
+    for r in &recs {
+        let Some(g) = truth_shifted(r.t, clock).map(|g| g * marker_from_mesh) else {
+            no_truth += 1;
+            continue;
+        };
+        truth_tum.push(TumPose { t: r.t, pose: g });
+        let Some(e) = r.estimate else { continue };
+        let d = e.translation.vector - g.translation.vector;
+        ex.push(d.x.abs());
+        ey.push(d.y.abs());
+        ez.push(d.z.abs());
+        ep.push(d.norm());
+        if r.tracking {
+            ep_tracking.push(d.norm());
+        }
+        // Settled after re-acquisition: from the 5th frame on, until the
+        // track next stops Tracking.
+        if r.settled {
+            ep_after_reacq.push(d.norm());
+        }
+        er.push((g.rotation.inverse() * e.rotation).angle().to_degrees());
+        if let Some((point, axis)) = &symmetry_axis {
+            er_sym.push(axis_error_deg(&g, &e, axis));
+            ep_axis.push((g * point - e * point).norm());
+        }
+        if let Some(v) = report::add_s(&add_model, &g, &e) {
+            eadd.push(v);
+        }
+    }
     if let Some(dir) = &a.tum {
         std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
         if !est_tum.is_empty() {
@@ -863,6 +1209,26 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if let Some(dir) = &a.plot {
         std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
         plot(dir, &truth_tum, &est_tum)?;
+    }
+    let observability = observability(
+        &recs,
+        if a.hold_degenerate > 0.0 {
+            a.hold_degenerate
+        } else {
+            OBSERVABILITY_RATIO
+        },
+    );
+    for m in observability.motions.iter().filter(|m| m.share >= 0.2) {
+        warn(&format!(
+            "{}: the geometry does not fix a {} the object's ({:.2}, {:.2}, {:.2}) in {:.0} % of the registered frames: the estimate can drift {} it (see \"observability\" in --json)",
+            a.bag.display(),
+            if m.turn { "turn about" } else { "slide along" },
+            m.axis.x,
+            m.axis.y,
+            m.axis.z,
+            100.0 * m.share,
+            if m.turn { "about" } else { "along" },
+        ));
     }
     let rmse = |v: &[f64]| Stats::of(v).map(|s| s.rmse);
     let mean = |v: &[f64]| Stats::of(v).map(|s| s.mean);
@@ -895,16 +1261,40 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "first_lock_s": first_lock,
             "lock_delay_s": first_seen.zip(first_lock).map(|(a, b)| b - a),
             "max_gap_s": max_gap,
+            "time_offset_s": clock,
+            "calibration": calibration.as_ref().map(|c| {
+                let mfm = c.marker_from_mesh.inverse();
+                let q = mfm.rotation.quaternion();
+                json!({
+                    "time_offset_estimated": a.time_offset.as_deref() == Some("auto"),
+                    "object_estimated": a.calibrate_object,
+                    "mesh_from_marker": {
+                        "t": [mfm.translation.x, mfm.translation.y, mfm.translation.z],
+                        "q_xyzw": [q.i, q.j, q.k, q.w],
+                        "translation_mm": mfm.translation.vector.norm() * 1e3,
+                        "rotation_deg": mfm.rotation.angle().to_degrees(),
+                    },
+                    "residual_mm": c.residual_m * 1e3,
+                    "frames": c.frames,
+                    "undetermined_turns_object": c.undetermined_turns.iter().map(|v| [v.x, v.y, v.z]).collect::<Vec<_>>(),
+                    "undetermined_slides_object": c.undetermined_slides.iter().map(|v| [v.x, v.y, v.z]).collect::<Vec<_>>(),
+                })
+            }),
             "topics": {
                 "color": tp.color, "depth": tp.depth, "camera_info": tp.camera_info,
                 "mocap_object": tp.mocap_object, "mocap_uav": tp.mocap_uav,
             },
-            "frames_tf": {"body": body_frame, "camera": camera_frame, "static": tf_static_chain},
+            "frames_tf": {
+                "body": body_frame, "camera": camera_frame, "static": tf_static_chain,
+                "chain": tf_chain, "from": if fixed_mount.is_some() { "--body-from-camera" } else { "tf" },
+            },
             "ego_motion": a.ego_motion,
             "hold_degenerate": a.hold_degenerate,
             "ray_scale": a.ray_scale,
+            "undistorted": undistorter.is_some(),
             "refine": a.refine,
             "frames_held": frames_held,
+            "observability": observability.to_json(&recs),
             "detector": a.model.as_ref().map(|p| json!({
                 "model": p.display().to_string(),
                 "class": class,
@@ -994,6 +1384,27 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
 /// (across any gap), the first or last one outside it.
 fn held_pose(samples: &[TumPose], t: f64) -> Isometry3<f64> {
     tum::interpolate_clamped(samples, t).unwrap_or_else(Isometry3::identity)
+}
+
+/// `x,y,z,qx,qy,qz,qw`: a pose (the quaternion normalised; a zero one is
+/// an error).
+fn parse_pose(s: &str) -> anyhow::Result<Isometry3<f64>> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("{s:?}: expected seven numbers x,y,z,qx,qy,qz,qw"))?;
+    if v.len() != 7 || !v.iter().all(|x| x.is_finite()) {
+        bail!("{s:?}: expected seven finite numbers x,y,z,qx,qy,qz,qw");
+    }
+    let q = nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]);
+    if q.norm() < 1e-9 {
+        bail!("{s:?}: the quaternion is zero");
+    }
+    Ok(Isometry3::from_parts(
+        nalgebra::Translation3::new(v[0], v[1], v[2]),
+        nalgebra::UnitQuaternion::from_quaternion(q),
+    ))
 }
 
 /// `--symmetry-axis [PX,PY,PZ,]DX,DY,DZ` (object frame): a point on the
