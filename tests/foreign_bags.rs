@@ -426,3 +426,235 @@ fn tf_lookups_compose_static_and_interpolated_links() {
     assert_eq!(tree.parent("b"), Some("a"));
     assert_eq!(tree.parent("a"), None);
 }
+
+// ---------------------------------------------------------------------------
+// Bags written by other software: tests/ref/foreign/, made by rosbags (PyPI)
+// with tests/ref/make_foreign_bags.py from sim-record renderings (320x240).
+
+const CLAMP: &str = "ycb_051_large_clamp.stl";
+
+fn foreign(name: &str) -> PathBuf {
+    crate::util::root().join("tests/ref/foreign").join(name)
+}
+
+/// pose-replay on a foreign bag with the truth as seed (no detector knows
+/// the drill) and the one option the bag needs.
+fn replay_foreign(bag: &Path, mesh: &str, extra: &[&str]) -> serde_json::Value {
+    let mesh = ycb_mesh(mesh);
+    let mut args = vec![
+        "pose-replay",
+        bag.to_str().unwrap(),
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--init-from-mocap",
+        "true",
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let o = aerograsp(&args);
+    assert!(o.status.success(), "{}: {}", bag.display(), stderr(&o));
+    json(&o)
+}
+
+/// The bounds our own bags meet (tests/replay.rs: a few mm, a fraction of
+/// a degree at 1 m), on every frame.
+fn tracked_like_our_own(j: &serde_json::Value) {
+    let frames = j["frames"].as_u64().unwrap();
+    assert!(frames >= 30, "{j}");
+    // Every frame inside the mocap's span (10 Hz odometry ends before the
+    // last camera frame).
+    assert!(j["frames_scored"].as_u64().unwrap() + 1 >= frames, "{j}");
+    assert_eq!(j["lost_episodes"], 0, "{j}");
+    let p = j["rmse_position"].as_f64().unwrap();
+    let r = j["rmse_rotation_deg"].as_f64().unwrap();
+    assert!(p < 0.003 && r < 0.5, "rmse {p} m, {r} deg");
+}
+
+#[test]
+fn a_rosbags_realsense_bag_with_compressed_images_and_10hz_odometry_replays() {
+    let j = replay_foreign(
+        &foreign("realsense_ros2/realsense_ros2.mcap"),
+        DRILL,
+        &[
+            "--topics",
+            "mocap_uav=/mocap/uav/odom,mocap_object=/mocap/drill/odom",
+        ],
+    );
+    assert_eq!(j["topics"]["color"], format!("{COLOR}/compressed"));
+    assert_eq!(j["topics"]["depth"], format!("{DEPTH}/compressedDepth"));
+    assert_eq!(j["topics"]["camera_info"], INFO);
+    let chain: Vec<&str> = j["frames_tf"]["chain"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        chain,
+        ["base_link", "camera_link", "camera_color_frame", OPTICAL]
+    );
+    // 10 Hz odometry at a 15 Hz camera: bridged at 1.5 of its interval.
+    assert!(
+        (j["max_gap_s"].as_f64().unwrap() - 0.15).abs() < 0.01,
+        "{j}"
+    );
+    tracked_like_our_own(&j);
+}
+
+#[test]
+fn an_azure_kinect_bag_with_rational_polynomial_distortion_and_mocap4r2_bodies_replays() {
+    let j = replay_foreign(
+        &foreign("azure_kinect/azure_kinect.mcap"),
+        DRILL,
+        &[
+            "--topics",
+            "mocap_uav=/rigid_bodies#uav,mocap_object=/rigid_bodies#drill",
+        ],
+    );
+    assert_eq!(j["topics"]["color"], "/rgb/image_raw");
+    assert_eq!(j["topics"]["depth"], "/depth_to_rgb/image_raw");
+    assert_eq!(j["topics"]["camera_info"], "/rgb/camera_info");
+    assert_eq!(j["frames_tf"]["body"], "camera_base");
+    assert_eq!(j["frames_tf"]["camera"], "rgb_camera_link");
+    assert_eq!(j["undistorted"], true);
+    tracked_like_our_own(&j);
+    // A body the topic does not have: exit 2 naming the ones it has.
+    let o = aerograsp(&[
+        "pose-replay",
+        foreign("azure_kinect/azure_kinect.mcap").to_str().unwrap(),
+        "--mesh",
+        ycb_mesh(DRILL).to_str().unwrap(),
+        "--init-from-mocap",
+        "true",
+        "--topics",
+        "mocap_uav=/rigid_bodies#uav,mocap_object=/rigid_bodies#hammer",
+    ]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(
+        e.contains("no rigid body \"hammer\"") && e.contains("drill, uav"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_ros1_bag_with_lz4_chunks_and_mocap_on_tf_replays() {
+    let bag = foreign("tum_ros1.bag");
+    let j = replay_foreign(
+        &bag,
+        DRILL,
+        &["--topics", "mocap_uav=/tf#kinect,mocap_object=/tf#drill"],
+    );
+    assert_eq!(j["topics"]["color"], "/camera/rgb/image_color");
+    assert_eq!(j["topics"]["depth"], "/camera/depth/image");
+    assert_eq!(j["frames_tf"]["body"], "kinect");
+    assert_eq!(j["frames_tf"]["camera"], "openni_rgb_optical_frame");
+    assert_eq!(j["frames_tf"]["static"], false);
+    tracked_like_our_own(&j);
+    // The reader itself: ROS 1 types under their ROS 2 names, counts as
+    // the generator wrote them (30 frames, /tf on two connections).
+    let b = Bag::open(&bag).unwrap();
+    assert_eq!(b.profile(), "ros1");
+    let t = b.topics();
+    let get = |n: &str| t.iter().find(|i| i.topic == n).unwrap();
+    use aerograsp::recording::msgs::RosMessage;
+    assert_eq!(get("/camera/rgb/image_color").type_name, Image::TYPE);
+    assert_eq!(get("/camera/rgb/image_color").count, 30);
+    assert_eq!(get("/tf").type_name, TfMessage::TYPE);
+    assert_eq!(get("/tf").count, 240 + 60);
+    // A bag cut off before its index was written (the header's index_pos
+    // 0, as an interrupted `rosbag record` leaves it): one line, exit 2.
+    let dir = tempfile::tempdir().unwrap();
+    let cut = dir.path().join("cut.bag");
+    let mut bytes = std::fs::read(&bag).unwrap();
+    let at = bytes.windows(10).position(|w| w == b"index_pos=").unwrap();
+    bytes[at + 10..at + 18].copy_from_slice(&0u64.to_le_bytes());
+    bytes.truncate(bytes.len() / 2);
+    std::fs::write(&cut, &bytes).unwrap();
+    let o = aerograsp(&[
+        "pose-replay",
+        cut.to_str().unwrap(),
+        "--mesh",
+        ycb_mesh(DRILL).to_str().unwrap(),
+        "--init-from-mocap",
+        "true",
+    ]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(
+        e.contains("cut.bag") && e.contains("cut off before its index"),
+        "{e}"
+    );
+}
+
+#[test]
+fn known_clock_and_marker_offsets_are_recovered_from_a_foreign_bag() {
+    let bag = foreign("offsets/offsets.mcap");
+    let known: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(foreign("offsets/offsets.json")).unwrap())
+            .unwrap();
+    let topics = [
+        "--topics",
+        "mocap_uav=/mocap/uav/pose,mocap_object=/mocap/clamp/pose",
+    ];
+    // Uncalibrated, the offsets are all the error there is: a centimetre.
+    let raw = replay_foreign(&bag, CLAMP, &topics);
+    assert!(raw["rmse_position"].as_f64().unwrap() > 0.008, "{raw}");
+    let mut args = topics.to_vec();
+    args.extend(["--time-offset", "auto", "--calibrate-object"]);
+    let j = replay_foreign(&bag, CLAMP, &args);
+    let clock = j["time_offset_s"].as_f64().unwrap();
+    let ahead = known["mocap_clock_ahead_s"].as_f64().unwrap();
+    assert!((clock - ahead).abs() < 0.005, "clock {clock} vs {ahead}");
+    let c = &j["calibration"];
+    let v = |x: &serde_json::Value| -> Vec<f64> {
+        x.as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    let pose = |m: &serde_json::Value| {
+        let (t, q) = (v(&m["t"]), v(&m["q_xyzw"]));
+        Isometry3::from_parts(
+            Translation3::new(t[0], t[1], t[2]),
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2])),
+        )
+    };
+    let (truth, est) = (
+        pose(&known["mesh_from_marker"]),
+        pose(&c["mesh_from_marker"]),
+    );
+    let dt = (truth.translation.vector - est.translation.vector).norm();
+    assert!(dt < 0.002, "translation off by {dt} m: {c}");
+    // The rotation: within 0.5 degrees about every axis the track fixed;
+    // an axis it did not (the clamp's weakest turn from the front, held at
+    // the prediction) is reported as undetermined, not claimed.
+    let err = (est.rotation.inverse() * truth.rotation).scaled_axis();
+    let mut fixed = err;
+    for u in c["undetermined_turns_object"].as_array().unwrap() {
+        let u = Vector3::from_vec(v(u)).normalize();
+        fixed -= u * u.dot(&fixed);
+    }
+    assert!(
+        fixed.norm().to_degrees() < 0.5,
+        "rotation off by {} deg over the determined axes ({} in all): {c}",
+        fixed.norm().to_degrees(),
+        err.norm().to_degrees()
+    );
+    assert!(
+        c["undetermined_turns_object"].as_array().unwrap().len() <= 1,
+        "{c}"
+    );
+    // Scored against the corrected truth, the track is as good as on our
+    // own bags.
+    assert!(j["rmse_position"].as_f64().unwrap() < 0.002, "{j}");
+    eprintln!(
+        "offsets: clock {clock:.4} s, translation off {:.2} mm, rotation off {:.2} deg ({:.2} over determined axes)",
+        dt * 1e3,
+        err.norm().to_degrees(),
+        fixed.norm().to_degrees()
+    );
+}

@@ -19,6 +19,7 @@ mod perception;
 mod pipeline;
 mod planner;
 mod quality;
+mod real_recordings;
 mod recording;
 mod reliability;
 mod replay;
