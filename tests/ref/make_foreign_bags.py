@@ -991,8 +991,9 @@ time = header stamp, header.seq counting per topic from 0.
 ## offsets/ — two known mocap errors
 
 As realsense_ros2 (compressed images, realsense names, same TF), from src_b
-(the large clamp, 60 frames, UAV oscillation 4 cm at 0.8 Hz; the drill
-leaves a turn unfixed in most frames from the front, the clamp in fewer), but mocap as
+(the large clamp, 60 frames, UAV oscillation 4 cm at 0.8 Hz; from the
+front the clamp, like the drill, leaves one turn unfixed, but fixes its
+other five motions), but mocap as
 geometry_msgs/msg/PoseStamped at 120 Hz on `/mocap/uav/pose` (world_from
 base_link) and `/mocap/clamp/pose`, frame_id `world`, with:
 
