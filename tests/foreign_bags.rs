@@ -438,7 +438,7 @@ fn foreign(name: &str) -> PathBuf {
 }
 
 /// pose-replay on a foreign bag with the truth as seed (no detector knows
-/// the drill) and the one option the bag needs.
+/// the drill: the one option these bags need) and `extra`.
 fn replay_foreign(bag: &Path, mesh: &str, extra: &[&str]) -> serde_json::Value {
     let mesh = ycb_mesh(mesh);
     let mut args = vec![
@@ -472,14 +472,11 @@ fn tracked_like_our_own(j: &serde_json::Value) {
 
 #[test]
 fn a_rosbags_realsense_bag_with_compressed_images_and_10hz_odometry_replays() {
-    let j = replay_foreign(
-        &foreign("realsense_ros2/realsense_ros2.mcap"),
-        DRILL,
-        &[
-            "--topics",
-            "mocap_uav=/mocap/uav/odom,mocap_object=/mocap/drill/odom",
-        ],
-    );
+    // No --topics: images by type and driver naming, the mocap by type,
+    // the object's named like the mesh.
+    let j = replay_foreign(&foreign("realsense_ros2/realsense_ros2.mcap"), DRILL, &[]);
+    assert_eq!(j["topics"]["mocap_uav"], "/mocap/uav/odom");
+    assert_eq!(j["topics"]["mocap_object"], "/mocap/drill/odom");
     assert_eq!(j["topics"]["color"], format!("{COLOR}/compressed"));
     assert_eq!(j["topics"]["depth"], format!("{DEPTH}/compressedDepth"));
     assert_eq!(j["topics"]["camera_info"], INFO);
@@ -503,14 +500,9 @@ fn a_rosbags_realsense_bag_with_compressed_images_and_10hz_odometry_replays() {
 
 #[test]
 fn an_azure_kinect_bag_with_rational_polynomial_distortion_and_mocap4r2_bodies_replays() {
-    let j = replay_foreign(
-        &foreign("azure_kinect/azure_kinect.mcap"),
-        DRILL,
-        &[
-            "--topics",
-            "mocap_uav=/rigid_bodies#uav,mocap_object=/rigid_bodies#drill",
-        ],
-    );
+    let j = replay_foreign(&foreign("azure_kinect/azure_kinect.mcap"), DRILL, &[]);
+    assert_eq!(j["topics"]["mocap_uav"], "/rigid_bodies#uav");
+    assert_eq!(j["topics"]["mocap_object"], "/rigid_bodies#drill");
     assert_eq!(j["topics"]["color"], "/rgb/image_raw");
     assert_eq!(j["topics"]["depth"], "/depth_to_rgb/image_raw");
     assert_eq!(j["topics"]["camera_info"], "/rgb/camera_info");
@@ -541,11 +533,10 @@ fn an_azure_kinect_bag_with_rational_polynomial_distortion_and_mocap4r2_bodies_r
 #[test]
 fn a_ros1_bag_with_lz4_chunks_and_mocap_on_tf_replays() {
     let bag = foreign("tum_ros1.bag");
-    let j = replay_foreign(
-        &bag,
-        DRILL,
-        &["--topics", "mocap_uav=/tf#kinect,mocap_object=/tf#drill"],
-    );
+    let j = replay_foreign(&bag, DRILL, &[]);
+    // The UAV's mocap: the TF frame the camera hangs from.
+    assert_eq!(j["topics"]["mocap_uav"], "/tf#kinect");
+    assert_eq!(j["topics"]["mocap_object"], "/tf#drill");
     assert_eq!(j["topics"]["color"], "/camera/rgb/image_color");
     assert_eq!(j["topics"]["depth"], "/camera/depth/image");
     assert_eq!(j["frames_tf"]["body"], "kinect");
@@ -563,6 +554,24 @@ fn a_ros1_bag_with_lz4_chunks_and_mocap_on_tf_replays() {
     assert_eq!(get("/camera/rgb/image_color").count, 30);
     assert_eq!(get("/tf").type_name, TfMessage::TYPE);
     assert_eq!(get("/tf").count, 240 + 60);
+    // No pose stream named like the mesh: exit 2 listing the candidates.
+    let o = aerograsp(&[
+        "pose-replay",
+        bag.to_str().unwrap(),
+        "--mesh",
+        ycb_mesh(CLAMP).to_str().unwrap(),
+        "--init-from-mocap",
+        "true",
+    ]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(
+        e.contains("which motion capture is the object")
+            && e.contains("/tf#drill")
+            && e.contains("/tf#kinect"),
+        "{e}"
+    );
     // A bag cut off before its index was written (the header's index_pos
     // 0, as an interrupted `rosbag record` leaves it): one line, exit 2.
     let dir = tempfile::tempdir().unwrap();
@@ -595,16 +604,15 @@ fn known_clock_and_marker_offsets_are_recovered_from_a_foreign_bag() {
     let known: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(foreign("offsets/offsets.json")).unwrap())
             .unwrap();
-    let topics = [
-        "--topics",
-        "mocap_uav=/mocap/uav/pose,mocap_object=/mocap/clamp/pose",
-    ];
     // Uncalibrated, the offsets are all the error there is: a centimetre.
-    let raw = replay_foreign(&bag, CLAMP, &topics);
+    let raw = replay_foreign(&bag, CLAMP, &[]);
+    assert_eq!(raw["topics"]["mocap_object"], "/mocap/clamp/pose");
     assert!(raw["rmse_position"].as_f64().unwrap() > 0.008, "{raw}");
-    let mut args = topics.to_vec();
-    args.extend(["--time-offset", "auto", "--calibrate-object"]);
-    let j = replay_foreign(&bag, CLAMP, &args);
+    let j = replay_foreign(
+        &bag,
+        CLAMP,
+        &["--time-offset", "auto", "--calibrate-object"],
+    );
     let clock = j["time_offset_s"].as_f64().unwrap();
     let ahead = known["mocap_clock_ahead_s"].as_f64().unwrap();
     assert!((clock - ahead).abs() < 0.005, "clock {clock} vs {ahead}");

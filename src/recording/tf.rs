@@ -109,8 +109,8 @@ impl TfTree {
         }
     }
 
-    /// True when `a` is `b` or one of its ancestors.
-    fn is_ancestor(&self, a: &str, b: &str) -> bool {
+    /// True when `a` is `b` or one of its ancestors (`b` hangs from `a`).
+    pub fn is_ancestor(&self, a: &str, b: &str) -> bool {
         let mut f = b;
         for _ in 0..=self.edges.len() {
             if f == a {

@@ -310,6 +310,191 @@ fn discover_topics(bag: &Bag, tp: &mut Topics, given: &[String]) -> anyhow::Resu
     Ok(())
 }
 
+/// Picks the motion-capture streams `--topics` did not name and whose
+/// default is not in the bag, among every pose stream: PoseStamped,
+/// TransformStamped and Odometry topics, the bodies of mocap4r2
+/// RigidBodies topics, and the frames hung time-stamped from a root of the
+/// TF tree (a mocap node's TF). The object's is the one whose name (the
+/// topic's last specific segment, the child frame, the body) is a word of
+/// the mesh's name (`drill` for `ycb_035_power_drill.stl`); the UAV's is
+/// the TF frame the camera hangs from, else the one named like a vehicle,
+/// else the one left. Anything else ambiguous is exit 2 listing the
+/// candidates.
+fn discover_mocap(
+    bag: &Bag,
+    tp: &mut Topics,
+    given: &[String],
+    mesh: &std::path::Path,
+    tree: &TfTree,
+    camera_frame: &str,
+) -> anyhow::Result<()> {
+    use aerograsp::recording::msgs::{Odometry, RigidBodies, RosMessage};
+    let all: Vec<_> = bag.topics().into_iter().filter(|i| i.count > 0).collect();
+    let present = |t: &str| {
+        all.iter()
+            .any(|i| i.topic == t.split('#').next().unwrap_or(t))
+    };
+    let want_obj = !given.iter().any(|g| g == "mocap_object") && !present(&tp.mocap_object);
+    let want_uav = !given.iter().any(|g| g == "mocap_uav") && !present(&tp.mocap_uav);
+    if !want_obj && !want_uav {
+        return Ok(());
+    }
+    const GENERIC: &[&str] = &[
+        "pose",
+        "poses",
+        "odom",
+        "odometry",
+        "transform",
+        "mocap",
+        "vrpn_client_node",
+        "vrpn",
+        "vicon",
+        "optitrack",
+        "natnet",
+        "qualisys",
+        "world",
+        "ground_truth",
+        "groundtruth",
+        "gt",
+        "data",
+        "rigid_body",
+        "rigid_bodies",
+        "msg",
+    ];
+    // (spec, names it goes by, hangs the camera)
+    let mut cands: Vec<(String, Vec<String>, bool)> = Vec::new();
+    let path = bag.path().display();
+    for i in &all {
+        let t = i.type_name.as_str();
+        if t == PoseStamped::TYPE || t == TransformStamped::TYPE || t == Odometry::TYPE {
+            let mut names: Vec<String> = i
+                .topic
+                .split('/')
+                .rfind(|w| !w.is_empty() && !GENERIC.contains(&w.to_ascii_lowercase().as_str()))
+                .map(|w| vec![w.to_ascii_lowercase()])
+                .unwrap_or_default();
+            let child = match t {
+                TransformStamped::TYPE => bag
+                    .read::<TransformStamped>(&i.topic)?
+                    .next()
+                    .transpose()?
+                    .map(|m| m.msg.child_frame_id),
+                Odometry::TYPE => bag
+                    .read::<Odometry>(&i.topic)?
+                    .next()
+                    .transpose()?
+                    .map(|m| m.msg.child_frame_id),
+                _ => None,
+            };
+            let child = child.map(|c| c.trim_start_matches('/').to_string());
+            let hangs = child
+                .as_deref()
+                .is_some_and(|c| tree.is_ancestor(c, camera_frame));
+            names.extend(child.map(|c| c.to_ascii_lowercase()));
+            cands.push((i.topic.clone(), names, hangs));
+        } else if t == RigidBodies::TYPE {
+            let mut bodies: Vec<String> = Vec::new();
+            if let Some(m) = bag.read::<RigidBodies>(&i.topic)?.next() {
+                bodies = m?
+                    .msg
+                    .rigidbodies
+                    .into_iter()
+                    .map(|b| b.rigid_body_name)
+                    .collect();
+            }
+            for b in bodies {
+                let hangs = tree.is_ancestor(&b, camera_frame);
+                cands.push((
+                    format!("{}#{b}", i.topic),
+                    vec![b.to_ascii_lowercase()],
+                    hangs,
+                ));
+            }
+        }
+    }
+    if all.iter().any(|i| i.topic == tp.tf) {
+        for f in tree.frames() {
+            let from_root = tree.parent(&f).is_some_and(|p| tree.parent(p).is_none());
+            if from_root && !tree.stamps(&f).is_empty() {
+                let hangs = tree.is_ancestor(&f, camera_frame);
+                cands.push((
+                    format!("{}#{f}", tp.tf),
+                    vec![f.to_ascii_lowercase()],
+                    hangs,
+                ));
+            }
+        }
+    }
+    let words: Vec<String> = aerograsp::mesh::object_name(mesh)
+        .to_ascii_lowercase()
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| w.len() >= 3 && w != &"ycb" && !w.chars().all(|c| c.is_ascii_digit()))
+        .map(str::to_string)
+        .collect();
+    let list = |c: &[&(String, Vec<String>, bool)]| -> String {
+        c.iter()
+            .map(|x| x.0.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let all_c: Vec<&(String, Vec<String>, bool)> = cands.iter().collect();
+    let mut rest = all_c.clone();
+    if want_obj {
+        let hits: Vec<&(String, Vec<String>, bool)> = cands
+            .iter()
+            .filter(|c| {
+                c.1.iter()
+                    .any(|n| words.iter().any(|w| n.contains(w.as_str())))
+            })
+            .collect();
+        if hits.len() != 1 {
+            bail!(
+                "{path}: which motion capture is the object? {} (candidates: {}); name it with --topics mocap_object=TOPIC[#NAME]",
+                if hits.is_empty() { "none is named like the mesh".to_string() } else { format!("{} are named like the mesh", hits.len()) },
+                if all_c.is_empty() { "none".to_string() } else { list(&all_c) }
+            );
+        }
+        tp.mocap_object = hits[0].0.clone();
+        rest.retain(|c| c.0 != tp.mocap_object);
+    }
+    if want_uav {
+        rest.retain(|c| c.0 != tp.mocap_object);
+        const VEHICLE: &[&str] = &[
+            "uav",
+            "drone",
+            "quad",
+            "body",
+            "base_link",
+            "robot",
+            "vehicle",
+            "rig",
+            "platform",
+            "camera",
+            "kinect",
+        ];
+        let hanging: Vec<_> = rest.iter().filter(|c| c.2).copied().collect();
+        let named: Vec<_> = rest
+            .iter()
+            .filter(|c| c.1.iter().any(|n| VEHICLE.iter().any(|v| n.contains(v))))
+            .copied()
+            .collect();
+        let pick = if hanging.len() == 1 {
+            hanging[0]
+        } else if named.len() == 1 {
+            named[0]
+        } else if rest.len() == 1 {
+            rest[0]
+        } else {
+            bail!(
+                "{path}: which motion capture is the UAV's? candidates: {}; name it with --topics mocap_uav=TOPIC[#NAME]",
+                if rest.is_empty() { "none".to_string() } else { list(&rest) }
+            );
+        };
+        tp.mocap_uav = pick.0.clone();
+    }
+    Ok(())
+}
+
 /// The poses of a motion-capture stream, and the frame they track when the
 /// message names it (TransformStamped's and Odometry's `child_frame_id`,
 /// the TF frame or rigid body of `TOPIC#NAME`). `spec` is a topic of
@@ -726,6 +911,16 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     }
     let cam = camera_of(&bag, &tp.camera_info)?;
     let tree = TfTree::from_bag(&bag, &tp.tf_static, &tp.tf)?;
+    let camera_frame = match &a.camera_frame {
+        Some(f) => f.clone(),
+        None => image_stream(&bag, &tp.depth)?
+            .next()
+            .transpose()?
+            .map(|(h, _)| h.frame_id.trim_start_matches('/').to_string())
+            .filter(|f| !f.is_empty())
+            .unwrap_or_else(|| topics::CAMERA.to_string()),
+    };
+    discover_mocap(&bag, &mut tp, &given, &a.mesh, &tree, &camera_frame)?;
     let world = a.world_frame.as_deref();
     let (object_mocap, _) = read_mocap(&bag, &tp.mocap_object, &tp.tf, &tree, world)?;
     let (uav_mocap, uav_frame) = read_mocap(&bag, &tp.mocap_uav, &tp.tf, &tree, world)?;
@@ -737,15 +932,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .fold(0.0, f64::max);
         (1.5 * slow).max(0.05)
     });
-    let camera_frame = match &a.camera_frame {
-        Some(f) => f.clone(),
-        None => image_stream(&bag, &tp.depth)?
-            .next()
-            .transpose()?
-            .map(|(h, _)| h.frame_id.trim_start_matches('/').to_string())
-            .filter(|f| !f.is_empty())
-            .unwrap_or_else(|| topics::CAMERA.to_string()),
-    };
     let fixed_mount = a
         .body_from_camera
         .as_deref()
