@@ -1,12 +1,16 @@
 //! Criterion benchmarks of the `sim-record` hot steps at 640x480 on a real
 //! YCB mesh (16k faces, 1 m in front of the camera): depth rendering, the
 //! depth sensor model, the colour image, a whole frame, and the CDR
-//! encoding and decoding of the images (`RAYON_NUM_THREADS` to change the
-//! thread count).
+//! encoding and decoding of the images, the decoding of compressed images
+//! as realsense-ros publishes them (JPEG colour, compressedDepth PNG) and
+//! the undistortion remap of an Azure Kinect-like lens
+//! (`RAYON_NUM_THREADS` to change the thread count).
 use std::path::PathBuf;
 
 use aerograsp::mesh::{self, Units};
-use aerograsp::recording::msgs::{Header, Image, RosMessage};
+use aerograsp::perception::cloud::CameraInfo;
+use aerograsp::perception::undistort::Undistorter;
+use aerograsp::recording::msgs::{CompressedImage, Header, Image, RosMessage};
 use aerograsp::sim::motion::ObjectTrajectory;
 use aerograsp::sim::{render, sensor, Scene};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -78,6 +82,83 @@ fn bench(c: &mut Criterion) {
     g.bench_function("decode_16uc1_to_metres", |b| {
         b.iter(|| Image::decode(&depth_cdr).map(|i| i.depth_m().map(|d| d.len())))
     });
+    g.finish();
+
+    // Compressed as image_transport publishes them: JPEG (quality 90) and
+    // compressedDepth (12-byte header, 16-bit PNG), CDR decode included.
+    let encode = |img: image::DynamicImage, fmt: image::ImageFormat| {
+        let mut out = Vec::new();
+        match fmt {
+            image::ImageFormat::Jpeg => {
+                let mut e = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 90);
+                e.encode_image(&img).map(|_| ()).ok();
+            }
+            _ => {
+                img.write_to(&mut std::io::Cursor::new(&mut out), fmt).ok();
+            }
+        }
+        out
+    };
+    let Some(rgb) = image::RgbImage::from_raw(640, 480, f.rgb.clone()) else {
+        return;
+    };
+    let Some(l16) =
+        image::ImageBuffer::<image::Luma<u16>, _>::from_raw(640, 480, f.depth_mm.clone())
+    else {
+        return;
+    };
+    let jpeg = CompressedImage {
+        header: header.clone(),
+        format: "rgb8; jpeg compressed bgr8".into(),
+        data: encode(rgb.into(), image::ImageFormat::Jpeg),
+    }
+    .encode();
+    let mut depth_data = vec![0u8; 12];
+    depth_data.extend(encode(l16.into(), image::ImageFormat::Png));
+    let png_depth = CompressedImage {
+        header: header.clone(),
+        format: "16UC1; compressedDepth png".into(),
+        data: depth_data,
+    }
+    .encode();
+    let mut g = c.benchmark_group("compressed_640x480");
+    g.sample_size(30);
+    g.bench_function("decode_jpeg_colour", |b| {
+        b.iter(|| {
+            <CompressedImage as RosMessage>::decode(&jpeg).map(|m| m.decode().map(|i| i.data.len()))
+        })
+    });
+    g.bench_function("decode_compressed_depth_png", |b| {
+        b.iter(|| {
+            <CompressedImage as RosMessage>::decode(&png_depth)
+                .map(|m| m.decode().map(|i| i.depth_mm().map(|d| d.len())))
+        })
+    });
+    g.bench_function("decode_both", |b| {
+        b.iter(|| {
+            let c = <CompressedImage as RosMessage>::decode(&jpeg)
+                .map(|m| m.decode().map(|i| i.data.len()));
+            let d = <CompressedImage as RosMessage>::decode(&png_depth)
+                .map(|m| m.decode().map(|i| i.depth_mm().map(|d| d.len())));
+            (c.is_ok(), d.is_ok())
+        })
+    });
+    // The Azure Kinect-like rational lens of tests/real_recordings.rs.
+    let mut cam = CameraInfo::pinhole(640, 480, 615.0, 615.0, 319.5, 239.5);
+    cam.distortion = [0.45, -2.5, 0.0006, -0.0004, 1.4, 0.33, -2.3, 1.33];
+    g.bench_function("undistorter_build", |b| {
+        b.iter(|| Undistorter::new(&cam).map(|u| u.camera().width))
+    });
+    if let Some(u) = Undistorter::new(&cam) {
+        g.bench_function("undistort_depth_and_colour", |b| {
+            b.iter(|| {
+                (
+                    u.depth(&f.depth_mm, 0).map(|d| d.len()),
+                    u.rgb(&f.rgb).map(|c| c.len()),
+                )
+            })
+        });
+    }
     g.finish();
 }
 
