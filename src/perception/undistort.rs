@@ -18,6 +18,9 @@ use super::cloud::CameraInfo;
 /// No source pixel (the ray falls outside the distorted image).
 const NONE: u32 = u32::MAX;
 
+/// A bilinear tap: the top-left source pixel and four weights in 1/65536.
+type Tap = (u32, [u32; 4]);
+
 /// The remap of one distorted camera onto its pinhole twin.
 #[derive(Debug, Clone)]
 pub struct Undistorter {
@@ -28,7 +31,7 @@ pub struct Undistorter {
     /// Per pinhole pixel: the top-left pixel of its bilinear 2x2 in the
     /// distorted image ([`NONE`] outside) and the four weights (top-left,
     /// top-right, bottom-left, bottom-right) in 1/65536, summing to 65536.
-    bilinear: Vec<(u32, [u32; 4])>,
+    bilinear: Vec<Tap>,
 }
 
 impl Undistorter {
@@ -40,7 +43,7 @@ impl Undistorter {
         let mut pinhole = *camera;
         pinhole.distortion = [0.0; 8];
         let (w, h) = (camera.width as usize, camera.height as usize);
-        let rows: Vec<(Vec<u32>, Vec<(u32, [u32; 4])>)> = (0..h)
+        let rows: Vec<(Vec<u32>, Vec<Tap>)> = (0..h)
             .into_par_iter()
             .map(|v| {
                 let mut nearest = Vec::with_capacity(w);
