@@ -479,7 +479,11 @@ fn a_rosbags_realsense_bag_with_compressed_images_and_10hz_odometry_replays() {
     assert_eq!(j["topics"]["mocap_object"], "/mocap/drill/odom");
     assert_eq!(j["topics"]["color"], format!("{COLOR}/compressed"));
     assert_eq!(j["topics"]["depth"], format!("{DEPTH}/compressedDepth"));
-    assert_eq!(j["topics"]["camera_info"], INFO);
+    // The depth's own camera info (aligned: the colour camera's).
+    assert_eq!(
+        j["topics"]["camera_info"],
+        "/camera/camera/aligned_depth_to_color/camera_info"
+    );
     let chain: Vec<&str> = j["frames_tf"]["chain"]
         .as_array()
         .unwrap()
@@ -505,7 +509,7 @@ fn an_azure_kinect_bag_with_rational_polynomial_distortion_and_mocap4r2_bodies_r
     assert_eq!(j["topics"]["mocap_object"], "/rigid_bodies#drill");
     assert_eq!(j["topics"]["color"], "/rgb/image_raw");
     assert_eq!(j["topics"]["depth"], "/depth_to_rgb/image_raw");
-    assert_eq!(j["topics"]["camera_info"], "/rgb/camera_info");
+    assert_eq!(j["topics"]["camera_info"], "/depth_to_rgb/camera_info");
     assert_eq!(j["frames_tf"]["body"], "camera_base");
     assert_eq!(j["frames_tf"]["camera"], "rgb_camera_link");
     assert_eq!(j["undistorted"], true);

@@ -142,22 +142,33 @@ impl Bag {
     /// and publish times. One cut off before its index was written (the
     /// header's `index_pos` not set) is an error that says so.
     pub fn open(path: &Path) -> Result<Bag, RecordingError> {
-        let bytes = std::fs::read(path).map_err(|e| err(path, e.into()))?;
+        use std::io::Read;
+        let io = |e: std::io::Error| err(path, e.into());
+        let mut f = std::fs::File::open(path).map_err(io)?;
+        // The first 4 KiB hold a ROS 1 bag's magic and header record (the
+        // rosbag writer pads it to 4096 bytes): a ROS 1 bag is not read
+        // twice (the rosbag crate maps the file itself).
+        let mut bytes = Vec::with_capacity(4096);
+        (&mut f).take(4096).read_to_end(&mut bytes).map_err(io)?;
         if bytes.starts_with(ROS1_MAGIC) {
-            return Self::from_ros1(path, &bytes);
+            let len = f.metadata().map_err(io)?.len();
+            return Self::from_ros1(path, &bytes, len);
         }
+        f.read_to_end(&mut bytes).map_err(io)?;
         Self::from_bytes(path, bytes)
     }
 
-    fn from_ros1(path: &Path, bytes: &[u8]) -> Result<Bag, RecordingError> {
+    /// A ROS 1 bag; `head`: its first bytes (the header record), `len` its
+    /// size.
+    fn from_ros1(path: &Path, head: &[u8], len: u64) -> Result<Bag, RecordingError> {
+        let bytes = head;
         let bad = |m: String| err(path, RecordingProblem::Ros1(m));
         // The rosbag crate slices up to the header's index_pos unchecked: a
         // bag whose recording was cut off has 0 there.
         let index_pos = ros1_index_pos(bytes).ok_or_else(|| bad("no bag header record".into()))?;
-        if index_pos < ROS1_MAGIC.len() as u64 + 4 || index_pos > bytes.len() as u64 {
+        if index_pos < ROS1_MAGIC.len() as u64 + 4 || index_pos > len {
             return Err(bad(format!(
-                "the header's index position {index_pos} is outside the file's {} bytes (a recording cut off before its index was written; `rosbag reindex` repairs it)",
-                bytes.len()
+                "the header's index position {index_pos} is outside the file's {len} bytes (a recording cut off before its index was written; `rosbag reindex` repairs it)"
             )));
         }
         let rb = rosbag::RosBag::new(path).map_err(|e| bad(e.to_string()))?;

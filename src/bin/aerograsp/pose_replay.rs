@@ -255,8 +255,14 @@ fn discover_topics(bag: &Bag, tp: &mut Topics, given: &[String]) -> anyhow::Resu
         }
         Ok(Some(top[0].to_string()))
     };
-    let is_depth = |n: &str| n.contains("depth") || n.contains("/stereo/");
+    // Names compared lower-case: the RealSense SDK's own bags say
+    // `/device_0/sensor_0/Depth_0/image/data`.
+    let is_depth = |n: &str| {
+        let n = n.to_ascii_lowercase();
+        n.contains("depth") || n.contains("/stereo/")
+    };
     let unwanted = |n: &str| {
+        let n = n.to_ascii_lowercase();
         ["/ir", "infra", "mask", "label", "confidence"]
             .iter()
             .any(|w| n.contains(w))
@@ -266,7 +272,8 @@ fn discover_topics(bag: &Bag, tp: &mut Topics, given: &[String]) -> anyhow::Resu
             .iter()
             .filter(|(n, _)| is_depth(n) && !unwanted(n))
             .map(|&(n, compressed)| {
-                let aligned = n.contains("aligned_depth_to_color") || n.contains("depth_to_rgb");
+                let l = n.to_ascii_lowercase();
+                let aligned = l.contains("aligned_depth_to_color") || l.contains("depth_to_rgb");
                 (4 * i32::from(aligned) + 2 * i32::from(!compressed) + 1, n)
             })
             .collect();
@@ -279,8 +286,9 @@ fn discover_topics(bag: &Bag, tp: &mut Topics, given: &[String]) -> anyhow::Resu
             .iter()
             .filter(|(n, _)| !is_depth(n) && !unwanted(n))
             .map(|&(n, compressed)| {
-                let colour = n.contains("color") || n.contains("rgb");
-                let rect = n.contains("rect");
+                let l = n.to_ascii_lowercase();
+                let colour = l.contains("color") || l.contains("rgb");
+                let rect = l.contains("rect");
                 (
                     4 * i32::from(colour) + 2 * i32::from(!compressed) - i32::from(rect),
                     n,
@@ -292,15 +300,31 @@ fn discover_topics(bag: &Bag, tp: &mut Topics, given: &[String]) -> anyhow::Resu
         }
     }
     if !given.iter().any(|g| g == "camera_info") && !present(&tp.camera_info) {
-        // The camera info beside the colour image (same namespace) first.
-        let ns = tp.color.rsplit_once('/').map_or("", |(a, _)| a);
-        let ns = ns.strip_suffix("/image_raw").unwrap_or(ns);
+        // The camera info of the image that is back-projected: the depth's
+        // (aligned depth is in the colour camera, whose info then serves),
+        // the one sharing the longest leading path with it; the colour's
+        // next.
+        let segments = |t: &str| -> Vec<String> {
+            t.split('/')
+                .filter(|w| !w.is_empty())
+                .map(str::to_ascii_lowercase)
+                .collect()
+        };
+        let common = |a: &str, b: &str| {
+            segments(a)
+                .iter()
+                .zip(segments(b))
+                .take_while(|(x, y)| *x == y)
+                .count() as i32
+        };
         let scored = all
             .iter()
             .filter(|i| i.type_name == CameraInfoMsg::TYPE)
             .map(|i| {
-                let near = !ns.is_empty() && i.topic.starts_with(&format!("{ns}/"));
-                (i32::from(near), i.topic.as_str())
+                (
+                    8 * common(&i.topic, &tp.depth) + common(&i.topic, &tp.color),
+                    i.topic.as_str(),
+                )
             })
             .collect();
         if let Some(t) = pick("camera_info", scored)? {
@@ -1031,6 +1055,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let mut colors = image_stream(&bag, &tp.color)?.peekable();
     let depths = image_stream(&bag, &tp.depth)?;
     let (mut undecoded_depth, mut undecoded_color) = (0usize, 0usize);
+    let mut colour_size_warned = false;
     let mut writer = match &a.out {
         Some(p) => {
             let mut w = BagWriter::create(p, WriteOptions::default())?;
@@ -1111,6 +1136,23 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
         let rgb: Option<Vec<u8>> = match colors.peek() {
             Some(Ok((h, c))) if h.stamp.to_nanos() == stamp_ns => match c {
+                // Colour not registered to the depth (another size: the
+                // RealSense SDK's own bags) is left out, said once.
+                Ok(c) if (c.width, c.height) != (cam.width, cam.height) => {
+                    if !colour_size_warned {
+                        colour_size_warned = true;
+                        warn(&format!(
+                            "{}: {} is {}x{}, the depth's camera {}x{}: colour not registered to the depth is left out",
+                            a.bag.display(),
+                            tp.color,
+                            c.width,
+                            c.height,
+                            cam.width,
+                            cam.height
+                        ));
+                    }
+                    None
+                }
                 Ok(c) => c.rgb8().ok().and_then(|v| {
                     let flat: Vec<u8> = v.into_iter().flatten().collect();
                     match &undistorter {
