@@ -641,9 +641,9 @@ fn known_clock_and_marker_offsets_are_recovered_from_a_foreign_bag() {
     );
     let dt = (truth.translation.vector - est.translation.vector).norm();
     assert!(dt < 0.002, "translation off by {dt} m: {c}");
-    // The rotation: within 0.5 degrees about every axis the track fixed;
-    // an axis it did not (the clamp's weakest turn from the front, held at
-    // the prediction) is reported as undetermined, not claimed.
+    // The rotation: within 0.5 degrees. An axis too few frames fixed
+    // would be reported as undetermined rather than claimed (at 320x240 the
+    // clamp's weakest turn is one); at 640x480 there is none.
     let err = (est.rotation.inverse() * truth.rotation).scaled_axis();
     let mut fixed = err;
     for u in c["undetermined_turns_object"].as_array().unwrap() {
@@ -657,9 +657,13 @@ fn known_clock_and_marker_offsets_are_recovered_from_a_foreign_bag() {
         err.norm().to_degrees()
     );
     assert!(
-        c["undetermined_turns_object"].as_array().unwrap().len() <= 1,
+        c["undetermined_turns_object"]
+            .as_array()
+            .unwrap()
+            .is_empty(),
         "{c}"
     );
+    assert!(err.norm().to_degrees() < 0.5, "rotation off by {err}: {c}");
     // Scored against the corrected truth, the track is as good as on our
     // own bags.
     assert!(j["rmse_position"].as_f64().unwrap() < 0.002, "{j}");

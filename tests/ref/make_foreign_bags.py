@@ -24,7 +24,7 @@ Environment:
     /tmp/rosbags-venv/bin/python tests/ref/make_foreign_bags.py
 
 The source is read with `mcap` + `mcap_ros2` (not with rosbags, not with our
-reader) and written with rosbags. Every output is decimated to 320x240:
+reader) and written with rosbags. Every output but offsets/ (640x480) is decimated to 320x240:
 colour = 2x2 box average (integer, round half up), depth = top-left sample of
 each 2x2 block (depths are never blended), K' = fx/2, fy/2,
 cx' = (cx + 0.5)/2 - 0.5, cy' likewise.
@@ -121,11 +121,10 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
 MESH = "datasets/ycb_035_power_drill.stl"
-# The offsets bag shows the large clamp: from the front the drill leaves a
-# turn (about (-0.67, 0.74, 0) of its frame) unfixed in most frames
-# (pose-replay's "observability") and so does the clamp, but its other
-# five motions are fixed; calibrating it recovers all of the offset but
-# that turn's part, which pose-replay reports as undetermined.
+# The offsets bag shows the large clamp: from the front at 1 m the drill
+# leaves a turn (about (-0.67, 0.74, 0) of its frame) unfixed in every frame
+# (pose-replay's "observability"), and that part of an offset out of reach;
+# the clamp at 640x480 fixes all six motions in most frames.
 MESH_B = "datasets/ycb_051_large_clamp.stl"
 SIM_A = ["--trajectory", "front:1.0", "--duration", "2", "--seed", "3", "--fps", "15"]
 SIM_B = ["--trajectory", "front:1.0", "--duration", "4", "--seed", "5", "--fps", "15",
@@ -599,8 +598,15 @@ def realsense_static(s, m, ns):
     return robot, camera
 
 
-def realsense_images(s, m, out):
-    k = decimated_k(s)
+def same(x):
+    return x
+
+
+def realsense_images(s, m, out, full=False):
+    """The realsense-ros images; at 320x240, or at the source's 640x480
+    with `full` (the offsets bag)."""
+    k = (s.fx, s.fy, s.cx, s.cy, s.width, s.height) if full else decimated_k(s)
+    dc, dd = (same, same) if full else (decimate_colour, decimate_depth)
     out.topic(RS_COLOR, "sensor_msgs/msg/CompressedImage", QOS_SENSOR)
     out.topic(RS_DEPTH, "sensor_msgs/msg/CompressedImage", QOS_SENSOR)
     out.topic(RS_INFO, "sensor_msgs/msg/CameraInfo", QOS_SENSOR)
@@ -610,10 +616,10 @@ def realsense_images(s, m, out):
     out.add(s.tf_static_ns, "/tf_static", robot, order=-2)
     out.add(s.tf_static_ns, "/tf_static", camera, order=-1)
     for t, rgb, d in zip(s.stamps, s.colour, s.depth):
-        out.add(t, RS_COLOR, m.compressed(t, RS_OPTICAL, "rgb8; jpeg compressed bgr8", jpeg(decimate_colour(rgb))), 1)
+        out.add(t, RS_COLOR, m.compressed(t, RS_OPTICAL, "rgb8; jpeg compressed bgr8", jpeg(dc(rgb))), 1)
         out.add(t, RS_INFO, m.camera_info(t, RS_OPTICAL, k, "plumb_bob", [0.0] * 5), 2)
         out.add(t, RS_DEPTH, m.compressed(t, RS_OPTICAL, "16UC1; compressedDepth png",
-                                          compressed_depth_png(decimate_depth(d))), 3)
+                                          compressed_depth_png(dd(d))), 3)
         out.add(t, RS_DEPTH_INFO, m.camera_info(t, RS_OPTICAL, k, "plumb_bob", [0.0] * 5), 4)
 
 
@@ -726,7 +732,9 @@ def mesh_from_marker():
 def write_offsets(s, path, ts):
     m = Msgs(ts, ros1=False)
     out = Out2(path, ts)
-    realsense_images(s, m, out)
+    # 640x480: at 320x240 the clamp's weakest turn is fixed in too few
+    # frames for that part of the marker offset to be recovered.
+    realsense_images(s, m, out, full=True)
     out.topic("/mocap/uav/pose", "geometry_msgs/msg/PoseStamped", QOS_SENSOR)
     out.topic("/mocap/clamp/pose", "geometry_msgs/msg/PoseStamped", QOS_SENSOR)
     mfm = mesh_from_marker()
@@ -802,8 +810,10 @@ def stamp_of(msg):
     return stamp_ns(msg.header)
 
 
-def check_realsense(s, path, worst, mocap):
+def check_realsense(s, path, worst, mocap, full=False):
     b = read_all(path)
+    dc, dd = (same, same) if full else (decimate_colour, decimate_depth)
+    w, h = (s.width, s.height) if full else (s.width // 2, s.height // 2)
     tree = static_tree(b["/tf_static"])
     col = b[RS_COLOR]
     assert all(m.header.frame_id == RS_OPTICAL and m.format == "rgb8; jpeg compressed bgr8" for _, m in col)
@@ -812,14 +822,14 @@ def check_realsense(s, path, worst, mocap):
         t = s.stamps[i]
         _, dm = [x for x in b[RS_DEPTH] if stamp_of(x[1]) == t][0]
         assert dm.format == "16UC1; compressedDepth png"
-        assert np.array_equal(decode_compressed_depth(dm.data), decimate_depth(s.depth[i]))
+        assert np.array_equal(decode_compressed_depth(dm.data), dd(s.depth[i]))
         _, cm = [x for x in col if stamp_of(x[1]) == t][0]
         dec = np.array(Image.open(io.BytesIO(bytes(cm.data))).convert("RGB")).astype(float)
-        ref = decimate_colour(s.colour[i]).astype(float)
+        ref = dc(s.colour[i]).astype(float)
         psnr = 10 * np.log10(255.0 ** 2 / np.mean((dec - ref) ** 2))
-        assert dec.shape == (s.height // 2, s.width // 2, 3) and psnr > 30, psnr
+        assert dec.shape == (h, w, 3) and psnr > 30, psnr
     _, ci = b[RS_INFO][0]
-    assert (ci.width, ci.height) == (s.width // 2, s.height // 2)
+    assert (ci.width, ci.height) == (w, h)
     base_from_cam = chain(tree, "base_link", RS_OPTICAL)
     uav = {stamp_of(m): m for _, m in b[mocap[0]]}
     drill = {stamp_of(m): m for _, m in b[mocap[1]]}
@@ -913,7 +923,7 @@ of each bag gives the source's camera_from_object at every camera stamp with
 a mocap sample to < 1e-9 (source truth: camera_from_object =
 (world_from_body * body_from_camera)^-1 * world_from_object).
 
-All images are decimated from 640x480 to 320x240 (colour: 2x2 box average;
+All images but offsets/ are decimated from 640x480 to 320x240 (colour: 2x2 box average;
 depth: top-left sample of each 2x2 block; fx/2, fy/2,
 cx' = (cx + 0.5)/2 - 0.5, cy' likewise). Message (log) time = header stamp.
 rosbag2 folders: metadata.yaml version 9 (`ros_distro: rosbags`) and one
@@ -991,9 +1001,9 @@ time = header stamp, header.seq counting per topic from 0.
 ## offsets/ — two known mocap errors
 
 As realsense_ros2 (compressed images, realsense names, same TF), from src_b
-(the large clamp, 60 frames, UAV oscillation 4 cm at 0.8 Hz; from the
-front the clamp, like the drill, leaves one turn unfixed, but fixes its
-other five motions), but mocap as
+(the large clamp, 60 frames, UAV oscillation 4 cm at 0.8 Hz, at the
+source's 640x480: at 320x240 the clamp's weakest turn is fixed in too few
+frames for that part of the offset to be recovered), but mocap as
 geometry_msgs/msg/PoseStamped at 120 Hz on `/mocap/uav/pose` (world_from
 base_link) and `/mocap/clamp/pose`, frame_id `world`, with:
 
@@ -1056,7 +1066,7 @@ def main():
     check_azure(a, out / "azure_kinect", worst)
     check_tum(a, out / "tum_ros1.bag", worst)
     check_realsense(b, out / "offsets", worst,
-                    ("/mocap/uav/pose", "/mocap/clamp/pose", CLOCK_AHEAD_NS, mesh_from_marker()))
+                    ("/mocap/uav/pose", "/mocap/clamp/pose", CLOCK_AHEAD_NS, mesh_from_marker()), full=True)
 
     sizes = {n: dir_size(out / n) for n in names}
     srcs = {"realsense_ros2": "src_a", "azure_kinect": "src_a", "tum_ros1.bag": "src_a", "offsets": "src_b"}
