@@ -429,7 +429,8 @@ fn tf_lookups_compose_static_and_interpolated_links() {
 
 // ---------------------------------------------------------------------------
 // Bags written by other software: tests/ref/foreign/, made by rosbags (PyPI)
-// with tests/ref/make_foreign_bags.py from sim-record renderings (320x240).
+// with tests/ref/make_foreign_bags.py from sim-record renderings (320x240;
+// the offsets bag 640x480).
 
 const CLAMP: &str = "ycb_051_large_clamp.stl";
 
