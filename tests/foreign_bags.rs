@@ -501,6 +501,19 @@ fn a_rosbags_realsense_bag_with_compressed_images_and_10hz_odometry_replays() {
         "{j}"
     );
     tracked_like_our_own(&j);
+    // The same mount given by hand (the generator's body -> optical frame)
+    // instead of the TF chain: the same track.
+    let k = replay_foreign(
+        &foreign("realsense_ros2/realsense_ros2.mcap"),
+        DRILL,
+        &["--body-from-camera", "0.1,0,-0.05,0.5,-0.5,0.5,-0.5"],
+    );
+    assert_eq!(k["frames_tf"]["from"], "--body-from-camera");
+    let (a, b) = (
+        j["rmse_position"].as_f64().unwrap(),
+        k["rmse_position"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() < 1e-4, "tf {a} vs --body-from-camera {b}");
 }
 
 #[test]
