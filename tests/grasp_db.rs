@@ -213,3 +213,188 @@ fn killing_graspgen_never_leaves_a_valid_looking_wrong_file() {
         }
     }
 }
+
+// ---------------------------------------------------------------------------
+// Batches over object sets (issue 22): the datasets/ meshes.
+
+fn sha_of_dir(dir: &std::path::Path) -> Vec<(String, String)> {
+    let mut v: Vec<(String, String)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == grasp_db::EXTENSION))
+        .map(|p| {
+            let d = Sha256::digest(std::fs::read(&p).unwrap());
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                d.iter().map(|b| format!("{b:02x}")).collect::<String>(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn batch(args: &[&str]) -> std::process::Output {
+    let root = crate::util::root().join("datasets");
+    let mut a = vec!["graspgen", root.to_str().unwrap(), "--resolution", "0.004"];
+    a.extend_from_slice(args);
+    aerograsp(&a)
+}
+
+#[test]
+fn four_shards_and_a_merge_give_the_unsharded_batch_byte_for_byte() {
+    use aerograsp::grasp_db::batch::Manifest;
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, shards) = (dir.path().join("whole"), dir.path().join("shards"));
+    let o = batch(&["--db", whole.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Four processes into one folder.
+    let kids: Vec<_> = (0..4)
+        .map(|i| {
+            let root = crate::util::root().join("datasets");
+            std::process::Command::new(env!("CARGO_BIN_EXE_aerograsp"))
+                .args([
+                    "graspgen",
+                    root.to_str().unwrap(),
+                    "--resolution",
+                    "0.004",
+                    "--db",
+                    shards.to_str().unwrap(),
+                    "--shard",
+                    &format!("{i}/4"),
+                ])
+                .stdout(std::process::Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for mut k in kids {
+        assert!(k.wait().unwrap().success());
+    }
+    let parts: Vec<String> = (0..4)
+        .map(|i| {
+            shards
+                .join(format!("manifest-{i}-of-4.json"))
+                .display()
+                .to_string()
+        })
+        .collect();
+    let merged = dir.path().join("merged.json");
+    let mut args = vec!["merge", "--out", merged.to_str().unwrap()];
+    args.extend(parts.iter().map(String::as_str));
+    let o = aerograsp(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The same database files, byte for byte, and the same manifest but
+    // for its wall-clock and cache fields.
+    let (a, b) = (sha_of_dir(&whole), sha_of_dir(&shards));
+    let meshes = crate::util::root().join("datasets");
+    let count = aerograsp::grasp_db::batch::collect_meshes(&meshes)
+        .unwrap()
+        .len();
+    assert_eq!(a.len(), count);
+    assert_eq!(a, b);
+    let w = Manifest::read(&whole.join("manifest.json")).unwrap();
+    let m = Manifest::read(&merged).unwrap();
+    assert_eq!(w.comparable(), m.comparable());
+    assert_eq!(m.entries.len(), count);
+    assert_eq!(m.failed, 0);
+    // Each shard took the meshes whose file hash falls to it, and only those.
+    for (i, p) in parts.iter().enumerate() {
+        let part = Manifest::read(std::path::Path::new(p)).unwrap();
+        assert!(part
+            .entries
+            .iter()
+            .all(|e| aerograsp::grasp_db::batch::shard_of(&e.file_hash, 4) == i));
+    }
+    // A missing shard: exit 1, one line.
+    let o = aerograsp(&["merge", &parts[0], &parts[1], &parts[2]]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("a shard is missing"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_bad_mesh_is_an_entry_a_corrupt_database_is_regenerated_and_the_batch_goes_on() {
+    use aerograsp::grasp_db::batch::Manifest;
+    let dir = tempfile::tempdir().unwrap();
+    let set = dir.path().join("set");
+    std::fs::create_dir_all(set.join("sub")).unwrap();
+    std::fs::copy(ycb_mesh("ycb_025_mug.stl"), set.join("mug.stl")).unwrap();
+    std::fs::copy(ycb_mesh("ycb_048_hammer.stl"), set.join("sub/hammer.stl")).unwrap();
+    std::fs::write(set.join("sub/broken.obj"), "v 0 0 0\nf 1 2 3\n").unwrap();
+    let db = dir.path().join("db");
+    let run = || {
+        aerograsp(&[
+            "graspgen",
+            set.to_str().unwrap(),
+            "--resolution",
+            "0.004",
+            "--db",
+            db.to_str().unwrap(),
+        ])
+    };
+    let o = run();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("1 of 3 meshes failed"), "{e}");
+    let m = Manifest::read(&db.join("manifest.json")).unwrap();
+    assert_eq!(m.entries.len(), 3);
+    let broken = m
+        .entries
+        .iter()
+        .find(|e| e.mesh.ends_with("broken.obj"))
+        .unwrap();
+    assert!(
+        broken
+            .error
+            .as_deref()
+            .is_some_and(|x| x.contains("broken.obj")),
+        "{broken:?}"
+    );
+    assert!(m
+        .entries
+        .iter()
+        .filter(|e| e.error.is_none())
+        .all(|e| e.db.is_some() && e.rays > 0));
+    // Flip a byte of the mug's database: the next batch reports and
+    // regenerates it, byte for byte the same.
+    let mug = m
+        .entries
+        .iter()
+        .find(|e| e.mesh.ends_with("mug.stl"))
+        .unwrap();
+    let path = db.join(mug.db.as_ref().unwrap());
+    let good = std::fs::read(&path).unwrap();
+    let mut bad = good.clone();
+    let k = bad.len() / 2;
+    bad[k] ^= 0x10;
+    std::fs::write(&path, &bad).unwrap();
+    let o = run();
+    assert_eq!(o.status.code(), Some(1));
+    let m2 = Manifest::read(&db.join("manifest.json")).unwrap();
+    let mug2 = m2
+        .entries
+        .iter()
+        .find(|e| e.mesh.ends_with("mug.stl"))
+        .unwrap();
+    assert!(mug2.replaced.is_some(), "{mug2:?}");
+    assert_eq!(mug2.cache.as_deref(), Some("miss"));
+    assert_eq!(std::fs::read(&path).unwrap(), good);
+    let hammer = m2
+        .entries
+        .iter()
+        .find(|e| e.mesh.ends_with("hammer.stl"))
+        .unwrap();
+    assert_eq!(hammer.cache.as_deref(), Some("hit"));
+    assert_eq!(m.comparable(), m2.comparable());
+    // --shard on one mesh, or a bad shard: exit 2.
+    let o = aerograsp(&[
+        "graspgen",
+        ycb_mesh("ycb_025_mug.stl").to_str().unwrap(),
+        "--shard",
+        "0/2",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = aerograsp(&["graspgen", set.to_str().unwrap(), "--shard", "2/2"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("shard 2/2"), "{}", stderr(&o));
+}

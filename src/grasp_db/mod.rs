@@ -3,9 +3,10 @@
 //! parameters.
 //!
 //! Owns: the on-disk format, reading and verifying it, atomic writes, cache
-//! file naming, the load-or-generate policy of `graspgen`, and the CSV
-//! exports of rays and contacts. Does not own: the geometry (see `mesh`,
-//! `contact`).
+//! file naming, the load-or-generate policy of `graspgen`, the CSV
+//! exports of rays and contacts, and the bookkeeping of batches over
+//! object sets ([`batch`]: which meshes, which shard, the manifest). Does
+//! not own: the geometry (see `mesh`, `contact`).
 //!
 //! # Format, version 1 (all integers little-endian)
 //! | offset | size | field |
@@ -32,6 +33,8 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+pub mod batch;
 
 pub use crate::fs::{remove_orphans, write_atomic, ORPHAN_AGE};
 

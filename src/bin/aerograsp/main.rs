@@ -24,6 +24,7 @@ mod detect_bench;
 mod fly;
 mod graspgen;
 mod icp;
+mod merge;
 mod output;
 mod pose_replay;
 mod rank;
@@ -70,6 +71,8 @@ enum Command {
     PoseReplay(pose_replay::Args),
     /// Fly the whole mission in simulation: take-off, find, servo, grasp (with switching), home.
     Fly(fly::Args),
+    /// Merge the manifests of sharded graspgen runs into the whole batch's.
+    Merge(merge::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -137,6 +140,7 @@ fn main() -> ExitCode {
         Command::Ape(a) => ape::run(a),
         Command::PoseReplay(a) => pose_replay::run(a),
         Command::Fly(a) => fly::run(a),
+        Command::Merge(a) => merge::run(a),
     };
     match (&result, output::take_check_failed()) {
         (Ok(Outcome::CheckFailed), Some(reason)) => eprintln!("{}", output::with_warnings(&reason)),
