@@ -170,3 +170,47 @@ fn units_flag_and_warnings_reach_the_user() {
     assert!(stderr(&o).contains("--units m"), "{}", stderr(&o));
     assert_eq!(json(&o)["units"], "mm");
 }
+
+/// The Kubernetes manifests of deploy/k8s (issue 22) cannot run here: their
+/// structure is checked instead. Each work Job is Indexed, with as many
+/// completions as shards, the shard taken from JOB_COMPLETION_INDEX over
+/// that count, and a merge Job over the same files.
+#[test]
+fn the_kubernetes_indexed_jobs_shard_over_their_completion_count() {
+    for (name, merge_glob) in [
+        (
+            "graspgen-indexed-job.yaml",
+            "/data/grasp-db/manifest-*-of-4.json",
+        ),
+        ("fly-indexed-job.yaml", "/data/fly/part-*.json"),
+    ] {
+        let text =
+            std::fs::read_to_string(crate::util::root().join("deploy/k8s").join(name)).unwrap();
+        let docs: Vec<&str> = text.split("\n---\n").collect();
+        assert_eq!(docs.len(), 2, "{name}: a work Job and a merge Job");
+        let work = docs[0];
+        assert!(work.contains("completionMode: Indexed"), "{name}");
+        let num = |key: &str| -> u32 {
+            work.lines()
+                .find_map(|l| l.trim().strip_prefix(key))
+                .unwrap_or_else(|| panic!("{name}: no {key}"))
+                .trim()
+                .parse()
+                .unwrap()
+        };
+        let n = num("completions:");
+        assert_eq!(n, num("parallelism:"), "{name}");
+        assert!(
+            work.contains(&format!("--shard \"${{JOB_COMPLETION_INDEX}}/{n}\"")),
+            "{name}: the shard must be JOB_COMPLETION_INDEX/{n}"
+        );
+        assert!(
+            docs[1].contains("aerograsp merge") && docs[1].contains(merge_glob),
+            "{name}"
+        );
+        assert!(
+            text.lines().all(|l| !l.contains('\t')),
+            "{name}: YAML has no tabs"
+        );
+    }
+}

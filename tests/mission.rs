@@ -939,3 +939,84 @@ fn the_arms_links_collide_check_agrees_with_a_hand_distance() {
     }
     assert!(close > 10, "only {close} close pairs sampled");
 }
+
+/// The Monte Carlo report without what only wall clocks change.
+fn without_wall_clock(mut v: serde_json::Value) -> serde_json::Value {
+    let o = v.as_object_mut().unwrap();
+    for k in [
+        "wall_s",
+        "setup_s",
+        "sim_over_wall",
+        "threads",
+        "pipeline_ms_per_frame",
+    ] {
+        o.remove(k);
+    }
+    if let Some(c) = o.get_mut("cold_starts").and_then(|c| c.as_object_mut()) {
+        c.remove("ms_mean");
+    }
+    v
+}
+
+#[test]
+fn fly_in_three_shards_merged_is_the_unsharded_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("db");
+    let scen = scen_path("clamp_moving.toml");
+    let common = [
+        "--scenario",
+        scen.as_str(),
+        "--runs",
+        "6",
+        "--seed",
+        "3",
+        "--db-dir",
+        db.to_str().unwrap(),
+    ];
+    let mut args = common.to_vec();
+    args.push("--json");
+    let o = fly_cli(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let whole = json(&o);
+    let parts: Vec<String> = (0..3)
+        .map(|i| {
+            dir.path()
+                .join(format!("part{i}.json"))
+                .display()
+                .to_string()
+        })
+        .collect();
+    for (i, p) in parts.iter().enumerate() {
+        let shard = format!("{i}/3");
+        let mut args = common.to_vec();
+        args.extend(["--shard", &shard, "--report", p]);
+        let o = fly_cli(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    // Each shard ran the seeds j = i mod 3 of the six.
+    let p1: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&parts[1]).unwrap()).unwrap();
+    let seeds: Vec<u64> = p1["records"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["seed"].as_u64().unwrap())
+        .collect();
+    assert_eq!(seeds, [4, 7]);
+    assert!(p1["first"].is_null());
+    let mut args = vec!["merge", "--json"];
+    args.extend(parts.iter().map(String::as_str));
+    let o = aerograsp(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let merged = json(&o);
+    assert_eq!(whole["runs"], 6);
+    assert_eq!(without_wall_clock(whole), without_wall_clock(merged));
+    // A shard missing: exit 1, one line.
+    let o = aerograsp(&["merge", &parts[0], &parts[2]]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("2 of 6 runs are in no report"),
+        "{}",
+        stderr(&o)
+    );
+}

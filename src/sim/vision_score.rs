@@ -13,7 +13,7 @@ use nalgebra::Vector3;
 /// vision is done with each frame (evaluation only: nothing of it goes back
 /// into the loop). What calibrates the error model of `vision.mode =
 /// "model"` ([`VisionErrors::calibration`]).
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct VisionErrors {
     /// Frames with the object's centre in the image and the depth range
     /// (the error model's visibility rule).

@@ -54,9 +54,218 @@ pub struct Args {
     /// whatever state the mission is in then (overrides mission.estop_at_s).
     #[arg(long)]
     estop_at: Option<f64>,
+    /// Run shard I of N of the seeds (the runs j of 0..--runs with j mod N
+    /// = I, seed --seed + j) and write a partial report to --report, for
+    /// `aerograsp merge` (which gives the unsharded report).
+    #[arg(long, value_name = "I/N", requires = "report")]
+    shard: Option<String>,
+    /// The partial report of --shard (JSON, written atomically).
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// What one run leaves for the Monte Carlo summary: a partial report's
+/// row, from which `aerograsp merge` rebuilds the unsharded report.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct RunRecord {
+    /// The run's seed.
+    pub seed: u64,
+    /// `success`, `aborted`, ... (MissionOutcome as JSON).
+    pub outcome: String,
+    /// Why it did not succeed.
+    pub reason: Option<String>,
+    /// Sim time to the grasp (s).
+    pub time_to_grasp_s: Option<f64>,
+    /// Grasp switches.
+    pub switches: usize,
+    /// Safety events.
+    pub safety: usize,
+    /// Refused commands.
+    pub refused: usize,
+    /// Closures tried.
+    pub closures: usize,
+    /// Slips.
+    pub slips: usize,
+    /// Closures stopped before the jaws met.
+    pub aborted: usize,
+    /// Sim time (s).
+    pub sim_time_s: f64,
+    /// The pipeline vision's errors against the truth (pipeline mode).
+    pub vision: Option<VisionErrors>,
+}
+
+impl RunRecord {
+    fn of(seed: u64, r: &MissionReport, vision: Option<VisionErrors>) -> anyhow::Result<RunRecord> {
+        Ok(RunRecord {
+            seed,
+            outcome: serde_json::to_value(r.outcome)?
+                .as_str()
+                .unwrap_or("?")
+                .to_string(),
+            reason: r.reason.clone(),
+            time_to_grasp_s: r.time_to_grasp_s,
+            switches: r.switches.len(),
+            safety: r.safety.len(),
+            refused: r.refused_commands,
+            closures: r.grasp_attempts,
+            slips: r.slips,
+            aborted: r.closures_aborted,
+            sim_time_s: r.sim_time_s,
+            vision,
+        })
+    }
+}
+
+/// What only the first seed's run gives (its log, plot, per-frame times
+/// and the full run), and the run-wide facts a summary repeats.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Campaign {
+    /// Scenario name, mesh, database, vision mode, seed box.
+    pub scenario: String,
+    /// The mesh.
+    pub mesh: String,
+    /// Its contact database.
+    pub db: String,
+    /// `pipeline` or `model`.
+    pub vision_mode: String,
+    /// `detector`, `prior` or none.
+    pub seed_box: Option<String>,
+    /// The first seed and the number of runs of the whole campaign.
+    pub seed: u64,
+    /// Runs in the whole campaign.
+    pub runs: u64,
+}
+
+/// The first seed's extras (in the shard that ran it).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct FirstRun {
+    /// `run_json` of the first run.
+    pub run: Value,
+    /// Per-frame render and perceive seconds (pipeline mode).
+    pub pipeline_ms: Option<Vec<(f64, f64)>>,
+    /// Cold-start seconds and detector misses.
+    pub cold_starts: Option<(Vec<f64>, usize)>,
+    /// The --log file and its message count.
+    pub log: Option<String>,
+    /// Messages written to it.
+    pub log_messages: Option<u64>,
+    /// The --plot file.
+    pub plot: Option<String>,
+}
+
+/// A shard's partial report (`fly --shard I/N --report FILE`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Partial {
+    /// Always `fly-partial`.
+    pub kind: String,
+    /// `I/N`.
+    pub shard: String,
+    /// What every shard of the campaign shares.
+    pub context: Campaign,
+    /// This shard's runs, by seed.
+    pub records: Vec<RunRecord>,
+    /// The first seed's extras, in the shard that ran it.
+    pub first: Option<FirstRun>,
+    /// Wall-clock seconds of the runs and of the set-up, threads.
+    pub wall_s: f64,
+    /// Set-up seconds.
+    pub setup_s: f64,
+    /// Rayon threads.
+    pub threads: usize,
+}
+
+/// The Monte Carlo summary of `records` (sorted by seed; the first is the
+/// campaign's first seed when `first` is given): the JSON `fly --json`
+/// prints, and `aerograsp merge` rebuilds from partial reports. Wall-clock
+/// fields (`wall_s`, `setup_s`, `sim_over_wall`, `threads`,
+/// `pipeline_ms_per_frame`, `cold_starts.ms_mean`) are the only ones two
+/// ways of running one campaign may differ in.
+pub fn summarize(
+    ctx: &Campaign,
+    records: &[RunRecord],
+    first: Option<&FirstRun>,
+    wall_s: f64,
+    setup_s: f64,
+    threads: usize,
+) -> Value {
+    let runs = records.len();
+    let successes = records.iter().filter(|r| r.outcome == "success").count();
+    let mut ttg: Vec<f64> = records.iter().filter_map(|r| r.time_to_grasp_s).collect();
+    let (ttg_mean, ttg_p95) = mean_p95(&mut ttg);
+    let switches: usize = records.iter().map(|r| r.switches).sum();
+    let runs_with_switch = records.iter().filter(|r| r.switches > 0).count();
+    let safety: usize = records.iter().map(|r| r.safety).sum();
+    let refused: usize = records.iter().map(|r| r.refused).sum();
+    let closures: usize = records.iter().map(|r| r.closures).sum();
+    let slips: usize = records.iter().map(|r| r.slips).sum();
+    let aborted: usize = records.iter().map(|r| r.aborted).sum();
+    let sim_time: f64 = records.iter().map(|r| r.sim_time_s).sum();
+    let mut outcomes = std::collections::BTreeMap::<String, usize>::new();
+    for r in records {
+        *outcomes.entry(r.outcome.clone()).or_insert(0) += 1;
+    }
+    let failures: Vec<Value> = records
+        .iter()
+        .filter(|r| r.outcome != "success")
+        .take(20)
+        .map(|r| json!({"seed": r.seed, "outcome": r.outcome, "reason": r.reason}))
+        .collect();
+    // The vision errors merged in seed order.
+    let mut scores: Option<VisionErrors> = None;
+    for r in records {
+        if let Some(v) = &r.vision {
+            match scores.as_mut() {
+                Some(all) => all.merge(v),
+                None => scores = Some(v.clone()),
+            }
+        }
+    }
+    json!({
+        "scenario": ctx.scenario,
+        "mesh": ctx.mesh,
+        "db": ctx.db,
+        "runs": runs,
+        "successes": successes,
+        "success_rate": successes as f64 / runs.max(1) as f64,
+        "outcomes": outcomes,
+        "time_to_grasp_s": {"mean": ttg_mean, "p95": ttg_p95},
+        "grasp_switches": switches,
+        "runs_with_switch": runs_with_switch,
+        "safety_events": safety,
+        "refused_commands": refused,
+        "closures": closures,
+        "slips": slips,
+        "closures_aborted": aborted,
+        "sim_time_s": sim_time,
+        "wall_s": wall_s,
+        "setup_s": setup_s,
+        "sim_over_wall": sim_time / wall_s.max(1e-9),
+        "threads": threads,
+        "failures": failures,
+        "vision_mode": ctx.vision_mode,
+        "pipeline_ms_per_frame": first.and_then(|f| f.pipeline_ms.as_ref()).map(|v| {
+            let n = v.len().max(1) as f64;
+            json!({
+                "frames": v.len(),
+                "render": v.iter().map(|x| x.0).sum::<f64>() / n,
+                "perceive": v.iter().map(|x| x.1).sum::<f64>() / n,
+            })
+        }),
+        "seed_box": ctx.seed_box,
+        "vision_calibration": scores.as_ref().map(VisionErrors::calibration),
+        "cold_starts": first.and_then(|f| f.cold_starts.as_ref()).map(|(c, missed)| json!({
+            "count": c.len(),
+            "ms_mean": c.iter().sum::<f64>() * 1e3 / c.len().max(1) as f64,
+            "frames_detector_missed": missed,
+        })),
+        "first_run": first.map(|f| f.run.clone()),
+        "log": first.and_then(|f| f.log.clone()),
+        "log_messages": first.and_then(|f| f.log_messages),
+        "plot": first.and_then(|f| f.plot.clone()),
+    })
 }
 
 fn resolve(base: Option<&Path>, rel: &str) -> PathBuf {
@@ -309,58 +518,99 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     };
     let setup_s = t_start.elapsed().as_secs_f64();
 
+    // The seeds this process runs: all, or its shard's.
+    let shard = a
+        .shard
+        .as_deref()
+        .map(aerograsp::grasp_db::batch::parse_shard)
+        .transpose()?;
+    let mine: Vec<u64> = (0..a.runs)
+        .filter(|j| shard.is_none_or(|(i, n)| (*j as usize) % n == i))
+        .map(|j| a.seed + j)
+        .collect();
+    let has_first = mine.first() == Some(&a.seed);
+    let ctx = Campaign {
+        scenario: scenario.name.clone(),
+        mesh: mesh_path.display().to_string(),
+        db: db_path.display().to_string(),
+        vision_mode: scenario.vision.mode.clone(),
+        seed_box: match (&scenario.vision.mode[..], &detector) {
+            ("pipeline", Some(_)) => Some("detector".into()),
+            ("pipeline", None) => Some("prior".into()),
+            _ => None,
+        },
+        seed: a.seed,
+        runs: a.runs,
+    };
+
     // The first run, with the log and the plot series.
     let t_runs = Instant::now();
-    let mut series: Series = Vec::new();
-    let want_series = a.plot.is_some();
-    // One world for the first run: the log reads its mounts, and the
-    // pipeline's per-frame times are read back from it afterwards.
-    let mut world = flight.world(a.seed)?;
-    let mut log = match &a.log {
-        Some(p) => Some(FlightLog::create(p, &mesh, &world, a.log_camera_hz)?),
-        None => None,
-    };
-    let mut log_err = None;
-    let pb = progress_bar(a.runs, "missions");
-    let mut mission = flight.mission();
-    let first = aerograsp::mission::run(&mut mission, &mut world, |m, w| {
-        if want_series {
-            use aerograsp::mission::{ArmBackend, Clock};
-            series.push((
-                w.now(),
-                [w.joints(0).to_vec(), w.joints(1).to_vec()],
-                m.targets().clone(),
-            ));
-        }
-        if let Some(l) = log.as_mut() {
-            if log_err.is_none() {
-                if let Err(e) = l.record(m, w) {
-                    log_err = Some(e);
+    let pb = progress_bar(mine.len() as u64, "missions");
+    let mut first_run: Option<(MissionReport, FirstRun, Option<VisionErrors>)> = None;
+    if has_first {
+        let mut series: Series = Vec::new();
+        let want_series = a.plot.is_some();
+        // One world for the first run: the log reads its mounts, and the
+        // pipeline's per-frame times are read back from it afterwards.
+        let mut world = flight.world(a.seed)?;
+        let mut log = match &a.log {
+            Some(p) => Some(FlightLog::create(p, &mesh, &world, a.log_camera_hz)?),
+            None => None,
+        };
+        let mut log_err = None;
+        let mut mission = flight.mission();
+        let first = aerograsp::mission::run(&mut mission, &mut world, |m, w| {
+            if want_series {
+                use aerograsp::mission::{ArmBackend, Clock};
+                series.push((
+                    w.now(),
+                    [w.joints(0).to_vec(), w.joints(1).to_vec()],
+                    m.targets().clone(),
+                ));
+            }
+            if let Some(l) = log.as_mut() {
+                if log_err.is_none() {
+                    if let Err(e) = l.record(m, w) {
+                        log_err = Some(e);
+                    }
                 }
             }
+        });
+        let pipeline_ms = world.pipeline_times().map(<[(f64, f64)]>::to_vec);
+        let cold_starts = world
+            .pipeline_cold_starts()
+            .map(|(c, missed)| (c.to_vec(), missed));
+        let scores = world.vision_errors().cloned();
+        pb.inc(1);
+        if let Some(e) = log_err {
+            return Err(e).context("--log");
         }
-    });
-    let pipeline_ms = world.pipeline_times().map(<[(f64, f64)]>::to_vec);
-    let cold_starts = world
-        .pipeline_cold_starts()
-        .map(|(c, missed)| (c.to_vec(), missed));
-    let mut scores = world.vision_errors().cloned();
-    pb.inc(1);
-    if let Some(e) = log_err {
-        return Err(e).context("--log");
+        let log_summary = match log {
+            Some(l) => Some(l.finish()?),
+            None => None,
+        };
+        let plot_path = match &a.plot {
+            Some(dir) => {
+                let sw: Vec<f64> = first.switches.iter().map(|s| s.t).collect();
+                Some(plot_joints(dir, &series, &sw)?)
+            }
+            None => None,
+        };
+        let extras = FirstRun {
+            run: run_json(a.seed, &first),
+            pipeline_ms,
+            cold_starts,
+            log: a.log.as_ref().map(|p| p.display().to_string()),
+            log_messages: log_summary.map(|s| s.0),
+            plot: plot_path.map(|p| p.display().to_string()),
+        };
+        first_run = Some((first, extras, scores));
     }
-    let log_summary = match log {
-        Some(l) => Some(l.finish()?),
-        None => None,
-    };
-    let plot_path = match &a.plot {
-        Some(dir) => {
-            let sw: Vec<f64> = first.switches.iter().map(|s| s.t).collect();
-            Some(plot_joints(dir, &series, &sw)?)
-        }
-        None => None,
-    };
-    let rest: Vec<(u64, MissionReport, Option<VisionErrors>)> = (a.seed + 1..a.seed + a.runs)
+    let rest: Vec<(u64, MissionReport, Option<VisionErrors>)> = mine
+        .iter()
+        .copied()
+        .filter(|s| *s != a.seed || !has_first)
+        .collect::<Vec<_>>()
         .into_par_iter()
         .map(|s| {
             let r = flight.fly_scored(s, |_, _| {});
@@ -368,93 +618,82 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             r.map(|(r, e)| (s, r, e))
         })
         .collect::<Result<_, _>>()?;
-    for (_, _, e) in &rest {
-        if let (Some(all), Some(e)) = (scores.as_mut(), e) {
-            all.merge(e);
-        }
-    }
-    let rest: Vec<(u64, MissionReport)> = rest.into_iter().map(|(s, r, _)| (s, r)).collect();
     pb.finish_and_clear();
     let wall_s = t_runs.elapsed().as_secs_f64();
-    let mut all = vec![(a.seed, first)];
-    all.extend(rest);
-
-    let runs = all.len();
-    let successes = all
-        .iter()
-        .filter(|(_, r)| r.outcome == MissionOutcome::Success)
-        .count();
-    let mut ttg: Vec<f64> = all.iter().filter_map(|(_, r)| r.time_to_grasp_s).collect();
-    let (ttg_mean, ttg_p95) = mean_p95(&mut ttg);
-    let switches: usize = all.iter().map(|(_, r)| r.switches.len()).sum();
-    let runs_with_switch = all.iter().filter(|(_, r)| !r.switches.is_empty()).count();
-    let safety: usize = all.iter().map(|(_, r)| r.safety.len()).sum();
-    let refused: usize = all.iter().map(|(_, r)| r.refused_commands).sum();
-    let closures: usize = all.iter().map(|(_, r)| r.grasp_attempts).sum();
-    let slips: usize = all.iter().map(|(_, r)| r.slips).sum();
-    let aborted: usize = all.iter().map(|(_, r)| r.closures_aborted).sum();
-    let sim_time: f64 = all.iter().map(|(_, r)| r.sim_time_s).sum();
-    let mut outcomes = std::collections::BTreeMap::<String, usize>::new();
-    for (_, r) in &all {
-        let k = serde_json::to_value(r.outcome)?
-            .as_str()
-            .unwrap_or("?")
-            .to_string();
-        *outcomes.entry(k).or_insert(0) += 1;
+    let mut records = Vec::with_capacity(mine.len());
+    let mut first_report = None;
+    let mut first_extras = None;
+    if let Some((r, x, v)) = first_run {
+        records.push(RunRecord::of(a.seed, &r, v)?);
+        first_report = Some(r);
+        first_extras = Some(x);
     }
-    let failures: Vec<Value> = all
-        .iter()
-        .filter(|(_, r)| r.outcome != MissionOutcome::Success)
-        .take(20)
-        .map(|(s, r)| json!({"seed": s, "outcome": r.outcome, "reason": r.reason}))
-        .collect();
-    let out = json!({
-        "scenario": scenario.name,
-        "mesh": mesh_path.display().to_string(),
-        "db": db_path.display().to_string(),
-        "runs": runs,
-        "successes": successes,
-        "success_rate": successes as f64 / runs as f64,
-        "outcomes": outcomes,
-        "time_to_grasp_s": {"mean": ttg_mean, "p95": ttg_p95},
-        "grasp_switches": switches,
-        "runs_with_switch": runs_with_switch,
-        "safety_events": safety,
-        "refused_commands": refused,
-        "closures": closures,
-        "slips": slips,
-        "closures_aborted": aborted,
-        "sim_time_s": sim_time,
-        "wall_s": wall_s,
-        "setup_s": setup_s,
-        "sim_over_wall": sim_time / wall_s.max(1e-9),
-        "threads": rayon::current_num_threads(),
-        "failures": failures,
-        "vision_mode": scenario.vision.mode,
-        "pipeline_ms_per_frame": pipeline_ms.as_ref().map(|v| {
-            let n = v.len().max(1) as f64;
-            json!({
-                "frames": v.len(),
-                "render": v.iter().map(|x| x.0).sum::<f64>() / n,
-                "perceive": v.iter().map(|x| x.1).sum::<f64>() / n,
-            })
-        }),
-        "seed_box": match (&scenario.vision.mode[..], &detector) {
-            ("pipeline", Some(_)) => Some("detector"),
-            ("pipeline", None) => Some("prior"),
-            _ => None,
-        },
-        "vision_calibration": scores.as_ref().map(VisionErrors::calibration),
-        "cold_starts": cold_starts.as_ref().map(|(c, missed)| json!({
-            "count": c.len(),
-            "ms_mean": c.iter().sum::<f64>() * 1e3 / c.len().max(1) as f64,
-            "frames_detector_missed": missed,
-        })),
-        "first_run": run_json(all[0].0, &all[0].1),
-        "log": a.log.as_ref().map(|p| p.display().to_string()),
-        "log_messages": log_summary.map(|s| s.0),
-        "plot": plot_path.map(|p| p.display().to_string()),
-    });
+    for (s, r, v) in &rest {
+        records.push(RunRecord::of(*s, r, v.clone())?);
+    }
+    let threads = rayon::current_num_threads();
+    if let (Some((i, n)), Some(path)) = (shard, &a.report) {
+        let partial = Partial {
+            kind: "fly-partial".into(),
+            shard: format!("{i}/{n}"),
+            context: ctx,
+            records,
+            first: first_extras,
+            wall_s,
+            setup_s,
+            threads,
+        };
+        let text = serde_json::to_string(&partial)? + "\n";
+        aerograsp::grasp_db::write_atomic(path, text.as_bytes())
+            .with_context(|| format!("{}", path.display()))?;
+        let safety: usize = partial.records.iter().map(|r| r.safety).sum();
+        if a.json {
+            print_json(&json!({
+                "shard": partial.shard,
+                "runs": partial.records.len(),
+                "report": path.display().to_string(),
+                "safety_events": safety,
+                "wall_s": wall_s,
+            }))?;
+        } else {
+            outln!(
+                "shard {}: {} of {} runs in {wall_s:.2} s, partial report {}",
+                partial.shard,
+                partial.records.len(),
+                a.runs,
+                path.display()
+            );
+        }
+        return Ok(if safety > 0 {
+            Outcome::CheckFailed
+        } else {
+            Outcome::Success
+        });
+    }
+    let out = summarize(
+        &ctx,
+        &records,
+        first_extras.as_ref(),
+        wall_s,
+        setup_s,
+        threads,
+    );
+    let runs = records.len();
+    let successes = records.iter().filter(|r| r.outcome == "success").count();
+    let switches: usize = records.iter().map(|r| r.switches).sum();
+    let runs_with_switch = records.iter().filter(|r| r.switches > 0).count();
+    let safety: usize = records.iter().map(|r| r.safety).sum();
+    let closures: usize = records.iter().map(|r| r.closures).sum();
+    let slips: usize = records.iter().map(|r| r.slips).sum();
+    let aborted: usize = records.iter().map(|r| r.aborted).sum();
+    let sim_time: f64 = records.iter().map(|r| r.sim_time_s).sum();
+    let ttg_mean = out["time_to_grasp_s"]["mean"].as_f64();
+    let ttg_p95 = out["time_to_grasp_s"]["p95"].as_f64();
+    let failures = out["failures"].as_array().cloned().unwrap_or_default();
+    let Some(first_report) = first_report else {
+        bail!("the first run is missing");
+    };
+    let all = [(a.seed, first_report)];
     if a.json {
         print_json(&out)?;
     } else {

@@ -71,7 +71,7 @@ enum Command {
     PoseReplay(pose_replay::Args),
     /// Fly the whole mission in simulation: take-off, find, servo, grasp (with switching), home.
     Fly(fly::Args),
-    /// Merge the manifests of sharded graspgen runs into the whole batch's.
+    /// Merge sharded runs: graspgen manifests, or fly partial reports.
     Merge(merge::Args),
 }
 
