@@ -398,3 +398,62 @@ fn a_bad_mesh_is_an_entry_a_corrupt_database_is_regenerated_and_the_batch_goes_o
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("shard 2/2"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_shard_killed_midway_and_rerun_leaves_the_folder_the_unsharded_batch_would() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, db) = (dir.path().join("whole"), dir.path().join("db"));
+    let root = crate::util::root().join("datasets");
+    let args = |db: &std::path::Path, shard: &str| {
+        vec![
+            "graspgen".to_string(),
+            root.display().to_string(),
+            "--resolution".into(),
+            "0.0015".into(),
+            "--db".into(),
+            db.display().to_string(),
+            "--shard".into(),
+            shard.into(),
+        ]
+    };
+    // Killed (SIGKILL) part-way through its meshes.
+    let mut kid = std::process::Command::new(env!("CARGO_BIN_EXE_aerograsp"))
+        .args(args(&db, "0/1"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    kid.kill().unwrap();
+    kid.wait().unwrap();
+    let o = aerograsp(
+        &args(&db, "0/1")
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = aerograsp(
+        &args(&whole, "0/1")
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(sha_of_dir(&db), sha_of_dir(&whole));
+    // No half-written database: every .agdb verifies; what the killed
+    // writer left is a hidden `.<name>.XXXXXX.tmp` (unlocked, swept by the
+    // next writer once older than grasp_db::ORPHAN_AGE).
+    for e in std::fs::read_dir(&db).unwrap() {
+        let p = e.unwrap().path();
+        let n = p.file_name().unwrap().to_string_lossy().into_owned();
+        if n.ends_with(".agdb") {
+            assert!(grasp_db::read(&p).is_ok(), "{n}");
+        } else {
+            assert!(
+                n.starts_with("manifest") || (n.starts_with('.') && n.ends_with(".tmp")),
+                "{n}"
+            );
+        }
+    }
+}
