@@ -457,6 +457,28 @@ fn replay_foreign(bag: &Path, mesh: &str, extra: &[&str]) -> serde_json::Value {
     json(&o)
 }
 
+/// pose-replay on a foreign bag that must fail with exit 2 and one line
+/// holding every one of `needles`.
+fn refused(bag: &Path, mesh: &str, extra: &[&str], needles: &[&str]) {
+    let mesh = ycb_mesh(mesh);
+    let mut args = vec![
+        "pose-replay",
+        bag.to_str().unwrap(),
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--init-from-mocap",
+        "true",
+    ];
+    args.extend_from_slice(extra);
+    let o = aerograsp(&args);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    for n in needles {
+        assert!(e.contains(n), "{n:?} not in {e}");
+    }
+}
+
 /// The bounds our own bags meet (tests/replay.rs: a few mm, a fraction of
 /// a degree at 1 m), on every frame.
 fn tracked_like_our_own(j: &serde_json::Value) {
@@ -529,22 +551,14 @@ fn an_azure_kinect_bag_with_rational_polynomial_distortion_and_mocap4r2_bodies_r
     assert_eq!(j["undistorted"], true);
     tracked_like_our_own(&j);
     // A body the topic does not have: exit 2 naming the ones it has.
-    let o = aerograsp(&[
-        "pose-replay",
-        foreign("azure_kinect/azure_kinect.mcap").to_str().unwrap(),
-        "--mesh",
-        ycb_mesh(DRILL).to_str().unwrap(),
-        "--init-from-mocap",
-        "true",
-        "--topics",
-        "mocap_uav=/rigid_bodies#uav,mocap_object=/rigid_bodies#hammer",
-    ]);
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{e}");
-    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
-    assert!(
-        e.contains("no rigid body \"hammer\"") && e.contains("drill, uav"),
-        "{e}"
+    refused(
+        &foreign("azure_kinect/azure_kinect.mcap"),
+        DRILL,
+        &[
+            "--topics",
+            "mocap_uav=/rigid_bodies#uav,mocap_object=/rigid_bodies#hammer",
+        ],
+        &["no rigid body \"hammer\"", "drill, uav"],
     );
 }
 
@@ -573,22 +587,15 @@ fn a_ros1_bag_with_lz4_chunks_and_mocap_on_tf_replays() {
     assert_eq!(get("/tf").type_name, TfMessage::TYPE);
     assert_eq!(get("/tf").count, 240 + 60);
     // No pose stream named like the mesh: exit 2 listing the candidates.
-    let o = aerograsp(&[
-        "pose-replay",
-        bag.to_str().unwrap(),
-        "--mesh",
-        ycb_mesh(CLAMP).to_str().unwrap(),
-        "--init-from-mocap",
-        "true",
-    ]);
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{e}");
-    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
-    assert!(
-        e.contains("which motion capture is the object")
-            && e.contains("/tf#drill")
-            && e.contains("/tf#kinect"),
-        "{e}"
+    refused(
+        &bag,
+        CLAMP,
+        &[],
+        &[
+            "which motion capture is the object",
+            "/tf#drill",
+            "/tf#kinect",
+        ],
     );
     // A bag cut off before its index was written (the header's index_pos
     // 0, as an interrupted `rosbag record` leaves it): one line, exit 2.
@@ -599,21 +606,7 @@ fn a_ros1_bag_with_lz4_chunks_and_mocap_on_tf_replays() {
     bytes[at + 10..at + 18].copy_from_slice(&0u64.to_le_bytes());
     bytes.truncate(bytes.len() / 2);
     std::fs::write(&cut, &bytes).unwrap();
-    let o = aerograsp(&[
-        "pose-replay",
-        cut.to_str().unwrap(),
-        "--mesh",
-        ycb_mesh(DRILL).to_str().unwrap(),
-        "--init-from-mocap",
-        "true",
-    ]);
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{e}");
-    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
-    assert!(
-        e.contains("cut.bag") && e.contains("cut off before its index"),
-        "{e}"
-    );
+    refused(&cut, DRILL, &[], &["cut.bag", "cut off before its index"]);
 }
 
 #[test]

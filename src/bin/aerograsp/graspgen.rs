@@ -254,29 +254,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.shard.is_some() && !batch_mode {
         anyhow::bail!("--shard: needs a folder or a list of meshes, not one mesh");
     }
-    if batch_mode {
-        if !(a.max_memory.is_finite() && a.max_memory > 0.0) {
-            anyhow::bail!(
-                "--max-memory {}: must be a positive number of GB",
-                a.max_memory
-            );
-        }
-        if a.export_contacts.is_some() || a.export_rays.is_some() {
-            anyhow::bail!("--export-contacts and --export-rays take one mesh, not a batch");
-        }
-        let params = GridParams {
-            resolution: a.resolution,
-            box_kind: match a.box_kind {
-                BoxArg::Aabb => BoxKind::Aabb,
-                BoxArg::Pca => BoxKind::Pca,
-            },
-            ..GridParams::default()
-        };
-        return run_batch(&a, &params);
-    }
-    let (m, report) = mesh::load(&a.mesh, a.units.into())?;
-    for w in &report.warnings {
-        warn(&format!("{}: {w}", a.mesh.display()));
+    if !(a.max_memory.is_finite() && a.max_memory > 0.0) {
+        anyhow::bail!(
+            "--max-memory {}: must be a positive number of GB",
+            a.max_memory
+        );
     }
     let params = GridParams {
         resolution: a.resolution,
@@ -286,11 +268,15 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         },
         ..GridParams::default()
     };
-    if !(a.max_memory.is_finite() && a.max_memory > 0.0) {
-        anyhow::bail!(
-            "--max-memory {}: must be a positive number of GB",
-            a.max_memory
-        );
+    if batch_mode {
+        if a.export_contacts.is_some() || a.export_rays.is_some() {
+            anyhow::bail!("--export-contacts and --export-rays take one mesh, not a batch");
+        }
+        return run_batch(&a, &params);
+    }
+    let (m, report) = mesh::load(&a.mesh, a.units.into())?;
+    for w in &report.warnings {
+        warn(&format!("{}: {w}", a.mesh.display()));
     }
     // A resolution that is not a positive number is the library's to refuse.
     check_memory(&m, &a, &a.mesh)?;
