@@ -440,7 +440,7 @@ fn foreign(name: &str) -> PathBuf {
 
 /// pose-replay on a foreign bag with the truth as seed (no detector knows
 /// the drill: the one option these bags need) and `extra`.
-fn replay_foreign(bag: &Path, mesh: &str, extra: &[&str]) -> serde_json::Value {
+fn pose_replay(bag: &Path, mesh: &str, extra: &[&str]) -> std::process::Output {
     let mesh = ycb_mesh(mesh);
     let mut args = vec![
         "pose-replay",
@@ -449,28 +449,24 @@ fn replay_foreign(bag: &Path, mesh: &str, extra: &[&str]) -> serde_json::Value {
         mesh.to_str().unwrap(),
         "--init-from-mocap",
         "true",
-        "--json",
     ];
     args.extend_from_slice(extra);
-    let o = aerograsp(&args);
+    aerograsp(&args)
+}
+
+/// [`pose_replay`] with `--json`, which must succeed.
+fn replay_foreign(bag: &Path, mesh: &str, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec!["--json"];
+    args.extend_from_slice(extra);
+    let o = pose_replay(bag, mesh, &args);
     assert!(o.status.success(), "{}: {}", bag.display(), stderr(&o));
     json(&o)
 }
 
-/// pose-replay on a foreign bag that must fail with exit 2 and one line
-/// holding every one of `needles`.
+/// [`pose_replay`], which must fail with exit 2 and one line holding
+/// every one of `needles`.
 fn refused(bag: &Path, mesh: &str, extra: &[&str], needles: &[&str]) {
-    let mesh = ycb_mesh(mesh);
-    let mut args = vec![
-        "pose-replay",
-        bag.to_str().unwrap(),
-        "--mesh",
-        mesh.to_str().unwrap(),
-        "--init-from-mocap",
-        "true",
-    ];
-    args.extend_from_slice(extra);
-    let o = aerograsp(&args);
+    let o = pose_replay(bag, mesh, extra);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{e}");
     assert_eq!(e.trim_end().lines().count(), 1, "{e}");
