@@ -457,3 +457,27 @@ fn a_shard_killed_midway_and_rerun_leaves_the_folder_the_unsharded_batch_would()
         }
     }
 }
+
+#[test]
+fn a_list_file_names_a_batch_relative_to_itself() {
+    use aerograsp::grasp_db::batch::Manifest;
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("m")).unwrap();
+    std::fs::copy(ycb_mesh("ycb_025_mug.stl"), dir.path().join("m/mug.stl")).unwrap();
+    let list = dir.path().join("set.txt");
+    std::fs::write(&list, "# the set\nm/mug.stl\n\n").unwrap();
+    let db = dir.path().join("db");
+    let o = aerograsp(&[
+        "graspgen",
+        list.to_str().unwrap(),
+        "--resolution",
+        "0.004",
+        "--db",
+        db.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m = Manifest::read(&db.join("manifest.json")).unwrap();
+    assert_eq!(m.entries.len(), 1);
+    assert!(m.entries[0].mesh.ends_with("m/mug.stl"));
+    assert!(m.entries[0].rays > 0);
+}

@@ -46,8 +46,8 @@ pub enum BoxArg {
 #[derive(clap::Args)]
 pub struct Args {
     /// Mesh file (.obj, .stl, .ply); or a folder of them (searched
-    /// recursively) or a list file (one mesh per line, relative to the
-    /// list), for a batch with a manifest.
+    /// recursively) or a list file (.txt, .list, .lst: one mesh per line,
+    /// relative to the list), for a batch with a manifest.
     mesh: PathBuf,
     /// With a folder or list: take shard I of N (0-based), the meshes
     /// whose file's SHA-256 is I modulo N (adding a mesh moves no other).
@@ -84,14 +84,15 @@ pub struct Args {
     json: bool,
 }
 
-/// Whether `path` names a batch (a folder or a list file) rather than one
-/// mesh.
+/// Whether `path` names a batch (a folder, or a list file: `.txt`,
+/// `.list`, `.lst`) rather than one mesh (any other file, whose format the
+/// mesh reader judges).
 fn is_batch(path: &std::path::Path) -> bool {
     path.is_dir()
-        || !path
+        || path
             .extension()
             .and_then(|x| x.to_str())
-            .is_some_and(|x| batch::MESH_EXTENSIONS.contains(&x.to_ascii_lowercase().as_str()))
+            .is_some_and(|x| ["txt", "list", "lst"].contains(&x.to_ascii_lowercase().as_str()))
 }
 
 /// A folder or list of meshes, or one shard of it: each mesh's database
@@ -225,11 +226,13 @@ fn run_batch(a: &Args, params: &GridParams) -> anyhow::Result<Outcome> {
     Ok(Outcome::Success)
 }
 
-/// The database file's stem: the object's name (the file stem, or the
-/// folder of a `textured.obj` / `model.obj`, so that a set of such folders
-/// gives telling names).
+/// The database file's stem: the mesh file's, as `rank` and `fly` name
+/// the same database (the content hash in the name keeps two
+/// `textured.obj` of different folders apart).
 fn stem_of(p: &std::path::Path) -> String {
-    aerograsp::mesh::object_name(p)
+    p.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "mesh".into())
 }
 
 /// Refuses a generation expected to need more than `--max-memory`.
