@@ -21,6 +21,7 @@
 //! error naming the topic.
 
 pub mod cdr;
+pub mod discover;
 pub mod msgs;
 pub mod tf;
 pub mod tum;
@@ -164,6 +165,10 @@ pub enum RecordingProblem {
         /// The second type.
         second: String,
     },
+    /// The topics or streams a replay needs could not be told apart (or
+    /// are not there): which, and what to name.
+    #[error("{0}")]
+    Discovery(String),
     /// A write to a topic that was never added.
     #[error("write to topic id {0}, which was never added")]
     NoSuchTopicId(usize),
