@@ -422,6 +422,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.runs == 0 {
         bail!("--runs 0: give at least one run");
     }
+    if a.report.is_some() && a.shard.is_none() {
+        bail!("--report: writes a shard's partial report; give --shard I/N too");
+    }
     if !(a.log_camera_hz.is_finite() && a.log_camera_hz > 0.0) {
         bail!("--log-camera-hz {}: must be positive", a.log_camera_hz);
     }
