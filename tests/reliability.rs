@@ -626,10 +626,13 @@ fn kill_campaign(trials: u32) {
         data.to_str().unwrap(),
         est.to_str().unwrap(),
     );
+    // A folder the killed run never got to create holds no partial file.
     let db_whole = |p: &Path| {
-        std::fs::read_dir(p).unwrap().flatten().all(|e| {
-            let n = e.file_name().to_string_lossy().into_owned();
-            !n.ends_with(".agdb") || grasp_db::read(&e.path()).is_ok()
+        std::fs::read_dir(p).map_or(true, |r| {
+            r.flatten().all(|e| {
+                let n = e.file_name().to_string_lossy().into_owned();
+                !n.ends_with(".agdb") || grasp_db::read(&e.path()).is_ok()
+            })
         })
     };
     let bag_whole = |p: &Path| Bag::open(p).is_ok_and(|b| b.warning().is_none());
