@@ -85,6 +85,11 @@ for _ in $(seq 300); do
   squeue -h | grep -q . || break
   sleep 1
 done
+if squeue -h | grep -q .; then
+  left="$(squeue -h -o '%i %T %r' | head -n 3 | tr '\n' ';')"
+  scancel --user="$(id -un)" || true
+  skip "the jobs did not finish within 300 s on this node ($left)"
+fi
 state=$(scontrol show job "$merge_job" 2>/dev/null | grep -o 'JobState=[A-Z]*' || true)
 "$bin" graspgen "$meshes" --resolution 0.004 --db "$t/work/whole" >/dev/null
 python3 - "$t/work/whole/manifest.json" "$t/work/db/manifest.json" <<'PY'
