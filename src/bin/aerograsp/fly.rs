@@ -119,11 +119,10 @@ impl RunRecord {
     }
 }
 
-/// What only the first seed's run gives (its log, plot, per-frame times
-/// and the full run), and the run-wide facts a summary repeats.
+/// What every run of a campaign shares, and every shard repeats.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Campaign {
-    /// Scenario name, mesh, database, vision mode, seed box.
+    /// Scenario name.
     pub scenario: String,
     /// The mesh.
     pub mesh: String,
@@ -133,13 +132,14 @@ pub struct Campaign {
     pub vision_mode: String,
     /// `detector`, `prior` or none.
     pub seed_box: Option<String>,
-    /// The first seed and the number of runs of the whole campaign.
+    /// The campaign's first seed.
     pub seed: u64,
     /// Runs in the whole campaign.
     pub runs: u64,
 }
 
-/// The first seed's extras (in the shard that ran it).
+/// What only the first seed's run gives (its log, plot, per-frame times
+/// and the full run), in the shard that ran it.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct FirstRun {
     /// `run_json` of the first run.
@@ -148,7 +148,7 @@ pub struct FirstRun {
     pub pipeline_ms: Option<Vec<(f64, f64)>>,
     /// Cold-start seconds and detector misses.
     pub cold_starts: Option<(Vec<f64>, usize)>,
-    /// The --log file and its message count.
+    /// The --log file.
     pub log: Option<String>,
     /// Messages written to it.
     pub log_messages: Option<u64>,
@@ -169,7 +169,7 @@ pub struct Partial {
     pub records: Vec<RunRecord>,
     /// The first seed's extras, in the shard that ran it.
     pub first: Option<FirstRun>,
-    /// Wall-clock seconds of the runs and of the set-up, threads.
+    /// Wall-clock seconds of the runs.
     pub wall_s: f64,
     /// Set-up seconds.
     pub setup_s: f64,
@@ -681,28 +681,17 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         setup_s,
         threads,
     );
-    let runs = records.len();
-    let successes = records.iter().filter(|r| r.outcome == "success").count();
-    let switches: usize = records.iter().map(|r| r.switches).sum();
-    let runs_with_switch = records.iter().filter(|r| r.switches > 0).count();
-    let safety: usize = records.iter().map(|r| r.safety).sum();
-    let closures: usize = records.iter().map(|r| r.closures).sum();
-    let slips: usize = records.iter().map(|r| r.slips).sum();
-    let aborted: usize = records.iter().map(|r| r.aborted).sum();
-    let sim_time: f64 = records.iter().map(|r| r.sim_time_s).sum();
-    let ttg_mean = out["time_to_grasp_s"]["mean"].as_f64();
-    let ttg_p95 = out["time_to_grasp_s"]["p95"].as_f64();
-    let failures = out["failures"].as_array().cloned().unwrap_or_default();
-    let Some(first_report) = first_report else {
+    let Some(first) = first_report else {
         bail!("the first run is missing");
     };
-    let all = [(a.seed, first_report)];
+    // The text form reads the summary's own figures.
+    let n = |k: &str| out[k].as_u64().unwrap_or(0);
+    let (runs, safety) = (records.len(), n("safety_events"));
     if a.json {
         print_json(&out)?;
     } else {
-        let r = &all[0].1;
         if runs == 1 {
-            for tr in &r.transitions {
+            for tr in &first.transitions {
                 outln!(
                     "{:>7.2} s  {:<8} {} -> {}  ({})",
                     tr.t,
@@ -713,17 +702,29 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 );
             }
         }
+        let secs = |k: &str| {
+            out["time_to_grasp_s"][k]
+                .as_f64()
+                .map_or("-".into(), |v| format!("{v:.2}"))
+        };
         outln!(
-            "{runs} run(s): {successes} succeeded ({:.1} %), time to grasp mean {} s, p95 {} s, {switches} grasp switch(es) in {runs_with_switch} run(s), {slips} slip(s) in {closures} closure(s) ({aborted} stopped before the jaws met), {safety} safety event(s)",
-            100.0 * successes as f64 / runs as f64,
-            ttg_mean.map_or("-".into(), |v| format!("{v:.2}")),
-            ttg_p95.map_or("-".into(), |v| format!("{v:.2}")),
+            "{runs} run(s): {} succeeded ({:.1} %), time to grasp mean {} s, p95 {} s, {} grasp switch(es) in {} run(s), {} slip(s) in {} closure(s) ({} stopped before the jaws met), {safety} safety event(s)",
+            n("successes"),
+            100.0 * out["success_rate"].as_f64().unwrap_or(0.0),
+            secs("mean"),
+            secs("p95"),
+            n("grasp_switches"),
+            n("runs_with_switch"),
+            n("slips"),
+            n("closures"),
+            n("closures_aborted"),
         );
+        let sim_time = out["sim_time_s"].as_f64().unwrap_or(0.0);
         outln!(
             "sim time {sim_time:.1} s in {wall_s:.2} s wall = {:.0}x real time",
             sim_time / wall_s.max(1e-9)
         );
-        for f in &failures {
+        for f in out["failures"].as_array().into_iter().flatten() {
             outln!(
                 "failed: seed {} {} ({})",
                 f["seed"],
@@ -733,7 +734,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
     }
     let asked_estop = scenario.mission.estop_at_s.is_some();
-    let first_ok = match all[0].1.outcome {
+    let first_ok = match first.outcome {
         MissionOutcome::Success => true,
         MissionOutcome::EStopped => asked_estop,
         _ => false,
