@@ -11,7 +11,8 @@
 //! file beside the target, fsync, rename). It estimates nothing and knows no
 //! sensor: the simulated world is in `sim`, the estimators in `perception`.
 //! The byte layout of messages is in [`cdr`], the message types and their
-//! schema text in [`msgs`]; `read.rs` and `write.rs` are the only files here that touch
+//! schema text in [`msgs`]; `read.rs` (with its children `mcap_in.rs` and
+//! `ros1.rs`) and `write.rs` are the only files here that touch
 //! files (`tum` writes through `fs::write_atomic`).
 //!
 //! A truncated file is not an error: [`Bag::open`] keeps every whole message
