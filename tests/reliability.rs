@@ -525,6 +525,10 @@ fn human_output_on_a_closed_stdout_exits_0_quietly() {
             scen.to_str().unwrap(),
             "--db-dir",
             dir.path().to_str().unwrap(),
+            // The calibrated vision: the broken pipe is the subject, and
+            // the pipeline's rendering would only make the flight longer.
+            "--vision",
+            "model",
         ])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
