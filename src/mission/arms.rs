@@ -1,0 +1,111 @@
+//! The arm controller machine: rate limits on speed and acceleration,
+//! joint limits, keep-out and arm-arm refusal of commands, the grippers.
+//! Does not own the servo driver (`backend`).
+
+use super::*;
+
+/// What the arm controller remembers: targets, commands, limits, refusals.
+pub(super) struct ArmMemory {
+    pub(super) targets: [Option<Vec<f64>>; 2],
+    pub(super) target_ok: [bool; 2],
+    pub(super) desired_tool: [Option<Isometry3<f64>>; 2],
+    pub(super) tracking: [bool; 2],
+    pub(super) q_cmd: [Vec<f64>; 2],
+    pub(super) v_cmd: [Vec<f64>; 2],
+    pub(super) limits: [Vec<(f64, f64)>; 2],
+    pub(super) frames: Frames,
+    pub(super) refused: usize,
+    pub(super) refusing: [bool; 2],
+    pub(super) gripper_cmd: [bool; 2],
+}
+
+impl<'a> Mission<'a> {
+    pub(super) fn step_arms<B: Backend>(&mut self, b: &mut B, t: f64) {
+        let dt = self.p.dt;
+        let vmax = self.p.max_joint_speed;
+        let amax = self.p.max_joint_accel;
+        for arm in 0..2 {
+            let Some(target) = self.arms.targets[arm].clone() else {
+                b.command_joints(arm, &self.arms.q_cmd[arm]);
+                b.command_gripper(arm, self.arms.gripper_cmd[arm]);
+                continue;
+            };
+            let mut next = self.arms.q_cmd[arm].clone();
+            let mut vel = self.arms.v_cmd[arm].clone();
+            for j in 0..next.len() {
+                let (lo, hi) = self.arms.limits[arm][j];
+                let e = target[j].clamp(lo, hi) - self.arms.q_cmd[arm][j];
+                let stop = (2.0 * amax * e.abs()).sqrt();
+                let v_des = (e / dt).clamp(-vmax, vmax).clamp(-stop, stop);
+                let v = (vel[j] + (v_des - vel[j]).clamp(-amax * dt, amax * dt)).clamp(-vmax, vmax);
+                // Never step past the target.
+                let step = v * dt;
+                let step = if step.abs() > e.abs() { e } else { step };
+                next[j] = (self.arms.q_cmd[arm][j] + step).clamp(lo, hi);
+                vel[j] = (next[j] - self.arms.q_cmd[arm][j]) / dt;
+            }
+            // Where the servos will be: a joint that lags its command by
+            // more than a tick's step (stalled, or late) stays where it is
+            // measured while the others go on. That mixture was never
+            // checked, so it is checked too: a stalled servo must not let
+            // the others carry the arm into the keep-out box.
+            let measured = b.joints(arm);
+            let lag_tol = vmax * dt * 1.01;
+            let reach: Vec<f64> = next
+                .iter()
+                .zip(measured)
+                .zip(&self.arms.q_cmd[arm])
+                .map(|((&n, &m), &c)| if (m - c).abs() > lag_tol { m } else { n })
+                .collect();
+            // Without a lagging joint `reach` is `next`: one check serves.
+            let reach_bad = reach != next && {
+                self.planner.platform.arms[arm].fk_into(&reach, &mut self.arms.frames);
+                self.planner
+                    .platform
+                    .violates_keep_out(arm, &self.arms.frames)
+            };
+            self.planner.platform.arms[arm].fk_into(&next, &mut self.arms.frames);
+            let keep_out = reach_bad
+                || self
+                    .planner
+                    .platform
+                    .violates_keep_out(arm, &self.arms.frames);
+            // The other arm where it is commanded now (arm 0 is checked
+            // against arm 1's last command, arm 1 against arm 0's new one).
+            let other = &self.arms.q_cmd[1 - arm];
+            let pair: [&[f64]; 2] = if arm == 0 {
+                [&next, other]
+            } else {
+                [other, &next]
+            };
+            let touches = !keep_out && self.planner.links_collide_at(pair);
+            if keep_out || touches {
+                if !self.arms.refusing[arm] {
+                    self.log.push(Transition {
+                        t,
+                        machine: Machine::Arm,
+                        from: "Active".into(),
+                        to: "Active".into(),
+                        cause: format!(
+                            "arm {arm}: command refused, {}",
+                            if keep_out {
+                                "it enters the keep-out box"
+                            } else {
+                                "the arms' links would touch"
+                            }
+                        ),
+                    });
+                }
+                self.arms.refusing[arm] = true;
+                self.arms.refused += 1;
+                self.arms.v_cmd[arm].iter_mut().for_each(|v| *v = 0.0);
+            } else {
+                self.arms.refusing[arm] = false;
+                self.arms.q_cmd[arm] = next;
+                self.arms.v_cmd[arm] = vel;
+            }
+            b.command_joints(arm, &self.arms.q_cmd[arm]);
+            b.command_gripper(arm, self.arms.gripper_cmd[arm]);
+        }
+    }
+}

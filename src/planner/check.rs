@@ -1,0 +1,324 @@
+//! Feasibility of one arm's grasp at a pose: the approach and grasp IK
+//! (damped least squares from the home pose), reach, joint limits,
+//! keep-out, and the jaws' contacts, with the reason each candidate is
+//! rejected. Owns no ranking.
+
+use super::*;
+
+impl Planner {
+    pub(super) fn ik_opts(&self, task: Task) -> IkOptions {
+        IkOptions {
+            task,
+            position_tolerance: 1e-4,
+            rotation_tolerance: 1e-3,
+            ..IkOptions::default()
+        }
+    }
+
+    /// The planner accepts an IK answer within its own tolerances (the
+    /// solver aims at 0.1 mm / 1 mrad; the grasp needs 1 mm / 2 degrees).
+    pub(super) fn close_enough(&self, s: &crate::kinematics::ik::IkSolution) -> bool {
+        s.position_error <= self.options.position_tolerance
+            && s.rotation_error <= self.options.rotation_tolerance
+    }
+
+    /// Is candidate `c` feasible for `arm` at `body_from_object`? Returns
+    /// the grasp for the first roll sample that works.
+    pub fn check_single(
+        &self,
+        object: &ObjectModel,
+        c: &Candidate,
+        arm: usize,
+        body_from_object: &Isometry3<f64>,
+        seed: Option<&[f64]>,
+    ) -> Result<ArmGrasp, Reject> {
+        self.check_single_counted(
+            object,
+            c,
+            arm,
+            body_from_object,
+            Start { seed, only: None },
+            &std::cell::Cell::new(0),
+        )
+    }
+
+    /// [`Planner::check_single`], adding the number of grasp poses tried
+    /// (candidate x roll x jaw assignment) to `checks`; `only` restricts the
+    /// search to one (roll, jaws swapped) sample, as a re-check does.
+    pub fn check_single_counted(
+        &self,
+        object: &ObjectModel,
+        c: &Candidate,
+        arm: usize,
+        body_from_object: &Isometry3<f64>,
+        start: Start<'_>,
+        checks: &std::cell::Cell<usize>,
+    ) -> Result<ArmGrasp, Reject> {
+        let Start { seed, only } = start;
+        let chain: &Chain = &self.platform.arms[arm];
+        let body_from_base = self.platform.body_from_base[arm];
+        let base_from_body = body_from_base.inverse();
+        let mut solver = IkSolver::new(chain);
+        let home = chain.q_home.clone();
+        let seed: Vec<f64> = seed.map(|s| s.to_vec()).unwrap_or(home);
+        // Cheap reach test: the tool point must be within the arm's reach of
+        // the first joint (sum of link lengths) .
+        let center_in_base = base_from_body * (body_from_object * c.center);
+        let reach: f64 = {
+            let mut f = Frames::default();
+            chain.fk_into(&chain.q_home, &mut f);
+            let mut r = 0.0;
+            for w in f.base_from_link.windows(2) {
+                r += (w[1].translation.vector - w[0].translation.vector).norm();
+            }
+            r
+        };
+        if center_in_base.coords.norm() > reach + 1e-6 {
+            return Err(Reject::OutOfReach);
+        }
+        let dof = chain.dof();
+        let mut frames = Frames::default();
+        let mut why = Reject::NoIk;
+        // 6-DoF: roll samples about the closing axis, each with both jaw
+        // assignments (a parallel gripper is symmetric under swapping its
+        // jaws, i.e. a half turn about the approach axis; the wrist limits
+        // make the two differ for the arm).
+        let rolls: Vec<(f64, bool)> = if let Some(r) = only {
+            vec![r]
+        } else if dof >= 6 {
+            (0..self.gripper.roll_samples)
+                .flat_map(|i| {
+                    let r =
+                        2.0 * std::f64::consts::PI * i as f64 / self.gripper.roll_samples as f64;
+                    [(r, false), (r, true)]
+                })
+                .collect()
+        } else {
+            vec![(0.0, false)]
+        };
+        for (roll, swapped) in rolls {
+            let mut grasp_c = *c;
+            let (object_from_tool, q) = if dof >= 6 {
+                let mut object_from_tool = tool_frame(c, roll);
+                if swapped {
+                    object_from_tool *=
+                        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
+                }
+                let target = base_from_body * body_from_object * object_from_tool;
+                // The roll samples already act as restarts: each is seeded
+                // with the home pose, random restarts only for the first.
+                let opts = IkOptions {
+                    restarts: if roll == 0.0 && !swapped {
+                        self.options.restarts
+                    } else {
+                        0
+                    },
+                    ..self.ik_opts(Task::Pose)
+                };
+                checks.set(checks.get() + 1);
+                let sol = solver
+                    .solve(&target, &seed, &opts)
+                    .map_err(|_| Reject::NoIk)?;
+                if !self.close_enough(&sol) {
+                    continue;
+                }
+                (object_from_tool, sol.joints)
+            } else {
+                // 4-DoF: position first; the arm then dictates the approach.
+                let target_pos = Isometry3::from_parts(
+                    Translation3::from(center_in_base.coords),
+                    UnitQuaternion::identity(),
+                );
+                let opts = IkOptions {
+                    restarts: self.options.restarts,
+                    ..self.ik_opts(Task::Position)
+                };
+                checks.set(checks.get() + 1);
+                let sol = solver
+                    .solve(&target_pos, &seed, &opts)
+                    .map_err(|_| Reject::NoIk)?;
+                if sol.position_error > self.options.position_tolerance {
+                    return Err(Reject::NoIk);
+                }
+                chain.fk_into(&sol.joints, &mut frames);
+                let base_from_tool = frames.base_from_tool();
+                let object_from_base = (base_from_body * body_from_object).inverse();
+                let z = object_from_base * (base_from_tool.rotation * Vector3::z());
+                if z.dot(&c.axis).abs() > self.options.axis_tolerance.sin() {
+                    return Err(Reject::ApproachAxis);
+                }
+                // The jaws close along x' = the closing axis projected
+                // perpendicular to the approach (J3 sets that roll). The pads
+                // then touch where the line center + s x' meets the surface
+                // near the candidate's contacts; those must still lie within
+                // the friction cones.
+                let x = (c.axis - z * z.dot(&c.axis)).normalize();
+                let jaw = self.jaw_contacts(object, c, &x).ok_or(Reject::JawLine)?;
+                let mut best: Option<(Isometry3<f64>, Vec<f64>, Candidate)> = None;
+                for sign in [1.0, -1.0] {
+                    let xs = x * sign;
+                    let y = z.cross(&xs);
+                    let r = Rotation3::from_basis_unchecked(&[xs, y, z]);
+                    let object_from_tool = Isometry3::from_parts(
+                        Translation3::from(jaw.center.coords),
+                        UnitQuaternion::from_rotation_matrix(&r),
+                    );
+                    let target = base_from_body * body_from_object * object_from_tool;
+                    if let Ok(s) = solver.solve(&target, &sol.joints, &self.ik_opts(Task::Pose)) {
+                        if self.close_enough(&s) {
+                            best = Some((object_from_tool, s.joints, jaw));
+                            break;
+                        }
+                    }
+                }
+                let (t, q, jaw) = best.ok_or(Reject::NoIk)?;
+                grasp_c = jaw;
+                (t, q)
+            };
+            // verify by FK (independent of the solver's own report)
+            chain.fk_into(&q, &mut frames);
+            let body_from_tool = body_from_base * frames.base_from_tool();
+            let want = body_from_object * object_from_tool;
+            if (body_from_tool.translation.vector - want.translation.vector).norm()
+                > self.options.position_tolerance
+                || body_from_tool.rotation.angle_to(&want.rotation)
+                    > self.options.rotation_tolerance
+            {
+                continue;
+            }
+            if self.platform.violates_keep_out(arm, &frames) {
+                why = Reject::KeepOut;
+                continue;
+            }
+            let c = &grasp_c;
+            let caps_grasp = segment_capsules(
+                &body_from_base,
+                &frames,
+                &self.gripper,
+                c.width,
+                self.options.link_radius,
+            );
+            // at the grasp only the pads may touch the object
+            let parts = self.gripper.capsules_in_tool(c.width);
+            let n_links = caps_grasp.len() - parts.len();
+            let touches = caps_grasp.iter().enumerate().any(|(i, cap)| {
+                let is_pad = i >= n_links && parts[i - n_links].0 == GripperPart::Pad;
+                !is_pad
+                    && object
+                        .shape
+                        .intersects_capsule(body_from_object, cap, self.options.margin)
+            });
+            if touches {
+                why = Reject::CollisionAtGrasp;
+                continue;
+            }
+            // pre-grasp: backed off along -z, jaws open by the clearance
+            let object_from_pre = object_from_tool
+                * Isometry3::translation(0.0, 0.0, -self.gripper.approach_distance);
+            let target = base_from_body * body_from_object * object_from_pre;
+            // 4-DoF: the position fixes the approach, checked below.
+            let task = if dof >= 6 { Task::Pose } else { Task::Position };
+            let Ok(pre) = solver.solve(&target, &q, &self.ik_opts(task)) else {
+                why = Reject::NoApproach;
+                continue;
+            };
+            chain.fk_into(&pre.joints, &mut frames);
+            let body_from_pre = body_from_base * frames.base_from_tool();
+            let want = body_from_object * object_from_pre;
+            let pos_err = (body_from_pre.translation.vector - want.translation.vector).norm();
+            let z_err =
+                (body_from_pre.rotation * Vector3::z()).angle(&(want.rotation * Vector3::z()));
+            if pos_err > self.options.position_tolerance
+                || z_err
+                    > self
+                        .options
+                        .axis_tolerance
+                        .max(self.options.rotation_tolerance)
+                || self.platform.violates_keep_out(arm, &frames)
+            {
+                why = Reject::NoApproach;
+                continue;
+            }
+            let caps_pre = segment_capsules(
+                &body_from_base,
+                &frames,
+                &self.gripper,
+                (c.width + self.gripper.clearance).min(self.gripper.max_opening),
+                self.options.link_radius,
+            );
+            if caps_pre.iter().any(|cap| {
+                object
+                    .shape
+                    .intersects_capsule(body_from_object, cap, self.options.margin)
+            }) {
+                why = Reject::CollisionAtApproach;
+                continue;
+            }
+            let single_epsilon = if dof >= 6 {
+                object.single_epsilon[c.id]
+            } else {
+                quality::epsilon(&quality::primitive_wrenches(
+                    &c.contacts,
+                    &object.contact_model,
+                ))
+            };
+            return Ok(ArmGrasp {
+                candidate: c.id,
+                arm,
+                roll,
+                swapped,
+                object_from_tool,
+                joints: q,
+                approach_joints: pre.joints,
+                capsules_grasp: caps_grasp,
+                capsules_approach: caps_pre,
+                single_epsilon,
+                contacts: c.contacts,
+                width: c.width,
+            });
+        }
+        Err(why)
+    }
+
+    /// The contacts of a jaw line along unit `x` through the candidate's
+    /// centre: rays from outside each candidate contact (one clearance
+    /// beyond it) toward the centre; `None` when a ray misses, the width no
+    /// longer fits, or a normal leaves the friction cone.
+    pub(super) fn jaw_contacts(
+        &self,
+        object: &ObjectModel,
+        c: &Candidate,
+        x: &Vector3<f64>,
+    ) -> Option<Candidate> {
+        let x = if x.dot(&c.axis) < 0.0 { -x } else { *x };
+        let back = c.width / 2.0 + self.gripper.clearance;
+        let cos_cone = (1.0 / (1.0 + self.gripper.mu * self.gripper.mu)).sqrt();
+        let start_a = c.center - x * back;
+        let start_b = c.center + x * back;
+        let (ta, na) = object.shape.first_hit(&start_a, &x, back)?;
+        let (tb, nb) = object.shape.first_hit(&start_b, &-x, back)?;
+        let pa = start_a + x * ta;
+        let pb = start_b - x * tb;
+        let width = (pb - pa).norm();
+        let (na, nb) = (-na, -nb);
+        if !self.gripper.fits(width) || na.dot(&x) < cos_cone || nb.dot(&-x) < cos_cone {
+            return None;
+        }
+        Some(Candidate {
+            width,
+            center: nalgebra::center(&pa, &pb),
+            axis: x,
+            contacts: [
+                ContactPoint {
+                    point: pa.coords,
+                    normal_in: na,
+                },
+                ContactPoint {
+                    point: pb.coords,
+                    normal_in: nb,
+                },
+            ],
+            ..*c
+        })
+    }
+}
