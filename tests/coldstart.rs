@@ -64,9 +64,9 @@ fn cold_starts(name: &str, trials: u64) -> (Vec<(f64, f64)>, f64) {
         let z = 0.5 + rng.uniform();
         let u = intr.width as f64 * (0.25 + 0.5 * rng.uniform());
         let v = intr.height as f64 * (0.25 + 0.5 * rng.uniform());
-        let p = intr.unproject(u, v, z);
+        let p = intr.back_project(u, v, z);
         let camera_from_object =
-            Isometry3::from_parts(Translation3::from(p.coords), random_rotation(&mut rng))
+            Isometry3::from_parts(Translation3::from(p), random_rotation(&mut rng))
                 * Translation3::from(-centre);
         let world_from_camera = scene.world_from_camera(0.0);
         let f = scene.frame_at(

@@ -366,9 +366,9 @@ fn a_textured_obj_gives_each_welded_face_its_file_uvs_and_texture_colour() {
 
 #[test]
 fn barycentric_at_a_pixel_is_the_projected_point_s_weights() {
-    use aerograsp::camera::{render::barycentric_at, Intrinsics};
+    use aerograsp::camera::{render::barycentric_at, CameraInfo as Camera};
     use nalgebra::Point3;
-    let intr = Intrinsics::d435();
+    let intr = Camera::d435();
     let vs = [
         Point3::new(-0.1, -0.05, 0.8),
         Point3::new(0.12, -0.02, 1.1),
@@ -376,7 +376,7 @@ fn barycentric_at_a_pixel_is_the_projected_point_s_weights() {
     ];
     for w in [[0.2, 0.3, 0.5], [0.9, 0.05, 0.05], [1.0 / 3.0; 3]] {
         let p = Point3::from(vs[0].coords * w[0] + vs[1].coords * w[1] + vs[2].coords * w[2]);
-        let (u, v) = intr.project(&p).unwrap();
+        let (u, v) = intr.project_pinhole(&p).unwrap();
         let b = barycentric_at(&vs, &[0, 1, 2], &intr, u, v).unwrap();
         for k in 0..3 {
             assert!((b[k] - w[k]).abs() < 1e-9, "{b:?} vs {w:?}");

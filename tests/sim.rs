@@ -10,7 +10,7 @@ use std::path::Path;
 use aerograsp::mesh::{self, Mesh, Units};
 use aerograsp::recording::msgs::{CameraInfo, Image, PoseStamped, TfMessage};
 use aerograsp::recording::{topics, tum, Bag};
-use aerograsp::sim::camera::Intrinsics;
+use aerograsp::sim::camera::CameraInfo as Camera;
 use aerograsp::sim::motion::{self, ObjectTrajectory, TrajectorySpec};
 use aerograsp::sim::render::{render_depth, NO_FACE};
 use aerograsp::sim::sensor::{depth_image_mm, face_normals_in_camera, DepthNoise};
@@ -50,21 +50,25 @@ fn square(center: Point3<f64>, normal: Vector3<f64>, h: f64, n: usize) -> Mesh {
     mesh_of(pos, faces)
 }
 
-fn d435() -> Intrinsics {
-    Intrinsics::d435()
+fn d435() -> Camera {
+    Camera::d435()
 }
 
 #[test]
 fn projection_and_unprojection_are_inverse() {
     let k = d435();
     for (u, v, z) in [(0.0, 0.0, 0.3), (639.0, 479.0, 2.0), (320.5, 100.25, 1.0)] {
-        let p = k.unproject(u, v, z);
+        let p = k.back_project(u, v, z);
         let (u2, v2) = k.project(&p).unwrap();
         assert!((u2 - u).abs() < 1e-9 && (v2 - v).abs() < 1e-9);
-        assert!((k.ray(u, v) * z - p.coords).norm() < 1e-12);
+        assert!((k.ray(u, v) * z - p).norm() < 1e-12);
+        // The rasteriser's pinhole projection is the full model's on a
+        // camera without distortion.
+        let (u3, v3) = k.project_pinhole(&Point3::from(p)).unwrap();
+        assert!((u3 - u2).abs() < 1e-9 && (v3 - v2).abs() < 1e-9);
     }
-    assert!(k.project(&Point3::new(0.0, 0.0, -1.0)).is_none());
-    assert_eq!(Intrinsics::from_k(640, 480, &k.k()), Some(k));
+    assert!(k.project(&nalgebra::Vector3::new(0.0, 0.0, -1.0)).is_none());
+    assert_eq!(Camera::from_k(640, 480, &k.k()), Some(k));
 }
 
 #[test]
@@ -758,7 +762,7 @@ fn sim_dataset_labels_are_the_object_pixels_box_and_load_with_our_loader() {
     // pixel centre of the box grown by 2 px, in the mesh frame.
     let (_, i) = smallest.unwrap();
     let (class, b, pose) = yolo_all[i];
-    let intr = Intrinsics::d435();
+    let intr = Camera::d435();
     let inv = pose.inverse();
     let origin = inv * Point3::origin();
     let (c0, r0) = (b[0].round() as i64 - 2, b[1].round() as i64 - 2);

@@ -12,7 +12,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
-use super::Intrinsics;
+use super::CameraInfo;
 use crate::mesh::appearance::Appearance;
 use crate::mesh::Mesh;
 
@@ -77,7 +77,7 @@ pub fn vertices_in_camera(mesh: &Mesh, camera_from_object: &Isometry3<f64>) -> V
 pub fn render_depth(
     mesh: &Mesh,
     camera_from_object: &Isometry3<f64>,
-    intr: &Intrinsics,
+    intr: &CameraInfo,
     near: f64,
 ) -> DepthRender {
     let vertices_in_camera = vertices_in_camera(mesh, camera_from_object);
@@ -92,7 +92,7 @@ pub fn render_depth(
 pub fn render_depth_vertices(
     vertices_in_camera: &[Point3<f64>],
     faces: &[[u32; 3]],
-    intr: &Intrinsics,
+    intr: &CameraInfo,
     near: f64,
     cull_back_faces: bool,
 ) -> DepthRender {
@@ -100,7 +100,7 @@ pub fn render_depth_vertices(
     // Each vertex projected once (faces with a vertex nearer than `near` are dropped below).
     let uv: Vec<(f64, f64)> = vertices_in_camera
         .iter()
-        .map(|p| intr.project(p).unwrap_or((f64::NAN, f64::NAN)))
+        .map(|p| intr.project_pinhole(p).unwrap_or((f64::NAN, f64::NAN)))
         .collect();
     let tris: Vec<Tri> = faces
         .iter()
@@ -203,7 +203,7 @@ fn project_triangle(
     uv: &[(f64, f64)],
     f: &[u32; 3],
     fi: u32,
-    intr: &Intrinsics,
+    intr: &CameraInfo,
     near: f64,
     cull_back_faces: bool,
 ) -> Option<Tri> {
@@ -281,7 +281,7 @@ pub fn face_normals_in_camera(
 pub fn barycentric_at(
     vertices_in_camera: &[Point3<f64>],
     face: &[u32; 3],
-    intr: &Intrinsics,
+    intr: &CameraInfo,
     col: f64,
     row: f64,
 ) -> Option<[f64; 3]> {
@@ -308,7 +308,7 @@ pub fn surface_colour(
     vertices_in_camera: &[Point3<f64>],
     faces: &[[u32; 3]],
     face: u32,
-    intr: &Intrinsics,
+    intr: &CameraInfo,
     col: f64,
     row: f64,
 ) -> [f32; 3] {

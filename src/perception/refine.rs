@@ -55,7 +55,6 @@ use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3
 use super::cloud::{CameraInfo, DepthImage, PixelBox};
 use super::icp::{damped, solve_constrained, Held};
 use crate::camera::render::{face_normals_in_camera, render_depth_vertices, NO_FACE};
-use crate::camera::Intrinsics;
 use crate::mesh::Mesh;
 
 /// Refinement settings.
@@ -242,14 +241,14 @@ pub fn refine(
         .max(1.0) as usize;
     let kf = k as f64;
     let (ww, wh) = (fw.div_ceil(k), fh.div_ceil(k));
-    let intr = Intrinsics {
-        width: ww as u32,
-        height: wh as u32,
-        fx: camera.fx / kf,
-        fy: camera.fy / kf,
-        cx: (camera.cx - u0 as f64) / kf,
-        cy: (camera.cy - v0 as f64) / kf,
-    };
+    let intr = CameraInfo::pinhole(
+        ww as u32,
+        wh as u32,
+        camera.fx / kf,
+        camera.fy / kf,
+        (camera.cx - u0 as f64) / kf,
+        (camera.cy - v0 as f64) / kf,
+    );
     let measured: Vec<Option<f64>> = (0..wh)
         .flat_map(|v| (0..ww).map(move |u| (v0 + k * v) * w + u0 + k * u))
         .map(|i| depth.metres(i))
@@ -342,7 +341,7 @@ pub fn refine(
         // (sub-pixel, so the residual moves with the pose rather than in
         // whole pixels), each searched along its normal in the measured
         // silhouette.
-        let project = |x: &Vector3<f64>| intr.project(&Point3::from(*x));
+        let project = |x: &Vector3<f64>| intr.project_pinhole(&Point3::from(*x));
         let facing: Vec<bool> = (mesh.mesh.faces.iter().zip(&normals))
             .map(|(f, n)| n.dot(&verts[f[0] as usize].coords) < 0.0)
             .collect();

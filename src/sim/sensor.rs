@@ -19,7 +19,7 @@
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
-use super::camera::Intrinsics;
+use super::camera::CameraInfo;
 use super::render::{DepthRender, NO_FACE};
 use super::rng::{hash01, stream};
 use crate::mesh::appearance::Appearance;
@@ -82,7 +82,7 @@ pub use crate::camera::render::face_normals_in_camera;
 pub fn depth_image_mm(
     render: &DepthRender,
     normals: &[Vector3<f64>],
-    intr: &Intrinsics,
+    intr: &CameraInfo,
     noise: &DepthNoise,
     seed: u64,
     frame: u64,
@@ -197,7 +197,7 @@ pub struct Surface<'a> {
 pub fn color_image(
     render: &DepthRender,
     normals: &[Vector3<f64>],
-    intr: &Intrinsics,
+    intr: &CameraInfo,
     world_from_camera_rotation: &UnitQuaternion<f64>,
     shading: &Shading,
     surface: Option<Surface>,
@@ -281,7 +281,7 @@ const BLOCK: usize = 8;
 /// filled at once, the others pixel by pixel.
 fn background_band(
     world_from_camera: &nalgebra::Matrix3<f64>,
-    intr: &Intrinsics,
+    intr: &CameraInfo,
     r0: usize,
     quantise: &dyn Fn([f64; 3]) -> [u8; 3],
     bg: &mut [u8],

@@ -24,6 +24,8 @@ use rayon::prelude::*;
 mod depth;
 pub use depth::*;
 
+pub use crate::camera::CameraInfo;
+
 /// The k-d tree used for every neighbour search in `perception` (kiddo,
 /// `f32` coordinates, `u32` point indices, 32 points per leaf).
 pub type Tree = ImmutableKdTree<f32, u32, 3, 32>;
@@ -203,144 +205,9 @@ pub fn to_f32(v: &Vector3<f64>) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
-/// Pinhole intrinsics with distortion, as in ROS `sensor_msgs/CameraInfo`
-/// (`K = [fx 0 cx; 0 fy cy; 0 0 1]`): OpenCV's rational model,
-/// `D = [k1, k2, t1, t2, k3, k4, k5, k6]` (ROS `rational_polynomial`, the
-/// Azure Kinect's), of which plumb-bob (Brown-Conrady, the D435's) is the
-/// case `k4 = k5 = k6 = 0`.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct CameraInfo {
-    /// Image width, pixels.
-    pub width: u32,
-    /// Image height, pixels.
-    pub height: u32,
-    /// Focal length along x, pixels.
-    pub fx: f64,
-    /// Focal length along y, pixels.
-    pub fy: f64,
-    /// Principal point x, pixels.
-    pub cx: f64,
-    /// Principal point y, pixels.
-    pub cy: f64,
-    /// Coefficients `[k1, k2, t1, t2, k3, k4, k5, k6]` (all zero: no
-    /// distortion; plumb-bob's five and three zeros for a plumb-bob camera).
-    pub distortion: [f64; 8],
-}
-
-impl CameraInfo {
-    /// A distortion-free camera.
-    pub fn pinhole(width: u32, height: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
-        CameraInfo {
-            width,
-            height,
-            fx,
-            fy,
-            cx,
-            cy,
-            distortion: [0.0; 8],
-        }
-    }
-
-    /// Whether any distortion coefficient is set.
-    pub fn is_distorted(&self) -> bool {
-        self.distortion.iter().any(|d| *d != 0.0)
-    }
-
-    /// The radial factor `(1 + k1 r2 + k2 r4 + k3 r6) / (1 + k4 r2 + k5 r4
-    /// + k6 r6)` at `r2` and its derivative with respect to `r2`.
-    fn radial(&self, r2: f64) -> (f64, f64) {
-        let [k1, k2, _, _, k3, k4, k5, k6] = self.distortion;
-        let n = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-        let d = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6));
-        let dn = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
-        let dd = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2);
-        (n / d, (dn * d - n * dd) / (d * d))
-    }
-
-    /// Refuses a camera no pixel can be projected through: zero width or
-    /// height, a focal length that is not finite and positive, a principal
-    /// point or distortion coefficient that is not finite.
-    pub fn check(&self) -> Result<(), CloudError> {
-        let ok = |v: f64| v.is_finite();
-        let fine = self.width > 0
-            && self.height > 0
-            && self.fx > 0.0
-            && self.fy > 0.0
-            && ok(self.fx)
-            && ok(self.fy)
-            && ok(self.cx)
-            && ok(self.cy)
-            && self.distortion.iter().all(|d| d.is_finite());
-        if !fine {
-            return Err(CloudError::BadCamera(format!(
-                "{}x{} fx {} fy {} cx {} cy {} D {:?}",
-                self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.distortion
-            )));
-        }
-        Ok(())
-    }
-
-    /// Applies the distortion model to normalised image coordinates
-    /// `(x, y) = (X/Z, Y/Z)`: returns the distorted normalised coordinates.
-    pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
-        let [_, _, t1, t2, ..] = self.distortion;
-        let r2 = x * x + y * y;
-        let (radial, _) = self.radial(r2);
-        (
-            x * radial + 2.0 * t1 * x * y + t2 * (r2 + 2.0 * x * x),
-            y * radial + t1 * (r2 + 2.0 * y * y) + 2.0 * t2 * x * y,
-        )
-    }
-
-    /// Inverts [`CameraInfo::distort`] by Newton's method (analytic 2x2
-    /// Jacobian, at most 20 steps, stops below 1e-12): distorted normalised
-    /// coordinates to undistorted ones.
-    pub fn undistort(&self, xd: f64, yd: f64) -> (f64, f64) {
-        if !self.is_distorted() {
-            return (xd, yd);
-        }
-        let [_, _, t1, t2, ..] = self.distortion;
-        let (mut x, mut y) = (xd, yd);
-        for _ in 0..20 {
-            let (fx, fy) = self.distort(x, y);
-            let (ex, ey) = (fx - xd, fy - yd);
-            if ex.abs() < 1e-12 && ey.abs() < 1e-12 {
-                break;
-            }
-            let r2 = x * x + y * y;
-            let (radial, dradial) = self.radial(r2); // and d radial / d r2
-            let j11 = radial + 2.0 * x * x * dradial + 2.0 * t1 * y + 6.0 * t2 * x;
-            let j12 = 2.0 * x * y * dradial + 2.0 * t1 * x + 2.0 * t2 * y;
-            let j21 = 2.0 * x * y * dradial + 2.0 * t1 * x + 2.0 * t2 * y;
-            let j22 = radial + 2.0 * y * y * dradial + 6.0 * t1 * y + 2.0 * t2 * x;
-            let det = j11 * j22 - j12 * j21;
-            if det.abs() < 1e-15 || !det.is_finite() {
-                break;
-            }
-            x -= (j22 * ex - j12 * ey) / det;
-            y -= (-j21 * ex + j11 * ey) / det;
-        }
-        (x, y)
-    }
-
-    /// Projects a point in the camera optical frame to pixel coordinates
-    /// (with distortion); `None` behind the camera.
-    pub fn project(&self, point_in_camera: &Vector3<f64>) -> Option<(f64, f64)> {
-        if point_in_camera.z <= 0.0 {
-            return None;
-        }
-        let (xd, yd) = self.distort(
-            point_in_camera.x / point_in_camera.z,
-            point_in_camera.y / point_in_camera.z,
-        );
-        Some((self.fx * xd + self.cx, self.fy * yd + self.cy))
-    }
-
-    /// The point at depth `z` (metres along the optical axis) seen at pixel
-    /// `(u, v)` (pixel centres at integer coordinates, as in ROS).
-    pub fn back_project(&self, u: f64, v: f64, z: f64) -> Vector3<f64> {
-        let (x, y) = self.undistort((u - self.cx) / self.fx, (v - self.cy) / self.fy);
-        Vector3::new(x * z, y * z, z)
+impl From<crate::camera::BadCamera> for CloudError {
+    fn from(e: crate::camera::BadCamera) -> Self {
+        CloudError::BadCamera(e.0)
     }
 }
 

@@ -50,7 +50,7 @@ pub use write::{write_dataset, DatasetSummary, ImageEncoding, LabelFormats};
 
 use look::{background, blur};
 
-use super::camera::Intrinsics;
+use super::camera::CameraInfo;
 use super::render::{self, NO_FACE};
 use super::rng::{stream, Rng};
 use crate::mesh::appearance::{Appearance, Texture};
@@ -135,7 +135,7 @@ pub struct DatasetConfig {
     /// Seed of every draw.
     pub seed: u64,
     /// The camera.
-    pub intrinsics: Intrinsics,
+    pub intrinsics: CameraInfo,
     /// Range of the object centre's depth (m).
     pub distance_m: (f64, f64),
     /// Uniform sensor noise, +- this many grey levels.
@@ -153,7 +153,7 @@ impl Default for DatasetConfig {
         DatasetConfig {
             count: 100,
             seed: 0,
-            intrinsics: Intrinsics::d435(),
+            intrinsics: CameraInfo::d435(),
             distance_m: (0.4, 2.5),
             noise_levels: 2.0,
             near_m: 0.05,
@@ -270,7 +270,7 @@ fn place(obj: &DatasetObject, cfg: &DatasetConfig, rng: &mut Rng, where_: Place)
         }
     };
     let rot = random_rotation(rng);
-    let centre_in_camera = intr.unproject(u, v, z);
+    let centre_in_camera = Point3::from(intr.ray(u, v) * z);
     // camera_from_object = T(centre_in_camera) * R * T(-centre).
     let pose = Isometry3::from_parts(Translation3::from(centre_in_camera.coords), rot)
         * Translation3::from(-centre.coords);
