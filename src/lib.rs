@@ -29,6 +29,7 @@
 pub mod camera;
 pub mod collision;
 pub mod contact;
+pub mod flight;
 pub mod fs;
 pub mod grasp_db;
 pub mod kinematics;
@@ -36,6 +37,7 @@ pub mod mesh;
 pub mod mission;
 pub mod perception;
 pub mod planner;
+pub mod ply;
 pub mod quality;
 pub mod recording;
 pub mod report;

@@ -380,7 +380,7 @@ fn all_targets(iters: usize) {
         ]),
         iters,
         &|b| {
-            let _ = aerograsp::mission::scenario::Scenario::from_toml_str(
+            let _ = aerograsp::flight::Scenario::from_toml_str(
                 &String::from_utf8_lossy(b),
                 "fuzz.toml",
             );

@@ -82,3 +82,57 @@ fn the_library_has_no_unwrap_expect_or_panic() {
         assert!(hits.is_empty(), "{needle}: {hits:#?}");
     }
 }
+
+#[test]
+fn one_camera_model_and_one_ply_reader() {
+    // The camera room's CameraInfo is the only struct with a focal length.
+    let hits: Vec<String> = code_lines_with("src", "fx: f64,")
+        .into_iter()
+        .filter(|h| !h.contains("fn "))
+        .collect();
+    assert_eq!(hits.len(), 1, "{hits:#?}");
+    assert!(hits[0].contains("src/camera/mod.rs"), "{hits:#?}");
+    // The PLY header is read in one place: the type-name table and the
+    // end of the header are named only by src/ply.rs (a writer may write
+    // "end_header", none may look for it).
+    for needle in ["\"uint8\"", "== \"end_header\""] {
+        let hits = code_lines_with("src", needle);
+        assert!(
+            !hits.is_empty() && hits.iter().all(|h| h.contains("src/ply.rs")),
+            "{needle}: {hits:#?}"
+        );
+    }
+}
+
+#[test]
+fn no_library_file_over_600_lines() {
+    let mut long = Vec::new();
+    for f in rust_files(&root().join("src")) {
+        if f.components().any(|c| c.as_os_str() == "bin") {
+            continue;
+        }
+        let n = std::fs::read_to_string(&f).unwrap().lines().count();
+        if n > 600 {
+            long.push(format!("{}: {n} lines", f.display()));
+        }
+    }
+    assert!(long.is_empty(), "{long:#?}");
+}
+
+#[test]
+fn sim_names_of_the_mission_only_its_backend_and_nothing_names_the_flight_room_from_below() {
+    let hits: Vec<String> = code_lines_with("src/sim", "crate::mission")
+        .into_iter()
+        .filter(|h| !h.contains("crate::mission::backend"))
+        .collect();
+    assert!(hits.is_empty(), "sim beyond mission::backend: {hits:#?}");
+    for room in ["src/sim", "src/mission", "src/perception", "src/planner"] {
+        let hits = code_lines_with(room, "crate::flight");
+        assert!(
+            hits.is_empty(),
+            "{room} names the flight room above it: {hits:#?}"
+        );
+    }
+    let hits = code_lines_with("src/mission", "crate::sim");
+    assert!(hits.is_empty(), "mission names the simulator: {hits:#?}");
+}

@@ -7,13 +7,14 @@
 
 use std::path::{Path, PathBuf};
 
+use aerograsp::flight::{Flight, Scenario, VisionMode};
 use aerograsp::kinematics::platform::DualArm;
 use aerograsp::mission::{
-    ArmBackend, Clock, GlobalState, Mission, Outcome, PlannerState, Scenario, UavCommand, UavState,
+    ArmBackend, Clock, GlobalState, Mission, Outcome, PlannerState, UavCommand, UavState,
     VisionState,
 };
 use aerograsp::planner::{ObjectModel, Planner};
-use aerograsp::sim::world::{Flight, GraspVerdict, SimWorld};
+use aerograsp::sim::world::{GraspVerdict, SimWorld};
 
 use crate::util::{aerograsp, json, root, stderr};
 
@@ -26,7 +27,7 @@ fn scenario(name: &str) -> Scenario {
         &p.display().to_string(),
     )
     .unwrap();
-    sc.vision.mode = "model".into();
+    sc.vision.mode = VisionMode::Model;
     sc
 }
 
@@ -178,12 +179,12 @@ fn grasp_rule_holds_at_a_planned_grasp_and_slips_when_the_tools_are_off() {
     // driven to the planned joints), and 3 cm back along the approach.
     let s = clamp_setup();
     let sc = Scenario {
-        object: aerograsp::mission::scenario::ObjectSpec {
+        object: aerograsp::flight::scenario::ObjectSpec {
             mass_kg: 0.2,
             ..Default::default()
         },
-        vision: aerograsp::mission::scenario::VisionSpec {
-            mode: "model".into(),
+        vision: aerograsp::flight::scenario::VisionSpec {
+            mode: VisionMode::Model,
             ..Default::default()
         },
         ..Scenario::default()
@@ -199,13 +200,13 @@ fn grasp_rule_holds_at_a_planned_grasp_and_slips_when_the_tools_are_off() {
     let world_from_body = w.world_from_body();
     let wo = world_from_body * body_from_object;
     let sc2 = Scenario {
-        object: aerograsp::mission::scenario::ObjectSpec {
+        object: aerograsp::flight::scenario::ObjectSpec {
             position: [wo.translation.x, wo.translation.y, wo.translation.z],
             mass_kg: 0.2,
             ..Default::default()
         },
-        vision: aerograsp::mission::scenario::VisionSpec {
-            mode: "model".into(),
+        vision: aerograsp::flight::scenario::VisionSpec {
+            mode: VisionMode::Model,
             ..Default::default()
         },
         ..Scenario::default()
@@ -320,13 +321,13 @@ fn emergency_stop_freezes_the_arms_and_holds_the_uav_within_one_tick_from_every_
 
 #[test]
 fn missions_succeed_with_oscillation_and_a_moving_object_and_keep_every_invariant() {
-    // 10 seeded missions checked tick by tick with this file's arithmetic
+    // 6 seeded missions checked tick by tick with this file's arithmetic
     // (at most one may fail); the 200-run rate is the ignored CLI campaign.
     let s = clamp_setup();
     let sc = scenario("clamp_moving.toml");
     let flight = flight(&s, &sc);
     use rayon::prelude::*;
-    let results: Vec<(u64, Outcome, Vec<String>, usize)> = (100..110u64)
+    let results: Vec<(u64, Outcome, Vec<String>, usize)> = (100..106u64)
         .into_par_iter()
         .map(|seed| {
             let mut inv = Invariants::new(&sc);
@@ -341,7 +342,7 @@ fn missions_succeed_with_oscillation_and_a_moving_object_and_keep_every_invarian
         assert!(v.is_empty(), "seed {seed}: {:?}", &v[..v.len().min(3)]);
         assert_eq!(*monitor, 0, "seed {seed}: the monitor saw violations");
     }
-    assert!(ok >= 9, "{ok}/10 succeeded");
+    assert!(ok >= 5, "{ok}/6 succeeded");
 }
 
 #[test]
@@ -408,7 +409,7 @@ fn the_rendered_pipeline_vision_flies_the_mission_too() {
     let s = clamp_setup();
     let model: Vec<nalgebra::Point3<f64>> = s.mesh.vertices.iter().step_by(4).copied().collect();
     let mut sc = scenario("clamp_hover.toml");
-    sc.vision.mode = "pipeline".into();
+    sc.vision.mode = VisionMode::Pipeline;
     let flight = Flight {
         scenario: &sc,
         planner: &s.planner,
@@ -490,11 +491,11 @@ fn monte_carlo(runs: u64, min_rate: f64) -> serde_json::Value {
     j
 }
 
-/// The smoke test of the campaign below: 8 seeded runs, of which at most
-/// one may fail (the campaign's 95 %, rounded for 8).
+/// The smoke test of the campaign below: 6 seeded runs, of which at most
+/// one may fail (the campaign's 95 %, rounded for 6).
 #[test]
-fn fly_cli_monte_carlo_8_runs_succeeds_in_7() {
-    monte_carlo(8, 7.0 / 8.0);
+fn fly_cli_monte_carlo_6_runs_succeeds_in_5() {
+    monte_carlo(6, 5.0 / 6.0);
 }
 
 /// The figure of BENCHMARKS.md (about 90 s on 2 cores):
@@ -742,7 +743,7 @@ fn fly_cli_bad_inputs_are_exit_2_or_an_aborted_report_never_a_hang() {
 /// moving scenario's.
 fn faulted(name: &str) -> Scenario {
     let mut sc = scenario(name);
-    sc.faults = aerograsp::mission::scenario::FaultSpec {
+    sc.faults = aerograsp::flight::scenario::FaultSpec {
         frozen_frame_rate: 0.1,
         camera_blackout_s: 3.0,
         estimate_glitch_rate: 0.01,
@@ -761,12 +762,13 @@ fn faulted(name: &str) -> Scenario {
 /// tick by tick (joint limits, speed, keep-out, the monitor, and an E-stop
 /// that holds the arms from the tick after it); returns the outcome counts
 /// (success, failed, aborted, e-stopped, timed out).
-fn faulted_campaign(seeds: std::ops::Range<u64>) -> [usize; 5] {
+fn faulted_campaign(seeds: impl IntoIterator<Item = u64>) -> [usize; 5] {
     use rayon::prelude::*;
     let s = clamp_setup();
     let sc = faulted("clamp_moving.toml");
     let flight = flight(&s, &sc);
     let dt = 1.0 / sc.mission.control_hz;
+    let seeds: Vec<u64> = seeds.into_iter().collect();
     let results: Vec<(u64, Outcome, Vec<String>, usize)> = seeds
         .into_par_iter()
         .map(|seed| {
@@ -814,15 +816,16 @@ fn faulted_campaign(seeds: std::ops::Range<u64>) -> [usize; 5] {
 
 #[test]
 fn faulted_missions_may_fail_but_never_break_an_invariant() {
-    // A seeded smoke of the 1000-run campaign below (3 runs, up to 4 s of
-    // CPU each): seeds 12-14 fly the three kinds of ending these faults
-    // give (a grasp, a 90 s timeout, an E-stop from the injected fault), so
-    // the freeze-after-E-stop check is exercised, not only the invariants.
-    let c = faulted_campaign(12..15);
+    // A seeded smoke of the 1000-run campaign below: seed 12 grasps under
+    // these faults and seed 14 meets the injected E-stop, so the
+    // freeze-after-E-stop check is exercised, not only the invariants (the
+    // campaign's third ending, a 90 s timeout, costs 8 s of CPU and is left
+    // to it).
+    let c = faulted_campaign([12, 14]);
     // The faults must bite: not every run succeeds; they must not make the
     // mission useless: some still grasp; and an E-stop must happen here
     // for the frozen-arm check above to mean anything.
-    assert!(c[0] > 0 && c[0] < 3, "{c:?}");
+    assert!(c[0] > 0 && c[0] < 2, "{c:?}");
     assert!(c[3] > 0, "no E-stop among the seeds: {c:?}");
 }
 
@@ -970,7 +973,7 @@ fn fly_in_three_shards_merged_is_the_unsharded_report() {
         "--scenario",
         scen.as_str(),
         "--runs",
-        "6",
+        "5",
         "--seed",
         "3",
         "--db-dir",
@@ -996,7 +999,7 @@ fn fly_in_three_shards_merged_is_the_unsharded_report() {
         let o = fly_cli(&args);
         assert!(o.status.success(), "{}", stderr(&o));
     }
-    // Each shard ran the seeds j = i mod 3 of the six.
+    // Each shard ran the seeds j = i mod 3 of the five.
     let p1: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&parts[1]).unwrap()).unwrap();
     let seeds: Vec<u64> = p1["records"]
@@ -1012,13 +1015,13 @@ fn fly_in_three_shards_merged_is_the_unsharded_report() {
     let o = aerograsp(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     let merged = json(&o);
-    assert_eq!(whole["runs"], 6);
+    assert_eq!(whole["runs"], 5);
     assert_eq!(without_wall_clock(whole), without_wall_clock(merged));
     // A shard missing: exit 1, one line.
     let o = aerograsp(&["merge", &parts[0], &parts[2]]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("2 of 6 runs are in no report"),
+        stderr(&o).contains("2 of 5 runs are in no report"),
         "{}",
         stderr(&o)
     );

@@ -7,10 +7,11 @@
 //! same measurements, bit for bit, and those measurements must follow the
 //! jumps.
 
-use aerograsp::mission::{Clock, Scenario, VisionSource};
+use aerograsp::flight::{Flight, Scenario, VisionMode};
+use aerograsp::mission::{Clock, VisionSource};
 use aerograsp::perception::cloud::CameraInfo;
 use aerograsp::perception::pipeline::{prior_box, Prior};
-use aerograsp::sim::world::{perceiver, Flight, Visual};
+use aerograsp::sim::world::{perceiver, Visual};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 
 #[test]
@@ -49,7 +50,7 @@ fn the_prior_box_is_the_projected_cube() {
 fn the_vision_sees_only_the_images_and_the_estimated_camera_pose() {
     let (mesh, watertight, planner, object) = crate::util::clamp_6dof();
     let mut sc = Scenario::default();
-    sc.vision.mode = "pipeline".into();
+    sc.vision.mode = VisionMode::Pipeline;
     // The autopilot's estimate is off the truth (noise and drift): the
     // vision is handed the estimate, and its replay must be too.
     sc.uav.pose_sigma_m = 0.002;
@@ -64,7 +65,7 @@ fn the_vision_sees_only_the_images_and_the_estimated_camera_pose() {
         visual: None,
     };
     let mut sc_mode = sc.clone();
-    sc_mode.vision.mode = "model".into();
+    sc_mode.vision.mode = VisionMode::Model;
     let probe = Flight {
         scenario: &sc_mode,
         ..flight0

@@ -367,7 +367,7 @@ fn an_uncompressed_chunk_with_a_wrong_crc_is_refused() {
 
 #[test]
 fn scenario_numbers_out_of_any_real_range_are_refused_with_their_key() {
-    use aerograsp::mission::scenario::Scenario;
+    use aerograsp::flight::scenario::Scenario;
     for (text, key) in [
         ("[uav]\nmax_speed = 1e-6\n", "uav.max_speed"),
         ("[uav]\ntakeoff_height_m = 1e6\n", "uav.takeoff_height_m"),

@@ -9,15 +9,15 @@ use std::path::Path;
 
 use nalgebra::Isometry3;
 
-use super::record::{camera_info, pose_msg as pose};
-use super::world::SimWorld;
-use super::{Scene, SimError};
 use crate::mesh::Mesh;
 use crate::mission::{ArmBackend, Clock, Mission, VisionSource};
 use crate::recording::msgs::{
     CameraInfo, Header, Image, JointState, PoseStamped, StringMsg, TfMessage, TransformStamped,
 };
 use crate::recording::{latched_qos, topics, BagWriter, TopicId, WriteOptions};
+use crate::sim::record::{camera_info, pose_msg as pose};
+use crate::sim::world::SimWorld;
+use crate::sim::{Scene, SimError};
 
 /// Topic names of the log.
 pub mod log_topics {
@@ -123,7 +123,7 @@ impl FlightLog {
         w.write(tf_static, t0, &TfMessage { transforms })?;
         let mut scene = Scene::new(
             mesh.clone(),
-            super::motion::ObjectTrajectory::Static(Isometry3::identity()),
+            crate::sim::motion::ObjectTrajectory::Static(Isometry3::identity()),
         );
         scene.body_from_camera = world.body_from_camera();
         let names = [0, 1].map(|k| {

@@ -45,7 +45,6 @@ pub mod backend;
 mod global;
 mod planning;
 mod safety;
-pub mod scenario;
 mod state;
 mod uav;
 mod vision;
@@ -60,7 +59,6 @@ use crate::planner::{ArmGrasp, DualGrasp, ObjectModel, Planner};
 pub use backend::{
     ArmBackend, Backend, Clock, Observation, UavBackend, UavCommand, UavTelemetry, VisionSource,
 };
-pub use scenario::{Scenario, ScenarioError};
 
 use arms::ArmMemory;
 use global::EStopMemory;
@@ -119,32 +117,6 @@ pub struct MissionParams {
     pub object_mass_kg: f64,
     /// The largest normal force of one gripper (N).
     pub grip_force_n: f64,
-}
-
-impl MissionParams {
-    /// The mission settings of a scenario.
-    pub fn from_scenario(s: &Scenario) -> MissionParams {
-        MissionParams {
-            dt: 1.0 / s.mission.control_hz,
-            timeout_s: s.mission.timeout_s,
-            home: Point3::from(s.uav.home),
-            takeoff_height: s.uav.takeoff_height_m,
-            object_prior: Point3::from(s.object.position),
-            observe_offset: Vector3::from(s.uav.observe_offset),
-            grasp_position: Vector3::from(s.arms.grasp_position),
-            grasp_yaw: s.arms.grasp_yaw_deg.to_radians(),
-            top: s.mission.top,
-            check_period: 1.0 / s.mission.check_hz,
-            switch_after: s.mission.switch_after,
-            switch_dwell: s.mission.switch_dwell_s,
-            grasp_attempts: s.mission.grasp_attempts,
-            max_joint_speed: s.arms.max_joint_speed,
-            max_joint_accel: s.arms.max_joint_accel,
-            estop_at: s.mission.estop_at_s,
-            object_mass_kg: s.object.mass_kg,
-            grip_force_n: s.gripper.force_n,
-        }
-    }
 }
 
 /// What one mission did.

@@ -69,6 +69,14 @@ impl Stats {
     }
 }
 
+/// The nearest-rank `p`-th percentile (0 < p <= 100) of `sorted`
+/// (ascending, not empty): the smallest value with at least `p` % of the
+/// values at or below it.
+pub fn nearest_rank(sorted: &[f64], p: f64) -> f64 {
+    let n = sorted.len();
+    sorted[(((p / 100.0) * n as f64).ceil() as usize).clamp(1, n.max(1)) - 1]
+}
+
 /// Pairs `(i_reference, i_estimate)` of poses whose stamps match, as evo's
 /// `sync.associate_trajectories` does: walk the shorter trajectory (the
 /// reference when both are equally long), take for each of its stamps the

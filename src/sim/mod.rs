@@ -14,8 +14,10 @@
 //! detectors, written through `perception::detector::dataset`), [`world`]
 //! (the `fly` mission's world: UAV dynamics, arm servos, grippers, the
 //! grasp rule, vision model), [`vision_score`] (the pipeline vision scored
-//! against the truth, the error model fitted to it) and [`flight_log`] (its
-//! MCAP log).
+//! against the truth, the error model fitted to it) and [`spec`] (the
+//! world's settings, as a scenario's sections carry them). `sim` names of
+//! the mission only its `backend` traits: the flight that puts a mission in
+//! a world, and its log, are the `flight` room's.
 //!
 //! Frames: world (mocap, z up) -> body (UAV: x forward, y left, z up) ->
 //! camera (optical: z forward, x right, y down); poses are `a_from_b`.
@@ -23,13 +25,13 @@
 /// The camera room, re-exported where the simulator's users found it.
 pub use crate::camera;
 pub mod dataset;
-pub mod flight_log;
 pub mod motion;
 pub mod record;
 /// The rasteriser, re-exported where the simulator's users found it.
 pub use crate::camera::render;
 pub mod rng;
 pub mod sensor;
+pub mod spec;
 pub mod vision_score;
 pub mod world;
 
@@ -37,7 +39,7 @@ use nalgebra::Isometry3;
 
 use crate::mesh::Mesh;
 use crate::recording::RecordingError;
-use camera::Intrinsics;
+use camera::CameraInfo;
 use motion::{Hover, ObjectTrajectory};
 use sensor::{DepthNoise, Shading};
 
@@ -81,7 +83,7 @@ pub struct Scene {
     /// The camera mount.
     pub body_from_camera: Isometry3<f64>,
     /// The camera.
-    pub intrinsics: Intrinsics,
+    pub intrinsics: CameraInfo,
     /// The depth model.
     pub noise: DepthNoise,
     /// The colour model.
@@ -140,7 +142,7 @@ impl Scene {
             object,
             hover: Hover::default(),
             body_from_camera: motion::body_from_camera_default(),
-            intrinsics: Intrinsics::d435(),
+            intrinsics: CameraInfo::d435(),
             noise: DepthNoise::d435(),
             shading: Shading::default(),
             near_m: 0.05,

@@ -5,7 +5,7 @@
 //!
 //! Owns: the scores and the fit ([`VisionErrors::calibration`]). Does not
 //! own: the vision (`perception::pipeline`), the world, the error model's
-//! use (`sim::world`, `mission::scenario::VisionSpec`).
+//! use (`sim::world`, `sim::spec::VisionSpec`).
 
 use nalgebra::Vector3;
 

@@ -93,7 +93,7 @@ fn stats(v: &[Duration]) -> Stats {
             p95: f64::NAN,
         };
     }
-    let pct = |p: f64| ms[(((p / 100.0) * ms.len() as f64).ceil() as usize).clamp(1, ms.len()) - 1];
+    let pct = |p: f64| aerograsp::report::nearest_rank(&ms, p);
     Stats {
         min: ms[0],
         mean: ms.iter().sum::<f64>() / ms.len() as f64,

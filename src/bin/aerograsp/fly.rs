@@ -4,14 +4,15 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use aerograsp::flight::campaign::{self, summarize, Campaign, FirstRun, Partial, RunRecord};
+use aerograsp::flight::log::FlightLog;
+use aerograsp::flight::{Flight, Scenario, VisionMode};
 use aerograsp::kinematics::{model_file, platform::DualArm};
 use aerograsp::mesh::Units;
-use aerograsp::mission::{MissionReport, Outcome as MissionOutcome, Scenario};
+use aerograsp::mission::{MissionReport, Outcome as MissionOutcome};
 use aerograsp::planner::{Gripper, Planner, PlannerOptions};
-use aerograsp::sim::flight_log::FlightLog;
-use aerograsp::sim::world::{Flight, VisionErrors};
+use aerograsp::sim::world::VisionErrors;
 use anyhow::{bail, Context};
-use rayon::prelude::*;
 use serde_json::{json, Value};
 
 use crate::output::{print_json, progress_bar};
@@ -67,223 +68,12 @@ pub struct Args {
     json: bool,
 }
 
-/// What one run leaves for the Monte Carlo summary: a partial report's
-/// row, from which `aerograsp merge` rebuilds the unsharded report.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct RunRecord {
-    /// The run's seed.
-    pub seed: u64,
-    /// `success`, `aborted`, ... (MissionOutcome as JSON).
-    pub outcome: String,
-    /// Why it did not succeed.
-    pub reason: Option<String>,
-    /// Sim time to the grasp (s).
-    pub time_to_grasp_s: Option<f64>,
-    /// Grasp switches.
-    pub switches: usize,
-    /// Safety events.
-    pub safety: usize,
-    /// Refused commands.
-    pub refused: usize,
-    /// Closures tried.
-    pub closures: usize,
-    /// Slips.
-    pub slips: usize,
-    /// Closures stopped before the jaws met.
-    pub aborted: usize,
-    /// Sim time (s).
-    pub sim_time_s: f64,
-    /// The pipeline vision's errors against the truth (pipeline mode).
-    pub vision: Option<VisionErrors>,
-}
-
-impl RunRecord {
-    fn of(seed: u64, r: &MissionReport, vision: Option<VisionErrors>) -> anyhow::Result<RunRecord> {
-        Ok(RunRecord {
-            seed,
-            outcome: serde_json::to_value(r.outcome)?
-                .as_str()
-                .unwrap_or("?")
-                .to_string(),
-            reason: r.reason.clone(),
-            time_to_grasp_s: r.time_to_grasp_s,
-            switches: r.switches.len(),
-            safety: r.safety.len(),
-            refused: r.refused_commands,
-            closures: r.grasp_attempts,
-            slips: r.slips,
-            aborted: r.closures_aborted,
-            sim_time_s: r.sim_time_s,
-            vision,
-        })
-    }
-}
-
-/// What every run of a campaign shares, and every shard repeats.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct Campaign {
-    /// Scenario name.
-    pub scenario: String,
-    /// The mesh.
-    pub mesh: String,
-    /// Its contact database.
-    pub db: String,
-    /// `pipeline` or `model`.
-    pub vision_mode: String,
-    /// `detector`, `prior` or none.
-    pub seed_box: Option<String>,
-    /// The campaign's first seed.
-    pub seed: u64,
-    /// Runs in the whole campaign.
-    pub runs: u64,
-}
-
-/// What only the first seed's run gives (its log, plot, per-frame times
-/// and the full run), in the shard that ran it.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct FirstRun {
-    /// `run_json` of the first run.
-    pub run: Value,
-    /// Per-frame render and perceive seconds (pipeline mode).
-    pub pipeline_ms: Option<Vec<(f64, f64)>>,
-    /// Cold-start seconds and detector misses.
-    pub cold_starts: Option<(Vec<f64>, usize)>,
-    /// The --log file.
-    pub log: Option<String>,
-    /// Messages written to it.
-    pub log_messages: Option<u64>,
-    /// The --plot file.
-    pub plot: Option<String>,
-}
-
-/// A shard's partial report (`fly --shard I/N --report FILE`).
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct Partial {
-    /// Always `fly-partial`.
-    pub kind: String,
-    /// `I/N`.
-    pub shard: String,
-    /// What every shard of the campaign shares.
-    pub context: Campaign,
-    /// This shard's runs, by seed.
-    pub records: Vec<RunRecord>,
-    /// The first seed's extras, in the shard that ran it.
-    pub first: Option<FirstRun>,
-    /// Wall-clock seconds of the runs.
-    pub wall_s: f64,
-    /// Set-up seconds.
-    pub setup_s: f64,
-    /// Rayon threads.
-    pub threads: usize,
-}
-
-/// The Monte Carlo summary of `records` (sorted by seed; the first is the
-/// campaign's first seed when `first` is given): the JSON `fly --json`
-/// prints, and `aerograsp merge` rebuilds from partial reports. Wall-clock
-/// fields (`wall_s`, `setup_s`, `sim_over_wall`, `threads`,
-/// `pipeline_ms_per_frame`, `cold_starts.ms_mean`) are the only ones two
-/// ways of running one campaign may differ in.
-pub fn summarize(
-    ctx: &Campaign,
-    records: &[RunRecord],
-    first: Option<&FirstRun>,
-    wall_s: f64,
-    setup_s: f64,
-    threads: usize,
-) -> Value {
-    let runs = records.len();
-    let successes = records.iter().filter(|r| r.outcome == "success").count();
-    let mut ttg: Vec<f64> = records.iter().filter_map(|r| r.time_to_grasp_s).collect();
-    let (ttg_mean, ttg_p95) = mean_p95(&mut ttg);
-    let switches: usize = records.iter().map(|r| r.switches).sum();
-    let runs_with_switch = records.iter().filter(|r| r.switches > 0).count();
-    let safety: usize = records.iter().map(|r| r.safety).sum();
-    let refused: usize = records.iter().map(|r| r.refused).sum();
-    let closures: usize = records.iter().map(|r| r.closures).sum();
-    let slips: usize = records.iter().map(|r| r.slips).sum();
-    let aborted: usize = records.iter().map(|r| r.aborted).sum();
-    let sim_time: f64 = records.iter().map(|r| r.sim_time_s).sum();
-    let mut outcomes = std::collections::BTreeMap::<String, usize>::new();
-    for r in records {
-        *outcomes.entry(r.outcome.clone()).or_insert(0) += 1;
-    }
-    let failures: Vec<Value> = records
-        .iter()
-        .filter(|r| r.outcome != "success")
-        .take(20)
-        .map(|r| json!({"seed": r.seed, "outcome": r.outcome, "reason": r.reason}))
-        .collect();
-    // The vision errors merged in seed order.
-    let mut scores: Option<VisionErrors> = None;
-    for r in records {
-        if let Some(v) = &r.vision {
-            match scores.as_mut() {
-                Some(all) => all.merge(v),
-                None => scores = Some(v.clone()),
-            }
-        }
-    }
-    json!({
-        "scenario": ctx.scenario,
-        "mesh": ctx.mesh,
-        "db": ctx.db,
-        "runs": runs,
-        "successes": successes,
-        "success_rate": successes as f64 / runs.max(1) as f64,
-        "outcomes": outcomes,
-        "time_to_grasp_s": {"mean": ttg_mean, "p95": ttg_p95},
-        "grasp_switches": switches,
-        "runs_with_switch": runs_with_switch,
-        "safety_events": safety,
-        "refused_commands": refused,
-        "closures": closures,
-        "slips": slips,
-        "closures_aborted": aborted,
-        "sim_time_s": sim_time,
-        "wall_s": wall_s,
-        "setup_s": setup_s,
-        "sim_over_wall": sim_time / wall_s.max(1e-9),
-        "threads": threads,
-        "failures": failures,
-        "vision_mode": ctx.vision_mode,
-        "pipeline_ms_per_frame": first.and_then(|f| f.pipeline_ms.as_ref()).map(|v| {
-            let n = v.len().max(1) as f64;
-            json!({
-                "frames": v.len(),
-                "render": v.iter().map(|x| x.0).sum::<f64>() / n,
-                "perceive": v.iter().map(|x| x.1).sum::<f64>() / n,
-            })
-        }),
-        "seed_box": ctx.seed_box,
-        "vision_calibration": scores.as_ref().map(VisionErrors::calibration),
-        "cold_starts": first.and_then(|f| f.cold_starts.as_ref()).map(|(c, missed)| json!({
-            "count": c.len(),
-            "ms_mean": c.iter().sum::<f64>() * 1e3 / c.len().max(1) as f64,
-            "frames_detector_missed": missed,
-        })),
-        "first_run": first.map(|f| f.run.clone()),
-        "log": first.and_then(|f| f.log.clone()),
-        "log_messages": first.and_then(|f| f.log_messages),
-        "plot": first.and_then(|f| f.plot.clone()),
-    })
-}
-
 fn resolve(base: Option<&Path>, rel: &str) -> PathBuf {
     let p = PathBuf::from(rel);
     match base.and_then(Path::parent) {
         Some(dir) if p.is_relative() => dir.join(p),
         _ => p,
     }
-}
-
-fn mean_p95(v: &mut [f64]) -> (Option<f64>, Option<f64>) {
-    if v.is_empty() {
-        return (None, None);
-    }
-    v.sort_by(f64::total_cmp);
-    let mean = v.iter().sum::<f64>() / v.len() as f64;
-    let k = ((0.95 * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
-    (Some(mean), Some(v[k]))
 }
 
 /// One run as JSON (transitions included).
@@ -412,8 +202,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     };
     let mut scenario = scenario;
     if let Some(v) = &a.vision {
-        scenario.vision.mode = v.clone();
-        scenario.validate("--vision")?;
+        scenario.vision.mode = v
+            .parse::<VisionMode>()
+            .map_err(|e| anyhow::anyhow!("--vision {e}"))?;
     }
     if let Some(t) = a.estop_at {
         scenario.mission.estop_at_s = Some(t);
@@ -455,7 +246,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
         None => Gripper::strong()?,
     };
-    let crate::rank::MeshObject {
+    let aerograsp::flight::MeshObject {
         mesh,
         watertight,
         contacts,
@@ -478,15 +269,15 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     }
     // The pipeline vision: the mesh's texture, and the detector if the
     // scenario names one (tract unless ONNX Runtime is at hand).
-    let appearance = if scenario.vision.mode == "pipeline" {
+    let appearance = if scenario.vision.mode == VisionMode::Pipeline {
         let (m, _, look) = aerograsp::mesh::appearance::load_with_appearance(&mesh_path, units)?;
         look.filter(|_| m.faces.len() == mesh.faces.len())
             .map(std::sync::Arc::new)
     } else {
         None
     };
-    let detector = match (&scenario.vision.detector, scenario.vision.mode.as_str()) {
-        (Some(d), "pipeline") => {
+    let detector = match (&scenario.vision.detector, scenario.vision.mode) {
+        (Some(d), VisionMode::Pipeline) => {
             let model = resolve(base, d);
             let options = aerograsp::perception::detector::LoadOptions {
                 backend: crate::detect::auto_backend(None),
@@ -536,10 +327,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         scenario: scenario.name.clone(),
         mesh: mesh_path.display().to_string(),
         db: db_path.display().to_string(),
-        vision_mode: scenario.vision.mode.clone(),
-        seed_box: match (&scenario.vision.mode[..], &detector) {
-            ("pipeline", Some(_)) => Some("detector".into()),
-            ("pipeline", None) => Some("prior".into()),
+        vision_mode: scenario.vision.mode.as_str().to_string(),
+        seed_box: match (scenario.vision.mode, &detector) {
+            (VisionMode::Pipeline, Some(_)) => Some("detector".into()),
+            (VisionMode::Pipeline, None) => Some("prior".into()),
             _ => None,
         },
         seed: a.seed,
@@ -609,30 +400,24 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         };
         first_run = Some((first, extras, scores));
     }
-    let rest: Vec<(u64, MissionReport, Option<VisionErrors>)> = mine
+    let others: Vec<u64> = mine
         .iter()
         .copied()
         .filter(|s| *s != a.seed || !has_first)
-        .collect::<Vec<_>>()
-        .into_par_iter()
-        .map(|s| {
-            let r = flight.fly_scored(s, |_, _| {});
-            pb.inc(1);
-            r.map(|(r, e)| (s, r, e))
-        })
-        .collect::<Result<_, _>>()?;
+        .collect();
+    let rest = campaign::fly_seeds(&flight, &others, &|| pb.inc(1))?;
     pb.finish_and_clear();
     let wall_s = t_runs.elapsed().as_secs_f64();
     let mut records = Vec::with_capacity(mine.len());
     let mut first_report = None;
     let mut first_extras = None;
     if let Some((r, x, v)) = first_run {
-        records.push(RunRecord::of(a.seed, &r, v)?);
+        records.push(RunRecord::of(a.seed, &r, v));
         first_report = Some(r);
         first_extras = Some(x);
     }
     for (s, r, v) in &rest {
-        records.push(RunRecord::of(*s, r, v.clone())?);
+        records.push(RunRecord::of(*s, r, v.clone()));
     }
     let threads = rayon::current_num_threads();
     if let (Some((i, n)), Some(path)) = (shard, &a.report) {

@@ -35,7 +35,7 @@ fn is_fly(path: &std::path::Path) -> anyhow::Result<bool> {
 }
 
 fn merge_fly(a: &Args) -> anyhow::Result<Outcome> {
-    use crate::fly::{summarize, Partial};
+    use aerograsp::flight::campaign::{summarize, Partial};
     let mut parts: Vec<Partial> = Vec::new();
     for p in &a.reports {
         let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;

@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use aerograsp::contact::{BoxKind, ContactSet, GridParams};
-use aerograsp::grasp_db::{self, MeshSummary};
+use aerograsp::flight::MeshObject;
+use aerograsp::grasp_db;
 use aerograsp::kinematics::{self, model_file, platform::DualArm};
 use aerograsp::mesh::{self, Mesh};
 use aerograsp::planner::{Gripper, Planner, PlannerOptions};
@@ -52,47 +52,18 @@ pub struct Args {
 }
 
 /// The object of a mesh file (see [`object_from_mesh`]).
-pub(crate) struct MeshObject {
-    /// The canonical mesh.
-    pub mesh: Mesh,
-    /// Whether it is closed and oriented outward.
-    pub watertight: bool,
-    /// Its contacts.
-    pub contacts: ContactSet,
-    /// The database file they came from.
-    pub db: PathBuf,
-}
-
-/// The object of a mesh file: the canonical mesh and its contacts, from
-/// the database cache in `db_dir` (generated there on a miss).
+/// [`MeshObject::load`], with its warnings printed on stderr.
 pub(crate) fn object_from_mesh(
     mp: &std::path::Path,
     units: mesh::Units,
     resolution: f64,
     db_dir: &std::path::Path,
 ) -> anyhow::Result<MeshObject> {
-    let (m, report) = mesh::load(mp, units)?;
-    for w in &report.warnings {
+    let (o, warnings) = MeshObject::load(mp, units, resolution, db_dir)?;
+    for w in &warnings {
         warn(&format!("{}: {w}", mp.display()));
     }
-    let params = GridParams {
-        resolution,
-        box_kind: BoxKind::Aabb,
-        ..GridParams::default()
-    };
-    let summary = MeshSummary::of(&m, &report);
-    let stem = mp
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "mesh".into());
-    let g = grasp_db::load_or_generate(&m, summary, &params, db_dir, &stem, &|_, _| {})
-        .with_context(|| mp.display().to_string())?;
-    Ok(MeshObject {
-        mesh: m,
-        watertight: report.watertight,
-        contacts: g.payload.contacts,
-        db: g.path,
-    })
+    Ok(o)
 }
 
 fn pose_json(p: &Isometry3<f64>) -> Value {

@@ -46,9 +46,10 @@
 
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3};
 
-use super::camera::Intrinsics;
+use super::camera::CameraInfo;
 use super::motion::{body_from_camera_default, Hover};
 use super::rng::{stream, Rng};
+use super::spec::{ObjectSpec, SimSpec};
 pub use super::vision_score::{VisionCalibration, VisionErrors, OUTLIER_DEG, OUTLIER_M};
 use crate::collision::ObjectShape;
 use crate::kinematics::chain::Frames;
@@ -56,7 +57,6 @@ use crate::kinematics::platform::DualArm;
 use crate::mission::backend::{
     ArmBackend, Clock, Observation, UavBackend, UavCommand, UavTelemetry, VisionSource,
 };
-use crate::mission::scenario::Scenario;
 use crate::planner::Gripper;
 use crate::quality::ContactModel;
 
@@ -68,7 +68,8 @@ const GUST_STREAM: u64 = 0x6775_7374;
 const VISION_STREAM: u64 = 0x7669_7369;
 const TELEMETRY_STREAM: u64 = 0x7465_6c65;
 const START_STREAM: u64 = 0x7374_6172;
-const FAULT_STREAM: u64 = 0x6661_756c;
+/// The random stream of injected faults (the flight's fault E-stop too).
+pub(crate) const FAULT_STREAM: u64 = 0x6661_756c;
 /// Gravity (m/s^2).
 pub const G: f64 = crate::planner::gripper::GRAVITY;
 
@@ -171,17 +172,17 @@ pub struct SimWorld<'a> {
     center_in_object: Point3<f64>,
     // camera
     body_from_camera: Isometry3<f64>,
-    intrinsics: Intrinsics,
+    intrinsics: CameraInfo,
     camera_period: f64,
     next_frame: f64,
     frame_index: u64,
-    vision: crate::mission::scenario::VisionSpec,
+    vision: super::spec::VisionSpec,
     pipeline: Option<Box<Pipeline>>,
     min_range: f64,
     max_range: f64,
     rng_vision: Rng,
     // faults (scenario `[faults]`)
-    faults: crate::mission::scenario::FaultSpec,
+    faults: super::spec::FaultSpec,
     rng_fault: Rng,
     blackout: (f64, f64),
     last_observation: Option<(Isometry3<f64>, Matrix6<f64>)>,
@@ -199,20 +200,20 @@ pub fn body_from_camera(pitch_deg: f64) -> Isometry3<f64> {
 
 /// The object's start pose for a seed: the scenario's pose plus the
 /// seeded jitter.
-pub fn object_motion(s: &Scenario, seed: u64) -> ObjectMotion {
+pub fn object_motion(o: &ObjectSpec, seed: u64) -> ObjectMotion {
     let mut rng = stream(seed, START_STREAM, 0);
-    let j = s.object.position_jitter_m;
-    let jy = s.object.yaw_jitter_deg.to_radians();
+    let j = o.position_jitter_m;
+    let jy = o.yaw_jitter_deg.to_radians();
     let mut u = || 2.0 * rng.uniform() - 1.0;
     let dp = Vector3::new(j * u(), j * u(), 0.0);
     let dyaw = jy * u();
     ObjectMotion {
-        start: Point3::from(s.object.position) + dp,
-        yaw: s.object.yaw_deg.to_radians() + dyaw,
-        velocity: Vector3::from(s.object.velocity),
-        yaw_rate: s.object.yaw_rate_deg_s.to_radians(),
-        start_s: s.object.motion_start_s,
-        duration_s: s.object.motion_duration_s,
+        start: Point3::from(o.position) + dp,
+        yaw: o.yaw_deg.to_radians() + dyaw,
+        velocity: Vector3::from(o.velocity),
+        yaw_rate: o.yaw_rate_deg_s.to_radians(),
+        start_s: o.motion_start_s,
+        duration_s: o.motion_duration_s,
     }
 }
 
@@ -243,7 +244,7 @@ impl<'a> SimWorld<'a> {
     /// vision aims (the mesh's centre of mass), `contact_model` the friction
     /// model of the grasp rule.
     pub fn new(
-        scenario: &Scenario,
+        spec: &SimSpec,
         seed: u64,
         platform: &'a DualArm,
         gripper: &'a Gripper,
@@ -251,7 +252,7 @@ impl<'a> SimWorld<'a> {
         contact_model: ContactModel,
         center_in_object: Point3<f64>,
     ) -> SimWorld<'a> {
-        let home = Point3::from(scenario.uav.home);
+        let home = Point3::from(spec.uav.home);
         let q = [
             platform.arms[0].q_home.clone(),
             platform.arms[1].q_home.clone(),
@@ -266,17 +267,17 @@ impl<'a> SimWorld<'a> {
             gripper,
             shape,
             contact_model,
-            mass_kg: scenario.object.mass_kg,
-            grip_force_n: scenario.gripper.force_n,
-            close_time_s: scenario.gripper.close_time_s,
-            max_joint_speed: scenario.arms.max_joint_speed,
+            mass_kg: spec.object.mass_kg,
+            grip_force_n: spec.gripper.force_n,
+            close_time_s: spec.gripper.close_time_s,
+            max_joint_speed: spec.max_joint_speed,
             home,
-            max_speed: scenario.uav.max_speed,
-            max_accel: scenario.uav.max_accel,
-            gust_sigma: scenario.uav.gust_accel,
-            gust_tau: scenario.uav.gust_tau_s,
-            pose_sigma: scenario.uav.pose_sigma_m,
-            drift_sigma: scenario.uav.pose_drift_m_per_sqrt_s,
+            max_speed: spec.uav.max_speed,
+            max_accel: spec.uav.max_accel,
+            gust_sigma: spec.uav.gust_accel,
+            gust_tau: spec.uav.gust_tau_s,
+            pose_sigma: spec.uav.pose_sigma_m,
+            drift_sigma: spec.uav.pose_drift_m_per_sqrt_s,
             drift: Vector3::zeros(),
             rng_drift: stream(seed, TELEMETRY_STREAM, 7),
             p: home.coords,
@@ -290,8 +291,8 @@ impl<'a> SimWorld<'a> {
             hover: Hover {
                 position: Point3::origin(),
                 yaw: 0.0,
-                amplitude_m: scenario.uav.oscillation_m,
-                frequency_hz: scenario.uav.oscillation_hz,
+                amplitude_m: spec.uav.oscillation_m,
+                frequency_hz: spec.uav.oscillation_hz,
             },
             rng_gust: stream(seed, GUST_STREAM, 0),
             seed,
@@ -307,24 +308,24 @@ impl<'a> SimWorld<'a> {
             progress: [0.0; 2],
             held: None,
             verdict: None,
-            motion: object_motion(scenario, seed),
+            motion: object_motion(&spec.object, seed),
             center_in_object,
-            body_from_camera: body_from_camera(scenario.camera.pitch_deg),
-            intrinsics: Intrinsics::d435(),
-            camera_period: 1.0 / scenario.camera.rate_hz,
+            body_from_camera: body_from_camera(spec.camera.pitch_deg),
+            intrinsics: CameraInfo::d435(),
+            camera_period: 1.0 / spec.camera.rate_hz,
             next_frame: 0.0,
             frame_index: 0,
-            vision: scenario.vision.clone(),
+            vision: spec.vision.clone(),
             pipeline: None,
-            min_range: scenario.camera.min_range_m,
-            max_range: scenario.camera.max_range_m,
+            min_range: spec.camera.min_range_m,
+            max_range: spec.camera.max_range_m,
             rng_vision: stream(seed, VISION_STREAM, 0),
-            faults: scenario.faults.clone(),
+            faults: spec.faults.clone(),
             rng_fault: stream(seed, FAULT_STREAM, 0),
             blackout: {
                 let mut r = stream(seed, FAULT_STREAM, 1);
-                let start = r.uniform() * scenario.mission.timeout_s / 2.0;
-                (start, start + scenario.faults.camera_blackout_s)
+                let start = r.uniform() * spec.timeout_s / 2.0;
+                (start, start + spec.faults.camera_blackout_s)
             },
             last_observation: None,
             stalled_until: [
@@ -382,95 +383,13 @@ impl<'a> SimWorld<'a> {
     }
 }
 
-/// Why a flight's world could not be built.
+/// Why the rendered pipeline vision could not be set up.
 #[derive(Debug, thiserror::Error)]
-pub enum FlightError {
-    /// `vision.mode = "pipeline"` without a mesh to render.
-    #[error("vision.mode = \"pipeline\" needs the object mesh")]
-    NoMesh,
+pub enum PipelineError {
     /// The tracker's model cloud.
     #[error(transparent)]
     Tracker(#[from] crate::perception::tracker::TrackerError),
     /// The pipeline's detector could not be loaded.
     #[error(transparent)]
     Detector(#[from] crate::perception::detector::DetectorError),
-}
-
-/// What a simulated flight needs besides the seed.
-#[derive(Clone, Copy)]
-pub struct Flight<'a> {
-    /// The scenario.
-    pub scenario: &'a Scenario,
-    /// The planner (platform, gripper, options).
-    pub planner: &'a crate::planner::Planner,
-    /// The object (shape, candidates, contact model).
-    pub object: &'a crate::planner::ObjectModel,
-    /// What `vision.mode = "pipeline"` renders and how it seeds a track;
-    /// unused by the calibrated model.
-    pub visual: Option<Visual<'a>>,
-}
-
-impl<'a> Flight<'a> {
-    /// The world of this flight for `seed` (vision aims at the centre of
-    /// mass). Fails only when the pipeline vision is asked for without a
-    /// mesh or its model cloud cannot be built.
-    pub fn world(&self, seed: u64) -> Result<SimWorld<'a>, FlightError> {
-        let mut w = SimWorld::new(
-            self.scenario,
-            seed,
-            &self.planner.platform,
-            &self.planner.gripper,
-            &self.object.shape,
-            self.object.contact_model,
-            Point3::from(self.object.contact_model.center),
-        );
-        if self.scenario.vision.mode == "pipeline" {
-            let Some(v) = self.visual else {
-                return Err(FlightError::NoMesh);
-            };
-            w.use_pipeline(&v)?;
-        }
-        Ok(w)
-    }
-
-    /// The mission of this flight, everything Idle.
-    pub fn mission(&self) -> crate::mission::Mission<'a> {
-        crate::mission::Mission::new(
-            crate::mission::MissionParams::from_scenario(self.scenario),
-            self.planner,
-            self.object,
-        )
-    }
-
-    /// Fly once with `seed`; `observe` sees the mission and the world after
-    /// every tick.
-    pub fn fly(
-        &self,
-        seed: u64,
-        observe: impl FnMut(&crate::mission::Mission<'_>, &SimWorld<'_>),
-    ) -> Result<crate::mission::MissionReport, FlightError> {
-        Ok(self.fly_scored(seed, observe)?.0)
-    }
-
-    /// [`Flight::fly`], with the pipeline vision's scores (`None` with the
-    /// calibrated model).
-    pub fn fly_scored(
-        &self,
-        seed: u64,
-        observe: impl FnMut(&crate::mission::Mission<'_>, &SimWorld<'_>),
-    ) -> Result<(crate::mission::MissionReport, Option<VisionErrors>), FlightError> {
-        let mut world = self.world(seed)?;
-        let mut params = crate::mission::MissionParams::from_scenario(self.scenario);
-        // Fault: an emergency stop at a seeded time in a share of the runs.
-        let f = self.scenario.faults.estop_rate;
-        if f > 0.0 {
-            let mut r = stream(seed, FAULT_STREAM, 3);
-            if r.uniform() < f {
-                params.estop_at = Some(r.uniform() * self.scenario.mission.timeout_s);
-            }
-        }
-        let mut m = crate::mission::Mission::new(params, self.planner, self.object);
-        let report = crate::mission::run(&mut m, &mut world, observe);
-        Ok((report, world.vision_errors().cloned()))
-    }
 }

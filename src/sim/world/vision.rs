@@ -70,13 +70,13 @@ pub struct Visual<'a> {
 }
 
 pub(super) fn visible_center(
-    i: &Intrinsics,
+    i: &CameraInfo,
     c: &Point3<f64>,
     range: f64,
     min: f64,
     max: f64,
 ) -> bool {
-    c.z >= min && range <= max && i.project(c).is_some_and(|(u, v)| i.contains(u, v))
+    c.z >= min && range <= max && i.project_pinhole(c).is_some_and(|(u, v)| i.contains(u, v))
 }
 
 /// The vision side of the pipeline for `v`: a tracker of the mesh seen by
@@ -87,11 +87,9 @@ pub(super) fn visible_center(
 pub fn perceiver(
     v: &Visual<'_>,
     center_in_object: &Point3<f64>,
-) -> Result<crate::perception::pipeline::Perceiver, FlightError> {
+) -> Result<crate::perception::pipeline::Perceiver, PipelineError> {
     use crate::perception::pipeline::{Perceiver, Prior, Seeding};
-    let i = Intrinsics::d435();
-    let cam =
-        crate::perception::cloud::CameraInfo::pinhole(i.width, i.height, i.fx, i.fy, i.cx, i.cy);
+    let cam = CameraInfo::d435();
     let mut tp = crate::perception::tracker::TrackerParams::default();
     if !v.refine {
         tp.refine = None;
@@ -245,7 +243,7 @@ impl VisionSource for SimWorld<'_> {
 impl<'a> SimWorld<'a> {
     /// Use the rendered pipeline (see [`Pipeline`]) instead of the
     /// calibrated error model.
-    pub fn use_pipeline(&mut self, v: &Visual<'_>) -> Result<(), FlightError> {
+    pub fn use_pipeline(&mut self, v: &Visual<'_>) -> Result<(), PipelineError> {
         let mut scene = super::super::Scene::new(
             v.mesh.clone(),
             super::super::motion::ObjectTrajectory::Static(Isometry3::identity()),

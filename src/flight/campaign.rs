@@ -1,0 +1,243 @@
+//! A Monte Carlo campaign of flights: what each run leaves
+//! ([`RunRecord`]), what the whole campaign shares ([`Campaign`]), the
+//! first run's extras ([`FirstRun`]), a shard's partial report
+//! ([`Partial`]), the runs themselves in parallel ([`fly_seeds`]), and the
+//! summary `fly --json` prints and `aerograsp merge` rebuilds
+//! ([`summarize`]). Owns the statistics; not the files (the binary writes
+//! them).
+
+use rayon::prelude::*;
+use serde_json::{json, Value};
+
+use super::{Flight, FlightError};
+use crate::mission::MissionReport;
+use crate::sim::world::VisionErrors;
+
+/// Flies every seed of `seeds` in parallel (rayon), calling `done` after
+/// each; the reports come back in the order of `seeds`.
+pub fn fly_seeds(
+    flight: &Flight<'_>,
+    seeds: &[u64],
+    done: &(dyn Fn() + Sync),
+) -> Result<Vec<(u64, MissionReport, Option<VisionErrors>)>, FlightError> {
+    seeds
+        .par_iter()
+        .map(|&s| {
+            let r = flight.fly_scored(s, |_, _| {});
+            done();
+            r.map(|(r, e)| (s, r, e))
+        })
+        .collect()
+}
+
+/// Mean and nearest-rank 95th percentile of `v` (sorted in place).
+fn mean_p95(v: &mut [f64]) -> (Option<f64>, Option<f64>) {
+    if v.is_empty() {
+        return (None, None);
+    }
+    v.sort_by(f64::total_cmp);
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    (Some(mean), Some(crate::report::nearest_rank(v, 95.0)))
+}
+
+/// What one run leaves for the Monte Carlo summary: a partial report's
+/// row, from which `aerograsp merge` rebuilds the unsharded report.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct RunRecord {
+    /// The run's seed.
+    pub seed: u64,
+    /// `success`, `aborted`, ... (MissionOutcome as JSON).
+    pub outcome: String,
+    /// Why it did not succeed.
+    pub reason: Option<String>,
+    /// Sim time to the grasp (s).
+    pub time_to_grasp_s: Option<f64>,
+    /// Grasp switches.
+    pub switches: usize,
+    /// Safety events.
+    pub safety: usize,
+    /// Refused commands.
+    pub refused: usize,
+    /// Closures tried.
+    pub closures: usize,
+    /// Slips.
+    pub slips: usize,
+    /// Closures stopped before the jaws met.
+    pub aborted: usize,
+    /// Sim time (s).
+    pub sim_time_s: f64,
+    /// The pipeline vision's errors against the truth (pipeline mode).
+    pub vision: Option<VisionErrors>,
+}
+
+impl RunRecord {
+    /// The record of run `seed` from its report and vision scores.
+    pub fn of(seed: u64, r: &MissionReport, vision: Option<VisionErrors>) -> RunRecord {
+        RunRecord {
+            seed,
+            outcome: serde_json::to_value(r.outcome)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_else(|| "?".into()),
+            reason: r.reason.clone(),
+            time_to_grasp_s: r.time_to_grasp_s,
+            switches: r.switches.len(),
+            safety: r.safety.len(),
+            refused: r.refused_commands,
+            closures: r.grasp_attempts,
+            slips: r.slips,
+            aborted: r.closures_aborted,
+            sim_time_s: r.sim_time_s,
+            vision,
+        }
+    }
+}
+
+/// What every run of a campaign shares, and every shard repeats.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Campaign {
+    /// Scenario name.
+    pub scenario: String,
+    /// The mesh.
+    pub mesh: String,
+    /// Its contact database.
+    pub db: String,
+    /// `pipeline` or `model`.
+    pub vision_mode: String,
+    /// `detector`, `prior` or none.
+    pub seed_box: Option<String>,
+    /// The campaign's first seed.
+    pub seed: u64,
+    /// Runs in the whole campaign.
+    pub runs: u64,
+}
+
+/// What only the first seed's run gives (its log, plot, per-frame times
+/// and the full run), in the shard that ran it.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct FirstRun {
+    /// `run_json` of the first run.
+    pub run: Value,
+    /// Per-frame render and perceive seconds (pipeline mode).
+    pub pipeline_ms: Option<Vec<(f64, f64)>>,
+    /// Cold-start seconds and detector misses.
+    pub cold_starts: Option<(Vec<f64>, usize)>,
+    /// The --log file.
+    pub log: Option<String>,
+    /// Messages written to it.
+    pub log_messages: Option<u64>,
+    /// The --plot file.
+    pub plot: Option<String>,
+}
+
+/// A shard's partial report (`fly --shard I/N --report FILE`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Partial {
+    /// Always `fly-partial`.
+    pub kind: String,
+    /// `I/N`.
+    pub shard: String,
+    /// What every shard of the campaign shares.
+    pub context: Campaign,
+    /// This shard's runs, by seed.
+    pub records: Vec<RunRecord>,
+    /// The first seed's extras, in the shard that ran it.
+    pub first: Option<FirstRun>,
+    /// Wall-clock seconds of the runs.
+    pub wall_s: f64,
+    /// Set-up seconds.
+    pub setup_s: f64,
+    /// Rayon threads.
+    pub threads: usize,
+}
+
+/// The Monte Carlo summary of `records` (sorted by seed; the first is the
+/// campaign's first seed when `first` is given): the JSON `fly --json`
+/// prints, and `aerograsp merge` rebuilds from partial reports. Wall-clock
+/// fields (`wall_s`, `setup_s`, `sim_over_wall`, `threads`,
+/// `pipeline_ms_per_frame`, `cold_starts.ms_mean`) are the only ones two
+/// ways of running one campaign may differ in.
+pub fn summarize(
+    ctx: &Campaign,
+    records: &[RunRecord],
+    first: Option<&FirstRun>,
+    wall_s: f64,
+    setup_s: f64,
+    threads: usize,
+) -> Value {
+    let runs = records.len();
+    let successes = records.iter().filter(|r| r.outcome == "success").count();
+    let mut ttg: Vec<f64> = records.iter().filter_map(|r| r.time_to_grasp_s).collect();
+    let (ttg_mean, ttg_p95) = mean_p95(&mut ttg);
+    let switches: usize = records.iter().map(|r| r.switches).sum();
+    let runs_with_switch = records.iter().filter(|r| r.switches > 0).count();
+    let safety: usize = records.iter().map(|r| r.safety).sum();
+    let refused: usize = records.iter().map(|r| r.refused).sum();
+    let closures: usize = records.iter().map(|r| r.closures).sum();
+    let slips: usize = records.iter().map(|r| r.slips).sum();
+    let aborted: usize = records.iter().map(|r| r.aborted).sum();
+    let sim_time: f64 = records.iter().map(|r| r.sim_time_s).sum();
+    let mut outcomes = std::collections::BTreeMap::<String, usize>::new();
+    for r in records {
+        *outcomes.entry(r.outcome.clone()).or_insert(0) += 1;
+    }
+    let failures: Vec<Value> = records
+        .iter()
+        .filter(|r| r.outcome != "success")
+        .take(20)
+        .map(|r| json!({"seed": r.seed, "outcome": r.outcome, "reason": r.reason}))
+        .collect();
+    // The vision errors merged in seed order.
+    let mut scores: Option<VisionErrors> = None;
+    for r in records {
+        if let Some(v) = &r.vision {
+            match scores.as_mut() {
+                Some(all) => all.merge(v),
+                None => scores = Some(v.clone()),
+            }
+        }
+    }
+    json!({
+        "scenario": ctx.scenario,
+        "mesh": ctx.mesh,
+        "db": ctx.db,
+        "runs": runs,
+        "successes": successes,
+        "success_rate": successes as f64 / runs.max(1) as f64,
+        "outcomes": outcomes,
+        "time_to_grasp_s": {"mean": ttg_mean, "p95": ttg_p95},
+        "grasp_switches": switches,
+        "runs_with_switch": runs_with_switch,
+        "safety_events": safety,
+        "refused_commands": refused,
+        "closures": closures,
+        "slips": slips,
+        "closures_aborted": aborted,
+        "sim_time_s": sim_time,
+        "wall_s": wall_s,
+        "setup_s": setup_s,
+        "sim_over_wall": sim_time / wall_s.max(1e-9),
+        "threads": threads,
+        "failures": failures,
+        "vision_mode": ctx.vision_mode,
+        "pipeline_ms_per_frame": first.and_then(|f| f.pipeline_ms.as_ref()).map(|v| {
+            let n = v.len().max(1) as f64;
+            json!({
+                "frames": v.len(),
+                "render": v.iter().map(|x| x.0).sum::<f64>() / n,
+                "perceive": v.iter().map(|x| x.1).sum::<f64>() / n,
+            })
+        }),
+        "seed_box": ctx.seed_box,
+        "vision_calibration": scores.as_ref().map(VisionErrors::calibration),
+        "cold_starts": first.and_then(|f| f.cold_starts.as_ref()).map(|(c, missed)| json!({
+            "count": c.len(),
+            "ms_mean": c.iter().sum::<f64>() * 1e3 / c.len().max(1) as f64,
+            "frames_detector_missed": missed,
+        })),
+        "first_run": first.map(|f| f.run.clone()),
+        "log": first.and_then(|f| f.log.clone()),
+        "log_messages": first.and_then(|f| f.log_messages),
+        "plot": first.and_then(|f| f.plot.clone()),
+    })
+}

@@ -1,0 +1,180 @@
+//! The flight room, above `mission` and `sim`: a scenario file
+//! ([`scenario`]), the assembly of one simulated flight from it ([`Flight`]:
+//! the world, the mission, a run), the Foxglove log of a flight ([`log`]),
+//! and a Monte Carlo campaign's records and summary ([`campaign`]). The one
+//! place that knows both the mission and the simulated world; `fly` and
+//! `merge` only parse, call and print.
+//!
+//! Owns: how a scenario becomes a world and a mission, the seeded fault
+//! E-stop of a run, the campaign's statistics. Does not own: physics
+//! (`sim`), the state machines (`mission`), perception.
+
+pub mod campaign;
+pub mod log;
+pub mod scenario;
+
+use nalgebra::Point3;
+
+use crate::sim::world::{PipelineError, SimWorld, VisionErrors, Visual};
+use std::path::{Path, PathBuf};
+
+use crate::contact::{BoxKind, ContactSet, GridParams};
+use crate::grasp_db::{self, MeshSummary};
+use crate::mesh::{self, Mesh};
+pub use scenario::{Scenario, ScenarioError, VisionMode};
+
+use crate::sim::world::FAULT_STREAM;
+
+/// The object of a flight (and of `rank --mesh`): the canonical mesh and
+/// its contacts, from the database cached in a folder (generated there on a
+/// miss, axis-aligned lattice).
+pub struct MeshObject {
+    /// The canonical mesh.
+    pub mesh: Mesh,
+    /// Whether it is closed and oriented outward.
+    pub watertight: bool,
+    /// Its contacts.
+    pub contacts: ContactSet,
+    /// The database file they came from.
+    pub db: PathBuf,
+}
+
+/// Why a flight's object could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ObjectError {
+    /// The mesh file.
+    #[error(transparent)]
+    Mesh(#[from] mesh::MeshError),
+    /// Its contact database could not be loaded or generated.
+    #[error("{}: {source}", path.display())]
+    Db {
+        /// The mesh file.
+        path: PathBuf,
+        /// What went wrong.
+        source: grasp_db::GenerateError,
+    },
+}
+
+impl MeshObject {
+    /// The mesh at `path` and its contacts at `resolution` (m) from the
+    /// database in `db_dir`; also the mesh loader's warnings.
+    pub fn load(
+        path: &Path,
+        units: mesh::Units,
+        resolution: f64,
+        db_dir: &Path,
+    ) -> Result<(MeshObject, Vec<String>), ObjectError> {
+        let (m, report) = mesh::load(path, units)?;
+        let params = GridParams {
+            resolution,
+            box_kind: BoxKind::Aabb,
+            ..GridParams::default()
+        };
+        let summary = MeshSummary::of(&m, &report);
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "mesh".into());
+        let g = grasp_db::load_or_generate(&m, summary, &params, db_dir, &stem, &|_, _| {})
+            .map_err(|source| ObjectError::Db {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let warnings = report.warnings.iter().map(|w| w.to_string()).collect();
+        Ok((
+            MeshObject {
+                mesh: m,
+                watertight: report.watertight,
+                contacts: g.payload.contacts,
+                db: g.path,
+            },
+            warnings,
+        ))
+    }
+}
+
+/// Why a flight's world could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum FlightError {
+    /// `vision.mode = "pipeline"` without a mesh to render.
+    #[error("vision.mode = \"pipeline\" needs the object mesh")]
+    NoMesh,
+    /// The pipeline vision could not be set up.
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+}
+
+/// What a simulated flight needs besides the seed.
+#[derive(Clone, Copy)]
+pub struct Flight<'a> {
+    /// The scenario.
+    pub scenario: &'a Scenario,
+    /// The planner (platform, gripper, options).
+    pub planner: &'a crate::planner::Planner,
+    /// The object (shape, candidates, contact model).
+    pub object: &'a crate::planner::ObjectModel,
+    /// What `vision.mode = "pipeline"` renders and how it seeds a track;
+    /// unused by the calibrated model.
+    pub visual: Option<Visual<'a>>,
+}
+
+impl<'a> Flight<'a> {
+    /// The world of this flight for `seed` (vision aims at the centre of
+    /// mass). Fails only when the pipeline vision is asked for without a
+    /// mesh or its model cloud cannot be built.
+    pub fn world(&self, seed: u64) -> Result<SimWorld<'a>, FlightError> {
+        let mut w = SimWorld::new(
+            &self.scenario.sim_spec(),
+            seed,
+            &self.planner.platform,
+            &self.planner.gripper,
+            &self.object.shape,
+            self.object.contact_model,
+            Point3::from(self.object.contact_model.center),
+        );
+        if self.scenario.vision.mode == VisionMode::Pipeline {
+            let Some(v) = self.visual else {
+                return Err(FlightError::NoMesh);
+            };
+            w.use_pipeline(&v)?;
+        }
+        Ok(w)
+    }
+
+    /// The mission of this flight, everything Idle.
+    pub fn mission(&self) -> crate::mission::Mission<'a> {
+        crate::mission::Mission::new(self.scenario.mission_params(), self.planner, self.object)
+    }
+
+    /// Fly once with `seed`; `observe` sees the mission and the world after
+    /// every tick.
+    pub fn fly(
+        &self,
+        seed: u64,
+        observe: impl FnMut(&crate::mission::Mission<'_>, &SimWorld<'_>),
+    ) -> Result<crate::mission::MissionReport, FlightError> {
+        Ok(self.fly_scored(seed, observe)?.0)
+    }
+
+    /// [`Flight::fly`], with the pipeline vision's scores (`None` with the
+    /// calibrated model).
+    pub fn fly_scored(
+        &self,
+        seed: u64,
+        observe: impl FnMut(&crate::mission::Mission<'_>, &SimWorld<'_>),
+    ) -> Result<(crate::mission::MissionReport, Option<VisionErrors>), FlightError> {
+        let mut world = self.world(seed)?;
+        let mut params = self.scenario.mission_params();
+        // Fault: an emergency stop at a seeded time in a share of the runs.
+        let f = self.scenario.faults.estop_rate;
+        if f > 0.0 {
+            let mut r = crate::sim::rng::stream(seed, FAULT_STREAM, 3);
+            if r.uniform() < f {
+                params.estop_at = Some(r.uniform() * self.scenario.mission.timeout_s);
+            }
+        }
+        let mut m = crate::mission::Mission::new(params, self.planner, self.object);
+        let report = crate::mission::run(&mut m, &mut world, observe);
+        Ok((report, world.vision_errors().cloned()))
+    }
+}
