@@ -18,6 +18,7 @@ mod mission;
 mod perception;
 mod pipeline;
 mod planner;
+mod props;
 mod quality;
 mod real_recordings;
 mod recording;
