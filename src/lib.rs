@@ -40,6 +40,7 @@ pub mod planner;
 pub mod ply;
 pub mod quality;
 pub mod recording;
+pub mod replay;
 pub mod report;
 pub mod rng;
 pub mod sim;

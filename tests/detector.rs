@@ -944,3 +944,39 @@ fn a_sidecar_with_the_wrong_number_of_classes_is_refused() {
         "{e}"
     );
 }
+
+/// The class lookup `fly` and `pose-replay` share: by the mesh's name
+/// (its stem, or the folder of a `textured.obj`), by `--class` name or
+/// index, and each refusal naming the model and what it has.
+#[test]
+fn the_class_of_a_mesh_is_found_by_its_name_or_given_by_name_or_index() {
+    use aerograsp::perception::detector::classes::{class_index, class_of_mesh, ClassError};
+    use std::path::Path;
+    let names: Vec<String> = ["clamp", "MUG", "power_drill"].map(String::from).to_vec();
+    let model = Path::new("m.onnx");
+    assert_eq!(class_of_mesh(&names, model, Path::new("/d/mug.stl")), Ok(1));
+    assert_eq!(
+        class_of_mesh(&names, model, Path::new("/d/power_drill/textured.obj")),
+        Ok(2)
+    );
+    let e = class_of_mesh(&names, model, Path::new("/d/hammer.ply")).unwrap_err();
+    assert!(matches!(&e, ClassError::NoClassForMesh { name, .. } if name == "hammer"));
+    assert!(e.to_string().contains("clamp, MUG, power_drill"), "{e}");
+    assert_eq!(class_index(&names, model, None), Ok(None));
+    assert_eq!(class_index(&names, model, Some(" mug ")), Ok(Some(1)));
+    assert_eq!(class_index(&names, model, Some("2")), Ok(Some(2)));
+    assert_eq!(
+        class_index(&names, model, Some("3")),
+        Err(ClassError::IndexOutOfRange {
+            model: model.into(),
+            index: 3,
+            count: 3
+        })
+    );
+    assert!(matches!(
+        class_index(&names, model, Some("fork")),
+        Err(ClassError::UnknownName { .. })
+    ));
+    // A detector with no class names takes any index.
+    assert_eq!(class_index(&[], model, Some("7")), Ok(Some(7)));
+}

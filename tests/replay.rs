@@ -943,3 +943,93 @@ mod pose_replay {
         }
     }
 }
+
+/// The replay room's scores in process, against closed forms: three
+/// scored frames with known offsets and turns, one without truth, one
+/// without an estimate; the unfixed motions grouped by direction within
+/// 20 degrees.
+#[test]
+fn replay_scores_and_observability_match_closed_forms() {
+    use aerograsp::perception::icp::Held;
+    use aerograsp::replay::{observability, score, FrameRec, MotionKind};
+    use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+    let at = |x: f64, y: f64, z: f64, deg: f64| {
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), deg.to_radians()),
+        )
+    };
+    let rec = |t: f64, e: Option<Isometry3<f64>>, un: Vec<Held>| FrameRec {
+        t,
+        estimate: e,
+        measured: e,
+        registered: e.is_some(),
+        unobserved: un,
+        tracking: e.is_some(),
+        settled: t >= 2.0,
+    };
+    let z = Vector3::z();
+    let near_z =
+        (UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 10f64.to_radians()) * z).normalize();
+    let recs = vec![
+        rec(0.0, Some(at(0.003, 0.0, 1.0, 0.0)), vec![Held::Turn(z)]),
+        rec(
+            1.0,
+            Some(at(0.003, 0.0, 1.0, 0.0)),
+            vec![Held::Turn(-near_z), Held::Slide(Vector3::x())],
+        ),
+        rec(2.0, Some(at(0.0, 0.004, 1.0, 2.0)), vec![]),
+        rec(3.0, None, vec![]),
+        rec(4.0, Some(at(0.0, 0.0, 1.0, 0.0)), vec![]), // no truth here
+    ];
+    let truth = |t: f64| (t < 3.5).then(|| at(0.0, 0.0, 1.0, 0.0));
+    // Model points 1 m apart: the nearest model point to a shifted one is
+    // its own image, so ADD-S is the shift (the 2 degree turn moves the
+    // points at 1 m by 2 sin(1 deg)).
+    let model = [
+        Point3::new(1.0, 0.0, 0.0),
+        Point3::new(0.0, 1.0, 0.0),
+        Point3::new(-1.0, 0.0, 0.0),
+    ];
+    let (s, truth_tum) = score(
+        &recs,
+        truth,
+        &model,
+        Some(&(Point3::origin(), Vector3::x())),
+    );
+    assert_eq!(s.frames_scored, 3);
+    assert_eq!(s.frames_without_truth, 1);
+    assert_eq!(truth_tum.len(), 4);
+    let close = |a: Option<f64>, b: f64| (a.unwrap() - b).abs() < 1e-9;
+    assert!(
+        close(s.rmse_x, (2.0 * 0.003f64.powi(2) / 3.0).sqrt()),
+        "{s:?}"
+    );
+    assert!(close(s.rmse_y, (0.004f64.powi(2) / 3.0).sqrt()), "{s:?}");
+    assert!(close(s.rmse_z, 0.0));
+    assert!(close(
+        s.rmse_position,
+        ((2.0 * 9.0 + 16.0) / 3.0f64).sqrt() * 1e-3
+    ));
+    assert!(close(s.rmse_position_after_reacquisition, 0.004));
+    assert!(close(s.rmse_rotation_deg, (4.0f64 / 3.0).sqrt()));
+    // The x axis turned 2 degrees about z: its direction is off by 2.
+    assert!(close(s.rmse_rotation_symmetric_deg, (4.0f64 / 3.0).sqrt()));
+    // ADD-S: 3 mm on the first two frames; on the third each model point
+    // moved by the 4 mm shift and the 2 degree turn about the origin.
+    let (c, sn) = (2f64.to_radians().cos(), 2f64.to_radians().sin());
+    let third =
+        ((1.0 - c).hypot(sn + 0.004) + sn.hypot(c - 1.0 + 0.004) + (1.0 - c).hypot(0.004 - sn))
+            / 3.0;
+    assert!(close(s.add_s, (0.003 + 0.003 + third) / 3.0), "{s:?}");
+    let o = observability(&recs, 0.035);
+    assert_eq!(o.frames_registered, 4);
+    assert_eq!(o.frames_with_unfixed_motion, 2);
+    assert_eq!(o.unfixed_motions.len(), 2, "{o:?}");
+    assert_eq!(o.unfixed_motions[0].kind, MotionKind::Turn);
+    assert_eq!(o.unfixed_motions[0].frames, 2);
+    assert!((o.unfixed_motions[0].share - 0.5).abs() < 1e-12);
+    assert_eq!(o.unfixed_motions[1].kind, MotionKind::Slide);
+    assert_eq!(o.per_frame.len(), 2);
+    assert_eq!(o.per_frame[1].slides, vec![[1.0, 0.0, 0.0]]);
+}

@@ -45,15 +45,6 @@ impl From<DeviceArg> for Device {
     }
 }
 
-/// ort if its library is given (flag or `ORT_DYLIB_PATH`), else tract.
-pub fn auto_backend(ort_lib: Option<&std::path::Path>) -> BackendKind {
-    if detector::backend::ort_library(ort_lib).is_some() {
-        BackendKind::Ort
-    } else {
-        BackendKind::Tract
-    }
-}
-
 #[derive(clap::Args)]
 pub struct Args {
     /// The ONNX model.
@@ -105,7 +96,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let backend = match a.backend {
-        BackendArg::Auto => auto_backend(a.ort_lib.as_deref()),
+        BackendArg::Auto => detector::backend::auto(a.ort_lib.as_deref()),
         BackendArg::Ort => BackendKind::Ort,
         BackendArg::Tract => BackendKind::Tract,
     };

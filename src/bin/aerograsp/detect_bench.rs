@@ -13,9 +13,9 @@ use aerograsp::perception::detector::{
 use anyhow::Context;
 use serde_json::{json, Value};
 
-use crate::detect::auto_backend;
 use crate::output::{print_json, progress_bar};
 use crate::Outcome;
+use aerograsp::perception::detector::backend::auto as auto_backend;
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum BackendSel {

@@ -10,6 +10,7 @@ use aerograsp::flight::{Flight, Scenario, VisionMode};
 use aerograsp::kinematics::{model_file, platform::DualArm};
 use aerograsp::mesh::Units;
 use aerograsp::mission::{MissionReport, Outcome as MissionOutcome};
+use aerograsp::perception::detector::{classes, Detector};
 use aerograsp::planner::{Gripper, Planner, PlannerOptions};
 use aerograsp::sim::world::VisionErrors;
 use anyhow::{bail, Context};
@@ -280,13 +281,17 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         (Some(d), VisionMode::Pipeline) => {
             let model = resolve(base, d);
             let options = aerograsp::perception::detector::LoadOptions {
-                backend: crate::detect::auto_backend(None),
+                backend: aerograsp::perception::detector::backend::auto(None),
                 ..Default::default()
             };
             let det = aerograsp::perception::detector::OnnxDetector::load(&model, &options)?;
             let class = match scenario.vision.class.as_deref() {
-                Some(c) => crate::pose_replay::class_index(&det, Some(c))?,
-                None => Some(crate::pose_replay::class_of_mesh(&det, &mesh_path)?),
+                Some(c) => classes::class_index(det.class_names(), det.path(), Some(c))?,
+                None => Some(classes::class_of_mesh(
+                    det.class_names(),
+                    det.path(),
+                    &mesh_path,
+                )?),
             };
             Some(aerograsp::sim::world::DetectorSpec {
                 model,

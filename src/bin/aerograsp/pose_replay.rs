@@ -21,7 +21,7 @@ use aerograsp::mesh::{self, Units};
 use aerograsp::perception::cloud::{CameraInfo, DepthImage};
 use aerograsp::perception::detector::{Detector, LoadOptions, OnnxDetector};
 use aerograsp::perception::ekf::TrackState;
-use aerograsp::perception::icp::{Held, OBSERVABILITY_RATIO};
+use aerograsp::perception::icp::OBSERVABILITY_RATIO;
 use aerograsp::perception::tracker::{
     Measurement, RegionSource, RgbdFrame, StageTimes, Tracker, TrackerParams,
 };
@@ -33,15 +33,17 @@ use aerograsp::recording::msgs::{
 use aerograsp::recording::tf::TfTree;
 use aerograsp::recording::tum::{self, TumPose};
 use aerograsp::recording::{topics, Bag, BagWriter, WriteOptions};
+use aerograsp::replay::{self, FrameRec};
 use aerograsp::report::{self, Stats};
 use anyhow::{bail, Context};
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde_json::json;
 
-use crate::detect::auto_backend;
 use crate::graspgen::UnitsArg;
 use crate::output::{print_json, progress_bar, warn};
 use crate::Outcome;
+use aerograsp::perception::detector::backend::auto as auto_backend;
+use aerograsp::perception::detector::classes;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -276,179 +278,12 @@ fn camera_of(bag: &Bag, topic: &str) -> anyhow::Result<CameraInfo> {
     Ok(c)
 }
 
-/// A motion the geometry left unfixed, over the frames.
-struct Unfixed {
-    /// A turn (else a slide).
-    turn: bool,
-    /// Its axis or direction in the object frame (sign arbitrary).
-    axis: Vector3<f64>,
-    /// Frames it was unfixed on.
-    frames: usize,
-    /// `frames` over the registered frames.
-    share: f64,
-}
-
-/// The unfixed motions of a replay, grouped by kind and direction.
-struct Observability {
-    ratio: f64,
-    registered: usize,
-    with_unfixed: usize,
-    motions: Vec<Unfixed>,
-}
-
-/// Groups the frames' unfixed motions: one group per kind and direction
-/// (within 20 degrees, either sign), each counted once per frame.
-fn observability(recs: &[FrameRec], ratio: f64) -> Observability {
-    let cos = 20f64.to_radians().cos();
-    let mut motions: Vec<Unfixed> = Vec::new();
-    let (mut registered, mut with_unfixed) = (0, 0);
-    for r in recs.iter().filter(|r| r.registered) {
-        registered += 1;
-        with_unfixed += usize::from(!r.unobserved.is_empty());
-        let mut seen: Vec<usize> = Vec::new();
-        for h in &r.unobserved {
-            let (turn, d) = match h {
-                Held::Turn(u) => (true, *u),
-                Held::Slide(s) => (false, *s),
-            };
-            let k = match motions
-                .iter()
-                .position(|m| m.turn == turn && m.axis.dot(&d).abs() >= cos)
-            {
-                Some(k) => k,
-                None => {
-                    motions.push(Unfixed {
-                        turn,
-                        axis: d,
-                        frames: 0,
-                        share: 0.0,
-                    });
-                    motions.len() - 1
-                }
-            };
-            if !seen.contains(&k) {
-                seen.push(k);
-                motions[k].frames += 1;
-            }
-        }
-    }
-    for m in &mut motions {
-        m.share = m.frames as f64 / registered.max(1) as f64;
-    }
-    motions.sort_by_key(|m| std::cmp::Reverse(m.frames));
-    Observability {
-        ratio,
-        registered,
-        with_unfixed,
-        motions,
-    }
-}
-
-impl Observability {
-    fn to_json(&self, recs: &[FrameRec]) -> serde_json::Value {
-        let v3 = |v: &Vector3<f64>| json!([v.x, v.y, v.z]);
-        let per_frame: Vec<serde_json::Value> = recs
-            .iter()
-            .filter(|r| !r.unobserved.is_empty())
-            .map(|r| {
-                let pick = |turn: bool| -> Vec<serde_json::Value> {
-                    r.unobserved
-                        .iter()
-                        .filter_map(|h| match (h, turn) {
-                            (Held::Turn(u), true) | (Held::Slide(u), false) => Some(v3(u)),
-                            _ => None,
-                        })
-                        .collect()
-                };
-                json!({"t": r.t, "turns": pick(true), "slides": pick(false)})
-            })
-            .collect();
-        json!({
-            "ratio": self.ratio,
-            "frames_registered": self.registered,
-            "frames_with_unfixed_motion": self.with_unfixed,
-            "unfixed_motions": self.motions.iter().map(|m| json!({
-                "kind": if m.turn { "turn" } else { "slide" },
-                "axis_object": v3(&m.axis),
-                "frames": m.frames,
-                "share": m.share,
-            })).collect::<Vec<_>>(),
-            "per_frame": per_frame,
-        })
-    }
-}
-
-/// What one frame gave, scored after the replay (once the clock and
-/// rigid-body offsets are known).
-struct FrameRec {
-    /// Camera stamp (s).
-    t: f64,
-    /// The filtered estimate.
-    estimate: Option<Isometry3<f64>>,
-    /// The frame's own measurement, when the filter took one.
-    measured: Option<Isometry3<f64>>,
-    /// A registration ran on this frame.
-    registered: bool,
-    /// What it could not fix (object frame).
-    unobserved: Vec<Held>,
-    /// Tracking after this frame.
-    tracking: bool,
-    /// Five frames or more after a re-acquisition, still Tracking.
-    settled: bool,
-}
-
 /// Per-frame seconds outside the tracker.
 #[derive(Default)]
 struct Times {
     decode: f64,
     detect: f64,
     stages: StageTimes,
-}
-
-/// The detector's class named like the mesh (file stem, or the folder of a
-/// `textured.obj` / `model.obj`), case-insensitive; an error naming the
-/// classes it has when there is none.
-pub(crate) fn class_of_mesh(det: &OnnxDetector, mesh: &std::path::Path) -> anyhow::Result<usize> {
-    let name = aerograsp::mesh::object_name(mesh);
-    let names = det.class_names();
-    names
-        .iter()
-        .position(|n| n.eq_ignore_ascii_case(&name))
-        .ok_or_else(|| {
-            anyhow::anyhow!(
-                "{}: the detector has no class {name:?} for {} (its classes: {}); train one for this mesh or name the class with --class",
-                det.path().display(),
-                mesh.display(),
-                if names.is_empty() { "none named".to_string() } else { names.join(", ") }
-            )
-        })
-}
-
-/// The `--class` of the detector: an index into its class names.
-pub(crate) fn class_index(
-    det: &OnnxDetector,
-    class: Option<&str>,
-) -> anyhow::Result<Option<usize>> {
-    let Some(c) = class else { return Ok(None) };
-    let names = det.class_names();
-    if let Ok(id) = c.trim().parse::<usize>() {
-        if names.is_empty() || id < names.len() {
-            return Ok(Some(id));
-        }
-        bail!(
-            "--class {id}: {} has {} classes (0..{})",
-            det.path().display(),
-            names.len(),
-            names.len().saturating_sub(1)
-        );
-    }
-    match names.iter().position(|n| n.eq_ignore_ascii_case(c.trim())) {
-        Some(i) => Ok(Some(i)),
-        None => bail!(
-            "--class {c:?}: not a class of {} (a name from its class list, or an index)",
-            det.path().display()
-        ),
-    }
 }
 
 pub fn run(a: Args) -> anyhow::Result<Outcome> {
@@ -490,8 +325,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     };
     let class = match &detector {
         Some(d) => match a.class.as_deref() {
-            Some(c) => class_index(d, Some(c))?,
-            None => Some(class_of_mesh(d, &a.mesh)?),
+            Some(c) => classes::class_index(d.class_names(), d.path(), Some(c))?,
+            None => Some(classes::class_of_mesh(d.class_names(), d.path(), &a.mesh)?),
         },
         None => None,
     };
@@ -642,7 +477,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     };
     let pb = progress_bar(depth_n as u64, "replaying");
     let mut times = Times::default();
-    let (mut frames, mut tracked, mut no_truth, mut rejected, mut no_region) = (0, 0, 0, 0, 0);
+    let (mut frames, mut tracked, mut rejected, mut no_region) = (0, 0, 0, 0);
     let mut failed = 0;
     let mut refined_from_seed = 0;
     // Cold starts (seconds each) and frames where the detector found no box.
@@ -910,19 +745,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     // measurements (unfiltered: no filter lag in them).
     let calibration = if a.time_offset.as_deref() == Some("auto") || a.calibrate_object {
         // Each counts along the motions its geometry fixed only.
-        let measured: Vec<report::calibrate::Sample> = recs
-            .iter()
-            .filter_map(|r| {
-                let mut s = report::calibrate::Sample::new(r.t, r.measured?);
-                for h in &r.unobserved {
-                    match h {
-                        Held::Turn(u) => s.unfixed_turns.push(*u),
-                        Held::Slide(d) => s.unfixed_slides.push(*d),
-                    }
-                }
-                Some(s)
-            })
-            .collect();
+        let measured = replay::calibration_samples(&recs);
         let opts = report::calibrate::CalibrateOptions {
             clock_range_s: (a.time_offset.as_deref() == Some("auto"))
                 .then_some((-a.max_time_offset, a.max_time_offset)),
@@ -965,40 +788,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             }
         }
     }
-    let (mut ex, mut ey, mut ez, mut ep, mut er, mut eadd) =
-        (vec![], vec![], vec![], vec![], vec![], vec![]);
-    let (mut er_sym, mut ep_axis, mut ep_after_reacq) = (vec![], vec![], vec![]);
-    let mut truth_tum = vec![];
-    let mut ep_tracking = vec![];
-    for r in &recs {
-        let Some(g) = truth_shifted(r.t, clock).map(|g| g * marker_from_mesh) else {
-            no_truth += 1;
-            continue;
-        };
-        truth_tum.push(TumPose { t: r.t, pose: g });
-        let Some(e) = r.estimate else { continue };
-        let d = e.translation.vector - g.translation.vector;
-        ex.push(d.x.abs());
-        ey.push(d.y.abs());
-        ez.push(d.z.abs());
-        ep.push(d.norm());
-        if r.tracking {
-            ep_tracking.push(d.norm());
-        }
-        // Settled after re-acquisition: from the 5th frame on, until the
-        // track next stops Tracking.
-        if r.settled {
-            ep_after_reacq.push(d.norm());
-        }
-        er.push((g.rotation.inverse() * e.rotation).angle().to_degrees());
-        if let Some((point, axis)) = &symmetry_axis {
-            er_sym.push(axis_error_deg(&g, &e, axis));
-            ep_axis.push((g * point - e * point).norm());
-        }
-        if let Some(v) = report::add_s(&add_model, &g, &e) {
-            eadd.push(v);
-        }
-    }
+    let (scores, truth_tum) = replay::score(
+        &recs,
+        |t| truth_shifted(t, clock).map(|g| g * marker_from_mesh),
+        &add_model,
+        symmetry_axis.as_ref(),
+    );
     if let Some(dir) = &a.tum {
         std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
         if !est_tum.is_empty() {
@@ -1012,7 +807,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
         plot(dir, &truth_tum, &est_tum)?;
     }
-    let observability = observability(
+    let observability = replay::observability(
         &recs,
         if a.hold_degenerate > 0.0 {
             a.hold_degenerate
@@ -1020,33 +815,35 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             OBSERVABILITY_RATIO
         },
     );
-    for m in observability.motions.iter().filter(|m| m.share >= 0.2) {
+    for m in observability
+        .unfixed_motions
+        .iter()
+        .filter(|m| m.share >= 0.2)
+    {
+        let turn = m.kind == replay::MotionKind::Turn;
         warn(&format!(
             "{}: the geometry does not fix a {} the object's ({:.2}, {:.2}, {:.2}) in {:.0} % of the registered frames: the estimate can drift {} it (see \"observability\" in --json)",
             a.bag.display(),
-            if m.turn { "turn about" } else { "slide along" },
-            m.axis.x,
-            m.axis.y,
-            m.axis.z,
+            if turn { "turn about" } else { "slide along" },
+            m.axis_object[0],
+            m.axis_object[1],
+            m.axis_object[2],
             100.0 * m.share,
-            if m.turn { "about" } else { "along" },
+            if turn { "about" } else { "along" },
         ));
     }
-    let rmse = |v: &[f64]| Stats::of(v).map(|s| s.rmse);
-    let mean = |v: &[f64]| Stats::of(v).map(|s| s.mean);
     let per = |x: f64| x * 1e3 / frames as f64;
     let st = &times.stages;
     let ms_total = per(times.decode + st.total());
-    let scored = ep.len();
-    let rp = rmse(&ep);
+    let scored = scores.frames_scored;
+    let no_truth = scores.frames_without_truth;
+    let rp = scores.rmse_position;
     if a.json {
-        print_json(&json!({
+        let mut out = json!({
             "bag": a.bag.display().to_string(),
             "mesh": a.mesh.display().to_string(),
             "frames": frames,
             "frames_tracked": tracked,
-            "frames_scored": scored,
-            "frames_without_truth": no_truth,
             "frames_undecoded_depth": undecoded_depth,
             "frames_undecoded_color": undecoded_color,
             "frames_without_region": no_region,
@@ -1096,7 +893,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "undistorted": undistorter.is_some(),
             "refine": a.refine,
             "frames_held": frames_held,
-            "observability": observability.to_json(&recs),
+            "observability": serde_json::to_value(&observability)?,
             "detector": a.model.as_ref().map(|p| json!({
                 "model": p.display().to_string(),
                 "class": class,
@@ -1105,16 +902,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 "frames_fallback": det_fallback,
                 "boxes_ignored": det_ignored,
             })),
-            "rmse_x": rmse(&ex),
-            "rmse_y": rmse(&ey),
-            "rmse_z": rmse(&ez),
-            "rmse_position": rp,
-            "rmse_position_tracking": rmse(&ep_tracking),
-            "rmse_position_after_reacquisition": rmse(&ep_after_reacq),
-            "rmse_rotation_deg": rmse(&er),
-            "rmse_rotation_symmetric_deg": rmse(&er_sym),
-            "rmse_position_axis_point": rmse(&ep_axis),
-            "add_s": mean(&eadd),
             "ms_per_frame": {
                 "decode": per(times.decode),
                 "region": per(st.region),
@@ -1126,7 +913,13 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 "total": ms_total,
                 "detector": per(times.detect),
             },
-        }))?;
+        });
+        if let (Some(o), serde_json::Value::Object(sc)) =
+            (out.as_object_mut(), serde_json::to_value(&scores)?)
+        {
+            o.extend(sc);
+        }
+        print_json(&out)?;
     } else {
         outln!("frames     {frames} ({tracked} tracked, {scored} scored, {lost_episodes} lost episodes, {reacquired} re-acquired)");
         if detector.is_some() {
@@ -1135,22 +928,22 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         let mm = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.2} mm", x * 1e3));
         outln!(
             "rmse       x {}  y {}  z {}  position {}",
-            mm(rmse(&ex)),
-            mm(rmse(&ey)),
-            mm(rmse(&ez)),
+            mm(scores.rmse_x),
+            mm(scores.rmse_y),
+            mm(scores.rmse_z),
             mm(rp)
         );
         let deg = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.3}"));
         outln!(
             "rotation   {} deg rmse, ADD-S {}",
-            deg(rmse(&er)),
-            mm(mean(&eadd))
+            deg(scores.rmse_rotation_deg),
+            mm(scores.add_s)
         );
         if symmetry_axis.is_some() {
             outln!(
                 "symmetric  axis direction {} deg rmse, axis point {} rmse",
-                deg(rmse(&er_sym)),
-                mm(rmse(&ep_axis))
+                deg(scores.rmse_rotation_symmetric_deg),
+                mm(scores.rmse_position_axis_point)
             );
         }
         outln!(
@@ -1232,15 +1025,6 @@ fn parse_axis(s: &str) -> anyhow::Result<(Point3<f64>, Vector3<f64>)> {
         .try_normalize(1e-12)
         .ok_or_else(|| anyhow::anyhow!("--symmetry-axis {s:?}: the direction is zero"))?;
     Ok((p, d))
-}
-
-/// The angle (degrees) between the symmetry axis as the truth and as the
-/// estimate turn it: the rotation error that a rotationally symmetric
-/// object leaves observable (a turn about the axis itself is not).
-fn axis_error_deg(truth: &Isometry3<f64>, est: &Isometry3<f64>, axis: &Vector3<f64>) -> f64 {
-    let a = truth.rotation * axis;
-    let b = est.rotation * axis;
-    a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees()
 }
 
 /// A series of 2-D points.

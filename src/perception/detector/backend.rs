@@ -133,6 +133,17 @@ fn concrete_input(dims: &[Option<usize>], hint: Option<(usize, usize)>) -> Optio
 /// The library path ONNX Runtime was initialised from (once per process).
 static ORT_INIT: Mutex<Option<PathBuf>> = Mutex::new(None);
 
+/// ONNX Runtime when its library is at hand (`explicit`, else
+/// `ORT_DYLIB_PATH`), else tract: the backend a subcommand uses when none
+/// is asked for.
+pub fn auto(explicit: Option<&Path>) -> BackendKind {
+    if ort_library(explicit).is_some() {
+        BackendKind::Ort
+    } else {
+        BackendKind::Tract
+    }
+}
+
 /// The ONNX Runtime library to load: `explicit`, else `ORT_DYLIB_PATH`.
 pub fn ort_library(explicit: Option<&Path>) -> Option<PathBuf> {
     explicit

@@ -15,6 +15,7 @@
 //! Boxes are `[x1, y1, x2, y2]` in pixels of the original image.
 
 pub mod backend;
+pub mod classes;
 pub mod dataset;
 pub mod decode;
 pub mod map;
