@@ -677,3 +677,42 @@ fn known_clock_and_marker_offsets_are_recovered_from_a_foreign_bag() {
         fixed.norm().to_degrees()
     );
 }
+
+/// The replay room's inputs in process, on the ROS 1 bag: what the
+/// generator wrote (tests/ref/make_foreign_bags.py's docstring) is what is
+/// found, and the truth is the mocap chain composed by hand.
+#[test]
+fn replay_inputs_of_the_ros1_bag_are_found_in_process() {
+    use aerograsp::replay::inputs::{InputOptions, Inputs};
+    let bag = Bag::open(&foreign("tum_ros1.bag")).unwrap();
+    let i = Inputs::open(&bag, "power_drill", &InputOptions::default()).unwrap();
+    assert_eq!(i.topics.color, "/camera/rgb/image_color");
+    assert_eq!(i.topics.depth, "/camera/depth/image");
+    assert_eq!(i.topics.camera_info, "/camera/rgb/camera_info");
+    assert_eq!(i.topics.mocap_uav, "/tf#kinect");
+    assert_eq!(i.topics.mocap_object, "/tf#drill");
+    assert_eq!(i.body_frame, "kinect");
+    assert_eq!(i.camera_frame, "openni_rgb_optical_frame");
+    assert_eq!(i.tf_chain, ["kinect", "openni_rgb_optical_frame"]);
+    assert!(!i.tf_static_chain, "the mount is on /tf, not /tf_static");
+    assert!(i.fixed_mount.is_none());
+    // 120 Hz mocap: 1.5 intervals is under the 0.05 s floor.
+    assert_eq!(i.max_gap, 0.05);
+    assert!(i.object_mocap.len() > 100 && i.uav_mocap.len() > 100);
+    // The truth at a mocap sample's own stamp: (world_from_kinect *
+    // kinect_from_camera)^-1 * world_from_drill, each looked up directly.
+    let s = &i.uav_mocap[i.uav_mocap.len() / 2];
+    let o = i
+        .object_mocap
+        .iter()
+        .find(|p| (p.t - s.t).abs() < 1e-9)
+        .expect("the two streams share stamps");
+    let bc = i
+        .tree
+        .lookup("kinect", "openni_rgb_optical_frame", s.t, 0.05)
+        .unwrap();
+    let want = (s.pose * bc).inverse() * o.pose;
+    let got = i.truth_shifted(s.t, 0.0).unwrap();
+    assert!((got.translation.vector - want.translation.vector).norm() < 1e-9);
+    assert!((got.rotation.inverse() * want.rotation).angle() < 1e-9);
+}

@@ -8,9 +8,14 @@
 //! left unfixed, and [`calibration_samples`] hands the measurements to
 //! `report::calibrate`. All serialise as `pose-replay --json` prints them.
 //!
-//! Owns the scores and their JSON shape. Does not own the bag, the topics,
-//! the TF chain or the tracker (`recording`, `perception`); the
-//! `pose-replay` subcommand reads the bag and runs the tracker.
+//! [`inputs`] finds and reads what a replay needs from a recording before
+//! its first frame (topics, camera, TF chain, motion capture).
+//!
+//! Owns the scores, their JSON shape and the inputs' choices. Does not own
+//! the bag format or the tracker (`recording`, `perception`); the
+//! `pose-replay` subcommand runs the tracker over the frames.
+
+pub mod inputs;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;

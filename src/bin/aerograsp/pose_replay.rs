@@ -18,21 +18,20 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use aerograsp::mesh::{self, Units};
-use aerograsp::perception::cloud::{CameraInfo, DepthImage};
+use aerograsp::perception::cloud::DepthImage;
 use aerograsp::perception::detector::{Detector, LoadOptions, OnnxDetector};
 use aerograsp::perception::ekf::TrackState;
 use aerograsp::perception::icp::OBSERVABILITY_RATIO;
 use aerograsp::perception::tracker::{
     Measurement, RegionSource, RgbdFrame, StageTimes, Tracker, TrackerParams,
 };
-use aerograsp::recording::discover::{discover_mocap, discover_topics, read_mocap, Topics};
+use aerograsp::recording::discover::Topics;
 use aerograsp::recording::msgs::{
-    CameraInfo as CameraInfoMsg, Header, Image, PointCloud2, PoseStamped, TfMessage, Transform,
-    TransformStamped,
+    Header, PointCloud2, PoseStamped, TfMessage, Transform, TransformStamped,
 };
-use aerograsp::recording::tf::TfTree;
 use aerograsp::recording::tum::{self, TumPose};
 use aerograsp::recording::{topics, Bag, BagWriter, WriteOptions};
+use aerograsp::replay::inputs::{image_stream, InputOptions, Inputs};
 use aerograsp::replay::{self, FrameRec};
 use aerograsp::report::{self, Stats};
 use anyhow::{bail, Context};
@@ -208,76 +207,6 @@ fn parse_topics(s: Option<&str>) -> anyhow::Result<(Topics, Vec<String>)> {
     Ok((t, given))
 }
 
-/// A topic's images, each with its header: sensor_msgs/Image as it is,
-/// CompressedImage decoded (`Err` with the reason where it does not
-/// decode, so that the caller counts it instead of stopping).
-type ImageItem = Result<(Header, Result<Image, String>), aerograsp::recording::RecordingError>;
-
-fn image_stream<'a>(
-    bag: &'a Bag,
-    topic: &str,
-) -> anyhow::Result<Box<dyn Iterator<Item = ImageItem> + 'a>> {
-    use aerograsp::recording::msgs::{CompressedImage, RosMessage};
-    let compressed = bag
-        .topics()
-        .iter()
-        .any(|i| i.topic == topic && i.type_name == CompressedImage::TYPE);
-    Ok(if compressed {
-        Box::new(bag.read::<CompressedImage>(topic)?.map(|m| {
-            m.map(|m| {
-                (
-                    m.msg.header.clone(),
-                    m.msg.decode().map_err(|e| e.to_string()),
-                )
-            })
-        }))
-    } else {
-        Box::new(
-            bag.read::<Image>(topic)?
-                .map(|m| m.map(|m| (m.msg.header.clone(), Ok(m.msg)))),
-        )
-    })
-}
-
-/// The median sample interval (s) of a pose stream (`None` for one sample).
-fn median_interval(poses: &[TumPose]) -> Option<f64> {
-    let mut d: Vec<f64> = poses.windows(2).map(|w| w[1].t - w[0].t).collect();
-    if d.is_empty() {
-        return None;
-    }
-    d.sort_by(f64::total_cmp);
-    Some(d[d.len() / 2])
-}
-
-fn camera_of(bag: &Bag, topic: &str) -> anyhow::Result<CameraInfo> {
-    let Some(m) = bag.read::<CameraInfoMsg>(topic)?.next() else {
-        bail!("{}: topic {topic} has no messages", bag.path().display());
-    };
-    let m = m?.msg;
-    let mut c = CameraInfo::pinhole(m.width, m.height, m.k[0], m.k[4], m.k[2], m.k[5]);
-    // plumb_bob's [k1, k2, p1, p2, k3] and rational_polynomial's [k1, k2,
-    // p1, p2, k3, k4, k5, k6] are the model's; any other model's
-    // coefficients mean something else and none is applied.
-    let model = m.distortion_model.as_str();
-    let known = match model {
-        "" | "plumb_bob" => Some(5),
-        "rational_polynomial" => Some(8),
-        _ => None,
-    };
-    let n = known.unwrap_or(0).min(m.d.len());
-    c.distortion[..n].copy_from_slice(&m.d[..n]);
-    let ignored = &m.d[n..];
-    if ignored.iter().any(|d| *d != 0.0) {
-        warn(&format!(
-            "{}: {topic}: distortion model {model:?}: coefficients {ignored:?} are not applied (plumb_bob and rational_polynomial are)",
-            bag.path().display()
-        ));
-    }
-    c.check()
-        .with_context(|| format!("{}: {topic}", bag.path().display()))?;
-    Ok(c)
-}
-
 /// Per-frame seconds outside the tracker.
 #[derive(Default)]
 struct Times {
@@ -312,7 +241,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.class.is_some() && a.model.is_none() {
         bail!("--class: needs --model (the detector whose class it names)");
     }
-    let (mut tp, given) = parse_topics(a.topics.as_deref())?;
+    let (tp, given) = parse_topics(a.topics.as_deref())?;
     let mut detector = match &a.model {
         Some(p) => {
             let opts = LoadOptions {
@@ -331,90 +260,33 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         None => None,
     };
     let bag = Bag::open(&a.bag)?;
-    discover_topics(&bag, &mut tp, &given)?;
-    if let Some(w) = bag.warning() {
-        warn(w);
-    }
-    let cam = camera_of(&bag, &tp.camera_info)?;
-    let tree = TfTree::from_bag(&bag, &tp.tf_static, &tp.tf)?;
-    let camera_frame = match &a.camera_frame {
-        Some(f) => f.clone(),
-        None => image_stream(&bag, &tp.depth)?
-            .next()
-            .transpose()?
-            .map(|(h, _)| h.frame_id.trim_start_matches('/').to_string())
-            .filter(|f| !f.is_empty())
-            .unwrap_or_else(|| topics::CAMERA.to_string()),
-    };
-    discover_mocap(
-        &bag,
-        &mut tp,
-        &given,
-        &aerograsp::mesh::object_name(&a.mesh),
-        &tree,
-        &camera_frame,
-    )?;
-    let world = a.world_frame.as_deref();
-    let (object_mocap, _) = read_mocap(&bag, &tp.mocap_object, &tp.tf, &tree, world)?;
-    let (uav_mocap, uav_frame) = read_mocap(&bag, &tp.mocap_uav, &tp.tf, &tree, world)?;
-    // The gap bridged: measured against the mocap streams' own rates.
-    let max_gap = a.max_gap.unwrap_or_else(|| {
-        let slow = [&object_mocap, &uav_mocap]
-            .iter()
-            .filter_map(|s| median_interval(s))
-            .fold(0.0, f64::max);
-        (1.5 * slow).max(0.05)
-    });
     let fixed_mount = a
         .body_from_camera
         .as_deref()
         .map(parse_pose)
         .transpose()
         .context("--body-from-camera")?;
-    // The UAV's frame: as given; `body`; the frame the UAV's mocap message
-    // names; else the root of the TF tree when it has only one (with
-    // --body-from-camera the name only labels the output).
-    let frames = tree.frames();
-    let roots: Vec<&String> = frames.iter().filter(|f| tree.parent(f).is_none()).collect();
-    let body_frame = match (&a.body_frame, uav_frame) {
-        (Some(f), _) => f.clone(),
-        _ if frames.contains(topics::BODY) => topics::BODY.to_string(),
-        (None, Some(f)) if frames.contains(&f) => f,
-        _ if roots.len() == 1 => roots[0].clone(),
-        (None, f) if fixed_mount.is_some() => f.unwrap_or_else(|| topics::BODY.to_string()),
-        _ => bail!(
-            "{}: which TF frame does the UAV's motion capture track? name it with --body-frame (TF roots: {})",
-            bag.path().display(),
-            roots.iter().map(|r| r.as_str()).collect::<Vec<_>>().join(", ")
-        ),
-    };
-    let tf_static_chain = match fixed_mount {
-        Some(_) => Some(true),
-        None => tree.is_static_between(&body_frame, &camera_frame),
-    };
-    let tf_chain = match fixed_mount {
-        Some(_) => vec![body_frame.clone(), camera_frame.clone()],
-        None => tree.path(&body_frame, &camera_frame).unwrap_or_default(),
-    };
-    if tf_static_chain.is_none() {
-        let frames: Vec<&String> = frames.iter().collect();
-        bail!(
-            "{}: no TF path from {body_frame} to {camera_frame} on {} and {} (frames: {}); name them with --body-frame and --camera-frame",
-            bag.path().display(),
-            tp.tf_static,
-            tp.tf,
-            if frames.is_empty() {
-                "none".to_string()
-            } else {
-                frames.iter().map(|f| f.as_str()).collect::<Vec<_>>().join(", ")
-            }
-        );
+    let inputs = Inputs::open(
+        &bag,
+        &aerograsp::mesh::object_name(&a.mesh),
+        &InputOptions {
+            topics: tp,
+            given,
+            body_frame: a.body_frame.clone(),
+            camera_frame: a.camera_frame.clone(),
+            world_frame: a.world_frame.clone(),
+            body_from_camera: fixed_mount,
+            max_gap: a.max_gap,
+        },
+    )?;
+    for w in &inputs.warnings {
+        warn(w);
     }
-    // A static chain is one pose; a chain through /tf is looked up per frame.
-    let body_from_camera_at = |t: f64| match fixed_mount {
-        Some(p) => Some(p),
-        None => tree.lookup(&body_frame, &camera_frame, t, max_gap),
-    };
+    let tp = &inputs.topics;
+    let cam = inputs.camera;
+    let max_gap = inputs.max_gap;
+    let uav_mocap = &inputs.uav_mocap;
+    let body_from_camera_at = |t: f64| inputs.body_from_camera_at(t);
     let (m, rep) = mesh::load(&a.mesh, Units::from(a.units))?;
     for w in &rep.warnings {
         warn(&format!("{}: {w}", a.mesh.display()));
@@ -440,13 +312,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .step_by(8) // 500 points: ADD-S and the --out cloud
         .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
         .collect();
-    // camera_from_marker at camera time t with the mocap clock `clock`
-    // seconds ahead (the mount's TF is on the camera's clock).
-    let truth_shifted = |t: f64, clock: f64| -> Option<Isometry3<f64>> {
-        let wo = report::interpolate(&object_mocap, t + clock, max_gap)?;
-        let wb = report::interpolate(&uav_mocap, t + clock, max_gap)?;
-        Some((wb * body_from_camera_at(t)?).inverse() * wo)
-    };
+    let truth_shifted = |t: f64, clock: f64| inputs.truth_shifted(t, clock);
     let given_clock = match a.time_offset.as_deref() {
         None | Some("auto") => 0.0,
         Some(v) => v
@@ -619,7 +485,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             rgb: rgb.as_deref(),
             world_from_camera: a
                 .ego_motion
-                .then(|| body_from_camera_at(t).map(|bc| held_pose(&uav_mocap, t) * bc))
+                .then(|| body_from_camera_at(t).map(|bc| held_pose(uav_mocap, t) * bc))
                 .flatten(),
         };
         let out = tracker
@@ -884,8 +750,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 "mocap_object": tp.mocap_object, "mocap_uav": tp.mocap_uav,
             },
             "frames_tf": {
-                "body": body_frame, "camera": camera_frame, "static": tf_static_chain,
-                "chain": tf_chain, "from": if fixed_mount.is_some() { "--body-from-camera" } else { "tf" },
+                "body": inputs.body_frame, "camera": inputs.camera_frame, "static": inputs.tf_static_chain,
+                "chain": inputs.tf_chain, "from": if inputs.fixed_mount.is_some() { "--body-from-camera" } else { "tf" },
             },
             "ego_motion": a.ego_motion,
             "hold_degenerate": a.hold_degenerate,
