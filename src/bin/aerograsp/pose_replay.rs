@@ -20,11 +20,8 @@ use std::time::Instant;
 use aerograsp::mesh::{self, Units};
 use aerograsp::perception::cloud::DepthImage;
 use aerograsp::perception::detector::{Detector, LoadOptions, OnnxDetector};
-use aerograsp::perception::ekf::TrackState;
 use aerograsp::perception::icp::OBSERVABILITY_RATIO;
-use aerograsp::perception::tracker::{
-    Measurement, RegionSource, RgbdFrame, StageTimes, Tracker, TrackerParams,
-};
+use aerograsp::perception::tracker::{RgbdFrame, StageTimes, Tracker, TrackerParams};
 use aerograsp::recording::discover::Topics;
 use aerograsp::recording::msgs::{
     Header, PointCloud2, PoseStamped, TfMessage, Transform, TransformStamped,
@@ -32,6 +29,7 @@ use aerograsp::recording::msgs::{
 use aerograsp::recording::tum::{self, TumPose};
 use aerograsp::recording::{topics, Bag, BagWriter, WriteOptions};
 use aerograsp::replay::inputs::{image_stream, InputOptions, Inputs};
+use aerograsp::replay::tally::Tally;
 use aerograsp::replay::{self, FrameRec};
 use aerograsp::report::{self, Stats};
 use anyhow::{bail, Context};
@@ -343,21 +341,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     };
     let pb = progress_bar(depth_n as u64, "replaying");
     let mut times = Times::default();
-    let (mut frames, mut tracked, mut rejected, mut no_region) = (0, 0, 0, 0);
-    let mut failed = 0;
-    let mut refined_from_seed = 0;
-    // Cold starts (seconds each) and frames where the detector found no box.
-    let mut cold_start_s: Vec<f64> = Vec::new();
-    let mut det_missed = 0usize;
-    let mut first_lock: Option<f64> = None;
-    let mut first_seen: Option<f64> = None;
-    let (mut lost_episodes, mut reacquired) = (0usize, 0usize);
-    let mut frames_held = 0usize;
-    let (mut det_box, mut det_fallback, mut det_ignored) = (0usize, 0usize, 0usize);
+    let mut tally = Tally::default();
     let symmetry_axis = a.symmetry_axis.as_deref().map(parse_axis).transpose()?;
     let mut est_tum = vec![];
     let mut recs: Vec<FrameRec> = Vec::new();
-    let mut since_reacq: Option<usize> = None;
     for d in depths {
         let t0 = Instant::now();
         let (dh, d) = d?;
@@ -449,7 +436,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             },
             _ => None,
         };
-        frames += 1;
         times.decode += t0.elapsed().as_secs_f64();
         let truth = truth_at(t);
         if a.init_from_mocap && tracker.needs_init() {
@@ -473,7 +459,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             let (dets, _) = det.detect(&img)?;
             hint = aerograsp::perception::pipeline::best_box(&dets, class);
             times.detect += t1.elapsed().as_secs_f64();
-            det_missed += usize::from(hint.is_none());
+            tally.detector.frames_detector_missed += usize::from(hint.is_none());
         }
         let frame = RgbdFrame {
             t,
@@ -492,46 +478,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .step(&frame, hint)
             .with_context(|| format!("{}: frame at {stamp_ns} ns", a.bag.display()))?;
         times.stages.add(&out.times);
-        if let Some((_, secs)) = out.cold_start {
-            cold_start_s.push(secs);
-        }
-        if truth.is_some_and(|g| tracker.projected_box(&g).is_some()) {
-            first_seen.get_or_insert(t);
-        }
-        if out.state == TrackState::Tracking {
-            first_lock.get_or_insert(t);
-        }
-        if detector.is_some() {
-            match out.region_source {
-                RegionSource::Hint => det_box += 1,
-                _ => det_fallback += 1,
-            }
-            if out.hint_ignored {
-                det_ignored += 1;
-            }
-        }
-        match out.measurement {
-            Measurement::NoRegion => no_region += 1,
-            Measurement::RegistrationFailed => failed += 1,
-            Measurement::Rejected { .. } => rejected += 1,
-            Measurement::RefinedFromSeed { .. } => refined_from_seed += 1,
-            _ => {}
-        }
-        let state = out.state;
-        frames_held += (out.held > 0) as usize;
-        if out.became_lost {
-            lost_episodes += 1;
-        }
-        if out.reacquired {
-            reacquired += 1;
-            since_reacq = Some(0);
-        }
-        if state != TrackState::Tracking {
-            since_reacq = None; // the window ends when the track does
-        }
-        if state == TrackState::Tracking {
-            tracked += 1;
-        }
+        let in_view = truth.is_some_and(|g| tracker.projected_box(&g).is_some());
+        let rec = tally.record(t, &out, in_view, detector.is_some());
         let estimate = out.estimate;
         if let Some(e) = estimate {
             est_tum.push(TumPose { t, pose: e });
@@ -566,25 +514,15 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 w.write(*cloud_t, stamp_ns, &cloud)?;
             }
         }
-        let registered = !matches!(
-            out.measurement,
-            Measurement::NoRegion | Measurement::RegistrationFailed
-        );
-        recs.push(FrameRec {
-            t,
-            estimate,
-            registered,
-            unobserved: out.unobserved.clone(),
-            measured: out.measured.map(|m| m.0),
-            tracking: state == TrackState::Tracking,
-            settled: since_reacq.is_some_and(|k| k >= 5),
-        });
-        if let Some(k) = since_reacq.as_mut() {
-            *k += 1;
-        }
+        recs.push(rec);
         pb.inc(1);
     }
     pb.finish_and_clear();
+    let (frames, tracked) = (tally.frames, tally.frames_tracked);
+    let (lost_episodes, reacquired) = (tally.lost_episodes, tally.reacquisitions);
+    let d = &tally.detector;
+    let (det_box, det_fallback, det_ignored) =
+        (d.frames_with_box, d.frames_fallback, d.boxes_ignored);
     if frames == 0 {
         bail!("{}: topic {} has no frames", a.bag.display(), tp.depth);
     }
@@ -708,23 +646,13 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         let mut out = json!({
             "bag": a.bag.display().to_string(),
             "mesh": a.mesh.display().to_string(),
-            "frames": frames,
-            "frames_tracked": tracked,
             "frames_undecoded_depth": undecoded_depth,
             "frames_undecoded_color": undecoded_color,
-            "frames_without_region": no_region,
-            "frames_registration_failed": failed,
-            "frames_refined_from_seed": refined_from_seed,
-            "measurements_rejected": rejected,
-            "lost_episodes": lost_episodes,
-            "reacquisitions": reacquired,
             "init_from_mocap": a.init_from_mocap,
             "seed": if a.init_from_mocap { "mocap" } else { "detector_cold_start" },
-            "cold_starts": cold_start_s.len(),
-            "cold_start_ms": Stats::of(&cold_start_s).map(|s| json!({"mean": s.mean * 1e3, "max": s.max * 1e3})),
-            "first_visible_s": first_seen,
-            "first_lock_s": first_lock,
-            "lock_delay_s": first_seen.zip(first_lock).map(|(a, b)| b - a),
+            "cold_starts": tally.cold_start_s.len(),
+            "cold_start_ms": Stats::of(&tally.cold_start_s).map(|s| json!({"mean": s.mean * 1e3, "max": s.max * 1e3})),
+            "lock_delay_s": tally.lock_delay_s(),
             "max_gap_s": max_gap,
             "time_offset_s": clock,
             "calibration": calibration.as_ref().map(|c| {
@@ -758,16 +686,15 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "ray_scale": a.ray_scale,
             "undistorted": undistorter.is_some(),
             "refine": a.refine,
-            "frames_held": frames_held,
             "observability": serde_json::to_value(&observability)?,
-            "detector": a.model.as_ref().map(|p| json!({
-                "model": p.display().to_string(),
-                "class": class,
-                "frames_with_box": det_box,
-                "frames_detector_missed": det_missed,
-                "frames_fallback": det_fallback,
-                "boxes_ignored": det_ignored,
-            })),
+            "detector": match (a.model.as_ref(), serde_json::to_value(&tally.detector)?) {
+                (Some(p), serde_json::Value::Object(mut d)) => {
+                    d.insert("model".into(), json!(p.display().to_string()));
+                    d.insert("class".into(), json!(class));
+                    serde_json::Value::Object(d)
+                }
+                _ => serde_json::Value::Null,
+            },
             "ms_per_frame": {
                 "decode": per(times.decode),
                 "region": per(st.region),
@@ -780,10 +707,13 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 "detector": per(times.detect),
             },
         });
-        if let (Some(o), serde_json::Value::Object(sc)) =
-            (out.as_object_mut(), serde_json::to_value(&scores)?)
-        {
-            o.extend(sc);
+        for part in [
+            serde_json::to_value(&scores)?,
+            serde_json::to_value(&tally)?,
+        ] {
+            if let (Some(o), serde_json::Value::Object(p)) = (out.as_object_mut(), part) {
+                o.extend(p);
+            }
         }
         print_json(&out)?;
     } else {
