@@ -19,6 +19,7 @@ fn graspgen_json_reports_the_documented_fields() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
+    crate::util::assert_json_shape("graspgen", &j);
     for f in [
         "mesh",
         "faces",
@@ -212,5 +213,43 @@ fn the_kubernetes_indexed_jobs_shard_over_their_completion_count() {
             text.lines().all(|l| !l.contains('\t')),
             "{name}: YAML has no tabs"
         );
+    }
+}
+
+/// The help of every subcommand and nested subcommand, against the
+/// committed snapshots: a flag renamed, added or re-documented shows in
+/// the diff of tests/snapshots/.
+#[test]
+fn the_help_of_every_subcommand_is_its_snapshot() {
+    fn commands(help: &str) -> Vec<String> {
+        help.split("Commands:")
+            .nth(1)
+            .map(|rest| {
+                rest.lines()
+                    .skip(1)
+                    .take_while(|l| l.starts_with("  "))
+                    .filter_map(|l| l.split_whitespace().next())
+                    .filter(|c| *c != "help")
+                    .map(str::to_string)
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+    let text = |args: &[&str]| {
+        let o = aerograsp(args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let top = text(&["--help"]);
+    insta::assert_snapshot!("help", top);
+    let cmds = commands(&top);
+    assert!(cmds.len() >= 14, "{cmds:?}");
+    for c in &cmds {
+        let h = text(&[c.as_str(), "--help"]);
+        insta::assert_snapshot!(format!("help_{c}"), h);
+        for s in commands(&h) {
+            let hs = text(&[c.as_str(), s.as_str(), "--help"]);
+            insta::assert_snapshot!(format!("help_{c}_{s}"), hs);
+        }
     }
 }

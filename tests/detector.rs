@@ -417,6 +417,7 @@ fn detector_cli_bench_json_has_every_field_and_scores_a_labelled_image() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
+    crate::util::assert_json_shape("detect_bench", &j);
     assert_eq!(j["images"], 1);
     assert_eq!(j["labels"], "yolo");
     let r = &j["results"][0];

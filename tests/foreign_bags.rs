@@ -562,6 +562,7 @@ fn an_azure_kinect_bag_with_rational_polynomial_distortion_and_mocap4r2_bodies_r
 fn a_ros1_bag_with_lz4_chunks_and_mocap_on_tf_replays() {
     let bag = foreign("tum_ros1.bag");
     let j = replay_foreign(&bag, DRILL, &[]);
+    crate::util::assert_json_shape("pose_replay", &j);
     // The UAV's mocap: the TF frame the camera hangs from.
     assert_eq!(j["topics"]["mocap_uav"], "/tf#kinect");
     assert_eq!(j["topics"]["mocap_object"], "/tf#drill");

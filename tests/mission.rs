@@ -491,13 +491,6 @@ fn monte_carlo(runs: u64, min_rate: f64) -> serde_json::Value {
     j
 }
 
-/// The smoke test of the campaign below: 6 seeded runs, of which at most
-/// one may fail (the campaign's 95 %, rounded for 6).
-#[test]
-fn fly_cli_monte_carlo_6_runs_succeeds_in_5() {
-    monte_carlo(6, 5.0 / 6.0);
-}
-
 /// The figure of BENCHMARKS.md (about 90 s on 2 cores):
 /// `cargo test --release -- --ignored fly_cli_monte_carlo_200`.
 #[test]
@@ -864,6 +857,7 @@ fn the_readme_main_job_flies_the_pipeline_and_grasps_without_a_slip() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
+    crate::util::assert_json_shape("fly_pipeline", &j);
     assert_eq!(j["vision_mode"], "pipeline");
     assert_eq!(j["seed_box"], "prior");
     assert_eq!(
@@ -984,6 +978,14 @@ fn fly_in_three_shards_merged_is_the_unsharded_report() {
     let o = fly_cli(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     let whole = json(&o);
+    // Also the smoke test of the 200-run campaign: of these 5 seeded runs
+    // at most one may fail (its 95 %, rounded for 5), none with a safety
+    // event.
+    let rate = whole["success_rate"].as_f64().unwrap();
+    assert!(rate >= 0.8, "success {rate}: {}", whole["failures"]);
+    assert_eq!(whole["safety_events"], 0);
+    assert!(whole["time_to_grasp_s"]["p95"].as_f64().unwrap() > 0.0);
+    assert!(whole["sim_over_wall"].as_f64().unwrap() > 0.0);
     let parts: Vec<String> = (0..3)
         .map(|i| {
             dir.path()
@@ -1015,6 +1017,7 @@ fn fly_in_three_shards_merged_is_the_unsharded_report() {
     let o = aerograsp(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     let merged = json(&o);
+    crate::util::assert_json_shape("merge_fly", &merged);
     assert_eq!(whole["runs"], 5);
     assert_eq!(without_wall_clock(whole), without_wall_clock(merged));
     // A shard missing: exit 1, one line.

@@ -140,6 +140,8 @@ fn rank_and_recheck(
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
+    let stem = mesh_path.file_stem().unwrap().to_string_lossy();
+    crate::util::assert_json_shape(&format!("rank_{arms}_{stem}"), &j);
     let grasps = j["grasps"].as_array().unwrap();
     assert!(!grasps.is_empty());
     let chain = model_file::load_arm(arms).unwrap();

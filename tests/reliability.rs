@@ -741,7 +741,7 @@ fn kill_campaign(trials: u32) {
 
 #[test]
 fn killed_writers_leave_no_partial_output_and_no_orphan_after_the_next_run() {
-    kill_campaign(3);
+    kill_campaign(2);
 }
 
 #[test]

@@ -33,6 +33,7 @@ fn ape_cli_json_matches_the_library() {
     let o = aerograsp(&["ape", g.to_str().unwrap(), e.to_str().unwrap(), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
+    crate::util::assert_json_shape("ape", &j);
     let rmse = j["translation_m"]["rmse"].as_f64().unwrap();
     assert!((rmse - 0.013470).abs() < 1e-6, "{rmse}");
     for k in ["mean", "median", "std", "min", "max", "sse", "n"] {

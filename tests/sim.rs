@@ -465,6 +465,7 @@ fn sim_record_10s_at_30hz_reads_back_with_every_topic() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
+    crate::util::assert_json_shape("sim_record", &j);
     assert_eq!(j["frames"], 300);
     assert_eq!(j["mocap_samples"], 1200);
     assert_eq!(
@@ -599,6 +600,7 @@ fn bag_info_reports_the_real_bag() {
     let o = aerograsp(&["bag", "info", bag.to_str().unwrap(), "--decode", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
+    crate::util::assert_json_shape("bag_info", &j);
     assert_eq!(j["profile"], "ros2");
     assert_eq!(j["messages"], 2639 + 5422 + 1 + 135);
     assert_eq!(j["truncated"], false);

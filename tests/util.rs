@@ -304,3 +304,51 @@ pub fn db_of(
     };
     (key, payload)
 }
+
+/// The shape of a JSON value: object keys (sorted) with their values'
+/// shapes, an array by its first item's, and each scalar by its type. Two
+/// runs of one command on one input have one shape, whatever their
+/// figures; a key renamed, dropped, added or retyped changes it.
+pub fn json_shape(v: &serde_json::Value) -> String {
+    fn go(v: &serde_json::Value, indent: usize, out: &mut String) {
+        use serde_json::Value as V;
+        match v {
+            V::Null => out.push_str("null"),
+            V::Bool(_) => out.push_str("bool"),
+            V::Number(_) => out.push_str("number"),
+            V::String(_) => out.push_str("string"),
+            V::Array(a) => match a.first() {
+                None => out.push_str("[]"),
+                Some(x) => {
+                    out.push('[');
+                    go(x, indent, out);
+                    out.push(']');
+                }
+            },
+            V::Object(m) => {
+                out.push_str("{\n");
+                let mut keys: Vec<&String> = m.keys().collect();
+                keys.sort();
+                for k in keys {
+                    out.push_str(&"  ".repeat(indent + 1));
+                    out.push_str(k);
+                    out.push_str(": ");
+                    go(&m[k], indent + 1, out);
+                    out.push('\n');
+                }
+                out.push_str(&"  ".repeat(indent));
+                out.push('}');
+            }
+        }
+    }
+    let mut s = String::new();
+    go(v, 0, &mut s);
+    s
+}
+
+/// The `--json` shape of a command, against its committed snapshot
+/// (tests/snapshots/; `INSTA_UPDATE=always` rewrites them after a
+/// deliberate change, to be reviewed in the diff).
+pub fn assert_json_shape(name: &str, v: &serde_json::Value) {
+    insta::assert_snapshot!(format!("json_{name}"), json_shape(v));
+}

@@ -55,6 +55,7 @@ fn cli_icp_computes_missing_normals_and_counts_nan_points() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
+    crate::util::assert_json_shape("icp", &j);
     assert_eq!(j["source_nan_dropped"], 5);
     assert_eq!(j["target_nan_dropped"], 0);
     assert_eq!(j["target_normals_computed"], true);
