@@ -9,9 +9,113 @@
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
+use std::path::Path;
+
+use super::log::FlightLog;
 use super::{Flight, FlightError};
-use crate::mission::MissionReport;
+use crate::mesh::Mesh;
+use crate::mission::{ArmBackend, Clock, MissionReport};
 use crate::sim::world::VisionErrors;
+use crate::sim::SimError;
+
+/// Every control tick of a run: the time, both arms' measured joints and
+/// the planner's joint targets (the joint plot's series).
+pub type Series = Vec<(f64, [Vec<f64>; 2], [Option<Vec<f64>>; 2])>;
+
+/// The Foxglove log a run writes: the file, the mesh drawn in it, and the
+/// rate of the logged camera frames (Hz).
+pub struct LogSpec<'a> {
+    /// The MCAP file.
+    pub path: &'a Path,
+    /// The object's mesh.
+    pub mesh: &'a Mesh,
+    /// Camera frames logged per second.
+    pub camera_hz: f64,
+}
+
+/// Why the first run could not be flown or logged.
+#[derive(Debug, thiserror::Error)]
+pub enum FirstRunError {
+    /// The flight could not be set up.
+    #[error(transparent)]
+    Flight(#[from] FlightError),
+    /// The log could not be written.
+    #[error("--log: {0}")]
+    Log(Box<SimError>),
+}
+
+impl From<SimError> for FirstRunError {
+    fn from(e: SimError) -> Self {
+        FirstRunError::Log(Box::new(e))
+    }
+}
+
+/// What the first seed's run leaves besides its report.
+pub struct FirstFlight {
+    /// The run's report.
+    pub report: MissionReport,
+    /// Every tick's joints and targets (empty unless asked for).
+    pub series: Series,
+    /// Per-frame render and perceive seconds (pipeline vision).
+    pub pipeline_s: Option<Vec<(f64, f64)>>,
+    /// Cold-start seconds and frames the detector missed.
+    pub cold_starts: Option<(Vec<f64>, usize)>,
+    /// The pipeline vision's errors against the truth.
+    pub scores: Option<VisionErrors>,
+    /// Messages written to the log, if one was asked for.
+    pub log_messages: Option<u64>,
+}
+
+/// Flies the campaign's first seed on its own world, with the Foxglove
+/// log of `log` and, with `series`, every tick's joints and targets.
+pub fn fly_first(
+    flight: &Flight<'_>,
+    seed: u64,
+    log: Option<LogSpec<'_>>,
+    series: bool,
+) -> Result<FirstFlight, FirstRunError> {
+    let mut world = flight.world(seed)?;
+    let mut log = match log {
+        Some(l) => Some(FlightLog::create(l.path, l.mesh, &world, l.camera_hz)?),
+        None => None,
+    };
+    let mut log_err = None;
+    let mut ticks: Series = Vec::new();
+    let mut mission = flight.mission();
+    let report = crate::mission::run(&mut mission, &mut world, |m, w| {
+        if series {
+            ticks.push((
+                w.now(),
+                [w.joints(0).to_vec(), w.joints(1).to_vec()],
+                m.targets().clone(),
+            ));
+        }
+        if let Some(l) = log.as_mut() {
+            if log_err.is_none() {
+                if let Err(e) = l.record(m, w) {
+                    log_err = Some(e);
+                }
+            }
+        }
+    });
+    if let Some(e) = log_err {
+        return Err(e.into());
+    }
+    let log_messages = match log {
+        Some(l) => Some(l.finish()?.0),
+        None => None,
+    };
+    Ok(FirstFlight {
+        report,
+        series: ticks,
+        pipeline_s: world.pipeline_times().map(<[(f64, f64)]>::to_vec),
+        cold_starts: world
+            .pipeline_cold_starts()
+            .map(|(c, missed)| (c.to_vec(), missed)),
+        scores: world.vision_errors().cloned(),
+        log_messages,
+    })
+}
 
 /// Flies every seed of `seeds` in parallel (rayon), calling `done` after
 /// each; the reports come back in the order of `seeds`.

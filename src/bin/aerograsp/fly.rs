@@ -4,8 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use aerograsp::flight::campaign::{self, summarize, Campaign, FirstRun, Partial, RunRecord};
-use aerograsp::flight::log::FlightLog;
+use aerograsp::flight::campaign::{
+    self, summarize, Campaign, FirstFlight, FirstRun, Partial, RunRecord, Series,
+};
 use aerograsp::flight::{Flight, Scenario, VisionMode};
 use aerograsp::kinematics::{model_file, platform::DualArm};
 use aerograsp::mesh::Units;
@@ -97,8 +98,6 @@ fn run_json(seed: u64, r: &MissionReport) -> Value {
         "transitions": r.transitions,
     })
 }
-
-type Series = Vec<(f64, [Vec<f64>; 2], [Option<Vec<f64>>; 2])>;
 
 fn plot_joints(dir: &Path, series: &Series, switches: &[f64]) -> anyhow::Result<PathBuf> {
     use plotters::prelude::*;
@@ -347,47 +346,20 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let pb = progress_bar(mine.len() as u64, "missions");
     let mut first_run: Option<(MissionReport, FirstRun, Option<VisionErrors>)> = None;
     if has_first {
-        let mut series: Series = Vec::new();
-        let want_series = a.plot.is_some();
-        // One world for the first run: the log reads its mounts, and the
-        // pipeline's per-frame times are read back from it afterwards.
-        let mut world = flight.world(a.seed)?;
-        let mut log = match &a.log {
-            Some(p) => Some(FlightLog::create(p, &mesh, &world, a.log_camera_hz)?),
-            None => None,
-        };
-        let mut log_err = None;
-        let mut mission = flight.mission();
-        let first = aerograsp::mission::run(&mut mission, &mut world, |m, w| {
-            if want_series {
-                use aerograsp::mission::{ArmBackend, Clock};
-                series.push((
-                    w.now(),
-                    [w.joints(0).to_vec(), w.joints(1).to_vec()],
-                    m.targets().clone(),
-                ));
-            }
-            if let Some(l) = log.as_mut() {
-                if log_err.is_none() {
-                    if let Err(e) = l.record(m, w) {
-                        log_err = Some(e);
-                    }
-                }
-            }
+        let log = a.log.as_deref().map(|path| campaign::LogSpec {
+            path,
+            mesh: &mesh,
+            camera_hz: a.log_camera_hz,
         });
-        let pipeline_ms = world.pipeline_times().map(<[(f64, f64)]>::to_vec);
-        let cold_starts = world
-            .pipeline_cold_starts()
-            .map(|(c, missed)| (c.to_vec(), missed));
-        let scores = world.vision_errors().cloned();
+        let FirstFlight {
+            report: first,
+            series,
+            pipeline_s: pipeline_ms,
+            cold_starts,
+            scores,
+            log_messages,
+        } = campaign::fly_first(&flight, a.seed, log, a.plot.is_some())?;
         pb.inc(1);
-        if let Some(e) = log_err {
-            return Err(e).context("--log");
-        }
-        let log_summary = match log {
-            Some(l) => Some(l.finish()?),
-            None => None,
-        };
         let plot_path = match &a.plot {
             Some(dir) => {
                 let sw: Vec<f64> = first.switches.iter().map(|s| s.t).collect();
@@ -400,7 +372,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             pipeline_ms,
             cold_starts,
             log: a.log.as_ref().map(|p| p.display().to_string()),
-            log_messages: log_summary.map(|s| s.0),
+            log_messages,
             plot: plot_path.map(|p| p.display().to_string()),
         };
         first_run = Some((first, extras, scores));
