@@ -23,6 +23,18 @@ pub(super) fn with_floors(mut cov: Matrix6<f64>, p: &TrackerParams) -> Matrix6<f
     cov
 }
 
+/// What one frame's registration measured.
+pub(super) struct Measured {
+    /// How it went.
+    measurement: Measurement,
+    /// The pose and covariance, camera frame, when one was taken.
+    measured: Option<(Isometry3<f64>, Matrix6<f64>)>,
+    /// Motions the registration held at the seed.
+    held: usize,
+    /// Motions the frame's geometry did not fix (held ones included).
+    unobserved: Vec<Held>,
+}
+
 impl Tracker {
     /// Track one frame. `region_hint` is a box in image pixels that holds
     /// the object (a detector's); without it the region is the model's box
@@ -98,142 +110,22 @@ impl Tracker {
             Some((.., false)) => RegionSource::Projected,
         };
         let region = region.map(|(b, z0, z1, _)| (b, z0, z1));
-        let mut measurement = Measurement::NoRegion;
-        let mut measured: Option<(Isometry3<f64>, Matrix6<f64>)> = None;
-        let mut held = 0;
-        let mut unobserved: Vec<Held> = Vec::new();
-        if let (Some(seed), Some((b, z0, z1))) = (seed, region) {
-            let t1 = Instant::now();
-            // Beyond 1 m the voxel grows with depth, as a pixel's footprint
-            // does: about one voxel per 3 x 3 pixels at any range.
-            let z_seed = seed.translation.vector.z.max(0.1);
-            let voxel = p.voxel_m * z_seed.max(1.0);
-            let crop = Crop {
-                pixel_box: Some(b),
-                margin: p.crop_margin,
-                depth_min: (z0 - p.depth_slack_m).max(0.05),
-                depth_max: z1 + p.depth_slack_m,
-            };
-            // Pooled over pixel blocks rather than binned in space: the
-            // depth noise is along the rays (see `depth_to_cloud_pooled`).
-            // The block is the voxel's footprint, or smaller where the
-            // seed's box would give fewer than `pool_min_blocks` blocks (a
-            // small object far away: the ICP needs points more than less
-            // noise). It keeps the depths within three noise deviations
-            // (the final gate is one) plus the depth a surface at 80
-            // degrees spans over it.
-            let footprint = (voxel * self.camera.fx / z_seed).round().max(1.0);
-            let area = (b.u_max - b.u_min + 1.0) * (b.v_max - b.v_min + 1.0);
-            let fit = (area / p.pool_min_blocks.max(1) as f64)
-                .sqrt()
-                .round()
-                .max(1.0);
-            let block = footprint.min(fit) as usize;
-            let spread = 3.0 * p.icp.min_distance * z_seed * z_seed + 6.0 * voxel;
-            let cloud = if p.pool_pixels {
-                depth_to_cloud_pooled(frame.depth, frame.rgb, &self.camera, &crop, block, spread)
-                    .ok()
-            } else {
-                depth_to_cloud(frame.depth, frame.rgb, &self.camera, &crop)
-                    .ok()
-                    .and_then(|c| voxel_downsample(&c, voxel).ok())
-            };
-            times.cloud = t1.elapsed().as_secs_f64();
-            if let Some(c) = cloud.filter(|c| c.len() >= p.min_points) {
-                let t2 = Instant::now();
-                let visible =
-                    visible_part(&self.model, &self.camera, &seed, 2.0 * self.model.spacing);
-                let target = IcpTarget::new(visible).ok();
-                times.model = t2.elapsed().as_secs_f64();
-                let t3 = Instant::now();
-                if let Some(target) = target {
-                    // Stereo depth noise grows with z^2: so do the gates
-                    // (4 mm final gate at 1 m).
-                    let z2 = z_seed * z_seed;
-                    let icp = IcpParams {
-                        min_distance: (p.icp.min_distance * z2).max(p.icp.min_distance),
-                        max_distance: (p.icp.max_distance * z2).max(p.icp.max_distance),
-                        hold_slides: p.icp.hold_slides || (has_ref && p.hold_slides_with_reference),
-                        ..p.icp
-                    };
-                    if let Ok(r) = register_holding(&c, &target, &seed.inverse(), &icp, &self.held)
-                    {
-                        held = r.held.len();
-                        // What it held came from the prediction, not the
-                        // data: unfixed by this frame too.
-                        unobserved.clone_from(&r.unobserved);
-                        for h in &r.held {
-                            if !unobserved.iter().any(|u| same_motion(u, h)) {
-                                unobserved.push(*h);
-                            }
-                        }
-                        let good = r.fitness >= p.min_fitness && r.inliers >= p.min_points;
-                        if good && icp.degenerate_ratio > 0.0 {
-                            if self.held.is_empty() {
-                                self.held = r.held.clone();
-                                self.release_streak = 0;
-                            } else if r
-                                .held_information
-                                .iter()
-                                .all(|&i| i >= p.hold_release_factor * icp.degenerate_ratio)
-                            {
-                                self.release_streak += 1;
-                                if self.release_streak >= p.hold_release_frames {
-                                    self.held.clear();
-                                    self.release_streak = 0;
-                                }
-                            } else {
-                                self.release_streak = 0;
-                            }
-                        }
-                        if good {
-                            let (mut pose, mut cov) =
-                                invert_pose_covariance(&r.target_from_source, &r.covariance);
-                            if let Some(r) = self.refined(frame, &b, &pose, &mut times) {
-                                pose = r.camera_from_object;
-                                // Singular where nothing is seen (a turn
-                                // about a mug's axis): the ICP's then.
-                                if let Some(c) = r.information.try_inverse() {
-                                    cov = c;
-                                }
-                            }
-                            measured = Some((pose, with_floors(cov, &p)));
-                            measurement = Measurement::Used { fitness: r.fitness };
-                        } else {
-                            measurement = Measurement::PoorFit { fitness: r.fitness };
-                        }
-                    } else {
-                        measurement = Measurement::RegistrationFailed;
-                    }
-                }
-                times.icp = t3.elapsed().as_secs_f64() - times.refine;
+        let Measured {
+            mut measurement,
+            measured,
+            held,
+            unobserved,
+        } = match (seed, region) {
+            (Some(seed), Some((b, z0, z1))) => {
+                self.measure(frame, &seed, b, (z0, z1), has_ref, &mut times)
             }
-            // Far away a small object leaves a few dozen crop points: on
-            // some frames fewer than the ICP needs (a hammer lying across
-            // the view at 2.5 m), or the ICP fails or fits poorly. The
-            // refinement needs no correspondences, so it measures from the
-            // seed alone. Not at the image's edge: there the outline is the
-            // image's, and the seed alone would follow it out.
-            let (w, h) = (
-                self.camera.width as f64 - 1.0,
-                self.camera.height as f64 - 1.0,
-            );
-            let inside = b.u_min > 0.0 && b.v_min > 0.0 && b.u_max < w && b.v_max < h;
-            let fitness = match measurement {
-                _ if !inside => None,
-                Measurement::NoRegion | Measurement::RegistrationFailed => Some(0.0),
-                Measurement::PoorFit { fitness } => Some(fitness),
-                _ => None,
-            };
-            if let Some(fitness) = fitness {
-                let r = self.refined(frame, &b, &seed, &mut times);
-                if let Some((r, cov)) = r.and_then(|r| r.information.try_inverse().map(|c| (r, c)))
-                {
-                    measured = Some((r.camera_from_object, with_floors(cov, &p)));
-                    measurement = Measurement::RefinedFromSeed { fitness };
-                }
-            }
-        }
+            _ => Measured {
+                measurement: Measurement::NoRegion,
+                measured: None,
+                held: 0,
+                unobserved: Vec::new(),
+            },
+        };
         let t4 = Instant::now();
         let in_camera = measured;
         // Into the filter's frame: pose and covariance (both blocks turn
@@ -317,5 +209,172 @@ impl Tracker {
             }),
             times,
         })
+    }
+
+    /// The cloud of `frame` in box `b` between the depths `z` (with the
+    /// slack), for a seed `z_seed` metres away: pooled over pixel blocks
+    /// or voxel-binned (`pool_pixels`); `None` where nothing is left.
+    fn crop_cloud(
+        &self,
+        frame: &RgbdFrame,
+        z_seed: f64,
+        b: PixelBox,
+        (z0, z1): (f64, f64),
+    ) -> Option<PointCloud> {
+        let p = self.params;
+        // Beyond 1 m the voxel grows with depth, as a pixel's footprint
+        // does: about one voxel per 3 x 3 pixels at any range.
+        let voxel = p.voxel_m * z_seed.max(1.0);
+        let crop = Crop {
+            pixel_box: Some(b),
+            margin: p.crop_margin,
+            depth_min: (z0 - p.depth_slack_m).max(0.05),
+            depth_max: z1 + p.depth_slack_m,
+        };
+        // Pooled over pixel blocks rather than binned in space: the
+        // depth noise is along the rays (see `depth_to_cloud_pooled`).
+        // The block is the voxel's footprint, or smaller where the
+        // seed's box would give fewer than `pool_min_blocks` blocks (a
+        // small object far away: the ICP needs points more than less
+        // noise). It keeps the depths within three noise deviations
+        // (the final gate is one) plus the depth a surface at 80
+        // degrees spans over it.
+        let footprint = (voxel * self.camera.fx / z_seed).round().max(1.0);
+        let area = (b.u_max - b.u_min + 1.0) * (b.v_max - b.v_min + 1.0);
+        let fit = (area / p.pool_min_blocks.max(1) as f64)
+            .sqrt()
+            .round()
+            .max(1.0);
+        let block = footprint.min(fit) as usize;
+        let spread = 3.0 * p.icp.min_distance * z_seed * z_seed + 6.0 * voxel;
+        if p.pool_pixels {
+            depth_to_cloud_pooled(frame.depth, frame.rgb, &self.camera, &crop, block, spread).ok()
+        } else {
+            depth_to_cloud(frame.depth, frame.rgb, &self.camera, &crop)
+                .ok()
+                .and_then(|c| voxel_downsample(&c, voxel).ok())
+        }
+    }
+
+    /// The crop of `frame` in box `b` between the depths `z`, its
+    /// registration from `seed` with the motions held from frame to frame,
+    /// the refinement, and the fit gates; or, where no fit is good, a
+    /// refinement from the seed alone (one step's measurement).
+    fn measure(
+        &mut self,
+        frame: &RgbdFrame,
+        seed: &Isometry3<f64>,
+        b: PixelBox,
+        (z0, z1): (f64, f64),
+        has_ref: bool,
+        times: &mut StageTimes,
+    ) -> Measured {
+        let p = self.params;
+        let seed = *seed;
+        let mut measurement = Measurement::NoRegion;
+        let mut measured: Option<(Isometry3<f64>, Matrix6<f64>)> = None;
+        let mut held = 0;
+        let mut unobserved: Vec<Held> = Vec::new();
+        let t1 = Instant::now();
+        let z_seed = seed.translation.vector.z.max(0.1);
+        let cloud = self.crop_cloud(frame, z_seed, b, (z0, z1));
+        times.cloud = t1.elapsed().as_secs_f64();
+        if let Some(c) = cloud.filter(|c| c.len() >= p.min_points) {
+            let t2 = Instant::now();
+            let visible = visible_part(&self.model, &self.camera, &seed, 2.0 * self.model.spacing);
+            let target = IcpTarget::new(visible).ok();
+            times.model = t2.elapsed().as_secs_f64();
+            let t3 = Instant::now();
+            if let Some(target) = target {
+                // Stereo depth noise grows with z^2: so do the gates
+                // (4 mm final gate at 1 m).
+                let z2 = z_seed * z_seed;
+                let icp = IcpParams {
+                    min_distance: (p.icp.min_distance * z2).max(p.icp.min_distance),
+                    max_distance: (p.icp.max_distance * z2).max(p.icp.max_distance),
+                    hold_slides: p.icp.hold_slides || (has_ref && p.hold_slides_with_reference),
+                    ..p.icp
+                };
+                if let Ok(r) = register_holding(&c, &target, &seed.inverse(), &icp, &self.held) {
+                    held = r.held.len();
+                    // What it held came from the prediction, not the
+                    // data: unfixed by this frame too.
+                    unobserved.clone_from(&r.unobserved);
+                    for h in &r.held {
+                        if !unobserved.iter().any(|u| same_motion(u, h)) {
+                            unobserved.push(*h);
+                        }
+                    }
+                    let good = r.fitness >= p.min_fitness && r.inliers >= p.min_points;
+                    if good && icp.degenerate_ratio > 0.0 {
+                        if self.held.is_empty() {
+                            self.held = r.held.clone();
+                            self.release_streak = 0;
+                        } else if r
+                            .held_information
+                            .iter()
+                            .all(|&i| i >= p.hold_release_factor * icp.degenerate_ratio)
+                        {
+                            self.release_streak += 1;
+                            if self.release_streak >= p.hold_release_frames {
+                                self.held.clear();
+                                self.release_streak = 0;
+                            }
+                        } else {
+                            self.release_streak = 0;
+                        }
+                    }
+                    if good {
+                        let (mut pose, mut cov) =
+                            invert_pose_covariance(&r.target_from_source, &r.covariance);
+                        if let Some(r) = self.refined(frame, &b, &pose, times) {
+                            pose = r.camera_from_object;
+                            // Singular where nothing is seen (a turn
+                            // about a mug's axis): the ICP's then.
+                            if let Some(c) = r.information.try_inverse() {
+                                cov = c;
+                            }
+                        }
+                        measured = Some((pose, with_floors(cov, &p)));
+                        measurement = Measurement::Used { fitness: r.fitness };
+                    } else {
+                        measurement = Measurement::PoorFit { fitness: r.fitness };
+                    }
+                } else {
+                    measurement = Measurement::RegistrationFailed;
+                }
+            }
+            times.icp = t3.elapsed().as_secs_f64() - times.refine;
+        }
+        // Far away a small object leaves a few dozen crop points: on
+        // some frames fewer than the ICP needs (a hammer lying across
+        // the view at 2.5 m), or the ICP fails or fits poorly. The
+        // refinement needs no correspondences, so it measures from the
+        // seed alone. Not at the image's edge: there the outline is the
+        // image's, and the seed alone would follow it out.
+        let (w, h) = (
+            self.camera.width as f64 - 1.0,
+            self.camera.height as f64 - 1.0,
+        );
+        let inside = b.u_min > 0.0 && b.v_min > 0.0 && b.u_max < w && b.v_max < h;
+        let fitness = match measurement {
+            _ if !inside => None,
+            Measurement::NoRegion | Measurement::RegistrationFailed => Some(0.0),
+            Measurement::PoorFit { fitness } => Some(fitness),
+            _ => None,
+        };
+        if let Some(fitness) = fitness {
+            let r = self.refined(frame, &b, &seed, times);
+            if let Some((r, cov)) = r.and_then(|r| r.information.try_inverse().map(|c| (r, c))) {
+                measured = Some((r.camera_from_object, with_floors(cov, &p)));
+                measurement = Measurement::RefinedFromSeed { fitness };
+            }
+        }
+        Measured {
+            measurement,
+            measured,
+            held,
+            unobserved,
+        }
     }
 }
