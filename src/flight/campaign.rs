@@ -40,7 +40,7 @@ pub enum FirstRunError {
     #[error(transparent)]
     Flight(#[from] FlightError),
     /// The log could not be written.
-    #[error("--log: {0}")]
+    #[error("flight log: {0}")]
     Log(Box<SimError>),
 }
 

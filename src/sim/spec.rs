@@ -304,12 +304,10 @@ impl VisionMode {
 
 impl std::str::FromStr for VisionMode {
     type Err = String;
+    /// By the serde form's names (one list of names, not two).
     fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "pipeline" => Ok(VisionMode::Pipeline),
-            "model" => Ok(VisionMode::Model),
-            other => Err(format!("'{other}': expected \"pipeline\" or \"model\"")),
-        }
+        use serde::de::value::{Error, StrDeserializer};
+        VisionMode::deserialize(StrDeserializer::<Error>::new(s)).map_err(|e| e.to_string())
     }
 }
 

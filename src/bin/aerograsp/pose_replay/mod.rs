@@ -5,16 +5,19 @@
 //! `perception::tracker::Tracker::step` (the pipeline lives in the
 //! library): region = the detector's best box with `--model`, else the
 //! projection of the model's bounding box at the filter's predicted
-//! `camera_from_object` (first frame, and after Lost: seeded from the
-//! motion-capture truth with `--init-from-mocap`, the default). This file
-//! reads the bag, runs the detector, scores and writes. Ground truth: `camera_from_object =
+//! `camera_from_object` (first frame, and after Lost: a cold start from
+//! the detector's box by default; seeded from the motion-capture truth only
+//! with `--init-from-mocap true`, to score the tracker alone). The inputs,
+//! the counts and the scores are the library's (`aerograsp::replay`); this
+//! module decodes the frames, runs the detector and the tracker, and
+//! prints and writes (`args`: the command line, `out`: `--out`, `plot`:
+//! `--plot`). Ground truth: `camera_from_object =
 //! (world_from_body * body_from_camera)^-1 * world_from_object`, with both
 //! mocap streams interpolated to the camera stamp (linear + SLERP,
 //! `report::interpolate`); a frame whose neighbouring mocap samples are
 //! more than `--max-gap` apart (or outside the mocap span) has no truth and
 //! is not scored.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use aerograsp::mesh::{self, Units};
@@ -22,188 +25,29 @@ use aerograsp::perception::cloud::DepthImage;
 use aerograsp::perception::detector::{Detector, LoadOptions, OnnxDetector};
 use aerograsp::perception::icp::OBSERVABILITY_RATIO;
 use aerograsp::perception::tracker::{RgbdFrame, StageTimes, Tracker, TrackerParams};
-use aerograsp::recording::discover::Topics;
-use aerograsp::recording::msgs::{
-    Header, PointCloud2, PoseStamped, TfMessage, Transform, TransformStamped,
-};
 use aerograsp::recording::tum::{self, TumPose};
-use aerograsp::recording::{topics, Bag, BagWriter, WriteOptions};
+use aerograsp::recording::Bag;
 use aerograsp::replay::inputs::{image_stream, InputOptions, Inputs};
 use aerograsp::replay::tally::Tally;
 use aerograsp::replay::{self, FrameRec};
 use aerograsp::report::{self, Stats};
 use anyhow::{bail, Context};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3};
 use serde_json::json;
 
-use crate::graspgen::UnitsArg;
 use crate::output::{print_json, progress_bar, warn};
 use crate::Outcome;
+
+mod args;
+mod out;
+mod plot;
+
 use aerograsp::perception::detector::backend::auto as auto_backend;
 use aerograsp::perception::detector::classes;
-
-#[derive(clap::Args)]
-pub struct Args {
-    /// The recording (.mcap, ROS 2).
-    bag: PathBuf,
-    /// Object mesh (.obj, .stl, .ply), the one the bag shows.
-    #[arg(long)]
-    mesh: PathBuf,
-    /// Units of the mesh coordinates.
-    #[arg(long, value_enum, default_value_t = UnitsArg::M)]
-    units: UnitsArg,
-    /// Topic overrides, KEY=TOPIC comma-separated; keys: color, depth,
-    /// camera_info, mocap_object, mocap_uav, tf_static, tf. Defaults:
-    /// sim-record's, and colour, depth and camera info found by type and
-    /// driver naming. The motion capture may be PoseStamped,
-    /// TransformStamped or Odometry, or `TOPIC#NAME`: rigid body NAME of a
-    /// mocap4r2_msgs/RigidBodies topic, or TF frame NAME of a TF topic
-    /// (e.g. `mocap_uav=/tf#kinect`).
-    #[arg(long, value_name = "KEY=TOPIC,...")]
-    topics: Option<String>,
-    /// The TF frame the UAV's motion capture tracks (default: `body` when
-    /// the TF tree has it, else the root of the camera frame's tree, e.g.
-    /// realsense-ros's `base_link` or `camera_link`).
-    #[arg(long, value_name = "FRAME")]
-    body_frame: Option<String>,
-    /// The camera's optical frame (default: the depth image's
-    /// `header.frame_id`).
-    #[arg(long, value_name = "FRAME")]
-    camera_frame: Option<String>,
-    /// The motion capture's world frame, for motion capture given as TF
-    /// (`--topics mocap_object=/tf#FRAME`): the frame the poses are taken
-    /// in (default: the root of the tracked frame's TF tree).
-    #[arg(long, value_name = "FRAME")]
-    world_frame: Option<String>,
-    /// The camera's optical frame in the UAV's mocap body frame, for a
-    /// recording with no TF between them: `x,y,z,qx,qy,qz,qw` (metres,
-    /// quaternion). Overrides the TF tree.
-    #[arg(long, value_name = "X,Y,Z,QX,QY,QZ,QW", allow_negative_numbers = true)]
-    body_from_camera: Option<String>,
-    /// Seed the first frame (and re-acquisition after Lost) from the
-    /// motion-capture truth, to score the tracker alone. Off by default:
-    /// a track starts from the detector's box (`--model`) by a cold start
-    /// (multi-hypothesis ICP, no initial pose), and the truth only scores.
-    #[arg(long, default_value_t = false, action = clap::ArgAction::Set, value_name = "BOOL")]
-    init_from_mocap: bool,
-    /// Give the tracker the camera's pose from the UAV's motion capture (and
-    /// the mount's TF), so its filter runs in the world frame and the UAV's
-    /// sway is not taken for object motion. Off by default.
-    #[arg(long)]
-    ego_motion: bool,
-    /// Largest motion-capture gap (s) bridged by interpolation (default:
-    /// 1.5 times the slower mocap stream's median sample interval, at
-    /// least 0.05 s: 0.05 s for 100 Hz mocap, 0.15 s for 10 Hz).
-    #[arg(long, value_name = "S")]
-    max_gap: Option<f64>,
-    /// Write estimate.tum and truth.tum (camera_from_object) here.
-    #[arg(long, value_name = "DIR")]
-    tum: Option<PathBuf>,
-    /// Write the estimate as a ROS 2 MCAP (PoseStamped + TF).
-    #[arg(long, value_name = "OUT.mcap")]
-    out: Option<PathBuf>,
-    /// Write axes.png (x, y, z of `camera_from_object` over time, truth
-    /// black, estimate red; figure 12) and trajectory.png (camera-frame
-    /// x-z top view and z-y side view; figure 13a) here. No text.
-    #[arg(long, value_name = "DIR")]
-    plot: Option<PathBuf>,
-    /// Detector model: its best box (of `--class`) is the region; when it
-    /// finds none, the projected predicted pose's box is (tract backend, or
-    /// ort when ORT_DYLIB_PATH names an ONNX Runtime library).
-    #[arg(long, value_name = "M.onnx")]
-    model: Option<PathBuf>,
-    /// The detector class that is the object: a name from the model's
-    /// class list or an index (default: the mesh's name, its file stem or,
-    /// for `textured.obj` / `model.obj`, its folder; exit 2 when the model
-    /// has no such class).
-    #[arg(long, value_name = "NAME|ID")]
-    class: Option<String>,
-    /// The object's axis of rotational symmetry (object frame; a point on
-    /// it, default the origin, and its direction): also report the angle
-    /// between true and estimated axis and the position error of the axis
-    /// point, the errors a turn about the axis cannot change. The plain
-    /// rotation and position RMSEs are reported as before.
-    #[arg(long, value_name = "[PX,PY,PZ,]DX,DY,DZ")]
-    symmetry_axis: Option<String>,
-    /// Degeneracy-aware ICP: hold at the filter's prediction every motion
-    /// whose eigenvalue of the normalised ICP Hessian is below RATIO times
-    /// the largest (a body of revolution seen without its handle: the turn
-    /// about its axis), from frame to frame, with its rate held at 0.
-    /// 0.035 holds the mug's and pitcher's turn and the hammer's roll; 0
-    /// turns it off (see BENCHMARKS.md). Only turns are held, unless
-    /// `--ego-motion`: in the camera frame the sway moves the object along
-    /// what would be held slides, in the world it does not.
-    #[arg(
-        long,
-        value_name = "RATIO",
-        default_value_t = 0.035,
-        allow_negative_numbers = true
-    )]
-    hold_degenerate: f64,
-    /// ICP correspondences in a metric that counts distance along the
-    /// camera's line of sight times S (1: Euclidean). The stereo depth
-    /// error is along the rays and, beyond about 1.5 m, larger than the
-    /// model's detail: the drill at 2 m under a 5 cm sway is at 4.14 mm /
-    /// 1.23 deg with 0.5 and 4.99 mm / 2.05 deg with 1 (see BENCHMARKS.md).
-    #[arg(
-        long,
-        value_name = "S",
-        default_value_t = 0.5,
-        allow_negative_numbers = true
-    )]
-    ray_scale: f64,
-    /// Refine each registration against the depth image with the mesh
-    /// rendered at it: each pixel's depth against the rendered depth along
-    /// the same ray, and the rendered outline against the measured
-    /// silhouette (the object's edge pixels, which the D435 leaves without
-    /// depth, taken into account). Far away this is what fixes a small
-    /// object across the line of sight: the mug at 2.5 m under a 5 cm sway
-    /// is at 9.23 mm / 6.22 deg without it (see BENCHMARKS.md).
-    #[arg(long, value_name = "BOOL", default_value_t = true, action = clap::ArgAction::Set)]
-    refine: bool,
-    /// The motion capture's clock minus the camera's, in seconds: a number,
-    /// or `auto` to estimate it from the track (the offset under which the
-    /// tracked motion best agrees with the mocap motion, searched within
-    /// --max-time-offset; with --calibrate-object, jointly). Default 0.
-    #[arg(long, value_name = "S|auto", allow_negative_numbers = true)]
-    time_offset: Option<String>,
-    /// The widest clock offset `--time-offset auto` searches (s, either way).
-    #[arg(long, value_name = "S", default_value_t = 0.3)]
-    max_time_offset: f64,
-    /// Estimate the constant offset between the mocap rigid body and the
-    /// mesh's frame from the track (`marker_from_mesh`, hand-eye style), and
-    /// score against the truth corrected by it. Reported in the JSON.
-    #[arg(long)]
-    calibrate_object: bool,
-    /// Print one JSON object on stdout.
-    #[arg(long)]
-    json: bool,
-}
-
-/// The topics of `--topics` (sim-record's defaults for the rest), and
-/// which keys were given.
-fn parse_topics(s: Option<&str>) -> anyhow::Result<(Topics, Vec<String>)> {
-    let mut t = Topics::default();
-    let mut given = Vec::new();
-    for kv in s.unwrap_or("").split(',').filter(|x| !x.trim().is_empty()) {
-        let Some((k, v)) = kv.split_once('=') else {
-            bail!("--topics {kv:?}: expected KEY=TOPIC");
-        };
-        let slot = match k.trim() {
-            "color" => &mut t.color,
-            "depth" => &mut t.depth,
-            "camera_info" => &mut t.camera_info,
-            "mocap_object" => &mut t.mocap_object,
-            "mocap_uav" => &mut t.mocap_uav,
-            "tf_static" => &mut t.tf_static,
-            "tf" => &mut t.tf,
-            other => bail!("--topics: unknown key {other:?} (color, depth, camera_info, mocap_object, mocap_uav, tf_static, tf)"),
-        };
-        *slot = v.trim().to_string();
-        given.push(k.trim().to_string());
-    }
-    Ok((t, given))
-}
+pub use args::Args;
+use args::{parse_axis, parse_pose, parse_topics};
+use out::EstimateWriter;
+use plot::plot;
 
 /// Per-frame seconds outside the tracker.
 #[derive(Default)]
@@ -284,7 +128,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let cam = inputs.camera;
     let max_gap = inputs.max_gap;
     let uav_mocap = &inputs.uav_mocap;
-    let body_from_camera_at = |t: f64| inputs.body_from_camera_at(t);
     let (m, rep) = mesh::load(&a.mesh, Units::from(a.units))?;
     for w in &rep.warnings {
         warn(&format!("{}: {w}", a.mesh.display()));
@@ -310,7 +153,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .step_by(8) // 500 points: ADD-S and the --out cloud
         .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
         .collect();
-    let truth_shifted = |t: f64, clock: f64| inputs.truth_shifted(t, clock);
     let given_clock = match a.time_offset.as_deref() {
         None | Some("auto") => 0.0,
         Some(v) => v
@@ -319,7 +161,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .filter(|x| x.is_finite())
             .ok_or_else(|| anyhow::anyhow!("--time-offset {v:?}: seconds, or auto"))?,
     };
-    let truth_at = |t: f64| truth_shifted(t, given_clock);
     let depth_n = bag
         .topics()
         .iter()
@@ -329,16 +170,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let depths = image_stream(&bag, &tp.depth)?;
     let (mut undecoded_depth, mut undecoded_color) = (0usize, 0usize);
     let mut colour_size_warned = false;
-    let mut writer = match &a.out {
-        Some(p) => {
-            let mut w = BagWriter::create(p, WriteOptions::default())?;
-            let pose_t = w.add_topic::<PoseStamped>("/object/pose", &Default::default())?;
-            let tf_t = w.add_topic::<TfMessage>("/tf", &Default::default())?;
-            let cloud_t = w.add_topic::<PointCloud2>("/object/model_cloud", &Default::default())?;
-            Some((w, pose_t, tf_t, cloud_t))
-        }
-        None => None,
-    };
+    let mut writer = a.out.as_deref().map(EstimateWriter::create).transpose()?;
     let pb = progress_bar(depth_n as u64, "replaying");
     let mut times = Times::default();
     let mut tally = Tally::default();
@@ -437,7 +269,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             _ => None,
         };
         times.decode += t0.elapsed().as_secs_f64();
-        let truth = truth_at(t);
+        let truth = inputs.truth_shifted(t, given_clock);
         if a.init_from_mocap && tracker.needs_init() {
             if let Some(g) = truth {
                 tracker.init(g);
@@ -471,7 +303,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             rgb: rgb.as_deref(),
             world_from_camera: a
                 .ego_motion
-                .then(|| body_from_camera_at(t).map(|bc| held_pose(uav_mocap, t) * bc))
+                .then(|| {
+                    inputs
+                        .body_from_camera_at(t)
+                        .map(|bc| held_pose(uav_mocap, t) * bc)
+                })
                 .flatten(),
         };
         let out = tracker
@@ -483,35 +319,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         let estimate = out.estimate;
         if let Some(e) = estimate {
             est_tum.push(TumPose { t, pose: e });
-            if let Some((w, pose_t, tf_t, cloud_t)) = writer.as_mut() {
-                let header = Header::new(stamp_ns, topics::CAMERA);
-                w.write(
-                    *pose_t,
-                    stamp_ns,
-                    &PoseStamped {
-                        header: header.clone(),
-                        pose: (&e).into(),
-                    },
-                )?;
-                let tf = TfMessage {
-                    transforms: vec![TransformStamped {
-                        header,
-                        child_frame_id: "object_estimate".into(),
-                        transform: Transform::from(&e),
-                    }],
-                };
-                w.write(*tf_t, stamp_ns, &tf)?;
-                // The model at the estimate, camera frame (the ADD-S subsample).
-                let pts: Vec<[f32; 3]> = add_model
-                    .iter()
-                    .map(|p| {
-                        let q = e * p;
-                        [q.x as f32, q.y as f32, q.z as f32]
-                    })
-                    .collect();
-                let cloud =
-                    PointCloud2::from_points(Header::new(stamp_ns, topics::CAMERA), &pts, None);
-                w.write(*cloud_t, stamp_ns, &cloud)?;
+            if let Some(w) = writer.as_mut() {
+                w.write(stamp_ns, &e, &add_model)?;
             }
         }
         recs.push(rec);
@@ -542,7 +351,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         ));
         return Ok(Outcome::CheckFailed);
     }
-    if let Some((w, ..)) = writer {
+    if let Some(w) = writer {
         w.finish()?;
     }
     // The mocap's clock and rigid-body offsets, from the track's own
@@ -557,7 +366,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             object: a.calibrate_object,
             ..Default::default()
         };
-        match report::calibrate::calibrate(&measured, |t| truth_shifted(t, 0.0), &opts) {
+        match report::calibrate::calibrate(&measured, |t| inputs.truth_shifted(t, 0.0), &opts) {
             Some(c) => Some(c),
             None => {
                 crate::output::check_failed(format!(
@@ -594,7 +403,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     }
     let (scores, truth_tum) = replay::score(
         &recs,
-        |t| truth_shifted(t, clock).map(|g| g * marker_from_mesh),
+        |t| inputs.truth_shifted(t, clock).map(|g| g * marker_from_mesh),
         &add_model,
         symmetry_axis.as_ref(),
     );
@@ -775,164 +584,4 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
 /// (across any gap), the first or last one outside it.
 fn held_pose(samples: &[TumPose], t: f64) -> Isometry3<f64> {
     tum::interpolate_clamped(samples, t).unwrap_or_else(Isometry3::identity)
-}
-
-/// `x,y,z,qx,qy,qz,qw`: a pose (the quaternion normalised; a zero one is
-/// an error).
-fn parse_pose(s: &str) -> anyhow::Result<Isometry3<f64>> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .with_context(|| format!("{s:?}: expected seven numbers x,y,z,qx,qy,qz,qw"))?;
-    if v.len() != 7 || !v.iter().all(|x| x.is_finite()) {
-        bail!("{s:?}: expected seven finite numbers x,y,z,qx,qy,qz,qw");
-    }
-    let q = nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]);
-    if q.norm() < 1e-9 {
-        bail!("{s:?}: the quaternion is zero");
-    }
-    Ok(Isometry3::from_parts(
-        nalgebra::Translation3::new(v[0], v[1], v[2]),
-        nalgebra::UnitQuaternion::from_quaternion(q),
-    ))
-}
-
-/// `--symmetry-axis [PX,PY,PZ,]DX,DY,DZ` (object frame): a point on the
-/// axis (default the origin) and its direction, normalised.
-fn parse_axis(s: &str) -> anyhow::Result<(Point3<f64>, Vector3<f64>)> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .ok()
-        .filter(|v: &Vec<f64>| v.iter().all(|x| x.is_finite()))
-        .ok_or_else(|| {
-            anyhow::anyhow!("--symmetry-axis {s:?}: expected DX,DY,DZ or PX,PY,PZ,DX,DY,DZ")
-        })?;
-    let (p, d) = match v.as_slice() {
-        [x, y, z] => (Point3::origin(), Vector3::new(*x, *y, *z)),
-        [px, py, pz, x, y, z] => (Point3::new(*px, *py, *pz), Vector3::new(*x, *y, *z)),
-        _ => {
-            bail!("--symmetry-axis {s:?}: expected DX,DY,DZ or PX,PY,PZ,DX,DY,DZ (3 or 6 numbers)")
-        }
-    };
-    let d = d
-        .try_normalize(1e-12)
-        .ok_or_else(|| anyhow::anyhow!("--symmetry-axis {s:?}: the direction is zero"))?;
-    Ok((p, d))
-}
-
-/// A series of 2-D points.
-type Series = Vec<(f64, f64)>;
-
-/// Draw series (black truth, red estimate) into `area`, each axis scaled to
-/// the data with a 5 % margin, a light frame around it.
-fn draw_series<DB: plotters::prelude::DrawingBackend>(
-    area: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
-    truth: &Series,
-    est: &Series,
-    equal: bool,
-) -> anyhow::Result<()> {
-    use plotters::prelude::*;
-    let e =
-        |e: plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("plot: {e}");
-    let (w, h) = area.dim_in_pixel();
-    let all = truth.iter().chain(est);
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(x, y) in all {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
-    if x0 > x1 {
-        return Ok(());
-    }
-    let (mut sx, mut sy) = ((x1 - x0).max(1e-3), (y1 - y0).max(1e-3));
-    if equal {
-        let k = sx.max(sy);
-        x0 -= (k - sx) / 2.0;
-        y0 -= (k - sy) / 2.0;
-        sx = k;
-        sy = k;
-    }
-    let (x0, y0, sx, sy) = (x0 - 0.05 * sx, y0 - 0.05 * sy, 1.1 * sx, 1.1 * sy);
-    let px = |x: f64, y: f64| -> (i32, i32) {
-        (
-            (5.0 + (x - x0) / sx * (w as f64 - 10.0)) as i32,
-            (5.0 + (1.0 - (y - y0) / sy) * (h as f64 - 10.0)) as i32,
-        )
-    };
-    area.draw(&Rectangle::new(
-        [(2, 2), (w as i32 - 3, h as i32 - 3)],
-        RGBColor(200, 200, 200).stroke_width(1),
-    ))
-    .map_err(e)?;
-    for (series, col) in [(truth, BLACK), (est, RGBColor(220, 40, 30))] {
-        let pts: Vec<(i32, i32)> = series.iter().map(|&(x, y)| px(x, y)).collect();
-        area.draw(&PathElement::new(pts, col.stroke_width(2)))
-            .map_err(e)?;
-    }
-    Ok(())
-}
-
-/// axes.png and trajectory.png (see `--plot`).
-fn plot(dir: &std::path::Path, truth: &[TumPose], est: &[TumPose]) -> anyhow::Result<()> {
-    use plotters::prelude::*;
-    let t0 = truth.first().or(est.first()).map_or(0.0, |p| p.t);
-    let axis = |v: &[TumPose], k: usize| -> Series {
-        v.iter()
-            .map(|p| (p.t - t0, p.pose.translation.vector[k]))
-            .collect()
-    };
-    let path = dir.join("axes.png");
-    let (w, h) = (1200u32, 900u32);
-    let mut buf = vec![255u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        let e = |e: plotters::drawing::DrawingAreaErrorKind<_>| {
-            anyhow::anyhow!("{}: {e}", path.display())
-        };
-        root.fill(&WHITE).map_err(e)?;
-        for (k, area) in root.split_evenly((3, 1)).iter().enumerate() {
-            draw_series(area, &axis(truth, k), &axis(est, k), false)?;
-        }
-        root.present().map_err(e)?;
-    }
-    crate::output::save_png(&path, w, h, buf)?;
-    let plane = |v: &[TumPose], a: usize, b: usize, flip: f64| -> Series {
-        v.iter()
-            .map(|p| {
-                let t = p.pose.translation.vector;
-                (t[a], flip * t[b])
-            })
-            .collect()
-    };
-    let path = dir.join("trajectory.png");
-    let (w, h) = (1400u32, 700u32);
-    let mut buf = vec![255u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        let e = |e: plotters::drawing::DrawingAreaErrorKind<_>| {
-            anyhow::anyhow!("{}: {e}", path.display())
-        };
-        root.fill(&WHITE).map_err(e)?;
-        let (left, right) = root.split_horizontally(700);
-        // Top view: x right, z (depth) up. Side view: z right, y down (so -y up).
-        draw_series(
-            &left,
-            &plane(truth, 0, 2, 1.0),
-            &plane(est, 0, 2, 1.0),
-            true,
-        )?;
-        draw_series(
-            &right,
-            &plane(truth, 2, 1, -1.0),
-            &plane(est, 2, 1, -1.0),
-            true,
-        )?;
-        root.present().map_err(e)?;
-    }
-    crate::output::save_png(&path, w, h, buf)
 }
