@@ -32,6 +32,7 @@ pub mod contact;
 pub mod flight;
 pub mod fs;
 pub mod grasp_db;
+pub mod hardware;
 pub mod kinematics;
 pub mod mesh;
 pub mod mission;

@@ -120,7 +120,8 @@ fn no_library_file_over_600_lines() {
 }
 
 #[test]
-fn sim_names_of_the_mission_only_its_backend_and_nothing_names_the_flight_room_from_below() {
+fn sim_and_hardware_name_of_the_mission_only_its_traits_and_nothing_names_the_flight_room_from_below(
+) {
     let hits: Vec<String> = code_lines_with("src/sim", "crate::mission")
         .into_iter()
         .filter(|h| !h.contains("crate::mission::backend"))
@@ -135,4 +136,20 @@ fn sim_names_of_the_mission_only_its_backend_and_nothing_names_the_flight_room_f
     }
     let hits = code_lines_with("src/mission", "crate::sim");
     assert!(hits.is_empty(), "mission names the simulator: {hits:#?}");
+    let hits = code_lines_with("src/mission", "crate::hardware");
+    assert!(
+        hits.is_empty(),
+        "mission names the hardware room: {hits:#?}"
+    );
+    // The hardware room stands beside sim: of the rooms above the ground
+    // floor it names only the mission's traits and run loop.
+    for room in [
+        "crate::sim",
+        "crate::flight",
+        "crate::perception",
+        "crate::planner",
+    ] {
+        let hits = code_lines_with("src/hardware", room);
+        assert!(hits.is_empty(), "hardware names {room}: {hits:#?}");
+    }
 }

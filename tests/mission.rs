@@ -1029,3 +1029,111 @@ fn fly_in_three_shards_merged_is_the_unsharded_report() {
         stderr(&o)
     );
 }
+
+/// A stop channel that fires once, at the first poll after the test's
+/// observer raised `fire`.
+struct ScriptedStop(std::rc::Rc<std::cell::Cell<bool>>, bool);
+
+impl aerograsp::mission::StopSource for ScriptedStop {
+    fn poll_stop(&mut self) -> Option<aerograsp::mission::StopRequest> {
+        if !self.0.get() || self.1 {
+            return None;
+        }
+        self.1 = true;
+        Some(aerograsp::mission::StopRequest {
+            received: std::time::Instant::now(),
+            channel: "test".into(),
+            detail: "scripted".into(),
+        })
+    }
+}
+
+#[test]
+fn a_stop_from_outside_is_handled_in_the_first_tick_after_it_arrives_from_every_state() {
+    // The run loop polls the channel before every tick: a request raised
+    // after tick k is the one tick k + 1 handles; from then on the arms stay
+    // where they were measured in that tick and the UAV is told to hold.
+    use aerograsp::mission::{run_live, Live, Outcome};
+    let s = clamp_setup();
+    let sc = scenario("clamp_hover.toml");
+    let flight = flight(&s, &sc);
+    type Pred = Box<dyn Fn(&Mission<'_>) -> bool>;
+    let cases: Vec<(&str, &str, Pred)> = vec![
+        (
+            "Approach",
+            "",
+            Box::new(|m| m.global == GlobalState::Approach),
+        ),
+        (
+            "Grasp",
+            "Servo",
+            Box::new(|m| m.planner_state == PlannerState::Servo),
+        ),
+        (
+            "Grasp",
+            "Grasp",
+            Box::new(|m| m.planner_state == PlannerState::Grasp),
+        ),
+        ("Homing", "", Box::new(|m| m.global == GlobalState::Homing)),
+    ];
+    for (global, planner, pred) in cases {
+        let mut w = flight.world(2).unwrap();
+        let mut m = flight.mission();
+        let fire = std::rc::Rc::new(std::cell::Cell::new(false));
+        let mut stops = ScriptedStop(fire.clone(), false);
+        let mut tick = 0u64;
+        let mut raised_after: Option<u64> = None;
+        let mut after_stop: Vec<(Vec<f64>, Vec<f64>, Option<UavCommand>)> = Vec::new();
+        let mut seen = Vec::new();
+        let mut on_transition = |t: &aerograsp::mission::Transition| seen.push(t.clone());
+        let live = Live {
+            pace: None,
+            stops: &mut stops,
+            on_transition: Some(&mut on_transition),
+        };
+        let r = run_live(&mut m, &mut w, live, |m, w| {
+            if raised_after.is_none() && pred(m) {
+                raised_after = Some(tick);
+                fire.set(true);
+            }
+            if m.arm == aerograsp::mission::ArmState::EStop {
+                after_stop.push((
+                    w.joints(0).to_vec(),
+                    w.joints(1).to_vec(),
+                    m.last_uav_command(),
+                ));
+            }
+            tick += 1;
+        });
+        let k = raised_after.unwrap_or_else(|| panic!("{global}/{planner}: never reached"));
+        let x = r.external_stop.as_ref().expect("the report names the stop");
+        assert_eq!(x.tick, k + 1, "{global}/{planner}");
+        assert_eq!(x.global, global);
+        if !planner.is_empty() {
+            assert_eq!(x.planner, planner);
+        }
+        assert_eq!(x.channel, "test");
+        assert_eq!(r.outcome, Outcome::EStopped, "{global}/{planner}");
+        // The tick that handled it entered the E-stop, at its own time.
+        let stop = r.transitions.iter().find(|t| t.to == "EStop").unwrap();
+        assert!((stop.t - x.t_s).abs() < 1e-12, "{} vs {}", stop.t, x.t_s);
+        assert!(
+            stop.cause.contains("from outside (test: scripted)"),
+            "{}",
+            stop.cause
+        );
+        // Every tick from then on: the joints of the stop tick, the UAV held.
+        assert!(after_stop.len() > 50, "{}", after_stop.len());
+        let (q0, q1, _) = after_stop[0].clone();
+        for (a, b, c) in &after_stop {
+            assert_eq!(
+                (a, b),
+                (&q0, &q1),
+                "{global}/{planner}: an arm moved after the stop"
+            );
+            assert_eq!(*c, Some(UavCommand::Hold));
+        }
+        // The live callback saw every transition, in order.
+        assert_eq!(seen, r.transitions);
+    }
+}

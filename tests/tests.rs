@@ -8,6 +8,7 @@ mod coldstart;
 mod collision;
 mod contact;
 mod detector;
+mod estop;
 mod foreign_bags;
 mod fuzz;
 mod grasp_db;

@@ -67,12 +67,14 @@ pub struct FirstFlight {
 }
 
 /// Flies the campaign's first seed on its own world, with the Foxglove
-/// log of `log` and, with `series`, every tick's joints and targets.
+/// log of `log` and, with `series`, every tick's joints and targets; `live`
+/// gives its stop channels and pace (`mission::run_live`).
 pub fn fly_first(
     flight: &Flight<'_>,
     seed: u64,
     log: Option<LogSpec<'_>>,
     series: bool,
+    live: crate::mission::Live<'_>,
 ) -> Result<FirstFlight, FirstRunError> {
     let mut world = flight.world(seed)?;
     let mut log = match log {
@@ -82,7 +84,7 @@ pub fn fly_first(
     let mut log_err = None;
     let mut ticks: Series = Vec::new();
     let mut mission = flight.mission();
-    let report = crate::mission::run(&mut mission, &mut world, |m, w| {
+    let report = crate::mission::run_live(&mut mission, &mut world, live, |m, w| {
         if series {
             ticks.push((
                 w.now(),

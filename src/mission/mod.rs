@@ -13,7 +13,8 @@
 //!
 //! # One control tick (`Mission::tick`)
 //! 1. Emergency stop: if requested (from outside through
-//!    [`Mission::request_estop`], or the scenario's `estop_at_s`), the arm
+//!    [`Mission::request_estop`], which [`run_live`] calls for a request on
+//!    its stop channels before the tick, or the scenario's `estop_at_s`), the arm
 //!    controller enters `EStop` and commands the measured joints (frozen),
 //!    the UAV is told to `Hold`, and every machine stops. This happens in the
 //!    tick that sees the request, from any state.
@@ -43,6 +44,7 @@
 mod arms;
 pub mod backend;
 mod global;
+mod live;
 mod planning;
 mod safety;
 mod state;
@@ -62,6 +64,7 @@ pub use backend::{
 
 use arms::ArmMemory;
 use global::EStopMemory;
+pub use live::{run_live, ExternalStop, Live, NoStops, StopRequest, StopSource};
 use planning::PlannerMemory;
 pub use safety::SafetyMonitor;
 use state::set_state;
@@ -152,6 +155,8 @@ pub struct MissionReport {
     pub reason: Option<String>,
     /// Camera frames, pose estimates in them, estimates the filter's gate rejected.
     pub vision_frames: [usize; 3],
+    /// The stop from outside that ended it, if one did ([`run_live`]).
+    pub external_stop: Option<ExternalStop>,
 }
 
 /// The five machines and what they remember.
@@ -402,25 +407,23 @@ impl<'a> Mission<'a> {
             ticks: self.ticks,
             reason,
             vision_frames: self.eyes.vision_counts,
+            external_stop: None,
         }
     }
 }
 
 /// Run `mission` on `backend` until it ends: tick, let `observe` look,
 /// advance the clock, check the invariants. Never loops past the mission's
-/// hard limit (timeout + 60 s).
+/// hard limit (timeout + 60 s). [`run_live`] with no stop channel, unpaced.
 pub fn run<B: Backend>(
     mission: &mut Mission<'_>,
     backend: &mut B,
-    mut observe: impl FnMut(&Mission<'_>, &B),
+    observe: impl FnMut(&Mission<'_>, &B),
 ) -> MissionReport {
-    let mut monitor = SafetyMonitor::default();
-    let dt = mission.p.dt;
-    while !mission.finished(backend.now()) {
-        mission.tick(backend);
-        observe(mission, backend);
-        backend.advance(dt);
-        monitor.check(backend, mission);
-    }
-    mission.report(backend, monitor.events)
+    let live = Live {
+        pace: None,
+        stops: &mut NoStops,
+        on_transition: None,
+    };
+    run_live(mission, backend, live, observe)
 }

@@ -57,6 +57,21 @@ pub struct Args {
     /// whatever state the mission is in then (overrides mission.estop_at_s).
     #[arg(long)]
     estop_at: Option<f64>,
+    /// Emergency stop from outside, on each channel given (repeat the flag):
+    /// `signals` (SIGINT or SIGTERM; a second one ends the process, exit
+    /// 130 or 143), `stdin` (a line "estop"), `udp:ADDR:PORT` (a datagram
+    /// "estop", answered "ok estop"; port 0 picks one, printed on stderr) or
+    /// `file:PATH` (once the file exists). The stop is handled in the first
+    /// control tick after it arrives, from any state: arms frozen, UAV
+    /// holding; the report's `external_stop` says when, from which state,
+    /// and the latency. One run only.
+    #[arg(long, value_name = "CHANNEL")]
+    estop_from: Vec<String>,
+    /// Pace the mission to the wall clock at this multiple of real time (1 =
+    /// real time, as on hardware); each transition is printed on stderr as
+    /// it happens. One run only.
+    #[arg(long, value_name = "FACTOR")]
+    realtime: Option<f64>,
     /// Run shard I of N of the seeds (the runs j of 0..--runs with j mod N
     /// = I, seed --seed + j) and write a partial report to --report, for
     /// `aerograsp merge` (which gives the unsharded report).
@@ -78,9 +93,21 @@ fn resolve(base: Option<&Path>, rel: &str) -> PathBuf {
     }
 }
 
+/// One transition as the text form prints it (and `--realtime` live).
+fn transition_line(tr: &aerograsp::mission::Transition) -> String {
+    format!(
+        "{:>7.2} s  {:<8} {} -> {}  ({})",
+        tr.t,
+        format!("{:?}", tr.machine).to_lowercase(),
+        tr.from,
+        tr.to,
+        tr.cause
+    )
+}
+
 /// One run as JSON (transitions included).
 fn run_json(seed: u64, r: &MissionReport) -> Value {
-    json!({
+    let mut v = json!({
         "seed": seed,
         "outcome": r.outcome,
         "reason": r.reason,
@@ -96,7 +123,11 @@ fn run_json(seed: u64, r: &MissionReport) -> Value {
         "refused_commands": r.refused_commands,
         "safety_events": r.safety,
         "transitions": r.transitions,
-    })
+    });
+    if let Some(x) = &r.external_stop {
+        v["external_stop"] = json!(x);
+    }
+    v
 }
 
 fn plot_joints(dir: &Path, series: &Series, switches: &[f64]) -> anyhow::Result<PathBuf> {
@@ -212,6 +243,19 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     }
     if a.runs == 0 {
         bail!("--runs 0: give at least one run");
+    }
+    let mut channels = aerograsp::hardware::estop::StopChannels::default();
+    for c in &a.estop_from {
+        channels.add(c)?;
+    }
+    if let Some(f) = a.realtime {
+        if !(f.is_finite() && f > 0.0) {
+            bail!("--realtime {f}: must be a positive multiple of real time");
+        }
+    }
+    let live = channels.any() || a.realtime.is_some();
+    if live && (a.runs != 1 || a.shard.is_some()) {
+        bail!("--estop-from and --realtime fly one mission: give --runs 1 and no --shard");
     }
     if a.report.is_some() && a.shard.is_none() {
         bail!("--report: writes a shard's partial report; give --shard I/N too");
@@ -343,7 +387,16 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
 
     // The first run, with the log and the plot series.
     let t_runs = Instant::now();
-    let pb = progress_bar(mine.len() as u64, "missions");
+    // The stop channels open before the first tick, or not at all.
+    let mut stops = aerograsp::hardware::estop::ExternalStops::open(&channels)?;
+    if let Some(addr) = stops.udp_addr() {
+        eprintln!("emergency stop: listening on udp {addr}");
+    }
+    let pb = if live {
+        indicatif::ProgressBar::hidden()
+    } else {
+        progress_bar(mine.len() as u64, "missions")
+    };
     let mut first_run: Option<(MissionReport, FirstRun, Option<VisionErrors>)> = None;
     if has_first {
         let log = a.log.as_deref().map(|path| campaign::LogSpec {
@@ -358,7 +411,16 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             cold_starts,
             scores,
             log_messages,
-        } = campaign::fly_first(&flight, a.seed, log, a.plot.is_some())?;
+        } = {
+            let mut print =
+                |tr: &aerograsp::mission::Transition| eprintln!("{}", transition_line(tr));
+            let run = aerograsp::mission::Live {
+                pace: a.realtime,
+                stops: &mut stops,
+                on_transition: if live { Some(&mut print) } else { None },
+            };
+            campaign::fly_first(&flight, a.seed, log, a.plot.is_some(), run)?
+        };
         pb.inc(1);
         let plot_path = match &a.plot {
             Some(dir) => {
@@ -452,16 +514,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.json {
         print_json(&out)?;
     } else {
-        if runs == 1 {
+        if runs == 1 && !live {
             for tr in &first.transitions {
-                outln!(
-                    "{:>7.2} s  {:<8} {} -> {}  ({})",
-                    tr.t,
-                    format!("{:?}", tr.machine).to_lowercase(),
-                    tr.from,
-                    tr.to,
-                    tr.cause
-                );
+                outln!("{}", transition_line(tr));
             }
         }
         let secs = |k: &str| {
@@ -494,6 +549,13 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 f["reason"]
             );
         }
+    }
+    if let Some(x) = &first.external_stop {
+        crate::output::check_failed(format!(
+            "emergency stop from outside ({}: {}) at {:.2} s in {}/{}: arms frozen, UAV holding; handled {:.2} ms after it arrived",
+            x.channel, x.detail, x.t_s, x.global, x.planner, x.latency_ms
+        ));
+        return Ok(Outcome::CheckFailed);
     }
     let asked_estop = scenario.mission.estop_at_s.is_some();
     let first_ok = match first.outcome {
