@@ -25,5 +25,6 @@ mod real_recordings;
 mod recording;
 mod reliability;
 mod replay;
+mod servo;
 mod sim;
 mod util;

@@ -28,6 +28,7 @@ mod merge;
 mod output;
 mod pose_replay;
 mod rank;
+mod servo;
 mod sim_dataset;
 mod sim_record;
 
@@ -73,6 +74,8 @@ enum Command {
     Fly(fly::Args),
     /// Merge sharded runs: graspgen manifests, or fly partial reports.
     Merge(merge::Args),
+    /// The arms' Feetech servo bus on hardware: a go/no-go check.
+    Servo(servo::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -141,6 +144,7 @@ fn main() -> ExitCode {
         Command::PoseReplay(a) => pose_replay::run(a),
         Command::Fly(a) => fly::run(a),
         Command::Merge(a) => merge::run(a),
+        Command::Servo(a) => servo::run(a),
     };
     match (&result, output::take_check_failed()) {
         (Ok(Outcome::CheckFailed), Some(reason)) => eprintln!("{}", output::with_warnings(&reason)),
