@@ -14,6 +14,7 @@ mod fuzz;
 mod grasp_db;
 mod kinematics;
 mod layering;
+mod mavlink;
 mod mesh;
 mod mission;
 mod perception;

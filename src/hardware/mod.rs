@@ -11,5 +11,6 @@
 //! (`mission::run_live`), nor the simulator (`sim`).
 
 pub mod estop;
+pub mod mavlink;
 pub mod scs;
 pub mod servo;

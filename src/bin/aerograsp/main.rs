@@ -31,6 +31,7 @@ mod rank;
 mod servo;
 mod sim_dataset;
 mod sim_record;
+mod uav;
 
 use std::process::ExitCode;
 
@@ -76,6 +77,8 @@ enum Command {
     Merge(merge::Args),
     /// The arms' Feetech servo bus on hardware: a go/no-go check.
     Servo(servo::Args),
+    /// The autopilot over MAVLink on hardware: a go/no-go check.
+    Uav(uav::Args),
 }
 
 /// What a subcommand reports back to `main`.
@@ -145,6 +148,7 @@ fn main() -> ExitCode {
         Command::Fly(a) => fly::run(a),
         Command::Merge(a) => merge::run(a),
         Command::Servo(a) => servo::run(a),
+        Command::Uav(a) => uav::run(a),
     };
     match (&result, output::take_check_failed()) {
         (Ok(Outcome::CheckFailed), Some(reason)) => eprintln!("{}", output::with_warnings(&reason)),

@@ -1,0 +1,456 @@
+//! The autopilot over MAVLink 2 (issue 24, item 1): a `mission::UavBackend`
+//! for PX4 (offboard) and ArduPilot (GUIDED) on rust-mavlink's
+//! `ardupilotmega` dialect (which includes `common`), over UDP, TCP or
+//! serial (`udpout:HOST:PORT`, `udpin:HOST:PORT`, `tcpout:HOST:PORT`,
+//! `serial:PATH:BAUD`).
+//!
+//! Two threads: one receives (HEARTBEAT, LOCAL_POSITION_NED,
+//! ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, COMMAND_ACK) into a shared
+//! state; one sends our HEARTBEAT at 1 Hz and the current set point
+//! (SET_POSITION_TARGET_LOCAL_NED) at `setpoint_hz` (>= 10 Hz; PX4 leaves
+//! offboard below 2 Hz). Commands (COMMAND_LONG) are sent and re-sent until
+//! their COMMAND_ACK, `retries` times `ack_timeout_s`.
+//!
+//! Frames: MAVLink's local frame is NED (x north, y east, z down) and its
+//! body frame FRD (forward, right, down); ours are ENU and FLU. A position
+//! or velocity maps as `(x, y, z)_enu = (y, x, -z)_ned`; a heading as
+//! `yaw_enu = pi/2 - yaw_ned`; an attitude as `R_enu_flu = C R_ned_frd D`
+//! with `C` the NED-to-ENU swap above and `D = diag(1, -1, -1)` (FRD to
+//! FLU, a half turn about x). The world's origin is the vehicle's local
+//! origin.
+//!
+//! Owns: the link, its heartbeats and link-loss timeout ([`MavlinkUav::link`],
+//! [`LinkWatch`], a `mission::StopSource` that stops the mission when the
+//! vehicle falls silent), arming, modes, take-off and landing with their
+//! acknowledgements, set points, frame conversions, and the mocap pose
+//! streamed in (VISION_POSITION_ESTIMATE). Does not own the mission.
+
+mod commands;
+pub mod frames;
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::ardupilotmega::{
+    MavAutopilot, MavCmd, MavLandedState, MavMessage, MavModeFlag, MavResult, MavState, MavType,
+    HEARTBEAT_DATA,
+};
+use mavlink::{MavConnection, MavlinkVersion};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+use crate::mission::{StopRequest, StopSource, UavBackend, UavCommand, UavTelemetry};
+use commands::{header, setpoint_message};
+use frames::swap;
+pub use frames::{enu_flu_from_ned_frd, enu_of_ned, yaw_ned_of_enu};
+
+/// Settings of the link.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MavlinkOptions {
+    /// The vehicle is lost after this long without a heartbeat (s).
+    pub link_timeout_s: f64,
+    /// Set points per second.
+    pub setpoint_hz: f64,
+    /// Wait this long for a COMMAND_ACK before re-sending (s).
+    pub ack_timeout_s: f64,
+    /// Sends of a command before it fails.
+    pub retries: u32,
+    /// Our system ID.
+    pub system_id: u8,
+    /// Our component ID (191: an onboard computer).
+    pub component_id: u8,
+}
+
+impl Default for MavlinkOptions {
+    fn default() -> Self {
+        MavlinkOptions {
+            link_timeout_s: 1.5,
+            setpoint_hz: 20.0,
+            ack_timeout_s: 0.5,
+            retries: 3,
+            system_id: 1,
+            component_id: 191,
+        }
+    }
+}
+
+/// Which autopilot the vehicle's heartbeat names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Autopilot {
+    /// PX4: offboard mode.
+    Px4,
+    /// ArduPilot: GUIDED mode.
+    ArduPilot,
+    /// Another: treated as PX4.
+    Other,
+}
+
+/// Why the link or a command failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MavlinkError {
+    /// The address could not be opened.
+    #[error("autopilot link {url}: {problem}")]
+    Connect {
+        /// The address.
+        url: String,
+        /// Why.
+        problem: String,
+    },
+    /// No heartbeat within the wait.
+    #[error("autopilot link {url}: no heartbeat within {waited_s:.1} s")]
+    NoHeartbeat {
+        /// The address.
+        url: String,
+        /// How long it waited (s).
+        waited_s: f64,
+    },
+    /// A command was refused.
+    #[error("the vehicle refused {command}: {result}")]
+    Refused {
+        /// The command.
+        command: String,
+        /// Its result.
+        result: String,
+    },
+    /// A command was never acknowledged.
+    #[error("the vehicle did not acknowledge {command} after {tries} sends")]
+    NoAck {
+        /// The command.
+        command: String,
+        /// Sends.
+        tries: u32,
+    },
+}
+
+/// What the receiver thread keeps.
+#[derive(Debug, Default)]
+struct Seen {
+    vehicle: Option<(u8, u8)>,
+    autopilot: Option<MavAutopilot>,
+    last_heartbeat: Option<Instant>,
+    armed: bool,
+    custom_mode: u32,
+    landed_state: Option<MavLandedState>,
+    position_ned: Option<(Vector3<f64>, Vector3<f64>)>,
+    attitude_ned: Option<(UnitQuaternion<f64>, Vector3<f64>)>,
+    acks: Vec<(MavCmd, MavResult)>,
+    positions: u64,
+    attitudes: u64,
+}
+
+/// The state of the link.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Link {
+    /// No heartbeat yet.
+    Waiting,
+    /// Heartbeats arrive.
+    Up,
+    /// Silent for this long (s), over the timeout.
+    Lost {
+        /// Seconds since the last heartbeat.
+        silent_s: f64,
+    },
+}
+
+/// A set point in NED.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Setpoint {
+    position: Vector3<f64>,
+    velocity: Option<Vector3<f64>>,
+    yaw: f64,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+type Conn = mavlink::Connection<MavMessage>;
+
+/// The link to the vehicle: what the threads share, and the commands.
+pub struct MavlinkLink {
+    url: String,
+    conn: Arc<Conn>,
+    seen: Arc<Mutex<Seen>>,
+    setpoint: Arc<Mutex<Option<Setpoint>>>,
+    opts: MavlinkOptions,
+}
+
+/// The vehicle over MAVLink: a `mission::UavBackend` (and, through
+/// `Deref`, its [`MavlinkLink`]).
+pub struct MavlinkUav {
+    link: Arc<MavlinkLink>,
+    stop: Arc<AtomicBool>,
+    last: Option<UavCommand>,
+    started: Option<std::thread::JoinHandle<Result<(), MavlinkError>>>,
+}
+
+impl std::ops::Deref for MavlinkUav {
+    type Target = MavlinkLink;
+    fn deref(&self) -> &MavlinkLink {
+        &self.link
+    }
+}
+
+impl MavlinkUav {
+    /// Open `url`, start the threads and wait up to `wait_s` for the
+    /// vehicle's heartbeat.
+    pub fn connect(
+        url: &str,
+        opts: MavlinkOptions,
+        wait_s: f64,
+    ) -> Result<MavlinkUav, MavlinkError> {
+        let mut conn = mavlink::connect::<MavMessage>(url).map_err(|e| MavlinkError::Connect {
+            url: url.to_string(),
+            problem: e.to_string(),
+        })?;
+        conn.set_protocol_version(MavlinkVersion::V2);
+        let uav = MavlinkUav {
+            link: Arc::new(MavlinkLink {
+                url: url.to_string(),
+                conn: Arc::new(conn),
+                seen: Arc::new(Mutex::new(Seen::default())),
+                setpoint: Arc::new(Mutex::new(None)),
+                opts,
+            }),
+            stop: Arc::new(AtomicBool::new(false)),
+            last: None,
+            started: None,
+        };
+        uav.spawn_sender();
+        uav.spawn_receiver();
+        let t0 = Instant::now();
+        while lock(&uav.seen).last_heartbeat.is_none() {
+            if t0.elapsed().as_secs_f64() > wait_s {
+                return Err(MavlinkError::NoHeartbeat {
+                    url: url.to_string(),
+                    waited_s: wait_s,
+                });
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Ok(uav)
+    }
+
+    fn spawn_receiver(&self) {
+        let (conn, seen, stop) = (
+            Arc::clone(&self.conn),
+            Arc::clone(&self.seen),
+            Arc::clone(&self.stop),
+        );
+        std::thread::spawn(move || {
+            while !stop.load(Ordering::Relaxed) {
+                let Ok((h, msg)) = conn.recv() else {
+                    std::thread::sleep(Duration::from_millis(2));
+                    continue;
+                };
+                let mut s = lock(&seen);
+                match msg {
+                    MavMessage::HEARTBEAT(hb) if hb.mavtype != MavType::MAV_TYPE_GCS => {
+                        s.vehicle = Some((h.system_id as u8, h.component_id));
+                        s.autopilot = Some(hb.autopilot);
+                        s.last_heartbeat = Some(Instant::now());
+                        s.armed = hb
+                            .base_mode
+                            .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                        s.custom_mode = hb.custom_mode;
+                    }
+                    MavMessage::LOCAL_POSITION_NED(p) => {
+                        let f = |a: f32, b: f32, c: f32| Vector3::new(a as f64, b as f64, c as f64);
+                        s.position_ned = Some((f(p.x, p.y, p.z), f(p.vx, p.vy, p.vz)));
+                        s.positions += 1;
+                    }
+                    MavMessage::ATTITUDE_QUATERNION(a) => {
+                        let q = nalgebra::Quaternion::new(
+                            a.q1 as f64,
+                            a.q2 as f64,
+                            a.q3 as f64,
+                            a.q4 as f64,
+                        );
+                        let w = Vector3::new(
+                            a.rollspeed as f64,
+                            a.pitchspeed as f64,
+                            a.yawspeed as f64,
+                        );
+                        s.attitude_ned = Some((UnitQuaternion::from_quaternion(q), w));
+                        s.attitudes += 1;
+                    }
+                    MavMessage::EXTENDED_SYS_STATE(e) => s.landed_state = Some(e.landed_state),
+                    MavMessage::COMMAND_ACK(a) => s.acks.push((a.command, a.result)),
+                    _ => {}
+                }
+            }
+        });
+    }
+
+    fn spawn_sender(&self) {
+        let (conn, seen, sp, stop) = (
+            Arc::clone(&self.conn),
+            Arc::clone(&self.seen),
+            Arc::clone(&self.setpoint),
+            Arc::clone(&self.stop),
+        );
+        let opts = self.opts.clone();
+        let period = Duration::from_secs_f64(1.0 / opts.setpoint_hz.clamp(10.0, 100.0));
+        std::thread::spawn(move || {
+            let t0 = Instant::now();
+            let mut next_hb = Instant::now();
+            while !stop.load(Ordering::Relaxed) {
+                let h = header(&opts);
+                if Instant::now() >= next_hb {
+                    let _ = conn.send(&h, &MavMessage::HEARTBEAT(our_heartbeat()));
+                    next_hb += Duration::from_secs(1);
+                }
+                let target = lock(&seen).vehicle.unwrap_or((1, 1));
+                if let Some(p) = *lock(&sp) {
+                    let msg = setpoint_message(&p, target, t0.elapsed().as_millis() as u32);
+                    let _ = conn.send(&h, &msg);
+                }
+                std::thread::sleep(period);
+            }
+        });
+    }
+
+    /// Whether the take-off sequence started by `TakeOff` failed, and why.
+    pub fn take_off_result(&mut self) -> Option<Result<(), MavlinkError>> {
+        if self.started.as_ref().is_some_and(|h| h.is_finished()) {
+            let h = self.started.take()?;
+            return Some(h.join().unwrap_or(Ok(())));
+        }
+        None
+    }
+}
+
+fn our_heartbeat() -> HEARTBEAT_DATA {
+    HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    }
+}
+
+fn link_of(s: &Seen, timeout_s: f64) -> Link {
+    match s.last_heartbeat {
+        None => Link::Waiting,
+        Some(t) if t.elapsed().as_secs_f64() > timeout_s => Link::Lost {
+            silent_s: t.elapsed().as_secs_f64(),
+        },
+        Some(_) => Link::Up,
+    }
+}
+
+impl Drop for MavlinkUav {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+/// Fires once when the vehicle has been silent longer than the link
+/// timeout: the mission then holds (its E-stop), as the autopilot's own
+/// offboard-loss failsafe takes over on the vehicle.
+pub struct LinkWatch {
+    seen: Arc<Mutex<Seen>>,
+    timeout_s: f64,
+    fired: bool,
+}
+
+impl StopSource for LinkWatch {
+    fn poll_stop(&mut self) -> Option<StopRequest> {
+        if self.fired {
+            return None;
+        }
+        let s = lock(&self.seen);
+        let Link::Lost { silent_s } = link_of(&s, self.timeout_s) else {
+            return None;
+        };
+        self.fired = true;
+        let last = s.last_heartbeat?;
+        Some(StopRequest {
+            received: last + Duration::from_secs_f64(self.timeout_s),
+            channel: "mavlink".into(),
+            detail: format!("link lost: no heartbeat for {silent_s:.2} s"),
+        })
+    }
+}
+
+impl UavBackend for MavlinkUav {
+    fn command_uav(&mut self, cmd: UavCommand) {
+        if self.last == Some(cmd) {
+            return;
+        }
+        let first_of_kind = std::mem::discriminant(&cmd)
+            != self
+                .last
+                .map_or(std::mem::discriminant(&UavCommand::Idle), |c| {
+                    std::mem::discriminant(&c)
+                });
+        self.last = Some(cmd);
+        let here = lock(&self.seen)
+            .position_ned
+            .map_or(Vector3::zeros(), |p| p.0);
+        match cmd {
+            UavCommand::Idle => *lock(&self.setpoint) = None,
+            UavCommand::TakeOff { height } if first_of_kind => {
+                // Mode, arm and climb take several acknowledged commands: on
+                // their own thread, so that the control tick never waits.
+                let link = Arc::clone(&self.link);
+                self.started = Some(std::thread::spawn(move || link.take_off(height)));
+            }
+            UavCommand::TakeOff { .. } => {}
+            UavCommand::Goto { position, yaw } => {
+                *lock(&self.setpoint) = Some(Setpoint {
+                    position: swap(position.coords),
+                    velocity: None,
+                    yaw: yaw_ned_of_enu(yaw),
+                })
+            }
+            UavCommand::Track {
+                position,
+                velocity,
+                yaw,
+            } => {
+                *lock(&self.setpoint) = Some(Setpoint {
+                    position: swap(position.coords),
+                    velocity: Some(swap(velocity)),
+                    yaw: yaw_ned_of_enu(yaw),
+                })
+            }
+            UavCommand::Hold if first_of_kind => {
+                let yaw = self.telemetry_yaw_ned();
+                *lock(&self.setpoint) = Some(Setpoint {
+                    position: here,
+                    velocity: None,
+                    yaw,
+                })
+            }
+            UavCommand::Hold => {}
+            UavCommand::Land => {
+                let _ = self.land();
+            }
+        }
+    }
+
+    fn uav_telemetry(&self) -> UavTelemetry {
+        let s = lock(&self.seen);
+        let (p, v) = s
+            .position_ned
+            .unwrap_or((Vector3::zeros(), Vector3::zeros()));
+        let (q, w) = s
+            .attitude_ned
+            .unwrap_or((UnitQuaternion::identity(), Vector3::zeros()));
+        let r = enu_flu_from_ned_frd(&q);
+        // Body rates are FRD: into FLU, then the world.
+        let w_world = r * Vector3::new(w.x, -w.y, -w.z);
+        let on_ground = s.landed_state == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND);
+        UavTelemetry {
+            world_from_body: Isometry3::from_parts(Translation3::from(swap(p)), r),
+            velocity: swap(v),
+            angular_velocity: w_world,
+            landed: !s.armed && (on_ground || s.landed_state.is_none()),
+        }
+    }
+}
