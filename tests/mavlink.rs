@@ -274,8 +274,23 @@ fn a_refused_arming_is_an_error_and_a_silent_vehicle_is_a_lost_link() {
         }
     );
     assert!(!uav.armed());
-    // The vehicle stops talking: the link is lost past the timeout, and the
-    // link watch asks the mission to stop once.
+    // The link watch says so, once.
+    let mut watch = uav.link_watch();
+    let r = watch.poll_stop().expect("the failed take-off");
+    assert!(
+        r.detail.starts_with("take-off failed: the vehicle refused"),
+        "{}",
+        r.detail
+    );
+    assert!(watch.poll_stop().is_none());
+    // Another vehicle stops talking: the link is lost past the timeout, and
+    // the link watch asks the mission to stop once.
+    drop(uav);
+    drop(v);
+    let Some(mut v) = Vehicle::start("px4") else {
+        return;
+    };
+    let uav = MavlinkUav::connect(&v.url(), MavlinkOptions::default(), 5.0).unwrap();
     let mut watch = uav.link_watch();
     assert!(watch.poll_stop().is_none());
     v.say("silence");
@@ -346,4 +361,251 @@ fn uav_check_is_a_go_no_go_list_without_arming() {
     // A bad address: exit 2.
     let o = crate::util::aerograsp(&["uav", "check", "--uav", "carrier-pigeon:here"]);
     assert_eq!(o.status.code(), Some(2));
+}
+
+fn fly_hil(v: &Vehicle, db: &str) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_aerograsp"))
+        .args(["fly", "--scenario"])
+        .arg(root().join("datasets/scenarios/clamp_hover.toml"))
+        .args(["--vision", "model", "--seed", "2", "--db-dir", db, "--json"])
+        .args(["--backend", "mavlink", "--uav", &v.url()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn fly_with_the_mavlink_backend_flies_the_mission_on_the_vehicle_and_lands() {
+    let Some(mut v) = Vehicle::start("px4") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let o = fly_hil(&v, dir.path().to_str().unwrap())
+        .wait_with_output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{err}");
+    let j = crate::util::json(&o);
+    let r = &j["first_run"];
+    assert_eq!(r["outcome"], "success", "{err}");
+    assert_eq!(j["safety_events"], 0);
+    let tr = r["transitions"].as_array().unwrap();
+    assert!(tr
+        .iter()
+        .any(|t| t["from"] == "Landing" && t["to"] == "Landed"));
+    // The vehicle flew it: offboard, armed, set points, landed, disarmed.
+    let d = v.say("dump");
+    assert_eq!(d["armed"], false, "{d}");
+    let z = d["position_ned"][2].as_f64().unwrap();
+    assert!(z > -0.05, "{z}");
+    let ids: Vec<i64> = d["commands"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["command"].as_i64().unwrap())
+        .collect();
+    assert_eq!(ids, [176, 400, 21], "{d}");
+    assert!(
+        d["counts"]["SET_POSITION_TARGET_LOCAL_NED"]
+            .as_i64()
+            .unwrap()
+            > 50
+    );
+    // The live transitions on stderr are the report's.
+    assert_eq!(err.lines().filter(|l| l.contains(" -> ")).count(), tr.len());
+}
+
+#[test]
+fn a_vehicle_that_falls_silent_mid_mission_stops_it() {
+    let Some(mut v) = Vehicle::start("px4") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = fly_hil(&v, dir.path().to_str().unwrap());
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut seen = Vec::new();
+    loop {
+        let mut l = String::new();
+        assert!(
+            err.read_line(&mut l).unwrap() > 0,
+            "fly ended early: {seen:#?}"
+        );
+        let servo = l.contains("planner  Planning -> Servo");
+        seen.push(l);
+        if servo {
+            break;
+        }
+    }
+    v.say("silence");
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{rest}");
+    let j = crate::util::json(&o);
+    let r = &j["first_run"];
+    assert_eq!(r["outcome"], "e_stopped", "{rest}");
+    assert_eq!(r["external_stop"]["channel"], "mavlink");
+    let detail = r["external_stop"]["detail"].as_str().unwrap();
+    assert!(
+        detail.starts_with("link lost: no heartbeat for"),
+        "{detail}"
+    );
+    assert_eq!(j["safety_events"], 0);
+    assert!(
+        rest.lines()
+            .last()
+            .unwrap()
+            .contains("emergency stop from outside (mavlink"),
+        "{rest}"
+    );
+}
+
+#[test]
+fn fly_on_a_vehicle_that_refuses_to_arm_stops_at_once_and_never_moves_the_arms() {
+    let Some(mut v) = Vehicle::start("px4") else {
+        return;
+    };
+    v.say("refuse-arm");
+    let dir = tempfile::tempdir().unwrap();
+    let o = fly_hil(&v, dir.path().to_str().unwrap())
+        .wait_with_output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let last = err.lines().last().unwrap();
+    assert!(
+        last.contains("take-off failed: the vehicle refused MAV_CMD_COMPONENT_ARM_DISARM"),
+        "{last}"
+    );
+    let j = crate::util::json(&o);
+    let r = &j["first_run"];
+    assert_eq!(r["outcome"], "e_stopped");
+    assert_eq!(r["external_stop"]["global"], "Approach");
+    assert_eq!(
+        r["external_stop"]["planner"], "Idle",
+        "the arms were never planned for"
+    );
+    assert!(r["sim_time_s"].as_f64().unwrap() < 5.0);
+    assert_eq!(v.say("dump")["armed"], false);
+    // An address nobody answers: exit 2 before anything runs.
+    let o = crate::util::aerograsp(&[
+        "fly",
+        "--scenario",
+        &root()
+            .join("datasets/scenarios/clamp_hover.toml")
+            .display()
+            .to_string(),
+        "--vision",
+        "model",
+        "--db-dir",
+        dir.path().to_str().unwrap(),
+        "--backend",
+        "mavlink",
+        "--uav",
+        "udpout:127.0.0.1:9",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = crate::util::stderr(&o);
+    assert!(
+        e.contains("no heartbeat within") && e.lines().count() == 1,
+        "{e}"
+    );
+}
+
+#[test]
+fn the_fence_keeps_set_points_inside_and_slow_and_a_breach_stops_the_mission() {
+    use aerograsp::hardware::mavlink::Fence;
+    let Some(mut v) = Vehicle::start("px4") else {
+        return;
+    };
+    let fence = Fence {
+        min: Point3::new(-1.0, -1.0, -0.5),
+        max: Point3::new(1.0, 1.0, 2.0),
+        max_speed: 1.0,
+        breach_margin: 0.3,
+    };
+    let opts = MavlinkOptions {
+        fence: Some(fence),
+        ..MavlinkOptions::default()
+    };
+    let hz = opts.setpoint_hz;
+    let mut uav = MavlinkUav::connect(&v.url(), opts, 5.0).unwrap();
+    let up = fly_until(&mut uav, UavCommand::TakeOff { height: 1.5 }, 15.0, |u| {
+        u.uav_telemetry().world_from_body.translation.z > 1.45
+    });
+    assert!(up, "{}", v.say("dump"));
+    // Sent 4 m east, it stops at the fence's 1 m.
+    let goto = UavCommand::Goto {
+        position: Point3::new(4.0, 0.0, 1.5),
+        yaw: 0.0,
+    };
+    fly_until(&mut uav, goto, 4.0, |_| false);
+    let x = uav.uav_telemetry().world_from_body.translation.x;
+    assert!((x - 1.0).abs() < 0.02, "{x}");
+    let d = v.say("dump");
+    let sps = d["setpoints"].as_array().unwrap();
+    // Every set point inside the box (NED: north = y, east = x, down = -z)
+    // and each one at most max_speed / rate from the one before.
+    let mut last: Option<[f64; 3]> = None;
+    for sp in sps {
+        let (n, e, dn) = (
+            sp["x"].as_f64().unwrap(),
+            sp["y"].as_f64().unwrap(),
+            sp["z"].as_f64().unwrap(),
+        );
+        assert!(
+            e <= 1.0 + 1e-6 && n.abs() <= 1.0 + 1e-6 && -dn <= 2.0 + 1e-6,
+            "{sp}"
+        );
+        if let Some(l) = last {
+            let step = ((n - l[0]).powi(2) + (e - l[1]).powi(2) + (dn - l[2]).powi(2)).sqrt();
+            assert!(step <= 1.0 / hz + 1e-5, "a set point jumped {step} m");
+        }
+        last = Some([n, e, dn]);
+    }
+    // A gust pushes it 1 m further east, 0.7 m beyond the margin: the
+    // link watch stops the mission.
+    let mut watch = uav.link_watch();
+    assert!(watch.poll_stop().is_none());
+    v.say("push 0 1 0");
+    let t0 = Instant::now();
+    let r = loop {
+        if let Some(r) = watch.poll_stop() {
+            break r;
+        }
+        assert!(t0.elapsed().as_secs_f64() < 2.0, "no breach seen");
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    assert!(
+        r.detail.starts_with("geofence breached: the vehicle at ("),
+        "{}",
+        r.detail
+    );
+}
+
+#[test]
+fn a_fence_that_cannot_be_flown_is_a_one_line_scenario_error() {
+    use aerograsp::flight::Scenario;
+    let e = |t: &str| {
+        Scenario::from_toml_str(t, "s.toml")
+            .err()
+            .unwrap()
+            .to_string()
+    };
+    let x = e("[fence]\nmin_m = [0, 0, 0]\nmax_m = [-1, 1, 1]\n");
+    assert!(
+        x.starts_with("s.toml: fence.min_m") && x.contains("below fence.max_m"),
+        "{x}"
+    );
+    let x = e("[object]\nposition = [30, 0, 1]\n");
+    assert!(
+        x.contains("fence.max_m") && x.contains("object.position"),
+        "{x}"
+    );
+    let x = e("[fence]\nmax_speed_m_s = 0\n");
+    assert!(x.contains("fence.max_speed_m_s = 0"), "{x}");
+    let x = e("[fence]\nceiling = 3\n");
+    assert!(x.contains("ceiling"), "{x}");
+    assert!(Scenario::from_toml_str("[fence]\nmax_speed_m_s = 1.5\n", "s.toml").is_ok());
 }

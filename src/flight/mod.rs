@@ -10,6 +10,7 @@
 //! (`sim`), the state machines (`mission`), perception.
 
 pub mod campaign;
+pub mod hil;
 pub mod log;
 pub mod scenario;
 

@@ -65,6 +65,94 @@ pub struct Scenario {
     pub mission: MissionSpec,
     /// Faults injected into the simulated world (all off by default).
     pub faults: FaultSpec,
+    /// The geofence and set-point speed a hardware backend enforces.
+    pub fence: FenceSpec,
+}
+
+/// What a hardware backend enforces on the vehicle (issue 24;
+/// `hardware::mavlink::Fence`): set points are kept inside the box and
+/// move at most `max_speed_m_s`; a vehicle found outside the box by more
+/// than `breach_margin_m` stops the mission.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FenceSpec {
+    /// Lowest corner of the box (m, world frame).
+    #[serde(deserialize_with = "three")]
+    pub min_m: [f64; 3],
+    /// Highest corner.
+    #[serde(deserialize_with = "three")]
+    pub max_m: [f64; 3],
+    /// Largest speed of the set points (m/s).
+    pub max_speed_m_s: f64,
+    /// How far outside the box the vehicle may be found (m).
+    pub breach_margin_m: f64,
+}
+
+impl Default for FenceSpec {
+    fn default() -> Self {
+        FenceSpec {
+            min_m: [-20.0, -20.0, -0.5],
+            max_m: [20.0, 20.0, 10.0],
+            max_speed_m_s: 2.0,
+            breach_margin_m: 0.5,
+        }
+    }
+}
+
+impl FenceSpec {
+    fn check(&self, file: &str, home: [f64; 3], object: [f64; 3]) -> Result<(), ScenarioError> {
+        let bad = |key: &str, value: String, why: &str| ScenarioError::Range {
+            file: file.into(),
+            key: key.into(),
+            value,
+            why: why.into(),
+        };
+        let show = |v: [f64; 3]| format!("{v:?}");
+        if (0..3).any(|k| {
+            !(self.min_m[k].is_finite()
+                && self.max_m[k].is_finite()
+                && self.min_m[k] < self.max_m[k])
+        }) {
+            return Err(bad(
+                "fence.min_m",
+                show(self.min_m),
+                "must be below fence.max_m on every axis",
+            ));
+        }
+        let inside = |p: [f64; 3]| (0..3).all(|k| p[k] >= self.min_m[k] && p[k] <= self.max_m[k]);
+        if !inside(home) {
+            return Err(bad(
+                "fence.min_m",
+                show(self.min_m),
+                "the fence must hold uav.home",
+            ));
+        }
+        if !inside(object) {
+            return Err(bad(
+                "fence.max_m",
+                show(self.max_m),
+                "the fence must hold object.position",
+            ));
+        }
+        if !(self.max_speed_m_s.is_finite()
+            && self.max_speed_m_s > 0.0
+            && self.max_speed_m_s <= 20.0)
+        {
+            return Err(bad(
+                "fence.max_speed_m_s",
+                self.max_speed_m_s.to_string(),
+                "must be in (0, 20]",
+            ));
+        }
+        if !(self.breach_margin_m.is_finite() && (0.0..=10.0).contains(&self.breach_margin_m)) {
+            return Err(bad(
+                "fence.breach_margin_m",
+                self.breach_margin_m.to_string(),
+                "must be in [0, 10]",
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// The arms.
@@ -150,6 +238,7 @@ impl Default for Scenario {
             vision: VisionSpec::default(),
             mission: MissionSpec::default(),
             faults: FaultSpec::default(),
+            fence: FenceSpec::default(),
         }
     }
 }
@@ -391,6 +480,6 @@ impl Scenario {
                 "must be in (0, mission.control_hz]",
             ));
         }
-        Ok(())
+        self.fence.check(file, self.uav.home, self.object.position)
     }
 }

@@ -39,6 +39,15 @@ impl StopSource for NoStops {
     }
 }
 
+/// Several channels polled in turn (the first with a request wins).
+pub struct AnyStop<'s>(pub Vec<&'s mut dyn StopSource>);
+
+impl StopSource for AnyStop<'_> {
+    fn poll_stop(&mut self) -> Option<StopRequest> {
+        self.0.iter_mut().find_map(|s| s.poll_stop())
+    }
+}
+
 /// How a mission runs besides its backend.
 pub struct Live<'s> {
     /// Mission seconds per wall second (1 = real time); `None` runs as fast

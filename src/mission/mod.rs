@@ -64,7 +64,7 @@ pub use backend::{
 
 use arms::ArmMemory;
 use global::EStopMemory;
-pub use live::{run_live, ExternalStop, Live, NoStops, StopRequest, StopSource};
+pub use live::{run_live, AnyStop, ExternalStop, Live, NoStops, StopRequest, StopSource};
 use planning::PlannerMemory;
 pub use safety::SafetyMonitor;
 use state::set_state;

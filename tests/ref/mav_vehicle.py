@@ -18,6 +18,7 @@ Commands on stdin, one per line, each answered with one JSON line:
   dump          state, and every message received (decoded by pymavlink)
   silence       stop sending anything (the link is lost)
   refuse-arm    deny the next arming
+  push DX DY DZ move the vehicle by that much (NED, m): a gust, a drift
   quit
 """
 
@@ -110,6 +111,12 @@ def main():
             elif line[0] == "silence":
                 silent = True
                 print(json.dumps({"ok": "silence"}), flush=True)
+            elif line[0] == "push":
+                for k in range(3):
+                    p[k] += float(line[1 + k])
+                    if target is not None:
+                        target[k] += float(line[1 + k])
+                print(json.dumps({"ok": "push"}), flush=True)
             elif line[0] == "refuse-arm":
                 refuse_arm = True
                 print(json.dumps({"ok": "refuse-arm"}), flush=True)

@@ -67,6 +67,17 @@ pub struct Args {
     /// and the latency. One run only.
     #[arg(long, value_name = "CHANNEL")]
     estop_from: Vec<String>,
+    /// Who flies the UAV: `sim` (the simulated world, the default) or
+    /// `mavlink` (a real PX4 or ArduPilot vehicle at --uav, hardware in
+    /// the loop: the simulated world supplies only the object, the camera
+    /// and the arms, placed where the vehicle reports itself; one run, real
+    /// time unless --realtime; the link's loss stops the mission).
+    #[arg(long, value_enum, default_value = "sim")]
+    backend: Backend,
+    /// MAVLink address of the vehicle for --backend mavlink: udpout:HOST:PORT,
+    /// udpin:HOST:PORT, tcpout:HOST:PORT or serial:PATH:BAUD.
+    #[arg(long, value_name = "URL")]
+    uav: Option<String>,
     /// Pace the mission to the wall clock at this multiple of real time (1 =
     /// real time, as on hardware); each transition is printed on stderr as
     /// it happens. One run only.
@@ -83,6 +94,12 @@ pub struct Args {
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Backend {
+    Sim,
+    Mavlink,
 }
 
 fn resolve(base: Option<&Path>, rel: &str) -> PathBuf {
@@ -253,9 +270,18 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             bail!("--realtime {f}: must be a positive multiple of real time");
         }
     }
-    let live = channels.any() || a.realtime.is_some();
+    let hil = a.backend == Backend::Mavlink;
+    match (hil, &a.uav) {
+        (true, None) => bail!("--backend mavlink: give the vehicle's address with --uav"),
+        (false, Some(_)) => bail!("--uav: only with --backend mavlink"),
+        _ => {}
+    }
+    if hil && (a.log.is_some() || a.plot.is_some()) {
+        bail!("--backend mavlink: --log and --plot are for the simulated UAV only");
+    }
+    let live = channels.any() || a.realtime.is_some() || hil;
     if live && (a.runs != 1 || a.shard.is_some()) {
-        bail!("--estop-from and --realtime fly one mission: give --runs 1 and no --shard");
+        bail!("--estop-from, --realtime and --backend mavlink fly one mission: give --runs 1 and no --shard");
     }
     if a.report.is_some() && a.shard.is_none() {
         bail!("--report: writes a shard's partial report; give --shard I/N too");
@@ -414,12 +440,47 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         } = {
             let mut print =
                 |tr: &aerograsp::mission::Transition| eprintln!("{}", transition_line(tr));
-            let run = aerograsp::mission::Live {
-                pace: a.realtime,
-                stops: &mut stops,
-                on_transition: if live { Some(&mut print) } else { None },
-            };
-            campaign::fly_first(&flight, a.seed, log, a.plot.is_some(), run)?
+            match a.uav.as_deref() {
+                Some(url) => {
+                    use aerograsp::hardware::mavlink::{Fence, MavlinkOptions, MavlinkUav};
+                    let f = &scenario.fence;
+                    let opts = MavlinkOptions {
+                        fence: Some(Fence {
+                            min: nalgebra::Point3::from(f.min_m),
+                            max: nalgebra::Point3::from(f.max_m),
+                            max_speed: f.max_speed_m_s,
+                            breach_margin: f.breach_margin_m,
+                        }),
+                        ..MavlinkOptions::default()
+                    };
+                    let uav = MavlinkUav::connect(url, opts, 5.0)?;
+                    eprintln!("autopilot: {:?} at {url}", uav.autopilot());
+                    let mut watch = uav.link_watch();
+                    let mut all = aerograsp::mission::AnyStop(vec![&mut stops, &mut watch]);
+                    let run = aerograsp::mission::Live {
+                        pace: Some(a.realtime.unwrap_or(1.0)),
+                        stops: &mut all,
+                        on_transition: Some(&mut print),
+                    };
+                    let (report, _uav) = flight.fly_hil(a.seed, uav, run)?;
+                    FirstFlight {
+                        report,
+                        series: Vec::new(),
+                        pipeline_s: None,
+                        cold_starts: None,
+                        scores: None,
+                        log_messages: None,
+                    }
+                }
+                None => {
+                    let run = aerograsp::mission::Live {
+                        pace: a.realtime,
+                        stops: &mut stops,
+                        on_transition: if live { Some(&mut print) } else { None },
+                    };
+                    campaign::fly_first(&flight, a.seed, log, a.plot.is_some(), run)?
+                }
+            }
         };
         pb.inc(1);
         let plot_path = match &a.plot {

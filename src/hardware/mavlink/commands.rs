@@ -190,6 +190,7 @@ impl MavlinkLink {
     pub fn link_watch(&self) -> LinkWatch {
         LinkWatch {
             seen: Arc::clone(&self.seen),
+            fence: self.opts.fence,
             timeout_s: self.opts.link_timeout_s,
             fired: false,
         }

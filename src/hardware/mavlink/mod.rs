@@ -37,7 +37,7 @@ use mavlink::dialects::ardupilotmega::{
     HEARTBEAT_DATA,
 };
 use mavlink::{MavConnection, MavlinkVersion};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use crate::mission::{StopRequest, StopSource, UavBackend, UavCommand, UavTelemetry};
 use commands::{header, setpoint_message};
@@ -59,6 +59,37 @@ pub struct MavlinkOptions {
     pub system_id: u8,
     /// Our component ID (191: an onboard computer).
     pub component_id: u8,
+    /// The geofence and set-point speed, if any.
+    pub fence: Option<Fence>,
+}
+
+/// What the backend enforces on the vehicle: every set point is kept
+/// inside the box (world frame, ENU) and moves toward the commanded one at
+/// most `max_speed` (m/s; the feed-forward velocity is capped too); the
+/// link watch stops the mission when the vehicle is found outside the box
+/// by more than `breach_margin` (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fence {
+    /// Lowest corner (m).
+    pub min: Point3<f64>,
+    /// Highest corner (m).
+    pub max: Point3<f64>,
+    /// Largest set-point speed (m/s).
+    pub max_speed: f64,
+    /// Allowed excursion outside the box (m).
+    pub breach_margin: f64,
+}
+
+impl Fence {
+    /// `p` (ENU) moved into the box.
+    pub fn clamp(&self, p: Point3<f64>) -> Point3<f64> {
+        Point3::from(p.coords.sup(&self.min.coords).inf(&self.max.coords))
+    }
+
+    /// How far `p` (ENU) is outside the box (0 inside).
+    pub fn outside_by(&self, p: Point3<f64>) -> f64 {
+        (p - self.clamp(p)).norm()
+    }
 }
 
 impl Default for MavlinkOptions {
@@ -70,6 +101,7 @@ impl Default for MavlinkOptions {
             retries: 3,
             system_id: 1,
             component_id: 191,
+            fence: None,
         }
     }
 }
@@ -137,6 +169,8 @@ struct Seen {
     acks: Vec<(MavCmd, MavResult)>,
     positions: u64,
     attitudes: u64,
+    /// A command sequence that failed (the take-off), when and why.
+    failure: Option<(Instant, String)>,
 }
 
 /// The state of the link.
@@ -296,6 +330,9 @@ impl MavlinkUav {
         std::thread::spawn(move || {
             let t0 = Instant::now();
             let mut next_hb = Instant::now();
+            // The set point sent last (NED), which walks toward the
+            // commanded one at the fence's speed.
+            let mut carrot: Option<Vector3<f64>> = None;
             while !stop.load(Ordering::Relaxed) {
                 let h = header(&opts);
                 if Instant::now() >= next_hb {
@@ -303,9 +340,20 @@ impl MavlinkUav {
                     next_hb += Duration::from_secs(1);
                 }
                 let target = lock(&seen).vehicle.unwrap_or((1, 1));
-                if let Some(p) = *lock(&sp) {
-                    let msg = setpoint_message(&p, target, t0.elapsed().as_millis() as u32);
-                    let _ = conn.send(&h, &msg);
+                let here = lock(&seen).position_ned.map(|p| p.0);
+                match *lock(&sp) {
+                    Some(p) => {
+                        let p = fenced(
+                            p,
+                            opts.fence.as_ref(),
+                            &mut carrot,
+                            here,
+                            period.as_secs_f64(),
+                        );
+                        let msg = setpoint_message(&p, target, t0.elapsed().as_millis() as u32);
+                        let _ = conn.send(&h, &msg);
+                    }
+                    None => carrot = None,
                 }
                 std::thread::sleep(period);
             }
@@ -333,6 +381,40 @@ fn our_heartbeat() -> HEARTBEAT_DATA {
     }
 }
 
+/// `p` (NED) as the fence lets it out: inside the box, at most
+/// `max_speed * dt` from the last one sent (`carrot`, which starts where
+/// the vehicle is), its feed-forward velocity capped.
+fn fenced(
+    p: Setpoint,
+    fence: Option<&Fence>,
+    carrot: &mut Option<Vector3<f64>>,
+    here: Option<Vector3<f64>>,
+    dt: f64,
+) -> Setpoint {
+    let Some(f) = fence else { return p };
+    let want = swap(f.clamp(Point3::from(swap(p.position))).coords);
+    let from = carrot.or(here).unwrap_or(want);
+    let step = want - from;
+    let max = f.max_speed * dt;
+    let next = if step.norm() > max {
+        from + step * (max / step.norm())
+    } else {
+        want
+    };
+    *carrot = Some(next);
+    Setpoint {
+        position: next,
+        velocity: p.velocity.map(|v| {
+            if v.norm() > f.max_speed {
+                v * (f.max_speed / v.norm())
+            } else {
+                v
+            }
+        }),
+        yaw: p.yaw,
+    }
+}
+
 fn link_of(s: &Seen, timeout_s: f64) -> Link {
     match s.last_heartbeat {
         None => Link::Waiting,
@@ -350,10 +432,12 @@ impl Drop for MavlinkUav {
 }
 
 /// Fires once when the vehicle has been silent longer than the link
-/// timeout: the mission then holds (its E-stop), as the autopilot's own
-/// offboard-loss failsafe takes over on the vehicle.
+/// timeout, or when its take-off failed (arming refused, a mode not
+/// acknowledged): the mission then holds (its E-stop), as the autopilot's
+/// own offboard-loss failsafe takes over on the vehicle.
 pub struct LinkWatch {
     seen: Arc<Mutex<Seen>>,
+    fence: Option<Fence>,
     timeout_s: f64,
     fired: bool,
 }
@@ -364,6 +448,29 @@ impl StopSource for LinkWatch {
             return None;
         }
         let s = lock(&self.seen);
+        if let (Some(f), Some((p, _))) = (self.fence, s.position_ned) {
+            let enu = Point3::from(swap(p));
+            let out = f.outside_by(enu);
+            if out > f.breach_margin {
+                self.fired = true;
+                return Some(StopRequest {
+                    received: Instant::now(),
+                    channel: "mavlink".into(),
+                    detail: format!(
+                        "geofence breached: the vehicle at ({:.2}, {:.2}, {:.2}) m is {out:.2} m outside the fence",
+                        enu.x, enu.y, enu.z
+                    ),
+                });
+            }
+        }
+        if let Some((at, why)) = &s.failure {
+            self.fired = true;
+            return Some(StopRequest {
+                received: *at,
+                channel: "mavlink".into(),
+                detail: why.clone(),
+            });
+        }
         let Link::Lost { silent_s } = link_of(&s, self.timeout_s) else {
             return None;
         };
@@ -398,7 +505,14 @@ impl UavBackend for MavlinkUav {
                 // Mode, arm and climb take several acknowledged commands: on
                 // their own thread, so that the control tick never waits.
                 let link = Arc::clone(&self.link);
-                self.started = Some(std::thread::spawn(move || link.take_off(height)));
+                self.started = Some(std::thread::spawn(move || {
+                    let r = link.take_off(height);
+                    if let Err(e) = &r {
+                        lock(&link.seen).failure =
+                            Some((Instant::now(), format!("take-off failed: {e}")));
+                    }
+                    r
+                }));
             }
             UavCommand::TakeOff { .. } => {}
             UavCommand::Goto { position, yaw } => {

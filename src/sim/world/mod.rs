@@ -154,6 +154,8 @@ pub struct SimWorld<'a> {
     cmd: UavCommand,
     hold_point: Point3<f64>,
     landed: bool,
+    /// A real autopilot flies the UAV (`follow_uav`): no dynamics of ours.
+    external_uav: bool,
     hover: Hover,
     rng_gust: Rng,
     seed: u64,
@@ -288,6 +290,7 @@ impl<'a> SimWorld<'a> {
             cmd: UavCommand::Idle,
             hold_point: home,
             landed: true,
+            external_uav: false,
             hover: Hover {
                 position: Point3::origin(),
                 yaw: 0.0,
@@ -334,6 +337,23 @@ impl<'a> SimWorld<'a> {
             ],
             pending: std::collections::VecDeque::new(),
         }
+    }
+
+    /// Let a real autopilot fly the UAV (hardware in the loop): from now on
+    /// the world's UAV is where [`SimWorld::follow_uav`] puts it, without
+    /// the world's sway or gusts; object, camera and arms stay simulated.
+    pub fn use_external_uav(&mut self) {
+        self.external_uav = true;
+        self.hover.amplitude_m = 0.0;
+    }
+
+    /// Put the world's UAV where the vehicle says it is (position,
+    /// velocity, heading, on the ground or not).
+    pub fn follow_uav(&mut self, t: &UavTelemetry) {
+        self.p = t.world_from_body.translation.vector;
+        self.v = t.velocity;
+        self.yaw = t.world_from_body.rotation.euler_angles().2;
+        self.landed = t.landed;
     }
 
     /// True `world_from_body`.

@@ -191,6 +191,9 @@ impl<'a> SimWorld<'a> {
     }
 
     pub(super) fn step_uav(&mut self, dt: f64) {
+        if self.external_uav {
+            return;
+        }
         let (target, v_ff, descend) = match self.cmd {
             UavCommand::Idle => {
                 if self.landed {
