@@ -609,3 +609,94 @@ fn a_fence_that_cannot_be_flown_is_a_one_line_scenario_error() {
     assert!(x.contains("ceiling"), "{x}");
     assert!(Scenario::from_toml_str("[fence]\nmax_speed_m_s = 1.5\n", "s.toml").is_ok());
 }
+
+#[test]
+fn fly_dry_run_checks_the_vehicle_and_the_servo_bus_without_moving_anything() {
+    let Some(mut v) = Vehicle::start("px4") else {
+        return;
+    };
+    let Some(mut bus) = crate::servo::Emulator::start("1,2,3,4,5,6,7,11,12,13,14,15,16,17") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let scen = root()
+        .join("datasets/scenarios/clamp_hover.toml")
+        .display()
+        .to_string();
+    let cal = root()
+        .join("models/arm_6dof.servos.json")
+        .display()
+        .to_string();
+    let (url, port) = (v.url(), bus.path.clone());
+    let run = |cal: &str, extra: &[&str]| {
+        let mut args = vec![
+            "fly",
+            "--scenario",
+            &scen,
+            "--vision",
+            "model",
+            "--db-dir",
+            dir.path().to_str().unwrap(),
+            "--dry-run",
+            "--backend",
+            "mavlink",
+            "--uav",
+            &url,
+            "--arms",
+            &port,
+            "--servo-calibration",
+            cal,
+        ];
+        args.extend_from_slice(extra);
+        crate::util::aerograsp(&args)
+    };
+    let o = run(&cal, &["--json"]);
+    assert!(o.status.success(), "{}", crate::util::stderr(&o));
+    let j = crate::util::json(&o);
+    assert_eq!(j["go"], true, "{j}");
+    let checks = j["checks"].as_array().unwrap();
+    let names: Vec<&str> = checks
+        .iter()
+        .map(|c| c["check"].as_str().unwrap())
+        .collect();
+    for n in [
+        "scenario",
+        "uav heartbeat",
+        "uav LOCAL_POSITION_NED",
+        "servo calibration arm 1",
+        "servo 16 (arm 1 joint 5)",
+        "camera",
+    ] {
+        assert!(names.contains(&n), "{n} not in {names:?}");
+    }
+    // Nothing armed, commanded or switched on.
+    let d = v.say("dump");
+    assert_eq!(d["commands"].as_array().unwrap().len(), 0);
+    assert_eq!(d["setpoints"].as_array().unwrap().len(), 0);
+    assert_eq!(bus.say("dump")["servos"]["1"]["torque"], 0);
+    // A missing servo and a calibration for the wrong arm: no-go, exit 1.
+    bus.say("mute 5");
+    let cal4 = root()
+        .join("models/arm_4dof.servos.json")
+        .display()
+        .to_string();
+    let o = run(&cal4, &[]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = crate::util::stderr(&o);
+    assert!(
+        e.contains("no-go: servo calibration arm 0, servo calibration arm 1"),
+        "{e}"
+    );
+    let o = run(&cal, &[]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = crate::util::stderr(&o);
+    assert!(
+        e.contains("no-go: servo 5 (arm 0 joint 4)") && e.lines().count() == 1,
+        "{e}"
+    );
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        out.lines().any(|l| l.starts_with("no-go  servo 5")),
+        "{out}"
+    );
+}

@@ -15,15 +15,15 @@ use aerograsp::mission::ArmBackend;
 
 use crate::util::root;
 
-struct Emulator {
+pub struct Emulator {
     child: Child,
     stdin: ChildStdin,
     out: BufReader<ChildStdout>,
-    path: String,
+    pub path: String,
 }
 
 impl Emulator {
-    fn start(ids: &str) -> Option<Emulator> {
+    pub fn start(ids: &str) -> Option<Emulator> {
         let py = std::env::var("AEROGRASP_PY").unwrap_or_else(|_| "python3".into());
         let script = root().join("tests/ref/scs_emulator.py");
         let mut child = match Command::new(&py)
@@ -51,7 +51,7 @@ impl Emulator {
         })
     }
 
-    fn say(&mut self, cmd: &str) -> serde_json::Value {
+    pub fn say(&mut self, cmd: &str) -> serde_json::Value {
         writeln!(self.stdin, "{cmd}").unwrap();
         self.stdin.flush().unwrap();
         let mut l = String::new();

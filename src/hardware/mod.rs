@@ -14,3 +14,14 @@ pub mod estop;
 pub mod mavlink;
 pub mod scs;
 pub mod servo;
+
+/// One line of a go/no-go list (`uav check`, `servo check`, `fly --dry-run`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Check {
+    /// What was checked.
+    pub check: String,
+    /// Whether it may fly.
+    pub go: bool,
+    /// What was found.
+    pub detail: String,
+}

@@ -78,6 +78,23 @@ pub struct Args {
     /// udpin:HOST:PORT, tcpout:HOST:PORT or serial:PATH:BAUD.
     #[arg(long, value_name = "URL")]
     uav: Option<String>,
+    /// Connect to everything asked for (--uav, --arms), check it and print a
+    /// go/no-go list without arming or moving anything; exit 1 on a no-go.
+    #[arg(long)]
+    dry_run: bool,
+    /// Serial port of the arms' servo bus, for --dry-run (flying on the
+    /// servo arms is not wired yet).
+    #[arg(
+        long,
+        value_name = "SERIAL",
+        requires = "dry_run",
+        requires = "servo_calibration"
+    )]
+    arms: Option<String>,
+    /// The servo bus's calibration file for --arms (e.g.
+    /// models/arm_6dof.servos.json).
+    #[arg(long, value_name = "FILE.json", requires = "arms")]
+    servo_calibration: Option<PathBuf>,
     /// Pace the mission to the wall clock at this multiple of real time (1 =
     /// real time, as on hardware); each transition is printed on stderr as
     /// it happens. One run only.
@@ -108,6 +125,93 @@ fn resolve(base: Option<&Path>, rel: &str) -> PathBuf {
         Some(dir) if p.is_relative() => dir.join(p),
         _ => p,
     }
+}
+
+/// `--dry-run`: the go/no-go list of what this flight would use.
+fn dry_run(
+    a: &Args,
+    scenario: &Scenario,
+    planner: &Planner,
+    object: &aerograsp::planner::ObjectModel,
+    mesh: &Path,
+    db: &Path,
+) -> anyhow::Result<Outcome> {
+    use aerograsp::hardware::{mavlink, servo, Check};
+    let item = |check: &str, go: bool, detail: String| Check {
+        check: check.to_string(),
+        go,
+        detail,
+    };
+    let mut items = vec![item(
+        "scenario",
+        true,
+        format!(
+            "{}: {} ({} grasp candidates, database {})",
+            scenario.name,
+            mesh.display(),
+            object.candidates.len(),
+            db.display()
+        ),
+    )];
+    match a.uav.as_deref() {
+        Some(url) => items.extend(mavlink::check(url, 5.0)?.into_iter().map(|mut c| {
+            c.check = format!("uav {}", c.check);
+            c
+        })),
+        None => items.push(item("uav", true, "simulated".into())),
+    }
+    if let (Some(port), Some(file)) = (&a.arms, &a.servo_calibration) {
+        let cal = servo::ServoCalibration::load(file)?;
+        for (k, arm) in cal.arms.iter().enumerate() {
+            let n = planner.platform.arms[k].q_home.len();
+            items.push(item(
+                &format!("servo calibration arm {k}"),
+                arm.joints.len() == n,
+                format!(
+                    "{} joints calibrated, the arm model has {n}",
+                    arm.joints.len()
+                ),
+            ));
+        }
+        for c in servo::check(port, &cal)? {
+            let what = match c.joint {
+                Some(j) => format!("servo {} (arm {} joint {j})", c.id, c.arm),
+                None => format!("servo {} (arm {} gripper)", c.id, c.arm),
+            };
+            let detail = match (&c.reading, &c.error) {
+                (Some(r), _) => format!(
+                    "tick {}, load {}, {:.1} V",
+                    r.position,
+                    r.load,
+                    r.voltage_dv as f64 / 10.0
+                ),
+                (None, e) => e.clone().unwrap_or_default(),
+            };
+            items.push(item(&what, c.error.is_none(), detail));
+        }
+    } else {
+        items.push(item("arms", true, "simulated".into()));
+    }
+    items.push(item(
+        "camera",
+        true,
+        format!(
+            "simulated ({} Hz, vision {})",
+            scenario.camera.rate_hz,
+            scenario.vision.mode.as_str()
+        ),
+    ));
+    crate::output::print_checks(&items, a.json, json!({"dry_run": true}))?;
+    let bad: Vec<&str> = items
+        .iter()
+        .filter(|i| !i.go)
+        .map(|i| i.check.as_str())
+        .collect();
+    if bad.is_empty() {
+        return Ok(Outcome::Success);
+    }
+    crate::output::check_failed(format!("dry run: no-go: {}", bad.join(", ")));
+    Ok(Outcome::CheckFailed)
 }
 
 /// One transition as the text form prints it (and `--realtime` live).
@@ -385,6 +489,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }),
     };
     let setup_s = t_start.elapsed().as_secs_f64();
+    if a.dry_run {
+        return dry_run(&a, &scenario, &planner, &object, &mesh_path, &db_path);
+    }
 
     // The seeds this process runs: all, or its shard's.
     let shard = a

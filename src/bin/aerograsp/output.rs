@@ -100,3 +100,27 @@ pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
     pb.set_message(what.to_string());
     pb
 }
+
+/// A go/no-go list: one line per check, or with `json` one object (`head`'s
+/// keys, then `go` and `checks`).
+pub fn print_checks(
+    items: &[aerograsp::hardware::Check],
+    json: bool,
+    mut head: serde_json::Value,
+) -> anyhow::Result<()> {
+    if json {
+        head["go"] = serde_json::json!(items.iter().all(|i| i.go));
+        head["checks"] = serde_json::json!(items);
+        print_json(&head)
+    } else {
+        for c in items {
+            outln!(
+                "{:<6} {:<28} {}",
+                if c.go { "go" } else { "no-go" },
+                c.check,
+                c.detail
+            );
+        }
+        Ok(())
+    }
+}

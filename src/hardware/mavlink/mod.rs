@@ -27,6 +27,7 @@
 
 mod commands;
 pub mod frames;
+mod watch;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -39,10 +40,11 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::{MavConnection, MavlinkVersion};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-use crate::mission::{StopRequest, StopSource, UavBackend, UavCommand, UavTelemetry};
+use crate::mission::{UavBackend, UavCommand, UavTelemetry};
 use commands::{header, setpoint_message};
 use frames::swap;
 pub use frames::{enu_flu_from_ned_frd, enu_of_ned, yaw_ned_of_enu};
+pub use watch::{check, LinkWatch};
 
 /// Settings of the link.
 #[derive(Debug, Clone, PartialEq)]
@@ -428,59 +430,6 @@ fn link_of(s: &Seen, timeout_s: f64) -> Link {
 impl Drop for MavlinkUav {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
-    }
-}
-
-/// Fires once when the vehicle has been silent longer than the link
-/// timeout, or when its take-off failed (arming refused, a mode not
-/// acknowledged): the mission then holds (its E-stop), as the autopilot's
-/// own offboard-loss failsafe takes over on the vehicle.
-pub struct LinkWatch {
-    seen: Arc<Mutex<Seen>>,
-    fence: Option<Fence>,
-    timeout_s: f64,
-    fired: bool,
-}
-
-impl StopSource for LinkWatch {
-    fn poll_stop(&mut self) -> Option<StopRequest> {
-        if self.fired {
-            return None;
-        }
-        let s = lock(&self.seen);
-        if let (Some(f), Some((p, _))) = (self.fence, s.position_ned) {
-            let enu = Point3::from(swap(p));
-            let out = f.outside_by(enu);
-            if out > f.breach_margin {
-                self.fired = true;
-                return Some(StopRequest {
-                    received: Instant::now(),
-                    channel: "mavlink".into(),
-                    detail: format!(
-                        "geofence breached: the vehicle at ({:.2}, {:.2}, {:.2}) m is {out:.2} m outside the fence",
-                        enu.x, enu.y, enu.z
-                    ),
-                });
-            }
-        }
-        if let Some((at, why)) = &s.failure {
-            self.fired = true;
-            return Some(StopRequest {
-                received: *at,
-                channel: "mavlink".into(),
-                detail: why.clone(),
-            });
-        }
-        let Link::Lost { silent_s } = link_of(&s, self.timeout_s) else {
-            return None;
-        };
-        self.fired = true;
-        let last = s.last_heartbeat?;
-        Some(StopRequest {
-            received: last + Duration::from_secs_f64(self.timeout_s),
-            channel: "mavlink".into(),
-            detail: format!("link lost: no heartbeat for {silent_s:.2} s"),
-        })
     }
 }
 
