@@ -125,23 +125,7 @@ fn every_external_channel_stops_a_running_fly_in_the_tick_after_it_arrives() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("db").display().to_string();
     // Build the contact database once, so that the five runs below share it.
-    let o = crate::util::aerograsp(&[
-        "fly",
-        "--scenario",
-        &root()
-            .join("datasets/scenarios/clamp_hover.toml")
-            .display()
-            .to_string(),
-        "--vision",
-        "model",
-        "--db-dir",
-        &db,
-        "--seed",
-        "2",
-        "--estop-at",
-        "0.5",
-        "--json",
-    ]);
+    let o = crate::util::fly_hover(&db, &["--seed", "2", "--estop-at", "0.5", "--json"]);
     assert!(o.status.success(), "{}", crate::util::stderr(&o));
     let stop_file = dir.path().join("stop");
     let file_spec = format!("file:{}", stop_file.display());
@@ -251,10 +235,6 @@ fn a_second_signal_ends_fly_at_once() {
 fn bad_stop_channels_are_one_line_errors_before_anything_runs() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path().display().to_string();
-    let scen = root()
-        .join("datasets/scenarios/clamp_hover.toml")
-        .display()
-        .to_string();
     let exists = dir.path().join("already");
     std::fs::write(&exists, b"").unwrap();
     let held = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -265,17 +245,7 @@ fn bad_stop_channels_are_one_line_errors_before_anything_runs() {
         (&*format!("file:{}", exists.display()), 2, "already exists"),
         (&*held, 2, "cannot listen"),
     ] {
-        let o = crate::util::aerograsp(&[
-            "fly",
-            "--scenario",
-            &scen,
-            "--vision",
-            "model",
-            "--db-dir",
-            &d,
-            "--estop-from",
-            spec,
-        ]);
+        let o = crate::util::fly_hover(&d, &["--estop-from", spec]);
         let e = crate::util::stderr(&o);
         assert_eq!(o.status.code(), Some(code), "{spec}: {e}");
         assert!(e.contains(needle), "{spec}: {e}");
@@ -283,19 +253,7 @@ fn bad_stop_channels_are_one_line_errors_before_anything_runs() {
         assert!(o.stdout.is_empty(), "{spec}");
     }
     // A stop from outside stops one mission, not a campaign.
-    let o = crate::util::aerograsp(&[
-        "fly",
-        "--scenario",
-        &scen,
-        "--vision",
-        "model",
-        "--db-dir",
-        &d,
-        "--runs",
-        "2",
-        "--estop-from",
-        "stdin",
-    ]);
+    let o = crate::util::fly_hover(&d, &["--runs", "2", "--estop-from", "stdin"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(crate::util::stderr(&o).contains("--runs 1"));
 }

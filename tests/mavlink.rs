@@ -489,22 +489,10 @@ fn fly_on_a_vehicle_that_refuses_to_arm_stops_at_once_and_never_moves_the_arms()
     assert!(r["sim_time_s"].as_f64().unwrap() < 5.0);
     assert_eq!(v.say("dump")["armed"], false);
     // An address nobody answers: exit 2 before anything runs.
-    let o = crate::util::aerograsp(&[
-        "fly",
-        "--scenario",
-        &root()
-            .join("datasets/scenarios/clamp_hover.toml")
-            .display()
-            .to_string(),
-        "--vision",
-        "model",
-        "--db-dir",
+    let o = crate::util::fly_hover(
         dir.path().to_str().unwrap(),
-        "--backend",
-        "mavlink",
-        "--uav",
-        "udpout:127.0.0.1:9",
-    ]);
+        &["--backend", "mavlink", "--uav", "udpout:127.0.0.1:9"],
+    );
     assert_eq!(o.status.code(), Some(2));
     let e = crate::util::stderr(&o);
     assert!(

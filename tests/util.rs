@@ -352,3 +352,21 @@ pub fn json_shape(v: &serde_json::Value) -> String {
 pub fn assert_json_shape(name: &str, v: &serde_json::Value) {
     insta::assert_snapshot!(format!("json_{name}"), json_shape(v));
 }
+
+/// `aerograsp fly` on the shipped clamp_hover scenario with the calibrated
+/// vision, contact databases in `db`, then `extra`.
+pub fn fly_hover(db: &str, extra: &[&str]) -> Output {
+    let scen = root().join("datasets/scenarios/clamp_hover.toml");
+    let scen = scen.display().to_string();
+    let mut v = vec![
+        "fly",
+        "--scenario",
+        &scen,
+        "--vision",
+        "model",
+        "--db-dir",
+        db,
+    ];
+    v.extend_from_slice(extra);
+    aerograsp(&v)
+}

@@ -68,6 +68,18 @@ struct Shared {
 }
 
 impl Shared {
+    fn new(port: Box<dyn Port>, series: Series) -> Shared {
+        let now = Instant::now();
+        Shared {
+            port,
+            series,
+            last_command: [now, now],
+            frozen: [false, false],
+            measured_ticks: [Vec::new(), Vec::new()],
+            faults: Vec::new(),
+        }
+    }
+
     fn send(&mut self, bytes: &[u8]) -> Result<(), StatusError> {
         // Drop anything stale before a new question.
         self.port
@@ -165,15 +177,7 @@ pub fn check(path: &str, cal: &ServoCalibration) -> Result<Vec<ServoCheck>, Serv
         .timeout(Duration::from_millis(cal.timeout_ms))
         .open()
         .map_err(|e| port_err(path, e))?;
-    let now = Instant::now();
-    let mut sh = Shared {
-        port: Box::new(port),
-        series: cal.series,
-        last_command: [now, now],
-        frozen: [false, false],
-        measured_ticks: [Vec::new(), Vec::new()],
-        faults: Vec::new(),
-    };
+    let mut sh = Shared::new(Box::new(port), cal.series);
     let mut out = Vec::new();
     for (a, arm) in cal.arms.iter().enumerate() {
         let joints = arm.joints.iter().enumerate().map(|(j, s)| (s.id, Some(j)));
@@ -216,15 +220,7 @@ impl ServoArms {
         name: &str,
         cal: ServoCalibration,
     ) -> Result<ServoArms, ServoError> {
-        let now = Instant::now();
-        let mut sh = Shared {
-            port,
-            series: cal.series,
-            last_command: [now, now],
-            frozen: [false, false],
-            measured_ticks: [Vec::new(), Vec::new()],
-            faults: Vec::new(),
-        };
+        let mut sh = Shared::new(port, cal.series);
         let ids: Vec<u8> = cal
             .arms
             .iter()
