@@ -14,6 +14,7 @@ mod fuzz;
 mod grasp_db;
 mod kinematics;
 mod layering;
+mod live;
 mod mavlink;
 mod mesh;
 mod mission;

@@ -11,6 +11,7 @@
 
 pub mod campaign;
 pub mod hil;
+pub mod live;
 pub mod log;
 pub mod scenario;
 

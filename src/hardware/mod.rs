@@ -11,6 +11,7 @@
 //! (`mission::run_live`), nor the simulator (`sim`).
 
 pub mod estop;
+pub mod live;
 pub mod mavlink;
 pub mod scs;
 pub mod servo;

@@ -127,19 +127,8 @@ pub fn camera_of(bag: &Bag, topic: &str) -> Result<(CameraInfo, Option<String>),
         });
     };
     let m = m?.msg;
-    let mut c = CameraInfo::pinhole(m.width, m.height, m.k[0], m.k[4], m.k[2], m.k[5]);
-    // plumb_bob's [k1, k2, p1, p2, k3] and rational_polynomial's [k1, k2,
-    // p1, p2, k3, k4, k5, k6] are the model's; any other model's
-    // coefficients mean something else and none is applied.
     let model = m.distortion_model.as_str();
-    let known = match model {
-        "" | "plumb_bob" => Some(5),
-        "rational_polynomial" => Some(8),
-        _ => None,
-    };
-    let n = known.unwrap_or(0).min(m.d.len());
-    c.distortion[..n].copy_from_slice(&m.d[..n]);
-    let ignored = &m.d[n..];
+    let (c, ignored) = m.camera();
     let warning = ignored.iter().any(|d| *d != 0.0).then(|| {
         format!(
             "{}: {topic}: distortion model {model:?}: coefficients {ignored:?} are not applied (plumb_bob and rational_polynomial are)",

@@ -100,6 +100,27 @@ impl RosMessage for CameraInfo {
     const TYPE: &'static str = "sensor_msgs/msg/CameraInfo";
 }
 
+impl CameraInfo {
+    /// The camera model of this calibration, and the distortion
+    /// coefficients it leaves out: plumb_bob's `[k1, k2, p1, p2, k3]` and
+    /// rational_polynomial's `[k1, k2, p1, p2, k3, k4, k5, k6]` are the
+    /// model's; any other model's coefficients mean something else and none
+    /// is applied.
+    pub fn camera(&self) -> (crate::camera::CameraInfo, &[f64]) {
+        let m = self;
+        let mut c =
+            crate::camera::CameraInfo::pinhole(m.width, m.height, m.k[0], m.k[4], m.k[2], m.k[5]);
+        let known = match m.distortion_model.as_str() {
+            "" | "plumb_bob" => 5,
+            "rational_polynomial" => 8,
+            _ => 0,
+        };
+        let n = known.min(m.d.len());
+        c.distortion[..n].copy_from_slice(&m.d[..n]);
+        (c, &m.d[n..])
+    }
+}
+
 /// sensor_msgs/PointField: one field of a [`PointCloud2`] point.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct PointField {
