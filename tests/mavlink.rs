@@ -491,7 +491,14 @@ fn fly_on_a_vehicle_that_refuses_to_arm_stops_at_once_and_never_moves_the_arms()
     // An address nobody answers: exit 2 before anything runs.
     let o = crate::util::fly_hover(
         dir.path().to_str().unwrap(),
-        &["--backend", "mavlink", "--uav", "udpout:127.0.0.1:9"],
+        &[
+            "--backend",
+            "mavlink",
+            "--uav",
+            "udpout:127.0.0.1:9",
+            "--uav-wait",
+            "0.5",
+        ],
     );
     assert_eq!(o.status.code(), Some(2));
     let e = crate::util::stderr(&o);
@@ -586,7 +593,9 @@ fn a_fence_that_cannot_be_flown_is_a_one_line_scenario_error() {
         x.starts_with("s.toml: fence.min_m") && x.contains("below fence.max_m"),
         "{x}"
     );
-    let x = e("[object]\nposition = [30, 0, 1]\n");
+    // A simulated flight may go anywhere; a flight on hardware must stay in.
+    let far = Scenario::from_toml_str("[object]\nposition = [30, 0, 1]\n", "s.toml").unwrap();
+    let x = far.fence.holds(&far, "s.toml").err().unwrap().to_string();
     assert!(
         x.contains("fence.max_m") && x.contains("object.position"),
         "{x}"

@@ -203,18 +203,20 @@ fn the_watchdog_freezes_an_arm_whose_commands_stop() {
     let Some(mut emu) = Emulator::start(IDS) else {
         return;
     };
-    let mut arms = ServoArms::open(&emu.path, calibration(0.2)).unwrap();
+    let mut arms = ServoArms::open(&emu.path, calibration(0.4)).unwrap();
     // Keep the right arm alive; send the left arm far away once, then stop.
     arms.command_joints(0, &[1.2, 0.0, 0.0, 0.0]);
     let far = emu.goal(1);
     assert!(far > 800, "{far}");
-    for _ in 0..8 {
-        std::thread::sleep(Duration::from_millis(50));
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < Duration::from_millis(650) {
+        std::thread::sleep(Duration::from_millis(20));
         arms.command_joints(1, &[0.0; 4]);
         arms.refresh();
     }
-    // 0.4 s later the left arm is frozen where it was measured, well short
-    // of the goal (400 ticks/s), and says why; the right arm is not.
+    // 0.65 s later the left arm is frozen where it was measured, short of
+    // the goal (352 ticks at 400 ticks/s), and says why; the right arm,
+    // commanded every 20 ms, is not.
     assert!(arms.frozen(0) && !arms.frozen(1));
     let g = emu.goal(1);
     assert!(g < far && g > 512, "{g} vs {far}");

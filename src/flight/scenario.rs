@@ -100,7 +100,37 @@ impl Default for FenceSpec {
 }
 
 impl FenceSpec {
-    fn check(&self, file: &str, home: [f64; 3], object: [f64; 3]) -> Result<(), ScenarioError> {
+    /// Whether the fence holds the scenario's home and object, as a flight
+    /// on a hardware backend needs (a simulated flight may send the UAV
+    /// anywhere, to test what an unreachable object does).
+    pub fn holds(&self, s: &Scenario, file: &str) -> Result<(), ScenarioError> {
+        let bad = |key: &str, value: String, why: &str| ScenarioError::Range {
+            file: file.into(),
+            key: key.into(),
+            value,
+            why: why.into(),
+        };
+        let show = |v: [f64; 3]| format!("{v:?}");
+        let (home, object) = (s.uav.home, s.object.position);
+        let inside = |p: [f64; 3]| (0..3).all(|k| p[k] >= self.min_m[k] && p[k] <= self.max_m[k]);
+        if !inside(home) {
+            return Err(bad(
+                "fence.min_m",
+                show(self.min_m),
+                "the fence must hold uav.home",
+            ));
+        }
+        if !inside(object) {
+            return Err(bad(
+                "fence.max_m",
+                show(self.max_m),
+                "the fence must hold object.position",
+            ));
+        }
+        Ok(())
+    }
+
+    fn check(&self, file: &str) -> Result<(), ScenarioError> {
         let bad = |key: &str, value: String, why: &str| ScenarioError::Range {
             file: file.into(),
             key: key.into(),
@@ -117,21 +147,6 @@ impl FenceSpec {
                 "fence.min_m",
                 show(self.min_m),
                 "must be below fence.max_m on every axis",
-            ));
-        }
-        let inside = |p: [f64; 3]| (0..3).all(|k| p[k] >= self.min_m[k] && p[k] <= self.max_m[k]);
-        if !inside(home) {
-            return Err(bad(
-                "fence.min_m",
-                show(self.min_m),
-                "the fence must hold uav.home",
-            ));
-        }
-        if !inside(object) {
-            return Err(bad(
-                "fence.max_m",
-                show(self.max_m),
-                "the fence must hold object.position",
             ));
         }
         if !(self.max_speed_m_s.is_finite()
@@ -480,6 +495,6 @@ impl Scenario {
                 "must be in (0, mission.control_hz]",
             ));
         }
-        self.fence.check(file, self.uav.home, self.object.position)
+        self.fence.check(file)
     }
 }

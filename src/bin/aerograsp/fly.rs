@@ -78,6 +78,9 @@ pub struct Args {
     /// udpin:HOST:PORT, tcpout:HOST:PORT or serial:PATH:BAUD.
     #[arg(long, value_name = "URL")]
     uav: Option<String>,
+    /// Seconds to wait for the vehicle's first heartbeat.
+    #[arg(long, default_value_t = 5.0, requires = "uav")]
+    uav_wait: f64,
     /// Connect to everything asked for (--uav, --arms), check it and print a
     /// go/no-go list without arming or moving anything; exit 1 on a no-go.
     #[arg(long)]
@@ -154,7 +157,7 @@ fn dry_run(
         ),
     )];
     match a.uav.as_deref() {
-        Some(url) => items.extend(mavlink::check(url, 5.0)?.into_iter().map(|mut c| {
+        Some(url) => items.extend(mavlink::check(url, a.uav_wait)?.into_iter().map(|mut c| {
             c.check = format!("uav {}", c.check);
             c
         })),
@@ -383,6 +386,23 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if hil && (a.log.is_some() || a.plot.is_some()) {
         bail!("--backend mavlink: --log and --plot are for the simulated UAV only");
     }
+    if !(a.uav_wait.is_finite() && a.uav_wait > 0.0) {
+        bail!("--uav-wait {}: must be positive", a.uav_wait);
+    }
+    if hil {
+        let file = a
+            .scenario
+            .as_deref()
+            .map_or("the default scenario".into(), |p| p.display().to_string());
+        scenario.fence.holds(&scenario, &file)?;
+    }
+    if hil {
+        let file = a
+            .scenario
+            .as_deref()
+            .map_or("the default scenario".into(), |p| p.display().to_string());
+        scenario.fence.holds(&scenario, &file)?;
+    }
     let live = channels.any() || a.realtime.is_some() || hil;
     if live && (a.runs != 1 || a.shard.is_some()) {
         bail!("--estop-from, --realtime and --backend mavlink fly one mission: give --runs 1 and no --shard");
@@ -560,7 +580,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                         }),
                         ..MavlinkOptions::default()
                     };
-                    let uav = MavlinkUav::connect(url, opts, 5.0)?;
+                    let uav = MavlinkUav::connect(url, opts, a.uav_wait)?;
                     eprintln!("autopilot: {:?} at {url}", uav.autopilot());
                     let mut watch = uav.link_watch();
                     let mut all = aerograsp::mission::AnyStop(vec![&mut stops, &mut watch]);
