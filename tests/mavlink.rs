@@ -697,3 +697,97 @@ fn fly_dry_run_checks_the_vehicle_and_the_servo_bus_without_moving_anything() {
         "{out}"
     );
 }
+
+#[test]
+fn a_pause_command_over_the_link_is_an_emergency_stop_and_is_acknowledged() {
+    let Some(mut v) = Vehicle::start("px4") else {
+        return;
+    };
+    let uav = MavlinkUav::connect(&v.url(), MavlinkOptions::default(), 5.0).unwrap();
+    let mut watch = uav.link_watch();
+    assert!(watch.poll_stop().is_none());
+    v.say("estop-cmd pause");
+    let t0 = Instant::now();
+    let r = loop {
+        if let Some(r) = watch.poll_stop() {
+            break r;
+        }
+        assert!(t0.elapsed().as_secs_f64() < 5.0, "no stop");
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    assert_eq!(r.channel, "mavlink");
+    assert!(
+        r.detail
+            .contains("MAV_CMD_DO_PAUSE_CONTINUE from system 1 component 1"),
+        "{}",
+        r.detail
+    );
+    std::thread::sleep(Duration::from_millis(100));
+    let d = v.say("dump");
+    assert_eq!(d["acks"][0]["command"], 193, "{d}");
+    assert_eq!(d["acks"][0]["result"], 0, "accepted: {d}");
+}
+
+#[test]
+fn the_rc_switch_stops_a_mission_flown_on_the_vehicle() {
+    let Some(mut v) = Vehicle::start("px4") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_aerograsp"))
+        .args(["fly", "--scenario"])
+        .arg(root().join("datasets/scenarios/clamp_hover.toml"))
+        .args(["--vision", "model", "--seed", "2", "--json", "--db-dir"])
+        .arg(dir.path())
+        .args([
+            "--backend",
+            "mavlink",
+            "--uav",
+            &v.url(),
+            "--estop-rc",
+            "7:1800",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    loop {
+        let mut l = String::new();
+        assert!(err.read_line(&mut l).unwrap() > 0, "fly ended early");
+        if l.contains("global   Idle -> Approach") {
+            break;
+        }
+    }
+    v.say("rc 7 1000");
+    std::thread::sleep(Duration::from_millis(300));
+    v.say("rc 7 1900");
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{rest}");
+    let j = crate::util::json(&o);
+    let x = &j["first_run"]["external_stop"];
+    assert_eq!(x["channel"], "mavlink", "{x}");
+    assert!(
+        x["detail"]
+            .as_str()
+            .unwrap()
+            .contains("RC channel 7 at 1900 us"),
+        "{x}"
+    );
+    assert_eq!(j["safety_events"], 0);
+    // A bad switch: exit 2.
+    let o = crate::util::fly_hover(
+        dir.path().to_str().unwrap(),
+        &[
+            "--backend",
+            "mavlink",
+            "--uav",
+            &v.url(),
+            "--estop-rc",
+            "19:1800",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2));
+}

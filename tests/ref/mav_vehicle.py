@@ -19,6 +19,10 @@ Commands on stdin, one per line, each answered with one JSON line:
   silence       stop sending anything (the link is lost)
   refuse-arm    deny the next arming
   push DX DY DZ move the vehicle by that much (NED, m): a gust, a drift
+  estop-cmd pause|terminate   send COMMAND_LONG MAV_CMD_DO_PAUSE_CONTINUE (0)
+                or MAV_CMD_DO_FLIGHTTERMINATION (1) to the companion (1, 191)
+  rc N PWM      report RC channel N at PWM us (RC_CHANNELS at 10 Hz; the
+                others 1500)
   quit
 """
 
@@ -59,6 +63,8 @@ def main():
     nxt = {"hb": 0.0, "pos": 0.0, "ext": 0.0}
     t_prev = time.monotonic()
     setpoint_mode = (6 << 16) if px4 else 4
+    rc = None  # [18 pulse widths] once an `rc` command set one
+    nxt["rc"] = 0.0
 
     def ack(cmd, result):
         m.command_ack_send(cmd, result)
@@ -94,6 +100,9 @@ def main():
                 m.local_position_ned_send(ms, p[0], p[1], p[2], v[0], v[1], v[2])
                 m.attitude_quaternion_send(ms, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2), 0.0, 0.0, 0.0)
                 nxt["pos"] = now + 1.0 / 30
+            if rc is not None and now >= nxt["rc"]:
+                m.rc_channels_send(int(t * 1000), 18, *rc, 255)
+                nxt["rc"] = now + 0.1
             if now >= nxt["ext"]:
                 landed = (mavutil.mavlink.MAV_LANDED_STATE_ON_GROUND if p[2] > -0.02
                           else mavutil.mavlink.MAV_LANDED_STATE_IN_AIR)
@@ -117,6 +126,16 @@ def main():
                     if target is not None:
                         target[k] += float(line[1 + k])
                 print(json.dumps({"ok": "push"}), flush=True)
+            elif line[0] == "estop-cmd":
+                A = mavutil.mavlink
+                cmd, p1 = ((A.MAV_CMD_DO_PAUSE_CONTINUE, 0.0) if line[1] == "pause"
+                           else (A.MAV_CMD_DO_FLIGHTTERMINATION, 1.0))
+                m.command_long_send(1, 191, cmd, 0, p1, 0, 0, 0, 0, 0, 0)
+                print(json.dumps({"ok": "estop-cmd"}), flush=True)
+            elif line[0] == "rc":
+                rc = [1500] * 18
+                rc[int(line[1]) - 1] = int(line[2])
+                print(json.dumps({"ok": "rc"}), flush=True)
             elif line[0] == "refuse-arm":
                 refuse_arm = True
                 print(json.dumps({"ok": "refuse-arm"}), flush=True)
@@ -145,6 +164,8 @@ def main():
                 if armed and custom_mode == setpoint_mode and not landing:
                     target = [msg.x, msg.y, msg.z]
                     yaw = msg.yaw
+            elif ty == "COMMAND_ACK":
+                log.setdefault("acks", []).append({"command": msg.command, "result": msg.result})
             elif ty == "VISION_POSITION_ESTIMATE":
                 log["vision"].append({"x": msg.x, "y": msg.y, "z": msg.z, "roll": msg.roll,
                                       "pitch": msg.pitch, "yaw": msg.yaw, "usec": msg.usec})

@@ -78,6 +78,12 @@ pub struct Args {
     /// udpin:HOST:PORT, tcpout:HOST:PORT or serial:PATH:BAUD.
     #[arg(long, value_name = "URL")]
     uav: Option<String>,
+    /// The RC switch that is the E-stop with --backend mavlink: channel
+    /// (1-18) and the pulse width (us) above which it is on, e.g. 7:1800.
+    /// MAV_CMD_DO_PAUSE_CONTINUE (pause) and MAV_CMD_DO_FLIGHTTERMINATION
+    /// sent to us over the link stop the mission too.
+    #[arg(long, value_name = "CH:US", requires = "uav")]
+    estop_rc: Option<String>,
     /// Seconds to wait for the vehicle's first heartbeat.
     #[arg(long, default_value_t = 5.0, requires = "uav")]
     uav_wait: f64,
@@ -386,6 +392,18 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if hil && (a.log.is_some() || a.plot.is_some()) {
         bail!("--backend mavlink: --log and --plot are for the simulated UAV only");
     }
+    let estop_rc = match a.estop_rc.as_deref() {
+        None => None,
+        Some(spec) => {
+            let parsed = spec
+                .split_once(':')
+                .and_then(|(c, u)| Some((c.parse::<u8>().ok()?, u.parse::<u16>().ok()?)));
+            match parsed {
+                Some((c, u)) if (1..=18).contains(&c) => Some((c, u)),
+                _ => bail!("--estop-rc {spec}: expected CH:US with CH in 1..18, e.g. 7:1800"),
+            }
+        }
+    };
     if !(a.uav_wait.is_finite() && a.uav_wait > 0.0) {
         bail!("--uav-wait {}: must be positive", a.uav_wait);
     }
@@ -578,6 +596,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                             max_speed: f.max_speed_m_s,
                             breach_margin: f.breach_margin_m,
                         }),
+                        estop_rc,
                         ..MavlinkOptions::default()
                     };
                     let uav = MavlinkUav::connect(url, opts, a.uav_wait)?;

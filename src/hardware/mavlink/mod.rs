@@ -35,7 +35,7 @@ use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavLandedState, MavMessage, MavModeFlag, MavResult, MavState, MavType,
-    HEARTBEAT_DATA,
+    COMMAND_ACK_DATA, HEARTBEAT_DATA, RC_CHANNELS_DATA,
 };
 use mavlink::{MavConnection, MavlinkVersion};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -63,6 +63,9 @@ pub struct MavlinkOptions {
     pub component_id: u8,
     /// The geofence and set-point speed, if any.
     pub fence: Option<Fence>,
+    /// An RC channel (1-18) whose switch is the E-stop, and the pulse
+    /// width (us) above which it is on.
+    pub estop_rc: Option<(u8, u16)>,
 }
 
 /// What the backend enforces on the vehicle: every set point is kept
@@ -104,6 +107,7 @@ impl Default for MavlinkOptions {
             system_id: 1,
             component_id: 191,
             fence: None,
+            estop_rc: None,
         }
     }
 }
@@ -173,6 +177,9 @@ struct Seen {
     attitudes: u64,
     /// A command sequence that failed (the take-off), when and why.
     failure: Option<(Instant, String)>,
+    /// An emergency stop asked for over the link (a command or the RC
+    /// switch), when and why.
+    estop: Option<(Instant, String)>,
 }
 
 /// The state of the link.
@@ -275,6 +282,7 @@ impl MavlinkUav {
             Arc::clone(&self.seen),
             Arc::clone(&self.stop),
         );
+        let opts = self.opts.clone();
         std::thread::spawn(move || {
             while !stop.load(Ordering::Relaxed) {
                 let Ok((h, msg)) = conn.recv() else {
@@ -314,6 +322,46 @@ impl MavlinkUav {
                     }
                     MavMessage::EXTENDED_SYS_STATE(e) => s.landed_state = Some(e.landed_state),
                     MavMessage::COMMAND_ACK(a) => s.acks.push((a.command, a.result)),
+                    MavMessage::COMMAND_LONG(c)
+                        if c.target_component == opts.component_id || c.target_component == 0 =>
+                    {
+                        let stop = match c.command {
+                            MavCmd::MAV_CMD_DO_PAUSE_CONTINUE => c.param1 < 0.5,
+                            MavCmd::MAV_CMD_DO_FLIGHTTERMINATION => c.param1 >= 0.5,
+                            _ => false,
+                        };
+                        let result = if stop {
+                            if s.estop.is_none() {
+                                let why = format!(
+                                    "{:?} from system {} component {}",
+                                    c.command, h.system_id, h.component_id
+                                );
+                                s.estop = Some((Instant::now(), why));
+                            }
+                            MavResult::MAV_RESULT_ACCEPTED
+                        } else {
+                            MavResult::MAV_RESULT_UNSUPPORTED
+                        };
+                        let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                            command: c.command,
+                            result,
+                        });
+                        let _ = conn.send(&header(&opts), &ack);
+                    }
+                    MavMessage::RC_CHANNELS(rc) => {
+                        if let Some((ch, threshold)) = opts.estop_rc {
+                            let pwm = rc_channel(&rc, ch);
+                            if pwm.is_some_and(|p| p > threshold && p != u16::MAX)
+                                && s.estop.is_none()
+                            {
+                                let why = format!(
+                                    "RC channel {ch} at {} us (switch above {threshold} us)",
+                                    pwm.unwrap_or(0)
+                                );
+                                s.estop = Some((Instant::now(), why));
+                            }
+                        }
+                    }
                     _ => {}
                 }
             }
@@ -415,6 +463,31 @@ fn fenced(
         }),
         yaw: p.yaw,
     }
+}
+
+/// Pulse width of RC channel `n` (1-18), `None` for another number.
+fn rc_channel(m: &RC_CHANNELS_DATA, n: u8) -> Option<u16> {
+    let c = [
+        m.chan1_raw,
+        m.chan2_raw,
+        m.chan3_raw,
+        m.chan4_raw,
+        m.chan5_raw,
+        m.chan6_raw,
+        m.chan7_raw,
+        m.chan8_raw,
+        m.chan9_raw,
+        m.chan10_raw,
+        m.chan11_raw,
+        m.chan12_raw,
+        m.chan13_raw,
+        m.chan14_raw,
+        m.chan15_raw,
+        m.chan16_raw,
+        m.chan17_raw,
+        m.chan18_raw,
+    ];
+    c.get(usize::from(n).checked_sub(1)?).copied()
 }
 
 fn link_of(s: &Seen, timeout_s: f64) -> Link {

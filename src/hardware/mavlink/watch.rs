@@ -92,6 +92,14 @@ impl StopSource for LinkWatch {
                 });
             }
         }
+        if let Some((at, why)) = &s.estop {
+            self.fired = true;
+            return Some(StopRequest {
+                received: *at,
+                channel: "mavlink".into(),
+                detail: format!("emergency stop over the link: {why}"),
+            });
+        }
         if let Some((at, why)) = &s.failure {
             self.fired = true;
             return Some(StopRequest {
