@@ -335,7 +335,8 @@ fn uav_check_is_a_go_no_go_list_without_arming() {
     assert!(o.status.success(), "{}", crate::util::stderr(&o));
     let j = crate::util::json(&o);
     assert_eq!(j["go"], true, "{j}");
-    assert_eq!(j["checks"].as_array().unwrap().len(), 4);
+    assert_eq!(j["checks"].as_array().unwrap().len(), 5);
+    assert_eq!(j["checks"][1]["check"], "autopilot");
     assert!(
         j["checks"][0]["detail"]
             .as_str()

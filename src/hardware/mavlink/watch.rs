@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 use nalgebra::Point3;
 
 use super::frames::swap;
-use super::{link_of, lock, Fence, Link, MavlinkError, MavlinkOptions, MavlinkUav, Seen};
+use super::{
+    link_of, lock, Autopilot, Fence, Link, MavlinkError, MavlinkOptions, MavlinkUav, Seen,
+};
 use crate::mission::{StopRequest, StopSource};
 
 /// The go/no-go list of the vehicle at `url`, without commanding anything:
@@ -45,6 +47,16 @@ pub fn check(url: &str, wait_s: f64) -> Result<Vec<crate::hardware::Check>, Mavl
             if link.armed() { "armed" } else { "disarmed" }
         ),
     )];
+    let ap = link.autopilot();
+    out.push(item(
+        "autopilot",
+        ap != Autopilot::Other,
+        match ap {
+            Autopilot::Px4 => "PX4: offboard set points".into(),
+            Autopilot::ArduPilot => "ArduPilot: GUIDED set points".into(),
+            Autopilot::Other => "neither PX4 nor ArduPilot: its modes are unknown to us".into(),
+        },
+    ));
     for (name, n) in [
         ("LOCAL_POSITION_NED", p1 - p0),
         ("ATTITUDE_QUATERNION", a1 - a0),
