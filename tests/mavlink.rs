@@ -792,3 +792,99 @@ fn the_rc_switch_stops_a_mission_flown_on_the_vehicle() {
     );
     assert_eq!(o.status.code(), Some(2));
 }
+
+fn fly_hil_arms(v: &Vehicle, bus: &crate::servo::Emulator, db: &str) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_aerograsp"))
+        .args(["fly", "--scenario"])
+        .arg(root().join("datasets/scenarios/clamp_hover.toml"))
+        .args(["--vision", "model", "--seed", "2", "--db-dir", db, "--json"])
+        .args([
+            "--backend",
+            "mavlink",
+            "--uav",
+            &v.url(),
+            "--arms",
+            &bus.path,
+        ])
+        .arg("--servo-calibration")
+        .arg(root().join("models/arm_6dof.servos.json"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+const BUS_6DOF: &str = "1,2,3,4,5,6,7,11,12,13,14,15,16,17";
+
+#[test]
+fn fly_on_the_vehicle_and_the_servo_bus_grasps_the_simulated_object_and_lands() {
+    let Some(mut v) = Vehicle::start("px4") else {
+        return;
+    };
+    let Some(mut bus) = crate::servo::Emulator::start_with(BUS_6DOF, &["--speed", "3000"]) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let o = fly_hil_arms(&v, &bus, dir.path().to_str().unwrap())
+        .wait_with_output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{err}");
+    let j = crate::util::json(&o);
+    assert_eq!(j["first_run"]["outcome"], "success", "{err}");
+    // The servos' own speeds, checked by the monitor, never passed the
+    // arms' limit (their goal speed is capped at it).
+    assert_eq!(j["safety_events"], 0, "{}", j["first_run"]["safety_events"]);
+    let d = bus.say("dump");
+    // The arms moved (off the 512 they started at), at the capped speed,
+    // and both grippers are at their closed tick, holding.
+    let moved = ["1", "2", "3", "11", "12", "13"]
+        .iter()
+        .filter(|id| d["servos"][**id]["goal"] != 512)
+        .count();
+    assert!(moved >= 4, "{d}");
+    assert_eq!(
+        d["servos"]["1"]["speed"], 1465,
+        "5 rad/s x 293.07 ticks/rad"
+    );
+    assert_eq!(d["servos"]["7"]["goal"], 300);
+    assert_eq!(d["servos"]["17"]["goal"], 300);
+    assert_eq!(d["bad_packets"], 0);
+    assert_eq!(v.say("dump")["armed"], false);
+}
+
+#[test]
+fn a_servo_that_stops_answering_mid_mission_stops_it() {
+    let Some(v) = Vehicle::start("px4") else {
+        return;
+    };
+    let Some(mut bus) = crate::servo::Emulator::start_with(BUS_6DOF, &["--speed", "3000"]) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = fly_hil_arms(&v, &bus, dir.path().to_str().unwrap());
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    loop {
+        let mut l = String::new();
+        assert!(err.read_line(&mut l).unwrap() > 0, "fly ended early");
+        if l.contains("planner  Planning -> Servo") {
+            break;
+        }
+    }
+    bus.say("mute 3");
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{rest}");
+    let j = crate::util::json(&o);
+    let x = &j["first_run"]["external_stop"];
+    assert_eq!(x["channel"], "servo", "{x}");
+    assert!(
+        x["detail"]
+            .as_str()
+            .unwrap()
+            .contains("no reply from servo 3"),
+        "{x}"
+    );
+    assert_eq!(j["first_run"]["outcome"], "e_stopped");
+}

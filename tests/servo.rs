@@ -24,11 +24,17 @@ pub struct Emulator {
 
 impl Emulator {
     pub fn start(ids: &str) -> Option<Emulator> {
+        Self::start_with(ids, &[])
+    }
+
+    /// [`Emulator::start`] with more of the emulator's flags.
+    pub fn start_with(ids: &str, extra: &[&str]) -> Option<Emulator> {
         let py = std::env::var("AEROGRASP_PY").unwrap_or_else(|_| "python3".into());
         let script = root().join("tests/ref/scs_emulator.py");
         let mut child = match Command::new(&py)
             .arg(&script)
             .args(["--ids", ids])
+            .args(extra)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .spawn()

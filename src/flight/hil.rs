@@ -1,16 +1,25 @@
 //! Hardware in the loop: a real autopilot flies the UAV (any
-//! `mission::UavBackend`; on hardware `hardware::mavlink::MavlinkUav`)
-//! while the simulated world supplies the object, the camera and the arms,
-//! placed where the vehicle reports itself every tick (issue 24: `fly
-//! --backend mavlink`).
+//! `mission::UavBackend`; on hardware `hardware::mavlink::MavlinkUav`),
+//! and optionally the real servo bus moves the arms
+//! (`hardware::servo::ServoArms`), while the simulated world supplies the
+//! object and the camera (and the arms when no bus is given), placed where
+//! the vehicle and the servos report themselves every tick (issue 24: `fly
+//! --backend mavlink [--arms SERIAL]`). With real arms the object is still
+//! the world's, so the grippers' closing and whether they hold it are the
+//! world's jaw rule at the measured joints; a servo fault stops the mission
+//! (through [`HilWorld::fault_watch`]).
 //!
 //! Owns: [`HilWorld`], the backend that joins the two, and
 //! [`Flight::fly_hil`]. Does not own the link (`hardware`) or the world
 //! (`sim`).
 
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use crate::hardware::servo::ServoArms;
 use crate::mission::{
-    ArmBackend, Clock, Live, MissionReport, Observation, UavBackend, UavCommand, UavTelemetry,
-    VisionSource,
+    ArmBackend, Clock, Live, MissionReport, Observation, StopRequest, StopSource, UavBackend,
+    UavCommand, UavTelemetry, VisionSource,
 };
 use crate::sim::world::SimWorld;
 
@@ -22,6 +31,32 @@ pub struct HilWorld<'a, U> {
     pub uav: U,
     /// Object, camera and arms.
     pub world: SimWorld<'a>,
+    /// The real arms, if any.
+    pub servos: Option<ServoArms>,
+    faults: Arc<Mutex<Vec<(Instant, String)>>>,
+}
+
+/// Fires once when the servo bus has faulted (a missed or corrupt reply,
+/// a servo's error bits, the watchdog): the arm is frozen already.
+pub struct FaultWatch {
+    faults: Arc<Mutex<Vec<(Instant, String)>>>,
+    fired: bool,
+}
+
+impl StopSource for FaultWatch {
+    fn poll_stop(&mut self) -> Option<StopRequest> {
+        if self.fired {
+            return None;
+        }
+        let f = self.faults.lock().unwrap_or_else(|p| p.into_inner());
+        let (at, what) = f.first()?.clone();
+        self.fired = true;
+        Some(StopRequest {
+            received: at,
+            channel: "servo".into(),
+            detail: what,
+        })
+    }
 }
 
 impl<'a, U: UavBackend> HilWorld<'a, U> {
@@ -29,7 +64,30 @@ impl<'a, U: UavBackend> HilWorld<'a, U> {
     pub fn new(uav: U, mut world: SimWorld<'a>) -> HilWorld<'a, U> {
         world.use_external_uav();
         world.follow_uav(&uav.uav_telemetry());
-        HilWorld { uav, world }
+        HilWorld {
+            uav,
+            world,
+            servos: None,
+            faults: Arc::new(Mutex::new(Vec::new())),
+        }
+    }
+
+    /// Move the arms with `servos` (the world's arms follow them).
+    pub fn with_servos(mut self, servos: ServoArms) -> HilWorld<'a, U> {
+        self.world.use_external_arms();
+        for arm in 0..2 {
+            self.world.follow_arms(arm, servos.joints(arm));
+        }
+        self.servos = Some(servos);
+        self
+    }
+
+    /// A stop channel that fires on the servo bus's first fault.
+    pub fn fault_watch(&self) -> FaultWatch {
+        FaultWatch {
+            faults: Arc::clone(&self.faults),
+            fired: false,
+        }
     }
 }
 
@@ -44,12 +102,24 @@ impl<U: UavBackend> UavBackend for HilWorld<'_, U> {
 
 impl<U> ArmBackend for HilWorld<'_, U> {
     fn command_joints(&mut self, arm: usize, q: &[f64]) {
+        if let Some(s) = self.servos.as_mut() {
+            s.command_joints(arm, q);
+        }
         self.world.command_joints(arm, q);
     }
     fn joints(&self, arm: usize) -> &[f64] {
-        self.world.joints(arm)
+        match &self.servos {
+            Some(s) => s.joints(arm),
+            None => self.world.joints(arm),
+        }
+    }
+    fn joint_speeds(&self, arm: usize) -> Option<&[f64]> {
+        self.servos.as_ref().and_then(|s| s.joint_speeds(arm))
     }
     fn command_gripper(&mut self, arm: usize, close: bool) {
+        if let Some(s) = self.servos.as_mut() {
+            s.command_gripper(arm, close);
+        }
         self.world.command_gripper(arm, close);
     }
     fn gripper_closed(&self, arm: usize) -> bool {
@@ -62,6 +132,9 @@ impl<U> ArmBackend for HilWorld<'_, U> {
         self.world.slip_reason()
     }
     fn freeze_joints(&mut self, arm: usize, q: &[f64]) {
+        if let Some(s) = self.servos.as_mut() {
+            s.freeze_joints(arm, q);
+        }
         self.world.freeze_joints(arm, q);
     }
 }
@@ -81,6 +154,19 @@ impl<U: UavBackend> Clock for HilWorld<'_, U> {
     }
     fn advance(&mut self, dt: f64) {
         self.world.follow_uav(&self.uav.uav_telemetry());
+        if let Some(s) = self.servos.as_mut() {
+            let new = s.refresh();
+            if !new.is_empty() {
+                let mut f = self.faults.lock().unwrap_or_else(|p| p.into_inner());
+                f.extend(
+                    new.into_iter()
+                        .map(|x| (Instant::now(), format!("arm {}: {}", x.arm, x.what))),
+                );
+            }
+            for arm in 0..2 {
+                self.world.follow_arms(arm, s.joints(arm));
+            }
+        }
         self.world.advance(dt);
     }
 }
@@ -92,9 +178,28 @@ impl<'a> Flight<'a> {
         &self,
         seed: u64,
         uav: U,
+        servos: Option<ServoArms>,
         live: Live<'_>,
     ) -> Result<(MissionReport, U), FlightError> {
         let mut hil = HilWorld::new(uav, self.world(seed)?);
+        if let Some(s) = servos {
+            hil = hil.with_servos(s);
+        }
+        let mut watch = hil.fault_watch();
+        let Live {
+            pace,
+            stops: outer,
+            on_transition: mut told,
+        } = live;
+        let outer: &mut dyn StopSource = &mut *outer;
+        let mut stops = crate::mission::AnyStop(vec![outer, &mut watch]);
+        let live = Live {
+            pace,
+            stops: &mut stops,
+            on_transition: told
+                .as_mut()
+                .map(|f| &mut **f as &mut dyn FnMut(&crate::mission::Transition)),
+        };
         let mut m = self.mission();
         let report = crate::mission::run_live(&mut m, &mut hil, live, |_, _| {});
         Ok((report, hil.uav))

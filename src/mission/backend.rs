@@ -82,6 +82,15 @@ pub trait ArmBackend {
     fn slip_reason(&self) -> Option<String> {
         None
     }
+    /// The speed of each of `arm`'s joints as the servos measure it
+    /// themselves (rad/s, magnitude), where they do: the safety monitor
+    /// checks it instead of differencing positions that a bus reads at
+    /// times of its own. `None` (the default): the positions are the
+    /// tick's, `dt` apart.
+    fn joint_speeds(&self, arm: usize) -> Option<&[f64]> {
+        let _ = arm;
+        None
+    }
     /// Emergency stop: hold `arm` at `q` now, ahead of any command still
     /// in flight (the servos' own stop on hardware; the default is a plain
     /// command).

@@ -35,16 +35,23 @@ impl SafetyMonitor {
                     });
                 }
             }
-            if let Some(prev) = &self.prev {
-                for (j, (a, p)) in now[arm].iter().zip(&prev[arm]).enumerate() {
-                    let v = (a - p).abs() / dt;
-                    if v > m.p.max_joint_speed * (1.0 + 1e-6) {
-                        self.events.push(SafetyEvent {
-                            t,
-                            kind: "joint_speed".into(),
-                            detail: format!("arm {arm} joint {j} at {v:.3} rad/s"),
-                        });
-                    }
+            let measured = b.joint_speeds(arm).map(<[f64]>::to_vec);
+            let speeds: Option<Vec<f64>> = measured.or_else(|| {
+                self.prev.as_ref().map(|prev| {
+                    now[arm]
+                        .iter()
+                        .zip(&prev[arm])
+                        .map(|(a, p)| (a - p).abs() / dt)
+                        .collect()
+                })
+            });
+            for (j, &v) in speeds.iter().flatten().enumerate() {
+                if v > m.p.max_joint_speed * (1.0 + 1e-6) {
+                    self.events.push(SafetyEvent {
+                        t,
+                        kind: "joint_speed".into(),
+                        detail: format!("arm {arm} joint {j} at {v:.3} rad/s"),
+                    });
                 }
             }
             platform.arms[arm].fk_into(&now[arm], &mut self.frames);

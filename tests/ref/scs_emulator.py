@@ -8,7 +8,7 @@ len error params.. sum; SCS words high byte first), for tests/servo.rs.
 
 Prints the slave side's path on stdout, then serves. Each servo has a
 256-byte control table: torque enable at 40, goal position at 42 (then
-goal time 44, speed 46), present position at 56 (then speed 58, load 60,
+goal time 44, goal speed 46 in ticks/s, 0 for --speed), present position at 56 (then present speed 58 in ticks/s with bit 15 the direction, load 60,
 voltage 62, temperature 63). With torque on, present position moves toward
 the goal at --speed ticks per second. Bad checksums are dropped, as real
 servos do, and counted.
@@ -64,11 +64,19 @@ class Servo:
         dt, self.t = now - self.t, now
         if self.table[40]:
             g = self.goal()
-            step = speed * dt
+            # The goal speed register (ticks/s, STS-style), else the top speed.
+            own = read_word(self.table[46:48])
+            step = (own if own > 0 else speed) * dt
+            before = self.present
             if abs(g - self.present) <= step:
                 self.present = float(g)
             else:
                 self.present += step if g > self.present else -step
+            # Present speed: what it moved since the last update, ticks/s,
+            # bit 15 the direction.
+            v = (self.present - before) / dt if dt > 0 else 0.0
+            mag = min(int(round(abs(v))), 0x7FFF)
+            self.table[58:60] = bytes(word(mag | (0x8000 if v < 0 else 0)))
         self.table[56:58] = bytes(word(int(round(self.present))))
 
 
@@ -127,6 +135,7 @@ def main():
             for s in servos.values():
                 s.update(a.speed)
             out = {"servos": {str(i): {"goal": s.goal(), "present": int(round(s.present)),
+                                       "speed": read_word(s.table[46:48]),
                                        "torque": s.table[40]} for i, s in servos.items()}}
             out.update(stats)
         else:

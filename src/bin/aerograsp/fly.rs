@@ -91,14 +91,11 @@ pub struct Args {
     /// go/no-go list without arming or moving anything; exit 1 on a no-go.
     #[arg(long)]
     dry_run: bool,
-    /// Serial port of the arms' servo bus, for --dry-run (flying on the
-    /// servo arms is not wired yet).
-    #[arg(
-        long,
-        value_name = "SERIAL",
-        requires = "dry_run",
-        requires = "servo_calibration"
-    )]
+    /// Serial port of the arms' servo bus: with --backend mavlink the real
+    /// arms move (the world's object is still simulated, so whether the
+    /// grippers hold it is the world's rule at the measured joints; a servo
+    /// fault stops the mission); with --dry-run they are checked.
+    #[arg(long, value_name = "SERIAL", requires = "servo_calibration")]
     arms: Option<String>,
     /// The servo bus's calibration file for --arms (e.g.
     /// models/arm_6dof.servos.json).
@@ -389,6 +386,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         (false, Some(_)) => bail!("--uav: only with --backend mavlink"),
         _ => {}
     }
+    if a.arms.is_some() && !hil && !a.dry_run {
+        bail!("--arms: the servo arms fly with --backend mavlink (or check with --dry-run)");
+    }
     if hil && (a.log.is_some() || a.plot.is_some()) {
         bail!("--backend mavlink: --log and --plot are for the simulated UAV only");
     }
@@ -608,7 +608,26 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                         stops: &mut all,
                         on_transition: Some(&mut print),
                     };
-                    let (report, _uav) = flight.fly_hil(a.seed, uav, run)?;
+                    let servos = match (&a.arms, &a.servo_calibration) {
+                        (Some(port), Some(file)) => {
+                            let cal = aerograsp::hardware::servo::ServoCalibration::load(file)?;
+                            for (k, arm) in cal.arms.iter().enumerate() {
+                                let n = planner.platform.arms[k].q_home.len();
+                                if arm.joints.len() != n {
+                                    bail!(
+                                        "{}: arm {k} has {} joints calibrated, the arm model {n}",
+                                        file.display(),
+                                        arm.joints.len()
+                                    );
+                                }
+                            }
+                            let mut s = aerograsp::hardware::servo::ServoArms::open(port, cal)?;
+                            s.limit_speed(scenario.arms.max_joint_speed);
+                            Some(s)
+                        }
+                        _ => None,
+                    };
+                    let (report, _uav) = flight.fly_hil(a.seed, uav, servos, run)?;
                     FirstFlight {
                         report,
                         series: Vec::new(),

@@ -43,6 +43,8 @@ pub struct ServoReading {
     pub id: u8,
     /// Present position (ticks).
     pub position: u16,
+    /// Present speed, magnitude (ticks/s; the direction bit dropped).
+    pub speed: u16,
     /// Present load, signed by direction (the servo's 0-1023 scale).
     pub load: i16,
     /// Supply voltage (0.1 V).
@@ -65,6 +67,8 @@ struct Shared {
     frozen: [bool; 2],
     measured_ticks: [Vec<u16>; 2],
     faults: Vec<ServoFault>,
+    /// Goal speed per joint (ticks/s; 0: the servo's own top speed).
+    speeds: [Vec<u16>; 2],
 }
 
 impl Shared {
@@ -77,6 +81,7 @@ impl Shared {
             frozen: [false, false],
             measured_ticks: [Vec::new(), Vec::new()],
             faults: Vec::new(),
+            speeds: [Vec::new(), Vec::new()],
         }
     }
 
@@ -99,14 +104,18 @@ impl Shared {
         scs::read_status(&mut self.port, id, n)
     }
 
-    fn goals(&mut self, arm: &ArmServos, ticks: &[u16]) -> Result<(), StatusError> {
+    fn goals(&mut self, a: usize, arm: &ArmServos, ticks: &[u16]) -> Result<(), StatusError> {
         let rows: Vec<(u8, Vec<u8>)> = arm
             .joints
             .iter()
             .zip(ticks)
-            .map(|(s, t)| {
+            .enumerate()
+            .map(|(j, (s, t))| {
                 let mut d = self.series.word(*t).to_vec();
-                d.extend_from_slice(&[0, 0, 0, 0]); // goal time 0, speed 0: the servo's own
+                // Goal time 0; the goal speed, 0 for the servo's own top.
+                let speed = self.speeds[a].get(j).copied().unwrap_or(0);
+                d.extend_from_slice(&[0, 0]);
+                d.extend_from_slice(&self.series.word(speed));
                 (s.id, d)
             })
             .collect();
@@ -120,7 +129,7 @@ impl Shared {
         }
         self.frozen[a] = true;
         let ticks = self.measured_ticks[a].clone();
-        let what = match self.goals(arm, &ticks) {
+        let what = match self.goals(a, arm, &ticks) {
             Ok(()) => why,
             Err(e) => format!("{why}; the freeze could not be sent: {e}"),
         };
@@ -141,6 +150,8 @@ pub struct ServoArms {
     grippers: [u16; 2],
     gripper_loads: [i16; 2],
     gripper_close: [bool; 2],
+    /// Each joint's speed as its servo measured it (rad/s, magnitude).
+    speeds: [Vec<f64>; 2],
     stop_watchdog: Arc<std::sync::atomic::AtomicBool>,
 }
 
@@ -252,6 +263,10 @@ impl ServoArms {
             grippers: [0, 0],
             gripper_loads: [0, 0],
             gripper_close: [false, false],
+            speeds: [
+                vec![0.0; cal.arms[0].joints.len()],
+                vec![0.0; cal.arms[1].joints.len()],
+            ],
             cal: Arc::new(cal),
             shared: Arc::new(Mutex::new(sh)),
             stop_watchdog: Arc::new(std::sync::atomic::AtomicBool::new(false)),
@@ -333,6 +348,7 @@ impl ServoArms {
             for (k, (s, r)) in arm.joints.iter().zip(joints).enumerate() {
                 self.measured[a][k] = s.angle(r.position);
                 self.loads[a][k] = r.load;
+                self.speeds[a][k] = r.speed as f64 / s.ticks_per_rad;
             }
             self.grippers[a] = gripper[0].position;
             self.gripper_loads[a] = gripper[0].load;
@@ -373,6 +389,24 @@ impl ServoArms {
         Ok(())
     }
 
+    /// Cap every joint's own speed at `rad_s` (the servos' goal speed, in
+    /// ticks per second as the STS series counts it), so that a servo
+    /// behind its goal never moves faster than the arm controller allows.
+    pub fn limit_speed(&mut self, rad_s: f64) {
+        let speeds = [0, 1].map(|a| {
+            self.cal.arms[a]
+                .joints
+                .iter()
+                .map(|j| {
+                    (rad_s * j.ticks_per_rad)
+                        .round()
+                        .clamp(1.0, u16::MAX as f64) as u16
+                })
+                .collect()
+        });
+        lock(&self.shared).speeds = speeds;
+    }
+
     /// Every fault so far.
     pub fn faults(&self) -> Vec<ServoFault> {
         lock(&self.shared).faults.clone()
@@ -397,6 +431,7 @@ fn read_one(sh: &mut Shared, id: u8) -> Result<ServoReading, StatusError> {
     Ok(ServoReading {
         id,
         position: w(0),
+        speed: w(2) & 0x7FFF,
         load: if raw & 0x400 != 0 { -mag } else { mag },
         voltage_dv: b[6],
         temperature_c: b[7],
@@ -422,13 +457,17 @@ impl crate::mission::ArmBackend for ServoArms {
             return;
         }
         sh.last_command[arm] = Instant::now();
-        if let Err(e) = sh.goals(a, &ticks) {
+        if let Err(e) = sh.goals(arm, a, &ticks) {
             sh.freeze(arm, a, format!("goal positions not sent: {e}"));
         }
     }
 
     fn joints(&self, arm: usize) -> &[f64] {
         &self.measured[arm]
+    }
+
+    fn joint_speeds(&self, arm: usize) -> Option<&[f64]> {
+        Some(&self.speeds[arm])
     }
 
     fn command_gripper(&mut self, arm: usize, close: bool) {

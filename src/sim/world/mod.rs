@@ -156,6 +156,8 @@ pub struct SimWorld<'a> {
     landed: bool,
     /// A real autopilot flies the UAV (`follow_uav`): no dynamics of ours.
     external_uav: bool,
+    /// Real servos move the arms (`follow_arms`): no joint dynamics of ours.
+    external_arms: bool,
     hover: Hover,
     rng_gust: Rng,
     seed: u64,
@@ -291,6 +293,7 @@ impl<'a> SimWorld<'a> {
             hold_point: home,
             landed: true,
             external_uav: false,
+            external_arms: false,
             hover: Hover {
                 position: Point3::origin(),
                 yaw: 0.0,
@@ -354,6 +357,22 @@ impl<'a> SimWorld<'a> {
         self.v = t.velocity;
         self.yaw = t.world_from_body.rotation.euler_angles().2;
         self.landed = t.landed;
+    }
+
+    /// Let real servos move the arms (hardware in the loop): from now on
+    /// the world's joints are where [`SimWorld::follow_arms`] puts them; the
+    /// grippers' closing and the grasp verdict on the (simulated) object
+    /// stay the world's.
+    pub fn use_external_arms(&mut self) {
+        self.external_arms = true;
+    }
+
+    /// Put `arm`'s joints where its servos measured them (extra or missing
+    /// joints are ignored).
+    pub fn follow_arms(&mut self, arm: usize, q: &[f64]) {
+        for (w, m) in self.q[arm].iter_mut().zip(q) {
+            *w = *m;
+        }
     }
 
     /// True `world_from_body`.

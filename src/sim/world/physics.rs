@@ -284,7 +284,7 @@ impl<'a> SimWorld<'a> {
                 self.stalled_until[arm][j] = self.t + self.faults.servo_stall_s;
             }
             for (j, q) in self.q[arm].iter_mut().enumerate() {
-                if self.t < self.stalled_until[arm][j] {
+                if self.external_arms || self.t < self.stalled_until[arm][j] {
                     continue;
                 }
                 let (lo, hi) = self.limits[arm][j];
