@@ -6,7 +6,9 @@ use super::*;
 
 /// Checks the safety invariants at every control tick from what the
 /// backend measures, independently of the mission's own bookkeeping: joints
-/// within limits, joint speed within the limit, no link in the keep-out box,
+/// within limits, joint speed within the limit (the servos' own measured
+/// speed where the backend gives it, `ArmBackend::joint_speeds`; else
+/// positions `dt` apart), no link in the keep-out box,
 /// and, after an emergency stop, joints frozen from the next tick on and the
 /// UAV told to hold.
 #[derive(Default)]
