@@ -92,6 +92,22 @@ fn fly_until(
     false
 }
 
+/// Poll `watch` until it asks to stop (at most `secs`).
+fn wait_stop(
+    watch: &mut aerograsp::hardware::mavlink::LinkWatch,
+    secs: f64,
+    what: &str,
+) -> aerograsp::mission::StopRequest {
+    let t0 = Instant::now();
+    loop {
+        if let Some(r) = watch.poll_stop() {
+            return r;
+        }
+        assert!(t0.elapsed().as_secs_f64() < secs, "{what}");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
 fn yaw_of(uav: &MavlinkUav) -> f64 {
     uav.uav_telemetry()
         .world_from_body
@@ -294,14 +310,7 @@ fn a_refused_arming_is_an_error_and_a_silent_vehicle_is_a_lost_link() {
     let mut watch = uav.link_watch();
     assert!(watch.poll_stop().is_none());
     v.say("silence");
-    let t0 = Instant::now();
-    let req = loop {
-        if let Some(r) = watch.poll_stop() {
-            break r;
-        }
-        assert!(t0.elapsed().as_secs_f64() < 10.0, "never lost");
-        std::thread::sleep(Duration::from_millis(10));
-    };
+    let req = wait_stop(&mut watch, 10.0, "never lost");
     assert_eq!(req.channel, "mavlink");
     assert!(
         req.detail.starts_with("link lost: no heartbeat for"),
@@ -565,14 +574,7 @@ fn the_fence_keeps_set_points_inside_and_slow_and_a_breach_stops_the_mission() {
     let mut watch = uav.link_watch();
     assert!(watch.poll_stop().is_none());
     v.say("push 0 1 0");
-    let t0 = Instant::now();
-    let r = loop {
-        if let Some(r) = watch.poll_stop() {
-            break r;
-        }
-        assert!(t0.elapsed().as_secs_f64() < 2.0, "no breach seen");
-        std::thread::sleep(Duration::from_millis(2));
-    };
+    let r = wait_stop(&mut watch, 2.0, "no breach seen");
     assert!(
         r.detail.starts_with("geofence breached: the vehicle at ("),
         "{}",
@@ -708,14 +710,7 @@ fn a_pause_command_over_the_link_is_an_emergency_stop_and_is_acknowledged() {
     let mut watch = uav.link_watch();
     assert!(watch.poll_stop().is_none());
     v.say("estop-cmd pause");
-    let t0 = Instant::now();
-    let r = loop {
-        if let Some(r) = watch.poll_stop() {
-            break r;
-        }
-        assert!(t0.elapsed().as_secs_f64() < 5.0, "no stop");
-        std::thread::sleep(Duration::from_millis(2));
-    };
+    let r = wait_stop(&mut watch, 5.0, "no stop");
     assert_eq!(r.channel, "mavlink");
     assert!(
         r.detail

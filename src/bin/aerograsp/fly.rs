@@ -414,13 +414,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .map_or("the default scenario".into(), |p| p.display().to_string());
         scenario.fence.holds(&scenario, &file)?;
     }
-    if hil {
-        let file = a
-            .scenario
-            .as_deref()
-            .map_or("the default scenario".into(), |p| p.display().to_string());
-        scenario.fence.holds(&scenario, &file)?;
-    }
     let live = channels.any() || a.realtime.is_some() || hil;
     if live && (a.runs != 1 || a.shard.is_some()) {
         bail!("--estop-from, --realtime and --backend mavlink fly one mission: give --runs 1 and no --shard");
