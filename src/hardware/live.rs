@@ -125,11 +125,6 @@ impl McapTail {
         self.rx.try_recv().ok()
     }
 
-    /// Wait up to `timeout` for the next frame.
-    pub fn next_timeout(&self, timeout: Duration) -> Option<LiveFrame> {
-        self.rx.recv_timeout(timeout).ok()
-    }
-
     /// The camera, once its calibration has landed.
     pub fn camera(&self) -> Option<crate::camera::CameraInfo> {
         *lock(&self.camera)

@@ -195,11 +195,6 @@ impl MavlinkLink {
             fired: false,
         }
     }
-
-    /// The address.
-    pub fn url(&self) -> &str {
-        &self.url
-    }
 }
 
 pub(super) fn header(o: &MavlinkOptions) -> MavHeader {

@@ -2,7 +2,7 @@
 //! (forward, right, down) against ENU and FLU (module doc of `mavlink`).
 //! Owns: the maps. Does not own the link.
 
-use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 /// The swap of NED and ENU (its own inverse).
 pub fn swap(v: Vector3<f64>) -> Vector3<f64> {
@@ -21,9 +21,4 @@ pub fn enu_flu_from_ned_frd(q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
 pub fn yaw_ned_of_enu(yaw: f64) -> f64 {
     let y = std::f64::consts::FRAC_PI_2 - yaw;
     (y + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI
-}
-
-/// The ENU point of a NED vector (for tests and tools).
-pub fn enu_of_ned(v: Vector3<f64>) -> Point3<f64> {
-    Point3::from(swap(v))
 }

@@ -43,7 +43,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use crate::mission::{UavBackend, UavCommand, UavTelemetry};
 use commands::{header, setpoint_message};
 use frames::swap;
-pub use frames::{enu_flu_from_ned_frd, enu_of_ned, yaw_ned_of_enu};
+pub use frames::{enu_flu_from_ned_frd, yaw_ned_of_enu};
 pub use watch::{check, LinkWatch};
 
 /// Settings of the link.
@@ -213,7 +213,6 @@ type Conn = mavlink::Connection<MavMessage>;
 
 /// The link to the vehicle: what the threads share, and the commands.
 pub struct MavlinkLink {
-    url: String,
     conn: Arc<Conn>,
     seen: Arc<Mutex<Seen>>,
     setpoint: Arc<Mutex<Option<Setpoint>>>,
@@ -251,7 +250,6 @@ impl MavlinkUav {
         conn.set_protocol_version(MavlinkVersion::V2);
         let uav = MavlinkUav {
             link: Arc::new(MavlinkLink {
-                url: url.to_string(),
                 conn: Arc::new(conn),
                 seen: Arc::new(Mutex::new(Seen::default())),
                 setpoint: Arc::new(Mutex::new(None)),
@@ -410,7 +408,24 @@ impl MavlinkUav {
         });
     }
 
-    /// Whether the take-off sequence started by `TakeOff` failed, and why.
+    /// Run `f` on its own thread (a take-off or landing), its failure
+    /// recorded for the link watch; a new one replaces the last.
+    fn sequence(
+        &mut self,
+        f: impl FnOnce(&MavlinkLink) -> Result<(), MavlinkError> + Send + 'static,
+        what: &'static str,
+    ) {
+        let link = Arc::clone(&self.link);
+        self.started = Some(std::thread::spawn(move || {
+            let r = f(&link);
+            if let Err(e) = &r {
+                lock(&link.seen).failure = Some((Instant::now(), format!("{what} failed: {e}")));
+            }
+            r
+        }));
+    }
+
+    /// Whether the sequence started by the last `TakeOff` or `Land` failed, and why.
     pub fn take_off_result(&mut self) -> Option<Result<(), MavlinkError>> {
         if self.started.as_ref().is_some_and(|h| h.is_finished()) {
             let h = self.started.take()?;
@@ -508,35 +523,19 @@ impl Drop for MavlinkUav {
 
 impl UavBackend for MavlinkUav {
     fn command_uav(&mut self, cmd: UavCommand) {
-        if self.last == Some(cmd) {
+        // The mission sends its command every tick: act on changes only.
+        if self.last.replace(cmd) == Some(cmd) {
             return;
         }
-        let first_of_kind = std::mem::discriminant(&cmd)
-            != self
-                .last
-                .map_or(std::mem::discriminant(&UavCommand::Idle), |c| {
-                    std::mem::discriminant(&c)
-                });
-        self.last = Some(cmd);
-        let here = lock(&self.seen)
-            .position_ned
-            .map_or(Vector3::zeros(), |p| p.0);
         match cmd {
             UavCommand::Idle => *lock(&self.setpoint) = None,
-            UavCommand::TakeOff { height } if first_of_kind => {
-                // Mode, arm and climb take several acknowledged commands: on
-                // their own thread, so that the control tick never waits.
-                let link = Arc::clone(&self.link);
-                self.started = Some(std::thread::spawn(move || {
-                    let r = link.take_off(height);
-                    if let Err(e) = &r {
-                        lock(&link.seen).failure =
-                            Some((Instant::now(), format!("take-off failed: {e}")));
-                    }
-                    r
-                }));
+            // Take-off and landing take acknowledged commands (re-sent
+            // until acknowledged): on their own thread, so that the control
+            // tick never waits; a failure reaches the link watch.
+            UavCommand::TakeOff { height } => {
+                self.sequence(move |l| l.take_off(height), "take-off")
             }
-            UavCommand::TakeOff { .. } => {}
+            UavCommand::Land => self.sequence(MavlinkLink::land, "landing"),
             UavCommand::Goto { position, yaw } => {
                 *lock(&self.setpoint) = Some(Setpoint {
                     position: swap(position.coords),
@@ -555,17 +554,16 @@ impl UavBackend for MavlinkUav {
                     yaw: yaw_ned_of_enu(yaw),
                 })
             }
-            UavCommand::Hold if first_of_kind => {
+            UavCommand::Hold => {
+                let here = lock(&self.seen)
+                    .position_ned
+                    .map_or(Vector3::zeros(), |p| p.0);
                 let yaw = self.telemetry_yaw_ned();
                 *lock(&self.setpoint) = Some(Setpoint {
                     position: here,
                     velocity: None,
                     yaw,
                 })
-            }
-            UavCommand::Hold => {}
-            UavCommand::Land => {
-                let _ = self.land();
             }
         }
     }

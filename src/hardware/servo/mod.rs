@@ -356,21 +356,6 @@ impl ServoArms {
         new
     }
 
-    /// Every servo's reading, for a go/no-go list; a servo that does not
-    /// answer is an error naming it.
-    pub fn readings(&mut self) -> Vec<Result<ServoReading, String>> {
-        let mut sh = lock(&self.shared);
-        let ids: Vec<u8> = self
-            .cal
-            .arms
-            .iter()
-            .flat_map(|a| a.joints.iter().map(|j| j.id).chain([a.gripper.id]))
-            .collect();
-        ids.into_iter()
-            .map(|id| read_one(&mut sh, id).map_err(|e| e.to_string()))
-            .collect()
-    }
-
     /// Torque on or off for every servo of `arm`.
     pub fn torque(&mut self, arm: usize, on: bool) -> Result<(), String> {
         let ids: Vec<u8> = {
