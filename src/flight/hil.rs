@@ -102,10 +102,11 @@ impl<U: UavBackend> UavBackend for HilWorld<'_, U> {
 
 impl<U> ArmBackend for HilWorld<'_, U> {
     fn command_joints(&mut self, arm: usize, q: &[f64]) {
-        if let Some(s) = self.servos.as_mut() {
-            s.command_joints(arm, q);
+        // With servos, the world's joints follow the measured ones instead.
+        match self.servos.as_mut() {
+            Some(s) => s.command_joints(arm, q),
+            None => self.world.command_joints(arm, q),
         }
-        self.world.command_joints(arm, q);
     }
     fn joints(&self, arm: usize) -> &[f64] {
         match &self.servos {
@@ -132,10 +133,10 @@ impl<U> ArmBackend for HilWorld<'_, U> {
         self.world.slip_reason()
     }
     fn freeze_joints(&mut self, arm: usize, q: &[f64]) {
-        if let Some(s) = self.servos.as_mut() {
-            s.freeze_joints(arm, q);
+        match self.servos.as_mut() {
+            Some(s) => s.freeze_joints(arm, q),
+            None => self.world.freeze_joints(arm, q),
         }
-        self.world.freeze_joints(arm, q);
     }
 }
 
