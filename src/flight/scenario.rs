@@ -100,6 +100,16 @@ impl Default for FenceSpec {
 }
 
 impl FenceSpec {
+    /// The fence the MAVLink backend enforces.
+    pub fn fence(&self) -> crate::hardware::mavlink::Fence {
+        crate::hardware::mavlink::Fence {
+            min: Point3::from(self.min_m),
+            max: Point3::from(self.max_m),
+            max_speed: self.max_speed_m_s,
+            breach_margin: self.breach_margin_m,
+        }
+    }
+
     /// Whether the fence holds the scenario's home and object, as a flight
     /// on a hardware backend needs (a simulated flight may send the UAV
     /// anywhere, to test what an unreachable object does).

@@ -1,11 +1,13 @@
 //! `aerograsp fly`: the full mission of paper section 5 in simulation, one
-//! run (with an MCAP log and plots) or a Monte Carlo over seeds.
+//! run (with an MCAP log and plots) or a Monte Carlo over seeds; on
+//! hardware, `hardware` (the vehicle and the servo bus in the loop, the dry
+//! run); `plot` draws joints.png.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use aerograsp::flight::campaign::{
-    self, summarize, Campaign, FirstFlight, FirstRun, Partial, RunRecord, Series,
+    self, summarize, Campaign, FirstFlight, FirstRun, Partial, RunRecord,
 };
 use aerograsp::flight::{Flight, Scenario, VisionMode};
 use aerograsp::kinematics::{model_file, platform::DualArm};
@@ -18,7 +20,12 @@ use anyhow::{bail, Context};
 use serde_json::{json, Value};
 
 use crate::output::{print_json, progress_bar};
+
+mod hardware;
+mod plot;
 use crate::Outcome;
+use hardware::dry_run;
+use plot::plot_joints;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -133,93 +140,6 @@ fn resolve(base: Option<&Path>, rel: &str) -> PathBuf {
     }
 }
 
-/// `--dry-run`: the go/no-go list of what this flight would use.
-fn dry_run(
-    a: &Args,
-    scenario: &Scenario,
-    planner: &Planner,
-    object: &aerograsp::planner::ObjectModel,
-    mesh: &Path,
-    db: &Path,
-) -> anyhow::Result<Outcome> {
-    use aerograsp::hardware::{mavlink, servo, Check};
-    let item = |check: &str, go: bool, detail: String| Check {
-        check: check.to_string(),
-        go,
-        detail,
-    };
-    let mut items = vec![item(
-        "scenario",
-        true,
-        format!(
-            "{}: {} ({} grasp candidates, database {})",
-            scenario.name,
-            mesh.display(),
-            object.candidates.len(),
-            db.display()
-        ),
-    )];
-    match a.uav.as_deref() {
-        Some(url) => items.extend(mavlink::check(url, a.uav_wait)?.into_iter().map(|mut c| {
-            c.check = format!("uav {}", c.check);
-            c
-        })),
-        None => items.push(item("uav", true, "simulated".into())),
-    }
-    if let (Some(port), Some(file)) = (&a.arms, &a.servo_calibration) {
-        let cal = servo::ServoCalibration::load(file)?;
-        for (k, arm) in cal.arms.iter().enumerate() {
-            let n = planner.platform.arms[k].q_home.len();
-            items.push(item(
-                &format!("servo calibration arm {k}"),
-                arm.joints.len() == n,
-                format!(
-                    "{} joints calibrated, the arm model has {n}",
-                    arm.joints.len()
-                ),
-            ));
-        }
-        for c in servo::check(port, &cal)? {
-            let what = match c.joint {
-                Some(j) => format!("servo {} (arm {} joint {j})", c.id, c.arm),
-                None => format!("servo {} (arm {} gripper)", c.id, c.arm),
-            };
-            let detail = match (&c.reading, &c.error) {
-                (Some(r), _) => format!(
-                    "tick {}, load {}, {:.1} V",
-                    r.position,
-                    r.load,
-                    r.voltage_dv as f64 / 10.0
-                ),
-                (None, e) => e.clone().unwrap_or_default(),
-            };
-            items.push(item(&what, c.error.is_none(), detail));
-        }
-    } else {
-        items.push(item("arms", true, "simulated".into()));
-    }
-    items.push(item(
-        "camera",
-        true,
-        format!(
-            "simulated ({} Hz, vision {})",
-            scenario.camera.rate_hz,
-            scenario.vision.mode.as_str()
-        ),
-    ));
-    crate::output::print_checks(&items, a.json, json!({"dry_run": true}))?;
-    let bad: Vec<&str> = items
-        .iter()
-        .filter(|i| !i.go)
-        .map(|i| i.check.as_str())
-        .collect();
-    if bad.is_empty() {
-        return Ok(Outcome::Success);
-    }
-    crate::output::check_failed(format!("dry run: no-go: {}", bad.join(", ")));
-    Ok(Outcome::CheckFailed)
-}
-
 /// One transition as the text form prints it (and `--realtime` live).
 fn transition_line(tr: &aerograsp::mission::Transition) -> String {
     format!(
@@ -255,97 +175,6 @@ fn run_json(seed: u64, r: &MissionReport) -> Value {
         v["external_stop"] = json!(x);
     }
     v
-}
-
-fn plot_joints(dir: &Path, series: &Series, switches: &[f64]) -> anyhow::Result<PathBuf> {
-    use plotters::prelude::*;
-    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    let path = dir.join("joints.png");
-    let (w, h) = (1400u32, 1200u32);
-    let mut buf = vec![255u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        let e = |e: plotters::drawing::DrawingAreaErrorKind<_>| anyhow::anyhow!("plot: {e}");
-        root.fill(&WHITE).map_err(e)?;
-        let n = series.first().map_or(0, |s| s.1[0].len().max(s.1[1].len()));
-        let (t0, t1) = (
-            series.first().map_or(0.0, |s| s.0),
-            series.last().map_or(1.0, |s| s.0),
-        );
-        let cols = root.split_evenly((n.max(1), 2));
-        for (k, area) in cols.iter().enumerate() {
-            let (j, arm) = (k / 2, k % 2);
-            let vals = series
-                .iter()
-                .flat_map(|s| {
-                    let mut v = vec![s.1[arm].get(j).copied()];
-                    v.push(s.2[arm].as_ref().and_then(|q| q.get(j).copied()));
-                    v
-                })
-                .flatten();
-            let (mut lo, mut hi) = (f64::MAX, f64::MIN);
-            for v in vals {
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
-            if lo > hi {
-                continue;
-            }
-            let span = (hi - lo).max(0.05);
-            let (pw, ph) = area.dim_in_pixel();
-            let px = |t: f64, v: f64| -> (i32, i32) {
-                (
-                    (5.0 + (t - t0) / (t1 - t0).max(1e-9) * (pw as f64 - 10.0)) as i32,
-                    (5.0 + (1.0 - (v - lo + 0.05 * span) / (1.1 * span)) * (ph as f64 - 10.0))
-                        as i32,
-                )
-            };
-            area.draw(&Rectangle::new(
-                [(2, 2), (pw as i32 - 3, ph as i32 - 3)],
-                RGBColor(200, 200, 200).stroke_width(1),
-            ))
-            .map_err(e)?;
-            for &ts in switches {
-                let (x, _) = px(ts, lo);
-                area.draw(&PathElement::new(
-                    vec![(x, 2), (x, ph as i32 - 3)],
-                    RGBColor(40, 90, 220).stroke_width(2),
-                ))
-                .map_err(e)?;
-            }
-            let measured: Vec<(i32, i32)> = series
-                .iter()
-                .filter_map(|s| s.1[arm].get(j).map(|&v| px(s.0, v)))
-                .collect();
-            area.draw(&PathElement::new(measured, BLACK.stroke_width(2)))
-                .map_err(e)?;
-            // Targets, in segments (none while the planner has no target).
-            let mut seg: Vec<(i32, i32)> = Vec::new();
-            for s in series {
-                match s.2[arm].as_ref().and_then(|q| q.get(j)) {
-                    Some(&v) => seg.push(px(s.0, v)),
-                    None if !seg.is_empty() => {
-                        area.draw(&PathElement::new(
-                            std::mem::take(&mut seg),
-                            RGBColor(220, 40, 30).stroke_width(1),
-                        ))
-                        .map_err(e)?;
-                    }
-                    None => {}
-                }
-            }
-            if !seg.is_empty() {
-                area.draw(&PathElement::new(
-                    seg,
-                    RGBColor(220, 40, 30).stroke_width(1),
-                ))
-                .map_err(e)?;
-            }
-        }
-        root.present().map_err(e)?;
-    }
-    crate::output::save_png(&path, w, h, buf)?;
-    Ok(path)
 }
 
 pub fn run(a: Args) -> anyhow::Result<Outcome> {
@@ -392,18 +221,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if hil && (a.log.is_some() || a.plot.is_some()) {
         bail!("--backend mavlink: --log and --plot are for the simulated UAV only");
     }
-    let estop_rc = match a.estop_rc.as_deref() {
-        None => None,
-        Some(spec) => {
-            let parsed = spec
-                .split_once(':')
-                .and_then(|(c, u)| Some((c.parse::<u8>().ok()?, u.parse::<u16>().ok()?)));
-            match parsed {
-                Some((c, u)) if (1..=18).contains(&c) => Some((c, u)),
-                _ => bail!("--estop-rc {spec}: expected CH:US with CH in 1..18, e.g. 7:1800"),
-            }
-        }
-    };
+    let estop_rc = hardware::parse_estop_rc(a.estop_rc.as_deref())?;
     if !(a.uav_wait.is_finite() && a.uav_wait > 0.0) {
         bail!("--uav-wait {}: must be positive", a.uav_wait);
     }
@@ -579,57 +397,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             let mut print =
                 |tr: &aerograsp::mission::Transition| eprintln!("{}", transition_line(tr));
             match a.uav.as_deref() {
-                Some(url) => {
-                    use aerograsp::hardware::mavlink::{Fence, MavlinkOptions, MavlinkUav};
-                    let f = &scenario.fence;
-                    let opts = MavlinkOptions {
-                        fence: Some(Fence {
-                            min: nalgebra::Point3::from(f.min_m),
-                            max: nalgebra::Point3::from(f.max_m),
-                            max_speed: f.max_speed_m_s,
-                            breach_margin: f.breach_margin_m,
-                        }),
-                        estop_rc,
-                        ..MavlinkOptions::default()
-                    };
-                    let uav = MavlinkUav::connect(url, opts, a.uav_wait)?;
-                    eprintln!("autopilot: {:?} at {url}", uav.autopilot());
-                    let mut watch = uav.link_watch();
-                    let mut all = aerograsp::mission::AnyStop(vec![&mut stops, &mut watch]);
-                    let run = aerograsp::mission::Live {
-                        pace: Some(a.realtime.unwrap_or(1.0)),
-                        stops: &mut all,
-                        on_transition: Some(&mut print),
-                    };
-                    let servos = match (&a.arms, &a.servo_calibration) {
-                        (Some(port), Some(file)) => {
-                            let cal = aerograsp::hardware::servo::ServoCalibration::load(file)?;
-                            for (k, arm) in cal.arms.iter().enumerate() {
-                                let n = planner.platform.arms[k].q_home.len();
-                                if arm.joints.len() != n {
-                                    bail!(
-                                        "{}: arm {k} has {} joints calibrated, the arm model {n}",
-                                        file.display(),
-                                        arm.joints.len()
-                                    );
-                                }
-                            }
-                            let mut s = aerograsp::hardware::servo::ServoArms::open(port, cal)?;
-                            s.limit_speed(scenario.arms.max_joint_speed);
-                            Some(s)
-                        }
-                        _ => None,
-                    };
-                    let (report, _uav) = flight.fly_hil(a.seed, uav, servos, run)?;
-                    FirstFlight {
-                        report,
-                        series: Vec::new(),
-                        pipeline_s: None,
-                        cold_starts: None,
-                        scores: None,
-                        log_messages: None,
-                    }
-                }
+                Some(url) => hardware::fly(
+                    &a, url, &scenario, &planner, &flight, estop_rc, &mut stops, &mut print,
+                )?,
                 None => {
                     let run = aerograsp::mission::Live {
                         pace: a.realtime,
