@@ -125,24 +125,8 @@ fn pose_replay_starts_from_the_committed_detector_with_no_truth_in_the_loop() {
     use crate::util::{aerograsp, json, root, stderr};
     let tmp = tempfile::tempdir().unwrap();
     let bag = tmp.path().join("clamp.mcap");
-    let mesh = root().join("datasets/textured/ycb_051_large_clamp/textured.obj");
+    let mesh = crate::util::record_swaying_clamp(&bag, "3");
     let model = root().join("models/ycb_051_large_clamp.onnx");
-    let o = aerograsp(&[
-        "sim-record",
-        "--mesh",
-        mesh.to_str().unwrap(),
-        "--trajectory",
-        "front:1.0",
-        "--duration",
-        "3",
-        "--uav-oscillation",
-        "0.05,1",
-        "--seed",
-        "4",
-        "--out",
-        bag.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let o = aerograsp(&[
         "pose-replay",
         bag.to_str().unwrap(),

@@ -19,7 +19,7 @@ use aerograsp::perception::tracker::{RgbdFrame, Tracker, TrackerParams};
 use aerograsp::recording::discover::Topics;
 use aerograsp::recording::Bag;
 
-use crate::util::{aerograsp, root, stderr};
+use crate::util::root;
 
 fn make(mesh: Mesh) -> MakePerceiver {
     let model = root().join("models/ycb_051_large_clamp.onnx");
@@ -44,23 +44,7 @@ fn make(mesh: Mesh) -> MakePerceiver {
 fn a_recording_still_being_written_is_perceived_frame_for_frame_as_it_lands() {
     let tmp = tempfile::tempdir().unwrap();
     let bag = tmp.path().join("clamp.mcap");
-    let mesh_path = root().join("datasets/textured/ycb_051_large_clamp/textured.obj");
-    let o = aerograsp(&[
-        "sim-record",
-        "--mesh",
-        mesh_path.to_str().unwrap(),
-        "--trajectory",
-        "front:1.0",
-        "--duration",
-        "2",
-        "--uav-oscillation",
-        "0.05,1",
-        "--seed",
-        "4",
-        "--out",
-        bag.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let mesh_path = crate::util::record_swaying_clamp(&bag, "2");
     let mesh = aerograsp::mesh::load(&mesh_path, Units::Metres).unwrap().0;
     let t = Topics::default();
     // The recorder: the bag's bytes land 32 KiB every 3 ms.

@@ -373,12 +373,15 @@ fn uav_check_is_a_go_no_go_list_without_arming() {
     assert_eq!(o.status.code(), Some(2));
 }
 
-fn fly_hil(v: &Vehicle, db: &str) -> std::process::Child {
+/// `fly` on the shipped clamp_hover scenario with the calibrated vision,
+/// flown on the scripted vehicle `v`, then `extra`; stdout and stderr piped.
+fn fly_hil(v: &Vehicle, db: &str, extra: &[&str]) -> std::process::Child {
     Command::new(env!("CARGO_BIN_EXE_aerograsp"))
         .args(["fly", "--scenario"])
         .arg(root().join("datasets/scenarios/clamp_hover.toml"))
         .args(["--vision", "model", "--seed", "2", "--db-dir", db, "--json"])
         .args(["--backend", "mavlink", "--uav", &v.url()])
+        .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -391,7 +394,7 @@ fn fly_with_the_mavlink_backend_flies_the_mission_on_the_vehicle_and_lands() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let o = fly_hil(&v, dir.path().to_str().unwrap())
+    let o = fly_hil(&v, dir.path().to_str().unwrap(), &[])
         .wait_with_output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr).to_string();
@@ -432,7 +435,7 @@ fn a_vehicle_that_falls_silent_mid_mission_stops_it() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let mut child = fly_hil(&v, dir.path().to_str().unwrap());
+    let mut child = fly_hil(&v, dir.path().to_str().unwrap(), &[]);
     let mut err = BufReader::new(child.stderr.take().unwrap());
     let mut seen = Vec::new();
     loop {
@@ -478,7 +481,7 @@ fn fly_on_a_vehicle_that_refuses_to_arm_stops_at_once_and_never_moves_the_arms()
     };
     v.say("refuse-arm");
     let dir = tempfile::tempdir().unwrap();
-    let o = fly_hil(&v, dir.path().to_str().unwrap())
+    let o = fly_hil(&v, dir.path().to_str().unwrap(), &[])
         .wait_with_output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr).to_string();
@@ -730,23 +733,7 @@ fn the_rc_switch_stops_a_mission_flown_on_the_vehicle() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_aerograsp"))
-        .args(["fly", "--scenario"])
-        .arg(root().join("datasets/scenarios/clamp_hover.toml"))
-        .args(["--vision", "model", "--seed", "2", "--json", "--db-dir"])
-        .arg(dir.path())
-        .args([
-            "--backend",
-            "mavlink",
-            "--uav",
-            &v.url(),
-            "--estop-rc",
-            "7:1800",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = fly_hil(&v, dir.path().to_str().unwrap(), &["--estop-rc", "7:1800"]);
     let mut err = BufReader::new(child.stderr.take().unwrap());
     loop {
         let mut l = String::new();
@@ -788,25 +775,11 @@ fn the_rc_switch_stops_a_mission_flown_on_the_vehicle() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+/// [`fly_hil`] with the arms on the emulated servo bus `bus`.
 fn fly_hil_arms(v: &Vehicle, bus: &crate::servo::Emulator, db: &str) -> std::process::Child {
-    Command::new(env!("CARGO_BIN_EXE_aerograsp"))
-        .args(["fly", "--scenario"])
-        .arg(root().join("datasets/scenarios/clamp_hover.toml"))
-        .args(["--vision", "model", "--seed", "2", "--db-dir", db, "--json"])
-        .args([
-            "--backend",
-            "mavlink",
-            "--uav",
-            &v.url(),
-            "--arms",
-            &bus.path,
-        ])
-        .arg("--servo-calibration")
-        .arg(root().join("models/arm_6dof.servos.json"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+    let cal = root().join("models/arm_6dof.servos.json");
+    let cal = cal.display().to_string();
+    fly_hil(v, db, &["--arms", &bus.path, "--servo-calibration", &cal])
 }
 
 const BUS_6DOF: &str = "1,2,3,4,5,6,7,11,12,13,14,15,16,17";

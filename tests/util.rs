@@ -1,7 +1,7 @@
 //! Shared test helpers: paths, running the CLI, closed-form meshes, and an
 //! independent brute-force ray caster (Moller-Trumbore over every triangle).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Output;
 
 use aerograsp::mesh::Mesh;
@@ -369,4 +369,27 @@ pub fn fly_hover(db: &str, extra: &[&str]) -> Output {
     ];
     v.extend_from_slice(extra);
     aerograsp(&v)
+}
+
+/// The textured large clamp, recorded by `sim-record` for `seconds` from
+/// 1 m in front under a 5 cm / 1 Hz sway (seed 4) into `bag`; the mesh.
+pub fn record_swaying_clamp(bag: &Path, seconds: &str) -> PathBuf {
+    let mesh = root().join("datasets/textured/ycb_051_large_clamp/textured.obj");
+    let o = aerograsp(&[
+        "sim-record",
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--trajectory",
+        "front:1.0",
+        "--duration",
+        seconds,
+        "--uav-oscillation",
+        "0.05,1",
+        "--seed",
+        "4",
+        "--out",
+        bag.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    mesh
 }
