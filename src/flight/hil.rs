@@ -156,14 +156,17 @@ impl<U: UavBackend> Clock for HilWorld<'_, U> {
     fn advance(&mut self, dt: f64) {
         self.world.follow_uav(&self.uav.uav_telemetry());
         if let Some(s) = self.servos.as_mut() {
-            let new = s.refresh();
-            if !new.is_empty() {
-                let mut f = self.faults.lock().unwrap_or_else(|p| p.into_inner());
-                f.extend(
-                    new.into_iter()
-                        .map(|x| (Instant::now(), format!("arm {}: {}", x.arm, x.what))),
-                );
-            }
+            s.refresh();
+            // Every fault of the bus, the watchdog thread's included (those
+            // freeze an arm outside any refresh).
+            let all = s.faults();
+            let mut f = self.faults.lock().unwrap_or_else(|p| p.into_inner());
+            let known = f.len();
+            f.extend(
+                all.iter()
+                    .skip(known)
+                    .map(|x| (Instant::now(), format!("arm {}: {}", x.arm, x.what))),
+            );
             for arm in 0..2 {
                 self.world.follow_arms(arm, s.joints(arm));
             }
