@@ -130,17 +130,20 @@ fn every_external_channel_stops_a_running_fly_in_the_tick_after_it_arrives() {
     let stop_file = dir.path().join("stop");
     let file_spec = format!("file:{}", stop_file.display());
     // (channel, machine and state to stop in, expected global / planner state)
-    let cases: Vec<(&str, &str, &str, &str, &str)> = vec![
-        ("SIGINT", "global", "Approach", "Approach", "Idle"),
-        ("udp", "planner", "Servo", "Grasp", "Servo"),
-        ("stdin", "planner", "Grasp", "Grasp", "Grasp"),
-        ("file", "global", "Homing", "Homing", ""),
-        ("SIGTERM", "planner", "Servo", "Grasp", "Servo"),
+    // (pace: the short states run slower, so that the stop lands in them
+    // on a loaded machine: Servo lasts about 0.7 s, Grasp about 0.2 s of
+    // mission time)
+    let cases: Vec<(&str, &str, &str, &str, &str, &str)> = vec![
+        ("SIGINT", "global", "Approach", "Approach", "Idle", "4"),
+        ("udp", "planner", "Servo", "Grasp", "Servo", "2"),
+        ("stdin", "planner", "Grasp", "Grasp", "Grasp", "1"),
+        ("file", "global", "Homing", "Homing", "", "4"),
+        ("SIGTERM", "planner", "Servo", "Grasp", "Servo", "2"),
     ];
     std::thread::scope(|sc| {
         let hs: Vec<_> = cases
             .iter()
-            .map(|&(channel, machine, state, global, planner)| {
+            .map(|&(channel, machine, state, global, planner, pace)| {
                 let (db, file_spec, stop_file) = (&db, &file_spec, &stop_file);
                 sc.spawn(move || {
                     let spec: String = match channel {
@@ -149,7 +152,7 @@ fn every_external_channel_stops_a_running_fly_in_the_tick_after_it_arrives() {
                         "stdin" => "stdin".into(),
                         _ => file_spec.clone(),
                     };
-                    let mut f = spawn("4", &[&spec], db);
+                    let mut f = spawn(pace, &[&spec], db);
                     let port = if channel == "udp" {
                         let l = f.wait_for("the UDP address", |l| l.contains("listening on udp"));
                         l.rsplit(' ').next().unwrap().to_string()
