@@ -47,6 +47,44 @@ fn uav_check_is_a_go_no_go_list_without_arming() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+/// A running `fly` whose stderr is read line by line.
+struct Running {
+    child: std::process::Child,
+    err: BufReader<std::process::ChildStderr>,
+}
+
+impl Running {
+    fn new(mut child: std::process::Child) -> Running {
+        let err = BufReader::new(child.stderr.take().unwrap());
+        Running { child, err }
+    }
+
+    /// Read stderr until a line holding `needle` (the live transitions).
+    fn wait_line(&mut self, needle: &str) {
+        let mut seen = Vec::new();
+        loop {
+            let mut l = String::new();
+            assert!(
+                self.err.read_line(&mut l).unwrap() > 0,
+                "fly ended early: {seen:#?}"
+            );
+            if l.contains(needle) {
+                return;
+            }
+            seen.push(l);
+        }
+    }
+
+    /// Wait for the end: exit 1, its JSON and the rest of stderr.
+    fn stopped(mut self) -> (serde_json::Value, String) {
+        let mut rest = String::new();
+        std::io::Read::read_to_string(&mut self.err, &mut rest).unwrap();
+        let o = self.child.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(1), "{rest}");
+        (crate::util::json(&o), rest)
+    }
+}
+
 /// `fly` on the shipped clamp_hover scenario with the calibrated vision,
 /// flown on the scripted vehicle `v`, then `extra`; stdout and stderr piped.
 fn fly_hil(v: &Vehicle, db: &str, extra: &[&str]) -> std::process::Child {
@@ -109,27 +147,10 @@ fn a_vehicle_that_falls_silent_mid_mission_stops_it() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let mut child = fly_hil(&v, dir.path().to_str().unwrap(), &[]);
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut seen = Vec::new();
-    loop {
-        let mut l = String::new();
-        assert!(
-            err.read_line(&mut l).unwrap() > 0,
-            "fly ended early: {seen:#?}"
-        );
-        let servo = l.contains("planner  Planning -> Servo");
-        seen.push(l);
-        if servo {
-            break;
-        }
-    }
+    let mut run = Running::new(fly_hil(&v, dir.path().to_str().unwrap(), &[]));
+    run.wait_line("planner  Planning -> Servo");
     v.say("silence");
-    let mut rest = String::new();
-    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
-    let o = child.wait_with_output().unwrap();
-    assert_eq!(o.status.code(), Some(1), "{rest}");
-    let j = crate::util::json(&o);
+    let (j, rest) = run.stopped();
     let r = &j["first_run"];
     assert_eq!(r["outcome"], "e_stopped", "{rest}");
     assert_eq!(r["external_stop"]["channel"], "mavlink");
@@ -292,23 +313,16 @@ fn the_rc_switch_stops_a_mission_flown_on_the_vehicle() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let mut child = fly_hil(&v, dir.path().to_str().unwrap(), &["--estop-rc", "7:1800"]);
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    loop {
-        let mut l = String::new();
-        assert!(err.read_line(&mut l).unwrap() > 0, "fly ended early");
-        if l.contains("global   Idle -> Approach") {
-            break;
-        }
-    }
+    let mut run = Running::new(fly_hil(
+        &v,
+        dir.path().to_str().unwrap(),
+        &["--estop-rc", "7:1800"],
+    ));
+    run.wait_line("global   Idle -> Approach");
     v.say("rc 7 1000");
     std::thread::sleep(Duration::from_millis(300));
     v.say("rc 7 1900");
-    let mut rest = String::new();
-    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
-    let o = child.wait_with_output().unwrap();
-    assert_eq!(o.status.code(), Some(1), "{rest}");
-    let j = crate::util::json(&o);
+    let (j, _) = run.stopped();
     let x = &j["first_run"]["external_stop"];
     assert_eq!(x["channel"], "mavlink", "{x}");
     assert!(
@@ -389,21 +403,10 @@ fn a_servo_that_stops_answering_mid_mission_stops_it() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let mut child = fly_hil_arms(&v, &bus, dir.path().to_str().unwrap());
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    loop {
-        let mut l = String::new();
-        assert!(err.read_line(&mut l).unwrap() > 0, "fly ended early");
-        if l.contains("planner  Planning -> Servo") {
-            break;
-        }
-    }
+    let mut run = Running::new(fly_hil_arms(&v, &bus, dir.path().to_str().unwrap()));
+    run.wait_line("planner  Planning -> Servo");
     bus.say("mute 3");
-    let mut rest = String::new();
-    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
-    let o = child.wait_with_output().unwrap();
-    assert_eq!(o.status.code(), Some(1), "{rest}");
-    let j = crate::util::json(&o);
+    let (j, _) = run.stopped();
     let x = &j["first_run"]["external_stop"];
     assert_eq!(x["channel"], "servo", "{x}");
     assert!(
