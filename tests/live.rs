@@ -5,7 +5,6 @@
 //! ordinary reader (`recording::Bag`, `replay::image_stream`).
 
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::time::{Duration, Instant};
 
 use aerograsp::flight::live::{LiveVision, MakePerceiver};
@@ -47,23 +46,15 @@ fn a_recording_still_being_written_is_perceived_frame_for_frame_as_it_lands() {
     let mesh_path = crate::util::record_swaying_clamp(&bag, "2");
     let mesh = aerograsp::mesh::load(&mesh_path, Units::Metres).unwrap().0;
     let t = Topics::default();
-    // The recorder: the bag's bytes land 32 KiB every 3 ms.
-    let bytes = std::fs::read(&bag).unwrap();
     let growing = tmp.path().join("growing.mcap");
-    let mut out = std::fs::File::create(&growing).unwrap();
+    // The recorder: the bag's bytes land 32 KiB every 3 ms.
     let topics = LiveTopics {
         depth: t.depth.clone(),
         color: Some(t.color.clone()),
         camera_info: t.camera_info.clone(),
     };
+    let writer = crate::util::grow_recording(&bag, &growing);
     let tail = McapTail::open(&growing, topics, 2.0).unwrap();
-    let writer = std::thread::spawn(move || {
-        for piece in bytes.chunks(32 * 1024) {
-            out.write_all(piece).unwrap();
-            out.flush().unwrap();
-            std::thread::sleep(Duration::from_millis(3));
-        }
-    });
     let mut live = LiveVision::new(tail, make(mesh.clone()), nalgebra::Isometry3::identity());
     let t0 = Instant::now();
     let mut observations = 0;
@@ -126,5 +117,95 @@ fn a_recording_still_being_written_is_perceived_frame_for_frame_as_it_lands() {
     eprintln!(
         "live: {} frames, {tracked} measured, {observations} observations polled",
         got.len()
+    );
+}
+
+/// `fly --dry-run --camera` on the clamp051 scenario (its detector); stdout
+/// and stderr.
+fn dry_run_camera(
+    camera: &std::path::Path,
+    db: &std::path::Path,
+    extra: &[&str],
+) -> std::process::Output {
+    let scen = root().join("datasets/scenarios/clamp051_detector.toml");
+    let mut args = vec![
+        "fly",
+        "--scenario",
+        scen.to_str().unwrap(),
+        "--db-dir",
+        db.to_str().unwrap(),
+        "--dry-run",
+        "--camera",
+        camera.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    crate::util::aerograsp(&args)
+}
+
+#[test]
+fn the_dry_run_checks_the_live_camera_sees_frames_and_tells_whether_the_object_is_in_view() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bag = tmp.path().join("clamp.mcap");
+    crate::util::record_swaying_clamp(&bag, "1");
+    // The recorder is writing: a go, the object measured about 1 m ahead
+    // (sim-record's "front:1.0").
+    let growing = tmp.path().join("growing.mcap");
+    let writer = crate::util::grow_recording(&bag, &growing);
+    let o = dry_run_camera(&growing, tmp.path(), &["--json"]);
+    writer.join().unwrap();
+    assert!(o.status.success(), "{}", crate::util::stderr(&o));
+    let j = crate::util::json(&o);
+    let cam = j["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["check"] == "camera")
+        .unwrap()
+        .clone();
+    assert_eq!(cam["go"], true, "{cam}");
+    let detail = cam["detail"].as_str().unwrap();
+    assert!(detail.contains("640x480"), "{detail}");
+    let at: f64 = detail
+        .split("the object measured in ")
+        .nth(1)
+        .and_then(|r| r.split(" at ").nth(1))
+        .and_then(|r| r.trim_end_matches(" m").parse().ok())
+        .unwrap_or_else(|| panic!("no measured range in {detail:?}"));
+    assert!((0.8..1.25).contains(&at), "{detail}");
+    // A recorder that has written nothing: no-go, exit 1, one line.
+    let empty = tmp.path().join("empty.mcap");
+    std::fs::File::create(&empty).unwrap();
+    let o = dry_run_camera(&empty, tmp.path(), &["--camera-wait", "1"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = crate::util::stderr(&o);
+    assert!(e.contains("no-go: camera") && e.lines().count() == 1, "{e}");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.lines()
+            .any(|l| l.starts_with("no-go  camera") && l.contains("no camera calibration within")),
+        "{out}"
+    );
+    // No such file: exit 2, one line naming it.
+    let gone = tmp.path().join("gone.mcap");
+    let o = dry_run_camera(&gone, tmp.path(), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = crate::util::stderr(&o);
+    assert!(e.contains("gone.mcap") && e.lines().count() == 1, "{e}");
+    // A live camera does not fly the simulated UAV, nor without the arms.
+    let scen = root().join("datasets/scenarios/clamp051_detector.toml");
+    let o = crate::util::aerograsp(&[
+        "fly",
+        "--scenario",
+        scen.to_str().unwrap(),
+        "--db-dir",
+        tmp.path().to_str().unwrap(),
+        "--camera",
+        bag.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = crate::util::stderr(&o);
+    assert!(
+        e.contains("--camera: a live camera flies with --backend mavlink and --arms"),
+        "{e}"
     );
 }

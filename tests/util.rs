@@ -373,6 +373,22 @@ pub fn fly_hover(db: &str, extra: &[&str]) -> Output {
 
 /// The textured large clamp, recorded by `sim-record` for `seconds` from
 /// 1 m in front under a 5 cm / 1 Hz sway (seed 4) into `bag`; the mesh.
+/// A recorder writing `to` (created now, empty) with the bytes of the
+/// finished recording `from`, 32 KiB every 3 ms, as `ros2 bag record`
+/// grows a file; join the handle for the end.
+pub fn grow_recording(from: &Path, to: &Path) -> std::thread::JoinHandle<()> {
+    use std::io::Write;
+    let bytes = std::fs::read(from).unwrap();
+    let mut out = std::fs::File::create(to).unwrap();
+    std::thread::spawn(move || {
+        for piece in bytes.chunks(32 * 1024) {
+            out.write_all(piece).unwrap();
+            out.flush().unwrap();
+            std::thread::sleep(std::time::Duration::from_millis(3));
+        }
+    })
+}
+
 pub fn record_swaying_clamp(bag: &Path, seconds: &str) -> PathBuf {
     let mesh = root().join("datasets/textured/ycb_051_large_clamp/textured.obj");
     let o = aerograsp(&[

@@ -64,6 +64,8 @@ pub struct FirstFlight {
     pub scores: Option<VisionErrors>,
     /// Messages written to the log, if one was asked for.
     pub log_messages: Option<u64>,
+    /// The live camera's figures (`fly --camera`).
+    pub camera: Option<super::live::LiveStats>,
 }
 
 /// Flies the campaign's first seed on its own world, with the Foxglove
@@ -116,6 +118,7 @@ pub fn fly_first(
             .map(|(c, missed)| (c.to_vec(), missed)),
         scores: world.vision_errors().cloned(),
         log_messages,
+        camera: None,
     })
 }
 

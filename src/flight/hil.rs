@@ -9,6 +9,13 @@
 //! world's jaw rule at the measured joints; a servo fault stops the mission
 //! (through [`HilWorld::fault_watch`]).
 //!
+//! With a live camera too (`fly --camera`; `flight::live::LiveVision`) the
+//! object is the real one in front of it: the vision is the camera's
+//! frames through the perception chain, handed the vehicle's own pose
+//! estimate, and whether the grippers closed and hold is the servos' word
+//! (their position and load), so a camera flies only with the servo bus
+//! ([`FlightError::CameraNeedsArms`]); the world is then only the clock.
+//!
 //! Owns: [`HilWorld`], the backend that joins the two, and
 //! [`Flight::fly_hil`]. Does not own the link (`hardware`) or the world
 //! (`sim`).
@@ -16,6 +23,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
+use crate::flight::live::{LiveStats, LiveVision};
 use crate::hardware::servo::ServoArms;
 use crate::mission::{
     ArmBackend, Clock, Live, MissionReport, Observation, StopRequest, StopSource, UavBackend,
@@ -33,6 +41,8 @@ pub struct HilWorld<'a, U> {
     pub world: SimWorld<'a>,
     /// The real arms, if any.
     pub servos: Option<ServoArms>,
+    /// The live camera, if any (then `servos` too).
+    pub camera: Option<LiveVision>,
     faults: Arc<Mutex<Vec<(Instant, String)>>>,
 }
 
@@ -68,6 +78,7 @@ impl<'a, U: UavBackend> HilWorld<'a, U> {
             uav,
             world,
             servos: None,
+            camera: None,
             faults: Arc::new(Mutex::new(Vec::new())),
         }
     }
@@ -80,6 +91,18 @@ impl<'a, U: UavBackend> HilWorld<'a, U> {
         }
         self.servos = Some(servos);
         self
+    }
+
+    /// See through `camera` (frames perceived newest first: a backlog is
+    /// dropped), not the world's camera.
+    pub fn with_camera(mut self, camera: LiveVision) -> HilWorld<'a, U> {
+        self.camera = Some(camera.newest_only(true));
+        self
+    }
+
+    /// The servos, when the object is the live camera's (real).
+    fn real_grasp(&self) -> Option<&ServoArms> {
+        self.servos.as_ref().filter(|_| self.camera.is_some())
     }
 
     /// A stop channel that fires on the servo bus's first fault.
@@ -100,7 +123,7 @@ impl<U: UavBackend> UavBackend for HilWorld<'_, U> {
     }
 }
 
-impl<U> ArmBackend for HilWorld<'_, U> {
+impl<U: UavBackend> ArmBackend for HilWorld<'_, U> {
     fn command_joints(&mut self, arm: usize, q: &[f64]) {
         // With servos, the world's joints follow the measured ones instead.
         match self.servos.as_mut() {
@@ -124,13 +147,22 @@ impl<U> ArmBackend for HilWorld<'_, U> {
         self.world.command_gripper(arm, close);
     }
     fn gripper_closed(&self, arm: usize) -> bool {
-        self.world.gripper_closed(arm)
+        match self.real_grasp() {
+            Some(s) => s.gripper_closed(arm),
+            None => self.world.gripper_closed(arm),
+        }
     }
     fn holding_object(&self) -> bool {
-        self.world.holding_object()
+        match self.real_grasp() {
+            Some(s) => s.holding_object(),
+            None => self.world.holding_object(),
+        }
     }
     fn slip_reason(&self) -> Option<String> {
-        self.world.slip_reason()
+        match self.real_grasp() {
+            Some(s) => s.slip_reason(),
+            None => self.world.slip_reason(),
+        }
     }
     fn freeze_joints(&mut self, arm: usize, q: &[f64]) {
         match self.servos.as_mut() {
@@ -140,12 +172,21 @@ impl<U> ArmBackend for HilWorld<'_, U> {
     }
 }
 
-impl<U> VisionSource for HilWorld<'_, U> {
+impl<U: UavBackend> VisionSource for HilWorld<'_, U> {
     fn poll_observation(&mut self) -> Option<Observation> {
-        self.world.poll_observation()
+        match self.camera.as_mut() {
+            Some(c) => c.poll_at(
+                self.world.now(),
+                Some(self.uav.uav_telemetry().world_from_body),
+            ),
+            None => self.world.poll_observation(),
+        }
     }
     fn body_from_camera(&self) -> nalgebra::Isometry3<f64> {
-        self.world.body_from_camera()
+        match &self.camera {
+            Some(c) => c.body_from_camera(),
+            None => self.world.body_from_camera(),
+        }
     }
 }
 
@@ -175,19 +216,37 @@ impl<U: UavBackend> Clock for HilWorld<'_, U> {
     }
 }
 
+/// What a flight in the loop gives back.
+pub struct HilRun<U> {
+    /// The mission's report.
+    pub report: MissionReport,
+    /// The vehicle.
+    pub uav: U,
+    /// The live camera's figures, if one was used.
+    pub camera: Option<LiveStats>,
+}
+
 impl<'a> Flight<'a> {
-    /// Fly once with `seed`, the UAV flown by `uav` (paced and stopped as
-    /// `live` says; real time is `pace: Some(1.0)`). Gives the vehicle back.
+    /// Fly once with `seed`, the UAV flown by `uav`, the arms by `servos`
+    /// and the vision from `camera` where given (paced and stopped as
+    /// `live` says; real time is `pace: Some(1.0)`).
     pub fn fly_hil<U: UavBackend>(
         &self,
         seed: u64,
         uav: U,
         servos: Option<ServoArms>,
+        camera: Option<LiveVision>,
         live: Live<'_>,
-    ) -> Result<(MissionReport, U), FlightError> {
+    ) -> Result<HilRun<U>, FlightError> {
+        if camera.is_some() && servos.is_none() {
+            return Err(FlightError::CameraNeedsArms);
+        }
         let mut hil = HilWorld::new(uav, self.world(seed)?);
         if let Some(s) = servos {
             hil = hil.with_servos(s);
+        }
+        if let Some(c) = camera {
+            hil = hil.with_camera(c);
         }
         let mut watch = hil.fault_watch();
         let Live {
@@ -206,6 +265,10 @@ impl<'a> Flight<'a> {
         };
         let mut m = self.mission();
         let report = crate::mission::run_live(&mut m, &mut hil, live, |_, _| {});
-        Ok((report, hil.uav))
+        Ok(HilRun {
+            report,
+            camera: hil.camera.as_ref().map(LiveVision::stats),
+            uav: hil.uav,
+        })
     }
 }

@@ -104,6 +104,9 @@ pub enum FlightError {
     /// The pipeline vision could not be set up.
     #[error(transparent)]
     Pipeline(#[from] PipelineError),
+    /// A live camera without the servo bus (`flight::hil`).
+    #[error("a live camera sees the real object, which only the real grippers can grasp: give the servo bus too")]
+    CameraNeedsArms,
 }
 
 /// What a simulated flight needs besides the seed.

@@ -7,8 +7,8 @@
 //!
 //! The tail reads the file's records with mcap's sans-io linear reader:
 //! when the reader asks for more bytes than the file holds yet, it waits
-//! (5 ms steps) instead of ending, until the file's end magic, or nothing
-//! new for `idle_timeout_s`. Depth (sensor_msgs/Image, 16UC1 mm or 32FC1
+//! (5 ms steps) instead of ending, until the file's footer, or nothing new
+//! for `idle_timeout_s` (a recorder that stopped without closing it). Depth (sensor_msgs/Image, 16UC1 mm or 32FC1
 //! m), colour (rgb8/bgr8, registered to the depth) and camera info are
 //! paired by header stamp; a frame is handed on once its depth and, when a
 //! colour topic is given, its colour have both arrived.
@@ -167,6 +167,7 @@ fn tail(
     let mut channels: BTreeMap<u16, String> = BTreeMap::new();
     let mut pending: BTreeMap<u64, Pending> = BTreeMap::new();
     let mut last_growth = Instant::now();
+    let mut total = 0u64;
     while let Some(event) = reader.next_event() {
         let event = match event {
             Ok(e) => e,
@@ -179,13 +180,18 @@ fn tail(
                     Err(e) => return format!("read failed: {e}"),
                 };
                 if n > 0 {
+                    total += n as u64;
                     last_growth = Instant::now();
                     reader.notify_read(n);
                     continue;
                 }
                 if last_growth.elapsed().as_secs_f64() > idle_timeout_s {
-                    reader.notify_read(0);
-                    continue;
+                    return match total {
+                        0 => format!("nothing was written to it in {idle_timeout_s:.1} s"),
+                        n => format!(
+                            "nothing new for {idle_timeout_s:.1} s after {n} bytes (the recorder stopped)"
+                        ),
+                    };
                 }
                 // Not written yet: wait for the recorder (the reader asks
                 // again; telling it 0 bytes would mean the end).

@@ -418,3 +418,68 @@ fn a_servo_that_stops_answering_mid_mission_stops_it() {
     );
     assert_eq!(j["first_run"]["outcome"], "e_stopped");
 }
+
+#[test]
+fn fly_with_the_live_camera_sees_the_object_through_its_frames_on_the_vehicle() {
+    let Some(v) = Vehicle::start("px4") else {
+        return;
+    };
+    let Some(bus) = crate::servo::Emulator::start_with(BUS_6DOF, &["--speed", "3000"]) else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let bag = tmp.path().join("clamp.mcap");
+    crate::util::record_swaying_clamp(&bag, "2");
+    let growing = tmp.path().join("growing.mcap");
+    std::fs::File::create(&growing).unwrap();
+    let cal = root().join("models/arm_6dof.servos.json");
+    let child = Command::new(env!("CARGO_BIN_EXE_aerograsp"))
+        .args(["fly", "--scenario"])
+        .arg(root().join("datasets/scenarios/clamp051_detector.toml"))
+        .args(["--db-dir", tmp.path().to_str().unwrap(), "--json"])
+        .args(["--backend", "mavlink", "--uav", &v.url()])
+        .args(["--arms", &bus.path, "--servo-calibration"])
+        .arg(&cal)
+        .arg("--camera")
+        .arg(&growing)
+        .args(["--estop-from", "stdin"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut run = Running::new(child);
+    run.wait_line("global   Idle -> Approach");
+    // The camera's recorder starts once the mission flies, and stops.
+    crate::util::grow_recording(&bag, &growing).join().unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut stdin = run.child.stdin.take().unwrap();
+    std::io::Write::write_all(&mut stdin, b"estop\n").unwrap();
+    let (j, rest) = run.stopped();
+    let r = &j["first_run"];
+    assert_eq!(r["external_stop"]["channel"], "stdin", "{rest}");
+    let c = &r["camera"];
+    let frames = c["tail"]["frames"].as_u64().unwrap();
+    let n = |k: &str| c[k].as_u64().unwrap();
+    // Every frame landed and was perceived or passed over for a newer one.
+    assert_eq!(frames, 60, "{c}");
+    assert_eq!(n("perceived") + n("dropped") + n("skipped"), frames, "{c}");
+    // The recording does not move with the vehicle, and the tracker's
+    // filter runs in the world frame of the vehicle's own estimate: once
+    // the UAV flies, the object seems to fly along and much is gated out;
+    // a measurement of it is what this shows (the frame-for-frame
+    // comparison is tests/live.rs's).
+    assert!(n("measured") >= 1, "{c}");
+    // The mission's vision was the camera's: at most one observation per
+    // perceived frame (the simulated world's camera would have given one
+    // per period of the whole flight, frames or not), the object in some.
+    let vf = |k: usize| r["vision_frames"][k].as_u64().unwrap();
+    assert!(vf(0) >= 1 && vf(0) <= n("perceived"), "{r}");
+    assert!(vf(1) >= 1 && vf(1) <= n("measured"), "{r}");
+    assert!(
+        rest.lines()
+            .any(|l| l.starts_with("camera: 60 frames landed")),
+        "{rest}"
+    );
+    eprintln!("fly --camera: {c}, vision_frames {}", r["vision_frames"]);
+}

@@ -83,13 +83,22 @@ pub(super) fn visible_center(
 /// the simulated D435, seeded by the detector or, without one, by the
 /// prior region (`v.prior_radius_m` plus the object's own radius about
 /// `center_in_object`). What [`SimWorld::use_pipeline`] hands the frames
-/// to; a fresh one fed the same frames gives the same outputs.
+/// to; a fresh one fed the same frames gives the same outputs. The camera
+/// is the simulated D435's; [`perceiver_for`] takes another (a live one).
 pub fn perceiver(
     v: &Visual<'_>,
     center_in_object: &Point3<f64>,
 ) -> Result<crate::perception::pipeline::Perceiver, PipelineError> {
+    perceiver_for(v, center_in_object, CameraInfo::d435())
+}
+
+/// [`perceiver`] for the camera `cam`.
+pub fn perceiver_for(
+    v: &Visual<'_>,
+    center_in_object: &Point3<f64>,
+    cam: CameraInfo,
+) -> Result<crate::perception::pipeline::Perceiver, PipelineError> {
     use crate::perception::pipeline::{Perceiver, Prior, Seeding};
-    let cam = CameraInfo::d435();
     let mut tp = crate::perception::tracker::TrackerParams::default();
     if !v.refine {
         tp.refine = None;

@@ -1,11 +1,14 @@
 //! `fly` on hardware: `--backend mavlink` (the vehicle, and with `--arms`
-//! the servo bus, in the loop; `flight::hil`) and `--dry-run` (the go/no-go
-//! list of all of it, moving nothing).
+//! the servo bus, and with `--camera` the live camera, in the loop;
+//! `flight::hil`) and `--dry-run` (the go/no-go list of all of it, moving
+//! nothing).
 
 use std::path::Path;
 
 use aerograsp::flight::campaign::FirstFlight;
+use aerograsp::flight::live::LiveVision;
 use aerograsp::flight::{Flight, Scenario};
+use aerograsp::hardware::live::{LiveTopics, McapTail};
 use aerograsp::hardware::mavlink::{MavlinkOptions, MavlinkUav};
 use aerograsp::hardware::servo::{ServoArms, ServoCalibration};
 use aerograsp::mission::{AnyStop, Live, StopSource, Transition};
@@ -26,6 +29,29 @@ pub(super) fn parse_estop_rc(spec: Option<&str>) -> anyhow::Result<Option<(u8, u
         Some((c, u)) if (1..=18).contains(&c) => Ok(Some((c, u))),
         _ => bail!("--estop-rc {spec}: expected CH:US with CH in 1..18, e.g. 7:1800"),
     }
+}
+
+/// The live camera of `--camera`, if given: the recording tailed on the
+/// `--camera-topics`, perceived as the flight's pipeline vision perceives,
+/// mounted as the scenario's camera.
+fn open_camera(a: &Args, flight: &Flight<'_>) -> anyhow::Result<Option<LiveVision>> {
+    let Some(path) = &a.camera else {
+        return Ok(None);
+    };
+    let (t, _) =
+        crate::pose_replay::args::parse_topics("--camera-topics", a.camera_topics.as_deref())?;
+    let topics = LiveTopics {
+        depth: t.depth,
+        color: Some(t.color).filter(|c| c != "none"),
+        camera_info: t.camera_info,
+    };
+    let tail = McapTail::open(path, topics, a.camera_wait)?;
+    let Some(make) = flight.live_perceiver() else {
+        bail!("--camera: the flight has no object mesh to perceive");
+    };
+    let mount =
+        aerograsp::sim::world::body_from_camera(flight.scenario.sim_spec().camera.pitch_deg);
+    Ok(Some(LiveVision::new(tail, make, mount)))
 }
 
 /// Joints calibrated against joints of the arm model, per arm.
@@ -83,9 +109,21 @@ pub(super) fn fly(
         }
         _ => None,
     };
-    let (report, _uav) = flight.fly_hil(a.seed, uav, servos, run)?;
+    let camera = open_camera(a, flight)?;
+    let hil = flight.fly_hil(a.seed, uav, servos, camera, run)?;
+    if let Some(c) = &hil.camera {
+        eprintln!(
+            "camera: {} frames landed, {} perceived ({} with the object), {} dropped for newer ones{}",
+            c.tail.frames,
+            c.perceived,
+            c.measured,
+            c.dropped,
+            c.tail.ended.as_deref().map_or(String::new(), |e| format!("; {e}"))
+        );
+    }
     Ok(FirstFlight {
-        report,
+        report: hil.report,
+        camera: hil.camera,
         series: Vec::new(),
         pipeline_s: None,
         cold_starts: None,
@@ -98,11 +136,11 @@ pub(super) fn fly(
 pub(super) fn dry_run(
     a: &Args,
     scenario: &Scenario,
-    planner: &Planner,
-    object: &aerograsp::planner::ObjectModel,
+    flight: &Flight<'_>,
     mesh: &Path,
     db: &Path,
 ) -> anyhow::Result<Outcome> {
+    let (planner, object) = (flight.planner, flight.object);
     use aerograsp::hardware::{mavlink, servo, Check};
     let item = |check: &str, go: bool, detail: String| Check {
         check: check.to_string(),
@@ -155,15 +193,24 @@ pub(super) fn dry_run(
     } else {
         items.push(item("arms", true, "simulated".into()));
     }
-    items.push(item(
-        "camera",
-        true,
-        format!(
-            "simulated ({} Hz, vision {})",
-            scenario.camera.rate_hz,
-            scenario.vision.mode.as_str()
-        ),
-    ));
+    match open_camera(a, flight)? {
+        Some(live) => {
+            let mut c = live.check(a.camera_wait);
+            if let Some(p) = &a.camera {
+                c.detail = format!("{}: {}", p.display(), c.detail);
+            }
+            items.push(c);
+        }
+        None => items.push(item(
+            "camera",
+            true,
+            format!(
+                "simulated ({} Hz, vision {})",
+                scenario.camera.rate_hz,
+                scenario.vision.mode.as_str()
+            ),
+        )),
+    }
     crate::output::print_checks(&items, a.json, json!({"dry_run": true}))?;
     let bad: Vec<&str> = items
         .iter()

@@ -108,6 +108,24 @@ pub struct Args {
     /// models/arm_6dof.servos.json).
     #[arg(long, value_name = "FILE.json", requires = "arms")]
     servo_calibration: Option<PathBuf>,
+    /// The live RGB-D camera: an MCAP file that a recorder is writing
+    /// (`ros2 bag record` of the camera driver's depth, colour and
+    /// camera_info), read as it grows. With --backend mavlink and --arms
+    /// the mission sees through it, the scenario's detector (or prior box),
+    /// cold start and tracker on every newest frame; the object is then the
+    /// real one, so whether the grippers hold it is the servos' load. With
+    /// --dry-run its frames are checked.
+    #[arg(long, value_name = "FILE.mcap")]
+    camera: Option<PathBuf>,
+    /// The camera's topics as KEY=TOPIC,... for depth, color and
+    /// camera_info (sim-record's names for the others; color=none: depth
+    /// only).
+    #[arg(long, value_name = "KEY=TOPIC,...", requires = "camera")]
+    camera_topics: Option<String>,
+    /// Seconds without a new byte after which the camera counts as gone;
+    /// also how long --dry-run watches its frames.
+    #[arg(long, default_value_t = 5.0, requires = "camera")]
+    camera_wait: f64,
     /// Pace the mission to the wall clock at this multiple of real time (1 =
     /// real time, as on hardware); each transition is printed on stderr as
     /// it happens. One run only.
@@ -218,6 +236,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.arms.is_some() && !hil && !a.dry_run {
         bail!("--arms: the servo arms fly with --backend mavlink (or check with --dry-run)");
     }
+    if a.camera.is_some() && !a.dry_run && !(hil && a.arms.is_some()) {
+        bail!("--camera: a live camera flies with --backend mavlink and --arms (the object it sees is real, and only the servos can tell that the grippers hold it), or is checked with --dry-run");
+    }
+    if !(a.camera_wait.is_finite() && a.camera_wait > 0.0) {
+        bail!("--camera-wait {}: must be positive", a.camera_wait);
+    }
     if hil && (a.log.is_some() || a.plot.is_some()) {
         bail!("--backend mavlink: --log and --plot are for the simulated UAV only");
     }
@@ -291,7 +315,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         );
     }
     // The pipeline vision: the mesh's texture, and the detector if the
-    // scenario names one (tract unless ONNX Runtime is at hand).
+    // scenario names one (tract unless ONNX Runtime is at hand); the live
+    // camera's perception is the same chain.
+    let perceives = scenario.vision.mode == VisionMode::Pipeline || a.camera.is_some();
     let appearance = if scenario.vision.mode == VisionMode::Pipeline {
         let (m, _, look) = aerograsp::mesh::appearance::load_with_appearance(&mesh_path, units)?;
         look.filter(|_| m.faces.len() == mesh.faces.len())
@@ -299,8 +325,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     } else {
         None
     };
-    let detector = match (&scenario.vision.detector, scenario.vision.mode) {
-        (Some(d), VisionMode::Pipeline) => {
+    let detector = match &scenario.vision.detector {
+        Some(d) if perceives => {
             let model = resolve(base, d);
             let options = aerograsp::perception::detector::LoadOptions {
                 backend: aerograsp::perception::detector::backend::auto(None),
@@ -339,7 +365,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     };
     let setup_s = t_start.elapsed().as_secs_f64();
     if a.dry_run {
-        return dry_run(&a, &scenario, &planner, &object, &mesh_path, &db_path);
+        return dry_run(&a, &scenario, &flight, &mesh_path, &db_path);
     }
 
     // The seeds this process runs: all, or its shard's.
@@ -393,6 +419,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             cold_starts,
             scores,
             log_messages,
+            camera,
         } = {
             let mut print =
                 |tr: &aerograsp::mission::Transition| eprintln!("{}", transition_line(tr));
@@ -418,8 +445,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             }
             None => None,
         };
+        let mut run = run_json(a.seed, &first);
+        if let Some(c) = camera {
+            run["camera"] = json!(c);
+        }
         let extras = FirstRun {
-            run: run_json(a.seed, &first),
+            run,
             pipeline_ms,
             cold_starts,
             log: a.log.as_ref().map(|p| p.display().to_string()),

@@ -147,14 +147,14 @@ pub struct Args {
     pub(super) json: bool,
 }
 
-/// The topics of `--topics` (sim-record's defaults for the rest), and
-/// which keys were given.
-pub(super) fn parse_topics(s: Option<&str>) -> anyhow::Result<(Topics, Vec<String>)> {
+/// The topics of `flag` (`--topics`; sim-record's defaults for the rest),
+/// and which keys were given.
+pub(crate) fn parse_topics(flag: &str, s: Option<&str>) -> anyhow::Result<(Topics, Vec<String>)> {
     let mut t = Topics::default();
     let mut given = Vec::new();
     for kv in s.unwrap_or("").split(',').filter(|x| !x.trim().is_empty()) {
         let Some((k, v)) = kv.split_once('=') else {
-            bail!("--topics {kv:?}: expected KEY=TOPIC");
+            bail!("{flag} {kv:?}: expected KEY=TOPIC");
         };
         let slot = match k.trim() {
             "color" => &mut t.color,
@@ -164,7 +164,7 @@ pub(super) fn parse_topics(s: Option<&str>) -> anyhow::Result<(Topics, Vec<Strin
             "mocap_uav" => &mut t.mocap_uav,
             "tf_static" => &mut t.tf_static,
             "tf" => &mut t.tf,
-            other => bail!("--topics: unknown key {other:?} (color, depth, camera_info, mocap_object, mocap_uav, tf_static, tf)"),
+            other => bail!("{flag}: unknown key {other:?} (color, depth, camera_info, mocap_object, mocap_uav, tf_static, tf)"),
         };
         *slot = v.trim().to_string();
         given.push(k.trim().to_string());

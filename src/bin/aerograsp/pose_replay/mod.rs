@@ -38,7 +38,7 @@ use serde_json::json;
 use crate::output::{print_json, progress_bar, warn};
 use crate::Outcome;
 
-mod args;
+pub(crate) mod args;
 mod out;
 mod plot;
 
@@ -83,7 +83,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.class.is_some() && a.model.is_none() {
         bail!("--class: needs --model (the detector whose class it names)");
     }
-    let (tp, given) = parse_topics(a.topics.as_deref())?;
+    let (tp, given) = parse_topics("--topics", a.topics.as_deref())?;
     let mut detector = match &a.model {
         Some(p) => {
             let opts = LoadOptions {
