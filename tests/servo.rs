@@ -325,3 +325,66 @@ fn packets_are_the_protocol_descriptions_bytes() {
     assert_eq!(Series::Scs.word(0x1234), [0x12, 0x34]);
     assert_eq!(Series::Sts.word(0x1234), [0x34, 0x12]);
 }
+
+/// Drive arm 0's first joint at the top speed, hold it where it was last
+/// read, and watch it stop for 0.4 s (re-held every 10 ms, as the mission
+/// does): its speed when held, the farthest a reading was from the hold,
+/// and the tolerance the bus gave the hold.
+fn stop_from_speed(path: &str, cal: ServoCalibration) -> (f64, f64, f64) {
+    let mut arms = ServoArms::open(path, cal).unwrap();
+    let start = arms.joints(0)[0];
+    let goal = if start < 0.5 { 1.5 } else { -1.5 };
+    arms.command_joints(0, &[goal, 0.0, 0.0, 0.0]);
+    let mut v = 0.0;
+    for _ in 0..100 {
+        std::thread::sleep(Duration::from_millis(10));
+        assert!(arms.refresh().is_empty());
+        v = arms.joint_speeds(0).unwrap()[0];
+        if v > 4.5 {
+            break;
+        }
+    }
+    assert!(v > 4.5, "the joint never reached speed: {v}");
+    let held = arms.joints(0).to_vec();
+    std::thread::sleep(Duration::from_millis(10));
+    arms.freeze_joints(0, &held);
+    let tol = arms.stop_tolerance(0).unwrap()[0];
+    let mut worst: f64 = 0.0;
+    for _ in 0..40 {
+        std::thread::sleep(Duration::from_millis(10));
+        assert!(arms.refresh().is_empty());
+        arms.command_joints(0, &held);
+        worst = worst.max((arms.joints(0)[0] - held[0]).abs());
+    }
+    // It came back to the hold.
+    assert!(
+        (arms.joints(0)[0] - held[0]).abs() < 2.0 / 293.07,
+        "{:?}",
+        arms.joints(0)
+    );
+    (v, worst, tol)
+}
+
+#[test]
+fn a_held_servo_runs_on_past_its_reading_within_the_stop_tolerance_and_no_farther() {
+    // Servos whose readings lag their motion by 30 ms, at 5 rad/s.
+    let Some(emu) = Emulator::start_with(IDS, &["--speed", "1465", "--lag-ms", "30"]) else {
+        return;
+    };
+    let mut cal = calibration(5.0);
+    cal.read_lag_ms = 30.0;
+    let (v, worst, tol) = stop_from_speed(&emu.path, cal.clone());
+    // It ran on past the reading it was held at: about v x (30 ms of lag
+    // + the 10 ms since the read), then came back.
+    assert!(worst > v * 0.030, "v {v}, ran on {worst}");
+    assert!(worst <= tol, "ran on {worst} rad, {tol} allowed");
+    eprintln!("stop from {v:.2} rad/s: ran on {worst:.3} rad, {tol:.3} allowed");
+    // A calibration that says the servo stops dead where it was read (no
+    // lag, no braking distance, no dead band) allows less than happened:
+    // the safety monitor would call that arm moved.
+    cal.read_lag_ms = 0.0;
+    cal.brake_rad_s2 = 1e9;
+    cal.deadband_ticks = 0;
+    let (v, worst, tol) = stop_from_speed(&emu.path, cal);
+    assert!(worst > tol, "v {v}, ran on {worst}, {tol} allowed");
+}

@@ -170,6 +170,9 @@ impl<U: UavBackend> ArmBackend for HilWorld<'_, U> {
             None => self.world.freeze_joints(arm, q),
         }
     }
+    fn stop_tolerance(&self, arm: usize) -> Option<&[f64]> {
+        self.servos.as_ref().and_then(|s| s.stop_tolerance(arm))
+    }
 }
 
 impl<U: UavBackend> VisionSource for HilWorld<'_, U> {

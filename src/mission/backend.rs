@@ -97,6 +97,14 @@ pub trait ArmBackend {
     fn freeze_joints(&mut self, arm: usize, q: &[f64]) {
         self.command_joints(arm, q);
     }
+    /// How far (rad) each of `arm`'s joints may be measured from where the
+    /// last [`ArmBackend::freeze_joints`] held it while it stops: a real
+    /// servo brakes from its speed and its reading lags. `None` (the
+    /// default): not at all, the joints stop in the tick.
+    fn stop_tolerance(&self, arm: usize) -> Option<&[f64]> {
+        let _ = arm;
+        None
+    }
 }
 
 /// One pose estimate of the object from a camera frame.

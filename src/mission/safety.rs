@@ -9,8 +9,9 @@ use super::*;
 /// within limits, joint speed within the limit (the servos' own measured
 /// speed where the backend gives it, `ArmBackend::joint_speeds`; else
 /// positions `dt` apart), no link in the keep-out box,
-/// and, after an emergency stop, joints frozen from the next tick on and the
-/// UAV told to hold.
+/// and, after an emergency stop, joints frozen from the next tick on (within
+/// the backend's `ArmBackend::stop_tolerance` while real servos brake) and
+/// the UAV told to hold.
 #[derive(Default)]
 pub struct SafetyMonitor {
     prev: Option<[Vec<f64>; 2]>,
@@ -72,11 +73,24 @@ impl SafetyMonitor {
                 });
             }
             if let Some(te) = m.estop_time() {
-                if t > te + dt * 0.5 && now[arm] != m.frozen_joints()[arm] {
+                let tol = b.stop_tolerance(arm);
+                let moved = now[arm]
+                    .iter()
+                    .zip(&m.frozen_joints()[arm])
+                    .enumerate()
+                    .find(|(j, (q, f))| {
+                        (*q - *f).abs() > tol.and_then(|t| t.get(*j)).copied().unwrap_or(0.0)
+                    });
+                if let (true, Some((j, (q, f)))) = (t > te + dt * 0.5, moved) {
                     self.events.push(SafetyEvent {
                         t,
                         kind: "estop".into(),
-                        detail: format!("arm {arm} moved after the emergency stop"),
+                        detail: format!(
+                            "arm {arm} moved after the emergency stop (joint {j} {:.4} rad from where it was frozen{})",
+                            (q - f).abs(),
+                            tol.and_then(|t| t.get(j))
+                                .map_or(String::new(), |t| format!(", {t:.4} allowed while it stops"))
+                        ),
                     });
                 }
             }

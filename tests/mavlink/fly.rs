@@ -483,3 +483,41 @@ fn fly_with_the_live_camera_sees_the_object_through_its_frames_on_the_vehicle() 
     );
     eprintln!("fly --camera: {c}, vision_frames {}", r["vision_frames"]);
 }
+
+#[test]
+fn an_estop_while_real_servos_move_is_no_safety_event_as_they_brake() {
+    let Some(v) = Vehicle::start("px4") else {
+        return;
+    };
+    // Servos at 5 rad/s whose readings lag 15 ms: held where they were
+    // read, they run on past it and come back (tests/servo.rs measures it).
+    let Some(bus) =
+        crate::servo::Emulator::start_with(BUS_6DOF, &["--speed", "1465", "--lag-ms", "15"])
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let stop = dir.path().join("stop");
+    // (With a calibration that says they stop dead, this stop gave 4
+    // "moved after the emergency stop" events of ~0.05 rad.)
+    let cal = root().join("models/arm_6dof.servos.json");
+    let mut run = Running::new(fly_hil(
+        &v,
+        dir.path().to_str().unwrap(),
+        &[
+            "--arms",
+            &bus.path,
+            "--servo-calibration",
+            cal.to_str().unwrap(),
+            "--estop-from",
+            &format!("file:{}", stop.display()),
+        ],
+    ));
+    run.wait_line("planner  Planning -> Servo");
+    std::thread::sleep(Duration::from_millis(150));
+    std::fs::write(&stop, "estop").unwrap();
+    let (j, rest) = run.stopped();
+    let r = &j["first_run"];
+    assert_eq!(r["external_stop"]["planner"], "Servo", "{rest}");
+    assert_eq!(j["safety_events"], 0, "{}", r["safety_events"]);
+}

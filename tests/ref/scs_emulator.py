@@ -4,14 +4,17 @@ Feetech's public protocol description (Dynamixel 1.0 framing: FF FF id len
 instr params.. sum, sum = ~(id+len+instr+params) & 0xFF; status FF FF id
 len error params.. sum; SCS words high byte first), for tests/servo.rs.
 
-  python3 scs_emulator.py --ids 1,2,3,4,7,11,12,13,14,17 [--speed 400]
+  python3 scs_emulator.py --ids 1,2,3,4,7,11,12,13,14,17 [--speed 400] [--lag-ms 0]
 
 Prints the slave side's path on stdout, then serves. Each servo has a
 256-byte control table: torque enable at 40, goal position at 42 (then
 goal time 44, goal speed 46 in ticks/s, 0 for --speed), present position at 56 (then present speed 58 in ticks/s with bit 15 the direction, load 60,
 voltage 62, temperature 63). With torque on, present position moves toward
-the goal at --speed ticks per second. Bad checksums are dropped, as real
-servos do, and counted.
+the goal at --speed ticks per second. With --lag-ms L the present position
+and speed a read returns are the servo's L ms ago, as a real servo's
+sensing and bus lag behind its motion (so a servo held where it was read
+runs on past that reading, then comes back). Bad checksums are dropped, as
+real servos do, and counted.
 
 Commands on stdin, one per line (each answered on stdout with one JSON line):
   dump              {"servos": {id: {"goal":, "present":, "torque":}}, "bad_packets": n, "packets": n}
@@ -53,15 +56,17 @@ class Servo:
         self.table[62] = 74   # 7.4 V
         self.table[63] = 31   # deg C
         self.t = time.monotonic()
+        self.hist = [(self.t, 512.0, 0)]
         self.muted = False
         self.corrupt = False
 
     def goal(self):
         return read_word(self.table[42:44])
 
-    def update(self, speed):
+    def update(self, speed, lag=0.0):
         now = time.monotonic()
         dt, self.t = now - self.t, now
+        v = 0.0
         if self.table[40]:
             g = self.goal()
             # The goal speed register (ticks/s, STS-style), else the top speed.
@@ -75,15 +80,22 @@ class Servo:
             # Present speed: what it moved since the last update, ticks/s,
             # bit 15 the direction.
             v = (self.present - before) / dt if dt > 0 else 0.0
-            mag = min(int(round(abs(v))), 0x7FFF)
-            self.table[58:60] = bytes(word(mag | (0x8000 if v < 0 else 0)))
-        self.table[56:58] = bytes(word(int(round(self.present))))
+        self.hist.append((now, self.present, v))
+        # What a read returns: the newest state at least `lag` old.
+        while len(self.hist) > 1 and self.hist[1][0] <= now - lag:
+            self.hist.pop(0)
+        _, p, sv = self.hist[0]
+        if self.table[40]:
+            mag = min(int(round(abs(sv))), 0x7FFF)
+            self.table[58:60] = bytes(word(mag | (0x8000 if sv < 0 else 0)))
+        self.table[56:58] = bytes(word(int(round(p))))
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--ids", required=True)
     ap.add_argument("--speed", type=float, default=400.0)
+    ap.add_argument("--lag-ms", type=float, default=0.0)
     a = ap.parse_args()
     servos = {int(i): Servo(int(i)) for i in a.ids.split(",")}
     master, slave = os.openpty()
@@ -103,7 +115,7 @@ def main():
     def handle(sid, instr, params):
         stats["packets"] += 1
         for s in servos.values():
-            s.update(a.speed)
+            s.update(a.speed, a.lag_ms / 1e3)
         if instr == 0x83 and sid == 0xFE:  # SYNC WRITE: addr, n, (id, n bytes)*
             ad, n = params[0], params[1]
             rows = params[2:]
@@ -133,7 +145,7 @@ def main():
             return False
         if w[0] == "dump":
             for s in servos.values():
-                s.update(a.speed)
+                s.update(a.speed, a.lag_ms / 1e3)
             out = {"servos": {str(i): {"goal": s.goal(), "present": int(round(s.present)),
                                        "speed": read_word(s.table[46:48]),
                                        "torque": s.table[40]} for i, s in servos.items()}}

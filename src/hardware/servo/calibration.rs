@@ -1,7 +1,8 @@
 //! The servo bus's calibration file (`models/arm_4dof.servos.json`):
 //! per joint its servo ID, tick at zero, direction, ticks per radian and tick
 //! limits; per gripper its open and closed ticks and the load that means it
-//! holds; the series, baud rate, reply timeout and watchdog. Owns: the file's
+//! holds; the series, baud rate, reply timeout, watchdog, and how a held
+//! servo stops (braking, dead band). Owns: the file's
 //! types, their checks and the tick/angle maps. Does not own the bus
 //! (`servo`).
 
@@ -81,8 +82,34 @@ pub struct ServoCalibration {
     pub timeout_ms: u64,
     /// Freeze an arm whose commands stop for this long (s).
     pub watchdog_s: f64,
+    /// How hard a joint's servo brakes when it is held where it was read
+    /// (rad/s^2): an emergency stop lets a joint at speed `v` run on
+    /// `v^2 / 2a` past where it is, and `v` times the read's age past the
+    /// reading it is held at. Measure it on your arm (a stop from full
+    /// speed); the default is a guess for a small hobby servo.
+    #[serde(default = "default_brake")]
+    pub brake_rad_s2: f64,
+    /// How much older than its read a servo's reading is (ms): its own
+    /// sensing and the bus.
+    #[serde(default = "default_read_lag")]
+    pub read_lag_ms: f64,
+    /// Ticks a held servo may sit from its goal (its dead band).
+    #[serde(default = "default_deadband")]
+    pub deadband_ticks: u16,
     /// Left arm, then right arm.
     pub arms: [ArmServos; 2],
+}
+
+fn default_brake() -> f64 {
+    100.0
+}
+
+fn default_read_lag() -> f64 {
+    10.0
+}
+
+fn default_deadband() -> u16 {
+    2
 }
 
 /// Why the bus could not be opened or the calibration read.
@@ -150,6 +177,12 @@ impl ServoCalibration {
         }
         if !(c.watchdog_s.is_finite() && c.watchdog_s > 0.0) || c.timeout_ms == 0 {
             return Err(bad("watchdog_s and timeout_ms must be positive".into()));
+        }
+        if !(c.brake_rad_s2.is_finite() && c.brake_rad_s2 > 0.0) {
+            return Err(bad("brake_rad_s2 must be positive".into()));
+        }
+        if !(c.read_lag_ms.is_finite() && c.read_lag_ms >= 0.0) {
+            return Err(bad("read_lag_ms must be 0 or more".into()));
         }
         Ok(c)
     }

@@ -152,6 +152,10 @@ pub struct ServoArms {
     gripper_close: [bool; 2],
     /// Each joint's speed as its servo measured it (rad/s, magnitude).
     speeds: [Vec<f64>; 2],
+    /// When the last refresh read them.
+    read_at: Instant,
+    /// How far each joint may run on from its last hold (rad).
+    stop_tolerance: [Vec<f64>; 2],
     stop_watchdog: Arc<std::sync::atomic::AtomicBool>,
 }
 
@@ -267,6 +271,8 @@ impl ServoArms {
                 vec![0.0; cal.arms[0].joints.len()],
                 vec![0.0; cal.arms[1].joints.len()],
             ],
+            read_at: Instant::now(),
+            stop_tolerance: [Vec::new(), Vec::new()],
             cal: Arc::new(cal),
             shared: Arc::new(Mutex::new(sh)),
             stop_watchdog: Arc::new(std::sync::atomic::AtomicBool::new(false)),
@@ -318,6 +324,7 @@ impl ServoArms {
         let mut new = Vec::new();
         let cal = Arc::clone(&self.cal);
         let mut sh = lock(&self.shared);
+        self.read_at = Instant::now();
         for (a, arm) in cal.arms.iter().enumerate() {
             let mut ticks = Vec::with_capacity(arm.joints.len());
             let mut failed = None;
@@ -490,6 +497,21 @@ impl crate::mission::ArmBackend for ServoArms {
     }
 
     fn freeze_joints(&mut self, arm: usize, q: &[f64]) {
+        // Each joint runs on at its read speed for the reading's age (since
+        // the read, and the read's own lag), then brakes; a held servo sits
+        // within its dead band.
+        let lag = self.read_at.elapsed().as_secs_f64() + self.cal.read_lag_ms / 1e3;
+        let (brake, band) = (self.cal.brake_rad_s2, self.cal.deadband_ticks as f64);
+        self.stop_tolerance[arm] = self.cal.arms[arm]
+            .joints
+            .iter()
+            .zip(&self.speeds[arm])
+            .map(|(s, v)| v * lag + v * v / (2.0 * brake) + band / s.ticks_per_rad)
+            .collect();
         self.command_joints(arm, q);
+    }
+
+    fn stop_tolerance(&self, arm: usize) -> Option<&[f64]> {
+        Some(&self.stop_tolerance[arm])
     }
 }
