@@ -117,17 +117,29 @@ fn rank_and_recheck(
     arms: &str,
     resolution: &str,
 ) -> serde_json::Value {
+    rank_and_recheck_with(mesh_name, pose, arms, resolution, &[])
+}
+
+/// [`rank_and_recheck`] with more `rank` flags.
+fn rank_and_recheck_with(
+    mesh_name: &str,
+    pose: &str,
+    arms: &str,
+    resolution: &str,
+    extra: &[&str],
+) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
     let mesh_path = if mesh_name.starts_with('/') {
         std::path::PathBuf::from(mesh_name)
     } else {
         ycb_mesh(mesh_name)
     };
-    let o = aerograsp(&[
+    let pose_arg = format!("--object-pose={pose}");
+    let mut args = vec![
         "rank",
         "--mesh",
         mesh_path.to_str().unwrap(),
-        &format!("--object-pose={pose}"),
+        &pose_arg,
         "--arms",
         arms,
         "--db-dir",
@@ -137,11 +149,16 @@ fn rank_and_recheck(
         "--top",
         "5",
         "--json",
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let o = aerograsp(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
     let stem = mesh_path.file_stem().unwrap().to_string_lossy();
-    crate::util::assert_json_shape(&format!("rank_{arms}_{stem}"), &j);
+    if extra.is_empty() {
+        // (The shape of `rejected` depends on the pose: one snapshot each.)
+        crate::util::assert_json_shape(&format!("rank_{arms}_{stem}"), &j);
+    }
     let grasps = j["grasps"].as_array().unwrap();
     assert!(!grasps.is_empty());
     let chain = model_file::load_arm(arms).unwrap();
@@ -246,6 +263,30 @@ fn clamp_4dof_grasps_recheck() {
         "0.005",
     );
     assert!(j["counts"]["force_closure_pairs"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn clamp_4dof_on_mounts_pitched_forward_grasps_recheck() {
+    // The mounts turned 75 deg forward put the 4-DoF arms' grasps ahead of
+    // the camera (0.4 m ahead, 0.1 m below, the clamp turned 150 deg);
+    // every grasp passes the same independent re-check from the mounts
+    // the JSON reports.
+    let j = rank_and_recheck_with(
+        "ycb_052_extra_large_clamp.stl",
+        "0.4,0,-0.1,0,0,0.9659258263,0.2588190451",
+        "4dof",
+        "0.005",
+        &["--mount-pitch", "75"],
+    );
+    assert!(j["counts"]["force_closure_pairs"].as_u64().unwrap() > 0);
+    let m = pose7(&j["mounts"][0]["body_from_base"]);
+    // The hanging arm (base +z) points 75 deg ahead of straight down.
+    let hang = m.rotation * Vector3::z();
+    assert!(
+        (hang - Vector3::new(75f64.to_radians().sin(), 0.0, -75f64.to_radians().cos())).norm()
+            < 1e-9,
+        "{hang}"
+    );
 }
 
 #[test]

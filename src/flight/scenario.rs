@@ -197,6 +197,9 @@ pub struct ArmsSpec {
     /// The object's heading in the body frame while grasping (deg): the UAV
     /// turns to it before the approach.
     pub grasp_yaw_deg: f64,
+    /// Both arm mounts pitched forward by this much (deg;
+    /// `DualArm::with_mount_pitch`).
+    pub mount_pitch_deg: f64,
 }
 
 /// Mission limits and the grasp-switching policy.
@@ -231,6 +234,7 @@ impl Default for ArmsSpec {
             max_joint_accel: 50.0,
             grasp_position: [0.35, 0.0, -0.25],
             grasp_yaw_deg: 0.0,
+            mount_pitch_deg: 0.0,
         }
     }
 }
@@ -354,7 +358,7 @@ impl Scenario {
             }
         }
         let f = &self.faults;
-        let ranged: [(&str, f64, f64, f64); 34] = [
+        let ranged: [(&str, f64, f64, f64); 35] = [
             ("faults.frozen_frame_rate", f.frozen_frame_rate, 0.0, 1.0),
             ("faults.camera_blackout_s", f.camera_blackout_s, 0.0, 3600.0),
             (
@@ -421,6 +425,12 @@ impl Scenario {
                 10.0,
             ),
             ("arms.grasp_yaw_deg", self.arms.grasp_yaw_deg, -360.0, 360.0),
+            (
+                "arms.mount_pitch_deg",
+                self.arms.mount_pitch_deg,
+                -90.0,
+                90.0,
+            ),
             ("camera.pitch_deg", self.camera.pitch_deg, -90.0, 90.0),
             (
                 "vision.position_sigma_m",

@@ -99,6 +99,19 @@ impl DualArm {
         }
     }
 
+    /// Both arm bases pitched forward by `deg` about the body's y axis at
+    /// their mounts: the hanging arm (`q = 0`) then points `deg` ahead of
+    /// straight down, and the whole workspace turns forward with it (the
+    /// 4-DoF arms' grasps lie near the bottom of their reach, so this is
+    /// what puts them in front of the camera; `arms.mount_pitch_deg`).
+    pub fn with_mount_pitch(mut self, deg: f64) -> DualArm {
+        let pitch = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -deg.to_radians());
+        for b in &mut self.body_from_base {
+            b.rotation = pitch * b.rotation;
+        }
+        self
+    }
+
     /// Whether any link origin, or the midpoint of two consecutive link
     /// origins, of `arm` at `q` lies in the keep-out box. The links whose
     /// origins sit at or above the base plate (they never move into the box:

@@ -20,6 +20,49 @@ pub(super) struct ArmMemory {
 }
 
 impl<'a> Mission<'a> {
+    /// Why the command `next` of `arm` may not be sent: `Some(true)` a link
+    /// enters the keep-out box, `Some(false)` the arms' links would touch.
+    fn step_fault<B: Backend>(&mut self, b: &B, arm: usize, next: &[f64]) -> Option<bool> {
+        // Where the servos will be: a joint that lags its command by
+        // more than a tick's step (stalled, or late) stays where it is
+        // measured while the others go on. That mixture was never
+        // checked, so it is checked too: a stalled servo must not let
+        // the others carry the arm into the keep-out box.
+        let measured = b.joints(arm);
+        let lag_tol = self.p.max_joint_speed * self.p.dt * 1.01;
+        let reach: Vec<f64> = next
+            .iter()
+            .zip(measured)
+            .zip(&self.arms.q_cmd[arm])
+            .map(|((&n, &m), &c)| if (m - c).abs() > lag_tol { m } else { n })
+            .collect();
+        // Without a lagging joint `reach` is `next`: one check serves.
+        let reach_bad = reach != next && {
+            self.planner.platform.arms[arm].fk_into(&reach, &mut self.arms.frames);
+            self.planner
+                .platform
+                .violates_keep_out(arm, &self.arms.frames)
+        };
+        self.planner.platform.arms[arm].fk_into(next, &mut self.arms.frames);
+        if reach_bad
+            || self
+                .planner
+                .platform
+                .violates_keep_out(arm, &self.arms.frames)
+        {
+            return Some(true);
+        }
+        // The other arm where it is commanded now (arm 0 is checked
+        // against arm 1's last command, arm 1 against arm 0's new one).
+        let other = &self.arms.q_cmd[1 - arm];
+        let pair: [&[f64]; 2] = if arm == 0 {
+            [next, other]
+        } else {
+            [other, next]
+        };
+        self.planner.links_collide_at(pair).then_some(false)
+    }
+
     pub(super) fn step_arms<B: Backend>(&mut self, b: &mut B, t: f64) {
         let dt = self.p.dt;
         let vmax = self.p.max_joint_speed;
@@ -44,41 +87,8 @@ impl<'a> Mission<'a> {
                 next[j] = (self.arms.q_cmd[arm][j] + step).clamp(lo, hi);
                 vel[j] = (next[j] - self.arms.q_cmd[arm][j]) / dt;
             }
-            // Where the servos will be: a joint that lags its command by
-            // more than a tick's step (stalled, or late) stays where it is
-            // measured while the others go on. That mixture was never
-            // checked, so it is checked too: a stalled servo must not let
-            // the others carry the arm into the keep-out box.
-            let measured = b.joints(arm);
-            let lag_tol = vmax * dt * 1.01;
-            let reach: Vec<f64> = next
-                .iter()
-                .zip(measured)
-                .zip(&self.arms.q_cmd[arm])
-                .map(|((&n, &m), &c)| if (m - c).abs() > lag_tol { m } else { n })
-                .collect();
-            // Without a lagging joint `reach` is `next`: one check serves.
-            let reach_bad = reach != next && {
-                self.planner.platform.arms[arm].fk_into(&reach, &mut self.arms.frames);
-                self.planner
-                    .platform
-                    .violates_keep_out(arm, &self.arms.frames)
-            };
-            self.planner.platform.arms[arm].fk_into(&next, &mut self.arms.frames);
-            let keep_out = reach_bad
-                || self
-                    .planner
-                    .platform
-                    .violates_keep_out(arm, &self.arms.frames);
-            // The other arm where it is commanded now (arm 0 is checked
-            // against arm 1's last command, arm 1 against arm 0's new one).
-            let other = &self.arms.q_cmd[1 - arm];
-            let pair: [&[f64]; 2] = if arm == 0 {
-                [&next, other]
-            } else {
-                [other, &next]
-            };
-            let touches = !keep_out && self.planner.links_collide_at(pair);
+            let why = self.step_fault(b, arm, &next);
+            let (keep_out, touches) = (why == Some(true), why == Some(false));
             if keep_out || touches {
                 if !self.arms.refusing[arm] {
                     self.log.push(Transition {

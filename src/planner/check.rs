@@ -124,54 +124,14 @@ impl Planner {
                 }
                 (object_from_tool, sol.joints)
             } else {
-                // 4-DoF: position first; the arm then dictates the approach.
-                let target_pos = Isometry3::from_parts(
-                    Translation3::from(center_in_base.coords),
-                    UnitQuaternion::identity(),
-                );
-                let opts = IkOptions {
-                    restarts: self.options.restarts,
-                    ..self.ik_opts(Task::Position)
-                };
-                checks.set(checks.get() + 1);
-                let sol = solver
-                    .solve(&target_pos, &seed, &opts)
-                    .map_err(|_| Reject::NoIk)?;
-                if sol.position_error > self.options.position_tolerance {
-                    return Err(Reject::NoIk);
-                }
-                chain.fk_into(&sol.joints, &mut frames);
-                let base_from_tool = frames.base_from_tool();
-                let object_from_base = (base_from_body * body_from_object).inverse();
-                let z = object_from_base * (base_from_tool.rotation * Vector3::z());
-                if z.dot(&c.axis).abs() > self.options.axis_tolerance.sin() {
-                    return Err(Reject::ApproachAxis);
-                }
-                // The jaws close along x' = the closing axis projected
-                // perpendicular to the approach (J3 sets that roll). The pads
-                // then touch where the line center + s x' meets the surface
-                // near the candidate's contacts; those must still lie within
-                // the friction cones.
-                let x = (c.axis - z * z.dot(&c.axis)).normalize();
-                let jaw = self.jaw_contacts(object, c, &x).ok_or(Reject::JawLine)?;
-                let mut best: Option<(Isometry3<f64>, Vec<f64>, Candidate)> = None;
-                for sign in [1.0, -1.0] {
-                    let xs = x * sign;
-                    let y = z.cross(&xs);
-                    let r = Rotation3::from_basis_unchecked(&[xs, y, z]);
-                    let object_from_tool = Isometry3::from_parts(
-                        Translation3::from(jaw.center.coords),
-                        UnitQuaternion::from_rotation_matrix(&r),
-                    );
-                    let target = base_from_body * body_from_object * object_from_tool;
-                    if let Ok(s) = solver.solve(&target, &sol.joints, &self.ik_opts(Task::Pose)) {
-                        if self.close_enough(&s) {
-                            best = Some((object_from_tool, s.joints, jaw));
-                            break;
-                        }
-                    }
-                }
-                let (t, q, jaw) = best.ok_or(Reject::NoIk)?;
+                let (t, q, jaw) = self.grasp_4dof(
+                    object,
+                    (c, arm),
+                    &mut solver,
+                    &seed,
+                    &(base_from_body * body_from_object),
+                    checks,
+                )?;
                 grasp_c = jaw;
                 (t, q)
             };
@@ -280,6 +240,104 @@ impl Planner {
         Err(why)
     }
 
+    /// One 4-DoF grasp of candidate `c` by `arm` with the object at
+    /// `base_from_object` (the arm's base frame): the tool pose (object
+    /// frame), the joints, and the candidate as the jaws touch it.
+    fn grasp_4dof(
+        &self,
+        object: &ObjectModel,
+        (c, arm): (&Candidate, usize),
+        solver: &mut IkSolver<'_>,
+        seed: &[f64],
+        base_from_object: &Isometry3<f64>,
+        checks: &std::cell::Cell<usize>,
+    ) -> Result<(Isometry3<f64>, Vec<f64>, Candidate), Reject> {
+        let chain: &Chain = &self.platform.arms[arm];
+        let mut frames = Frames::default();
+        // 4-DoF: position first; the arm then dictates the approach.
+        // The jaws close along x' = the closing axis projected
+        // perpendicular to that approach (J3 sets that roll). The
+        // pads then touch where the line through the tool point
+        // along x' meets the surface near the candidate's contacts;
+        // those must still lie within the friction cones. Their
+        // midpoint is where the tool point must be, and the approach
+        // there differs a little: iterate to the fixed point (a few
+        // steps; the midpoint moves millimetres), so that the pose
+        // asked of the arm is one its four joints can reach.
+        let object_from_base = base_from_object.inverse();
+        let mut at = *c;
+        let mut q_pos = seed.to_vec();
+        let mut settled = None;
+        let mut first = true;
+        for _ in 0..6 {
+            let p = base_from_object * at.center;
+            let target_pos =
+                Isometry3::from_parts(Translation3::from(p.coords), UnitQuaternion::identity());
+            let opts = IkOptions {
+                restarts: self.options.restarts,
+                ..self.ik_opts(Task::Position)
+            };
+            checks.set(checks.get() + 1);
+            // From the last answer; on the first step also from
+            // starts whose first joint already faces the target
+            // (a position solve from a start that faces away stalls
+            // with that joint at its limit).
+            let mut starts = vec![q_pos.clone()];
+            if first {
+                starts.extend(aimed_starts(chain, &q_pos, &p));
+            }
+            let mut sol = None;
+            for st in &starts {
+                let s = solver
+                    .solve(&target_pos, st, &opts)
+                    .map_err(|_| Reject::NoIk)?;
+                if s.position_error <= self.options.position_tolerance {
+                    sol = Some(s);
+                    break;
+                }
+            }
+            first = false;
+            let sol = sol.ok_or(Reject::NoIk)?;
+            chain.fk_into(&sol.joints, &mut frames);
+            let z = object_from_base * (frames.base_from_tool().rotation * Vector3::z());
+            if z.dot(&c.axis).abs() > self.options.axis_tolerance.sin() {
+                return Err(Reject::ApproachAxis);
+            }
+            let x = (c.axis - z * z.dot(&c.axis)).normalize();
+            let jaw = self.jaw_contacts(object, &at, &x).ok_or(Reject::JawLine)?;
+            q_pos = sol.joints;
+            let moved = (jaw.center - at.center).norm();
+            at = Candidate {
+                axis: c.axis,
+                ..jaw
+            };
+            if moved < 0.2 * self.options.position_tolerance {
+                settled = Some((z, x, jaw));
+                break;
+            }
+        }
+        let (z, x, jaw) = settled.ok_or(Reject::JawLine)?;
+        let sol_joints = q_pos;
+        let mut best: Option<(Isometry3<f64>, Vec<f64>, Candidate)> = None;
+        for sign in [1.0, -1.0] {
+            let xs = x * sign;
+            let y = z.cross(&xs);
+            let r = Rotation3::from_basis_unchecked(&[xs, y, z]);
+            let object_from_tool = Isometry3::from_parts(
+                Translation3::from(jaw.center.coords),
+                UnitQuaternion::from_rotation_matrix(&r),
+            );
+            let target = base_from_object * object_from_tool;
+            if let Ok(s) = solver.solve(&target, &sol_joints, &self.ik_opts(Task::Pose)) {
+                if self.close_enough(&s) {
+                    best = Some((object_from_tool, s.joints, jaw));
+                    break;
+                }
+            }
+        }
+        best.ok_or(Reject::NoIk)
+    }
+
     /// The contacts of a jaw line along unit `x` through the candidate's
     /// centre: rays from outside each candidate contact (one clearance
     /// beyond it) toward the centre; `None` when a ray misses, the width no
@@ -321,4 +379,39 @@ impl Planner {
             ..*c
         })
     }
+}
+
+/// Starts for a position solve toward `target` (base frame): `seed` with
+/// its second joint swung each way by 0.8 rad and its first joint then
+/// turned about its own axis so that the tool faces the target's azimuth
+/// (within the limits). Empty for a chain of fewer than two joints.
+fn aimed_starts(chain: &Chain, seed: &[f64], target: &Point3<f64>) -> Vec<Vec<f64>> {
+    let limits = chain.limits(false);
+    if seed.len() < 2 || limits.len() < 2 {
+        return Vec::new();
+    }
+    let mut f = Frames::default();
+    let mut out = Vec::new();
+    for swing in [-0.8, 0.8] {
+        let mut q = seed.to_vec();
+        q[1] = (q[1] + swing).clamp(limits[1].0, limits[1].1);
+        chain.fk_into(&q, &mut f);
+        let (Some(a), Some(o)) = (f.axis_in_base.first(), f.origin_in_base.first()) else {
+            return out;
+        };
+        if f.prismatic.first() == Some(&true) {
+            return out;
+        }
+        let a = a.normalize();
+        let flat = |v: Vector3<f64>| v - a * a.dot(&v);
+        let u = flat(f.base_from_tool().translation.vector - o.coords);
+        let w = flat(target.coords - o.coords);
+        if u.norm() < 1e-6 || w.norm() < 1e-6 {
+            continue;
+        }
+        let turn = a.dot(&u.cross(&w)).atan2(u.dot(&w));
+        q[0] = (q[0] + turn).clamp(limits[0].0, limits[0].1);
+        out.push(q);
+    }
+    out
 }

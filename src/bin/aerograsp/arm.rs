@@ -108,6 +108,10 @@ enum Cmd {
         /// Sampling seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Both arm mounts pitched forward by this much (deg; a scenario's
+        /// arms.mount_pitch_deg).
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        mount_pitch: f64,
     },
 }
 
@@ -179,7 +183,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             samples,
             voxel,
             seed,
-        } => reach(&c, plot, samples, voxel, seed),
+            mount_pitch,
+        } => reach(&c, plot, samples, voxel, seed, mount_pitch),
     }
 }
 
@@ -442,12 +447,13 @@ fn reach(
     samples: usize,
     voxel: f64,
     seed: u64,
+    mount_pitch: f64,
 ) -> anyhow::Result<Outcome> {
     if !(voxel.is_finite() && voxel > 1e-4) {
         bail!("--voxel must be a positive length in metres (> 1e-4)");
     }
     let chain = load(c)?;
-    let platform = DualArm::hecatonquiros(chain);
+    let platform = DualArm::hecatonquiros(chain).with_mount_pitch(mount_pitch);
     let r = platform.reach(samples, voxel, seed);
     if let Some(p) = &plot {
         draw_reach(p, &platform, &r).with_context(|| format!("{}", p.display()))?;
@@ -459,7 +465,7 @@ fn reach(
             "both_volume_m3": r.both_m3, "both_front_below_volume_m3": r.both_front_below_m3,
             "mount_left_in_body": kinematics::platform::LEFT_MOUNT_IN_BODY,
             "mount_right_in_body": kinematics::platform::RIGHT_MOUNT_IN_BODY,
-            "mount_rotation": "Rx(180 deg)",
+            "mount_rotation": format!("Ry(-{mount_pitch} deg) Rx(180 deg)"),
             "keep_out_box_in_body": {"min": platform.keep_out_in_body.min.coords.as_slice(),
                                      "max": platform.keep_out_in_body.max.coords.as_slice()},
             "plot": plot.as_ref().map(|p| p.display().to_string()),

@@ -28,6 +28,10 @@ pub struct Args {
     /// Arm model on both sides: 4dof, 6dof, or a .urdf / .dh.json file.
     #[arg(long, default_value = "4dof")]
     arms: String,
+    /// Both arm mounts pitched forward by this much (deg; a scenario's
+    /// arms.mount_pitch_deg).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    mount_pitch: f64,
     /// Gripper description (JSON, see models/gripper_strong.json).
     #[arg(long)]
     gripper: Option<PathBuf>,
@@ -140,7 +144,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     };
 
     let planner = Planner {
-        platform: DualArm::hecatonquiros(chain),
+        platform: DualArm::hecatonquiros(chain).with_mount_pitch(a.mount_pitch),
         gripper,
         options: PlannerOptions::default(),
     };

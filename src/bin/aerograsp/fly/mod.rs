@@ -300,7 +300,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         db: db_path,
     } = crate::rank::object_from_mesh(&mesh_path, units, scenario.mission.resolution_m, &a.db_dir)?;
     let planner = Planner {
-        platform: DualArm::hecatonquiros(chain),
+        platform: DualArm::hecatonquiros(chain).with_mount_pitch(scenario.arms.mount_pitch_deg),
         gripper,
         options: PlannerOptions::default(),
     };
