@@ -717,3 +717,91 @@ fn replay_inputs_of_the_ros1_bag_are_found_in_process() {
     assert!((got.translation.vector - want.translation.vector).norm() < 1e-9);
     assert!((got.rotation.inverse() * want.rotation).angle() < 1e-9);
 }
+
+#[test]
+fn recorded_frames_are_the_depth_messages_decoded_by_hand_with_their_colour() {
+    use aerograsp::recording::msgs::Image;
+    use aerograsp::replay::frames::RecordedFrames;
+    // The Azure Kinect bag: 16UC1 depth registered to a distorted colour
+    // camera (rational_polynomial), mocap4r2 bodies.
+    let path = foreign("azure_kinect/azure_kinect.mcap");
+    let bag = aerograsp::recording::Bag::open(&path).unwrap();
+    let (depth, color, info) = (
+        "/depth_to_rgb/image_raw",
+        "/rgb/image_raw",
+        "/depth_to_rgb/camera_info",
+    );
+    let cam = aerograsp::replay::inputs::camera_of(&bag, info).unwrap().0;
+    assert!(cam.distortion.iter().any(|d| *d != 0.0));
+    let mut frames = RecordedFrames::open(&bag, depth, color, cam).unwrap();
+    assert!(frames.undistorted());
+    let pinhole = frames.camera();
+    assert!(pinhole.distortion.iter().all(|d| *d == 0.0));
+    assert_eq!((pinhole.width, pinhole.height), (cam.width, cam.height));
+    let got: Vec<_> = frames.by_ref().map(|f| f.unwrap()).collect();
+    assert!(frames.take_warnings().is_empty());
+    // The messages read by hand: stamps in order, colour where a colour
+    // message has the depth's stamp.
+    let stamp =
+        |m: &Image| m.header.stamp.sec as u64 * 1_000_000_000 + m.header.stamp.nanosec as u64;
+    let depths: Vec<Image> = bag
+        .read::<Image>(depth)
+        .unwrap()
+        .map(|m| m.unwrap().msg)
+        .collect();
+    let colour_stamps: std::collections::BTreeSet<u64> = bag
+        .read::<Image>(color)
+        .unwrap()
+        .map(|m| stamp(&m.unwrap().msg))
+        .collect();
+    assert_eq!(got.len(), depths.len());
+    for (f, m) in got.iter().zip(&depths) {
+        assert_eq!(f.stamp_ns, stamp(m));
+        assert_eq!(f.rgb.is_some(), colour_stamps.contains(&f.stamp_ns));
+        if let Some(rgb) = &f.rgb {
+            assert_eq!(rgb.len(), 3 * (cam.width * cam.height) as usize);
+        }
+        let aerograsp::camera::DepthBuffer::Millimetres(d) = &f.depth else {
+            panic!("16UC1 came back as metres");
+        };
+        assert_eq!(d.len(), (m.width * m.height) as usize);
+        // Remapped by nearest pixel: the readings it has are the raw
+        // image's (no new depths made up).
+        let raw: Vec<u16> = m
+            .data
+            .chunks_exact(2)
+            .map(|b| u16::from_le_bytes([b[0], b[1]]))
+            .collect();
+        let (lo, hi) = raw
+            .iter()
+            .filter(|v| **v > 0)
+            .fold((u16::MAX, 0), |(l, h), v| (l.min(*v), h.max(*v)));
+        assert!(d.iter().all(|v| *v == 0 || (lo..=hi).contains(v)));
+    }
+    // The RealSense bag: compressed colour and compressedDepth, no
+    // distortion: the frames are the images as decoded, unchanged.
+    let path = foreign("realsense_ros2/realsense_ros2.mcap");
+    let bag = aerograsp::recording::Bag::open(&path).unwrap();
+    let cam = aerograsp::replay::inputs::camera_of(
+        &bag,
+        "/camera/camera/aligned_depth_to_color/camera_info",
+    )
+    .unwrap()
+    .0;
+    let frames = RecordedFrames::open(
+        &bag,
+        &format!("{DEPTH}/compressedDepth"),
+        &format!("{COLOR}/compressed"),
+        cam,
+    )
+    .unwrap();
+    assert!(!frames.undistorted());
+    let n = frames
+        .map(|f| {
+            let f = f.unwrap();
+            assert!(f.rgb.is_some(), "frame at {} ns has no colour", f.stamp_ns);
+            f
+        })
+        .count();
+    assert!(n >= 30, "{n}");
+}

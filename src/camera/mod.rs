@@ -13,11 +13,60 @@
 //! OpenCV's rational distortion (plumb-bob its special case), as ROS
 //! `sensor_msgs/CameraInfo` carries it. The rasteriser draws the pinhole
 //! (rectified) image; a distorted recording is remapped onto its pinhole
-//! twin before perception (`perception::undistort`).
+//! twin before perception (`perception::undistort`). Depth images
+//! ([`DepthImage`], owned [`DepthBuffer`]): ROS `16UC1` millimetres or
+//! `32FC1` metres, as every decoder (recordings, the live camera) hands
+//! them over.
 
 pub mod render;
 
 use nalgebra::{Point3, Vector3};
+
+/// A depth image, row-major, `width * height` values.
+#[derive(Debug, Clone, Copy)]
+pub enum DepthImage<'a> {
+    /// 16-bit unsigned millimetres (ROS `16UC1`); 0 means no reading.
+    Millimetres(&'a [u16]),
+    /// 32-bit float metres (ROS `32FC1`); 0, NaN and infinities mean no reading.
+    Metres(&'a [f32]),
+}
+
+/// An owned depth image (what a decoder hands over).
+#[derive(Debug, Clone, PartialEq)]
+pub enum DepthBuffer {
+    /// 16UC1, millimetres.
+    Millimetres(Vec<u16>),
+    /// 32FC1, metres.
+    Metres(Vec<f32>),
+}
+
+impl DepthBuffer {
+    /// The image view of it.
+    pub fn as_image(&self) -> DepthImage<'_> {
+        match self {
+            DepthBuffer::Millimetres(d) => DepthImage::Millimetres(d),
+            DepthBuffer::Metres(d) => DepthImage::Metres(d),
+        }
+    }
+}
+
+impl DepthImage<'_> {
+    pub(crate) fn len(&self) -> usize {
+        match self {
+            DepthImage::Millimetres(d) => d.len(),
+            DepthImage::Metres(d) => d.len(),
+        }
+    }
+
+    /// Depth in metres at index `i`, `None` where there is no valid reading.
+    pub(crate) fn metres(&self, i: usize) -> Option<f64> {
+        let z = match self {
+            DepthImage::Millimetres(d) => d[i] as f64 * 1e-3,
+            DepthImage::Metres(d) => d[i] as f64,
+        };
+        (z.is_finite() && z > 0.0).then_some(z)
+    }
+}
 
 /// A camera no pixel can be projected through (the message says which
 /// value is wrong).

@@ -24,9 +24,8 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Matrix6};
 
 use crate::camera::CameraInfo;
-use crate::hardware::live::{LiveDepth, McapTail, TailStats};
+use crate::hardware::live::{McapTail, TailStats};
 use crate::mission::{Observation, VisionSource};
-use crate::perception::cloud::DepthImage;
 use crate::perception::pipeline::{Perceiver, PipelineError};
 use crate::perception::tracker::RgbdFrame;
 
@@ -172,10 +171,7 @@ impl LiveVision {
             let Some(p) = self.perceiver.as_mut() else {
                 continue;
             };
-            let depth = match &f.depth {
-                LiveDepth::Millimetres(d) => DepthImage::Millimetres(d),
-                LiveDepth::Metres(d) => DepthImage::Metres(d),
-            };
+            let depth = f.depth.as_image();
             let frame = RgbdFrame {
                 t: f.stamp_s,
                 depth,

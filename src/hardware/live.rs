@@ -26,6 +26,7 @@ use std::time::{Duration, Instant};
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
 
+use crate::camera::DepthBuffer;
 use crate::recording::msgs::{CameraInfo as CameraInfoMsg, Image, RosMessage};
 
 /// The topics to read.
@@ -39,15 +40,6 @@ pub struct LiveTopics {
     pub camera_info: String,
 }
 
-/// A frame's depth.
-#[derive(Debug, Clone, PartialEq)]
-pub enum LiveDepth {
-    /// 16UC1, millimetres.
-    Millimetres(Vec<u16>),
-    /// 32FC1, metres.
-    Metres(Vec<f32>),
-}
-
 /// One decoded RGB-D frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiveFrame {
@@ -56,7 +48,7 @@ pub struct LiveFrame {
     /// Columns, rows.
     pub size: (u32, u32),
     /// Depth.
-    pub depth: LiveDepth,
+    pub depth: DepthBuffer,
     /// rgb8 rows, when a colour topic is read.
     pub rgb: Option<Vec<u8>>,
     /// When the tail handed it on.
@@ -138,14 +130,14 @@ impl McapTail {
 
 #[derive(Default)]
 struct Pending {
-    depth: Option<(u32, u32, LiveDepth)>,
+    depth: Option<(u32, u32, DepthBuffer)>,
     rgb: Option<Vec<u8>>,
 }
 
-fn decode_depth(im: &Image) -> Option<(u32, u32, LiveDepth)> {
+fn decode_depth(im: &Image) -> Option<(u32, u32, DepthBuffer)> {
     let d = match im.encoding.as_str() {
-        "32FC1" => LiveDepth::Metres(im.depth_m().ok()?),
-        _ => LiveDepth::Millimetres(im.depth_mm().ok()?),
+        "32FC1" => DepthBuffer::Metres(im.depth_m().ok()?),
+        _ => DepthBuffer::Millimetres(im.depth_mm().ok()?),
     };
     Some((im.width, im.height, d))
 }

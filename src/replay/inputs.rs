@@ -53,6 +53,19 @@ pub enum ReplayError {
     /// No TF chain from the body to the camera.
     #[error(transparent)]
     NoTfPath(Box<NoTfPath>),
+    /// A depth frame that decodes as an image but not as depth, or does
+    /// not fit the camera.
+    #[error("{}: {topic} at {stamp_ns} ns: {problem}", bag.display())]
+    Frame {
+        /// The recording.
+        bag: PathBuf,
+        /// The depth topic.
+        topic: String,
+        /// The frame's stamp.
+        stamp_ns: u64,
+        /// What is wrong.
+        problem: String,
+    },
 }
 
 /// No TF chain from the body to the camera: what was looked for, and in

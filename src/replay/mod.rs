@@ -9,13 +9,15 @@
 //! `report::calibrate`. All serialise as `pose-replay --json` prints them.
 //!
 //! [`inputs`] finds and reads what a replay needs from a recording before
-//! its first frame (topics, camera, TF chain, motion capture); [`tally`]
-//! counts what the tracker did frame by frame.
+//! its first frame (topics, camera, TF chain, motion capture); [`frames`]
+//! hands its depth frames decoded, undistorted and paired with their
+//! colour; [`tally`] counts what the tracker did frame by frame.
 //!
 //! Owns the scores, their JSON shape and the inputs' choices. Does not own
 //! the bag format or the tracker (`recording`, `perception`); the
 //! `pose-replay` subcommand runs the tracker over the frames.
 
+pub mod frames;
 pub mod inputs;
 pub mod tally;
 

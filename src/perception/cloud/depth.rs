@@ -4,32 +4,7 @@
 
 use super::*;
 
-/// A depth image, row-major, `width * height` values.
-#[derive(Debug, Clone, Copy)]
-pub enum DepthImage<'a> {
-    /// 16-bit unsigned millimetres (ROS `16UC1`); 0 means no reading.
-    Millimetres(&'a [u16]),
-    /// 32-bit float metres (ROS `32FC1`); 0, NaN and infinities mean no reading.
-    Metres(&'a [f32]),
-}
-
-impl DepthImage<'_> {
-    pub(crate) fn len(&self) -> usize {
-        match self {
-            DepthImage::Millimetres(d) => d.len(),
-            DepthImage::Metres(d) => d.len(),
-        }
-    }
-
-    /// Depth in metres at index `i`, `None` where there is no valid reading.
-    pub(crate) fn metres(&self, i: usize) -> Option<f64> {
-        let z = match self {
-            DepthImage::Millimetres(d) => d[i] as f64 * 1e-3,
-            DepthImage::Metres(d) => d[i] as f64,
-        };
-        (z.is_finite() && z > 0.0).then_some(z)
-    }
-}
+pub use crate::camera::{DepthBuffer, DepthImage};
 
 /// An axis-aligned box in pixel coordinates (e.g. a detector's box):
 /// columns `u_min..=u_max`, rows `v_min..=v_max`, before the margin.

@@ -21,13 +21,13 @@
 use std::time::Instant;
 
 use aerograsp::mesh::{self, Units};
-use aerograsp::perception::cloud::DepthImage;
 use aerograsp::perception::detector::{Detector, LoadOptions, OnnxDetector};
 use aerograsp::perception::icp::OBSERVABILITY_RATIO;
-use aerograsp::perception::tracker::{RgbdFrame, StageTimes, Tracker, TrackerParams};
+use aerograsp::perception::tracker::{StageTimes, Tracker, TrackerParams};
 use aerograsp::recording::tum::{self, TumPose};
 use aerograsp::recording::Bag;
-use aerograsp::replay::inputs::{image_stream, InputOptions, Inputs};
+use aerograsp::replay::frames::RecordedFrames;
+use aerograsp::replay::inputs::{InputOptions, Inputs};
 use aerograsp::replay::tally::Tally;
 use aerograsp::replay::{self, FrameRec};
 use aerograsp::report::{self, Stats};
@@ -139,10 +139,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         params.refine = None;
     }
     // A distorted camera's images are remapped onto its pinhole twin before
-    // anything looks at them: the cloud, the refinement's rendering and the
-    // detector then share one pinhole camera.
-    let undistorter = aerograsp::perception::undistort::Undistorter::new(&cam);
-    let cam = undistorter.as_ref().map_or(cam, |u| u.camera());
+    // anything looks at them (replay::frames).
+    let mut decoded = RecordedFrames::open(&bag, &tp.depth, &tp.color, cam)?;
+    let cam = decoded.camera();
     let mut tracker =
         Tracker::from_mesh(&m, cam, params).with_context(|| format!("{}", a.mesh.display()))?;
     let add_model: Vec<Point3<f64>> = tracker
@@ -166,10 +165,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .iter()
         .find(|t| t.topic == tp.depth)
         .map_or(0, |t| t.count);
-    let mut colors = image_stream(&bag, &tp.color)?.peekable();
-    let depths = image_stream(&bag, &tp.depth)?;
-    let (mut undecoded_depth, mut undecoded_color) = (0usize, 0usize);
-    let mut colour_size_warned = false;
     let mut writer = a.out.as_deref().map(EstimateWriter::create).transpose()?;
     let pb = progress_bar(depth_n as u64, "replaying");
     let mut times = Times::default();
@@ -177,97 +172,15 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let symmetry_axis = a.symmetry_axis.as_deref().map(parse_axis).transpose()?;
     let mut est_tum = vec![];
     let mut recs: Vec<FrameRec> = Vec::new();
-    for d in depths {
+    loop {
         let t0 = Instant::now();
-        let (dh, d) = d?;
-        let stamp_ns = dh.stamp.to_nanos();
-        let t = dh.stamp.to_secs();
-        let d = match d {
-            Ok(d) => d,
-            Err(e) => {
-                undecoded_depth += 1;
-                if undecoded_depth == 1 {
-                    warn(&format!(
-                        "{}: {} at {stamp_ns} ns: {e} (such frames are counted and skipped)",
-                        a.bag.display(),
-                        tp.depth
-                    ));
-                }
-                continue;
-            }
-        };
-        // 16UC1 millimetres as they are; 32FC1 metres (Azure Kinect, many
-        // ROS 2 pipelines) through depth_m.
-        let depth_ctx = || format!("{}: {} at {stamp_ns} ns", a.bag.display(), tp.depth);
-        let (mut depth_mm, mut depth_m) = if d.encoding == "32FC1" {
-            (Vec::new(), d.depth_m().with_context(depth_ctx)?)
-        } else {
-            (d.depth_mm().with_context(depth_ctx)?, Vec::new())
-        };
-        if let Some(u) = &undistorter {
-            let size = || {
-                anyhow::anyhow!(
-                    "{}: the image is {}x{}, the camera info {}x{}",
-                    depth_ctx(),
-                    d.width,
-                    d.height,
-                    cam.width,
-                    cam.height
-                )
-            };
-            if depth_m.is_empty() {
-                depth_mm = u.depth(&depth_mm, 0).ok_or_else(size)?;
-            } else {
-                depth_m = u.depth(&depth_m, f32::NAN).ok_or_else(size)?;
-            }
+        let next = decoded.next();
+        for w in decoded.take_warnings() {
+            warn(&w);
         }
-        // The colour frame with the same stamp, if any.
-        while colors
-            .peek()
-            .is_some_and(|c| c.as_ref().is_ok_and(|(h, _)| h.stamp.to_nanos() < stamp_ns))
-        {
-            colors.next();
-        }
-        let rgb: Option<Vec<u8>> = match colors.peek() {
-            Some(Ok((h, c))) if h.stamp.to_nanos() == stamp_ns => match c {
-                // Colour not registered to the depth (another size: the
-                // RealSense SDK's own bags) is left out, said once.
-                Ok(c) if (c.width, c.height) != (cam.width, cam.height) => {
-                    if !colour_size_warned {
-                        colour_size_warned = true;
-                        warn(&format!(
-                            "{}: {} is {}x{}, the depth's camera {}x{}: colour not registered to the depth is left out",
-                            a.bag.display(),
-                            tp.color,
-                            c.width,
-                            c.height,
-                            cam.width,
-                            cam.height
-                        ));
-                    }
-                    None
-                }
-                Ok(c) => c.rgb8().ok().and_then(|v| {
-                    let flat: Vec<u8> = v.into_iter().flatten().collect();
-                    match &undistorter {
-                        Some(u) => u.rgb(&flat),
-                        None => Some(flat),
-                    }
-                }),
-                Err(e) => {
-                    undecoded_color += 1;
-                    if undecoded_color == 1 {
-                        warn(&format!(
-                            "{}: {} at {stamp_ns} ns: {e} (such frames are tracked without colour)",
-                            a.bag.display(),
-                            tp.color
-                        ));
-                    }
-                    None
-                }
-            },
-            _ => None,
-        };
+        let Some(f) = next else { break };
+        let f = f?;
+        let (t, stamp_ns) = (f.t, f.stamp_ns);
         times.decode += t0.elapsed().as_secs_f64();
         let truth = inputs.truth_shifted(t, given_clock);
         if a.init_from_mocap && tracker.needs_init() {
@@ -277,7 +190,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
         // The detector's best box of the class, if one is asked for.
         let mut hint = None;
-        if let (Some(det), Some(rgb)) = (detector.as_mut(), rgb.as_ref()) {
+        if let (Some(det), Some(rgb)) = (detector.as_mut(), f.rgb.as_ref()) {
             let t1 = Instant::now();
             let img = image::RgbImage::from_raw(cam.width, cam.height, rgb.clone()).with_context(
                 || {
@@ -293,23 +206,15 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             times.detect += t1.elapsed().as_secs_f64();
             tally.detector.frames_detector_missed += usize::from(hint.is_none());
         }
-        let frame = RgbdFrame {
-            t,
-            depth: if depth_m.is_empty() {
-                DepthImage::Millimetres(&depth_mm)
-            } else {
-                DepthImage::Metres(&depth_m)
-            },
-            rgb: rgb.as_deref(),
-            world_from_camera: a
-                .ego_motion
+        let frame = f.rgbd(
+            a.ego_motion
                 .then(|| {
                     inputs
                         .body_from_camera_at(t)
                         .map(|bc| held_pose(uav_mocap, t) * bc)
                 })
                 .flatten(),
-        };
+        );
         let out = tracker
             .step(&frame, hint)
             .with_context(|| format!("{}: frame at {stamp_ns} ns", a.bag.display()))?;
@@ -455,8 +360,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         let mut out = json!({
             "bag": a.bag.display().to_string(),
             "mesh": a.mesh.display().to_string(),
-            "frames_undecoded_depth": undecoded_depth,
-            "frames_undecoded_color": undecoded_color,
+            "frames_undecoded_depth": decoded.undecoded_depth,
+            "frames_undecoded_color": decoded.undecoded_color,
             "init_from_mocap": a.init_from_mocap,
             "seed": if a.init_from_mocap { "mocap" } else { "detector_cold_start" },
             "cold_starts": tally.cold_start_s.len(),
@@ -493,7 +398,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "ego_motion": a.ego_motion,
             "hold_degenerate": a.hold_degenerate,
             "ray_scale": a.ray_scale,
-            "undistorted": undistorter.is_some(),
+            "undistorted": decoded.undistorted(),
             "refine": a.refine,
             "observability": serde_json::to_value(&observability)?,
             "detector": match (a.model.as_ref(), serde_json::to_value(&tally.detector)?) {
