@@ -491,6 +491,61 @@ fn monte_carlo(runs: u64, min_rate: f64) -> serde_json::Value {
     j
 }
 
+#[test]
+fn the_4dof_versions_of_the_shipped_scenarios_fly() {
+    // The paper's 4-DoF arms on the forward-turned mounts (their scenario
+    // files): 6 seeded runs of each, 0 safety events, at most one failure
+    // (before the 4-DoF grasp fixed point and the position-only settle
+    // every run aborted: "no feasible dual grasp").
+    let db = tempfile::tempdir().unwrap();
+    for name in [
+        "clamp_moving_4dof.toml",
+        "clamp_hover_4dof.toml",
+        "clamp_turning_4dof.toml",
+    ] {
+        let o = fly_cli(&[
+            "--scenario",
+            &scen_path(name),
+            "--seed",
+            "11",
+            "--runs",
+            "6",
+            "--db-dir",
+            db.path().to_str().unwrap(),
+            "--json",
+        ]);
+        let j = json(&o);
+        assert_eq!(j["safety_events"], 0, "{name}: {}", stderr(&o));
+        let ok = j["successes"].as_u64().unwrap();
+        assert!(ok >= 5, "{name}: {ok}/6: {}", j["failures"]);
+    }
+}
+
+/// The 4-DoF figure of BENCHMARKS.md (about 50 s on 2 cores):
+/// `cargo test --release -- --ignored fly_4dof_monte_carlo_200`.
+#[test]
+#[ignore = "long campaign: cargo test --release -- --ignored"]
+fn fly_4dof_monte_carlo_200_runs_succeeds_at_least_95_percent() {
+    let db = tempfile::tempdir().unwrap();
+    let o = fly_cli(&[
+        "--scenario",
+        &scen_path("clamp_moving_4dof.toml"),
+        "--runs",
+        "200",
+        "--db-dir",
+        db.path().to_str().unwrap(),
+        "--json",
+    ]);
+    let j = json(&o);
+    assert_eq!(j["safety_events"], 0);
+    let rate = j["success_rate"].as_f64().unwrap();
+    eprintln!(
+        "fly 4dof --runs 200: success {rate}, time to grasp {}, slips {} in {} closures",
+        j["time_to_grasp_s"], j["slips"], j["closures"]
+    );
+    assert!(rate >= 0.95, "success {rate}: {}", j["failures"]);
+}
+
 /// The figure of BENCHMARKS.md (about 90 s on 2 cores):
 /// `cargo test --release -- --ignored fly_cli_monte_carlo_200`.
 #[test]

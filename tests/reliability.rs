@@ -398,6 +398,11 @@ fn scenario_numbers_out_of_any_real_range_are_refused_with_their_key() {
         "clamp_hover.toml",
         "clamp_moving.toml",
         "clamp_turning.toml",
+        "clamp051_detector.toml",
+        "clamp_hover_4dof.toml",
+        "clamp_moving_4dof.toml",
+        "clamp_turning_4dof.toml",
+        "clamp051_detector_4dof.toml",
     ] {
         let text = std::fs::read_to_string(root().join("datasets/scenarios").join(f)).unwrap();
         Scenario::from_toml_str(&text, f).unwrap();

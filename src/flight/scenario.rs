@@ -200,6 +200,10 @@ pub struct ArmsSpec {
     /// Both arm mounts pitched forward by this much (deg;
     /// `DualArm::with_mount_pitch`).
     pub mount_pitch_deg: f64,
+    /// Either heading that puts the object's x axis along grasp_yaw_deg
+    /// will do (true), or only grasp_yaw_deg itself (false: arms whose
+    /// grasps cover one side of the object only).
+    pub grasp_yaw_either_way: bool,
 }
 
 /// Mission limits and the grasp-switching policy.
@@ -235,6 +239,7 @@ impl Default for ArmsSpec {
             grasp_position: [0.35, 0.0, -0.25],
             grasp_yaw_deg: 0.0,
             mount_pitch_deg: 0.0,
+            grasp_yaw_either_way: true,
         }
     }
 }
@@ -285,6 +290,7 @@ impl Scenario {
             observe_offset: Vector3::from(s.uav.observe_offset),
             grasp_position: Vector3::from(s.arms.grasp_position),
             grasp_yaw: s.arms.grasp_yaw_deg.to_radians(),
+            grasp_yaw_either_way: s.arms.grasp_yaw_either_way,
             top: s.mission.top,
             check_period: 1.0 / s.mission.check_hz,
             switch_after: s.mission.switch_after,

@@ -87,7 +87,32 @@ impl<'a> Mission<'a> {
                 next[j] = (self.arms.q_cmd[arm][j] + step).clamp(lo, hi);
                 vel[j] = (next[j] - self.arms.q_cmd[arm][j]) / dt;
             }
-            let why = self.step_fault(b, arm, &next);
+            // A step that would enter the keep-out box or touch the other
+            // arm is refused, unless the same step with one or two joints
+            // held where they are commanded is clear: those wait (a
+            // detour: an arm mounted pitched forward must turn its shoulder
+            // yaw before its shoulder pitch lifts the elbow, or the elbow
+            // passes the rotors).
+            let mut why = self.step_fault(b, arm, &next);
+            if why.is_some() {
+                let n = next.len();
+                let holds = (0..n)
+                    .map(|i| (i, i))
+                    .chain((0..n).flat_map(|i| (i + 1..n).map(move |k| (i, k))));
+                for (i, k) in holds {
+                    let mut alt = next.clone();
+                    alt[i] = self.arms.q_cmd[arm][i];
+                    alt[k] = self.arms.q_cmd[arm][k];
+                    if alt == self.arms.q_cmd[arm] || self.step_fault(b, arm, &alt).is_some() {
+                        continue;
+                    }
+                    vel[i] = 0.0;
+                    vel[k] = 0.0;
+                    next = alt;
+                    why = None;
+                    break;
+                }
+            }
             let (keep_out, touches) = (why == Some(true), why == Some(false));
             if keep_out || touches {
                 if !self.arms.refusing[arm] {

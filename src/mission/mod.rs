@@ -100,6 +100,11 @@ pub struct MissionParams {
     pub grasp_position: Vector3<f64>,
     /// Object heading in the body frame while grasping (rad).
     pub grasp_yaw: f64,
+    /// Either of the two headings that put the object's x axis along
+    /// `grasp_yaw` will do (the nearer is taken); `false`: only
+    /// `grasp_yaw` itself (arms whose grasps cover one side only, like the
+    /// 4-DoF ones), however far the UAV must turn for it.
+    pub grasp_yaw_either_way: bool,
     /// Ranked grasps kept.
     pub top: usize,
     /// Re-check period (s).

@@ -296,7 +296,7 @@ impl<'a> Mission<'a> {
     }
 
     /// Whether both tools (measured joints) are within `pos` metres and
-    /// `rot` radians of their desired poses.
+    /// `rot` radians of their desired poses (a 4-DoF tool: `pos` only).
     pub(super) fn settled<B: Backend>(&mut self, b: &B, pos: f64, rot: f64) -> bool {
         (0..2).all(|arm| {
             let Some(want) = self.arms.desired_tool[arm] else {
@@ -305,9 +305,13 @@ impl<'a> Mission<'a> {
             if !self.arms.target_ok[arm] {
                 return false;
             }
-            let have = self.planner.platform.arms[arm].fk(b.joints(arm));
+            let chain = &self.planner.platform.arms[arm];
+            let have = chain.fk(b.joints(arm));
+            // A 4-DoF tool's orientation follows from where it is (the
+            // servo solves its position): only the position is asked of
+            // it, and the jaws' landing is checked before any closure.
             (have.translation.vector - want.translation.vector).norm() < pos
-                && (have.rotation.inverse() * want.rotation).angle() < rot
+                && (chain.dof() < 6 || (have.rotation.inverse() * want.rotation).angle() < rot)
         })
     }
 

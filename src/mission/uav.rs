@@ -118,7 +118,9 @@ impl<'a> Mission<'a> {
                                 - std::f64::consts::PI
                         };
                         let d = wrap(want - self.yaw);
-                        let d = if d.abs() > std::f64::consts::FRAC_PI_2 {
+                        let d = if self.p.grasp_yaw_either_way
+                            && d.abs() > std::f64::consts::FRAC_PI_2
+                        {
                             wrap(d + std::f64::consts::PI)
                         } else {
                             d
@@ -129,7 +131,17 @@ impl<'a> Mission<'a> {
                     let target = Point3::from(w.translation.vector) - rz * self.p.grasp_position;
                     let off = (bo.translation.vector - self.p.grasp_position).norm();
                     let x = bo.rotation * Vector3::x();
-                    let yaw_off = (x.y.atan2(x.x) - self.p.grasp_yaw).sin().abs();
+                    let a = x.y.atan2(x.x) - self.p.grasp_yaw;
+                    let yaw_off = if self.p.grasp_yaw_either_way {
+                        a.sin().abs()
+                    } else {
+                        // Within 90 deg of the one heading (else as far off as can be).
+                        if a.cos() > 0.0 {
+                            a.sin().abs()
+                        } else {
+                            1.0
+                        }
+                    };
                     if off < 0.08 && yaw_off < 5f64.to_radians().sin() {
                         let since = *self.nav.in_place_since.get_or_insert(t);
                         if t - since >= 0.5 && !self.nav.approach_sent {
