@@ -1,6 +1,8 @@
 //! The arm controller machine: rate limits on speed and acceleration,
-//! joint limits, keep-out and arm-arm refusal of commands, the grippers.
-//! Does not own the servo driver (`backend`).
+//! joint limits, keep-out and arm-arm refusal of commands (a step that
+//! would break either goes on with one or two joints held where that is
+//! clear, else it is refused), the grippers. Does not own the servo driver
+//! (`backend`).
 
 use super::*;
 
