@@ -332,6 +332,7 @@ fn packets_are_the_protocol_descriptions_bytes() {
 /// and the tolerance the bus gave the hold.
 fn stop_from_speed(path: &str, cal: ServoCalibration) -> (f64, f64, f64) {
     let mut arms = ServoArms::open(path, cal).unwrap();
+    arms.limit_speed(5.0);
     let start = arms.joints(0)[0];
     let goal = if start < 0.5 { 1.5 } else { -1.5 };
     arms.command_joints(0, &[goal, 0.0, 0.0, 0.0]);

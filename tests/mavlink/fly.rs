@@ -498,17 +498,11 @@ fn an_estop_while_real_servos_move_is_no_safety_event_as_they_brake() {
     };
     let dir = tempfile::tempdir().unwrap();
     let stop = dir.path().join("stop");
-    // (With a calibration that says they stop dead, this stop gave 4
-    // "moved after the emergency stop" events of ~0.05 rad.) The emulated
-    // bus on a loaded 2-core machine also takes the hold late: its lag, as
-    // a calibration would measure it, is taken as 40 ms.
-    let mut c: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(root().join("models/arm_6dof.servos.json")).unwrap(),
-    )
-    .unwrap();
-    c["read_lag_ms"] = serde_json::json!(40.0);
-    let cal = dir.path().join("servos.json");
-    std::fs::write(&cal, c.to_string()).unwrap();
+    // (Before the allowance counted the speed a joint may have gained since
+    // its stale reading, a joint that read 0 rad/s as it started moved 2-3
+    // ticks past its hold: 4 events on a loaded machine. The stops-dead
+    // calibration's counterpart is tests/servo.rs's.)
+    let cal = root().join("models/arm_6dof.servos.json");
     let mut run = Running::new(fly_hil(
         &v,
         dir.path().to_str().unwrap(),

@@ -156,6 +156,8 @@ pub struct ServoArms {
     read_at: Instant,
     /// How far each joint may run on from its last hold (rad).
     stop_tolerance: [Vec<f64>; 2],
+    /// The goal speed every joint is capped at (rad/s), once set.
+    top_speed: Option<f64>,
     stop_watchdog: Arc<std::sync::atomic::AtomicBool>,
 }
 
@@ -273,6 +275,7 @@ impl ServoArms {
             ],
             read_at: Instant::now(),
             stop_tolerance: [Vec::new(), Vec::new()],
+            top_speed: None,
             cal: Arc::new(cal),
             shared: Arc::new(Mutex::new(sh)),
             stop_watchdog: Arc::new(std::sync::atomic::AtomicBool::new(false)),
@@ -397,6 +400,7 @@ impl ServoArms {
                 .collect()
         });
         lock(&self.shared).speeds = speeds;
+        self.top_speed = Some(rad_s);
     }
 
     /// Every fault so far.
@@ -497,16 +501,22 @@ impl crate::mission::ArmBackend for ServoArms {
     }
 
     fn freeze_joints(&mut self, arm: usize, q: &[f64]) {
-        // Each joint runs on at its read speed for the reading's age (since
-        // the read, and the read's own lag), then brakes; a held servo sits
-        // within its dead band.
-        let lag = self.read_at.elapsed().as_secs_f64() + self.cal.read_lag_ms / 1e3;
+        // The reading is `age` old (since the read, and the read's own
+        // lag): the joint may be up to `brake x age` faster than it read by
+        // now (the servo's acceleration taken as its braking; at most the
+        // goal speed it is capped at). At that speed it runs on for the
+        // reading's age, then brakes; a held servo sits within its dead band.
+        let age = self.read_at.elapsed().as_secs_f64() + self.cal.read_lag_ms / 1e3;
         let (brake, band) = (self.cal.brake_rad_s2, self.cal.deadband_ticks as f64);
+        let top = self.top_speed.unwrap_or(f64::INFINITY);
         self.stop_tolerance[arm] = self.cal.arms[arm]
             .joints
             .iter()
             .zip(&self.speeds[arm])
-            .map(|(s, v)| v * lag + v * v / (2.0 * brake) + band / s.ticks_per_rad)
+            .map(|(s, v)| {
+                let v = (v + brake * age).min(top.max(*v));
+                v * age + v * v / (2.0 * brake) + band / s.ticks_per_rad
+            })
             .collect();
         self.command_joints(arm, q);
     }
