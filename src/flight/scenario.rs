@@ -328,19 +328,10 @@ impl Scenario {
         Ok(s)
     }
 
-    /// Check every range; the first failure is the error.
-    pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
-        let bad = |key: &str, value: String, why: &str| ScenarioError::Range {
-            file: file.into(),
-            key: key.into(),
-            value,
-            why: why.into(),
-        };
-        // Every number has a range that a real flight could have: a value
-        // outside it is refused here, with its key, instead of flying a
-        // simulation that never ends (1e300 Hz) or never moves (1e-6 m/s).
-        // (key, value, low, high); a low of 0 is exclusive for `positive`.
-        let positive: [(&str, f64, f64); 12] = [
+    /// The numbers that must be positive, with their upper bounds (key,
+    /// value, high).
+    fn positive(&self) -> [(&'static str, f64, f64); 12] {
+        [
             ("object.mass_kg", self.object.mass_kg, 100.0),
             ("uav.takeoff_height_m", self.uav.takeoff_height_m, 100.0),
             ("uav.gust_tau_s", self.uav.gust_tau_s, 100.0),
@@ -353,18 +344,13 @@ impl Scenario {
             ("camera.max_range_m", self.camera.max_range_m, 100.0),
             ("mission.check_hz", self.mission.check_hz, 1000.0),
             ("mission.resolution_m", self.mission.resolution_m, 0.1),
-        ];
-        for (k, v, hi) in positive {
-            if !(v.is_finite() && v > 0.0 && v <= hi) {
-                return Err(bad(
-                    k,
-                    v.to_string(),
-                    &format!("must be a positive number up to {hi}"),
-                ));
-            }
-        }
+        ]
+    }
+
+    /// The numbers with a closed range (key, value, low, high).
+    fn ranged(&self) -> [(&'static str, f64, f64, f64); 35] {
         let f = &self.faults;
-        let ranged: [(&str, f64, f64, f64); 35] = [
+        [
             ("faults.frozen_frame_rate", f.frozen_frame_rate, 0.0, 1.0),
             ("faults.camera_blackout_s", f.camera_blackout_s, 0.0, 3600.0),
             (
@@ -470,7 +456,31 @@ impl Scenario {
                 0.0,
                 3600.0,
             ),
-        ];
+        ]
+    }
+
+    /// Check every range; the first failure is the error.
+    pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
+        let bad = |key: &str, value: String, why: &str| ScenarioError::Range {
+            file: file.into(),
+            key: key.into(),
+            value,
+            why: why.into(),
+        };
+        // Every number has a range that a real flight could have: a value
+        // outside it is refused here, with its key, instead of flying a
+        // simulation that never ends (1e300 Hz) or never moves (1e-6 m/s).
+        let positive = self.positive();
+        for (k, v, hi) in positive {
+            if !(v.is_finite() && v > 0.0 && v <= hi) {
+                return Err(bad(
+                    k,
+                    v.to_string(),
+                    &format!("must be a positive number up to {hi}"),
+                ));
+            }
+        }
+        let ranged = self.ranged();
         for (k, v, lo, hi) in ranged {
             if !(v.is_finite() && (lo..=hi).contains(&v)) {
                 return Err(bad(k, v.to_string(), &format!("must be in [{lo}, {hi}]")));

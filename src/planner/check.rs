@@ -5,6 +5,16 @@
 
 use super::*;
 
+/// One arm's grasp as its IK gave it, before the checks.
+struct Solved {
+    object_from_tool: Isometry3<f64>,
+    joints: Vec<f64>,
+    /// The candidate as the jaws touch it.
+    candidate: Candidate,
+    roll: f64,
+    swapped: bool,
+}
+
 impl Planner {
     pub(super) fn ik_opts(&self, task: Task) -> IkOptions {
         IkOptions {
@@ -77,7 +87,6 @@ impl Planner {
             return Err(Reject::OutOfReach);
         }
         let dof = chain.dof();
-        let mut frames = Frames::default();
         let mut why = Reject::NoIk;
         // 6-DoF: roll samples about the closing axis, each with both jaw
         // assignments (a parallel gripper is symmetric under swapping its
@@ -135,109 +144,146 @@ impl Planner {
                 grasp_c = jaw;
                 (t, q)
             };
-            // verify by FK (independent of the solver's own report)
-            chain.fk_into(&q, &mut frames);
-            let body_from_tool = body_from_base * frames.base_from_tool();
-            let want = body_from_object * object_from_tool;
-            if (body_from_tool.translation.vector - want.translation.vector).norm()
-                > self.options.position_tolerance
-                || body_from_tool.rotation.angle_to(&want.rotation)
-                    > self.options.rotation_tolerance
-            {
-                continue;
-            }
-            if self.platform.violates_keep_out(arm, &frames) {
-                why = Reject::KeepOut;
-                continue;
-            }
-            let c = &grasp_c;
-            let caps_grasp = segment_capsules(
-                &body_from_base,
-                &frames,
-                &self.gripper,
-                c.width,
-                self.options.link_radius,
-            );
-            // at the grasp only the pads may touch the object
-            let parts = self.gripper.capsules_in_tool(c.width);
-            let n_links = caps_grasp.len() - parts.len();
-            let touches = caps_grasp.iter().enumerate().any(|(i, cap)| {
-                let is_pad = i >= n_links && parts[i - n_links].0 == GripperPart::Pad;
-                !is_pad
-                    && object
-                        .shape
-                        .intersects_capsule(body_from_object, cap, self.options.margin)
-            });
-            if touches {
-                why = Reject::CollisionAtGrasp;
-                continue;
-            }
-            // pre-grasp: backed off along -z, jaws open by the clearance
-            let object_from_pre = object_from_tool
-                * Isometry3::translation(0.0, 0.0, -self.gripper.approach_distance);
-            let target = base_from_body * body_from_object * object_from_pre;
-            // 4-DoF: the position fixes the approach, checked below.
-            let task = if dof >= 6 { Task::Pose } else { Task::Position };
-            let Ok(pre) = solver.solve(&target, &q, &self.ik_opts(task)) else {
-                why = Reject::NoApproach;
-                continue;
-            };
-            chain.fk_into(&pre.joints, &mut frames);
-            let body_from_pre = body_from_base * frames.base_from_tool();
-            let want = body_from_object * object_from_pre;
-            let pos_err = (body_from_pre.translation.vector - want.translation.vector).norm();
-            let z_err =
-                (body_from_pre.rotation * Vector3::z()).angle(&(want.rotation * Vector3::z()));
-            if pos_err > self.options.position_tolerance
-                || z_err
-                    > self
-                        .options
-                        .axis_tolerance
-                        .max(self.options.rotation_tolerance)
-                || self.platform.violates_keep_out(arm, &frames)
-            {
-                why = Reject::NoApproach;
-                continue;
-            }
-            let caps_pre = segment_capsules(
-                &body_from_base,
-                &frames,
-                &self.gripper,
-                (c.width + self.gripper.clearance).min(self.gripper.max_opening),
-                self.options.link_radius,
-            );
-            if caps_pre.iter().any(|cap| {
-                object
-                    .shape
-                    .intersects_capsule(body_from_object, cap, self.options.margin)
-            }) {
-                why = Reject::CollisionAtApproach;
-                continue;
-            }
-            let single_epsilon = if dof >= 6 {
-                object.single_epsilon[c.id]
-            } else {
-                quality::epsilon(&quality::primitive_wrenches(
-                    &c.contacts,
-                    &object.contact_model,
-                ))
-            };
-            return Ok(ArmGrasp {
-                candidate: c.id,
+            match self.accept_grasp(
+                object,
                 arm,
-                roll,
-                swapped,
-                object_from_tool,
-                joints: q,
-                approach_joints: pre.joints,
-                capsules_grasp: caps_grasp,
-                capsules_approach: caps_pre,
-                single_epsilon,
-                contacts: c.contacts,
-                width: c.width,
-            });
+                body_from_object,
+                &mut solver,
+                Solved {
+                    object_from_tool,
+                    joints: q,
+                    candidate: grasp_c,
+                    roll,
+                    swapped,
+                },
+            ) {
+                Ok(g) => return Ok(g),
+                Err(Some(r)) => why = r,
+                Err(None) => {}
+            }
         }
         Err(why)
+    }
+
+    /// The checks of a solved grasp (`Solved`) after its IK: the tool where
+    /// asked by FK, no link in the keep-out box, only the pads touching the
+    /// object at the grasp, a reachable pre-grasp clear of it. `Err(None)`:
+    /// the solution missed its pose (the next roll may do); `Err(Some(r))`:
+    /// refused for `r`.
+    fn accept_grasp(
+        &self,
+        object: &ObjectModel,
+        arm: usize,
+        body_from_object: &Isometry3<f64>,
+        solver: &mut IkSolver<'_>,
+        solved: Solved,
+    ) -> Result<ArmGrasp, Option<Reject>> {
+        let Solved {
+            object_from_tool,
+            joints: q,
+            candidate: grasp_c,
+            roll,
+            swapped,
+        } = solved;
+        let chain: &Chain = &self.platform.arms[arm];
+        let dof = chain.dof();
+        let body_from_base = self.platform.body_from_base[arm];
+        let base_from_body = body_from_base.inverse();
+        let mut frames = Frames::default();
+        // verify by FK (independent of the solver's own report)
+        chain.fk_into(&q, &mut frames);
+        let body_from_tool = body_from_base * frames.base_from_tool();
+        let want = body_from_object * object_from_tool;
+        if (body_from_tool.translation.vector - want.translation.vector).norm()
+            > self.options.position_tolerance
+            || body_from_tool.rotation.angle_to(&want.rotation) > self.options.rotation_tolerance
+        {
+            return Err(None);
+        }
+        if self.platform.violates_keep_out(arm, &frames) {
+            return Err(Some(Reject::KeepOut));
+        }
+        let c = &grasp_c;
+        let caps_grasp = segment_capsules(
+            &body_from_base,
+            &frames,
+            &self.gripper,
+            c.width,
+            self.options.link_radius,
+        );
+        // at the grasp only the pads may touch the object
+        let parts = self.gripper.capsules_in_tool(c.width);
+        let n_links = caps_grasp.len() - parts.len();
+        let touches = caps_grasp.iter().enumerate().any(|(i, cap)| {
+            let is_pad = i >= n_links && parts[i - n_links].0 == GripperPart::Pad;
+            !is_pad
+                && object
+                    .shape
+                    .intersects_capsule(body_from_object, cap, self.options.margin)
+        });
+        if touches {
+            return Err(Some(Reject::CollisionAtGrasp));
+        }
+        // pre-grasp: backed off along -z, jaws open by the clearance
+        let object_from_pre =
+            object_from_tool * Isometry3::translation(0.0, 0.0, -self.gripper.approach_distance);
+        let target = base_from_body * body_from_object * object_from_pre;
+        // 4-DoF: the position fixes the approach, checked below.
+        let task = if dof >= 6 { Task::Pose } else { Task::Position };
+        let Ok(pre) = solver.solve(&target, &q, &self.ik_opts(task)) else {
+            return Err(Some(Reject::NoApproach));
+        };
+        chain.fk_into(&pre.joints, &mut frames);
+        let body_from_pre = body_from_base * frames.base_from_tool();
+        let want = body_from_object * object_from_pre;
+        let pos_err = (body_from_pre.translation.vector - want.translation.vector).norm();
+        let z_err = (body_from_pre.rotation * Vector3::z()).angle(&(want.rotation * Vector3::z()));
+        if pos_err > self.options.position_tolerance
+            || z_err
+                > self
+                    .options
+                    .axis_tolerance
+                    .max(self.options.rotation_tolerance)
+            || self.platform.violates_keep_out(arm, &frames)
+        {
+            return Err(Some(Reject::NoApproach));
+        }
+        let caps_pre = segment_capsules(
+            &body_from_base,
+            &frames,
+            &self.gripper,
+            (c.width + self.gripper.clearance).min(self.gripper.max_opening),
+            self.options.link_radius,
+        );
+        if caps_pre.iter().any(|cap| {
+            object
+                .shape
+                .intersects_capsule(body_from_object, cap, self.options.margin)
+        }) {
+            return Err(Some(Reject::CollisionAtApproach));
+        }
+        let single_epsilon = if dof >= 6 {
+            object.single_epsilon[c.id]
+        } else {
+            quality::epsilon(&quality::primitive_wrenches(
+                &c.contacts,
+                &object.contact_model,
+            ))
+        };
+        Ok(ArmGrasp {
+            candidate: c.id,
+            arm,
+            roll,
+            swapped,
+            object_from_tool,
+            joints: q,
+            approach_joints: pre.joints,
+            capsules_grasp: caps_grasp,
+            capsules_approach: caps_pre,
+            single_epsilon,
+            contacts: c.contacts,
+            width: c.width,
+        })
     }
 
     /// One 4-DoF grasp of candidate `c` by `arm` with the object at
