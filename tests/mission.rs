@@ -491,6 +491,28 @@ fn monte_carlo(runs: u64, min_rate: f64) -> serde_json::Value {
     j
 }
 
+/// `fly --json` of the shipped scenario `name`, seeds `seed..seed+runs`,
+/// the calibrated vision; it must exit 0 or 1 (a report).
+fn fly_runs(name: &str, seed: u64, runs: u64, db: &Path) -> serde_json::Value {
+    let o = fly_cli(&[
+        "--scenario",
+        &scen_path(name),
+        "--seed",
+        &seed.to_string(),
+        "--runs",
+        &runs.to_string(),
+        "--db-dir",
+        db.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        matches!(o.status.code(), Some(0 | 1)),
+        "{name}: {}",
+        stderr(&o)
+    );
+    json(&o)
+}
+
 #[test]
 fn the_4dof_versions_of_the_shipped_scenarios_fly() {
     // The paper's 4-DoF arms on the forward-turned mounts (their scenario
@@ -503,19 +525,8 @@ fn the_4dof_versions_of_the_shipped_scenarios_fly() {
         "clamp_hover_4dof.toml",
         "clamp_turning_4dof.toml",
     ] {
-        let o = fly_cli(&[
-            "--scenario",
-            &scen_path(name),
-            "--seed",
-            "11",
-            "--runs",
-            "6",
-            "--db-dir",
-            db.path().to_str().unwrap(),
-            "--json",
-        ]);
-        let j = json(&o);
-        assert_eq!(j["safety_events"], 0, "{name}: {}", stderr(&o));
+        let j = fly_runs(name, 11, 6, db.path());
+        assert_eq!(j["safety_events"], 0, "{name}");
         let ok = j["successes"].as_u64().unwrap();
         assert!(ok >= 5, "{name}: {ok}/6: {}", j["failures"]);
     }
@@ -527,16 +538,7 @@ fn the_4dof_versions_of_the_shipped_scenarios_fly() {
 #[ignore = "long campaign: cargo test --release -- --ignored"]
 fn fly_4dof_monte_carlo_200_runs_succeeds_at_least_95_percent() {
     let db = tempfile::tempdir().unwrap();
-    let o = fly_cli(&[
-        "--scenario",
-        &scen_path("clamp_moving_4dof.toml"),
-        "--runs",
-        "200",
-        "--db-dir",
-        db.path().to_str().unwrap(),
-        "--json",
-    ]);
-    let j = json(&o);
+    let j = fly_runs("clamp_moving_4dof.toml", 1, 200, db.path());
     assert_eq!(j["safety_events"], 0);
     let rate = j["success_rate"].as_f64().unwrap();
     eprintln!(
