@@ -2,10 +2,12 @@
 
 use std::path::PathBuf;
 
+use aerograsp::contact::ContactSet;
 use aerograsp::flight::MeshObject;
 use aerograsp::grasp_db;
 use aerograsp::kinematics::{self, model_file, platform::DualArm};
 use aerograsp::mesh::{self, Mesh};
+use aerograsp::planner::DualGrasp;
 use aerograsp::planner::{Gripper, Planner, PlannerOptions};
 use anyhow::{bail, Context};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -78,38 +80,10 @@ fn vec_json(v: &Vector3<f64>) -> Value {
     json!([v.x, v.y, v.z])
 }
 
-pub fn run(a: Args) -> anyhow::Result<Outcome> {
-    let t0 = std::time::Instant::now();
-    let values: Vec<f64> = a
-        .object_pose
-        .split(',')
-        .map(|s| s.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .with_context(|| format!("--object-pose '{}': not 7 numbers", a.object_pose))?;
-    let Ok(v7) = <[f64; 7]>::try_from(values.as_slice()) else {
-        bail!(
-            "--object-pose '{}': needs 7 numbers x,y,z,qx,qy,qz,qw",
-            a.object_pose
-        );
-    };
-    let body_from_object = kinematics::pose_from_xyz_quat(v7).context("--object-pose")?;
-    if let Some(m) = a.mass {
-        if !(m.is_finite() && m > 0.0) {
-            bail!("--mass {m}: must be a positive number of kilograms");
-        }
-    }
-    let chain = model_file::load_arm(&a.arms)?;
-    let gripper = match &a.gripper {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("{}: cannot read gripper file", p.display()))?;
-            Gripper::from_json_str(&text, &p.display().to_string())?
-        }
-        None => Gripper::strong()?,
-    };
-
-    // The object: database (with its mesh) and mesh.
-    let (object_mesh, contacts, db_path): (Mesh, _, PathBuf) = match (&a.db, &a.mesh) {
+/// The object of `--db` (with its mesh, checked against `--mesh` and
+/// `--resolution` when given) or of `--mesh` (its database from the cache).
+fn load_object(a: &Args) -> anyhow::Result<(Mesh, ContactSet, PathBuf)> {
+    Ok(match (&a.db, &a.mesh) {
         (Some(db), mesh_path) => {
             let (key, payload) = grasp_db::read(db)?;
             if let Some(r) = a.resolution {
@@ -141,7 +115,93 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             (o.mesh, o.contacts, o.db)
         }
         (None, None) => bail!("give --db FILE or --mesh MESH"),
+    })
+}
+
+/// One ranked dual grasp as `rank --json` prints it (body frame).
+fn grasp_json(d: &DualGrasp, body_from_object: &Isometry3<f64>, mass: Option<f64>) -> Value {
+    let g = 9.81;
+    let arms: Vec<Value> = d
+        .arms
+        .iter()
+        .map(|ag| {
+            let contacts: Vec<Value> = ag
+                .contacts
+                .iter()
+                .map(|ct| {
+                    json!({
+                        "point_in_body": vec_json(&(body_from_object * Point3::from(ct.point)).coords),
+                        "normal_in_body": vec_json(&(body_from_object.rotation * ct.normal_in)),
+                    })
+                })
+                .collect();
+            json!({
+                "arm": if ag.arm == 0 { "left" } else { "right" },
+                "candidate": ag.candidate,
+                "width": ag.width,
+                "roll": ag.roll,
+                "contacts": contacts,
+                "body_from_tool": pose_json(&(body_from_object * ag.object_from_tool)),
+                "joints": ag.joints,
+                "approach_joints": ag.approach_joints,
+                "single_epsilon": ag.single_epsilon,
+            })
+        })
+        .collect();
+    let (share, balance) = d.load_share;
+    let grip = mass.map(|m| {
+        if d.quality.gravity_margin > 0.0 {
+            m * g / d.quality.gravity_margin
+        } else {
+            f64::INFINITY
+        }
+    });
+    json!({
+        "rank": d.rank,
+        "score": d.score,
+        "force_closure": d.quality.force_closure,
+        "epsilon": d.quality.epsilon,
+        "gravity_margin": d.quality.gravity_margin,
+        "balance": balance,
+        "load_share_right": share,
+        "grip_force_n": grip,
+        "arm_loads_n": mass.map(|m| [m * g * (1.0 - share), m * g * share]),
+        "arms": arms,
+    })
+}
+
+pub fn run(a: Args) -> anyhow::Result<Outcome> {
+    let t0 = std::time::Instant::now();
+    let values: Vec<f64> = a
+        .object_pose
+        .split(',')
+        .map(|s| s.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--object-pose '{}': not 7 numbers", a.object_pose))?;
+    let Ok(v7) = <[f64; 7]>::try_from(values.as_slice()) else {
+        bail!(
+            "--object-pose '{}': needs 7 numbers x,y,z,qx,qy,qz,qw",
+            a.object_pose
+        );
     };
+    let body_from_object = kinematics::pose_from_xyz_quat(v7).context("--object-pose")?;
+    if let Some(m) = a.mass {
+        if !(m.is_finite() && m > 0.0) {
+            bail!("--mass {m}: must be a positive number of kilograms");
+        }
+    }
+    let chain = model_file::load_arm(&a.arms)?;
+    let gripper = match &a.gripper {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read gripper file", p.display()))?;
+            Gripper::from_json_str(&text, &p.display().to_string())?
+        }
+        None => Gripper::strong()?,
+    };
+
+    // The object: database (with its mesh) and mesh.
+    let (object_mesh, contacts, db_path) = load_object(&a)?;
 
     let planner = Planner {
         platform: DualArm::hecatonquiros(chain).with_mount_pitch(a.mount_pitch),
@@ -156,58 +216,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
 
     let com_object = Point3::from(object.contact_model.center);
     let com_body = body_from_object * com_object;
-    let g = 9.81;
     let rows: Vec<Value> = grasps
         .iter()
-        .map(|d| {
-            let arms: Vec<Value> = d
-                .arms
-                .iter()
-                .map(|ag| {
-                    let contacts: Vec<Value> = ag
-                        .contacts
-                        .iter()
-                        .map(|ct| {
-                            json!({
-                                "point_in_body": vec_json(&(body_from_object * Point3::from(ct.point)).coords),
-                                "normal_in_body": vec_json(&(body_from_object.rotation * ct.normal_in)),
-                            })
-                        })
-                        .collect();
-                    json!({
-                        "arm": if ag.arm == 0 { "left" } else { "right" },
-                        "candidate": ag.candidate,
-                        "width": ag.width,
-                        "roll": ag.roll,
-                        "contacts": contacts,
-                        "body_from_tool": pose_json(&(body_from_object * ag.object_from_tool)),
-                        "joints": ag.joints,
-                        "approach_joints": ag.approach_joints,
-                        "single_epsilon": ag.single_epsilon,
-                    })
-                })
-                .collect();
-            let (share, balance) = d.load_share;
-            let grip = a.mass.map(|m| {
-                if d.quality.gravity_margin > 0.0 {
-                    m * g / d.quality.gravity_margin
-                } else {
-                    f64::INFINITY
-                }
-            });
-            json!({
-                "rank": d.rank,
-                "score": d.score,
-                "force_closure": d.quality.force_closure,
-                "epsilon": d.quality.epsilon,
-                "gravity_margin": d.quality.gravity_margin,
-                "balance": balance,
-                "load_share_right": share,
-                "grip_force_n": grip,
-                "arm_loads_n": a.mass.map(|m| [m * g * (1.0 - share), m * g * share]),
-                "arms": arms,
-            })
-        })
+        .map(|d| grasp_json(d, &body_from_object, a.mass))
         .collect();
     let cm = &object.contact_model;
     let mounts: Vec<Value> = (0..2)
