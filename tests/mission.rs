@@ -1194,3 +1194,79 @@ fn a_stop_from_outside_is_handled_in_the_first_tick_after_it_arrives_from_every_
         assert_eq!(seen, r.transitions);
     }
 }
+
+#[test]
+fn the_hold_search_picks_a_hold_the_4dof_mission_flies() {
+    // `aerograsp hold` over 27 holds around the shipped one: its best is
+    // flown (the moving clamp's 4-DoF scenario with that hold instead),
+    // and 5 of 6 seeded missions must grasp with no safety event.
+    let db = tempfile::tempdir().unwrap();
+    let mesh = root().join("datasets/ycb_052_extra_large_clamp.stl");
+    let o = aerograsp(&[
+        "hold",
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--mount-pitch",
+        "90",
+        "--x",
+        "0.35:0.45:0.05",
+        "--z",
+        "-0.1:0.0:0.05",
+        "--yaw",
+        "90:150:30",
+        "--db-dir",
+        db.path().to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["holds_tried"], 27);
+    let best = &j["holds"][0];
+    assert!(best["worst"].as_u64().unwrap() > 0, "{best}");
+    let p = |k: usize| best["position"][k].as_f64().unwrap();
+    let text = std::fs::read_to_string(scen_path("clamp_moving_4dof.toml")).unwrap();
+    let text: String = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("grasp_position") {
+                format!("grasp_position = [{}, 0.0, {}]", p(0), p(2))
+            } else if l.starts_with("grasp_yaw_deg") {
+                format!("grasp_yaw_deg = {}", best["yaw_deg"])
+            } else if l.starts_with("mesh") {
+                format!("mesh = {:?}", mesh.display().to_string())
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let scen = write(db.path(), "held.toml", &text);
+    let o = fly_cli(&[
+        "--scenario",
+        scen.to_str().unwrap(),
+        "--seed",
+        "11",
+        "--runs",
+        "6",
+        "--db-dir",
+        db.path().to_str().unwrap(),
+        "--json",
+    ]);
+    let f = json(&o);
+    assert_eq!(f["safety_events"], 0);
+    assert!(
+        f["successes"].as_u64().unwrap() >= 5,
+        "{best}: {}",
+        f["failures"]
+    );
+    // Bad input: exit 2, one line.
+    let o = aerograsp(&[
+        "hold",
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--x",
+        "0.5:0.2:0.05",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
+}

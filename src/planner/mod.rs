@@ -33,6 +33,7 @@
 //! the centre of mass symmetrically, the paper's preference.
 
 pub mod gripper;
+pub mod hold;
 
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;

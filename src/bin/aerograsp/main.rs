@@ -23,6 +23,7 @@ mod detect;
 mod detect_bench;
 mod fly;
 mod graspgen;
+mod hold;
 mod icp;
 mod merge;
 mod output;
@@ -53,6 +54,8 @@ enum Command {
     Db(db::Args),
     /// Rank feasible dual-arm grasps at an object pose.
     Rank(rank::Args),
+    /// Where to hold an object for the arms: hold poses ranked by the dual grasps that survive the sway.
+    Hold(hold::Args),
     /// Arm models: forward / inverse kinematics and dual-arm reachability.
     Arm(arm::Args),
     /// Register two PLY point clouds (gated point-to-plane ICP) and print the pose.
@@ -136,6 +139,7 @@ fn main() -> ExitCode {
         Command::Graspgen(a) => graspgen::run(a),
         Command::Db(a) => db::run(a),
         Command::Rank(a) => rank::run(a),
+        Command::Hold(a) => hold::run(a),
         Command::Arm(a) => arm::run(a),
         Command::Icp(a) => icp::run(a),
         Command::SimRecord(a) => sim_record::run(a),

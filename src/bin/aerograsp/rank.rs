@@ -80,6 +80,18 @@ fn vec_json(v: &Vector3<f64>) -> Value {
     json!([v.x, v.y, v.z])
 }
 
+/// The gripper of `--gripper FILE`, or the strong one.
+pub(crate) fn load_gripper(file: Option<&std::path::Path>) -> anyhow::Result<Gripper> {
+    Ok(match file {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read gripper file", p.display()))?;
+            Gripper::from_json_str(&text, &p.display().to_string())?
+        }
+        None => Gripper::strong()?,
+    })
+}
+
 /// The object of `--db` (with its mesh, checked against `--mesh` and
 /// `--resolution` when given) or of `--mesh` (its database from the cache).
 fn load_object(a: &Args) -> anyhow::Result<(Mesh, ContactSet, PathBuf)> {
@@ -191,14 +203,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
     }
     let chain = model_file::load_arm(&a.arms)?;
-    let gripper = match &a.gripper {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("{}: cannot read gripper file", p.display()))?;
-            Gripper::from_json_str(&text, &p.display().to_string())?
-        }
-        None => Gripper::strong()?,
-    };
+    let gripper = load_gripper(a.gripper.as_deref())?;
 
     // The object: database (with its mesh) and mesh.
     let (object_mesh, contacts, db_path) = load_object(&a)?;
