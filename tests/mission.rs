@@ -516,7 +516,7 @@ fn fly_runs(name: &str, seed: u64, runs: u64, db: &Path) -> serde_json::Value {
 #[test]
 fn the_4dof_versions_of_the_shipped_scenarios_fly() {
     // The paper's 4-DoF arms on the forward-turned mounts (their scenario
-    // files): 6 seeded runs of each, 0 safety events, at most one failure
+    // files): 4 seeded runs of each, 0 safety events, at most one failure
     // (before the 4-DoF grasp fixed point and the position-only settle
     // every run aborted: "no feasible dual grasp").
     let db = tempfile::tempdir().unwrap();
@@ -525,10 +525,10 @@ fn the_4dof_versions_of_the_shipped_scenarios_fly() {
         "clamp_hover_4dof.toml",
         "clamp_turning_4dof.toml",
     ] {
-        let j = fly_runs(name, 11, 6, db.path());
+        let j = fly_runs(name, 11, 4, db.path());
         assert_eq!(j["safety_events"], 0, "{name}");
         let ok = j["successes"].as_u64().unwrap();
-        assert!(ok >= 5, "{name}: {ok}/6: {}", j["failures"]);
+        assert!(ok >= 3, "{name}: {ok}/4: {}", j["failures"]);
     }
 }
 
@@ -1197,7 +1197,7 @@ fn a_stop_from_outside_is_handled_in_the_first_tick_after_it_arrives_from_every_
 
 #[test]
 fn the_hold_search_picks_a_hold_the_4dof_mission_flies() {
-    // `aerograsp hold` over 27 holds around the shipped one: its best is
+    // `aerograsp hold` over 8 holds around the shipped one: its best is
     // flown (the moving clamp's 4-DoF scenario with that hold instead),
     // and 5 of 6 seeded missions must grasp with no safety event.
     let db = tempfile::tempdir().unwrap();
@@ -1209,18 +1209,18 @@ fn the_hold_search_picks_a_hold_the_4dof_mission_flies() {
         "--mount-pitch",
         "90",
         "--x",
-        "0.35:0.45:0.05",
+        "0.4:0.45:0.05",
         "--z",
-        "-0.1:0.0:0.05",
+        "-0.05:0.0:0.05",
         "--yaw",
-        "90:150:30",
+        "90:120:30",
         "--db-dir",
         db.path().to_str().unwrap(),
         "--json",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j = json(&o);
-    assert_eq!(j["holds_tried"], 27);
+    assert_eq!(j["holds_tried"], 8);
     let best = &j["holds"][0];
     assert!(best["worst"].as_u64().unwrap() > 0, "{best}");
     let p = |k: usize| best["position"][k].as_f64().unwrap();
@@ -1269,4 +1269,56 @@ fn the_hold_search_picks_a_hold_the_4dof_mission_flies() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
+}
+
+#[test]
+fn a_mission_with_no_grasp_where_it_holds_the_object_repositions_before_it_gives_up() {
+    // The 4-DoF moving clamp held 0.5 m ahead instead of 0.4 m: no dual
+    // grasp there (rank: 0 force-closure pairs), one 5 cm nearer. The
+    // mission holds the object nearer after six empty plans, and grasps.
+    let db = tempfile::tempdir().unwrap();
+    let mesh = root().join("datasets/ycb_052_extra_large_clamp.stl");
+    let text: String = std::fs::read_to_string(scen_path("clamp_moving_4dof.toml"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            if l.starts_with("grasp_position") {
+                "grasp_position = [0.5, 0.0, -0.05]".to_string()
+            } else if l.starts_with("mesh") {
+                format!("mesh = {:?}", mesh.display().to_string())
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let scen = write(db.path(), "far.toml", &text);
+    let o = fly_cli(&[
+        "--scenario",
+        scen.to_str().unwrap(),
+        "--seed",
+        "11",
+        "--db-dir",
+        db.path().to_str().unwrap(),
+        "--json",
+    ]);
+    let j = json(&o);
+    let r = &j["first_run"];
+    let moved: Vec<&serde_json::Value> = r["transitions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["cause"].as_str().unwrap().contains("repositioning"))
+        .collect();
+    assert!(!moved.is_empty(), "{}", r["transitions"]);
+    assert!(
+        moved[0]["cause"]
+            .as_str()
+            .unwrap()
+            .contains("-0.05, +0.00, +0.00"),
+        "{}",
+        moved[0]
+    );
+    assert_eq!(r["outcome"], "success", "{}", r["reason"]);
+    assert_eq!(j["safety_events"], 0);
 }

@@ -243,6 +243,7 @@ impl<'a> Mission<'a> {
                 waypoint: p.home,
                 in_place_since: None,
                 approach_sent: false,
+                hold_shift: Vector3::zeros(),
             },
             grasping: PlannerMemory {
                 ranked: Vec::new(),
@@ -254,6 +255,7 @@ impl<'a> Mission<'a> {
                 next_plan: 0.0,
                 last_plan: f64::NEG_INFINITY,
                 plan_tries: 0,
+                repositions: 0,
                 settled_since: None,
                 closures_aborted: 0,
                 aborted_here: 0,

@@ -16,6 +16,8 @@ pub(super) struct PlannerMemory {
     pub(super) next_plan: f64,
     pub(super) last_plan: f64,
     pub(super) plan_tries: usize,
+    /// Repositionings tried (`REPOSITIONS`).
+    pub(super) repositions: usize,
     pub(super) settled_since: Option<f64>,
     /// Closures stopped before the jaws met (the tools left the tolerance).
     pub(super) closures_aborted: usize,
@@ -31,6 +33,16 @@ pub(super) struct PlannerMemory {
     pub(super) attempts: usize,
     pub(super) time_to_grasp: Option<f64>,
 }
+
+/// Where the object is held next, in turn, when a plan finds nothing at
+/// the grasp position (body frame offsets, m): nearer, farther, higher,
+/// lower.
+const REPOSITIONS: [[f64; 3]; 4] = [
+    [-0.05, 0.0, 0.0],
+    [0.05, 0.0, 0.0],
+    [0.0, 0.0, 0.05],
+    [0.0, 0.0, -0.05],
+];
 
 impl<'a> Mission<'a> {
     pub(super) fn set_planner(&mut self, t: f64, to: PlannerState, cause: &str) {
@@ -335,6 +347,27 @@ impl<'a> Mission<'a> {
                         );
                         self.arms.tracking = [false; 2];
                         self.set_planner(t, PlannerState::Servo, &cause);
+                    } else if self.grasping.plan_tries >= 6
+                        && self.grasping.repositions < REPOSITIONS.len()
+                    {
+                        // Nothing where the object is held: hold it a little
+                        // nearer, farther, higher or lower (in turn) and plan
+                        // again once the UAV has moved there.
+                        let d = REPOSITIONS[self.grasping.repositions];
+                        self.grasping.repositions += 1;
+                        self.nav.hold_shift = Vector3::from(d);
+                        self.grasping.plan_tries = 0;
+                        self.grasping.next_plan = t + 1.5;
+                        self.log.push(Transition {
+                            t,
+                            machine: Machine::Planner,
+                            from: "Planning".into(),
+                            to: "Planning".into(),
+                            cause: format!(
+                                "no feasible dual grasp: repositioning, the object held {:+.2}, {:+.2}, {:+.2} m off the grasp position",
+                                d[0], d[1], d[2]
+                            ),
+                        });
                     } else if self.grasping.plan_tries >= 6 {
                         self.reason = Some("no feasible dual grasp at the object pose".into());
                         self.set_planner(t, PlannerState::Failed, "no feasible dual grasp");

@@ -9,6 +9,9 @@ pub(super) struct UavMemory {
     pub(super) waypoint: Point3<f64>,
     pub(super) in_place_since: Option<f64>,
     pub(super) approach_sent: bool,
+    /// Added to `grasp_position` after a plan found nothing where the
+    /// object was held (the planner's repositioning).
+    pub(super) hold_shift: Vector3<f64>,
 }
 
 impl<'a> Mission<'a> {
@@ -128,8 +131,9 @@ impl<'a> Mission<'a> {
                         self.yaw += d;
                     }
                     let rz = UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw);
-                    let target = Point3::from(w.translation.vector) - rz * self.p.grasp_position;
-                    let off = (bo.translation.vector - self.p.grasp_position).norm();
+                    let hold = self.p.grasp_position + self.nav.hold_shift;
+                    let target = Point3::from(w.translation.vector) - rz * hold;
+                    let off = (bo.translation.vector - hold).norm();
                     let x = bo.rotation * Vector3::x();
                     let a = x.y.atan2(x.x) - self.p.grasp_yaw;
                     let yaw_off = if self.p.grasp_yaw_either_way {

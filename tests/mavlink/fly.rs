@@ -452,7 +452,7 @@ fn fly_with_the_live_camera_sees_the_object_through_its_frames_on_the_vehicle() 
     run.wait_line("global   Idle -> Approach");
     // The camera's recorder starts once the mission flies, and stops.
     crate::util::grow_recording(&bag, &growing).join().unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    std::thread::sleep(Duration::from_millis(1000));
     let mut stdin = run.child.stdin.take().unwrap();
     std::io::Write::write_all(&mut stdin, b"estop\n").unwrap();
     let (j, rest) = run.stopped();
