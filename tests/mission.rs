@@ -1195,6 +1195,28 @@ fn a_stop_from_outside_is_handled_in_the_first_tick_after_it_arrives_from_every_
     }
 }
 
+/// The 4-DoF moving clamp's scenario written to `dir/name` with its mesh
+/// by absolute path and the `[arms]` keys of `keys` (`key = value` lines)
+/// replaced.
+fn clamp_4dof_with(dir: &Path, name: &str, keys: &[(&str, String)]) -> PathBuf {
+    let mesh = root().join("datasets/ycb_052_extra_large_clamp.stl");
+    let text: String = std::fs::read_to_string(scen_path("clamp_moving_4dof.toml"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            if l.starts_with("mesh") {
+                return format!("mesh = {:?}", mesh.display().to_string());
+            }
+            match keys.iter().find(|(k, _)| l.starts_with(&format!("{k} ="))) {
+                Some((k, v)) => format!("{k} = {v}"),
+                None => l.to_string(),
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    write(dir, name, &text)
+}
+
 #[test]
 fn the_hold_search_picks_a_hold_the_4dof_mission_flies() {
     // `aerograsp hold` over 8 holds around the shipped one: its best is
@@ -1224,23 +1246,14 @@ fn the_hold_search_picks_a_hold_the_4dof_mission_flies() {
     let best = &j["holds"][0];
     assert!(best["worst"].as_u64().unwrap() > 0, "{best}");
     let p = |k: usize| best["position"][k].as_f64().unwrap();
-    let text = std::fs::read_to_string(scen_path("clamp_moving_4dof.toml")).unwrap();
-    let text: String = text
-        .lines()
-        .map(|l| {
-            if l.starts_with("grasp_position") {
-                format!("grasp_position = [{}, 0.0, {}]", p(0), p(2))
-            } else if l.starts_with("grasp_yaw_deg") {
-                format!("grasp_yaw_deg = {}", best["yaw_deg"])
-            } else if l.starts_with("mesh") {
-                format!("mesh = {:?}", mesh.display().to_string())
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
-    let scen = write(db.path(), "held.toml", &text);
+    let scen = clamp_4dof_with(
+        db.path(),
+        "held.toml",
+        &[
+            ("grasp_position", format!("[{}, 0.0, {}]", p(0), p(2))),
+            ("grasp_yaw_deg", best["yaw_deg"].to_string()),
+        ],
+    );
     let o = fly_cli(&[
         "--scenario",
         scen.to_str().unwrap(),
@@ -1277,22 +1290,11 @@ fn a_mission_with_no_grasp_where_it_holds_the_object_repositions_before_it_gives
     // grasp there (rank: 0 force-closure pairs), one 5 cm nearer. The
     // mission holds the object nearer after six empty plans, and grasps.
     let db = tempfile::tempdir().unwrap();
-    let mesh = root().join("datasets/ycb_052_extra_large_clamp.stl");
-    let text: String = std::fs::read_to_string(scen_path("clamp_moving_4dof.toml"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            if l.starts_with("grasp_position") {
-                "grasp_position = [0.5, 0.0, -0.05]".to_string()
-            } else if l.starts_with("mesh") {
-                format!("mesh = {:?}", mesh.display().to_string())
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
-    let scen = write(db.path(), "far.toml", &text);
+    let scen = clamp_4dof_with(
+        db.path(),
+        "far.toml",
+        &[("grasp_position", "[0.5, 0.0, -0.05]".to_string())],
+    );
     let o = fly_cli(&[
         "--scenario",
         scen.to_str().unwrap(),

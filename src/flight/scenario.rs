@@ -99,6 +99,16 @@ impl Default for FenceSpec {
     }
 }
 
+/// The error of `key` in `file` holding `value`, which `why` says is wrong.
+fn range_error(file: &str, key: &str, value: String, why: &str) -> ScenarioError {
+    ScenarioError::Range {
+        file: file.into(),
+        key: key.into(),
+        value,
+        why: why.into(),
+    }
+}
+
 impl FenceSpec {
     /// The fence the MAVLink backend enforces.
     pub fn fence(&self) -> crate::hardware::mavlink::Fence {
@@ -114,12 +124,7 @@ impl FenceSpec {
     /// on a hardware backend needs (a simulated flight may send the UAV
     /// anywhere, to test what an unreachable object does).
     pub fn holds(&self, s: &Scenario, file: &str) -> Result<(), ScenarioError> {
-        let bad = |key: &str, value: String, why: &str| ScenarioError::Range {
-            file: file.into(),
-            key: key.into(),
-            value,
-            why: why.into(),
-        };
+        let bad = |key: &str, value: String, why: &str| range_error(file, key, value, why);
         let show = |v: [f64; 3]| format!("{v:?}");
         let (home, object) = (s.uav.home, s.object.position);
         let inside = |p: [f64; 3]| (0..3).all(|k| p[k] >= self.min_m[k] && p[k] <= self.max_m[k]);
@@ -141,12 +146,7 @@ impl FenceSpec {
     }
 
     fn check(&self, file: &str) -> Result<(), ScenarioError> {
-        let bad = |key: &str, value: String, why: &str| ScenarioError::Range {
-            file: file.into(),
-            key: key.into(),
-            value,
-            why: why.into(),
-        };
+        let bad = |key: &str, value: String, why: &str| range_error(file, key, value, why);
         let show = |v: [f64; 3]| format!("{v:?}");
         if (0..3).any(|k| {
             !(self.min_m[k].is_finite()
@@ -461,12 +461,7 @@ impl Scenario {
 
     /// Check every range; the first failure is the error.
     pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
-        let bad = |key: &str, value: String, why: &str| ScenarioError::Range {
-            file: file.into(),
-            key: key.into(),
-            value,
-            why: why.into(),
-        };
+        let bad = |key: &str, value: String, why: &str| range_error(file, key, value, why);
         // Every number has a range that a real flight could have: a value
         // outside it is refused here, with its key, instead of flying a
         // simulation that never ends (1e300 Hz) or never moves (1e-6 m/s).

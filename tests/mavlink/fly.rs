@@ -225,10 +225,6 @@ fn fly_dry_run_checks_the_vehicle_and_the_servo_bus_without_moving_anything() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let scen = root()
-        .join("datasets/scenarios/clamp_hover.toml")
-        .display()
-        .to_string();
     let cal = root()
         .join("models/arm_6dof.servos.json")
         .display()
@@ -236,13 +232,6 @@ fn fly_dry_run_checks_the_vehicle_and_the_servo_bus_without_moving_anything() {
     let (url, port) = (v.url(), bus.path.clone());
     let run = |cal: &str, extra: &[&str]| {
         let mut args = vec![
-            "fly",
-            "--scenario",
-            &scen,
-            "--vision",
-            "model",
-            "--db-dir",
-            dir.path().to_str().unwrap(),
             "--dry-run",
             "--backend",
             "mavlink",
@@ -254,7 +243,7 @@ fn fly_dry_run_checks_the_vehicle_and_the_servo_bus_without_moving_anything() {
             cal,
         ];
         args.extend_from_slice(extra);
-        crate::util::aerograsp(&args)
+        crate::util::fly_hover(dir.path().to_str().unwrap(), &args)
     };
     let o = run(&cal, &["--json"]);
     assert!(o.status.success(), "{}", crate::util::stderr(&o));
