@@ -4,9 +4,7 @@
 
 use std::path::PathBuf;
 
-use aerograsp::kinematics::{model_file, platform::DualArm};
 use aerograsp::planner::hold::{HoldGrid, Sway};
-use aerograsp::planner::{Planner, PlannerOptions};
 use anyhow::{bail, Context};
 use serde_json::json;
 
@@ -18,15 +16,8 @@ pub struct Args {
     /// The object mesh; its database is loaded from (or generated into) --db-dir.
     #[arg(long)]
     mesh: PathBuf,
-    /// Arm model on both sides: 4dof, 6dof, or a .urdf / .dh.json file.
-    #[arg(long, default_value = "4dof")]
-    arms: String,
-    /// Both arm mounts pitched forward by this much (deg).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    mount_pitch: f64,
-    /// Gripper description (JSON, see models/gripper_strong.json).
-    #[arg(long)]
-    gripper: Option<PathBuf>,
+    #[command(flatten)]
+    platform: crate::rank::PlatformArgs,
     /// Distances ahead of the mounts to try: FROM:TO:STEP (m).
     #[arg(long, default_value = "0.25:0.5:0.05", allow_hyphen_values = true)]
     x: String,
@@ -101,12 +92,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.keep == 0 || a.top == 0 {
         bail!("--keep and --top: at least 1");
     }
-    let chain = model_file::load_arm(&a.arms)?;
-    let planner = Planner {
-        platform: DualArm::hecatonquiros(chain).with_mount_pitch(a.mount_pitch),
-        gripper: crate::rank::load_gripper(a.gripper.as_deref())?,
-        options: PlannerOptions::default(),
-    };
+    let planner = a.platform.planner()?;
     let o = crate::rank::object_from_mesh(
         &a.mesh,
         aerograsp::mesh::Units::Metres,
@@ -121,8 +107,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.json {
         print_json(&json!({
             "mesh": a.mesh.display().to_string(),
-            "arms": a.arms,
-            "mount_pitch_deg": a.mount_pitch,
+            "arms": a.platform.arms,
+            "mount_pitch_deg": a.platform.mount_pitch,
             "holds_tried": n,
             "sway": {"m": sway.m, "yaw_deg": sway.yaw_deg},
             "holds": holds.iter().take(a.top).collect::<Vec<_>>(),
@@ -152,7 +138,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
                 b.position[0],
                 b.position[2],
                 b.yaw_deg,
-                a.mount_pitch
+                a.platform.mount_pitch
             );
         }
     }

@@ -27,16 +27,8 @@ pub struct Args {
     /// Object pose in the UAV body frame: x,y,z,qx,qy,qz,qw (m, ROS quaternion order).
     #[arg(long, allow_hyphen_values = true)]
     object_pose: String,
-    /// Arm model on both sides: 4dof, 6dof, or a .urdf / .dh.json file.
-    #[arg(long, default_value = "4dof")]
-    arms: String,
-    /// Both arm mounts pitched forward by this much (deg; a scenario's
-    /// arms.mount_pitch_deg).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    mount_pitch: f64,
-    /// Gripper description (JSON, see models/gripper_strong.json).
-    #[arg(long)]
-    gripper: Option<PathBuf>,
+    #[command(flatten)]
+    platform: PlatformArgs,
     /// Object mass in kg (for the grip force and arm loads).
     #[arg(long)]
     mass: Option<f64>,
@@ -80,16 +72,40 @@ fn vec_json(v: &Vector3<f64>) -> Value {
     json!([v.x, v.y, v.z])
 }
 
-/// The gripper of `--gripper FILE`, or the strong one.
-pub(crate) fn load_gripper(file: Option<&std::path::Path>) -> anyhow::Result<Gripper> {
-    Ok(match file {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("{}: cannot read gripper file", p.display()))?;
-            Gripper::from_json_str(&text, &p.display().to_string())?
-        }
-        None => Gripper::strong()?,
-    })
+/// The arms, their mounts and the gripper (`rank`, `hold`).
+#[derive(clap::Args)]
+pub(crate) struct PlatformArgs {
+    /// Arm model on both sides: 4dof, 6dof, or a .urdf / .dh.json file.
+    #[arg(long, default_value = "4dof")]
+    pub(crate) arms: String,
+    /// Both arm mounts pitched forward by this much (deg; a scenario's
+    /// arms.mount_pitch_deg).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub(crate) mount_pitch: f64,
+    /// Gripper description (JSON, see models/gripper_strong.json).
+    #[arg(long)]
+    pub(crate) gripper: Option<PathBuf>,
+}
+
+impl PlatformArgs {
+    /// The planner of these arms, mounts and gripper (the strong one
+    /// without `--gripper`), with the default options.
+    pub(crate) fn planner(&self) -> anyhow::Result<Planner> {
+        let chain = model_file::load_arm(&self.arms)?;
+        let gripper = match &self.gripper {
+            Some(p) => {
+                let text = std::fs::read_to_string(p)
+                    .with_context(|| format!("{}: cannot read gripper file", p.display()))?;
+                Gripper::from_json_str(&text, &p.display().to_string())?
+            }
+            None => Gripper::strong()?,
+        };
+        Ok(Planner {
+            platform: DualArm::hecatonquiros(chain).with_mount_pitch(self.mount_pitch),
+            gripper,
+            options: PlannerOptions::default(),
+        })
+    }
 }
 
 /// The object of `--db` (with its mesh, checked against `--mesh` and
@@ -202,17 +218,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             bail!("--mass {m}: must be a positive number of kilograms");
         }
     }
-    let chain = model_file::load_arm(&a.arms)?;
-    let gripper = load_gripper(a.gripper.as_deref())?;
+    let planner = a.platform.planner()?;
 
     // The object: database (with its mesh) and mesh.
     let (object_mesh, contacts, db_path) = load_object(&a)?;
 
-    let planner = Planner {
-        platform: DualArm::hecatonquiros(chain).with_mount_pitch(a.mount_pitch),
-        gripper,
-        options: PlannerOptions::default(),
-    };
     let t_obj = std::time::Instant::now();
     let object = planner.object_model(&object_mesh, &contacts)?;
     let candidates_s = t_obj.elapsed().as_secs_f64();
@@ -236,7 +246,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .collect();
     let out = json!({
         "db": db_path.display().to_string(),
-        "arms": a.arms,
+        "arms": a.platform.arms,
         "object_pose": v7.to_vec(),
         "contact_model": {
             "friction": cm.mu,
