@@ -1,6 +1,8 @@
 //! `report` and `ape` (evo's figure on TUM fr1/xyz, closed forms) and
-//! `pose-replay` on short `sim-record` bags, scored against the bag's
-//! motion-capture truth.
+//! replays of short `sim-record` bags, scored against the bag's
+//! motion-capture truth: in process through `aerograsp::replay::run`,
+//! and through the `pose-replay` command line where its flags, files,
+//! messages and exit codes are what is tested.
 
 use aerograsp::recording::tum::{self, TumPose};
 use aerograsp::report::{self, Align};
@@ -177,7 +179,8 @@ mod pose_replay {
     use aerograsp::recording::msgs::{Image, PoseStamped, TfMessage};
     use aerograsp::recording::tum;
     use aerograsp::recording::{topics, Bag};
-    use nalgebra::Isometry3;
+    use aerograsp::replay::{ReplayOptions, ReplayReport};
+    use nalgebra::{Isometry3, Point3, Vector3};
     use std::path::{Path, PathBuf};
 
     use crate::util::{aerograsp, json, stderr, ycb_mesh};
@@ -395,36 +398,23 @@ mod pose_replay {
         let dir = tempfile::tempdir().unwrap();
         // A 0.45 m circle at 1 m: out of view about a fifth of the time.
         let bag = record_along(dir.path(), "4", "circle:1.1,0,1.45,0.45,4");
-        let o = aerograsp(&[
-            "pose-replay",
-            "--init-from-mocap",
-            "true",
-            bag.to_str().unwrap(),
-            "--mesh",
-            ycb_mesh(DRILL).to_str().unwrap(),
-            "--json",
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let j = json(&o);
-        let lost = j["lost_episodes"].as_u64().unwrap();
-        assert!(lost >= 1, "{j}");
-        assert_eq!(j["reacquisitions"].as_u64().unwrap(), lost, "{j}");
-        assert!(j["frames_tracked"].as_u64().unwrap() < 120, "{j}");
+        let o = ReplayOptions {
+            init_from_mocap: true,
+            ..ReplayOptions::new(&bag, ycb_mesh(DRILL))
+        };
+        let j = aerograsp::replay::run(&o, &mut |_, _| {}).unwrap().report;
+        let t = &j.tally;
+        assert!(t.lost_episodes >= 1, "{j:?}");
+        assert_eq!(t.reacquisitions, t.lost_episodes, "{j:?}");
+        assert!(t.frames_tracked < 120, "{j:?}");
         // Out of view there is no region; what is counted apart (ICP that
         // ran out of correspondences) cannot exceed the frames.
-        let (none, failed) = (
-            j["frames_without_region"].as_u64().unwrap(),
-            j["frames_registration_failed"].as_u64().unwrap(),
-        );
-        assert!(
-            none >= 1 && none + failed <= j["frames"].as_u64().unwrap(),
-            "{j}"
-        );
-        let tracking = j["rmse_position_tracking"].as_f64().unwrap();
-        assert!(tracking < 0.005, "{j}");
+        let (none, failed) = (t.frames_without_region, t.frames_registration_failed);
+        assert!(none >= 1 && none + failed <= t.frames, "{j:?}");
+        assert!(j.scores.rmse_position_tracking.unwrap() < 0.005, "{j:?}");
         // From the 5th frame after each re-acquisition on, every estimate.
-        let after = j["rmse_position_after_reacquisition"].as_f64().unwrap();
-        assert!(after < 0.005, "{j}");
+        let after = j.scores.rmse_position_after_reacquisition.unwrap();
+        assert!(after < 0.005, "{j:?}");
     }
 
     #[test]
@@ -434,19 +424,24 @@ mod pose_replay {
         let bytes = std::fs::read(&bag).unwrap();
         let cut = dir.path().join("cut.mcap");
         std::fs::write(&cut, &bytes[..bytes.len() * 3 / 4]).unwrap();
-        let o = aerograsp(&[
-            "pose-replay",
-            "--init-from-mocap",
-            "true",
-            cut.to_str().unwrap(),
-            "--mesh",
-            ycb_mesh(DRILL).to_str().unwrap(),
-            "--json",
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        assert!(stderr(&o).contains(cut.to_str().unwrap()), "{}", stderr(&o));
-        let frames = json(&o)["frames"].as_u64().unwrap();
+        let o = ReplayOptions {
+            init_from_mocap: true,
+            ..ReplayOptions::new(&cut, ycb_mesh(DRILL))
+        };
+        let r = aerograsp::replay::run(&o, &mut |_, _| {}).unwrap();
+        let said = r.warnings.join("\n");
+        assert!(said.contains(cut.to_str().unwrap()), "{said}");
+        let frames = r.report.tally.frames;
         assert!((1..15).contains(&frames), "{frames}");
+        // Without a detector and without the truth there is nothing to
+        // start the track from: said before the bag is read.
+        let e = aerograsp::replay::run(&ReplayOptions::new(&cut, ycb_mesh(DRILL)), &mut |_, _| {})
+            .unwrap_err();
+        assert!(
+            matches!(e, aerograsp::replay::ReplayError::NoDetector),
+            "{e}"
+        );
+        assert!(!e.is_failed_check());
     }
 
     #[test]
@@ -623,30 +618,36 @@ mod pose_replay {
         }
     }
 
+    /// A change to `pose-replay`'s defaults.
+    type Tweak<'a> = &'a dyn Fn(&mut ReplayOptions);
+    const DEFAULTS: Tweak = &|_| {};
+    const NO_REFINE: Tweak = &|o| o.refine = false;
+
     /// Records `seconds` of `mesh` on `trajectory` with seed 2 and replays it
-    /// with each `--hold-degenerate` of `ratios` (plus `extra`).
+    /// with each `hold_degenerate` of `ratios` (plus `extra`).
     fn replay_ratios(
         dir: &Path,
         mesh: &str,
         record: &[&str],
-        ratios: &[&str],
-        extra: &[&str],
-    ) -> Vec<serde_json::Value> {
-        let runs: Vec<Vec<&str>> = ratios
+        ratios: &[f64],
+        extra: Tweak,
+    ) -> Vec<ReplayReport> {
+        let runs: Vec<_> = ratios
             .iter()
-            .map(|r| [&["--hold-degenerate", r][..], extra].concat())
+            .map(|&r| {
+                move |o: &mut ReplayOptions| {
+                    o.hold_degenerate = r;
+                    extra(o)
+                }
+            })
             .collect();
+        let runs: Vec<Tweak> = runs.iter().map(|f| f as Tweak).collect();
         replay_runs(dir, mesh, record, &runs)
     }
 
-    /// Records `mesh` with `record` (seed 2), then replays it once per
-    /// entry of `runs` with those extra arguments; their JSON reports.
-    fn replay_runs(
-        dir: &Path,
-        mesh: &str,
-        record: &[&str],
-        runs: &[Vec<&str>],
-    ) -> Vec<serde_json::Value> {
+    /// Records `mesh` with `record` (seed 2), then replays it in process
+    /// once per entry of `runs`, seeded from the truth; their reports.
+    fn replay_runs(dir: &Path, mesh: &str, record: &[&str], runs: &[Tweak]) -> Vec<ReplayReport> {
         let mesh = ycb_mesh(mesh);
         let bag = dir.join("bag.mcap");
         let mut args = vec!["sim-record", "--mesh", mesh.to_str().unwrap()];
@@ -655,32 +656,22 @@ mod pose_replay {
         let o = aerograsp(&args);
         assert!(o.status.success(), "{}", stderr(&o));
         runs.iter()
-            .map(|extra| {
-                let mut args = vec![
-                    "pose-replay",
-                    "--init-from-mocap",
-                    "true",
-                    bag.to_str().unwrap(),
-                    "--mesh",
-                    mesh.to_str().unwrap(),
-                    "--json",
-                ];
-                args.extend(extra);
-                let o = aerograsp(&args);
-                assert!(o.status.success(), "{}", stderr(&o));
-                json(&o)
+            .map(|tweak| {
+                let mut o = ReplayOptions {
+                    init_from_mocap: true,
+                    ..ReplayOptions::new(&bag, &mesh)
+                };
+                tweak(&mut o);
+                aerograsp::replay::run(&o, &mut |_, _| {})
+                    .unwrap_or_else(|e| panic!("{o:?}: {e}"))
+                    .report
             })
             .collect()
     }
 
     /// [`replay_runs`] on a 3 s bag of `mesh` at `front:D` under the
     /// issue's 5 cm / 1 Hz sway.
-    fn swaying_runs(
-        dir: &Path,
-        mesh: &str,
-        distance: &str,
-        runs: &[Vec<&str>],
-    ) -> Vec<serde_json::Value> {
+    fn swaying_runs(dir: &Path, mesh: &str, distance: &str, runs: &[Tweak]) -> Vec<ReplayReport> {
         let trajectory = format!("front:{distance}");
         let record = [
             "--trajectory",
@@ -695,20 +686,17 @@ mod pose_replay {
 
     /// At least `percent` of the frames tracked and the 5 mm /
     /// 2 deg against the mocap; the rotation RMSE (deg).
-    fn assert_bounds(j: &serde_json::Value, percent: u64) -> f64 {
-        let (t, f) = (
-            j["frames_tracked"].as_u64().unwrap(),
-            j["frames"].as_u64().unwrap(),
-        );
-        assert!(t * 100 >= percent * f, "{t} of {f} frames tracked: {j}");
-        let rp = j["rmse_position"].as_f64().unwrap();
-        let rr = j["rmse_rotation_deg"].as_f64().unwrap();
-        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {j}");
+    fn assert_bounds(j: &ReplayReport, percent: usize) -> f64 {
+        let (t, f) = (j.tally.frames_tracked, j.tally.frames);
+        assert!(t * 100 >= percent * f, "{t} of {f} frames tracked: {j:?}");
+        let rp = j.scores.rmse_position.unwrap();
+        let rr = j.scores.rmse_rotation_deg.unwrap();
+        assert!(rp <= 0.005 && rr <= 2.0, "{rp} m, {rr} deg: {j:?}");
         rr
     }
 
     /// Every frame tracked and the bounds.
-    fn assert_plain_bounds(j: &serde_json::Value) -> f64 {
+    fn assert_plain_bounds(j: &ReplayReport) -> f64 {
         assert_bounds(j, 100)
     }
 
@@ -729,24 +717,25 @@ mod pose_replay {
             "ycb_025_mug.stl",
             "1.5",
             &[
-                vec!["--ego-motion", "--refine", "false"],
-                vec!["--refine", "false"],
-                vec![],
+                &|o| {
+                    o.ego_motion = true;
+                    o.refine = false;
+                },
+                NO_REFINE,
+                DEFAULTS,
             ],
         );
         let (w, c, r) = (&runs[0], &runs[1], &runs[2]);
-        assert_eq!(w["ego_motion"], true, "{w}");
-        assert_eq!(
-            (c["refine"].clone(), r["refine"].clone()),
-            (false.into(), true.into())
-        );
         assert_plain_bounds(w);
         // The camera-frame ICP's error is along the axis, camera y.
-        let (wy, cy) = (w["rmse_y"].as_f64().unwrap(), c["rmse_y"].as_f64().unwrap());
-        assert!(cy > 3.0 * wy, "camera frame y {cy} m vs world {wy} m: {c}");
+        let (wy, cy) = (w.scores.rmse_y.unwrap(), c.scores.rmse_y.unwrap());
+        assert!(
+            cy > 3.0 * wy,
+            "camera frame y {cy} m vs world {wy} m: {c:?}"
+        );
         assert_plain_bounds(r);
-        let ry = r["rmse_y"].as_f64().unwrap();
-        assert!(ry < 0.6 * cy, "refined y {ry} m vs ICP {cy} m: {r}");
+        let ry = r.scores.rmse_y.unwrap();
+        assert!(ry < 0.6 * cy, "refined y {ry} m vs ICP {cy} m: {r:?}");
     }
 
     #[test]
@@ -758,20 +747,18 @@ mod pose_replay {
         // rendered mesh, depth along the rays and the outline, both hold.
         for mesh in ["ycb_025_mug.stl", DRILL] {
             let dir = tempfile::tempdir().unwrap();
-            let runs = swaying_runs(
-                dir.path(),
-                mesh,
-                "2.5",
-                &[vec![], vec!["--refine", "false"]],
-            );
+            let runs = swaying_runs(dir.path(), mesh, "2.5", &[DEFAULTS, NO_REFINE]);
             let (r, c) = (&runs[0], &runs[1]);
             // A registration may fail on a few frames at 2.5 m (45 crop points).
             assert_bounds(r, 95);
             let (rp, cp) = (
-                r["rmse_position"].as_f64().unwrap(),
-                c["rmse_position"].as_f64().unwrap(),
+                r.scores.rmse_position.unwrap(),
+                c.scores.rmse_position.unwrap(),
             );
-            assert!(rp < 0.75 * cp, "{mesh}: refined {rp} m vs ICP {cp} m: {c}");
+            assert!(
+                rp < 0.75 * cp,
+                "{mesh}: refined {rp} m vs ICP {cp} m: {c:?}"
+            );
         }
     }
 
@@ -808,7 +795,7 @@ mod pose_replay {
 
     /// `pose-replay` with its defaults on a 5 s bag of `mesh` along
     /// `trajectory` under the 5 cm / 1 Hz sway.
-    fn default_run_on_5s_sway(mesh: &str, trajectory: &str) -> serde_json::Value {
+    fn default_run_on_5s_sway(mesh: &str, trajectory: &str) -> ReplayReport {
         let dir = tempfile::tempdir().unwrap();
         let record = [
             "--trajectory",
@@ -818,7 +805,7 @@ mod pose_replay {
             "--duration",
             "5",
         ];
-        replay_runs(dir.path(), mesh, &record, &[vec![]]).remove(0)
+        replay_runs(dir.path(), mesh, &record, &[DEFAULTS]).remove(0)
     }
 
     #[test]
@@ -833,7 +820,7 @@ mod pose_replay {
             dir.path(),
             "ycb_019_pitcher_base.stl",
             "2.5",
-            &[vec!["--ego-motion"]],
+            &[&|o| o.ego_motion = true],
         );
         assert_plain_bounds(&runs[0]);
     }
@@ -853,16 +840,16 @@ mod pose_replay {
             dir.path(),
             DRILL,
             "2.0",
-            &[
-                vec!["--refine", "false"],
-                vec!["--refine", "false", "--ray-scale", "1"],
-            ],
+            &[NO_REFINE, &|o| {
+                o.refine = false;
+                o.ray_scale = 1.0;
+            }],
         );
         let (d, e) = (&runs[0], &runs[1]);
-        assert_eq!(d["ray_scale"], 0.5, "{d}");
+        assert_eq!(d.ray_scale, 0.5, "the default: {d:?}");
         let rr = assert_plain_bounds(d);
-        let er = e["rmse_rotation_deg"].as_f64().unwrap();
-        assert!(er > rr + 0.5, "Euclidean {er} deg vs {rr} deg: {e}");
+        let er = e.scores.rmse_rotation_deg.unwrap();
+        assert!(er > rr + 0.5, "Euclidean {er} deg vs {rr} deg: {e:?}");
     }
 
     #[test]
@@ -880,24 +867,23 @@ mod pose_replay {
             dir.path(),
             "ycb_025_mug.stl",
             &["--trajectory", "front:1.0", "--duration", "2"],
-            &["0", "0.035"],
-            &["--symmetry-axis=-0.0207,0.0173,0,0,0,1"],
+            &[0.0, 0.035],
+            &|o| {
+                o.symmetry_axis = Some((Point3::new(-0.0207, 0.0173, 0.0), Vector3::z()));
+            },
         );
         let (j, h) = (&runs[0], &runs[1]);
-        assert!(j["rmse_rotation_deg"].is_number(), "{j}");
-        let axis = j["rmse_rotation_symmetric_deg"].as_f64().unwrap();
-        assert!(axis <= 2.0, "axis direction RMSE {axis} deg: {j}");
-        let point = j["rmse_position_axis_point"].as_f64().unwrap();
-        assert!(point <= 0.005, "axis point RMSE {point} m: {j}");
+        let plain = j.scores.rmse_rotation_deg.unwrap();
+        let axis = j.scores.rmse_rotation_symmetric_deg.unwrap();
+        assert!(axis <= 2.0, "axis direction RMSE {axis} deg: {j:?}");
+        let point = j.scores.rmse_position_axis_point.unwrap();
+        assert!(point <= 0.005, "axis point RMSE {point} m: {j:?}");
         // A turn about the axis never shows in the axis: never above the plain error.
-        assert!(axis <= j["rmse_rotation_deg"].as_f64().unwrap() + 1e-9);
-        assert_eq!(j["frames_held"], 0, "{j}");
-        assert!(
-            h["frames_held"].as_u64().unwrap() * 10 >= 9 * h["frames"].as_u64().unwrap(),
-            "{h}"
-        );
+        assert!(axis <= plain + 1e-9);
+        assert_eq!(j.tally.frames_held, 0, "{j:?}");
+        assert!(h.tally.frames_held * 10 >= 9 * h.tally.frames, "{h:?}");
         let rr = assert_plain_bounds(h);
-        assert!(rr < j["rmse_rotation_deg"].as_f64().unwrap(), "{h} vs {j}");
+        assert!(rr < plain, "{h:?} vs {j:?}");
     }
 
     #[test]
@@ -911,7 +897,7 @@ mod pose_replay {
             dir.path(),
             "ycb_019_pitcher_base.stl",
             "1.5",
-            &[vec!["--hold-degenerate", "0.035"]],
+            &[&|o| o.hold_degenerate = 0.035],
         );
         assert_plain_bounds(&runs[0]);
     }

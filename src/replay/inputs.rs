@@ -11,6 +11,10 @@ use std::path::PathBuf;
 use nalgebra::Isometry3;
 
 use crate::camera::{BadCamera, CameraInfo};
+use crate::mesh::MeshError;
+use crate::perception::detector::classes::ClassError;
+use crate::perception::detector::DetectorError;
+use crate::perception::tracker::TrackerError;
 use crate::recording::discover::{discover_mocap, discover_topics, read_mocap, Topics};
 use crate::recording::msgs::{CameraInfo as CameraInfoMsg, Header, Image};
 use crate::recording::tf::TfTree;
@@ -66,6 +70,85 @@ pub enum ReplayError {
         /// What is wrong.
         problem: String,
     },
+    /// An option out of its range (named by its `pose-replay` flag).
+    #[error("{option} {problem}")]
+    Option {
+        /// The flag.
+        option: &'static str,
+        /// What is wrong, with the value given.
+        problem: String,
+    },
+    /// Neither a detector nor the truth to start the track from.
+    #[error("no detector: give --model (a detector of the object, e.g. models/ycb_tools.onnx) or --init-from-mocap true (seed from the truth, to score the tracker alone)")]
+    NoDetector,
+    /// The mesh could not be read.
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    /// The detector could not be loaded or run.
+    #[error(transparent)]
+    Detector(#[from] DetectorError),
+    /// The detector has no class for the object.
+    #[error(transparent)]
+    Class(#[from] ClassError),
+    /// The tracker cannot be built for the mesh.
+    #[error("{}: {source}", mesh.display())]
+    Model {
+        /// The mesh.
+        mesh: PathBuf,
+        /// Why.
+        source: TrackerError,
+    },
+    /// The tracker refused a frame.
+    #[error("{}: frame at {stamp_ns} ns: {source}", bag.display())]
+    Step {
+        /// The recording.
+        bag: PathBuf,
+        /// The frame's stamp.
+        stamp_ns: u64,
+        /// Why.
+        source: TrackerError,
+    },
+    /// The depth topic gave no frame.
+    #[error("{}: topic {topic} has no frames", bag.display())]
+    NoFrames {
+        /// The recording.
+        bag: PathBuf,
+        /// The depth topic.
+        topic: String,
+    },
+    /// A failed check: the detector never found the object.
+    #[error("{}: the detector never found {} in {frames} frames ({})", bag.display(), class.as_ref().map_or("the object".to_string(), |n| format!("class {n:?}")), model.display())]
+    NeverDetected {
+        /// The recording.
+        bag: PathBuf,
+        /// Frames replayed.
+        frames: usize,
+        /// The class looked for.
+        class: Option<String>,
+        /// The detector.
+        model: PathBuf,
+    },
+    /// A failed check: too few frames to calibrate the offsets from.
+    #[error("{}: cannot calibrate: {measured} measured frames have motion-capture truth over the whole clock range (at least {needed} needed)", bag.display())]
+    CannotCalibrate {
+        /// The recording.
+        bag: PathBuf,
+        /// Frames measured.
+        measured: usize,
+        /// Frames needed.
+        needed: usize,
+    },
+}
+
+impl ReplayError {
+    /// The replay ran but its check failed (exit 1), rather than its input
+    /// being bad (exit 2).
+    pub fn is_failed_check(&self) -> bool {
+        matches!(
+            self,
+            ReplayError::NeverDetected { .. } | ReplayError::CannotCalibrate { .. }
+        )
+    }
 }
 
 /// No TF chain from the body to the camera: what was looked for, and in

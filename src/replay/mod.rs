@@ -11,15 +11,20 @@
 //! [`inputs`] finds and reads what a replay needs from a recording before
 //! its first frame (topics, camera, TF chain, motion capture); [`frames`]
 //! hands its depth frames decoded, undistorted and paired with their
-//! colour; [`tally`] counts what the tracker did frame by frame.
+//! colour; [`tally`] counts what the tracker did frame by frame; [`run`]
+//! runs one replay from its options to its report.
 //!
 //! Owns the scores, their JSON shape and the inputs' choices. Does not own
-//! the bag format or the tracker (`recording`, `perception`); the
-//! `pose-replay` subcommand runs the tracker over the frames.
+//! the bag format or the tracker (`recording`, `perception`), nor the
+//! command line and the files `pose-replay` writes.
 
 pub mod frames;
 pub mod inputs;
+pub mod run;
 pub mod tally;
+
+pub use inputs::ReplayError;
+pub use run::{run, Clock, Replay, ReplayOptions, ReplayReport};
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;

@@ -1,0 +1,664 @@
+//! One replay of a recording, start to report: the inputs found, the
+//! detector (if any) and the tracker set up for the recorded camera, every
+//! depth frame tracked (the detector's best box as the region, a cold start
+//! from it on the first frame and after Lost; seeded from the motion
+//! capture only when [`ReplayOptions::init_from_mocap`] asks), then the
+//! clock and rigid-body offsets calibrated if asked, and the track scored
+//! against the truth. [`run`] hands back a [`Replay`]: the
+//! [`ReplayReport`] (`Serialize`, the keys `pose-replay --json` prints),
+//! the estimates and the truth per frame (for `--out`, `--tum`, `--plot`)
+//! and the warnings.
+//!
+//! Owns the order of a replay and its report. Does not own the command
+//! line, the files a replay writes or the exit codes (the `pose-replay`
+//! subcommand), the tracker (`perception::tracker`) or the scores
+//! (`replay::score`).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::Serialize;
+
+use super::frames::RecordedFrames;
+use super::inputs::{InputOptions, Inputs, ReplayError};
+use super::tally::{DetectorTally, Tally};
+use super::{FrameRec, MotionKind, Observability, Scores};
+use crate::mesh::{self, Units};
+use crate::perception::detector::backend::auto as auto_backend;
+use crate::perception::detector::{classes, Detector, LoadOptions, OnnxDetector};
+use crate::perception::icp::OBSERVABILITY_RATIO;
+use crate::perception::tracker::{StageTimes, Tracker, TrackerParams};
+use crate::recording::tum::{self, TumPose};
+use crate::recording::Bag;
+use crate::report::calibrate::{self, CalibrateOptions, Offsets};
+use crate::report::Stats;
+
+/// The mocap clock minus the camera clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Clock {
+    /// Known (s).
+    Given(f64),
+    /// Estimated from the track, within ±`max_s`.
+    Auto {
+        /// The largest offset searched (s).
+        max_s: f64,
+    },
+}
+
+/// What a replay is asked to do; [`ReplayOptions::new`] gives
+/// `pose-replay`'s defaults. The names of the options in its errors are
+/// the subcommand's flags.
+#[derive(Debug, Clone)]
+pub struct ReplayOptions {
+    /// The recording.
+    pub bag: PathBuf,
+    /// The object's mesh.
+    pub mesh: PathBuf,
+    /// The mesh's units.
+    pub units: Units,
+    /// A detector of the object (ONNX with its sidecar).
+    pub model: Option<PathBuf>,
+    /// The detector's class (name or index); default: the mesh's name.
+    pub class: Option<String>,
+    /// Topics, frames, the camera mount and the mocap gap.
+    pub inputs: InputOptions,
+    /// Seed the first frame and every re-acquisition from the truth (to
+    /// score the tracker alone); else a cold start from the detector.
+    pub init_from_mocap: bool,
+    /// Filter in the world frame, the camera placed by the UAV's mocap.
+    pub ego_motion: bool,
+    /// Hold the motions the geometry leaves unfixed (ratio; 0: off).
+    pub hold_degenerate: f64,
+    /// Correspondence metric's scale along the camera ray (1: Euclidean).
+    pub ray_scale: f64,
+    /// The projective refinement against the rendered mesh.
+    pub refine: bool,
+    /// The mocap clock.
+    pub clock: Clock,
+    /// Estimate the mesh's frame in the mocap rigid body's.
+    pub calibrate_object: bool,
+    /// A symmetry axis of the object (point, unit direction; object frame).
+    pub symmetry_axis: Option<(Point3<f64>, Vector3<f64>)>,
+}
+
+impl ReplayOptions {
+    /// `pose-replay`'s defaults for `bag` and `mesh`.
+    pub fn new(bag: impl Into<PathBuf>, mesh: impl Into<PathBuf>) -> ReplayOptions {
+        ReplayOptions {
+            bag: bag.into(),
+            mesh: mesh.into(),
+            units: Units::Metres,
+            model: None,
+            class: None,
+            inputs: InputOptions::default(),
+            init_from_mocap: false,
+            ego_motion: false,
+            hold_degenerate: 0.035,
+            ray_scale: 0.5,
+            refine: true,
+            clock: Clock::Given(0.0),
+            calibrate_object: false,
+            symmetry_axis: None,
+        }
+    }
+
+    /// The first option out of its range, as an error.
+    pub fn validate(&self) -> Result<(), ReplayError> {
+        let bad =
+            |option: &'static str, problem: String| Err(ReplayError::Option { option, problem });
+        if let Some(g) = self.inputs.max_gap {
+            if !(g.is_finite() && g > 0.0) {
+                return bad(
+                    "--max-gap",
+                    format!("{g}: must be a positive number of seconds"),
+                );
+            }
+        }
+        if !self.init_from_mocap && self.model.is_none() {
+            return Err(ReplayError::NoDetector);
+        }
+        if !(0.0..1.0).contains(&self.hold_degenerate) {
+            return bad(
+                "--hold-degenerate",
+                format!(
+                    "{}: must be a ratio in [0, 1) (0: off)",
+                    self.hold_degenerate
+                ),
+            );
+        }
+        if !(self.ray_scale > 0.0 && self.ray_scale <= 1.0) {
+            return bad(
+                "--ray-scale",
+                format!("{}: must be in (0, 1] (1: Euclidean)", self.ray_scale),
+            );
+        }
+        if self.class.is_some() && self.model.is_none() {
+            return bad(
+                "--class",
+                "needs --model (the detector whose class it names)".into(),
+            );
+        }
+        if let Clock::Auto { max_s } = self.clock {
+            if !(max_s.is_finite() && max_s > 0.0) {
+                return bad(
+                    "--max-time-offset",
+                    format!("{max_s}: must be a positive number of seconds"),
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A finished replay.
+#[derive(Debug, Clone)]
+pub struct Replay {
+    /// What `pose-replay --json` prints.
+    pub report: ReplayReport,
+    /// The filtered estimate (`camera_from_object`) at each frame that had
+    /// one, with the frame's stamp (ns).
+    pub estimates: Vec<(u64, TumPose)>,
+    /// The truth at every frame the motion capture covers, after the
+    /// calibration.
+    pub truth: Vec<TumPose>,
+    /// The object points ADD-S is taken over (object frame).
+    pub model_points: Vec<Point3<f64>>,
+    /// One line each: what the user should know but did not stop the run.
+    pub warnings: Vec<String>,
+}
+
+/// The report of a replay, as `pose-replay --json` prints it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReplayReport {
+    /// The recording.
+    pub bag: String,
+    /// The mesh.
+    pub mesh: String,
+    /// Depth frames that did not decode.
+    pub frames_undecoded_depth: usize,
+    /// Colour frames that did not decode.
+    pub frames_undecoded_color: usize,
+    /// Seeded from the truth.
+    pub init_from_mocap: bool,
+    /// `"mocap"` or `"detector_cold_start"`.
+    pub seed: &'static str,
+    /// Cold starts run.
+    pub cold_starts: usize,
+    /// Their time (ms).
+    pub cold_start_ms: Option<MeanMax>,
+    /// First lock minus first in view (s).
+    pub lock_delay_s: Option<f64>,
+    /// The mocap gap bridged (s).
+    pub max_gap_s: f64,
+    /// The mocap clock minus the camera clock used for scoring (s).
+    pub time_offset_s: f64,
+    /// The estimated offsets, when asked for.
+    pub calibration: Option<CalibrationReport>,
+    /// The topics read.
+    pub topics: TopicsReport,
+    /// The TF frames of the camera mount.
+    pub frames_tf: FramesReport,
+    /// Filtered in the world frame.
+    pub ego_motion: bool,
+    /// The hold ratio.
+    pub hold_degenerate: f64,
+    /// The correspondence metric's ray scale.
+    pub ray_scale: f64,
+    /// The frames were remapped onto the camera's pinhole twin.
+    pub undistorted: bool,
+    /// The projective refinement ran.
+    pub refine: bool,
+    /// The motions the geometry left unfixed.
+    pub observability: Observability,
+    /// How the detector's boxes were used (`None` without a detector).
+    pub detector: Option<DetectorReport>,
+    /// Time per frame (ms).
+    pub ms_per_frame: MsPerFrame,
+    /// The errors against the truth.
+    #[serde(flatten)]
+    pub scores: Scores,
+    /// What the tracker did.
+    #[serde(flatten)]
+    pub tally: Tally,
+}
+
+/// A mean and a maximum.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeanMax {
+    /// Mean.
+    pub mean: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+/// The offsets estimated by the calibration.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CalibrationReport {
+    /// The clock offset was searched.
+    pub time_offset_estimated: bool,
+    /// The object's rigid-body offset was estimated.
+    pub object_estimated: bool,
+    /// The mocap marker in the mesh's frame.
+    pub mesh_from_marker: PoseReport,
+    /// Trimmed RMS residual (mm).
+    pub residual_mm: f64,
+    /// Frames used.
+    pub frames: usize,
+    /// Axes the frames did not fix a turn about (object frame).
+    pub undetermined_turns_object: Vec<[f64; 3]>,
+    /// Directions the frames did not fix a slide along.
+    pub undetermined_slides_object: Vec<[f64; 3]>,
+}
+
+/// A rigid transform, and its size.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PoseReport {
+    /// Translation (m).
+    pub t: [f64; 3],
+    /// Rotation.
+    pub q_xyzw: [f64; 4],
+    /// |t| (mm).
+    pub translation_mm: f64,
+    /// The rotation's angle (degrees).
+    pub rotation_deg: f64,
+}
+
+/// The topics a replay read.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TopicsReport {
+    /// Colour images.
+    pub color: String,
+    /// Depth images.
+    pub depth: String,
+    /// The depth camera's info.
+    pub camera_info: String,
+    /// The object's motion capture.
+    pub mocap_object: String,
+    /// The UAV's motion capture.
+    pub mocap_uav: String,
+}
+
+/// Where the camera mount came from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FramesReport {
+    /// The UAV's TF frame.
+    pub body: String,
+    /// The camera's optical frame.
+    pub camera: String,
+    /// The chain is static.
+    #[serde(rename = "static")]
+    pub is_static: bool,
+    /// The chain's frames.
+    pub chain: Vec<String>,
+    /// `"tf"` or `"--body-from-camera"`.
+    pub from: &'static str,
+}
+
+/// The detector's counts, and which detector.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DetectorReport {
+    /// The counts.
+    #[serde(flatten)]
+    pub counts: DetectorTally,
+    /// The model file.
+    pub model: String,
+    /// The class tracked.
+    pub class: Option<usize>,
+}
+
+/// Milliseconds per frame in each stage.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MsPerFrame {
+    /// Decoding and undistortion.
+    pub decode: f64,
+    /// Seed and region.
+    pub region: f64,
+    /// Depth to cloud.
+    pub cloud: f64,
+    /// Visible model part.
+    pub model: f64,
+    /// Registration.
+    pub icp: f64,
+    /// Projective refinement.
+    pub refine: f64,
+    /// The filter.
+    pub filter: f64,
+    /// All of the above.
+    pub total: f64,
+    /// The detector (not in the total).
+    pub detector: f64,
+}
+
+/// Runs the replay `o` asks for. `progress(done, total)` is called after
+/// every depth frame.
+pub fn run(
+    o: &ReplayOptions,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Replay, ReplayError> {
+    o.validate()?;
+    let mut detector = match &o.model {
+        Some(p) => {
+            let opts = LoadOptions {
+                backend: auto_backend(None),
+                ..LoadOptions::default()
+            };
+            Some(OnnxDetector::load(p, &opts)?)
+        }
+        None => None,
+    };
+    let class = match &detector {
+        Some(d) => match o.class.as_deref() {
+            Some(c) => classes::class_index(d.class_names(), d.path(), Some(c))?,
+            None => Some(classes::class_of_mesh(d.class_names(), d.path(), &o.mesh)?),
+        },
+        None => None,
+    };
+    let bag = Bag::open(&o.bag)?;
+    let inputs = Inputs::open(&bag, &mesh::object_name(&o.mesh), &o.inputs)?;
+    let mut warnings = inputs.warnings.clone();
+    let tp = &inputs.topics;
+    let (m, rep) = mesh::load(&o.mesh, o.units)?;
+    warnings.extend(
+        rep.warnings
+            .iter()
+            .map(|w| format!("{}: {w}", o.mesh.display())),
+    );
+    let mut params = TrackerParams::default();
+    params.icp.degenerate_ratio = o.hold_degenerate;
+    params.icp.ray_scale = o.ray_scale;
+    if !o.refine {
+        params.refine = None;
+    }
+    // A distorted camera's images are remapped onto its pinhole twin before
+    // anything looks at them (replay::frames).
+    let mut decoded = RecordedFrames::open(&bag, &tp.depth, &tp.color, inputs.camera)?;
+    let cam = decoded.camera();
+    let mut tracker = Tracker::from_mesh(&m, cam, params).map_err(|source| ReplayError::Model {
+        mesh: o.mesh.clone(),
+        source,
+    })?;
+    let model_points: Vec<Point3<f64>> = tracker
+        .model()
+        .cloud
+        .points
+        .iter()
+        .step_by(8) // 500 points: ADD-S and the --out cloud
+        .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .collect();
+    let given_clock = match o.clock {
+        Clock::Given(s) => s,
+        Clock::Auto { .. } => 0.0,
+    };
+    let depth_n = bag
+        .topics()
+        .iter()
+        .find(|t| t.topic == tp.depth)
+        .map_or(0, |t| t.count);
+    let (mut decode_s, mut detect_s, mut stages) = (0.0, 0.0, StageTimes::default());
+    let mut tally = Tally::default();
+    let mut estimates = vec![];
+    let mut recs: Vec<FrameRec> = Vec::new();
+    loop {
+        let t0 = Instant::now();
+        let next = decoded.next();
+        warnings.extend(decoded.take_warnings());
+        let Some(f) = next else { break };
+        let f = f?;
+        let (t, stamp_ns) = (f.t, f.stamp_ns);
+        decode_s += t0.elapsed().as_secs_f64();
+        let truth = inputs.truth_shifted(t, given_clock);
+        if o.init_from_mocap && tracker.needs_init() {
+            if let Some(g) = truth {
+                tracker.init(g);
+            }
+        }
+        // The detector's best box of the class, if one is asked for.
+        let mut hint = None;
+        if let (Some(det), Some(rgb)) = (detector.as_mut(), f.rgb.as_ref()) {
+            let t1 = Instant::now();
+            let img =
+                image::RgbImage::from_raw(cam.width, cam.height, rgb.clone()).ok_or_else(|| {
+                    ReplayError::Frame {
+                        bag: o.bag.clone(),
+                        topic: tp.color.clone(),
+                        stamp_ns,
+                        problem: format!(
+                            "the colour image is not {}x{} RGB",
+                            cam.width, cam.height
+                        ),
+                    }
+                })?;
+            let (dets, _) = det.detect(&img)?;
+            hint = crate::perception::pipeline::best_box(&dets, class);
+            detect_s += t1.elapsed().as_secs_f64();
+            tally.detector.frames_detector_missed += usize::from(hint.is_none());
+        }
+        let world_from_camera = o
+            .ego_motion
+            .then(|| {
+                inputs.body_from_camera_at(t).map(|bc| {
+                    tum::interpolate_clamped(&inputs.uav_mocap, t)
+                        .unwrap_or_else(Isometry3::identity)
+                        * bc
+                })
+            })
+            .flatten();
+        let out = tracker
+            .step(&f.rgbd(world_from_camera), hint)
+            .map_err(|source| ReplayError::Step {
+                bag: o.bag.clone(),
+                stamp_ns,
+                source,
+            })?;
+        stages.add(&out.times);
+        let in_view = truth.is_some_and(|g| tracker.projected_box(&g).is_some());
+        recs.push(tally.record(t, &out, in_view, detector.is_some()));
+        if let Some(e) = out.estimate {
+            estimates.push((stamp_ns, TumPose { t, pose: e }));
+        }
+        progress(recs.len(), depth_n);
+    }
+    let frames = tally.frames;
+    if frames == 0 {
+        return Err(ReplayError::NoFrames {
+            bag: o.bag.clone(),
+            topic: tp.depth.clone(),
+        });
+    }
+    if let (Some(d), Some(model)) = (detector.as_ref(), o.model.as_ref()) {
+        if tally.detector.frames_with_box == 0 {
+            // The object never detected: a failed check, not empty metrics.
+            return Err(ReplayError::NeverDetected {
+                bag: o.bag.clone(),
+                frames,
+                class: class.and_then(|c| d.class_names().get(c).cloned()),
+                model: model.clone(),
+            });
+        }
+    }
+    // The mocap's clock and rigid-body offsets, from the track's own
+    // measurements (unfiltered: no filter lag in them).
+    let calibration = calibrate_offsets(o, &recs, &inputs, given_clock)?;
+    let clock = calibration.as_ref().map_or(given_clock, |c| c.clock_s);
+    let marker_from_mesh = calibration
+        .as_ref()
+        .map_or(Isometry3::identity(), |c| c.marker_from_mesh);
+    if let Some(c) = calibration.as_ref().filter(|_| o.calibrate_object) {
+        for (kind, dirs) in [
+            ("turn about", &c.undetermined_turns),
+            ("slide along", &c.undetermined_slides),
+        ] {
+            for d in dirs {
+                warnings.push(format!(
+                    "{}: --calibrate-object: too few frames fix a {kind} the object's ({:.2}, {:.2}, {:.2}): that part of the offset is the plain mean of the track, not determined by it",
+                    o.bag.display(),
+                    d.x,
+                    d.y,
+                    d.z
+                ));
+            }
+        }
+    }
+    let (scores, truth) = super::score(
+        &recs,
+        |t| inputs.truth_shifted(t, clock).map(|g| g * marker_from_mesh),
+        &model_points,
+        o.symmetry_axis.as_ref(),
+    );
+    let observability = super::observability(
+        &recs,
+        if o.hold_degenerate > 0.0 {
+            o.hold_degenerate
+        } else {
+            OBSERVABILITY_RATIO
+        },
+    );
+    for m in observability
+        .unfixed_motions
+        .iter()
+        .filter(|m| m.share >= 0.2)
+    {
+        let turn = m.kind == MotionKind::Turn;
+        warnings.push(format!(
+            "{}: the geometry does not fix a {} the object's ({:.2}, {:.2}, {:.2}) in {:.0} % of the registered frames: the estimate can drift {} it (see \"observability\" in --json)",
+            o.bag.display(),
+            if turn { "turn about" } else { "slide along" },
+            m.axis_object[0],
+            m.axis_object[1],
+            m.axis_object[2],
+            100.0 * m.share,
+            if turn { "about" } else { "along" },
+        ));
+    }
+    let per = |x: f64| x * 1e3 / frames as f64;
+    let ms_per_frame = MsPerFrame {
+        decode: per(decode_s),
+        region: per(stages.region),
+        cloud: per(stages.cloud),
+        model: per(stages.model),
+        icp: per(stages.icp),
+        refine: per(stages.refine),
+        filter: per(stages.filter),
+        total: per(decode_s + stages.total()),
+        detector: per(detect_s),
+    };
+    let report = ReplayReport {
+        bag: o.bag.display().to_string(),
+        mesh: o.mesh.display().to_string(),
+        frames_undecoded_depth: decoded.undecoded_depth,
+        frames_undecoded_color: decoded.undecoded_color,
+        init_from_mocap: o.init_from_mocap,
+        seed: if o.init_from_mocap {
+            "mocap"
+        } else {
+            "detector_cold_start"
+        },
+        cold_starts: tally.cold_start_s.len(),
+        cold_start_ms: Stats::of(&tally.cold_start_s).map(|s| MeanMax {
+            mean: s.mean * 1e3,
+            max: s.max * 1e3,
+        }),
+        lock_delay_s: tally.lock_delay_s(),
+        max_gap_s: inputs.max_gap,
+        time_offset_s: clock,
+        calibration: calibration.as_ref().map(|c| calibration_report(o, c)),
+        topics: TopicsReport {
+            color: tp.color.clone(),
+            depth: tp.depth.clone(),
+            camera_info: tp.camera_info.clone(),
+            mocap_object: tp.mocap_object.clone(),
+            mocap_uav: tp.mocap_uav.clone(),
+        },
+        frames_tf: FramesReport {
+            body: inputs.body_frame.clone(),
+            camera: inputs.camera_frame.clone(),
+            is_static: inputs.tf_static_chain,
+            chain: inputs.tf_chain.clone(),
+            from: if inputs.fixed_mount.is_some() {
+                "--body-from-camera"
+            } else {
+                "tf"
+            },
+        },
+        ego_motion: o.ego_motion,
+        hold_degenerate: o.hold_degenerate,
+        ray_scale: o.ray_scale,
+        undistorted: decoded.undistorted(),
+        refine: o.refine,
+        observability,
+        detector: o.model.as_ref().map(|p| DetectorReport {
+            counts: tally.detector.clone(),
+            model: p.display().to_string(),
+            class,
+        }),
+        ms_per_frame,
+        scores,
+        tally,
+    };
+    Ok(Replay {
+        report,
+        estimates,
+        truth,
+        model_points,
+        warnings,
+    })
+}
+
+/// The clock and rigid-body offsets, when `o` asks for either.
+fn calibrate_offsets(
+    o: &ReplayOptions,
+    recs: &[FrameRec],
+    inputs: &Inputs,
+    given_clock: f64,
+) -> Result<Option<Offsets>, ReplayError> {
+    let clock_range_s = match o.clock {
+        Clock::Auto { max_s } => Some((-max_s, max_s)),
+        Clock::Given(_) => None,
+    };
+    if clock_range_s.is_none() && !o.calibrate_object {
+        return Ok(None);
+    }
+    // Each counts along the motions its geometry fixed only.
+    let measured = super::calibration_samples(recs);
+    let opts = CalibrateOptions {
+        clock_range_s,
+        clock_s: given_clock,
+        object: o.calibrate_object,
+        ..Default::default()
+    };
+    calibrate::calibrate(&measured, |t| inputs.truth_shifted(t, 0.0), &opts)
+        .map(Some)
+        .ok_or_else(|| ReplayError::CannotCalibrate {
+            bag: o.bag.clone(),
+            measured: measured.len(),
+            needed: calibrate::MIN_FRAMES,
+        })
+}
+
+fn calibration_report(o: &ReplayOptions, c: &Offsets) -> CalibrationReport {
+    let mfm = c.marker_from_mesh.inverse();
+    let q = mfm.rotation.quaternion();
+    CalibrationReport {
+        time_offset_estimated: matches!(o.clock, Clock::Auto { .. }),
+        object_estimated: o.calibrate_object,
+        mesh_from_marker: PoseReport {
+            t: [mfm.translation.x, mfm.translation.y, mfm.translation.z],
+            q_xyzw: [q.i, q.j, q.k, q.w],
+            translation_mm: mfm.translation.vector.norm() * 1e3,
+            rotation_deg: mfm.rotation.angle().to_degrees(),
+        },
+        residual_mm: c.residual_m * 1e3,
+        frames: c.frames,
+        undetermined_turns_object: c
+            .undetermined_turns
+            .iter()
+            .map(|v| [v.x, v.y, v.z])
+            .collect(),
+        undetermined_slides_object: c
+            .undetermined_slides
+            .iter()
+            .map(|v| [v.x, v.y, v.z])
+            .collect(),
+    }
+}
