@@ -12,7 +12,7 @@
 //! its first frame (topics, camera, TF chain, motion capture); [`frames`]
 //! hands its depth frames decoded, undistorted and paired with their
 //! colour; [`tally`] counts what the tracker did frame by frame; [`run`]
-//! runs one replay from its options to its report.
+//! runs one replay from its options to its report ([`summary`]).
 //!
 //! Owns the scores, their JSON shape and the inputs' choices. Does not own
 //! the bag format or the tracker (`recording`, `perception`), nor the
@@ -21,10 +21,12 @@
 pub mod frames;
 pub mod inputs;
 pub mod run;
+pub mod summary;
 pub mod tally;
 
 pub use inputs::ReplayError;
-pub use run::{run, Clock, Replay, ReplayOptions, ReplayReport};
+pub use run::{run, Clock, Replay, ReplayOptions};
+pub use summary::ReplayReport;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;

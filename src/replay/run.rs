@@ -18,12 +18,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use serde::Serialize;
 
 use super::frames::RecordedFrames;
 use super::inputs::{InputOptions, Inputs, ReplayError};
-use super::tally::{DetectorTally, Tally};
-use super::{FrameRec, MotionKind, Observability, Scores};
+use super::summary::{calibration_report, DetectorReport, FramesReport, MeanMax, MsPerFrame};
+use super::tally::Tally;
+use super::{FrameRec, MotionKind, Observability, ReplayReport, Scores};
 use crate::mesh::{self, Units};
 use crate::perception::detector::backend::auto as auto_backend;
 use crate::perception::detector::{classes, Detector, LoadOptions, OnnxDetector};
@@ -168,166 +168,134 @@ pub struct Replay {
     pub warnings: Vec<String>,
 }
 
-/// The report of a replay, as `pose-replay --json` prints it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ReplayReport {
-    /// The recording.
-    pub bag: String,
-    /// The mesh.
-    pub mesh: String,
-    /// Depth frames that did not decode.
-    pub frames_undecoded_depth: usize,
-    /// Colour frames that did not decode.
-    pub frames_undecoded_color: usize,
-    /// Seeded from the truth.
-    pub init_from_mocap: bool,
-    /// `"mocap"` or `"detector_cold_start"`.
-    pub seed: &'static str,
-    /// Cold starts run.
-    pub cold_starts: usize,
-    /// Their time (ms).
-    pub cold_start_ms: Option<MeanMax>,
-    /// First lock minus first in view (s).
-    pub lock_delay_s: Option<f64>,
-    /// The mocap gap bridged (s).
-    pub max_gap_s: f64,
-    /// The mocap clock minus the camera clock used for scoring (s).
-    pub time_offset_s: f64,
-    /// The estimated offsets, when asked for.
-    pub calibration: Option<CalibrationReport>,
-    /// The topics read.
-    pub topics: TopicsReport,
-    /// The TF frames of the camera mount.
-    pub frames_tf: FramesReport,
-    /// Filtered in the world frame.
-    pub ego_motion: bool,
-    /// The hold ratio.
-    pub hold_degenerate: f64,
-    /// The correspondence metric's ray scale.
-    pub ray_scale: f64,
-    /// The frames were remapped onto the camera's pinhole twin.
-    pub undistorted: bool,
-    /// The projective refinement ran.
-    pub refine: bool,
-    /// The motions the geometry left unfixed.
-    pub observability: Observability,
-    /// How the detector's boxes were used (`None` without a detector).
-    pub detector: Option<DetectorReport>,
-    /// Time per frame (ms).
-    pub ms_per_frame: MsPerFrame,
-    /// The errors against the truth.
-    #[serde(flatten)]
-    pub scores: Scores,
-    /// What the tracker did.
-    #[serde(flatten)]
-    pub tally: Tally,
+/// The detector `o` names, and the class it tracks.
+fn load_detector(o: &ReplayOptions) -> Result<Option<(OnnxDetector, Option<usize>)>, ReplayError> {
+    let Some(p) = &o.model else { return Ok(None) };
+    let opts = LoadOptions {
+        backend: auto_backend(None),
+        ..LoadOptions::default()
+    };
+    let d = OnnxDetector::load(p, &opts)?;
+    let class = match o.class.as_deref() {
+        Some(c) => classes::class_index(d.class_names(), d.path(), Some(c))?,
+        None => Some(classes::class_of_mesh(d.class_names(), d.path(), &o.mesh)?),
+    };
+    Ok(Some((d, class)))
 }
 
-/// A mean and a maximum.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct MeanMax {
-    /// Mean.
-    pub mean: f64,
-    /// Maximum.
-    pub max: f64,
+/// What the frames gave: one record per frame, the estimates, the counts
+/// and the time spent.
+struct Track {
+    recs: Vec<FrameRec>,
+    estimates: Vec<(u64, TumPose)>,
+    tally: Tally,
+    decode_s: f64,
+    detect_s: f64,
+    stages: StageTimes,
 }
 
-/// The offsets estimated by the calibration.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct CalibrationReport {
-    /// The clock offset was searched.
-    pub time_offset_estimated: bool,
-    /// The object's rigid-body offset was estimated.
-    pub object_estimated: bool,
-    /// The mocap marker in the mesh's frame.
-    pub mesh_from_marker: PoseReport,
-    /// Trimmed RMS residual (mm).
-    pub residual_mm: f64,
-    /// Frames used.
-    pub frames: usize,
-    /// Axes the frames did not fix a turn about (object frame).
-    pub undetermined_turns_object: Vec<[f64; 3]>,
-    /// Directions the frames did not fix a slide along.
-    pub undetermined_slides_object: Vec<[f64; 3]>,
-}
-
-/// A rigid transform, and its size.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PoseReport {
-    /// Translation (m).
-    pub t: [f64; 3],
-    /// Rotation.
-    pub q_xyzw: [f64; 4],
-    /// |t| (mm).
-    pub translation_mm: f64,
-    /// The rotation's angle (degrees).
-    pub rotation_deg: f64,
-}
-
-/// The topics a replay read.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct TopicsReport {
-    /// Colour images.
-    pub color: String,
-    /// Depth images.
-    pub depth: String,
-    /// The depth camera's info.
-    pub camera_info: String,
-    /// The object's motion capture.
-    pub mocap_object: String,
-    /// The UAV's motion capture.
-    pub mocap_uav: String,
-}
-
-/// Where the camera mount came from.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct FramesReport {
-    /// The UAV's TF frame.
-    pub body: String,
-    /// The camera's optical frame.
-    pub camera: String,
-    /// The chain is static.
-    #[serde(rename = "static")]
-    pub is_static: bool,
-    /// The chain's frames.
-    pub chain: Vec<String>,
-    /// `"tf"` or `"--body-from-camera"`.
-    pub from: &'static str,
-}
-
-/// The detector's counts, and which detector.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct DetectorReport {
-    /// The counts.
-    #[serde(flatten)]
-    pub counts: DetectorTally,
-    /// The model file.
-    pub model: String,
-    /// The class tracked.
-    pub class: Option<usize>,
-}
-
-/// Milliseconds per frame in each stage.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct MsPerFrame {
-    /// Decoding and undistortion.
-    pub decode: f64,
-    /// Seed and region.
-    pub region: f64,
-    /// Depth to cloud.
-    pub cloud: f64,
-    /// Visible model part.
-    pub model: f64,
-    /// Registration.
-    pub icp: f64,
-    /// Projective refinement.
-    pub refine: f64,
-    /// The filter.
-    pub filter: f64,
-    /// All of the above.
-    pub total: f64,
-    /// The detector (not in the total).
-    pub detector: f64,
+/// Tracks every frame of `decoded`.
+fn track(
+    o: &ReplayOptions,
+    inputs: &Inputs,
+    decoded: &mut RecordedFrames,
+    tracker: &mut Tracker,
+    mut detector: Option<(OnnxDetector, Option<usize>)>,
+    progress: &mut dyn FnMut(usize),
+    warnings: &mut Vec<String>,
+) -> Result<Track, ReplayError> {
+    let cam = decoded.camera();
+    let given_clock = match o.clock {
+        Clock::Given(s) => s,
+        Clock::Auto { .. } => 0.0,
+    };
+    let mut k = Track {
+        recs: vec![],
+        estimates: vec![],
+        tally: Tally::default(),
+        decode_s: 0.0,
+        detect_s: 0.0,
+        stages: StageTimes::default(),
+    };
+    loop {
+        let t0 = Instant::now();
+        let next = decoded.next();
+        warnings.extend(decoded.take_warnings());
+        let Some(f) = next else { break };
+        let f = f?;
+        let (t, stamp_ns) = (f.t, f.stamp_ns);
+        k.decode_s += t0.elapsed().as_secs_f64();
+        let truth = inputs.truth_shifted(t, given_clock);
+        if o.init_from_mocap && tracker.needs_init() {
+            if let Some(g) = truth {
+                tracker.init(g);
+            }
+        }
+        // The detector's best box of the class, if one is asked for.
+        let mut hint = None;
+        if let (Some((det, class)), Some(rgb)) = (detector.as_mut(), f.rgb.as_ref()) {
+            let t1 = Instant::now();
+            let img =
+                image::RgbImage::from_raw(cam.width, cam.height, rgb.clone()).ok_or_else(|| {
+                    ReplayError::Frame {
+                        bag: o.bag.clone(),
+                        topic: inputs.topics.color.clone(),
+                        stamp_ns,
+                        problem: format!(
+                            "the colour image is not {}x{} RGB",
+                            cam.width, cam.height
+                        ),
+                    }
+                })?;
+            let (dets, _) = det.detect(&img)?;
+            hint = crate::perception::pipeline::best_box(&dets, *class);
+            k.detect_s += t1.elapsed().as_secs_f64();
+            k.tally.detector.frames_detector_missed += usize::from(hint.is_none());
+        }
+        let world_from_camera = o
+            .ego_motion
+            .then(|| {
+                inputs.body_from_camera_at(t).map(|bc| {
+                    tum::interpolate_clamped(&inputs.uav_mocap, t)
+                        .unwrap_or_else(Isometry3::identity)
+                        * bc
+                })
+            })
+            .flatten();
+        let out = tracker
+            .step(&f.rgbd(world_from_camera), hint)
+            .map_err(|source| ReplayError::Step {
+                bag: o.bag.clone(),
+                stamp_ns,
+                source,
+            })?;
+        k.stages.add(&out.times);
+        let in_view = truth.is_some_and(|g| tracker.projected_box(&g).is_some());
+        k.recs
+            .push(k.tally.record(t, &out, in_view, detector.is_some()));
+        if let Some(e) = out.estimate {
+            k.estimates.push((stamp_ns, TumPose { t, pose: e }));
+        }
+        progress(k.recs.len());
+    }
+    if k.tally.frames == 0 {
+        return Err(ReplayError::NoFrames {
+            bag: o.bag.clone(),
+            topic: inputs.topics.depth.clone(),
+        });
+    }
+    if let (Some((d, class)), Some(model)) = (detector.as_ref(), o.model.as_ref()) {
+        if k.tally.detector.frames_with_box == 0 {
+            // The object never detected: a failed check, not empty metrics.
+            return Err(ReplayError::NeverDetected {
+                bag: o.bag.clone(),
+                frames: k.tally.frames,
+                class: class.and_then(|c| d.class_names().get(c).cloned()),
+                model: model.clone(),
+            });
+        }
+    }
+    Ok(k)
 }
 
 /// Runs the replay `o` asks for. `progress(done, total)` is called after
@@ -337,23 +305,8 @@ pub fn run(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Replay, ReplayError> {
     o.validate()?;
-    let mut detector = match &o.model {
-        Some(p) => {
-            let opts = LoadOptions {
-                backend: auto_backend(None),
-                ..LoadOptions::default()
-            };
-            Some(OnnxDetector::load(p, &opts)?)
-        }
-        None => None,
-    };
-    let class = match &detector {
-        Some(d) => match o.class.as_deref() {
-            Some(c) => classes::class_index(d.class_names(), d.path(), Some(c))?,
-            None => Some(classes::class_of_mesh(d.class_names(), d.path(), &o.mesh)?),
-        },
-        None => None,
-    };
+    let detector = load_detector(o)?;
+    let class = detector.as_ref().and_then(|d| d.1);
     let bag = Bag::open(&o.bag)?;
     let inputs = Inputs::open(&bag, &mesh::object_name(&o.mesh), &o.inputs)?;
     let mut warnings = inputs.warnings.clone();
@@ -373,11 +326,11 @@ pub fn run(
     // A distorted camera's images are remapped onto its pinhole twin before
     // anything looks at them (replay::frames).
     let mut decoded = RecordedFrames::open(&bag, &tp.depth, &tp.color, inputs.camera)?;
-    let cam = decoded.camera();
-    let mut tracker = Tracker::from_mesh(&m, cam, params).map_err(|source| ReplayError::Model {
-        mesh: o.mesh.clone(),
-        source,
-    })?;
+    let mut tracker =
+        Tracker::from_mesh(&m, decoded.camera(), params).map_err(|source| ReplayError::Model {
+            mesh: o.mesh.clone(),
+            source,
+        })?;
     let model_points: Vec<Point3<f64>> = tracker
         .model()
         .cloud
@@ -386,164 +339,97 @@ pub fn run(
         .step_by(8) // 500 points: ADD-S and the --out cloud
         .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
         .collect();
-    let given_clock = match o.clock {
-        Clock::Given(s) => s,
-        Clock::Auto { .. } => 0.0,
-    };
     let depth_n = bag
         .topics()
         .iter()
         .find(|t| t.topic == tp.depth)
         .map_or(0, |t| t.count);
-    let (mut decode_s, mut detect_s, mut stages) = (0.0, 0.0, StageTimes::default());
-    let mut tally = Tally::default();
-    let mut estimates = vec![];
-    let mut recs: Vec<FrameRec> = Vec::new();
-    loop {
-        let t0 = Instant::now();
-        let next = decoded.next();
-        warnings.extend(decoded.take_warnings());
-        let Some(f) = next else { break };
-        let f = f?;
-        let (t, stamp_ns) = (f.t, f.stamp_ns);
-        decode_s += t0.elapsed().as_secs_f64();
-        let truth = inputs.truth_shifted(t, given_clock);
-        if o.init_from_mocap && tracker.needs_init() {
-            if let Some(g) = truth {
-                tracker.init(g);
-            }
-        }
-        // The detector's best box of the class, if one is asked for.
-        let mut hint = None;
-        if let (Some(det), Some(rgb)) = (detector.as_mut(), f.rgb.as_ref()) {
-            let t1 = Instant::now();
-            let img =
-                image::RgbImage::from_raw(cam.width, cam.height, rgb.clone()).ok_or_else(|| {
-                    ReplayError::Frame {
-                        bag: o.bag.clone(),
-                        topic: tp.color.clone(),
-                        stamp_ns,
-                        problem: format!(
-                            "the colour image is not {}x{} RGB",
-                            cam.width, cam.height
-                        ),
-                    }
-                })?;
-            let (dets, _) = det.detect(&img)?;
-            hint = crate::perception::pipeline::best_box(&dets, class);
-            detect_s += t1.elapsed().as_secs_f64();
-            tally.detector.frames_detector_missed += usize::from(hint.is_none());
-        }
-        let world_from_camera = o
-            .ego_motion
-            .then(|| {
-                inputs.body_from_camera_at(t).map(|bc| {
-                    tum::interpolate_clamped(&inputs.uav_mocap, t)
-                        .unwrap_or_else(Isometry3::identity)
-                        * bc
-                })
-            })
-            .flatten();
-        let out = tracker
-            .step(&f.rgbd(world_from_camera), hint)
-            .map_err(|source| ReplayError::Step {
-                bag: o.bag.clone(),
-                stamp_ns,
-                source,
-            })?;
-        stages.add(&out.times);
-        let in_view = truth.is_some_and(|g| tracker.projected_box(&g).is_some());
-        recs.push(tally.record(t, &out, in_view, detector.is_some()));
-        if let Some(e) = out.estimate {
-            estimates.push((stamp_ns, TumPose { t, pose: e }));
-        }
-        progress(recs.len(), depth_n);
-    }
-    let frames = tally.frames;
-    if frames == 0 {
-        return Err(ReplayError::NoFrames {
-            bag: o.bag.clone(),
-            topic: tp.depth.clone(),
-        });
-    }
-    if let (Some(d), Some(model)) = (detector.as_ref(), o.model.as_ref()) {
-        if tally.detector.frames_with_box == 0 {
-            // The object never detected: a failed check, not empty metrics.
-            return Err(ReplayError::NeverDetected {
-                bag: o.bag.clone(),
-                frames,
-                class: class.and_then(|c| d.class_names().get(c).cloned()),
-                model: model.clone(),
-            });
-        }
-    }
+    let mut k = track(
+        o,
+        &inputs,
+        &mut decoded,
+        &mut tracker,
+        detector,
+        &mut |done| progress(done, depth_n),
+        &mut warnings,
+    )?;
     // The mocap's clock and rigid-body offsets, from the track's own
     // measurements (unfiltered: no filter lag in them).
-    let calibration = calibrate_offsets(o, &recs, &inputs, given_clock)?;
-    let clock = calibration.as_ref().map_or(given_clock, |c| c.clock_s);
+    let calibration = calibrate_offsets(o, &k.recs, &inputs)?;
+    let clock = match (&calibration, o.clock) {
+        (Some(c), _) => c.clock_s,
+        (None, Clock::Given(s)) => s,
+        (None, Clock::Auto { .. }) => 0.0,
+    };
     let marker_from_mesh = calibration
         .as_ref()
         .map_or(Isometry3::identity(), |c| c.marker_from_mesh);
     if let Some(c) = calibration.as_ref().filter(|_| o.calibrate_object) {
-        for (kind, dirs) in [
-            ("turn about", &c.undetermined_turns),
-            ("slide along", &c.undetermined_slides),
-        ] {
-            for d in dirs {
-                warnings.push(format!(
-                    "{}: --calibrate-object: too few frames fix a {kind} the object's ({:.2}, {:.2}, {:.2}): that part of the offset is the plain mean of the track, not determined by it",
-                    o.bag.display(),
-                    d.x,
-                    d.y,
-                    d.z
-                ));
-            }
-        }
+        warn_undetermined(o, c, &mut warnings);
     }
     let (scores, truth) = super::score(
-        &recs,
+        &k.recs,
         |t| inputs.truth_shifted(t, clock).map(|g| g * marker_from_mesh),
         &model_points,
         o.symmetry_axis.as_ref(),
     );
     let observability = super::observability(
-        &recs,
+        &k.recs,
         if o.hold_degenerate > 0.0 {
             o.hold_degenerate
         } else {
             OBSERVABILITY_RATIO
         },
     );
-    for m in observability
-        .unfixed_motions
-        .iter()
-        .filter(|m| m.share >= 0.2)
-    {
-        let turn = m.kind == MotionKind::Turn;
-        warnings.push(format!(
-            "{}: the geometry does not fix a {} the object's ({:.2}, {:.2}, {:.2}) in {:.0} % of the registered frames: the estimate can drift {} it (see \"observability\" in --json)",
-            o.bag.display(),
-            if turn { "turn about" } else { "slide along" },
-            m.axis_object[0],
-            m.axis_object[1],
-            m.axis_object[2],
-            100.0 * m.share,
-            if turn { "about" } else { "along" },
-        ));
-    }
-    let per = |x: f64| x * 1e3 / frames as f64;
-    let ms_per_frame = MsPerFrame {
-        decode: per(decode_s),
-        region: per(stages.region),
-        cloud: per(stages.cloud),
-        model: per(stages.model),
-        icp: per(stages.icp),
-        refine: per(stages.refine),
-        filter: per(stages.filter),
-        total: per(decode_s + stages.total()),
-        detector: per(detect_s),
+    warn_unfixed(o, &observability, &mut warnings);
+    let estimates = std::mem::take(&mut k.estimates);
+    let scored = Scored {
+        scores,
+        observability,
+        calibration,
+        clock,
+        class,
     };
-    let report = ReplayReport {
+    let report = assemble(o, &inputs, &decoded, k, scored);
+    Ok(Replay {
+        report,
+        estimates,
+        truth,
+        model_points,
+        warnings,
+    })
+}
+
+/// What the scoring gave.
+struct Scored {
+    scores: Scores,
+    observability: Observability,
+    calibration: Option<Offsets>,
+    clock: f64,
+    class: Option<usize>,
+}
+
+/// The report from the track `k` and its scores `s`.
+fn assemble(
+    o: &ReplayOptions,
+    inputs: &Inputs,
+    decoded: &RecordedFrames,
+    k: Track,
+    s: Scored,
+) -> ReplayReport {
+    let per = |x: f64| x * 1e3 / k.tally.frames as f64;
+    let ms_per_frame = MsPerFrame {
+        decode: per(k.decode_s),
+        region: per(k.stages.region),
+        cloud: per(k.stages.cloud),
+        model: per(k.stages.model),
+        icp: per(k.stages.icp),
+        refine: per(k.stages.refine),
+        filter: per(k.stages.filter),
+        total: per(k.decode_s + k.stages.total()),
+        detector: per(k.detect_s),
+    };
+    ReplayReport {
         bag: o.bag.display().to_string(),
         mesh: o.mesh.display().to_string(),
         frames_undecoded_depth: decoded.undecoded_depth,
@@ -554,22 +440,16 @@ pub fn run(
         } else {
             "detector_cold_start"
         },
-        cold_starts: tally.cold_start_s.len(),
-        cold_start_ms: Stats::of(&tally.cold_start_s).map(|s| MeanMax {
+        cold_starts: k.tally.cold_start_s.len(),
+        cold_start_ms: Stats::of(&k.tally.cold_start_s).map(|s| MeanMax {
             mean: s.mean * 1e3,
             max: s.max * 1e3,
         }),
-        lock_delay_s: tally.lock_delay_s(),
+        lock_delay_s: k.tally.lock_delay_s(),
         max_gap_s: inputs.max_gap,
-        time_offset_s: clock,
-        calibration: calibration.as_ref().map(|c| calibration_report(o, c)),
-        topics: TopicsReport {
-            color: tp.color.clone(),
-            depth: tp.depth.clone(),
-            camera_info: tp.camera_info.clone(),
-            mocap_object: tp.mocap_object.clone(),
-            mocap_uav: tp.mocap_uav.clone(),
-        },
+        time_offset_s: s.clock,
+        calibration: s.calibration.as_ref().map(|c| calibration_report(o, c)),
+        topics: (&inputs.topics).into(),
         frames_tf: FramesReport {
             body: inputs.body_frame.clone(),
             camera: inputs.camera_frame.clone(),
@@ -586,23 +466,53 @@ pub fn run(
         ray_scale: o.ray_scale,
         undistorted: decoded.undistorted(),
         refine: o.refine,
-        observability,
+        observability: s.observability,
         detector: o.model.as_ref().map(|p| DetectorReport {
-            counts: tally.detector.clone(),
+            counts: k.tally.detector.clone(),
             model: p.display().to_string(),
-            class,
+            class: s.class,
         }),
         ms_per_frame,
-        scores,
-        tally,
-    };
-    Ok(Replay {
-        report,
-        estimates,
-        truth,
-        model_points,
-        warnings,
-    })
+        scores: s.scores,
+        tally: k.tally,
+    }
+}
+
+/// The parts of the object's rigid-body offset the calibration could not
+/// determine, one warning each.
+fn warn_undetermined(o: &ReplayOptions, c: &Offsets, warnings: &mut Vec<String>) {
+    for (kind, dirs) in [
+        ("turn about", &c.undetermined_turns),
+        ("slide along", &c.undetermined_slides),
+    ] {
+        for d in dirs {
+            warnings.push(format!(
+                "{}: --calibrate-object: too few frames fix a {kind} the object's ({:.2}, {:.2}, {:.2}): that part of the offset is the plain mean of the track, not determined by it",
+                o.bag.display(),
+                d.x,
+                d.y,
+                d.z
+            ));
+        }
+    }
+}
+
+/// The motions the geometry left unfixed in a fifth of the frames or more,
+/// one warning each.
+fn warn_unfixed(o: &ReplayOptions, obs: &Observability, warnings: &mut Vec<String>) {
+    for m in obs.unfixed_motions.iter().filter(|m| m.share >= 0.2) {
+        let turn = m.kind == MotionKind::Turn;
+        warnings.push(format!(
+            "{}: the geometry does not fix a {} the object's ({:.2}, {:.2}, {:.2}) in {:.0} % of the registered frames: the estimate can drift {} it (see \"observability\" in --json)",
+            o.bag.display(),
+            if turn { "turn about" } else { "slide along" },
+            m.axis_object[0],
+            m.axis_object[1],
+            m.axis_object[2],
+            100.0 * m.share,
+            if turn { "about" } else { "along" },
+        ));
+    }
 }
 
 /// The clock and rigid-body offsets, when `o` asks for either.
@@ -610,11 +520,10 @@ fn calibrate_offsets(
     o: &ReplayOptions,
     recs: &[FrameRec],
     inputs: &Inputs,
-    given_clock: f64,
 ) -> Result<Option<Offsets>, ReplayError> {
-    let clock_range_s = match o.clock {
-        Clock::Auto { max_s } => Some((-max_s, max_s)),
-        Clock::Given(_) => None,
+    let (clock_range_s, given_clock) = match o.clock {
+        Clock::Auto { max_s } => (Some((-max_s, max_s)), 0.0),
+        Clock::Given(s) => (None, s),
     };
     if clock_range_s.is_none() && !o.calibrate_object {
         return Ok(None);
@@ -634,31 +543,4 @@ fn calibrate_offsets(
             measured: measured.len(),
             needed: calibrate::MIN_FRAMES,
         })
-}
-
-fn calibration_report(o: &ReplayOptions, c: &Offsets) -> CalibrationReport {
-    let mfm = c.marker_from_mesh.inverse();
-    let q = mfm.rotation.quaternion();
-    CalibrationReport {
-        time_offset_estimated: matches!(o.clock, Clock::Auto { .. }),
-        object_estimated: o.calibrate_object,
-        mesh_from_marker: PoseReport {
-            t: [mfm.translation.x, mfm.translation.y, mfm.translation.z],
-            q_xyzw: [q.i, q.j, q.k, q.w],
-            translation_mm: mfm.translation.vector.norm() * 1e3,
-            rotation_deg: mfm.rotation.angle().to_degrees(),
-        },
-        residual_mm: c.residual_m * 1e3,
-        frames: c.frames,
-        undetermined_turns_object: c
-            .undetermined_turns
-            .iter()
-            .map(|v| [v.x, v.y, v.z])
-            .collect(),
-        undetermined_slides_object: c
-            .undetermined_slides
-            .iter()
-            .map(|v| [v.x, v.y, v.z])
-            .collect(),
-    }
 }
