@@ -1,5 +1,6 @@
 //! The flight room, above `mission` and `sim`: a scenario file
-//! ([`scenario`]), the assembly of one simulated flight from it ([`Flight`]:
+//! ([`scenario`]), the assembly of its parts ([`setup`]: object, database,
+//! planner, textures, detector), one simulated flight from them ([`Flight`]:
 //! the world, the mission, a run), the Foxglove log of a flight ([`log`]),
 //! and a Monte Carlo campaign's records and summary ([`campaign`]). The one
 //! place that knows both the mission and the simulated world; `fly` and
@@ -14,6 +15,7 @@ pub mod hil;
 pub mod live;
 pub mod log;
 pub mod scenario;
+pub mod setup;
 
 use nalgebra::Point3;
 
@@ -24,6 +26,7 @@ use crate::contact::{BoxKind, ContactSet, GridParams};
 use crate::grasp_db::{self, MeshSummary};
 use crate::mesh::{self, Mesh};
 pub use scenario::{Scenario, ScenarioError, VisionMode};
+pub use setup::{Assembly, SetupError};
 
 use crate::sim::world::FAULT_STREAM;
 

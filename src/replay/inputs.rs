@@ -12,7 +12,6 @@ use nalgebra::Isometry3;
 
 use crate::camera::{BadCamera, CameraInfo};
 use crate::mesh::MeshError;
-use crate::perception::detector::classes::ClassError;
 use crate::perception::detector::DetectorError;
 use crate::perception::tracker::TrackerError;
 use crate::recording::discover::{discover_mocap, discover_topics, read_mocap, Topics};
@@ -84,12 +83,10 @@ pub enum ReplayError {
     /// The mesh could not be read.
     #[error(transparent)]
     Mesh(#[from] MeshError),
-    /// The detector could not be loaded or run.
+    /// The detector could not be loaded or run, or has no class for the
+    /// object.
     #[error(transparent)]
     Detector(#[from] DetectorError),
-    /// The detector has no class for the object.
-    #[error(transparent)]
-    Class(#[from] ClassError),
     /// The tracker cannot be built for the mesh.
     #[error("{}: {source}", mesh.display())]
     Model {

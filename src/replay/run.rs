@@ -25,8 +25,7 @@ use super::summary::{calibration_report, DetectorReport, FramesReport, MeanMax, 
 use super::tally::Tally;
 use super::{FrameRec, MotionKind, Observability, ReplayReport, Scores};
 use crate::mesh::{self, Units};
-use crate::perception::detector::backend::auto as auto_backend;
-use crate::perception::detector::{classes, Detector, LoadOptions, OnnxDetector};
+use crate::perception::detector::{Detector, OnnxDetector};
 use crate::perception::icp::OBSERVABILITY_RATIO;
 use crate::perception::tracker::{StageTimes, Tracker, TrackerParams};
 use crate::recording::tum::{self, TumPose};
@@ -168,21 +167,6 @@ pub struct Replay {
     pub warnings: Vec<String>,
 }
 
-/// The detector `o` names, and the class it tracks.
-fn load_detector(o: &ReplayOptions) -> Result<Option<(OnnxDetector, Option<usize>)>, ReplayError> {
-    let Some(p) = &o.model else { return Ok(None) };
-    let opts = LoadOptions {
-        backend: auto_backend(None),
-        ..LoadOptions::default()
-    };
-    let d = OnnxDetector::load(p, &opts)?;
-    let class = match o.class.as_deref() {
-        Some(c) => classes::class_index(d.class_names(), d.path(), Some(c))?,
-        None => Some(classes::class_of_mesh(d.class_names(), d.path(), &o.mesh)?),
-    };
-    Ok(Some((d, class)))
-}
-
 /// What the frames gave: one record per frame, the estimates, the counts
 /// and the time spent.
 struct Track {
@@ -305,7 +289,13 @@ pub fn run(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Replay, ReplayError> {
     o.validate()?;
-    let detector = load_detector(o)?;
+    let detector = match &o.model {
+        Some(p) => {
+            let (d, _, class) = OnnxDetector::load_for_object(p, o.class.as_deref(), &o.mesh)?;
+            Some((d, class))
+        }
+        None => None,
+    };
     let class = detector.as_ref().and_then(|d| d.1);
     let bag = Bag::open(&o.bag)?;
     let inputs = Inputs::open(&bag, &mesh::object_name(&o.mesh), &o.inputs)?;

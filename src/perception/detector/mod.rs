@@ -46,6 +46,9 @@ pub enum DetectorError {
     /// The ONNX Runtime shared library was not found or did not load.
     #[error("{0}")]
     OrtLibrary(String),
+    /// The detector has no class for the object, or the class asked for.
+    #[error(transparent)]
+    Class(#[from] classes::ClassError),
     /// The model file did not load in the backend (not ONNX, unsupported op...).
     #[error("{path}: cannot load the model with {backend}: {problem}")]
     Model {
@@ -204,6 +207,27 @@ pub struct OnnxDetector {
 }
 
 impl OnnxDetector {
+    /// The detector at `model` on the best backend at hand (ONNX Runtime
+    /// where it loads, else tract), with the options it was loaded with,
+    /// and which of its classes is the object: `class` (a name or an
+    /// index), else the one named like `mesh` ([`classes`]).
+    pub fn load_for_object(
+        model: &Path,
+        class: Option<&str>,
+        mesh: &Path,
+    ) -> Result<(OnnxDetector, LoadOptions, Option<usize>), DetectorError> {
+        let opts = LoadOptions {
+            backend: backend::auto(None),
+            ..LoadOptions::default()
+        };
+        let d = OnnxDetector::load(model, &opts)?;
+        let class = match class {
+            Some(c) => classes::class_index(d.class_names(), d.path(), Some(c))?,
+            None => Some(classes::class_of_mesh(d.class_names(), d.path(), mesh)?),
+        };
+        Ok((d, opts, class))
+    }
+
     /// Load `path` on the backend of `opts`: read the sidecar (if any), load
     /// the model, run it once on a blank image to learn the output shapes and
     /// pick the layout.

@@ -9,17 +9,13 @@ use std::time::Instant;
 use aerograsp::flight::campaign::{
     self, summarize, Campaign, FirstFlight, FirstRun, Partial, RunRecord,
 };
-use aerograsp::flight::{Flight, Scenario, VisionMode};
-use aerograsp::kinematics::{model_file, platform::DualArm};
-use aerograsp::mesh::Units;
+use aerograsp::flight::{Assembly, Flight, Scenario, VisionMode};
 use aerograsp::mission::{MissionReport, Outcome as MissionOutcome};
-use aerograsp::perception::detector::{classes, Detector};
-use aerograsp::planner::{Gripper, Planner, PlannerOptions};
 use aerograsp::sim::world::VisionErrors;
 use anyhow::{bail, Context};
 use serde_json::{json, Value};
 
-use crate::output::{print_json, progress_bar};
+use crate::output::{print_json, progress_bar, warn};
 
 mod hardware;
 mod plot;
@@ -150,14 +146,6 @@ enum Backend {
     Mavlink,
 }
 
-fn resolve(base: Option<&Path>, rel: &str) -> PathBuf {
-    let p = PathBuf::from(rel);
-    match base.and_then(Path::parent) {
-        Some(dir) if p.is_relative() => dir.join(p),
-        _ => p,
-    }
-}
-
 /// One transition as the text form prints it (and `--realtime` live).
 fn transition_line(tr: &aerograsp::mission::Transition) -> String {
     format!(
@@ -195,9 +183,10 @@ fn run_json(seed: u64, r: &MissionReport) -> Value {
     v
 }
 
-pub fn run(a: Args) -> anyhow::Result<Outcome> {
-    let t_start = Instant::now();
-    let scenario = match &a.scenario {
+/// The scenario of `--scenario` (or the default one), with the flags
+/// that change it applied.
+fn load_scenario(a: &Args) -> anyhow::Result<Scenario> {
+    let mut scenario = match &a.scenario {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("{}: cannot read scenario", p.display()))?;
@@ -205,7 +194,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         }
         None => Scenario::default(),
     };
-    let mut scenario = scenario;
     if let Some(v) = &a.vision {
         scenario.vision.mode = v
             .parse::<VisionMode>()
@@ -215,6 +203,21 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         scenario.mission.estop_at_s = Some(t);
         scenario.validate("--estop-at")?;
     }
+    Ok(scenario)
+}
+
+/// What the flags decide about how the missions fly.
+struct Mode {
+    /// The stop channels to open.
+    channels: aerograsp::hardware::estop::StopChannels,
+    /// The RC channel and pulse that stop the vehicle.
+    estop_rc: Option<(u8, u16)>,
+    /// One mission against the wall clock (stop channels, pace, hardware).
+    live: bool,
+}
+
+/// The flags checked against each other and the scenario.
+fn check_flags(a: &Args, scenario: &Scenario) -> anyhow::Result<Mode> {
     if a.runs == 0 {
         bail!("--runs 0: give at least one run");
     }
@@ -254,7 +257,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .scenario
             .as_deref()
             .map_or("the default scenario".into(), |p| p.display().to_string());
-        scenario.fence.holds(&scenario, &file)?;
+        scenario.fence.holds(scenario, &file)?;
     }
     let live = channels.any() || a.realtime.is_some() || hil;
     if live && (a.runs != 1 || a.shard.is_some()) {
@@ -266,106 +269,178 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if !(a.log_camera_hz.is_finite() && a.log_camera_hz > 0.0) {
         bail!("--log-camera-hz {}: must be positive", a.log_camera_hz);
     }
-    let base = a.scenario.as_deref();
-    let mesh_path = match (&a.mesh, &scenario.object.mesh) {
-        (Some(m), _) => m.clone(),
-        (None, Some(m)) => resolve(base, m),
-        (None, None) => bail!("no object mesh: give --mesh or set object.mesh in the scenario"),
-    };
-    let units = if scenario.object.units == "mm" {
-        Units::Millimetres
-    } else {
-        Units::Metres
-    };
-    let arm_model =
-        if scenario.arms.model.ends_with(".urdf") || scenario.arms.model.ends_with(".json") {
-            resolve(base, &scenario.arms.model).display().to_string()
-        } else {
-            scenario.arms.model.clone()
-        };
-    let chain = model_file::load_arm(&arm_model)?;
-    let gripper = match &scenario.gripper.file {
-        Some(f) => {
-            let p = resolve(base, f);
-            let text = std::fs::read_to_string(&p)
-                .with_context(|| format!("{}: cannot read gripper file", p.display()))?;
-            Gripper::from_json_str(&text, &p.display().to_string())?
+    Ok(Mode {
+        channels,
+        estop_rc,
+        live,
+    })
+}
+
+/// The first run, with its log, plot series and vision scores: on the
+/// vehicle with `--uav`, else in the simulator.
+fn fly_first_run(
+    a: &Args,
+    asm: &Assembly,
+    flight: &Flight<'_>,
+    mode: &Mode,
+    stops: &mut aerograsp::hardware::estop::ExternalStops,
+) -> anyhow::Result<(MissionReport, FirstRun, Option<VisionErrors>)> {
+    let log = a.log.as_deref().map(|path| campaign::LogSpec {
+        path,
+        mesh: &asm.object.mesh,
+        camera_hz: a.log_camera_hz,
+    });
+    let FirstFlight {
+        report: first,
+        series,
+        pipeline_s: pipeline_ms,
+        cold_starts,
+        scores,
+        log_messages,
+        camera,
+    } = {
+        let mut print = |tr: &aerograsp::mission::Transition| eprintln!("{}", transition_line(tr));
+        match a.uav.as_deref() {
+            Some(url) => hardware::fly(
+                a,
+                url,
+                &asm.scenario,
+                &asm.planner,
+                flight,
+                mode.estop_rc,
+                stops,
+                &mut print,
+            )?,
+            None => {
+                let run = aerograsp::mission::Live {
+                    pace: a.realtime,
+                    stops,
+                    on_transition: if mode.live { Some(&mut print) } else { None },
+                };
+                campaign::fly_first(flight, a.seed, log, a.plot.is_some(), run)?
+            }
         }
-        None => Gripper::strong()?,
     };
-    let aerograsp::flight::MeshObject {
-        mesh,
-        watertight,
-        contacts,
-        db: db_path,
-    } = crate::rank::object_from_mesh(&mesh_path, units, scenario.mission.resolution_m, &a.db_dir)?;
-    let planner = Planner {
-        platform: DualArm::hecatonquiros(chain).with_mount_pitch(scenario.arms.mount_pitch_deg),
-        gripper,
-        options: PlannerOptions::default(),
+    let plot_path = match &a.plot {
+        Some(dir) => {
+            let sw: Vec<f64> = first.switches.iter().map(|s| s.t).collect();
+            Some(plot_joints(dir, &series, &sw)?)
+        }
+        None => None,
     };
-    let object = planner.object_model(&mesh, &contacts)?;
-    if object.candidates.is_empty() {
-        bail!(
-            "{}: no grasp candidates for this gripper (opening {:.3}-{:.3} m, friction {}): the object cannot be grasped",
-            mesh_path.display(),
-            planner.gripper.min_opening,
-            planner.gripper.max_opening,
-            planner.gripper.mu
+    let mut run = run_json(a.seed, &first);
+    if let Some(c) = camera {
+        run["camera"] = json!(c);
+    }
+    let extras = FirstRun {
+        run,
+        pipeline_ms,
+        cold_starts,
+        log: a.log.as_ref().map(|p| p.display().to_string()),
+        log_messages,
+        plot: plot_path.map(|p| p.display().to_string()),
+    };
+    Ok((first, extras, scores))
+}
+
+/// A shard's partial report, written to `path`; its line or JSON.
+fn write_shard(a: &Args, path: &Path, partial: &Partial) -> anyhow::Result<Outcome> {
+    let text = serde_json::to_string(partial)? + "\n";
+    aerograsp::fs::write_atomic(path, text.as_bytes())
+        .with_context(|| format!("{}", path.display()))?;
+    let safety: usize = partial.records.iter().map(|r| r.safety).sum();
+    if a.json {
+        print_json(&json!({
+            "shard": partial.shard,
+            "runs": partial.records.len(),
+            "report": path.display().to_string(),
+            "safety_events": safety,
+            "wall_s": partial.wall_s,
+        }))?;
+    } else {
+        outln!(
+            "shard {}: {} of {} runs in {:.2} s, partial report {}",
+            partial.shard,
+            partial.records.len(),
+            a.runs,
+            partial.wall_s,
+            path.display()
         );
     }
-    // The pipeline vision: the mesh's texture, and the detector if the
-    // scenario names one (tract unless ONNX Runtime is at hand); the live
-    // camera's perception is the same chain.
-    let perceives = scenario.vision.mode == VisionMode::Pipeline || a.camera.is_some();
-    let appearance = if scenario.vision.mode == VisionMode::Pipeline {
-        let (m, _, look) = aerograsp::mesh::appearance::load_with_appearance(&mesh_path, units)?;
-        look.filter(|_| m.faces.len() == mesh.faces.len())
-            .map(std::sync::Arc::new)
+    Ok(if safety > 0 {
+        Outcome::CheckFailed
     } else {
-        None
-    };
-    let detector = match &scenario.vision.detector {
-        Some(d) if perceives => {
-            let model = resolve(base, d);
-            let options = aerograsp::perception::detector::LoadOptions {
-                backend: aerograsp::perception::detector::backend::auto(None),
-                ..Default::default()
-            };
-            let det = aerograsp::perception::detector::OnnxDetector::load(&model, &options)?;
-            let class = match scenario.vision.class.as_deref() {
-                Some(c) => classes::class_index(det.class_names(), det.path(), Some(c))?,
-                None => Some(classes::class_of_mesh(
-                    det.class_names(),
-                    det.path(),
-                    &mesh_path,
-                )?),
-            };
-            Some(aerograsp::sim::world::DetectorSpec {
-                model,
-                options,
-                class,
-            })
+        Outcome::Success
+    })
+}
+
+/// The campaign's summary `out` as text (the first run's transitions when
+/// it is the only one); it reads the summary's own figures.
+fn print_summary(
+    out: &Value,
+    first: &MissionReport,
+    runs: usize,
+    live: bool,
+    wall_s: f64,
+) -> std::io::Result<()> {
+    let n = |k: &str| out[k].as_u64().unwrap_or(0);
+    if runs == 1 && !live {
+        for tr in &first.transitions {
+            outln!("{}", transition_line(tr));
         }
-        _ => None,
+    }
+    let secs = |k: &str| {
+        out["time_to_grasp_s"][k]
+            .as_f64()
+            .map_or("-".into(), |v| format!("{v:.2}"))
     };
-    let flight = Flight {
-        scenario: &scenario,
-        planner: &planner,
-        object: &object,
-        visual: Some(aerograsp::sim::world::Visual {
-            mesh: &mesh,
-            closed: watertight,
-            appearance: appearance.as_ref(),
-            detector: detector.as_ref(),
-            prior_radius_m: scenario.vision.prior_radius_m,
-            prior: nalgebra::Point3::from(scenario.object.position),
-            refine: scenario.vision.refine,
-        }),
-    };
+    outln!(
+        "{runs} run(s): {} succeeded ({:.1} %), time to grasp mean {} s, p95 {} s, {} grasp switch(es) in {} run(s), {} slip(s) in {} closure(s) ({} stopped before the jaws met), {} safety event(s)",
+        n("successes"),
+        100.0 * out["success_rate"].as_f64().unwrap_or(0.0),
+        secs("mean"),
+        secs("p95"),
+        n("grasp_switches"),
+        n("runs_with_switch"),
+        n("slips"),
+        n("closures"),
+        n("closures_aborted"),
+        n("safety_events"),
+    );
+    let sim_time = out["sim_time_s"].as_f64().unwrap_or(0.0);
+    outln!(
+        "sim time {sim_time:.1} s in {wall_s:.2} s wall = {:.0}x real time",
+        sim_time / wall_s.max(1e-9)
+    );
+    for f in out["failures"].as_array().into_iter().flatten() {
+        outln!(
+            "failed: seed {} {} ({})",
+            f["seed"],
+            f["outcome"],
+            f["reason"]
+        );
+    }
+    Ok(())
+}
+
+pub fn run(a: Args) -> anyhow::Result<Outcome> {
+    let t_start = Instant::now();
+    let scenario = load_scenario(&a)?;
+    let mode = check_flags(&a, &scenario)?;
+    let asm = Assembly::new(
+        scenario,
+        a.scenario.as_deref(),
+        a.mesh.as_deref(),
+        &a.db_dir,
+        a.camera.is_some(),
+    )?;
+    for w in &asm.warnings {
+        warn(w);
+    }
+    let (scenario, flight) = (&asm.scenario, asm.flight());
     let setup_s = t_start.elapsed().as_secs_f64();
     if a.dry_run {
-        return dry_run(&a, &scenario, &flight, &mesh_path, &db_path);
+        return dry_run(&a, scenario, &flight, &asm.mesh_path, &asm.object.db);
     }
 
     // The seeds this process runs: all, or its shard's.
@@ -381,10 +456,10 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let has_first = mine.first() == Some(&a.seed);
     let ctx = Campaign {
         scenario: scenario.name.clone(),
-        mesh: mesh_path.display().to_string(),
-        db: db_path.display().to_string(),
+        mesh: asm.mesh_path.display().to_string(),
+        db: asm.object.db.display().to_string(),
         vision_mode: scenario.vision.mode.as_str().to_string(),
-        seed_box: match (scenario.vision.mode, &detector) {
+        seed_box: match (scenario.vision.mode, &asm.detector) {
             (VisionMode::Pipeline, Some(_)) => Some("detector".into()),
             (VisionMode::Pipeline, None) => Some("prior".into()),
             _ => None,
@@ -396,69 +471,22 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     // The first run, with the log and the plot series.
     let t_runs = Instant::now();
     // The stop channels open before the first tick, or not at all.
-    let mut stops = aerograsp::hardware::estop::ExternalStops::open(&channels)?;
+    let mut stops = aerograsp::hardware::estop::ExternalStops::open(&mode.channels)?;
     if let Some(addr) = stops.udp_addr() {
         eprintln!("emergency stop: listening on udp {addr}");
     }
-    let pb = if live {
+    let pb = if mode.live {
         indicatif::ProgressBar::hidden()
     } else {
         progress_bar(mine.len() as u64, "missions")
     };
-    let mut first_run: Option<(MissionReport, FirstRun, Option<VisionErrors>)> = None;
-    if has_first {
-        let log = a.log.as_deref().map(|path| campaign::LogSpec {
-            path,
-            mesh: &mesh,
-            camera_hz: a.log_camera_hz,
-        });
-        let FirstFlight {
-            report: first,
-            series,
-            pipeline_s: pipeline_ms,
-            cold_starts,
-            scores,
-            log_messages,
-            camera,
-        } = {
-            let mut print =
-                |tr: &aerograsp::mission::Transition| eprintln!("{}", transition_line(tr));
-            match a.uav.as_deref() {
-                Some(url) => hardware::fly(
-                    &a, url, &scenario, &planner, &flight, estop_rc, &mut stops, &mut print,
-                )?,
-                None => {
-                    let run = aerograsp::mission::Live {
-                        pace: a.realtime,
-                        stops: &mut stops,
-                        on_transition: if live { Some(&mut print) } else { None },
-                    };
-                    campaign::fly_first(&flight, a.seed, log, a.plot.is_some(), run)?
-                }
-            }
-        };
+    let first_run = if has_first {
+        let f = fly_first_run(&a, &asm, &flight, &mode, &mut stops)?;
         pb.inc(1);
-        let plot_path = match &a.plot {
-            Some(dir) => {
-                let sw: Vec<f64> = first.switches.iter().map(|s| s.t).collect();
-                Some(plot_joints(dir, &series, &sw)?)
-            }
-            None => None,
-        };
-        let mut run = run_json(a.seed, &first);
-        if let Some(c) = camera {
-            run["camera"] = json!(c);
-        }
-        let extras = FirstRun {
-            run,
-            pipeline_ms,
-            cold_starts,
-            log: a.log.as_ref().map(|p| p.display().to_string()),
-            log_messages,
-            plot: plot_path.map(|p| p.display().to_string()),
-        };
-        first_run = Some((first, extras, scores));
-    }
+        Some(f)
+    } else {
+        None
+    };
     let others: Vec<u64> = mine
         .iter()
         .copied()
@@ -468,8 +496,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     pb.finish_and_clear();
     let wall_s = t_runs.elapsed().as_secs_f64();
     let mut records = Vec::with_capacity(mine.len());
-    let mut first_report = None;
-    let mut first_extras = None;
+    let (mut first_report, mut first_extras) = (None, None);
     if let Some((r, x, v)) = first_run {
         records.push(RunRecord::of(a.seed, &r, v));
         first_report = Some(r);
@@ -490,32 +517,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             setup_s,
             threads,
         };
-        let text = serde_json::to_string(&partial)? + "\n";
-        aerograsp::grasp_db::write_atomic(path, text.as_bytes())
-            .with_context(|| format!("{}", path.display()))?;
-        let safety: usize = partial.records.iter().map(|r| r.safety).sum();
-        if a.json {
-            print_json(&json!({
-                "shard": partial.shard,
-                "runs": partial.records.len(),
-                "report": path.display().to_string(),
-                "safety_events": safety,
-                "wall_s": wall_s,
-            }))?;
-        } else {
-            outln!(
-                "shard {}: {} of {} runs in {wall_s:.2} s, partial report {}",
-                partial.shard,
-                partial.records.len(),
-                a.runs,
-                path.display()
-            );
-        }
-        return Ok(if safety > 0 {
-            Outcome::CheckFailed
-        } else {
-            Outcome::Success
-        });
+        return write_shard(&a, path, &partial);
     }
     let out = summarize(
         &ctx,
@@ -528,47 +530,11 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let Some(first) = first_report else {
         bail!("the first run is missing");
     };
-    // The text form reads the summary's own figures.
-    let n = |k: &str| out[k].as_u64().unwrap_or(0);
-    let (runs, safety) = (records.len(), n("safety_events"));
+    let (runs, safety) = (records.len(), out["safety_events"].as_u64().unwrap_or(0));
     if a.json {
         print_json(&out)?;
     } else {
-        if runs == 1 && !live {
-            for tr in &first.transitions {
-                outln!("{}", transition_line(tr));
-            }
-        }
-        let secs = |k: &str| {
-            out["time_to_grasp_s"][k]
-                .as_f64()
-                .map_or("-".into(), |v| format!("{v:.2}"))
-        };
-        outln!(
-            "{runs} run(s): {} succeeded ({:.1} %), time to grasp mean {} s, p95 {} s, {} grasp switch(es) in {} run(s), {} slip(s) in {} closure(s) ({} stopped before the jaws met), {safety} safety event(s)",
-            n("successes"),
-            100.0 * out["success_rate"].as_f64().unwrap_or(0.0),
-            secs("mean"),
-            secs("p95"),
-            n("grasp_switches"),
-            n("runs_with_switch"),
-            n("slips"),
-            n("closures"),
-            n("closures_aborted"),
-        );
-        let sim_time = out["sim_time_s"].as_f64().unwrap_or(0.0);
-        outln!(
-            "sim time {sim_time:.1} s in {wall_s:.2} s wall = {:.0}x real time",
-            sim_time / wall_s.max(1e-9)
-        );
-        for f in out["failures"].as_array().into_iter().flatten() {
-            outln!(
-                "failed: seed {} {} ({})",
-                f["seed"],
-                f["outcome"],
-                f["reason"]
-            );
-        }
+        print_summary(&out, &first, runs, mode.live, wall_s)?;
     }
     if let Some(x) = &first.external_stop {
         crate::output::check_failed(format!(
