@@ -5,7 +5,7 @@
 //! when the gripper has no candidate on it), and what the pipeline vision
 //! needs: the mesh's texture and the scenario's detector with the object's
 //! class. [`Assembly`] owns all of it; [`Assembly::flight`] lends it as a
-//! [`Flight`].
+//! [`Flight`]. [`planner`] is the platform alone (`rank`, `hold`).
 //!
 //! Owns the order of the assembly and its one-line errors. Does not own
 //! the scenario file's format (`flight::scenario`), the database
@@ -104,6 +104,34 @@ pub fn resolve(scenario_file: Option<&Path>, rel: &str) -> PathBuf {
     }
 }
 
+/// The planner of the platform: `arm_model` (4dof, 6dof, or a .urdf /
+/// .dh.json file) on both sides, the mounts pitched forward by
+/// `mount_pitch_deg`, the gripper of `gripper_file` (the strong one
+/// without), the default options.
+pub fn planner(
+    arm_model: &str,
+    mount_pitch_deg: f64,
+    gripper_file: Option<&Path>,
+) -> Result<Planner, SetupError> {
+    let chain = model_file::load_arm(arm_model)?;
+    let gripper = match gripper_file {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|source| SetupError::Read {
+                path: path.to_path_buf(),
+                what: "gripper file",
+                source,
+            })?;
+            Gripper::from_json_str(&text, &path.display().to_string())?
+        }
+        None => Gripper::strong()?,
+    };
+    Ok(Planner {
+        platform: DualArm::hecatonquiros(chain).with_mount_pitch(mount_pitch_deg),
+        gripper,
+        options: PlannerOptions::default(),
+    })
+}
+
 impl Assembly {
     /// Assembles `scenario`, read from `scenario_file` (where its relative
     /// paths start; `None`: the working directory), on `mesh` (else the
@@ -133,30 +161,18 @@ impl Assembly {
             } else {
                 scenario.arms.model.clone()
             };
-        let chain = model_file::load_arm(&arm_model)?;
-        let gripper = match &scenario.gripper.file {
-            Some(f) => {
-                let path = resolve(base, f);
-                let text = std::fs::read_to_string(&path).map_err(|source| SetupError::Read {
-                    path: path.clone(),
-                    what: "gripper file",
-                    source,
-                })?;
-                Gripper::from_json_str(&text, &path.display().to_string())?
-            }
-            None => Gripper::strong()?,
-        };
+        let gripper_file = scenario.gripper.file.as_deref().map(|f| resolve(base, f));
+        let planner = planner(
+            &arm_model,
+            scenario.arms.mount_pitch_deg,
+            gripper_file.as_deref(),
+        )?;
         let (object, warnings) =
             MeshObject::load(&mesh_path, units, scenario.mission.resolution_m, db_dir)?;
         let warnings = warnings
             .iter()
             .map(|w| format!("{}: {w}", mesh_path.display()))
             .collect();
-        let planner = Planner {
-            platform: DualArm::hecatonquiros(chain).with_mount_pitch(scenario.arms.mount_pitch_deg),
-            gripper,
-            options: PlannerOptions::default(),
-        };
         let model = planner.object_model(&object.mesh, &object.contacts)?;
         if model.candidates.is_empty() {
             return Err(SetupError::NoCandidates {

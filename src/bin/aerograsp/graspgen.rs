@@ -8,31 +8,14 @@ use std::time::Instant;
 use aerograsp::contact::{self, BoxKind, GridParams};
 use aerograsp::grasp_db::{self, batch, MeshSummary};
 
-use aerograsp::mesh::{self, Units};
+use aerograsp::mesh;
 use anyhow::Context;
 use clap::ValueEnum;
 use serde_json::json;
 
+use crate::common::UnitsArg;
 use crate::output::{print_json, progress_bar, warn};
 use crate::Outcome;
-
-/// Units of the mesh file's coordinates.
-#[derive(Clone, Copy, ValueEnum)]
-pub enum UnitsArg {
-    /// Metres.
-    M,
-    /// Millimetres.
-    Mm,
-}
-
-impl From<UnitsArg> for Units {
-    fn from(u: UnitsArg) -> Units {
-        match u {
-            UnitsArg::M => Units::Metres,
-            UnitsArg::Mm => Units::Millimetres,
-        }
-    }
-}
 
 /// Box the grid rays start from.
 #[derive(Clone, Copy, ValueEnum)]

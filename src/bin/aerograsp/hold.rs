@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long)]
     mesh: PathBuf,
     #[command(flatten)]
-    platform: crate::rank::PlatformArgs,
+    platform: crate::common::PlatformArgs,
     /// Distances ahead of the mounts to try: FROM:TO:STEP (m).
     #[arg(long, default_value = "0.25:0.5:0.05", allow_hyphen_values = true)]
     x: String,
@@ -93,7 +93,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         bail!("--keep and --top: at least 1");
     }
     let planner = a.platform.planner()?;
-    let o = crate::rank::object_from_mesh(
+    let o = crate::common::object_from_mesh(
         &a.mesh,
         aerograsp::mesh::Units::Metres,
         a.resolution,

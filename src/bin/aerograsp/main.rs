@@ -18,6 +18,7 @@ macro_rules! outln {
 mod ape;
 mod arm;
 mod bag;
+mod common;
 mod db;
 mod detect;
 mod detect_bench;

@@ -2,18 +2,17 @@
 
 use std::path::PathBuf;
 
+use crate::common::{object_from_mesh, PlatformArgs};
 use aerograsp::contact::ContactSet;
-use aerograsp::flight::MeshObject;
 use aerograsp::grasp_db;
-use aerograsp::kinematics::{self, model_file, platform::DualArm};
+use aerograsp::kinematics;
 use aerograsp::mesh::{self, Mesh};
 use aerograsp::planner::DualGrasp;
-use aerograsp::planner::{Gripper, Planner, PlannerOptions};
 use anyhow::{bail, Context};
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde_json::{json, Value};
 
-use crate::output::{print_json, warn};
+use crate::output::print_json;
 use crate::Outcome;
 
 #[derive(clap::Args)]
@@ -39,8 +38,8 @@ pub struct Args {
     #[arg(long)]
     resolution: Option<f64>,
     /// Units of --mesh.
-    #[arg(long, value_enum, default_value_t = crate::graspgen::UnitsArg::M)]
-    units: crate::graspgen::UnitsArg,
+    #[arg(long, value_enum, default_value_t = crate::common::UnitsArg::M)]
+    units: crate::common::UnitsArg,
     /// Folder of cached databases (with --mesh).
     #[arg(long, default_value = "grasp-db")]
     db_dir: PathBuf,
@@ -49,63 +48,12 @@ pub struct Args {
     json: bool,
 }
 
-/// The object of a mesh file (see [`object_from_mesh`]).
-/// [`MeshObject::load`], with its warnings printed on stderr.
-pub(crate) fn object_from_mesh(
-    mp: &std::path::Path,
-    units: mesh::Units,
-    resolution: f64,
-    db_dir: &std::path::Path,
-) -> anyhow::Result<MeshObject> {
-    let (o, warnings) = MeshObject::load(mp, units, resolution, db_dir)?;
-    for w in &warnings {
-        warn(&format!("{}: {w}", mp.display()));
-    }
-    Ok(o)
-}
-
 fn pose_json(p: &Isometry3<f64>) -> Value {
     json!(kinematics::pose_to_xyz_quat(p).to_vec())
 }
 
 fn vec_json(v: &Vector3<f64>) -> Value {
     json!([v.x, v.y, v.z])
-}
-
-/// The arms, their mounts and the gripper (`rank`, `hold`).
-#[derive(clap::Args)]
-pub(crate) struct PlatformArgs {
-    /// Arm model on both sides: 4dof, 6dof, or a .urdf / .dh.json file.
-    #[arg(long, default_value = "4dof")]
-    pub(crate) arms: String,
-    /// Both arm mounts pitched forward by this much (deg; a scenario's
-    /// arms.mount_pitch_deg).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    pub(crate) mount_pitch: f64,
-    /// Gripper description (JSON, see models/gripper_strong.json).
-    #[arg(long)]
-    pub(crate) gripper: Option<PathBuf>,
-}
-
-impl PlatformArgs {
-    /// The planner of these arms, mounts and gripper (the strong one
-    /// without `--gripper`), with the default options.
-    pub(crate) fn planner(&self) -> anyhow::Result<Planner> {
-        let chain = model_file::load_arm(&self.arms)?;
-        let gripper = match &self.gripper {
-            Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("{}: cannot read gripper file", p.display()))?;
-                Gripper::from_json_str(&text, &p.display().to_string())?
-            }
-            None => Gripper::strong()?,
-        };
-        Ok(Planner {
-            platform: DualArm::hecatonquiros(chain).with_mount_pitch(self.mount_pitch),
-            gripper,
-            options: PlannerOptions::default(),
-        })
-    }
 }
 
 /// The object of `--db` (with its mesh, checked against `--mesh` and

@@ -10,7 +10,7 @@ use aerograsp::sim::dataset::{
 };
 use serde_json::json;
 
-use crate::graspgen::UnitsArg;
+use crate::common::UnitsArg;
 use crate::output::{print_json, progress_bar, warn};
 use crate::Outcome;
 

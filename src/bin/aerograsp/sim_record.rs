@@ -13,7 +13,7 @@ use anyhow::Context;
 use nalgebra::Isometry3;
 use serde_json::json;
 
-use crate::graspgen::UnitsArg;
+use crate::common::UnitsArg;
 use crate::output::{print_json, progress_bar, warn};
 use crate::Outcome;
 

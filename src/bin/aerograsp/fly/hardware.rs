@@ -38,8 +38,7 @@ fn open_camera(a: &Args, flight: &Flight<'_>) -> anyhow::Result<Option<LiveVisio
     let Some(path) = &a.camera else {
         return Ok(None);
     };
-    let (t, _) =
-        crate::pose_replay::args::parse_topics("--camera-topics", a.camera_topics.as_deref())?;
+    let (t, _) = crate::common::parse_topics("--camera-topics", a.camera_topics.as_deref())?;
     let topics = LiveTopics {
         depth: t.depth,
         color: Some(t.color).filter(|c| c != "none"),

@@ -3,11 +3,10 @@
 
 use std::path::PathBuf;
 
-use aerograsp::recording::discover::Topics;
 use anyhow::{bail, Context};
 use nalgebra::{Isometry3, Point3, Vector3};
 
-use crate::graspgen::UnitsArg;
+use crate::common::UnitsArg;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -145,31 +144,6 @@ pub struct Args {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub(super) json: bool,
-}
-
-/// The topics of `flag` (`--topics`; sim-record's defaults for the rest),
-/// and which keys were given.
-pub(crate) fn parse_topics(flag: &str, s: Option<&str>) -> anyhow::Result<(Topics, Vec<String>)> {
-    let mut t = Topics::default();
-    let mut given = Vec::new();
-    for kv in s.unwrap_or("").split(',').filter(|x| !x.trim().is_empty()) {
-        let Some((k, v)) = kv.split_once('=') else {
-            bail!("{flag} {kv:?}: expected KEY=TOPIC");
-        };
-        let slot = match k.trim() {
-            "color" => &mut t.color,
-            "depth" => &mut t.depth,
-            "camera_info" => &mut t.camera_info,
-            "mocap_object" => &mut t.mocap_object,
-            "mocap_uav" => &mut t.mocap_uav,
-            "tf_static" => &mut t.tf_static,
-            "tf" => &mut t.tf,
-            other => bail!("{flag}: unknown key {other:?} (color, depth, camera_info, mocap_object, mocap_uav, tf_static, tf)"),
-        };
-        *slot = v.trim().to_string();
-        given.push(k.trim().to_string());
-    }
-    Ok((t, given))
 }
 
 /// `x,y,z,qx,qy,qz,qw`: a pose (the quaternion normalised; a zero one is

@@ -30,8 +30,9 @@ pub(crate) mod args;
 mod out;
 mod plot;
 
+use crate::common::parse_topics;
 pub use args::Args;
-use args::{parse_axis, parse_pose, parse_topics};
+use args::{parse_axis, parse_pose};
 use out::EstimateWriter;
 use plot::plot;
 
