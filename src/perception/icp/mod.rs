@@ -55,12 +55,13 @@
 //! (inliers, fitness, RMSE, gate counts) are those of the last linearisation.
 
 use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
-use rayon::prelude::*;
 
 use super::cloud::{to_f64, PointCloud, Tree};
 use super::nn_grid::ClosestPointGrid;
 
+mod matcher;
 mod params;
+use matcher::Matcher;
 mod solve;
 mod target;
 pub use params::*;
@@ -151,73 +152,12 @@ pub fn register_holding(
     }
     check_params(params)?;
     check_finite(source, "source")?;
-    let tgt = &target.cloud;
-    let t_normals = tgt
-        .normals
-        .as_deref()
-        .ok_or(IcpError::TargetWithoutNormals)?;
     // Work on a copy of the source in Morton (Z-curve) order of its points:
     // neighbouring queries then touch neighbouring memory in the tree or
     // grid, which matters more than anything else for speed on shuffled input.
     let sorted = permuted(source, &morton_order(&source.points));
     let source = &sorted;
-    let s_normals = match params.normal_cos {
-        Some(_) => Some(source.normals.as_deref().ok_or(IcpError::GateInput {
-            gate: "normal",
-            cloud: "source",
-            what: "normals",
-        })?),
-        None => None,
-    };
-    let colours = match params.color_l1 {
-        Some(_) => {
-            let s = source.colors.as_deref().ok_or(IcpError::GateInput {
-                gate: "colour",
-                cloud: "source",
-                what: "colours",
-            })?;
-            let t = tgt.colors.as_deref().ok_or(IcpError::GateInput {
-                gate: "colour",
-                cloud: "target",
-                what: "colours",
-            })?;
-            Some((s, t))
-        }
-        None => None,
-    };
-    let normal_cos = params.normal_cos.unwrap_or(-2.0);
-    let color_l1 = params.color_l1.unwrap_or(f64::INFINITY) as f32;
-    let oriented = params.normals_oriented;
-    let cull = params.cull_back_faces;
-    // The closest-point grid answers in the Euclidean metric only.
-    let grid = target.grid.as_ref().filter(|_| params.ray_scale >= 1.0);
-    if let Some(g) = grid {
-        if params.max_distance > g.band() {
-            return Err(IcpError::BadParameter(format!(
-                "max distance {} m exceeds the target grid's band {} m",
-                params.max_distance,
-                g.band()
-            )));
-        }
-    }
-    // The anisotropic metric `M = I - (1 - s) d d^T` along the line of
-    // sight `d` (target frame, at `init`), and the tree over `M q`.
-    let aniso = (params.ray_scale < 1.0).then(|| {
-        let c = source.points.iter().map(to_f64).sum::<Vector3<f64>>();
-        let d = init.rotation * c.try_normalize(1e-12).unwrap_or(Vector3::z());
-        let m: Matrix3<f32> =
-            (Matrix3::identity() - (1.0 - params.ray_scale) * d * d.transpose()).cast::<f32>();
-        let squeezed = PointCloud::from_points(
-            tgt.points
-                .iter()
-                .map(|q| {
-                    let v = m * nalgebra::Vector3::new(q[0], q[1], q[2]);
-                    [v.x, v.y, v.z]
-                })
-                .collect(),
-        );
-        (m, squeezed.tree())
-    });
+    let m = Matcher::new(source, target, init, params)?;
 
     let all: Vec<u32> = (0..source.len() as u32).collect();
     // While the distance gate is still shrinking, iterate on every
@@ -256,110 +196,12 @@ pub fn register_holding(
         for k in 0..params.max_iterations.max(1) {
             gate = (params.max_distance * params.distance_shrink.powi(k as i32))
                 .max(params.min_distance.min(params.max_distance));
-            let gate2 = (gate * gate) as f32;
             let order = if gate > floor * (1.0 + 1e-12) {
                 &coarse
             } else {
                 &all
             };
-            let r: Matrix3<f32> = rot.to_rotation_matrix().matrix().cast::<f32>();
-            let tf: Vector3<f32> = t.cast::<f32>();
-            let acc = order
-                .par_chunks(1024)
-                .map(|chunk| {
-                    let mut acc = Acc::zero();
-                    for &i in chunk {
-                        let i = i as usize;
-                        let p = source.points[i];
-                        let rp = r * nalgebra::Vector3::new(p[0], p[1], p[2]);
-                        let pt = rp + tf;
-                        let query = [pt.x, pt.y, pt.z];
-                        // The nearest target point: in the squeezed metric,
-                        // from the grid (none within its band: a distance
-                        // rejection), or from the tree.
-                        let j = match (&aniso, grid) {
-                            (Some((m, tree)), _) => {
-                                let sq = m * pt;
-                                let nn = tree
-                                    .nearest_one::<kiddo::SquaredEuclidean>(&[sq.x, sq.y, sq.z]);
-                                Some(nn.item as usize)
-                            }
-                            (None, Some(g)) => g.lookup(&query).map(|j| j as usize),
-                            (None, None) => Some(
-                                target
-                                    .tree
-                                    .nearest_one::<kiddo::SquaredEuclidean>(&query)
-                                    .item as usize,
-                            ),
-                        };
-                        let Some(j) = j else {
-                            acc.rej[0] += 1;
-                            continue;
-                        };
-                        let q = tgt.points[j];
-                        let dist2 =
-                            (pt.x - q[0]).powi(2) + (pt.y - q[1]).powi(2) + (pt.z - q[2]).powi(2);
-                        if dist2 > gate2 {
-                            acc.rej[0] += 1;
-                            continue;
-                        }
-                        let nq = t_normals[j];
-                        if cull {
-                            let v = (q[0] - tf.x) * nq[0]
-                                + (q[1] - tf.y) * nq[1]
-                                + (q[2] - tf.z) * nq[2];
-                            if v > 0.0 {
-                                acc.rej[3] += 1;
-                                continue;
-                            }
-                        }
-                        if let Some(sn) = s_normals {
-                            let ns = r * nalgebra::Vector3::new(sn[i][0], sn[i][1], sn[i][2]);
-                            let c = (ns.x * nq[0] + ns.y * nq[1] + ns.z * nq[2]) as f64;
-                            let c = if oriented { c } else { c.abs() };
-                            if c < normal_cos {
-                                acc.rej[1] += 1;
-                                continue;
-                            }
-                        }
-                        if let Some((sc, tc)) = colours {
-                            let (a, b) = (sc[i], tc[j]);
-                            let l1 =
-                                (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs();
-                            if l1 > color_l1 {
-                                acc.rej[2] += 1;
-                                continue;
-                            }
-                        }
-                        let n = Vector3::new(nq[0] as f64, nq[1] as f64, nq[2] as f64);
-                        let d = Vector3::new(
-                            (pt.x - q[0]) as f64,
-                            (pt.y - q[1]) as f64,
-                            (pt.z - q[2]) as f64,
-                        );
-                        let res = n.dot(&d);
-                        let lever = Vector3::new(rp.x as f64, rp.y as f64, rp.z as f64);
-                        let c = lever.cross(&n);
-                        let jac = [n.x, n.y, n.z, c.x, c.y, c.z];
-                        let mut m = 0;
-                        for a in 0..6 {
-                            for b in a..6 {
-                                acc.h[m] += jac[a] * jac[b];
-                                m += 1;
-                            }
-                            acc.g[a] += jac[a] * res;
-                        }
-                        acc.s1[0] += lever.x;
-                        acc.s1[1] += lever.y;
-                        acc.s1[2] += lever.z;
-                        acc.s2 += lever.norm_squared();
-                        acc.r2 += res * res;
-                        acc.d2 += dist2 as f64;
-                        acc.n += 1;
-                    }
-                    acc
-                })
-                .reduce(Acc::zero, Acc::add);
+            let acc = m.accumulate(order, &rot, &t, gate);
             if acc.n < 6 {
                 return Err(IcpError::TooFewCorrespondences {
                     iteration: k,
