@@ -19,23 +19,26 @@ pub mod encoding {
     pub const DEPTH32F: &str = "32FC1";
 }
 
-/// sensor_msgs/Image: an uncompressed image, rows of `step` bytes.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Image {
-    /// Stamp and optical frame.
-    pub header: Header,
-    /// Rows.
-    pub height: u32,
-    /// Columns.
-    pub width: u32,
-    /// Pixel encoding (see [`encoding`]).
-    pub encoding: String,
-    /// 1 if multi-byte pixels are big endian.
-    pub is_bigendian: u8,
-    /// Bytes per row.
-    pub step: u32,
-    /// `step * height` bytes.
-    pub data: Vec<u8>,
+ros_type! {
+    /// sensor_msgs/Image: an uncompressed image, rows of `step` bytes.
+    #[derive(Debug, Clone, PartialEq, Default)]
+    pub struct Image = "sensor_msgs/Image" {
+        /// Stamp and optical frame.
+        pub header: Header = "std_msgs/Header header",
+        /// Rows.
+        pub height: u32 = "uint32 height",
+        /// Columns.
+        pub width: u32 = "uint32 width",
+        /// Pixel encoding (see [`encoding`]).
+        pub encoding: String = "string encoding",
+        /// 1 if multi-byte pixels are big endian.
+        pub is_bigendian: u8 = "uint8 is_bigendian",
+        /// Bytes per row.
+        pub step: u32 = "uint32 step",
+        /// `step * height` bytes.
+        pub data: Vec<u8> = "uint8[] data",
+    }
+    deps ["std_msgs/Header"]
 }
 
 /// Why an [`Image`] cannot be read as the pixels asked for.
@@ -259,29 +262,6 @@ impl Image {
     }
 }
 
-impl Cdr for Image {
-    fn write_cdr(&self, w: &mut CdrWriter) {
-        self.header.write_cdr(w);
-        w.u32(self.height);
-        w.u32(self.width);
-        w.string(&self.encoding);
-        w.u8(self.is_bigendian);
-        w.u32(self.step);
-        w.bytes(&self.data);
-    }
-    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Image {
-            header: Header::read_cdr(r)?,
-            height: r.u32("height")?,
-            width: r.u32("width")?,
-            encoding: r.string("encoding")?,
-            is_bigendian: r.u8("is_bigendian")?,
-            step: r.u32("step")?,
-            data: r.bytes("data")?.to_vec(),
-        })
-    }
-}
-
 impl RosMessage for Image {
     const TYPE: &'static str = "sensor_msgs/msg/Image";
     fn encode(&self) -> Vec<u8> {
@@ -291,15 +271,18 @@ impl RosMessage for Image {
     }
 }
 
-/// sensor_msgs/CompressedImage: `format` is e.g. "jpeg" or "png".
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct CompressedImage {
-    /// Stamp and optical frame.
-    pub header: Header,
-    /// Compression format.
-    pub format: String,
-    /// The compressed bytes.
-    pub data: Vec<u8>,
+ros_type! {
+    /// sensor_msgs/CompressedImage: `format` is e.g. "jpeg" or "png".
+    #[derive(Debug, Clone, PartialEq, Default)]
+    pub struct CompressedImage = "sensor_msgs/CompressedImage" {
+        /// Stamp and optical frame.
+        pub header: Header = "std_msgs/Header header",
+        /// Compression format.
+        pub format: String = "string format",
+        /// The compressed bytes.
+        pub data: Vec<u8> = "uint8[] data",
+    }
+    deps ["std_msgs/Header"]
 }
 
 impl CompressedImage {
@@ -368,21 +351,6 @@ impl CompressedImage {
             is_bigendian: 0,
             step: width * 2,
             data: raw.iter().flat_map(|v| v.to_le_bytes()).collect(),
-        })
-    }
-}
-
-impl Cdr for CompressedImage {
-    fn write_cdr(&self, w: &mut CdrWriter) {
-        self.header.write_cdr(w);
-        w.string(&self.format);
-        w.bytes(&self.data);
-    }
-    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(CompressedImage {
-            header: Header::read_cdr(r)?,
-            format: r.string("format")?,
-            data: r.bytes("data")?.to_vec(),
         })
     }
 }

@@ -2,6 +2,9 @@
 //! CDR encode/decode ([`RosMessage`]) and their `ros2msg` schema text
 //! ([`schema_text`]): the `.msg` definitions with the dependencies appended
 //! the way rosbag2 writes them (a line of 80 `=`, then `MSG: pkg/Type`).
+//! One `ros_type!` declaration per type gives its struct, its CDR layout
+//! and its definition; only std_msgs/Header (a ROS 1 `seq` to skip) is
+//! written by hand.
 //!
 //! Field names and order follow the ROS 2 Humble `.msg` files exactly
 //! (std_msgs, builtin_interfaces, geometry_msgs, sensor_msgs, nav_msgs,
@@ -9,8 +12,9 @@
 //! the parent module) and no interpretation beyond conversions to nalgebra
 //! and to pixel buffers. Quaternions are (x, y, z, w) as in ROS.
 //!
-//! This file holds the traits, builtin_interfaces and std_msgs/Header,
-//! geometry's Point and Vector3, and the schema text of every type; the
+//! This file holds the traits, the `ros_type!` macro and its [`Field`]s,
+//! builtin_interfaces and std_msgs/Header, geometry's Point and Vector3,
+//! and the assembly of the schema text; the
 //! messages are in one file per package group: `geometry` (with tf2 and
 //! nav), `images` (Image, CompressedImage), `mocap` (mocap4r2_msgs),
 //! `sensor` (the rest of sensor_msgs, std_msgs/String), `vision`. All are re-exported here.
@@ -23,6 +27,10 @@ use super::cdr::{CdrError, CdrReader, CdrWriter};
 
 /// A type with a CDR layout (every message and every nested type).
 pub trait Cdr: Sized {
+    /// The fewest bytes a value takes (alignment aside, ROS 1 strings
+    /// without their NUL): what a sequence count is checked against before
+    /// it sizes an allocation.
+    const MIN_BYTES: usize = 1;
     /// Append the fields, aligned, to `w`.
     fn write_cdr(&self, w: &mut CdrWriter);
     /// Read the fields in order from `r`.
@@ -62,16 +70,188 @@ pub trait RosMessage: Cdr {
     }
 }
 
+/// A field of a message: a primitive, a nested type, a fixed array or a
+/// sequence. [`ros_type!`] reads and writes every field through it, and
+/// sums its [`Field::MIN_BYTES`] into the type's [`Cdr::MIN_BYTES`].
+pub(crate) trait Field: Sized {
+    /// The fewest bytes the field takes.
+    const MIN_BYTES: usize;
+    /// Append it, aligned, to `w`.
+    fn put(&self, w: &mut CdrWriter);
+    /// Read it from `r`; `what` names it in errors.
+    fn get(r: &mut CdrReader<'_>, what: &'static str) -> Result<Self, CdrError>;
+}
+
+/// The primitives: `$t` read and written by the reader's and writer's
+/// method `$m`, `$n` bytes.
+macro_rules! primitive_field {
+    ($($t:ty => $m:ident, $n:expr;)*) => {
+        $(impl Field for $t {
+            const MIN_BYTES: usize = $n;
+            fn put(&self, w: &mut CdrWriter) {
+                w.$m(*self);
+            }
+            fn get(r: &mut CdrReader<'_>, what: &'static str) -> Result<Self, CdrError> {
+                r.$m(what)
+            }
+        })*
+    };
+}
+
+primitive_field! {
+    u8 => u8, 1;
+    bool => bool, 1;
+    u32 => u32, 4;
+    i32 => i32, 4;
+    f64 => f64, 8;
+}
+
+impl Field for i8 {
+    const MIN_BYTES: usize = 1;
+    fn put(&self, w: &mut CdrWriter) {
+        w.u8(*self as u8);
+    }
+    fn get(r: &mut CdrReader<'_>, what: &'static str) -> Result<Self, CdrError> {
+        Ok(r.u8(what)? as i8)
+    }
+}
+
+impl Field for String {
+    // The length; a ROS 1 string has no NUL.
+    const MIN_BYTES: usize = 4;
+    fn put(&self, w: &mut CdrWriter) {
+        w.string(self);
+    }
+    fn get(r: &mut CdrReader<'_>, what: &'static str) -> Result<Self, CdrError> {
+        r.string(what)
+    }
+}
+
+/// `uint8[]`.
+impl Field for Vec<u8> {
+    const MIN_BYTES: usize = 4;
+    fn put(&self, w: &mut CdrWriter) {
+        w.bytes(self);
+    }
+    fn get(r: &mut CdrReader<'_>, what: &'static str) -> Result<Self, CdrError> {
+        Ok(r.bytes(what)?.to_vec())
+    }
+}
+
+/// `float64[]`.
+impl Field for Vec<f64> {
+    const MIN_BYTES: usize = 4;
+    fn put(&self, w: &mut CdrWriter) {
+        w.f64_seq(self);
+    }
+    fn get(r: &mut CdrReader<'_>, what: &'static str) -> Result<Self, CdrError> {
+        r.f64_seq(what)
+    }
+}
+
+/// `string[]`.
+impl Field for Vec<String> {
+    const MIN_BYTES: usize = 4;
+    fn put(&self, w: &mut CdrWriter) {
+        w.seq_len(self.len());
+        for s in self {
+            w.string(s);
+        }
+    }
+    fn get(r: &mut CdrReader<'_>, what: &'static str) -> Result<Self, CdrError> {
+        let n = r.seq_len(what, <String as Field>::MIN_BYTES)?;
+        (0..n).map(|_| r.string(what)).collect()
+    }
+}
+
+/// `float64[N]`.
+impl<const N: usize> Field for [f64; N] {
+    const MIN_BYTES: usize = 8 * N;
+    fn put(&self, w: &mut CdrWriter) {
+        w.f64_array(self);
+    }
+    fn get(r: &mut CdrReader<'_>, what: &'static str) -> Result<Self, CdrError> {
+        r.f64_array::<N>(what)
+    }
+}
+
+/// A nested type.
+impl<T: Cdr> Field for T {
+    const MIN_BYTES: usize = T::MIN_BYTES;
+    fn put(&self, w: &mut CdrWriter) {
+        self.write_cdr(w);
+    }
+    fn get(r: &mut CdrReader<'_>, _what: &'static str) -> Result<Self, CdrError> {
+        T::read_cdr(r)
+    }
+}
+
+/// A sequence of a nested type, its count checked against the bytes left.
+impl<T: Cdr> Field for Vec<T> {
+    const MIN_BYTES: usize = 4;
+    fn put(&self, w: &mut CdrWriter) {
+        w.seq_len(self.len());
+        for x in self {
+            x.write_cdr(w);
+        }
+    }
+    fn get(r: &mut CdrReader<'_>, what: &'static str) -> Result<Self, CdrError> {
+        let n = r.seq_len(what, T::MIN_BYTES)?;
+        (0..n).map(|_| T::read_cdr(r)).collect()
+    }
+}
+
+/// One declaration of a ROS type gives its struct, its CDR layout (the
+/// fields in order, through [`Field`]) and its `.msg` definition
+/// (`DEFINITION`: the constant lines given in brackets after the name,
+/// then each field's line, and the types it refers to).
+macro_rules! ros_type {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident = $ros:literal $([$($konst:literal),* $(,)?])? {
+            $( $(#[$fmeta:meta])* pub $field:ident : $ty:ty = $line:literal, )*
+        }
+        deps [$($dep:literal),* $(,)?]
+    ) => {
+        $(#[$meta])*
+        pub struct $name {
+            $( $(#[$fmeta])* pub $field: $ty, )*
+        }
+        impl Cdr for $name {
+            const MIN_BYTES: usize = 0 $(+ <$ty as Field>::MIN_BYTES)*;
+            fn write_cdr(&self, w: &mut CdrWriter) {
+                $( Field::put(&self.$field, w); )*
+            }
+            fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+                Ok($name {
+                    $( $field: <$ty as Field>::get(r, stringify!($field))?, )*
+                })
+            }
+        }
+        impl $name {
+            /// The type's `.msg` definition.
+            pub(in crate::recording::msgs) const DEFINITION: Definition = Definition {
+                name: $ros,
+                text: concat!($($($konst, "\n",)*)? $($line, "\n",)*),
+                deps: &[$($dep),*],
+            };
+        }
+    };
+}
+
 // ---------------------------------------------------------------------------
 // builtin_interfaces, std_msgs
 
-/// builtin_interfaces/Time: seconds and nanoseconds since the epoch.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, PartialOrd, Ord)]
-pub struct Time {
-    /// Seconds (may be negative).
-    pub sec: i32,
-    /// Nanoseconds in [0, 1e9).
-    pub nanosec: u32,
+ros_type! {
+    /// builtin_interfaces/Time: seconds and nanoseconds since the epoch.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, PartialOrd, Ord)]
+    pub struct Time = "builtin_interfaces/Time" {
+        /// Seconds (may be negative).
+        pub sec: i32 = "int32 sec",
+        /// Nanoseconds in [0, 1e9).
+        pub nanosec: u32 = "uint32 nanosec",
+    }
+    deps []
 }
 
 impl Time {
@@ -89,19 +269,6 @@ impl Time {
     /// Seconds as a float.
     pub fn to_secs(self) -> f64 {
         self.sec as f64 + self.nanosec as f64 * 1e-9
-    }
-}
-
-impl Cdr for Time {
-    fn write_cdr(&self, w: &mut CdrWriter) {
-        w.i32(self.sec);
-        w.u32(self.nanosec);
-    }
-    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(Time {
-            sec: r.i32("stamp.sec")?,
-            nanosec: r.u32("stamp.nanosec")?,
-        })
     }
 }
 
@@ -124,7 +291,18 @@ impl Header {
     }
 }
 
+impl Header {
+    /// The type's `.msg` definition.
+    const DEFINITION: Definition = Definition {
+        name: "std_msgs/Header",
+        text: "builtin_interfaces/Time stamp\nstring frame_id\n",
+        deps: &["builtin_interfaces/Time"],
+    };
+}
+
+/// Written by hand: a ROS 1 header has a `seq` first, which is skipped.
 impl Cdr for Header {
+    const MIN_BYTES: usize = <Time as Cdr>::MIN_BYTES + <String as Field>::MIN_BYTES;
     fn write_cdr(&self, w: &mut CdrWriter) {
         self.stamp.write_cdr(w);
         w.string(&self.frame_id);
@@ -144,30 +322,19 @@ impl Cdr for Header {
 // geometry_msgs
 
 macro_rules! xyz_type {
-    ($name:ident, $doc:literal) => {
-        #[doc = $doc]
-        #[derive(Debug, Clone, Copy, PartialEq, Default)]
-        pub struct $name {
-            /// x
-            pub x: f64,
-            /// y
-            pub y: f64,
-            /// z
-            pub z: f64,
-        }
-        impl Cdr for $name {
-            fn write_cdr(&self, w: &mut CdrWriter) {
-                w.f64(self.x);
-                w.f64(self.y);
-                w.f64(self.z);
+    ($name:ident, $ros:literal, $doc:literal) => {
+        ros_type! {
+            #[doc = $doc]
+            #[derive(Debug, Clone, Copy, PartialEq, Default)]
+            pub struct $name = $ros {
+                /// x
+                pub x: f64 = "float64 x",
+                /// y
+                pub y: f64 = "float64 y",
+                /// z
+                pub z: f64 = "float64 z",
             }
-            fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-                Ok($name {
-                    x: r.f64(stringify!($name))?,
-                    y: r.f64(stringify!($name))?,
-                    z: r.f64(stringify!($name))?,
-                })
-            }
+            deps []
         }
         impl From<NaVector3<f64>> for $name {
             fn from(v: NaVector3<f64>) -> Self {
@@ -187,8 +354,16 @@ macro_rules! xyz_type {
     };
 }
 
-xyz_type!(Point, "geometry_msgs/Point: a position in metres.");
-xyz_type!(Vector3, "geometry_msgs/Vector3: a free vector.");
+xyz_type!(
+    Point,
+    "geometry_msgs/Point",
+    "geometry_msgs/Point: a position in metres."
+);
+xyz_type!(
+    Vector3,
+    "geometry_msgs/Vector3",
+    "geometry_msgs/Vector3: a free vector."
+);
 
 mod geometry;
 mod images;
@@ -220,194 +395,49 @@ pub fn ros2_name_of_ros1(type_name: &str) -> String {
 // Schema text
 
 /// One `.msg` definition: its name in `MSG:` lines, its text (comments left
-/// out), and the types it refers to, in field order.
+/// out), and the types it refers to, in field order; each type declares its
+/// own ([`ros_type!`]).
 struct Definition {
     name: &'static str,
     text: &'static str,
     deps: &'static [&'static str],
 }
 
+/// Every type's definition, declared with the type.
 const DEFINITIONS: &[Definition] = &[
-    Definition {
-        name: "builtin_interfaces/Time",
-        text: "int32 sec\nuint32 nanosec\n",
-        deps: &[],
-    },
-    Definition {
-        name: "std_msgs/Header",
-        text: "builtin_interfaces/Time stamp\nstring frame_id\n",
-        deps: &["builtin_interfaces/Time"],
-    },
-    Definition {
-        name: "sensor_msgs/JointState",
-        text: "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n",
-        deps: &["std_msgs/Header"],
-    },
-    Definition {
-        name: "std_msgs/String",
-        text: "string data\n",
-        deps: &[],
-    },
-    Definition {
-        name: "geometry_msgs/Point",
-        text: "float64 x\nfloat64 y\nfloat64 z\n",
-        deps: &[],
-    },
-    Definition {
-        name: "geometry_msgs/Vector3",
-        text: "float64 x\nfloat64 y\nfloat64 z\n",
-        deps: &[],
-    },
-    Definition {
-        name: "geometry_msgs/Quaternion",
-        text: "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
-        deps: &[],
-    },
-    Definition {
-        name: "geometry_msgs/Pose",
-        text: "Point position\nQuaternion orientation\n",
-        deps: &["geometry_msgs/Point", "geometry_msgs/Quaternion"],
-    },
-    Definition {
-        name: "geometry_msgs/PoseStamped",
-        text: "std_msgs/Header header\nPose pose\n",
-        deps: &["std_msgs/Header", "geometry_msgs/Pose"],
-    },
-    Definition {
-        name: "mocap4r2_msgs/RigidBodies",
-        text: "std_msgs/Header header\nuint32 frame_number\nmocap4r2_msgs/RigidBody[] rigidbodies\n",
-        deps: &["std_msgs/Header", "mocap4r2_msgs/RigidBody"],
-    },
-    Definition {
-        name: "mocap4r2_msgs/RigidBody",
-        text: "string rigid_body_name\nmocap4r2_msgs/Marker[] markers\ngeometry_msgs/Pose pose\n",
-        deps: &["mocap4r2_msgs/Marker", "geometry_msgs/Pose"],
-    },
-    Definition {
-        name: "mocap4r2_msgs/Marker",
-        text: "int8 USE_NAME=0\nint8 USE_INDEX=1\nint8 USE_BOTH=2\nint8 id_type\nint32 marker_index\nstring marker_name\ngeometry_msgs/Point translation\n",
-        deps: &["geometry_msgs/Point"],
-    },
-    Definition {
-        name: "geometry_msgs/PoseWithCovariance",
-        text: "Pose pose\nfloat64[36] covariance\n",
-        deps: &["geometry_msgs/Pose"],
-    },
-    Definition {
-        name: "geometry_msgs/PoseWithCovarianceStamped",
-        text: "std_msgs/Header header\nPoseWithCovariance pose\n",
-        deps: &["std_msgs/Header", "geometry_msgs/PoseWithCovariance"],
-    },
-    Definition {
-        name: "geometry_msgs/Twist",
-        text: "Vector3  linear\nVector3  angular\n",
-        deps: &["geometry_msgs/Vector3"],
-    },
-    Definition {
-        name: "geometry_msgs/TwistWithCovariance",
-        text: "Twist twist\nfloat64[36] covariance\n",
-        deps: &["geometry_msgs/Twist"],
-    },
-    Definition {
-        name: "geometry_msgs/Transform",
-        text: "Vector3 translation\nQuaternion rotation\n",
-        deps: &["geometry_msgs/Vector3", "geometry_msgs/Quaternion"],
-    },
-    Definition {
-        name: "geometry_msgs/TransformStamped",
-        text: "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
-        deps: &["std_msgs/Header", "geometry_msgs/Transform"],
-    },
-    Definition {
-        name: "tf2_msgs/TFMessage",
-        text: "geometry_msgs/TransformStamped[] transforms\n",
-        deps: &["geometry_msgs/TransformStamped"],
-    },
-    Definition {
-        name: "nav_msgs/Odometry",
-        text: "std_msgs/Header header\nstring child_frame_id\n\
-               geometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
-        deps: &[
-            "std_msgs/Header",
-            "geometry_msgs/PoseWithCovariance",
-            "geometry_msgs/TwistWithCovariance",
-        ],
-    },
-    Definition {
-        name: "sensor_msgs/Image",
-        text: "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\n\
-               uint8 is_bigendian\nuint32 step\nuint8[] data\n",
-        deps: &["std_msgs/Header"],
-    },
-    Definition {
-        name: "sensor_msgs/CompressedImage",
-        text: "std_msgs/Header header\nstring format\nuint8[] data\n",
-        deps: &["std_msgs/Header"],
-    },
-    Definition {
-        name: "sensor_msgs/RegionOfInterest",
-        text: "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n",
-        deps: &[],
-    },
-    Definition {
-        name: "sensor_msgs/CameraInfo",
-        text: "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\n\
-               float64[] d\nfloat64[9]  k\nfloat64[9]  r\nfloat64[12] p\n\
-               uint32 binning_x\nuint32 binning_y\nRegionOfInterest roi\n",
-        deps: &["std_msgs/Header", "sensor_msgs/RegionOfInterest"],
-    },
-    Definition {
-        name: "sensor_msgs/PointField",
-        text: "uint8 INT8    = 1\nuint8 UINT8   = 2\nuint8 INT16   = 3\nuint8 UINT16  = 4\n\
-               uint8 INT32   = 5\nuint8 UINT32  = 6\nuint8 FLOAT32 = 7\nuint8 FLOAT64 = 8\n\
-               string name\nuint32 offset\nuint8  datatype\nuint32 count\n",
-        deps: &[],
-    },
-    Definition {
-        name: "sensor_msgs/PointCloud2",
-        text: "std_msgs/Header header\nuint32 height\nuint32 width\nPointField[] fields\n\
-               bool    is_bigendian\nuint32  point_step\nuint32  row_step\nuint8[] data\nbool is_dense\n",
-        deps: &["std_msgs/Header", "sensor_msgs/PointField"],
-    },
-    Definition {
-        name: "vision_msgs/Point2D",
-        text: "float64 x\nfloat64 y\n",
-        deps: &[],
-    },
-    Definition {
-        name: "vision_msgs/Pose2D",
-        text: "vision_msgs/Point2D position\nfloat64 theta\n",
-        deps: &["vision_msgs/Point2D"],
-    },
-    Definition {
-        name: "vision_msgs/BoundingBox2D",
-        text: "vision_msgs/Pose2D center\nfloat64 size_x\nfloat64 size_y\n",
-        deps: &["vision_msgs/Pose2D"],
-    },
-    Definition {
-        name: "vision_msgs/ObjectHypothesis",
-        text: "string class_id\nfloat64 score\n",
-        deps: &[],
-    },
-    Definition {
-        name: "vision_msgs/ObjectHypothesisWithPose",
-        text: "ObjectHypothesis hypothesis\ngeometry_msgs/PoseWithCovariance pose\n",
-        deps: &["vision_msgs/ObjectHypothesis", "geometry_msgs/PoseWithCovariance"],
-    },
-    Definition {
-        name: "vision_msgs/Detection2D",
-        text: "std_msgs/Header header\nObjectHypothesisWithPose[] results\nBoundingBox2D bbox\nstring id\n",
-        deps: &[
-            "std_msgs/Header",
-            "vision_msgs/ObjectHypothesisWithPose",
-            "vision_msgs/BoundingBox2D",
-        ],
-    },
-    Definition {
-        name: "vision_msgs/Detection2DArray",
-        text: "std_msgs/Header header\nDetection2D[] detections\n",
-        deps: &["std_msgs/Header", "vision_msgs/Detection2D"],
-    },
+    Time::DEFINITION,
+    Header::DEFINITION,
+    JointState::DEFINITION,
+    StringMsg::DEFINITION,
+    Point::DEFINITION,
+    Vector3::DEFINITION,
+    Quaternion::DEFINITION,
+    Pose::DEFINITION,
+    PoseStamped::DEFINITION,
+    RigidBodies::DEFINITION,
+    RigidBody::DEFINITION,
+    MocapMarker::DEFINITION,
+    PoseWithCovariance::DEFINITION,
+    PoseWithCovarianceStamped::DEFINITION,
+    Twist::DEFINITION,
+    TwistWithCovariance::DEFINITION,
+    Transform::DEFINITION,
+    TransformStamped::DEFINITION,
+    TfMessage::DEFINITION,
+    Odometry::DEFINITION,
+    Image::DEFINITION,
+    CompressedImage::DEFINITION,
+    RegionOfInterest::DEFINITION,
+    CameraInfo::DEFINITION,
+    PointField::DEFINITION,
+    PointCloud2::DEFINITION,
+    Point2D::DEFINITION,
+    Pose2D::DEFINITION,
+    BoundingBox2D::DEFINITION,
+    ObjectHypothesis::DEFINITION,
+    ObjectHypothesisWithPose::DEFINITION,
+    Detection2D::DEFINITION,
+    Detection2DArray::DEFINITION,
 ];
 
 /// The separator rosbag2 puts before each dependency's definition.

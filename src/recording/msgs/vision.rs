@@ -1,5 +1,5 @@
 //! vision_msgs 4.x (Point2D, Pose2D, BoundingBox2D, hypotheses,
-//! Detection2D and Detection2DArray): values and CDR layout. Schema text is
+//! Detection2D and Detection2DArray): values, CDR layout and schema text, one `ros_type!` each. Schema text is
 //! in the parent module.
 
 use super::*;
@@ -7,156 +7,94 @@ use super::*;
 // ---------------------------------------------------------------------------
 // vision_msgs (4.x, ROS 2 Humble and later)
 
-/// vision_msgs/Point2D.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Point2D {
-    /// x (pixels for image boxes).
-    pub x: f64,
-    /// y (pixels for image boxes).
-    pub y: f64,
-}
-
-/// vision_msgs/Pose2D.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Pose2D {
-    /// Position.
-    pub position: Point2D,
-    /// Rotation (rad).
-    pub theta: f64,
-}
-
-/// vision_msgs/BoundingBox2D: centre pose and size.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct BoundingBox2D {
-    /// Centre of the box.
-    pub center: Pose2D,
-    /// Width.
-    pub size_x: f64,
-    /// Height.
-    pub size_y: f64,
-}
-
-impl Cdr for BoundingBox2D {
-    fn write_cdr(&self, w: &mut CdrWriter) {
-        w.f64_array(&[
-            self.center.position.x,
-            self.center.position.y,
-            self.center.theta,
-            self.size_x,
-            self.size_y,
-        ]);
+ros_type! {
+    /// vision_msgs/Point2D.
+    #[derive(Debug, Clone, Copy, PartialEq, Default)]
+    pub struct Point2D = "vision_msgs/Point2D" {
+        /// x (pixels for image boxes).
+        pub x: f64 = "float64 x",
+        /// y (pixels for image boxes).
+        pub y: f64 = "float64 y",
     }
-    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        let [x, y, theta, size_x, size_y] = r.f64_array::<5>("bbox")?;
-        Ok(BoundingBox2D {
-            center: Pose2D {
-                position: Point2D { x, y },
-                theta,
-            },
-            size_x,
-            size_y,
-        })
-    }
+    deps []
 }
 
-/// vision_msgs/ObjectHypothesis: a class and its score.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct ObjectHypothesis {
-    /// Class identifier.
-    pub class_id: String,
-    /// Score or probability.
-    pub score: f64,
+ros_type! {
+    /// vision_msgs/Pose2D.
+    #[derive(Debug, Clone, Copy, PartialEq, Default)]
+    pub struct Pose2D = "vision_msgs/Pose2D" {
+        /// Position.
+        pub position: Point2D = "vision_msgs/Point2D position",
+        /// Rotation (rad).
+        pub theta: f64 = "float64 theta",
+    }
+    deps ["vision_msgs/Point2D"]
 }
 
-/// vision_msgs/ObjectHypothesisWithPose.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct ObjectHypothesisWithPose {
-    /// Class and score.
-    pub hypothesis: ObjectHypothesis,
-    /// Pose of the object, if estimated.
-    pub pose: PoseWithCovariance,
+ros_type! {
+    /// vision_msgs/BoundingBox2D: centre pose and size.
+    #[derive(Debug, Clone, Copy, PartialEq, Default)]
+    pub struct BoundingBox2D = "vision_msgs/BoundingBox2D" {
+        /// Centre of the box.
+        pub center: Pose2D = "vision_msgs/Pose2D center",
+        /// Width.
+        pub size_x: f64 = "float64 size_x",
+        /// Height.
+        pub size_y: f64 = "float64 size_y",
+    }
+    deps ["vision_msgs/Pose2D"]
 }
 
-impl Cdr for ObjectHypothesisWithPose {
-    fn write_cdr(&self, w: &mut CdrWriter) {
-        w.string(&self.hypothesis.class_id);
-        w.f64(self.hypothesis.score);
-        self.pose.write_cdr(w);
+ros_type! {
+    /// vision_msgs/ObjectHypothesis: a class and its score.
+    #[derive(Debug, Clone, PartialEq, Default)]
+    pub struct ObjectHypothesis = "vision_msgs/ObjectHypothesis" {
+        /// Class identifier.
+        pub class_id: String = "string class_id",
+        /// Score or probability.
+        pub score: f64 = "float64 score",
     }
-    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        Ok(ObjectHypothesisWithPose {
-            hypothesis: ObjectHypothesis {
-                class_id: r.string("class_id")?,
-                score: r.f64("score")?,
-            },
-            pose: PoseWithCovariance::read_cdr(r)?,
-        })
-    }
+    deps []
 }
 
-/// vision_msgs/Detection2D: one detection in an image.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Detection2D {
-    /// Stamp and image frame.
-    pub header: Header,
-    /// Class hypotheses.
-    pub results: Vec<ObjectHypothesisWithPose>,
-    /// The box in pixels.
-    pub bbox: BoundingBox2D,
-    /// Tracking identifier (may be empty).
-    pub id: String,
+ros_type! {
+    /// vision_msgs/ObjectHypothesisWithPose.
+    #[derive(Debug, Clone, PartialEq, Default)]
+    pub struct ObjectHypothesisWithPose = "vision_msgs/ObjectHypothesisWithPose" {
+        /// Class and score.
+        pub hypothesis: ObjectHypothesis = "ObjectHypothesis hypothesis",
+        /// Pose of the object, if estimated.
+        pub pose: PoseWithCovariance = "geometry_msgs/PoseWithCovariance pose",
+    }
+    deps ["vision_msgs/ObjectHypothesis", "geometry_msgs/PoseWithCovariance"]
 }
 
-impl Cdr for Detection2D {
-    fn write_cdr(&self, w: &mut CdrWriter) {
-        self.header.write_cdr(w);
-        w.seq_len(self.results.len());
-        for h in &self.results {
-            h.write_cdr(w);
-        }
-        self.bbox.write_cdr(w);
-        w.string(&self.id);
+ros_type! {
+    /// vision_msgs/Detection2D: one detection in an image.
+    #[derive(Debug, Clone, PartialEq, Default)]
+    pub struct Detection2D = "vision_msgs/Detection2D" {
+        /// Stamp and image frame.
+        pub header: Header = "std_msgs/Header header",
+        /// Class hypotheses.
+        pub results: Vec<ObjectHypothesisWithPose> = "ObjectHypothesisWithPose[] results",
+        /// The box in pixels.
+        pub bbox: BoundingBox2D = "BoundingBox2D bbox",
+        /// Tracking identifier (may be empty).
+        pub id: String = "string id",
     }
-    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        let header = Header::read_cdr(r)?;
-        let n = r.seq_len("results", 4 + 8 + 56 + 288)?;
-        let results = (0..n)
-            .map(|_| ObjectHypothesisWithPose::read_cdr(r))
-            .collect::<Result<_, _>>()?;
-        Ok(Detection2D {
-            header,
-            results,
-            bbox: BoundingBox2D::read_cdr(r)?,
-            id: r.string("id")?,
-        })
-    }
+    deps ["std_msgs/Header", "vision_msgs/ObjectHypothesisWithPose", "vision_msgs/BoundingBox2D"]
 }
 
-/// vision_msgs/Detection2DArray.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Detection2DArray {
-    /// Stamp and image frame.
-    pub header: Header,
-    /// The detections.
-    pub detections: Vec<Detection2D>,
-}
-
-impl Cdr for Detection2DArray {
-    fn write_cdr(&self, w: &mut CdrWriter) {
-        self.header.write_cdr(w);
-        w.seq_len(self.detections.len());
-        for d in &self.detections {
-            d.write_cdr(w);
-        }
+ros_type! {
+    /// vision_msgs/Detection2DArray.
+    #[derive(Debug, Clone, PartialEq, Default)]
+    pub struct Detection2DArray = "vision_msgs/Detection2DArray" {
+        /// Stamp and image frame.
+        pub header: Header = "std_msgs/Header header",
+        /// The detections.
+        pub detections: Vec<Detection2D> = "Detection2D[] detections",
     }
-    fn read_cdr(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        let header = Header::read_cdr(r)?;
-        let n = r.seq_len("detections", 8 + 4 + 4 + 40 + 4)?;
-        let detections = (0..n)
-            .map(|_| Detection2D::read_cdr(r))
-            .collect::<Result<_, _>>()?;
-        Ok(Detection2DArray { header, detections })
-    }
+    deps ["std_msgs/Header", "vision_msgs/Detection2D"]
 }
 
 impl RosMessage for Detection2DArray {
