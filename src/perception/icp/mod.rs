@@ -168,15 +168,6 @@ pub fn register_holding(
         .copied()
         .step_by(coarse_step(params.coarse_stride, all.len()))
         .collect();
-    let floor = params.min_distance.min(params.max_distance);
-    let n_src = source.len();
-    let mut rot: UnitQuaternion<f64>;
-    let mut t: Vector3<f64>;
-    let mut last;
-    let mut gate;
-    let mut iterations;
-    let mut converged;
-    let mut last_used;
     // Degeneracy-aware: a first pass finds what its last linearisation
     // cannot fix; when it finds anything, a second pass from `init` holds
     // it from the first step (the first pass's coarse steps, taken before
@@ -184,120 +175,175 @@ pub fn register_holding(
     let mut held: Option<Vec<Held>> = (!hold.is_empty()).then(|| hold.to_vec());
     let mut information = Vec::new();
     loop {
-        rot = init.rotation;
-        t = init.translation.vector;
-        last = Acc::zero();
-        gate = params.max_distance;
-        iterations = 0;
-        converged = false;
-        last_used = n_src;
-        let mut prev_gate = f64::NAN;
-        let mut found: Vec<Held> = Vec::new();
-        for k in 0..params.max_iterations.max(1) {
-            gate = (params.max_distance * params.distance_shrink.powi(k as i32))
-                .max(params.min_distance.min(params.max_distance));
-            let order = if gate > floor * (1.0 + 1e-12) {
-                &coarse
-            } else {
-                &all
-            };
-            let acc = m.accumulate(order, &rot, &t, gate);
-            if acc.n < 6 {
-                return Err(IcpError::TooFewCorrespondences {
-                    iteration: k,
-                    inliers: acc.n,
-                });
-            }
-            // Stall test (as Open3D's relative fitness / RMSE criteria): the
-            // inlier set and its RMSE no longer change at the same gate.
-            let stalled = k > 0
-                && last.n > 0
-                && (acc.n as f64 - last.n as f64).abs() <= params.relative_change * n_src as f64
-                && ((acc.d2 / acc.n as f64).sqrt() - (last.d2 / last.n as f64).sqrt()).abs()
-                    <= params.relative_change * (last.d2 / last.n as f64).sqrt()
-                && (gate - prev_gate).abs() <= 1e-12 * gate;
-            prev_gate = gate;
-            last = acc;
-            last_used = order.len();
-            iterations = k + 1;
-            let h = unpack(&acc.h);
-            let g = Vector6::from_column_slice(&acc.g);
-            let x = match (params.degenerate_ratio > 0.0 || held.is_some())
-                .then(|| {
-                    solve_held(
-                        &h,
-                        &g,
-                        &acc,
-                        params.degenerate_ratio,
-                        params.hold_slides,
-                        held.as_deref(),
-                    )
-                })
-                .flatten()
-            {
-                Some((x, f, info)) => {
-                    found = f;
-                    information = info;
-                    x
-                }
-                None => {
-                    information.clear();
-                    solve(&h, &(-g))
-                }
-            };
-            let dt = Vector3::new(x[0], x[1], x[2]);
-            let dth = Vector3::new(x[3], x[4], x[5]);
-            rot = UnitQuaternion::from_scaled_axis(dth) * rot;
-            t += dt;
-            let at_floor = gate <= floor * (1.0 + 1e-12);
-            if at_floor
-                && (stalled
-                    || (dt.norm() < params.translation_tolerance
-                        && dth.norm() < params.rotation_tolerance))
-            {
-                converged = true;
-                break;
-            }
-        }
+        let (p, found) = pass(
+            &m,
+            init,
+            params,
+            (&coarse, &all),
+            held.as_deref(),
+            &mut information,
+        )?;
         if held.is_none() && !found.is_empty() {
             held = Some(found);
             continue;
         }
-        break;
+        return Ok(p.result(params, held, information));
     }
-    let h = unpack(&last.h);
-    let ratio = if params.degenerate_ratio > 0.0 {
-        params.degenerate_ratio
-    } else {
-        OBSERVABILITY_RATIO
+}
+
+/// Where one pass of the iteration ended: the pose, the last step's sums,
+/// its distance gate and the points it used.
+struct Pass {
+    rot: UnitQuaternion<f64>,
+    t: Vector3<f64>,
+    last: Acc,
+    gate: f64,
+    iterations: usize,
+    converged: bool,
+    last_used: usize,
+}
+
+/// One pass of the iteration from `init`, holding `held` (the coarse and
+/// the full source orders in `orders`); also the motions its last
+/// linearisation left unfixed. `information` is left as the last step's
+/// held motions' information.
+fn pass(
+    m: &Matcher<'_>,
+    init: &Isometry3<f64>,
+    params: &IcpParams,
+    orders: (&[u32], &[u32]),
+    held: Option<&[Held]>,
+    information: &mut Vec<f64>,
+) -> Result<(Pass, Vec<Held>), IcpError> {
+    let (coarse, all) = orders;
+    let floor = params.min_distance.min(params.max_distance);
+    let n_src = all.len();
+    let mut p = Pass {
+        rot: init.rotation,
+        t: init.translation.vector,
+        last: Acc::zero(),
+        gate: params.max_distance,
+        iterations: 0,
+        converged: false,
+        last_used: n_src,
     };
-    let tn = normaliser(&last);
-    let unobserved =
-        classify(&(tn.transpose() * h * tn).symmetric_eigen(), ratio, true).unwrap_or_default();
-    let dof = (last.n as f64 - 6.0).max(1.0);
-    let sigma2 = last.r2 / dof;
-    let covariance = inverse(&h) * sigma2;
-    Ok(IcpResult {
-        target_from_source: Isometry3::from_parts(Translation3::from(t), rot),
-        iterations,
-        converged,
-        inliers: last.n,
-        fitness: last.n as f64 / last_used as f64,
-        inlier_rmse: (last.d2 / last.n as f64).sqrt(),
-        plane_rmse: (last.r2 / last.n as f64).sqrt(),
-        covariance,
-        final_max_distance: gate,
-        rejected: GateCounts {
-            distance: last.rej[0],
-            normal: last.rej[1],
-            color: last.rej[2],
-            backface: last.rej[3],
-        },
-        // What the last step held (none when it fell back to the plain step).
-        held: held.filter(|_| !information.is_empty()).unwrap_or_default(),
-        held_information: information,
-        unobserved,
-    })
+    let mut prev_gate = f64::NAN;
+    let mut found: Vec<Held> = Vec::new();
+    for k in 0..params.max_iterations.max(1) {
+        let gate = (params.max_distance * params.distance_shrink.powi(k as i32))
+            .max(params.min_distance.min(params.max_distance));
+        p.gate = gate;
+        let order = if gate > floor * (1.0 + 1e-12) {
+            coarse
+        } else {
+            all
+        };
+        let acc = m.accumulate(order, &p.rot, &p.t, gate);
+        if acc.n < 6 {
+            return Err(IcpError::TooFewCorrespondences {
+                iteration: k,
+                inliers: acc.n,
+            });
+        }
+        // Stall test (as Open3D's relative fitness / RMSE criteria): the
+        // inlier set and its RMSE no longer change at the same gate.
+        let last = &p.last;
+        let stalled = k > 0
+            && last.n > 0
+            && (acc.n as f64 - last.n as f64).abs() <= params.relative_change * n_src as f64
+            && ((acc.d2 / acc.n as f64).sqrt() - (last.d2 / last.n as f64).sqrt()).abs()
+                <= params.relative_change * (last.d2 / last.n as f64).sqrt()
+            && (gate - prev_gate).abs() <= 1e-12 * gate;
+        prev_gate = gate;
+        p.last = acc;
+        p.last_used = order.len();
+        p.iterations = k + 1;
+        let h = unpack(&acc.h);
+        let g = Vector6::from_column_slice(&acc.g);
+        let x = match (params.degenerate_ratio > 0.0 || held.is_some())
+            .then(|| {
+                solve_held(
+                    &h,
+                    &g,
+                    &acc,
+                    params.degenerate_ratio,
+                    params.hold_slides,
+                    held,
+                )
+            })
+            .flatten()
+        {
+            Some((x, f, info)) => {
+                found = f;
+                *information = info;
+                x
+            }
+            None => {
+                information.clear();
+                solve(&h, &(-g))
+            }
+        };
+        let dt = Vector3::new(x[0], x[1], x[2]);
+        let dth = Vector3::new(x[3], x[4], x[5]);
+        p.rot = UnitQuaternion::from_scaled_axis(dth) * p.rot;
+        p.t += dt;
+        let at_floor = gate <= floor * (1.0 + 1e-12);
+        if at_floor
+            && (stalled
+                || (dt.norm() < params.translation_tolerance
+                    && dth.norm() < params.rotation_tolerance))
+        {
+            p.converged = true;
+            break;
+        }
+    }
+    Ok((p, found))
+}
+
+impl Pass {
+    /// The result of this, the last pass: its pose and fit, the
+    /// covariance, what was held and what the geometry leaves unfixed.
+    fn result(
+        self,
+        params: &IcpParams,
+        held: Option<Vec<Held>>,
+        information: Vec<f64>,
+    ) -> IcpResult {
+        let last = &self.last;
+        let h = unpack(&last.h);
+        let ratio = if params.degenerate_ratio > 0.0 {
+            params.degenerate_ratio
+        } else {
+            OBSERVABILITY_RATIO
+        };
+        let tn = normaliser(last);
+        let unobserved =
+            classify(&(tn.transpose() * h * tn).symmetric_eigen(), ratio, true).unwrap_or_default();
+        let dof = (last.n as f64 - 6.0).max(1.0);
+        let sigma2 = last.r2 / dof;
+        let covariance = inverse(&h) * sigma2;
+        IcpResult {
+            target_from_source: Isometry3::from_parts(Translation3::from(self.t), self.rot),
+            iterations: self.iterations,
+            converged: self.converged,
+            inliers: last.n,
+            fitness: last.n as f64 / self.last_used as f64,
+            inlier_rmse: (last.d2 / last.n as f64).sqrt(),
+            plane_rmse: (last.r2 / last.n as f64).sqrt(),
+            covariance,
+            final_max_distance: self.gate,
+            rejected: GateCounts {
+                distance: last.rej[0],
+                normal: last.rej[1],
+                color: last.rej[2],
+                backface: last.rej[3],
+            },
+            // What the last step held (none when it fell back to the plain step).
+            held: held.filter(|_| !information.is_empty()).unwrap_or_default(),
+            held_information: information,
+            unobserved,
+        }
+    }
 }
 
 /// The subsample's stride for `n` source points: `stride`, but never
