@@ -299,58 +299,10 @@ pub fn render_sample(
     let mut rng = stream(cfg.seed, DATASET_STREAM, index);
     let class_id = (index % objects.len().max(1) as u64) as usize;
     let truncate = rz.truncation > 0.0 && rng.uniform() < rz.truncation;
-    let mut tries = 0;
-    let main = loop {
-        tries += 1;
-        let p = place(
-            &objects[class_id],
-            cfg,
-            &mut rng,
-            if truncate {
-                Place::Anywhere
-            } else {
-                Place::Inside
-            },
-        );
-        let ok = if truncate {
-            p.render.covered() >= 4 * MIN_LABEL_PIXELS
-        } else {
-            p.render
-                .bbox
-                .is_some_and(|[c0, r0, c1, r1]| c0 > 0 && r0 > 0 && c1 + 1 < w && r1 + 1 < h)
-        };
-        if ok || tries >= POSE_TRIES {
-            break p;
-        }
-    };
+    let (main, tries) = place_main(&objects[class_id], cfg, &mut rng, truncate);
     let mut placed: Vec<(Option<usize>, &DatasetObject, Placed)> =
         vec![(Some(class_id), &objects[class_id], main)];
-    let pool: Vec<(Option<usize>, &DatasetObject)> = (0..objects.len())
-        .filter(|&c| c != class_id)
-        .map(|c| (Some(c), &objects[c]))
-        .chain(distractors.iter().map(|d| (None, d)))
-        .collect();
-    if rz.max_extras > 0 && !pool.is_empty() {
-        let extras = (rng.next_u64() % (rz.max_extras as u64 + 1)) as usize;
-        for _ in 0..extras {
-            let (class, obj) = pool[(rng.next_u64() % pool.len() as u64) as usize];
-            let main_z = placed[0].2.pose.translation.vector.z;
-            let over = placed[0]
-                .2
-                .render
-                .bbox
-                .filter(|_| rng.uniform() < rz.occlusion);
-            let where_ = match over {
-                Some([c0, r0, c1, r1]) if main_z - 0.1 > cfg.near_m + 0.1 => Place::Over(
-                    [c0 as u32, r0 as u32, c1 as u32 + 1, r1 as u32 + 1],
-                    main_z - 0.1,
-                ),
-                _ => Place::Anywhere,
-            };
-            let p = place(obj, cfg, &mut rng, where_);
-            placed.push((class, obj, p));
-        }
-    }
+    place_extras(objects, distractors, class_id, cfg, &mut rng, &mut placed);
     // Lighting, shared by the image.
     let ambient = uniform_in(&mut rng, 0.1, 0.5);
     let gain = uniform_in(&mut rng, 0.7, 1.2);
@@ -365,6 +317,12 @@ pub fn render_sample(
         .iter()
         .map(|_| [0, 1, 2].map(|_| uniform_in(&mut rng, 0.1, 0.95)))
         .collect();
+    let lighting = Lighting {
+        ambient,
+        gain,
+        light,
+        albedos,
+    };
     let textures: Vec<&Texture> = objects
         .iter()
         .chain(distractors)
@@ -372,11 +330,156 @@ pub fn render_sample(
         .flat_map(|a| a.materials.iter().filter_map(|m| m.texture.as_ref()))
         .collect();
     let bg = background(&mut rng, w, h, &textures);
+    let c = composite(&placed, intr, &lighting, bg);
+    let rgb = camera_effects(c.img, w, h, cfg, &mut rng);
+    let instances: Vec<Instance> = placed
+        .iter()
+        .enumerate()
+        .map(|(k, (class, _, p))| {
+            let alone = p.render.covered();
+            let bbox = c.boxes[k]
+                .map(|[c0, r0, c1, r1]| [c0 as u32, r0 as u32, c1 as u32 + 1, r1 as u32 + 1]);
+            let seen = c.visible[k];
+            Instance {
+                class_id: *class,
+                camera_from_object: p.pose,
+                bbox,
+                visible: seen,
+                alone,
+                labelled: class.is_some()
+                    && bbox.is_some()
+                    && (k == 0 && rz.max_extras == 0 && !truncate
+                        || seen >= MIN_LABEL_PIXELS
+                            && seen as f64 >= rz.min_visible * alone as f64),
+            }
+        })
+        .collect();
+    Sample {
+        rgb,
+        depth_mm: c.depth_mm,
+        mask: c.mask,
+        instances,
+        tries,
+    }
+}
+
+/// The sample's own object placed: wholly inside the image, or (a
+/// truncated sample) anywhere it shows enough pixels; and the tries it took.
+fn place_main(
+    obj: &DatasetObject,
+    cfg: &DatasetConfig,
+    rng: &mut Rng,
+    truncate: bool,
+) -> (Placed, usize) {
+    let (w, h) = (
+        cfg.intrinsics.width as usize,
+        cfg.intrinsics.height as usize,
+    );
+    let mut tries = 0;
+    loop {
+        tries += 1;
+        let p = place(
+            obj,
+            cfg,
+            rng,
+            if truncate {
+                Place::Anywhere
+            } else {
+                Place::Inside
+            },
+        );
+        let ok = if truncate {
+            p.render.covered() >= 4 * MIN_LABEL_PIXELS
+        } else {
+            p.render
+                .bbox
+                .is_some_and(|[c0, r0, c1, r1]| c0 > 0 && r0 > 0 && c1 + 1 < w && r1 + 1 < h)
+        };
+        if ok || tries >= POSE_TRIES {
+            return (p, tries);
+        }
+    }
+}
+
+/// Up to `max_extras` of the other objects and the distractors, each in
+/// front of the sample's object (an occluder, with the occlusion's chance)
+/// or anywhere, appended to `placed`.
+fn place_extras<'a>(
+    objects: &'a [DatasetObject],
+    distractors: &'a [DatasetObject],
+    class_id: usize,
+    cfg: &DatasetConfig,
+    rng: &mut Rng,
+    placed: &mut Vec<(Option<usize>, &'a DatasetObject, Placed)>,
+) {
+    let rz = &cfg.randomize;
+    let pool: Vec<(Option<usize>, &DatasetObject)> = (0..objects.len())
+        .filter(|&c| c != class_id)
+        .map(|c| (Some(c), &objects[c]))
+        .chain(distractors.iter().map(|d| (None, d)))
+        .collect();
+    if rz.max_extras == 0 || pool.is_empty() {
+        return;
+    }
+    let extras = (rng.next_u64() % (rz.max_extras as u64 + 1)) as usize;
+    for _ in 0..extras {
+        let (class, obj) = pool[(rng.next_u64() % pool.len() as u64) as usize];
+        let main_z = placed[0].2.pose.translation.vector.z;
+        let over = placed[0]
+            .2
+            .render
+            .bbox
+            .filter(|_| rng.uniform() < rz.occlusion);
+        let where_ = match over {
+            Some([c0, r0, c1, r1]) if main_z - 0.1 > cfg.near_m + 0.1 => Place::Over(
+                [c0 as u32, r0 as u32, c1 as u32 + 1, r1 as u32 + 1],
+                main_z - 0.1,
+            ),
+            _ => Place::Anywhere,
+        };
+        let p = place(obj, cfg, rng, where_);
+        placed.push((class, obj, p));
+    }
+}
+
+/// The image's light: ambient share, gain, direction, and each placed
+/// object's albedo where it has no texture.
+struct Lighting {
+    ambient: f64,
+    gain: f64,
+    light: Vector3<f64>,
+    albedos: Vec<[f64; 3]>,
+}
+
+/// The placed objects composited over the background: the shaded colour,
+/// the instance mask, the depth, and each instance's visible pixels and box.
+struct Composite {
+    img: Vec<[f64; 3]>,
+    mask: Vec<u8>,
+    depth_mm: Vec<u16>,
+    visible: Vec<usize>,
+    boxes: Vec<Option<[usize; 4]>>,
+}
+
+/// The nearest instance per pixel, shaded, over `bg`.
+fn composite(
+    placed: &[(Option<usize>, &DatasetObject, Placed)],
+    intr: &CameraInfo,
+    lighting: &Lighting,
+    bg: Vec<[f64; 3]>,
+) -> Composite {
+    let (w, h) = (intr.width as usize, intr.height as usize);
+    let Lighting {
+        ambient,
+        gain,
+        light,
+        albedos,
+    } = lighting;
+    let (ambient, gain) = (*ambient, *gain);
     let normals: Vec<Vec<Vector3<f64>>> = placed
         .iter()
         .map(|(_, o, p)| render::face_normals_in_camera(&p.vertices, &o.mesh.faces))
         .collect();
-    // Composite: the nearest instance per pixel.
     let mut mask = vec![0u8; w * h];
     let mut depth_mm = vec![0u16; w * h];
     let mut img: Vec<[f64; 3]> = bg;
@@ -399,7 +502,7 @@ pub fn render_sample(
         if n.dot(&ray) > 0.0 {
             n = -n;
         }
-        let shade = gain * (ambient + (1.0 - ambient) * (-n.dot(&light)).max(0.0));
+        let shade = gain * (ambient + (1.0 - ambient) * (-n.dot(light)).max(0.0));
         let surface = match &obj.appearance {
             Some(a) => render::surface_colour(a, &p.vertices, &obj.mesh.faces, f, intr, col, row)
                 .map(f64::from),
@@ -415,18 +518,36 @@ pub fn render_sample(
             Some([c0, r0, c1, r1]) => [c0.min(c), r0.min(r), c1.max(c), r1.max(r)],
         });
     }
-    // The camera: blur, exposure, white balance, noise.
+    Composite {
+        img,
+        mask,
+        depth_mm,
+        visible,
+        boxes,
+    }
+}
+
+/// The camera's effects on the composite `img`: blur, exposure, white
+/// balance and noise; as RGB8.
+fn camera_effects(
+    mut img: Vec<[f64; 3]>,
+    w: usize,
+    h: usize,
+    cfg: &DatasetConfig,
+    rng: &mut Rng,
+) -> Vec<u8> {
+    let rz = &cfg.randomize;
     if rz.blur_px > 0.0 && rng.uniform() < 0.5 {
-        let sigma = uniform_in(&mut rng, 0.3, rz.blur_px.max(0.3));
+        let sigma = uniform_in(rng, 0.3, rz.blur_px.max(0.3));
         blur(&mut img, w, h, sigma);
     }
-    let exposure = uniform_in(&mut rng, rz.exposure.0, rz.exposure.1);
+    let exposure = uniform_in(rng, rz.exposure.0, rz.exposure.1);
     let balance = if rz.noise_sigma > 0.0 {
-        [0, 1, 2].map(|_| uniform_in(&mut rng, 0.9, 1.1))
+        [0, 1, 2].map(|_| uniform_in(rng, 0.9, 1.1))
     } else {
         [1.0; 3]
     };
-    let sigma = uniform_in(&mut rng, 0.0, rz.noise_sigma);
+    let sigma = uniform_in(rng, 0.0, rz.noise_sigma);
     let levels = cfg.noise_levels.round().clamp(0.0, 64.0) as i64;
     let mut rgb = Vec::with_capacity(w * h * 3);
     for px in &img {
@@ -443,33 +564,5 @@ pub fn render_sample(
             rgb.push(v.round().clamp(0.0, 255.0) as u8);
         }
     }
-    let instances: Vec<Instance> = placed
-        .iter()
-        .enumerate()
-        .map(|(k, (class, _, p))| {
-            let alone = p.render.covered();
-            let bbox = boxes[k]
-                .map(|[c0, r0, c1, r1]| [c0 as u32, r0 as u32, c1 as u32 + 1, r1 as u32 + 1]);
-            let seen = visible[k];
-            Instance {
-                class_id: *class,
-                camera_from_object: p.pose,
-                bbox,
-                visible: seen,
-                alone,
-                labelled: class.is_some()
-                    && bbox.is_some()
-                    && (k == 0 && rz.max_extras == 0 && !truncate
-                        || seen >= MIN_LABEL_PIXELS
-                            && seen as f64 >= rz.min_visible * alone as f64),
-            }
-        })
-        .collect();
-    Sample {
-        rgb,
-        depth_mm,
-        mask,
-        instances,
-        tries,
-    }
+    rgb
 }
