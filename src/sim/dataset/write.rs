@@ -66,34 +66,7 @@ pub fn write_dataset(
     encoding: ImageEncoding,
     progress: &dyn Fn(usize, usize),
 ) -> Result<DatasetSummary, SimError> {
-    if objects.is_empty() {
-        return Err(SimError::Config(
-            "no mesh given: at least one --mesh".into(),
-        ));
-    }
-    if cfg.count == 0 {
-        return Err(SimError::Config("--count 0: at least one image".into()));
-    }
-    let (dlo, dhi) = cfg.distance_m;
-    if !(dlo.is_finite() && dhi.is_finite() && dlo > cfg.near_m && dhi >= dlo) {
-        return Err(SimError::Config(format!(
-            "distance range {dlo}-{dhi} m must be finite, increasing and beyond {} m",
-            cfg.near_m
-        )));
-    }
-    if let Ok(mut rd) = std::fs::read_dir(dir) {
-        if rd.next().is_some() {
-            return Err(SimError::Config(format!(
-                "{}: the folder exists and is not empty; remove it or choose another --out",
-                dir.display()
-            )));
-        }
-    } else if dir.exists() {
-        return Err(SimError::Config(format!(
-            "{}: exists and is not a folder",
-            dir.display()
-        )));
-    }
+    check_request(objects, cfg, dir)?;
     // Everything is written into a staging folder beside `dir` and renamed
     // onto it at the end: a full disk or a kill leaves no half dataset at
     // `dir` (the staging folder is removed when this returns an error).
@@ -127,8 +100,13 @@ pub fn write_dataset(
         clipped: 0,
         per_class: vec![0; objects.len()],
     };
-    let path =
-        |sub: &str, stem: &str, e: &str| -> PathBuf { dir.join(sub).join(format!("{stem}.{e}")) };
+    let out = Staged {
+        dir,
+        digits,
+        ext,
+        labels,
+        size: (w, h),
+    };
     for start in (0..cfg.count).step_by(BATCH) {
         let end = (start + BATCH).min(cfg.count);
         let batch: Vec<(Sample, Encoded)> = (start..end)
@@ -140,84 +118,15 @@ pub fn write_dataset(
                 Ok((s, files))
             })
             .collect::<Result<_, SimError>>()?;
-        for (k, (s, Encoded { img, depth, mask })) in batch.into_iter().enumerate() {
+        for (k, (s, files)) in batch.into_iter().enumerate() {
             let i = start + k;
-            let stem = format!("{i:0digits$}");
-            let file_name = format!("{stem}.{ext}");
-            ds::write_file(&path("images", &stem, ext), &img)?;
-            ds::write_file(&path("depth", &stem, "png"), &depth)?;
-            ds::write_file(&path("masks", &stem, "png"), &mask)?;
-            let boxes: Vec<GtBox> = s
-                .instances
-                .iter()
-                .filter(|i| i.labelled)
-                .filter_map(|i| {
-                    Some(GtBox {
-                        class_id: i.class_id?,
-                        bbox: i.bbox?.map(|v| v as f32),
-                    })
-                })
-                .collect();
-            let inside = s
-                .main()
-                .bbox
-                .is_some_and(|[x1, y1, x2, y2]| x1 > 0 && y1 > 0 && x2 < w && y2 < h);
-            summary.clipped += usize::from(!inside);
-            summary.boxes += boxes.len();
-            for b in &boxes {
-                summary.per_class[b.class_id] += 1;
-            }
-            let im = LabelledImage {
-                file_name: file_name.clone(),
-                width: w,
-                height: h,
-                boxes,
-            };
-            if labels != LabelFormats::Coco {
-                ds::write_file(
-                    &path("labels", &stem, "txt"),
-                    ds::yolo_label_text(&im).as_bytes(),
-                )?;
-            }
-            for (n, inst) in s.instances.iter().enumerate() {
-                let t = inst.camera_from_object.translation.vector;
-                let q = inst.camera_from_object.rotation.coords;
-                let class = inst.class_id.map_or(-1, |c| c as i64);
-                poses.push_str(&format!(
-                    "{file_name},{class},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{},{},{},{}\n",
-                    t.x,
-                    t.y,
-                    t.z,
-                    q.x,
-                    q.y,
-                    q.z,
-                    q.w,
-                    n + 1,
-                    u8::from(inst.labelled),
-                    inst.visible,
-                    inst.alone
-                ));
-            }
+            let im = write_image(&out, i, &s, &files, &mut summary, &mut poses)?;
             listed.push(im);
             summary.images += 1;
         }
         progress(end, cfg.count);
     }
-    if labels != LabelFormats::Yolo {
-        ds::write_file(
-            &dir.join("annotations.json"),
-            ds::coco_json(&listed, &names).as_bytes(),
-        )?;
-    }
-    ds::write_file(&dir.join("names.txt"), ds::names_text(&names).as_bytes())?;
-    let mut yaml = String::from(
-        "# ultralytics dataset file (sim-dataset)\npath: .\ntrain: images\nval: images\nnames:\n",
-    );
-    for (i, n) in names.iter().enumerate() {
-        yaml.push_str(&format!("  {i}: {n:?}\n"));
-    }
-    ds::write_file(&dir.join("data.yaml"), yaml.as_bytes())?;
-    ds::write_file(&dir.join("poses.csv"), poses.as_bytes())?;
+    write_index(dir, labels, &listed, &names, &poses)?;
     // An empty `final_dir` is replaced by the rename; a non-empty one was
     // refused above.
     drop(lock);
@@ -230,6 +139,162 @@ pub fn write_dataset(
         let _ = d.sync_all();
     }
     Ok(summary)
+}
+
+/// The request checked before anything is written: objects, a count, a
+/// distance range beyond the near plane, and `dir` absent or empty.
+fn check_request(
+    objects: &[DatasetObject],
+    cfg: &DatasetConfig,
+    dir: &Path,
+) -> Result<(), SimError> {
+    if objects.is_empty() {
+        return Err(SimError::Config(
+            "no mesh given: at least one --mesh".into(),
+        ));
+    }
+    if cfg.count == 0 {
+        return Err(SimError::Config("--count 0: at least one image".into()));
+    }
+    let (dlo, dhi) = cfg.distance_m;
+    if !(dlo.is_finite() && dhi.is_finite() && dlo > cfg.near_m && dhi >= dlo) {
+        return Err(SimError::Config(format!(
+            "distance range {dlo}-{dhi} m must be finite, increasing and beyond {} m",
+            cfg.near_m
+        )));
+    }
+    if let Ok(mut rd) = std::fs::read_dir(dir) {
+        if rd.next().is_some() {
+            return Err(SimError::Config(format!(
+                "{}: the folder exists and is not empty; remove it or choose another --out",
+                dir.display()
+            )));
+        }
+    } else if dir.exists() {
+        return Err(SimError::Config(format!(
+            "{}: exists and is not a folder",
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Where and how the images are written: the staging folder, the digits
+/// of a file's number, the image extension, the label formats and the
+/// image size.
+struct Staged<'a> {
+    dir: &'a Path,
+    digits: usize,
+    ext: &'a str,
+    labels: LabelFormats,
+    size: (u32, u32),
+}
+
+/// Image `i`'s files (`files`, encoded from `s`) and YOLO label in the
+/// staging folder, its rows appended to `poses`, counted in `summary`; its
+/// COCO entry.
+fn write_image(
+    out: &Staged<'_>,
+    i: usize,
+    s: &Sample,
+    files: &Encoded,
+    summary: &mut DatasetSummary,
+    poses: &mut String,
+) -> Result<LabelledImage, SimError> {
+    let Encoded { img, depth, mask } = files;
+    let Staged {
+        dir,
+        digits,
+        ext,
+        labels,
+        size: (w, h),
+    } = *out;
+    let path =
+        |sub: &str, stem: &str, e: &str| -> PathBuf { dir.join(sub).join(format!("{stem}.{e}")) };
+    let stem = format!("{i:0digits$}");
+    let file_name = format!("{stem}.{ext}");
+    ds::write_file(&path("images", &stem, ext), img)?;
+    ds::write_file(&path("depth", &stem, "png"), depth)?;
+    ds::write_file(&path("masks", &stem, "png"), mask)?;
+    let boxes: Vec<GtBox> = s
+        .instances
+        .iter()
+        .filter(|i| i.labelled)
+        .filter_map(|i| {
+            Some(GtBox {
+                class_id: i.class_id?,
+                bbox: i.bbox?.map(|v| v as f32),
+            })
+        })
+        .collect();
+    let inside = s
+        .main()
+        .bbox
+        .is_some_and(|[x1, y1, x2, y2]| x1 > 0 && y1 > 0 && x2 < w && y2 < h);
+    summary.clipped += usize::from(!inside);
+    summary.boxes += boxes.len();
+    for b in &boxes {
+        summary.per_class[b.class_id] += 1;
+    }
+    let im = LabelledImage {
+        file_name: file_name.clone(),
+        width: w,
+        height: h,
+        boxes,
+    };
+    if labels != LabelFormats::Coco {
+        ds::write_file(
+            &path("labels", &stem, "txt"),
+            ds::yolo_label_text(&im).as_bytes(),
+        )?;
+    }
+    for (n, inst) in s.instances.iter().enumerate() {
+        let t = inst.camera_from_object.translation.vector;
+        let q = inst.camera_from_object.rotation.coords;
+        let class = inst.class_id.map_or(-1, |c| c as i64);
+        poses.push_str(&format!(
+            "{file_name},{class},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{},{},{},{}\n",
+            t.x,
+            t.y,
+            t.z,
+            q.x,
+            q.y,
+            q.z,
+            q.w,
+            n + 1,
+            u8::from(inst.labelled),
+            inst.visible,
+            inst.alone
+        ));
+    }
+    Ok(im)
+}
+
+/// The files about the whole dataset: COCO annotations, class names, the
+/// ultralytics data.yaml and the poses.
+fn write_index(
+    dir: &Path,
+    labels: LabelFormats,
+    listed: &[LabelledImage],
+    names: &[String],
+    poses: &str,
+) -> Result<(), SimError> {
+    if labels != LabelFormats::Yolo {
+        ds::write_file(
+            &dir.join("annotations.json"),
+            ds::coco_json(listed, names).as_bytes(),
+        )?;
+    }
+    ds::write_file(&dir.join("names.txt"), ds::names_text(names).as_bytes())?;
+    let mut yaml = String::from(
+        "# ultralytics dataset file (sim-dataset)\npath: .\ntrain: images\nval: images\nnames:\n",
+    );
+    for (i, n) in names.iter().enumerate() {
+        yaml.push_str(&format!("  {i}: {n:?}\n"));
+    }
+    ds::write_file(&dir.join("data.yaml"), yaml.as_bytes())?;
+    ds::write_file(&dir.join("poses.csv"), poses.as_bytes())?;
+    Ok(())
 }
 
 /// The image, depth and mask files of a sample, encoded in memory.
