@@ -18,7 +18,7 @@ use super::msgs::{
 };
 use super::tf::TfTree;
 use super::tum::TumPose;
-use super::{err, topics, Bag, RecordingError, RecordingProblem};
+use super::{err, topics, Bag, RecordingError, RecordingProblem, TopicInfo};
 
 /// The topics a replay reads.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -199,6 +199,104 @@ pub fn discover_mocap(
     if !want_obj && !want_uav {
         return Ok(());
     }
+    let cands = mocap_candidates(bag, &all, tp, tree, camera_frame)?;
+    let words: Vec<String> = object_name
+        .to_ascii_lowercase()
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| w.len() >= 3 && w != &"ycb" && !w.chars().all(|c| c.is_ascii_digit()))
+        .map(str::to_string)
+        .collect();
+    let list = |c: &[&Candidate]| -> String {
+        c.iter()
+            .map(|x| x.spec.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let all_c: Vec<&Candidate> = cands.iter().collect();
+    let mut rest = all_c.clone();
+    if want_obj {
+        let hits: Vec<&Candidate> = cands
+            .iter()
+            .filter(|c| {
+                c.names
+                    .iter()
+                    .any(|n| words.iter().any(|w| n.contains(w.as_str())))
+            })
+            .collect();
+        if hits.len() != 1 {
+            fail!(
+                bag,
+                "which motion capture is the object? {} (candidates: {}); name it with --topics mocap_object=TOPIC[#NAME]",
+                if hits.is_empty() { "none is named like the mesh".to_string() } else { format!("{} are named like the mesh", hits.len()) },
+                if all_c.is_empty() { "none".to_string() } else { list(&all_c) }
+            );
+        }
+        tp.mocap_object = hits[0].spec.clone();
+        rest.retain(|c| c.spec != tp.mocap_object);
+    }
+    if want_uav {
+        rest.retain(|c| c.spec != tp.mocap_object);
+        const VEHICLE: &[&str] = &[
+            "uav",
+            "drone",
+            "quad",
+            "body",
+            "base_link",
+            "robot",
+            "vehicle",
+            "rig",
+            "platform",
+            "camera",
+            "kinect",
+        ];
+        let hanging: Vec<_> = rest.iter().filter(|c| c.hangs).copied().collect();
+        let named: Vec<_> = rest
+            .iter()
+            .filter(|c| {
+                c.names
+                    .iter()
+                    .any(|n| VEHICLE.iter().any(|v| n.contains(v)))
+            })
+            .copied()
+            .collect();
+        let pick = if hanging.len() == 1 {
+            hanging[0]
+        } else if named.len() == 1 {
+            named[0]
+        } else if rest.len() == 1 {
+            rest[0]
+        } else {
+            fail!(
+                bag,
+                "which motion capture is the UAV's? candidates: {}; name it with --topics mocap_uav=TOPIC[#NAME]",
+                if rest.is_empty() { "none".to_string() } else { list(&rest) }
+            );
+        };
+        tp.mocap_uav = pick.spec.clone();
+    }
+    Ok(())
+}
+
+/// A motion-capture stream that could be the object's or the UAV's: its
+/// `--topics` spec (`TOPIC` or `TOPIC#NAME`), the names it goes by (the
+/// last telling word of its topic, its child frame or body name), and
+/// whether the camera hangs below it in the TF tree.
+struct Candidate {
+    spec: String,
+    names: Vec<String>,
+    hangs: bool,
+}
+
+/// Every pose stream of `all` (PoseStamped, TransformStamped, Odometry),
+/// every body of a RigidBodies topic, and every TF frame straight below a
+/// root that moves.
+fn mocap_candidates(
+    bag: &Bag,
+    all: &[TopicInfo],
+    tp: &Topics,
+    tree: &TfTree,
+    camera_frame: &str,
+) -> Result<Vec<Candidate>, RecordingError> {
     const GENERIC: &[&str] = &[
         "pose",
         "poses",
@@ -221,9 +319,8 @@ pub fn discover_mocap(
         "rigid_bodies",
         "msg",
     ];
-    // (spec, names it goes by, hangs the camera)
-    let mut cands: Vec<(String, Vec<String>, bool)> = Vec::new();
-    for i in &all {
+    let mut cands: Vec<Candidate> = Vec::new();
+    for i in all {
         let t = i.type_name.as_str();
         if t == PoseStamped::TYPE || t == TransformStamped::TYPE || t == Odometry::TYPE {
             let mut names: Vec<String> = i
@@ -250,7 +347,11 @@ pub fn discover_mocap(
                 .as_deref()
                 .is_some_and(|c| tree.is_ancestor(c, camera_frame));
             names.extend(child.map(|c| c.to_ascii_lowercase()));
-            cands.push((i.topic.clone(), names, hangs));
+            cands.push(Candidate {
+                spec: i.topic.clone(),
+                names,
+                hangs,
+            });
         } else if t == RigidBodies::TYPE {
             let mut bodies: Vec<String> = Vec::new();
             if let Some(m) = bag.read::<RigidBodies>(&i.topic)?.next() {
@@ -263,11 +364,11 @@ pub fn discover_mocap(
             }
             for b in bodies {
                 let hangs = tree.is_ancestor(&b, camera_frame);
-                cands.push((
-                    format!("{}#{b}", i.topic),
-                    vec![b.to_ascii_lowercase()],
+                cands.push(Candidate {
+                    spec: format!("{}#{b}", i.topic),
+                    names: vec![b.to_ascii_lowercase()],
                     hangs,
-                ));
+                });
             }
         }
     }
@@ -276,84 +377,15 @@ pub fn discover_mocap(
             let from_root = tree.parent(&f).is_some_and(|p| tree.parent(p).is_none());
             if from_root && !tree.stamps(&f).is_empty() {
                 let hangs = tree.is_ancestor(&f, camera_frame);
-                cands.push((
-                    format!("{}#{f}", tp.tf),
-                    vec![f.to_ascii_lowercase()],
+                cands.push(Candidate {
+                    spec: format!("{}#{f}", tp.tf),
+                    names: vec![f.to_ascii_lowercase()],
                     hangs,
-                ));
+                });
             }
         }
     }
-    let words: Vec<String> = object_name
-        .to_ascii_lowercase()
-        .split(|c: char| !c.is_ascii_alphanumeric())
-        .filter(|w| w.len() >= 3 && w != &"ycb" && !w.chars().all(|c| c.is_ascii_digit()))
-        .map(str::to_string)
-        .collect();
-    let list = |c: &[&(String, Vec<String>, bool)]| -> String {
-        c.iter()
-            .map(|x| x.0.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let all_c: Vec<&(String, Vec<String>, bool)> = cands.iter().collect();
-    let mut rest = all_c.clone();
-    if want_obj {
-        let hits: Vec<&(String, Vec<String>, bool)> = cands
-            .iter()
-            .filter(|c| {
-                c.1.iter()
-                    .any(|n| words.iter().any(|w| n.contains(w.as_str())))
-            })
-            .collect();
-        if hits.len() != 1 {
-            fail!(
-                bag,
-                "which motion capture is the object? {} (candidates: {}); name it with --topics mocap_object=TOPIC[#NAME]",
-                if hits.is_empty() { "none is named like the mesh".to_string() } else { format!("{} are named like the mesh", hits.len()) },
-                if all_c.is_empty() { "none".to_string() } else { list(&all_c) }
-            );
-        }
-        tp.mocap_object = hits[0].0.clone();
-        rest.retain(|c| c.0 != tp.mocap_object);
-    }
-    if want_uav {
-        rest.retain(|c| c.0 != tp.mocap_object);
-        const VEHICLE: &[&str] = &[
-            "uav",
-            "drone",
-            "quad",
-            "body",
-            "base_link",
-            "robot",
-            "vehicle",
-            "rig",
-            "platform",
-            "camera",
-            "kinect",
-        ];
-        let hanging: Vec<_> = rest.iter().filter(|c| c.2).copied().collect();
-        let named: Vec<_> = rest
-            .iter()
-            .filter(|c| c.1.iter().any(|n| VEHICLE.iter().any(|v| n.contains(v))))
-            .copied()
-            .collect();
-        let pick = if hanging.len() == 1 {
-            hanging[0]
-        } else if named.len() == 1 {
-            named[0]
-        } else if rest.len() == 1 {
-            rest[0]
-        } else {
-            fail!(
-                bag,
-                "which motion capture is the UAV's? candidates: {}; name it with --topics mocap_uav=TOPIC[#NAME]",
-                if rest.is_empty() { "none".to_string() } else { list(&rest) }
-            );
-        };
-        tp.mocap_uav = pick.0.clone();
-    }
-    Ok(())
+    Ok(cands)
 }
 
 /// The poses of a motion-capture stream, and the frame they track when the
