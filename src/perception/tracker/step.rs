@@ -69,31 +69,8 @@ impl Tracker {
         // The seed: the filter's prediction while Tracking or Coasting;
         // else the init pose, else a pose from the caller's box (the
         // object as last seen turned, at the crop), else the last estimate.
-        let mut seed_from_hint = false;
-        let mut cold_started: Option<(ColdStart, f64)> = None;
-        let last_in_camera = self.last_estimate.map(|e| camera_from_ref * e);
-        let seed = if !self.needs_init() {
-            let mut f = self.ekf.clone();
-            f.predict(t)?;
-            f.pose().ok().map(|e| camera_from_ref * e)
-        } else if let Some(s) = self.init {
-            Some(s)
-        } else if let Some(b) = &region_hint {
-            let s = match p.cold_start {
-                Some(cs) => {
-                    cold_started = self.cold_start_in(frame, b, last_in_camera, &cs);
-                    cold_started.map(|c| c.0.camera_from_object)
-                }
-                None => {
-                    let r = last_in_camera.map_or(UnitQuaternion::identity(), |e| e.rotation);
-                    self.seed_from_box(frame, b, r)
-                }
-            };
-            seed_from_hint = s.is_some();
-            s
-        } else {
-            last_in_camera
-        };
+        let (seed, seed_from_hint, cold_started) =
+            self.seed(frame, &camera_from_ref, region_hint.as_ref())?;
         // A box that does not overlap the seed's is another thing (a
         // detector's false positive): the seed's box is used instead.
         let mut hint_ignored = false;
@@ -128,45 +105,7 @@ impl Tracker {
         };
         let t4 = Instant::now();
         let in_camera = measured;
-        // Into the filter's frame: pose and covariance (both blocks turn
-        // with the reference's rotation, see `ekf`'s perturbation).
-        let measured = measured.map(|(pose, cov)| {
-            if has_ref {
-                let r = ref_from_camera.rotation.to_rotation_matrix().into_inner();
-                let mut j = Matrix6::zeros();
-                j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-                j.fixed_view_mut::<3, 3>(3, 3).copy_from(&r);
-                (ref_from_camera * pose, j * cov * j.transpose())
-            } else {
-                (pose, cov)
-            }
-        });
-        match measured {
-            Some((pose, cov)) => match self.ekf.update(t, &pose, &cov) {
-                Ok(UpdateOutcome::Rejected { .. }) | Err(_) => {
-                    if let Measurement::Used { fitness }
-                    | Measurement::RefinedFromSeed { fitness } = measurement
-                    {
-                        measurement = Measurement::Rejected { fitness };
-                    }
-                }
-                Ok(_) => {
-                    // What the registration held, no measurement sees:
-                    // its rate is held at 0 too, or the prediction (the
-                    // next seed) would drift by what correlations gave it.
-                    if let Ok(e) = self.ekf.pose() {
-                        for h in &self.held {
-                            let (axis, angular) = match h {
-                                Held::Turn(u) => (e.rotation * u, true),
-                                Held::Slide(s) => (e.rotation * s, false),
-                            };
-                            self.ekf.hold_rate(&axis, angular, p.held_rate_sigma);
-                        }
-                    }
-                }
-            },
-            None => self.ekf.predict(t)?,
-        }
+        self.fuse(t, measured, &ref_from_camera, &mut measurement)?;
         times.filter = t4.elapsed().as_secs_f64();
         let state = self.ekf.state();
         let became_lost = state == TrackState::Lost && self.prev_state != TrackState::Lost;
@@ -209,6 +148,99 @@ impl Tracker {
             }),
             times,
         })
+    }
+
+    /// The seed of this frame (camera frame), whether it came from the
+    /// caller's box, and the cold start that placed it, if one ran.
+    #[allow(clippy::type_complexity)]
+    fn seed(
+        &mut self,
+        frame: &RgbdFrame,
+        camera_from_ref: &Isometry3<f64>,
+        region_hint: Option<&PixelBox>,
+    ) -> Result<(Option<Isometry3<f64>>, bool, Option<(ColdStart, f64)>), TrackerError> {
+        let p = self.params;
+        let t = frame.t;
+        let mut seed_from_hint = false;
+        let mut cold_started: Option<(ColdStart, f64)> = None;
+        let last_in_camera = self.last_estimate.map(|e| camera_from_ref * e);
+        let seed = if !self.needs_init() {
+            let mut f = self.ekf.clone();
+            f.predict(t)?;
+            f.pose().ok().map(|e| camera_from_ref * e)
+        } else if let Some(s) = self.init {
+            Some(s)
+        } else if let Some(b) = region_hint {
+            let s = match p.cold_start {
+                Some(cs) => {
+                    cold_started = self.cold_start_in(frame, b, last_in_camera, &cs);
+                    cold_started.map(|c| c.0.camera_from_object)
+                }
+                None => {
+                    let r = last_in_camera.map_or(UnitQuaternion::identity(), |e| e.rotation);
+                    self.seed_from_box(frame, b, r)
+                }
+            };
+            seed_from_hint = s.is_some();
+            s
+        } else {
+            last_in_camera
+        };
+        Ok((seed, seed_from_hint, cold_started))
+    }
+
+    /// The measurement `measured` (camera frame) into the filter at `t`,
+    /// turned into its frame; `measurement` becomes Rejected when the
+    /// filter's gate refuses it. Without one, the filter predicts.
+    fn fuse(
+        &mut self,
+        t: f64,
+        measured: Option<(Isometry3<f64>, Matrix6<f64>)>,
+        ref_from_camera: &Isometry3<f64>,
+        measurement: &mut Measurement,
+    ) -> Result<(), TrackerError> {
+        let p = self.params;
+        // Into the filter's frame: pose and covariance (both blocks turn
+        // with the reference's rotation, see `ekf`'s perturbation).
+        let has_ref = self.with_reference == Some(true);
+        let measured = measured.map(|(pose, cov)| {
+            if has_ref {
+                let r = ref_from_camera.rotation.to_rotation_matrix().into_inner();
+                let mut j = Matrix6::zeros();
+                j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+                j.fixed_view_mut::<3, 3>(3, 3).copy_from(&r);
+                (ref_from_camera * pose, j * cov * j.transpose())
+            } else {
+                (pose, cov)
+            }
+        });
+        match measured {
+            Some((pose, cov)) => match self.ekf.update(t, &pose, &cov) {
+                Ok(UpdateOutcome::Rejected { .. }) | Err(_) => {
+                    if let Measurement::Used { fitness }
+                    | Measurement::RefinedFromSeed { fitness } = *measurement
+                    {
+                        *measurement = Measurement::Rejected { fitness };
+                    }
+                }
+                Ok(_) => {
+                    // What the registration held, no measurement sees:
+                    // its rate is held at 0 too, or the prediction (the
+                    // next seed) would drift by what correlations gave it.
+                    if let Ok(e) = self.ekf.pose() {
+                        for h in &self.held {
+                            let (axis, angular) = match h {
+                                Held::Turn(u) => (e.rotation * u, true),
+                                Held::Slide(s) => (e.rotation * s, false),
+                            };
+                            self.ekf.hold_rate(&axis, angular, p.held_rate_sigma);
+                        }
+                    }
+                }
+            },
+            None => self.ekf.predict(t)?,
+        }
+        Ok(())
     }
 
     /// The cloud of `frame` in box `b` between the depths `z` (with the
