@@ -336,127 +336,9 @@ impl<'a> Mission<'a> {
                     self.grasping.plan_tries = 0;
                 }
             }
-            PlannerState::Planning => {
-                if t >= self.grasping.next_plan && self.eyes.body_from_object.is_some() {
-                    self.grasping.plan_tries += 1;
-                    if self.plan(t) {
-                        let cause = format!(
-                            "{} ranked grasps, best score {:.3}",
-                            self.grasping.ranked.len(),
-                            self.grasping.ranked[0].score
-                        );
-                        self.arms.tracking = [false; 2];
-                        self.set_planner(t, PlannerState::Servo, &cause);
-                    } else if self.grasping.plan_tries >= 6
-                        && self.grasping.repositions < REPOSITIONS.len()
-                    {
-                        // Nothing where the object is held: hold it a little
-                        // nearer, farther, higher or lower (in turn) and plan
-                        // again once the UAV has moved there.
-                        let d = REPOSITIONS[self.grasping.repositions];
-                        self.grasping.repositions += 1;
-                        self.nav.hold_shift = Vector3::from(d);
-                        self.grasping.plan_tries = 0;
-                        self.grasping.next_plan = t + 1.5;
-                        self.log.push(Transition {
-                            t,
-                            machine: Machine::Planner,
-                            from: "Planning".into(),
-                            to: "Planning".into(),
-                            cause: format!(
-                                "no feasible dual grasp: repositioning, the object held {:+.2}, {:+.2}, {:+.2} m off the grasp position",
-                                d[0], d[1], d[2]
-                            ),
-                        });
-                    } else if self.grasping.plan_tries >= 6 {
-                        self.reason = Some("no feasible dual grasp at the object pose".into());
-                        self.set_planner(t, PlannerState::Failed, "no feasible dual grasp");
-                    } else {
-                        self.grasping.next_plan = t + 0.5;
-                    }
-                }
-            }
-            PlannerState::Servo | PlannerState::Grasp => {
-                if self.eyes.body_from_object.is_none() {
-                    // Lost: hold the arms where they are commanded.
-                    self.grasping.settled_since = None;
-                    return;
-                }
-                self.check_and_switch(t);
-                let approach = self.planner_state == PlannerState::Servo;
-                let converged = self.servo_targets(approach);
-                let (pos, rot) = if approach {
-                    (0.015, 6f64.to_radians())
-                } else {
-                    CLOSE_TOLERANCE
-                };
-                // The closure starts only where the jaws, closed from the
-                // measured joints, land on the object at the estimate and
-                // the weight's grip is within the gripper's force.
-                let lands = approach || (self.jaws_land(b) && self.grip_suffices(b, GRIP_SHARE));
-                let ok = converged && lands && self.settled(b, pos, rot);
-                if ok {
-                    let since = *self.grasping.settled_since.get_or_insert(t);
-                    let hold = if approach { 0.3 } else { 0.05 };
-                    if t - since >= hold {
-                        self.grasping.settled_since = None;
-                        if approach {
-                            self.set_planner(t, PlannerState::Grasp, "at the approach pose");
-                        } else {
-                            self.arms.gripper_cmd = [true, true];
-                            self.set_planner(t, PlannerState::Closing, "at the grasp: closing");
-                        }
-                    }
-                } else {
-                    self.grasping.settled_since = None;
-                }
-            }
-            PlannerState::Closing => {
-                let _ = self.servo_targets(false);
-                let closed = (0..2).all(|k| b.gripper_closed(k));
-                // Without an estimate (a frame gap) nothing says they
-                // would miss: the closure goes on.
-                if !closed && self.eyes.body_from_object.is_some() && !self.jaws_land(b) {
-                    // A tool moved off before the jaws met (its jaws would
-                    // close beside the object at the estimate): reopen and
-                    // settle again rather than close on nothing.
-                    // After three in a row on one grasp, that grasp counts
-                    // as infeasible here and the re-check switches.
-                    self.arms.gripper_cmd = [false, false];
-                    self.grasping.closures_aborted += 1;
-                    self.grasping.aborted_here += 1;
-                    if self.grasping.aborted_here >= 3 {
-                        self.grasping.aborted_here = 0;
-                        self.grasping.force_switch = true;
-                        self.grasping.next_check = t;
-                    }
-                    self.set_planner(
-                        t,
-                        PlannerState::Grasp,
-                        "closure stopped: the jaws would miss",
-                    );
-                    return;
-                }
-                if closed {
-                    self.grasping.aborted_here = 0;
-                    self.grasping.attempts += 1;
-                    if b.holding_object() {
-                        self.grasping.time_to_grasp = Some(t);
-                        self.arms.targets =
-                            [Some(b.joints(0).to_vec()), Some(b.joints(1).to_vec())];
-                        self.set_planner(t, PlannerState::Holding, "grippers closed: holding");
-                    } else {
-                        self.arms.gripper_cmd = [false, false];
-                        self.grasping.slips += 1;
-                        let why = b.slip_reason().unwrap_or_else(|| "no hold".into());
-                        self.set_planner(
-                            t,
-                            PlannerState::Release,
-                            &format!("grippers closed: slipped ({why})"),
-                        );
-                    }
-                }
-            }
+            PlannerState::Planning => self.step_planning(t),
+            PlannerState::Servo | PlannerState::Grasp => self.step_servo(b, t),
+            PlannerState::Closing => self.step_closing(b, t),
             PlannerState::Release => {
                 let _ = self.servo_targets(true);
                 if (0..2).all(|k| !b.gripper_closed(k)) {
@@ -484,6 +366,134 @@ impl<'a> Mission<'a> {
                 self.arms.gripper_cmd = [false, false];
             }
             PlannerState::Stopped => {}
+        }
+    }
+    /// Planning: plan at the object's estimate every half second; after
+    /// six empty plans reposition the hold (in turn), then fail.
+    fn step_planning(&mut self, t: f64) {
+        if t >= self.grasping.next_plan && self.eyes.body_from_object.is_some() {
+            self.grasping.plan_tries += 1;
+            if self.plan(t) {
+                let cause = format!(
+                    "{} ranked grasps, best score {:.3}",
+                    self.grasping.ranked.len(),
+                    self.grasping.ranked[0].score
+                );
+                self.arms.tracking = [false; 2];
+                self.set_planner(t, PlannerState::Servo, &cause);
+            } else if self.grasping.plan_tries >= 6 && self.grasping.repositions < REPOSITIONS.len()
+            {
+                // Nothing where the object is held: hold it a little
+                // nearer, farther, higher or lower (in turn) and plan
+                // again once the UAV has moved there.
+                let d = REPOSITIONS[self.grasping.repositions];
+                self.grasping.repositions += 1;
+                self.nav.hold_shift = Vector3::from(d);
+                self.grasping.plan_tries = 0;
+                self.grasping.next_plan = t + 1.5;
+                self.log.push(Transition {
+                    t,
+                    machine: Machine::Planner,
+                    from: "Planning".into(),
+                    to: "Planning".into(),
+                    cause: format!(
+                        "no feasible dual grasp: repositioning, the object held {:+.2}, {:+.2}, {:+.2} m off the grasp position",
+                        d[0], d[1], d[2]
+                    ),
+                });
+            } else if self.grasping.plan_tries >= 6 {
+                self.reason = Some("no feasible dual grasp at the object pose".into());
+                self.set_planner(t, PlannerState::Failed, "no feasible dual grasp");
+            } else {
+                self.grasping.next_plan = t + 0.5;
+            }
+        }
+    }
+
+    /// Servo and Grasp: re-check and switch, servo to the approach or the
+    /// grasp pose, and move on once the arms have settled there (the
+    /// closure only where the jaws would land and the grip suffices).
+    fn step_servo<B: Backend>(&mut self, b: &mut B, t: f64) {
+        if self.eyes.body_from_object.is_none() {
+            // Lost: hold the arms where they are commanded.
+            self.grasping.settled_since = None;
+            return;
+        }
+        self.check_and_switch(t);
+        let approach = self.planner_state == PlannerState::Servo;
+        let converged = self.servo_targets(approach);
+        let (pos, rot) = if approach {
+            (0.015, 6f64.to_radians())
+        } else {
+            CLOSE_TOLERANCE
+        };
+        // The closure starts only where the jaws, closed from the
+        // measured joints, land on the object at the estimate and
+        // the weight's grip is within the gripper's force.
+        let lands = approach || (self.jaws_land(b) && self.grip_suffices(b, GRIP_SHARE));
+        let ok = converged && lands && self.settled(b, pos, rot);
+        if ok {
+            let since = *self.grasping.settled_since.get_or_insert(t);
+            let hold = if approach { 0.3 } else { 0.05 };
+            if t - since >= hold {
+                self.grasping.settled_since = None;
+                if approach {
+                    self.set_planner(t, PlannerState::Grasp, "at the approach pose");
+                } else {
+                    self.arms.gripper_cmd = [true, true];
+                    self.set_planner(t, PlannerState::Closing, "at the grasp: closing");
+                }
+            }
+        } else {
+            self.grasping.settled_since = None;
+        }
+    }
+
+    /// Closing: stop a closure whose jaws would miss; once closed, hold or
+    /// release after a slip.
+    fn step_closing<B: Backend>(&mut self, b: &mut B, t: f64) {
+        let _ = self.servo_targets(false);
+        let closed = (0..2).all(|k| b.gripper_closed(k));
+        // Without an estimate (a frame gap) nothing says they
+        // would miss: the closure goes on.
+        if !closed && self.eyes.body_from_object.is_some() && !self.jaws_land(b) {
+            // A tool moved off before the jaws met (its jaws would
+            // close beside the object at the estimate): reopen and
+            // settle again rather than close on nothing.
+            // After three in a row on one grasp, that grasp counts
+            // as infeasible here and the re-check switches.
+            self.arms.gripper_cmd = [false, false];
+            self.grasping.closures_aborted += 1;
+            self.grasping.aborted_here += 1;
+            if self.grasping.aborted_here >= 3 {
+                self.grasping.aborted_here = 0;
+                self.grasping.force_switch = true;
+                self.grasping.next_check = t;
+            }
+            self.set_planner(
+                t,
+                PlannerState::Grasp,
+                "closure stopped: the jaws would miss",
+            );
+            return;
+        }
+        if closed {
+            self.grasping.aborted_here = 0;
+            self.grasping.attempts += 1;
+            if b.holding_object() {
+                self.grasping.time_to_grasp = Some(t);
+                self.arms.targets = [Some(b.joints(0).to_vec()), Some(b.joints(1).to_vec())];
+                self.set_planner(t, PlannerState::Holding, "grippers closed: holding");
+            } else {
+                self.arms.gripper_cmd = [false, false];
+                self.grasping.slips += 1;
+                let why = b.slip_reason().unwrap_or_else(|| "no hold".into());
+                self.set_planner(
+                    t,
+                    PlannerState::Release,
+                    &format!("grippers closed: slipped ({why})"),
+                );
+            }
         }
     }
 }
