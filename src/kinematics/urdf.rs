@@ -94,6 +94,73 @@ pub fn chain_from_urdf_str(text: &str, origin: &str) -> Result<Chain, Kinematics
             e.to_string().replace('\n', " ")
         ))
     })?;
+    let Tree {
+        link_names,
+        children,
+        root,
+    } = tree(&robot, &bad)?;
+    let mut links = Vec::new();
+    let mut visited: HashSet<&str> = HashSet::from([root]);
+    let mut at = root;
+    while let Some(js) = children.get(at) {
+        let j = match js.as_slice() {
+            [j] => *j,
+            _ => {
+                return Err(bad(format!(
+                    "link {at} has {} child joints: only serial chains are supported",
+                    js.len()
+                )))
+            }
+        };
+        let child = j.child.link.as_str();
+        if !visited.insert(child) {
+            return Err(bad(format!("joint {} closes a cycle", j.name)));
+        }
+        links.push(link_of(j, &bad)?);
+        at = child;
+    }
+    if visited.len() != link_names.len() {
+        let mut missing: Vec<&str> = link_names.difference(&visited).copied().collect();
+        missing.sort();
+        return Err(bad(format!(
+            "links not on the chain from {root}: {} (a cycle or a second tree)",
+            missing.join(", ")
+        )));
+    }
+    // home: 0 where allowed, else the middle of the range
+    let q_home = links
+        .iter()
+        .filter(|l| l.is_moving())
+        .map(|l| match l.limits {
+            Some((lo, hi)) if !(lo..=hi).contains(&0.0) => 0.5 * (lo + hi),
+            _ => 0.0,
+        })
+        .collect();
+    let name = if robot.name.is_empty() {
+        origin.to_string()
+    } else {
+        robot.name.clone()
+    };
+    Chain::new(&name, links, q_home).map_err(|e| match e {
+        KinematicsError::Model { problem, .. } => bad(problem),
+        other => other,
+    })
+}
+
+/// The links of a URDF as one tree: the link names (each once), each
+/// link's child joints, and the root.
+struct Tree<'a> {
+    link_names: HashSet<&'a str>,
+    children: HashMap<&'a str, Vec<&'a urdf_rs::Joint>>,
+    root: &'a str,
+}
+
+/// The tree of `robot`: unique link and joint names, every joint between
+/// existing links, one parent per link, one root.
+fn tree<'a>(
+    robot: &'a urdf_rs::Robot,
+    bad: &dyn Fn(String) -> KinematicsError,
+) -> Result<Tree<'a>, KinematicsError> {
     let mut link_names: HashSet<&str> = HashSet::new();
     for l in &robot.links {
         if !link_names.insert(l.name.as_str()) {
@@ -146,92 +213,60 @@ pub fn chain_from_urdf_str(text: &str, origin: &str) -> Result<Chain, Kinematics
             )))
         }
     };
-    let mut links = Vec::new();
-    let mut visited: HashSet<&str> = HashSet::from([root]);
-    let mut at = root;
-    while let Some(js) = children.get(at) {
-        let j = match js.as_slice() {
-            [j] => *j,
-            _ => {
-                return Err(bad(format!(
-                    "link {at} has {} child joints: only serial chains are supported",
-                    js.len()
-                )))
-            }
-        };
-        let child = j.child.link.as_str();
-        if !visited.insert(child) {
-            return Err(bad(format!("joint {} closes a cycle", j.name)));
-        }
-        let o = &j.origin;
-        let finite = o.xyz.iter().chain(o.rpy.iter()).all(|v| v.is_finite());
-        if !finite {
-            return Err(bad(format!("joint {} has a non-finite origin", j.name)));
-        }
-        let parent_from_joint = Isometry3::from_parts(
-            Translation3::new(o.xyz[0], o.xyz[1], o.xyz[2]),
-            UnitQuaternion::from_euler_angles(o.rpy[0], o.rpy[1], o.rpy[2]),
-        );
-        let axis = || {
-            let a = &j.axis.xyz;
-            Unit::try_new(Vector3::new(a[0], a[1], a[2]), 1e-12)
-                .filter(|u| u.iter().all(|v| v.is_finite()))
-                .ok_or_else(|| bad(format!("joint {} has a zero or non-finite axis", j.name)))
-        };
-        let lim = || {
-            let (lo, hi) = (j.limit.lower, j.limit.upper);
-            if lo.is_finite() && hi.is_finite() && lo <= hi {
-                Ok(Some((lo, hi)))
-            } else {
-                Err(bad(format!("joint {} has bad limits {lo}..{hi}", j.name)))
-            }
-        };
-        let (joint, limits) = match j.joint_type {
-            urdf_rs::JointType::Fixed => (JointKind::Fixed, None),
-            urdf_rs::JointType::Revolute => (JointKind::Revolute { axis: axis()? }, lim()?),
-            urdf_rs::JointType::Continuous => (JointKind::Revolute { axis: axis()? }, None),
-            urdf_rs::JointType::Prismatic => (JointKind::Prismatic { axis: axis()? }, lim()?),
-            ref other => {
-                return Err(bad(format!(
-                    "joint {} has unsupported type {other:?}",
-                    j.name
-                )))
-            }
-        };
-        links.push(Link {
-            name: child.to_string(),
-            joint_name: j.name.clone(),
-            parent_from_joint,
-            joint,
-            joint_from_link: Isometry3::identity(),
-            limits,
-        });
-        at = child;
+    Ok(Tree {
+        link_names,
+        children,
+        root,
+    })
+}
+
+/// The link that joint `j` moves: its origin, axis and limits checked;
+/// `bad` names the file in an error.
+fn link_of(
+    j: &urdf_rs::Joint,
+    bad: &dyn Fn(String) -> KinematicsError,
+) -> Result<Link, KinematicsError> {
+    let o = &j.origin;
+    let finite = o.xyz.iter().chain(o.rpy.iter()).all(|v| v.is_finite());
+    if !finite {
+        return Err(bad(format!("joint {} has a non-finite origin", j.name)));
     }
-    if visited.len() != link_names.len() {
-        let mut missing: Vec<&str> = link_names.difference(&visited).copied().collect();
-        missing.sort();
-        return Err(bad(format!(
-            "links not on the chain from {root}: {} (a cycle or a second tree)",
-            missing.join(", ")
-        )));
-    }
-    // home: 0 where allowed, else the middle of the range
-    let q_home = links
-        .iter()
-        .filter(|l| l.is_moving())
-        .map(|l| match l.limits {
-            Some((lo, hi)) if !(lo..=hi).contains(&0.0) => 0.5 * (lo + hi),
-            _ => 0.0,
-        })
-        .collect();
-    let name = if robot.name.is_empty() {
-        origin.to_string()
-    } else {
-        robot.name.clone()
+    let parent_from_joint = Isometry3::from_parts(
+        Translation3::new(o.xyz[0], o.xyz[1], o.xyz[2]),
+        UnitQuaternion::from_euler_angles(o.rpy[0], o.rpy[1], o.rpy[2]),
+    );
+    let axis = || {
+        let a = &j.axis.xyz;
+        Unit::try_new(Vector3::new(a[0], a[1], a[2]), 1e-12)
+            .filter(|u| u.iter().all(|v| v.is_finite()))
+            .ok_or_else(|| bad(format!("joint {} has a zero or non-finite axis", j.name)))
     };
-    Chain::new(&name, links, q_home).map_err(|e| match e {
-        KinematicsError::Model { problem, .. } => bad(problem),
-        other => other,
+    let lim = || {
+        let (lo, hi) = (j.limit.lower, j.limit.upper);
+        if lo.is_finite() && hi.is_finite() && lo <= hi {
+            Ok(Some((lo, hi)))
+        } else {
+            Err(bad(format!("joint {} has bad limits {lo}..{hi}", j.name)))
+        }
+    };
+    let (joint, limits) = match j.joint_type {
+        urdf_rs::JointType::Fixed => (JointKind::Fixed, None),
+        urdf_rs::JointType::Revolute => (JointKind::Revolute { axis: axis()? }, lim()?),
+        urdf_rs::JointType::Continuous => (JointKind::Revolute { axis: axis()? }, None),
+        urdf_rs::JointType::Prismatic => (JointKind::Prismatic { axis: axis()? }, lim()?),
+        ref other => {
+            return Err(bad(format!(
+                "joint {} has unsupported type {other:?}",
+                j.name
+            )))
+        }
+    };
+    Ok(Link {
+        name: j.child.link.clone(),
+        joint_name: j.name.clone(),
+        parent_from_joint,
+        joint,
+        joint_from_link: Isometry3::identity(),
+        limits,
     })
 }
