@@ -66,7 +66,6 @@ impl ClosestPointGrid {
             band,
             cells: vec![NONE; dims[0] * dims[1] * dims[2]],
         };
-        let [nx, ny, nz] = dims;
         let centre = |x: usize, y: usize, z: usize| -> [f32; 3] {
             [
                 origin[0] + (x as f32 + 0.5) * h as f32,
@@ -90,21 +89,22 @@ impl ClosestPointGrid {
             }
         }
         let band2 = ((band + h * 0.8660254) as f32).powi(2);
-        // The 13 neighbours that precede a voxel in raster order (z, y, x).
-        let mut causal = Vec::with_capacity(13);
-        for dz in -1i64..=0 {
-            for dy in -1i64..=1 {
-                for dx in -1i64..=1 {
-                    if dz < 0 || (dz == 0 && dy < 0) || (dz == 0 && dy == 0 && dx < 0) {
-                        causal.push((dx, dy, dz));
-                    }
-                }
-            }
+        let mask = g.brick_mask(points, h);
+        for backward in [false, true] {
+            g.sweep(points, &mask, band2, backward);
         }
-        // Bricks that can hold a voxel within the band of some point: the
-        // occupied bricks dilated by the band (plus one brick). The others,
-        // and the outermost layer of voxels (farther than the band from every
-        // point, by the padding), stay empty and are skipped.
+        g
+    }
+
+    /// Bricks that can hold a voxel within the band of some point: the
+    /// occupied bricks dilated by the band (plus one brick). The others,
+    /// and the outermost layer of voxels (farther than the band from every
+    /// point, by the padding), stay empty and are skipped.
+    /// `h`: the voxel's size, unrounded.
+    fn brick_mask(&self, points: &[[f32; 3]], h: f64) -> Vec<bool> {
+        let g = self;
+        let [nx, ny, nz] = g.dims;
+        let band = g.band;
         let (bx, by, bz) = (nx / 4, ny / 4, nz / 4);
         let mut mask = vec![false; bx * by * bz];
         for p in points {
@@ -132,51 +132,80 @@ impl ClosestPointGrid {
                 }
             }
         }
-        for backward in [false, true] {
-            let sign = if backward { -1 } else { 1 };
-            for zi in 1..nz - 1 {
-                let z = if backward { nz - 1 - zi } else { zi };
-                for yi in 1..ny - 1 {
-                    let y = if backward { ny - 1 - yi } else { yi };
-                    let row = ((z >> 2) * by + (y >> 2)) * bx;
-                    for xi in 1..nx - 1 {
-                        let x = if backward { nx - 1 - xi } else { xi };
-                        if !mask[row + (x >> 2)] {
-                            continue;
-                        }
-                        let c = g.index(x, y, z);
-                        let here = centre(x, y, z);
-                        let mut best = g.cells[c];
-                        let mut best_d = if best == NONE {
-                            f32::INFINITY
-                        } else {
-                            d2(&points[best as usize], &here)
-                        };
-                        let mut changed = false;
-                        for &(dx, dy, dz) in &causal {
-                            // In range: x, y, z are not on the outer layer.
-                            let xx = (x as i64 + sign * dx) as usize;
-                            let yy = (y as i64 + sign * dy) as usize;
-                            let zz = (z as i64 + sign * dz) as usize;
-                            let j = g.cells[g.index(xx, yy, zz)];
-                            if j == NONE || j == best {
-                                continue;
-                            }
-                            let d = d2(&points[j as usize], &here);
-                            if d < best_d && d <= band2 {
-                                best = j;
-                                best_d = d;
-                                changed = true;
-                            }
-                        }
-                        if changed {
-                            g.cells[c] = best;
-                        }
+        mask
+    }
+
+    /// One chamfer pass over the voxels in the bricks of `mask`, forward
+    /// or `backward` in raster order: each voxel takes the nearest point
+    /// (within `band2`, squared) of its 13 preceding neighbours.
+    fn sweep(&mut self, points: &[[f32; 3]], mask: &[bool], band2: f32, backward: bool) {
+        // The 13 neighbours that precede a voxel in raster order (z, y, x).
+        let mut causal = Vec::with_capacity(13);
+        for dz in -1i64..=0 {
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    if dz < 0 || (dz == 0 && dy < 0) || (dz == 0 && dy == 0 && dx < 0) {
+                        causal.push((dx, dy, dz));
                     }
                 }
             }
         }
-        g
+        let g = self;
+        let [nx, ny, nz] = g.dims;
+        let (bx, by) = (nx / 4, ny / 4);
+        let (origin, h) = (g.origin, g.voxel);
+        let centre = |x: usize, y: usize, z: usize| -> [f32; 3] {
+            [
+                origin[0] + (x as f32 + 0.5) * h,
+                origin[1] + (y as f32 + 0.5) * h,
+                origin[2] + (z as f32 + 0.5) * h,
+            ]
+        };
+        let d2 = |a: &[f32; 3], b: &[f32; 3]| {
+            (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+        };
+        let sign = if backward { -1 } else { 1 };
+        for zi in 1..nz - 1 {
+            let z = if backward { nz - 1 - zi } else { zi };
+            for yi in 1..ny - 1 {
+                let y = if backward { ny - 1 - yi } else { yi };
+                let row = ((z >> 2) * by + (y >> 2)) * bx;
+                for xi in 1..nx - 1 {
+                    let x = if backward { nx - 1 - xi } else { xi };
+                    if !mask[row + (x >> 2)] {
+                        continue;
+                    }
+                    let c = g.index(x, y, z);
+                    let here = centre(x, y, z);
+                    let mut best = g.cells[c];
+                    let mut best_d = if best == NONE {
+                        f32::INFINITY
+                    } else {
+                        d2(&points[best as usize], &here)
+                    };
+                    let mut changed = false;
+                    for &(dx, dy, dz) in &causal {
+                        // In range: x, y, z are not on the outer layer.
+                        let xx = (x as i64 + sign * dx) as usize;
+                        let yy = (y as i64 + sign * dy) as usize;
+                        let zz = (z as i64 + sign * dz) as usize;
+                        let j = g.cells[g.index(xx, yy, zz)];
+                        if j == NONE || j == best {
+                            continue;
+                        }
+                        let d = d2(&points[j as usize], &here);
+                        if d < best_d && d <= band2 {
+                            best = j;
+                            best_d = d;
+                            changed = true;
+                        }
+                    }
+                    if changed {
+                        g.cells[c] = best;
+                    }
+                }
+            }
+        }
     }
 
     /// Storage index of voxel `(x, y, z)`: voxels are stored in 4x4x4
