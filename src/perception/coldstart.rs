@@ -228,33 +228,8 @@ pub fn cold_start(
     if crop.is_empty() {
         return None;
     }
-    let n = crop.len() as f64;
-    let centroid = crop
-        .points
-        .iter()
-        .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
-        .sum::<Vector3<f64>>()
-        / n;
     let centre = (corners[0] + corners[7]) / 2.0;
-    let diagonal = (corners[7] - corners[0]).norm();
-    let z2 = (centroid.z * centroid.z).max(1.0);
-    let final_gate = params.final_gate_m * z2;
-    // A target with a closest-point grid answers within its band only.
-    let band = target.grid().map_or(f64::INFINITY, |g| g.band());
-    let final_gate = final_gate.min(band / 3.0);
-    let coarse = IcpParams {
-        max_distance: (params.gate_fraction * diagonal)
-            .max(2.0 * final_gate)
-            .min(band),
-        min_distance: final_gate,
-        distance_shrink: 0.7,
-        normal_cos: None,
-        color_l1: None,
-        cull_back_faces: true,
-        max_iterations: params.iterations,
-        coarse_stride: 1,
-        ..IcpParams::default()
-    };
+    let (centroid, final_gate, coarse) = coarse_params(crop, corners, target, params);
     let small = subsample(crop, params.points);
     let mut rotations = hypothesis_rotations(params.axes, params.spins);
     rotations.extend_from_slice(extra);
@@ -326,23 +301,13 @@ pub fn cold_start(
         .iter()
         .take(params.finalists.max(1))
         .map(|&(_, fitness, inlier_rmse, object_from_camera)| {
-            let found = match register(crop, target, &object_from_camera, &fine) {
-                Ok(res) => ColdStart {
-                    camera_from_object: res.target_from_source.inverse(),
-                    fitness: res.fitness,
-                    inlier_rmse: res.inlier_rmse,
-                    model_support: 0.0,
-                    hypotheses,
-                },
-                // Nothing within the fine gate: the subsample's answer.
-                Err(_) => ColdStart {
-                    camera_from_object: object_from_camera.inverse(),
-                    fitness,
-                    inlier_rmse,
-                    model_support: 0.0,
-                    hypotheses,
-                },
-            };
+            let found = refine_finalist(
+                crop,
+                target,
+                &fine,
+                (fitness, inlier_rmse, object_from_camera),
+                hypotheses,
+            );
             let (score, support) =
                 score(found.fitness, found.inlier_rmse, &found.camera_from_object);
             (
@@ -358,4 +323,72 @@ pub fn cold_start(
         .into_iter()
         .max_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(_, c)| c)
+}
+
+/// The crop's centroid, the final distance gate (grown with the square of
+/// the depth, within the target grid's band) and the coarse registration's
+/// parameters of a cold start.
+fn coarse_params(
+    crop: &PointCloud,
+    corners: &[Vector3<f64>; 8],
+    target: &IcpTarget,
+    params: &ColdStartParams,
+) -> (Vector3<f64>, f64, IcpParams) {
+    let n = crop.len() as f64;
+    let centroid = crop
+        .points
+        .iter()
+        .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+        .sum::<Vector3<f64>>()
+        / n;
+    let diagonal = (corners[7] - corners[0]).norm();
+    let z2 = (centroid.z * centroid.z).max(1.0);
+    let final_gate = params.final_gate_m * z2;
+    // A target with a closest-point grid answers within its band only.
+    let band = target.grid().map_or(f64::INFINITY, |g| g.band());
+    let final_gate = final_gate.min(band / 3.0);
+    let coarse = IcpParams {
+        max_distance: (params.gate_fraction * diagonal)
+            .max(2.0 * final_gate)
+            .min(band),
+        min_distance: final_gate,
+        distance_shrink: 0.7,
+        normal_cos: None,
+        color_l1: None,
+        cull_back_faces: true,
+        max_iterations: params.iterations,
+        coarse_stride: 1,
+        ..IcpParams::default()
+    };
+    (centroid, final_gate, coarse)
+}
+
+/// A finalist `(fitness, inlier RMSE, object_from_camera)` registered on
+/// the denser `crop` with `fine`; the subsample's answer where nothing lies
+/// within the fine gate. Its model support is left to the caller.
+fn refine_finalist(
+    crop: &PointCloud,
+    target: &IcpTarget,
+    fine: &IcpParams,
+    finalist: (f64, f64, Isometry3<f64>),
+    hypotheses: usize,
+) -> ColdStart {
+    let (fitness, inlier_rmse, object_from_camera) = finalist;
+    match register(crop, target, &object_from_camera, fine) {
+        Ok(res) => ColdStart {
+            camera_from_object: res.target_from_source.inverse(),
+            fitness: res.fitness,
+            inlier_rmse: res.inlier_rmse,
+            model_support: 0.0,
+            hypotheses,
+        },
+        // Nothing within the fine gate: the subsample's answer.
+        Err(_) => ColdStart {
+            camera_from_object: object_from_camera.inverse(),
+            fitness,
+            inlier_rmse,
+            model_support: 0.0,
+            hypotheses,
+        },
+    }
 }
