@@ -18,6 +18,7 @@
 //!    that normals point outward.
 
 pub mod appearance;
+mod canon;
 mod obj;
 pub(crate) mod ply;
 mod stl;
@@ -27,6 +28,9 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Point3, Vector3};
 use sha2::{Digest, Sha256};
+
+pub use canon::canonicalize;
+pub(crate) use canon::canonicalize_tracked;
 
 /// The unit of the coordinates in a mesh file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -193,11 +197,6 @@ impl fmt::Display for ContentHash {
     }
 }
 
-/// Largest extent (m) above which metres look like millimetres.
-const MAX_PLAUSIBLE_METRES: f64 = 5.0;
-/// Smallest extent (m) below which millimetres look like metres.
-const MIN_PLAUSIBLE_MM_EXTENT: f64 = 0.005;
-
 /// File stems that name a file format's convention, not the object: such a
 /// mesh is named by its folder (`ycb_051_large_clamp/textured.obj`).
 pub const GENERIC_STEMS: [&str; 5] = [
@@ -254,206 +253,6 @@ pub fn from_bytes(
         _ => Err(MeshProblem::UnknownFormat),
     }?;
     canonicalize(raw, units)
-}
-
-/// Validate, convert, weld and orient raw triangles (see the module docs).
-pub fn canonicalize(raw: RawMesh, units: Units) -> Result<(Mesh, MeshReport), MeshProblem> {
-    canonicalize_tracked(raw, units).map(|(m, r, _)| (m, r))
-}
-
-/// [`canonicalize`], also giving for each kept face the index of the raw
-/// face it came from (faces keep their order; when `report.flipped` every
-/// face's corners 1 and 2 were swapped).
-pub(crate) fn canonicalize_tracked(
-    raw: RawMesh,
-    units: Units,
-) -> Result<(Mesh, MeshReport, Vec<u32>), MeshProblem> {
-    let n = raw.positions.len();
-    for (i, p) in raw.positions.iter().enumerate() {
-        if !p.iter().all(|c| c.is_finite()) {
-            return Err(MeshProblem::NonFinite {
-                vertex: i,
-                x: p[0],
-                y: p[1],
-                z: p[2],
-            });
-        }
-    }
-    for (f, tri) in raw.faces.iter().enumerate() {
-        for &index in tri {
-            if index >= n as u64 {
-                return Err(MeshProblem::IndexOutOfRange {
-                    face: f,
-                    index,
-                    vertices: n,
-                });
-            }
-        }
-    }
-    let scale = units.to_metres();
-    let canon = |c: f64| {
-        let v = c * scale;
-        if v == 0.0 {
-            0.0
-        } else {
-            v
-        }
-    };
-    let positions: Vec<[f64; 3]> = raw
-        .positions
-        .iter()
-        .map(|p| [canon(p[0]), canon(p[1]), canon(p[2])])
-        .collect();
-
-    // Exact weld: one id per distinct bit pattern.
-    let mut weld_of = vec![u32::MAX; n];
-    {
-        let mut seen: std::collections::HashMap<[u64; 3], u32> =
-            std::collections::HashMap::with_capacity(n);
-        for (i, p) in positions.iter().enumerate() {
-            let key = [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()];
-            let next = seen.len() as u32;
-            weld_of[i] = *seen.entry(key).or_insert(next);
-        }
-    }
-    let mut welded_pos = vec![[0.0; 3]; n];
-    for (i, &w) in weld_of.iter().enumerate() {
-        welded_pos[w as usize] = positions[i];
-    }
-
-    // Drop degenerate faces; renumber vertices by first use.
-    let mut degenerate = 0usize;
-    let mut new_id = vec![u32::MAX; n];
-    let mut vertices: Vec<Point3<f64>> = Vec::new();
-    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(raw.faces.len());
-    let mut kept: Vec<u32> = Vec::with_capacity(raw.faces.len());
-    for (raw_face, tri) in raw.faces.iter().enumerate() {
-        let w = tri.map(|i| weld_of[i as usize]);
-        if w[0] == w[1] || w[1] == w[2] || w[0] == w[2] {
-            degenerate += 1;
-            continue;
-        }
-        let [a, b, c] = w.map(|i| welded_pos[i as usize]);
-        if collinear(a, b, c) {
-            degenerate += 1;
-            continue;
-        }
-        let mut face = [0u32; 3];
-        for k in 0..3 {
-            let wi = w[k] as usize;
-            if new_id[wi] == u32::MAX {
-                new_id[wi] = vertices.len() as u32;
-                let p = welded_pos[wi];
-                vertices.push(Point3::new(p[0], p[1], p[2]));
-            }
-            face[k] = new_id[wi];
-        }
-        faces.push(face);
-        kept.push(raw_face as u32);
-    }
-    if faces.is_empty() {
-        return Err(MeshProblem::NoFaces { degenerate });
-    }
-
-    let edges = edge_census(&faces);
-    let mut mesh = Mesh { vertices, faces };
-    let mut volume = mesh.signed_volume();
-    let watertight = edges.boundary == 0 && edges.non_manifold == 0 && edges.misoriented == 0;
-    let flipped = watertight && volume < 0.0;
-    if flipped {
-        for f in &mut mesh.faces {
-            f.swap(1, 2);
-        }
-        volume = -volume;
-    }
-    let extent = mesh.extent();
-    let mut warnings = Vec::new();
-    let max_extent = extent.iter().cloned().fold(0.0, f64::max);
-    match units {
-        Units::Metres if max_extent > MAX_PLAUSIBLE_METRES => warnings.push(format!(
-            "the mesh is {max_extent:.1} m across; if its coordinates are millimetres pass --units mm"
-        )),
-        Units::Millimetres if max_extent < MIN_PLAUSIBLE_MM_EXTENT => warnings.push(format!(
-            "the mesh is {:.2} mm across after conversion; if its coordinates are metres pass --units m",
-            max_extent * 1e3
-        )),
-        _ => {}
-    }
-    if !watertight {
-        warnings.push(format!(
-            "the mesh is not watertight ({} boundary, {} non-manifold, {} misoriented edges): some rays may have an odd number of hits",
-            edges.boundary, edges.non_manifold, edges.misoriented
-        ));
-    }
-    if degenerate > 0 {
-        warnings.push(format!("dropped {degenerate} degenerate (zero-area) faces"));
-    }
-    let report = MeshReport {
-        units: units.name(),
-        file_vertices: n,
-        file_faces: raw.faces.len(),
-        vertices: mesh.vertices.len(),
-        faces: mesh.faces.len(),
-        degenerate_faces: degenerate,
-        boundary_edges: edges.boundary,
-        non_manifold_edges: edges.non_manifold,
-        misoriented_edges: edges.misoriented,
-        watertight,
-        flipped,
-        extent,
-        volume,
-        warnings,
-    };
-    Ok((mesh, report, kept))
-}
-
-/// Exact test: are three points collinear (zero-area triangle)?
-fn collinear(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> bool {
-    let o = |i: usize, j: usize| {
-        robust::orient2d(
-            robust::Coord { x: a[i], y: a[j] },
-            robust::Coord { x: b[i], y: b[j] },
-            robust::Coord { x: c[i], y: c[j] },
-        )
-    };
-    o(0, 1) == 0.0 && o(1, 2) == 0.0 && o(2, 0) == 0.0
-}
-
-struct EdgeCensus {
-    boundary: usize,
-    non_manifold: usize,
-    misoriented: usize,
-}
-
-fn edge_census(faces: &[[u32; 3]]) -> EdgeCensus {
-    // key: (lo, hi) -> (uses lo->hi, uses hi->lo)
-    let mut map: std::collections::HashMap<(u32, u32), (u32, u32)> =
-        std::collections::HashMap::with_capacity(faces.len() * 2);
-    for f in faces {
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            let e = map.entry((a.min(b), a.max(b))).or_insert((0, 0));
-            if a < b {
-                e.0 += 1;
-            } else {
-                e.1 += 1;
-            }
-        }
-    }
-    let mut c = EdgeCensus {
-        boundary: 0,
-        non_manifold: 0,
-        misoriented: 0,
-    };
-    for &(fw, bw) in map.values() {
-        match fw + bw {
-            1 => c.boundary += 1,
-            2 if fw != 1 => c.misoriented += 1,
-            2 => {}
-            _ => c.non_manifold += 1,
-        }
-    }
-    c
 }
 
 impl Mesh {
