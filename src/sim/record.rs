@@ -21,7 +21,7 @@ use crate::recording::msgs::{
     CameraInfo, Header, Image, Pose, PoseStamped, RegionOfInterest, RosMessage, TfMessage,
     TransformStamped,
 };
-use crate::recording::{latched_qos, topics, BagWriter, WriteOptions};
+use crate::recording::{latched_qos, topics, BagWriter, TopicId, WriteOptions};
 
 const MOCAP_STREAM: u64 = 3;
 const DROP_STREAM: u64 = 4;
@@ -199,51 +199,15 @@ pub fn record(
     // batch (and the disk syncs overlap the rendering).
     let batch = (rayon::current_num_threads() * 2).max(4) as u64;
     let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, Vec<u8>, Vec<u8>)>(batch as usize * 2);
-    let writer = |mut w: BagWriter| -> Result<BagWriter, SimError> {
-        let mut rng = stream(scene.seed, MOCAP_STREAM, 0);
-        let mut next_mocap = 0u64;
-        let mut mocap_until = |w: &mut BagWriter, t_end: f64| -> Result<(), SimError> {
-            while next_mocap < mocap {
-                let t = next_mocap as f64 / cfg.mocap_hz;
-                if t > t_end {
-                    break;
-                }
-                let ns = cfg.ns(t);
-                let obj = mocap_noise(
-                    &scene.object.world_from_object(t),
-                    cfg.mocap_position_sigma_m,
-                    cfg.mocap_rotation_sigma_rad,
-                    &mut rng,
-                );
-                let uav = mocap_noise(
-                    &scene.hover.world_from_body(t),
-                    cfg.mocap_position_sigma_m,
-                    cfg.mocap_rotation_sigma_rad,
-                    &mut rng,
-                );
-                w.write(t_obj, ns, &pose_msg(ns, &obj))?;
-                w.write(t_uav, ns, &pose_msg(ns, &uav))?;
-                next_mocap += 1;
-            }
-            Ok(())
-        };
-        for (k, color, depth) in rx {
-            let t = k as f64 / cfg.camera_hz;
-            mocap_until(&mut w, t)?;
-            let ns = cfg.ns(t);
-            w.write(
-                t_info,
-                ns,
-                &camera_info(scene, Header::new(ns, topics::CAMERA)),
-            )?;
-            w.write_encoded(t_color, ns, &color)?;
-            w.write_encoded(t_depth, ns, &depth)?;
-        }
-        mocap_until(&mut w, f64::INFINITY)?;
-        Ok(w)
+    let ids = Ids {
+        color: t_color,
+        depth: t_depth,
+        info: t_info,
+        obj: t_obj,
+        uav: t_uav,
     };
     let (written, without_object) = std::thread::scope(|s| {
-        let handle = s.spawn(move || writer(w));
+        let handle = s.spawn(move || write_stream(w, rx, scene, cfg, &ids));
         let mut without_object = 0u64;
         let mut k0 = 0u64;
         'render: while k0 < frames {
@@ -293,4 +257,67 @@ pub fn record(
         messages: s.messages,
         bytes: s.bytes,
     })
+}
+
+/// The recording's topics.
+struct Ids {
+    color: TopicId<Image>,
+    depth: TopicId<Image>,
+    info: TopicId<CameraInfo>,
+    obj: TopicId<PoseStamped>,
+    uav: TopicId<PoseStamped>,
+}
+
+/// The writer thread: the motion capture up to each frame's time, then the
+/// frame's camera info and images (as `rx` hands them over, encoded), then
+/// the rest of the motion capture.
+fn write_stream(
+    mut w: BagWriter,
+    rx: std::sync::mpsc::Receiver<(u64, Vec<u8>, Vec<u8>)>,
+    scene: &Scene,
+    cfg: &RecordConfig,
+    ids: &Ids,
+) -> Result<BagWriter, SimError> {
+    let mocap = cfg.mocap_samples();
+    let mut rng = stream(scene.seed, MOCAP_STREAM, 0);
+    let mut next_mocap = 0u64;
+    let mut mocap_until = |w: &mut BagWriter, t_end: f64| -> Result<(), SimError> {
+        while next_mocap < mocap {
+            let t = next_mocap as f64 / cfg.mocap_hz;
+            if t > t_end {
+                break;
+            }
+            let ns = cfg.ns(t);
+            let obj = mocap_noise(
+                &scene.object.world_from_object(t),
+                cfg.mocap_position_sigma_m,
+                cfg.mocap_rotation_sigma_rad,
+                &mut rng,
+            );
+            let uav = mocap_noise(
+                &scene.hover.world_from_body(t),
+                cfg.mocap_position_sigma_m,
+                cfg.mocap_rotation_sigma_rad,
+                &mut rng,
+            );
+            w.write(ids.obj, ns, &pose_msg(ns, &obj))?;
+            w.write(ids.uav, ns, &pose_msg(ns, &uav))?;
+            next_mocap += 1;
+        }
+        Ok(())
+    };
+    for (k, color, depth) in rx {
+        let t = k as f64 / cfg.camera_hz;
+        mocap_until(&mut w, t)?;
+        let ns = cfg.ns(t);
+        w.write(
+            ids.info,
+            ns,
+            &camera_info(scene, Header::new(ns, topics::CAMERA)),
+        )?;
+        w.write_encoded(ids.color, ns, &color)?;
+        w.write_encoded(ids.depth, ns, &depth)?;
+    }
+    mocap_until(&mut w, f64::INFINITY)?;
+    Ok(w)
 }
