@@ -312,29 +312,8 @@ pub fn generate(
         return Err(ContactError::BadMargin(params.margin_fraction));
     }
     let frame = box_frame(mesh, params.box_kind);
-    let mut box_min = [f64::INFINITY; 3];
-    let mut box_max = [f64::NEG_INFINITY; 3];
-    for v in &frame.vertices {
-        for k in 0..3 {
-            box_min[k] = box_min[k].min(v[k]);
-            box_max[k] = box_max[k].max(v[k]);
-        }
-    }
-    let ext: Vec<f64> = (0..3).map(|k| box_max[k] - box_min[k]).collect();
+    let (box_min, box_max, ext) = grid_box(&frame.vertices, s)?;
     let count = |k: usize| -> u64 { ((ext[k] / s).floor() as u64).max(1) };
-    let total_lines: u64 = (0..3)
-        .map(|k| {
-            let (u, v) = uv_axes(k);
-            count(u).saturating_mul(count(v))
-        })
-        .fold(0u64, |a, b| a.saturating_add(b));
-    if total_lines > MAX_LINES || ext.iter().any(|e| (e / s) > 1e9) {
-        return Err(ContactError::TooManyRays {
-            resolution: s,
-            lines: total_lines,
-            limit: MAX_LINES,
-        });
-    }
     let margin = params.margin_fraction * ext.iter().cloned().fold(0.0, f64::max);
     let normals: Vec<[f32; 3]> = (0..mesh.faces.len())
         .map(|f| {
@@ -419,4 +398,37 @@ pub fn generate(
         lines: lines_out,
         hits,
     })
+}
+
+/// The lattice box's lower and upper corners and extent (box frame).
+type GridBox = ([f64; 3], [f64; 3], Vec<f64>);
+
+/// The box of `vertices` (box frame): its corners and extent, refused when
+/// a lattice of spacing `s` over it would cast more than [`MAX_LINES`]
+/// lines.
+fn grid_box(vertices: &[[f64; 3]], s: f64) -> Result<GridBox, ContactError> {
+    let mut box_min = [f64::INFINITY; 3];
+    let mut box_max = [f64::NEG_INFINITY; 3];
+    for v in vertices {
+        for k in 0..3 {
+            box_min[k] = box_min[k].min(v[k]);
+            box_max[k] = box_max[k].max(v[k]);
+        }
+    }
+    let ext: Vec<f64> = (0..3).map(|k| box_max[k] - box_min[k]).collect();
+    let count = |k: usize| -> u64 { ((ext[k] / s).floor() as u64).max(1) };
+    let total_lines: u64 = (0..3)
+        .map(|k| {
+            let (u, v) = uv_axes(k);
+            count(u).saturating_mul(count(v))
+        })
+        .fold(0u64, |a, b| a.saturating_add(b));
+    if total_lines > MAX_LINES || ext.iter().any(|e| (e / s) > 1e9) {
+        return Err(ContactError::TooManyRays {
+            resolution: s,
+            lines: total_lines,
+            limit: MAX_LINES,
+        });
+    }
+    Ok((box_min, box_max, ext))
 }
