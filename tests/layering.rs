@@ -119,6 +119,69 @@ fn no_library_file_over_600_lines() {
     assert!(long.is_empty(), "{long:#?}");
 }
 
+/// Every function of `text` with its name and length in lines: a line
+/// whose code starts `fn`, `pub fn`, `pub(...) fn` (with `const`,
+/// `async` or `unsafe` before `fn`) and does not end in `;`, to the first
+/// line after it that is its indentation and `}` (rustfmt's layout).
+fn function_lengths(text: &str) -> Vec<(String, usize)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        let code = l.trim_start();
+        let indent = &l[..l.len() - code.len()];
+        let mut rest = code;
+        if let Some(r) = rest.strip_prefix("pub") {
+            rest = match r.strip_prefix('(') {
+                Some(r) => r.split_once(") ").map_or("", |x| x.1),
+                None => r.strip_prefix(' ').unwrap_or(""),
+            };
+        }
+        for q in ["const ", "async ", "unsafe "] {
+            rest = rest.strip_prefix(q).unwrap_or(rest);
+        }
+        let Some(sig) = rest.strip_prefix("fn ") else {
+            continue;
+        };
+        if l.trim_end().ends_with(';') {
+            continue;
+        }
+        let name: String = sig
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect();
+        let close = format!("{indent}}}");
+        if let Some(j) = (i + 1..lines.len()).find(|&j| lines[j] == close) {
+            out.push((name, j - i + 1));
+        }
+    }
+    out
+}
+
+#[test]
+fn no_function_over_120_lines() {
+    // The scanner sees the functions it must: a closed form first.
+    let sample = "fn a() {\n    x();\n}\n    pub(crate) fn b(\n        y: u8,\n    ) -> u8 {\n        y\n    }\nfn c();\n";
+    assert_eq!(
+        function_lengths(sample),
+        vec![("a".to_string(), 3), ("b".to_string(), 5)]
+    );
+    let mut long = Vec::new();
+    let mut seen = 0;
+    for f in rust_files(&root().join("src")) {
+        for (name, n) in function_lengths(&std::fs::read_to_string(&f).unwrap()) {
+            seen += 1;
+            if n > 120 {
+                long.push(format!("{}: fn {name}, {n} lines", f.display()));
+            }
+        }
+    }
+    assert!(
+        seen > 1000,
+        "only {seen} functions found: the scanner is broken"
+    );
+    assert!(long.is_empty(), "{long:#?}");
+}
+
 #[test]
 fn sim_and_hardware_name_of_the_mission_only_its_traits_and_nothing_names_the_flight_room_from_below(
 ) {

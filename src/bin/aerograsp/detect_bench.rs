@@ -174,64 +174,14 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         let ds = dataset::load(&a.dataset, det.class_names())?;
         labels = ds.labels;
         n_images = ds.samples.len();
-        let images: Vec<image::RgbImage> = ds
-            .samples
-            .iter()
-            .map(|s| detector::load_image(&s.image))
-            .collect::<Result<_, _>>()?;
-        if images.is_empty() {
-            anyhow::bail!("{}: the dataset has no images", a.dataset.display());
-        }
-        let mut dets: Vec<Option<Vec<Detection>>> = vec![None; images.len()];
-        for i in 0..a.warmup {
-            det.detect(&images[i % images.len()])?;
-            pb.inc(1);
-        }
-        let mut times: Vec<StepTimes> = Vec::with_capacity(a.runs);
-        for i in 0..a.runs {
-            let k = i % images.len();
-            let (d, st) = det.detect(&images[k])?;
-            times.push(st);
-            dets[k].get_or_insert(d);
-            pb.inc(1);
-        }
-        let mut map_v = Value::Null;
-        if labels != dataset::LabelFormat::None {
-            let mut all = Vec::with_capacity(images.len());
-            for (k, d) in dets.into_iter().enumerate() {
-                all.push(match d {
-                    Some(d) => d,
-                    None => det.detect(&images[k])?.0,
-                });
-            }
-            let gts: Vec<_> = ds.samples.iter().map(|s| s.boxes.clone()).collect();
-            let m = map::evaluate(&gts, &all);
-            map_v = json!({
-                "map50": m.map50, "map50_95": m.map50_95, "classes": m.classes,
-                "ground_truth": m.ground_truth, "detections": m.detections,
-            });
-        }
-        let pick = |f: fn(&StepTimes) -> Duration| times.iter().map(f).collect::<Vec<_>>();
-        let pre = stats(&pick(|s| s.pre));
-        let inf = stats(&pick(|s| s.inference));
-        let post = stats(&pick(|s| s.post));
-        let total = stats(&pick(|s| s.pre + s.inference + s.post));
-        rows.push(json!({
-            "model": model.display().to_string(),
-            "backend": b.name(),
-            "device": d.name(),
-            "threads": t,
-            "layout": det.spec.layout.name(),
-            "input": [det.spec.pre.width, det.spec.pre.height],
-            "load_s": load_s,
-            "runs": a.runs,
-            "ms": {
-                "pre": stats_json(&pre), "inference": stats_json(&inf),
-                "post": stats_json(&post), "total": stats_json(&total),
-            },
-            "fps": 1e3 / total.mean,
-            "map": map_v,
-        }));
+        rows.push(bench_one(
+            &a,
+            &mut det,
+            &ds,
+            (&model, b, d, t),
+            load_s,
+            &pb,
+        )?);
     }
     pb.finish_and_clear();
     if a.json {
@@ -248,6 +198,78 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         print_table(&rows)?;
     }
     Ok(Outcome::Success)
+}
+
+/// `--warmup` then `--runs` detections of one model on one backend,
+/// device and thread count (`which`), over the dataset's images in turn;
+/// its times per step and, where the dataset has labels, its mAP.
+fn bench_one(
+    a: &Args,
+    det: &mut OnnxDetector,
+    ds: &dataset::Dataset,
+    which: (&PathBuf, BackendKind, Device, usize),
+    load_s: f64,
+    pb: &indicatif::ProgressBar,
+) -> anyhow::Result<Value> {
+    let (model, b, d, t) = which;
+    let images: Vec<image::RgbImage> = ds
+        .samples
+        .iter()
+        .map(|s| detector::load_image(&s.image))
+        .collect::<Result<_, _>>()?;
+    if images.is_empty() {
+        anyhow::bail!("{}: the dataset has no images", a.dataset.display());
+    }
+    let mut dets: Vec<Option<Vec<Detection>>> = vec![None; images.len()];
+    for i in 0..a.warmup {
+        det.detect(&images[i % images.len()])?;
+        pb.inc(1);
+    }
+    let mut times: Vec<StepTimes> = Vec::with_capacity(a.runs);
+    for i in 0..a.runs {
+        let k = i % images.len();
+        let (d, st) = det.detect(&images[k])?;
+        times.push(st);
+        dets[k].get_or_insert(d);
+        pb.inc(1);
+    }
+    let mut map_v = Value::Null;
+    if ds.labels != dataset::LabelFormat::None {
+        let mut all = Vec::with_capacity(images.len());
+        for (k, d) in dets.into_iter().enumerate() {
+            all.push(match d {
+                Some(d) => d,
+                None => det.detect(&images[k])?.0,
+            });
+        }
+        let gts: Vec<_> = ds.samples.iter().map(|s| s.boxes.clone()).collect();
+        let m = map::evaluate(&gts, &all);
+        map_v = json!({
+            "map50": m.map50, "map50_95": m.map50_95, "classes": m.classes,
+            "ground_truth": m.ground_truth, "detections": m.detections,
+        });
+    }
+    let pick = |f: fn(&StepTimes) -> Duration| times.iter().map(f).collect::<Vec<_>>();
+    let pre = stats(&pick(|s| s.pre));
+    let inf = stats(&pick(|s| s.inference));
+    let post = stats(&pick(|s| s.post));
+    let total = stats(&pick(|s| s.pre + s.inference + s.post));
+    Ok(json!({
+        "model": model.display().to_string(),
+        "backend": b.name(),
+        "device": d.name(),
+        "threads": t,
+        "layout": det.spec.layout.name(),
+        "input": [det.spec.pre.width, det.spec.pre.height],
+        "load_s": load_s,
+        "runs": a.runs,
+        "ms": {
+            "pre": stats_json(&pre), "inference": stats_json(&inf),
+            "post": stats_json(&post), "total": stats_json(&total),
+        },
+        "fps": 1e3 / total.mean,
+        "map": map_v,
+    }))
 }
 
 fn print_table(rows: &[Value]) -> std::io::Result<()> {

@@ -107,45 +107,7 @@ fn run_batch(a: &Args, params: &GridParams) -> anyhow::Result<Outcome> {
     let pb = progress_bar(mine.len() as u64, "meshes");
     let mut entries = Vec::new();
     for (p, h) in &mine {
-        let t = Instant::now();
-        let mut e = batch::Entry {
-            mesh: p.display().to_string(),
-            file_hash: h.clone().unwrap_or_default(),
-            db: None,
-            mesh_hash: None,
-            faces: 0,
-            rays: 0,
-            hits: 0,
-            pairs: 0,
-            error: None,
-            replaced: None,
-            seconds: 0.0,
-            cache: None,
-        };
-        let r = h.clone().map_err(anyhow::Error::msg).and_then(|_| {
-            let (m, report) = mesh::load(p, a.units.into())?;
-            check_memory(&m, a, p)?;
-            let summary = MeshSummary::of(&m, &report);
-            let g = grasp_db::load_or_generate(&m, summary, params, &a.db, &stem_of(p), &|_, _| {})
-                .with_context(|| format!("{}", p.display()))?;
-            Ok((m.content_hash().to_hex(), report.faces, g))
-        });
-        match r {
-            Ok((mh, faces, g)) => {
-                let s = g.payload.contacts.stats();
-                e.db = g.path.file_name().map(|f| f.to_string_lossy().into_owned());
-                e.mesh_hash = Some(mh);
-                (e.faces, e.rays, e.hits, e.pairs) = (faces, s.rays, s.hits, s.pairs);
-                e.cache = Some(g.cache.name().to_string());
-                if let Some(why) = &g.replaced {
-                    warn(&format!("regenerated the database: {why}"));
-                    e.replaced = Some(why.clone());
-                }
-            }
-            Err(err) => e.error = Some(format!("{err:#}")),
-        }
-        e.seconds = t.elapsed().as_secs_f64();
-        entries.push(e);
+        entries.push(batch_entry(a, params, p, h));
         pb.inc(1);
     }
     pb.finish_and_clear();
@@ -207,6 +169,55 @@ fn run_batch(a: &Args, params: &GridParams) -> anyhow::Result<Outcome> {
         return Ok(Outcome::CheckFailed);
     }
     Ok(Outcome::Success)
+}
+
+/// One mesh of a batch: its database (loaded or generated) and counts, or
+/// its error; `h` is its file's hash or why it could not be read.
+fn batch_entry(
+    a: &Args,
+    params: &GridParams,
+    p: &std::path::Path,
+    h: &Result<String, String>,
+) -> batch::Entry {
+    let t = Instant::now();
+    let mut e = batch::Entry {
+        mesh: p.display().to_string(),
+        file_hash: h.clone().unwrap_or_default(),
+        db: None,
+        mesh_hash: None,
+        faces: 0,
+        rays: 0,
+        hits: 0,
+        pairs: 0,
+        error: None,
+        replaced: None,
+        seconds: 0.0,
+        cache: None,
+    };
+    let r = h.clone().map_err(anyhow::Error::msg).and_then(|_| {
+        let (m, report) = mesh::load(p, a.units.into())?;
+        check_memory(&m, a, p)?;
+        let summary = MeshSummary::of(&m, &report);
+        let g = grasp_db::load_or_generate(&m, summary, params, &a.db, &stem_of(p), &|_, _| {})
+            .with_context(|| format!("{}", p.display()))?;
+        Ok((m.content_hash().to_hex(), report.faces, g))
+    });
+    match r {
+        Ok((mh, faces, g)) => {
+            let s = g.payload.contacts.stats();
+            e.db = g.path.file_name().map(|f| f.to_string_lossy().into_owned());
+            e.mesh_hash = Some(mh);
+            (e.faces, e.rays, e.hits, e.pairs) = (faces, s.rays, s.hits, s.pairs);
+            e.cache = Some(g.cache.name().to_string());
+            if let Some(why) = &g.replaced {
+                warn(&format!("regenerated the database: {why}"));
+                e.replaced = Some(why.clone());
+            }
+        }
+        Err(err) => e.error = Some(format!("{err:#}")),
+    }
+    e.seconds = t.elapsed().as_secs_f64();
+    e
 }
 
 /// The database file's stem: the mesh file's, as `rank` and `fly` name
@@ -326,40 +337,53 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "db": g.path.display().to_string(),
         }))?;
     } else {
-        outln!("mesh       {}", a.mesh.display());
-        outln!(
-            "faces      {} ({} degenerate dropped, {})",
-            report.faces,
-            report.degenerate_faces,
-            if report.watertight {
-                "watertight"
-            } else {
-                "NOT watertight"
-            }
-        );
-        outln!(
-            "grid       {} m, {} box, {} rays, {} hit",
-            params.resolution,
-            params.box_kind.name(),
-            s.rays,
-            s.rays_hit
-        );
-        outln!(
-            "hits       {} ({} odd rays, up to {} folds)",
-            s.hits,
-            s.odd_rays,
-            s.max_folds
-        );
-        outln!("pairs      {} (eq. 4, one per grid line)", s.pairs);
-        if g.cache == grasp_db::CacheStatus::Miss {
-            outln!(
-                "cast       {:.4} s, {:.0} rays/s on {} threads",
-                g.cast_seconds,
-                rays_per_second,
-                rayon::current_num_threads()
-            );
-        }
-        outln!("db         {} (cache {})", g.path.display(), g.cache.name());
+        print_generated(&a, &report, &params, &s, &g, rays_per_second)?;
     }
     Ok(Outcome::Success)
+}
+
+/// The text form of one mesh's generation.
+fn print_generated(
+    a: &Args,
+    report: &mesh::MeshReport,
+    params: &GridParams,
+    s: &contact::ContactStats,
+    g: &grasp_db::Generated,
+    rays_per_second: f64,
+) -> std::io::Result<()> {
+    outln!("mesh       {}", a.mesh.display());
+    outln!(
+        "faces      {} ({} degenerate dropped, {})",
+        report.faces,
+        report.degenerate_faces,
+        if report.watertight {
+            "watertight"
+        } else {
+            "NOT watertight"
+        }
+    );
+    outln!(
+        "grid       {} m, {} box, {} rays, {} hit",
+        params.resolution,
+        params.box_kind.name(),
+        s.rays,
+        s.rays_hit
+    );
+    outln!(
+        "hits       {} ({} odd rays, up to {} folds)",
+        s.hits,
+        s.odd_rays,
+        s.max_folds
+    );
+    outln!("pairs      {} (eq. 4, one per grid line)", s.pairs);
+    if g.cache == grasp_db::CacheStatus::Miss {
+        outln!(
+            "cast       {:.4} s, {:.0} rays/s on {} threads",
+            g.cast_seconds,
+            rays_per_second,
+            rayon::current_num_threads()
+        );
+    }
+    outln!("db         {} (cache {})", g.path.display(), g.cache.name());
+    Ok(())
 }

@@ -117,7 +117,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let src = load(&a.source)?;
     let tgt = load(&a.target)?;
     let read_s = t0.elapsed().as_secs_f64();
-    let viewpoint = Point3::origin();
     let params = IcpParams {
         max_distance: a.max_distance,
         min_distance: a.min_distance,
@@ -130,49 +129,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         max_iterations: a.max_iterations,
         ..IcpParams::default()
     };
-    let mut times = Vec::with_capacity(a.repeat);
-    let mut prep_times = Vec::with_capacity(a.repeat);
-    let mut result = None;
-    let mut prepared_voxel = None;
-    for _ in 0..a.repeat {
-        let t1 = Instant::now();
-        let mut source = src.cloud.clone();
-        if params.normal_cos.is_some() && source.normals.is_none() {
-            estimate_normals(&mut source, a.normal_k, &viewpoint)
-                .with_context(|| format!("{}", a.source.display()))?;
-        }
-        let mut target = tgt.cloud.clone();
-        if target.normals.is_none() {
-            estimate_normals(&mut target, a.normal_k, &viewpoint)
-                .with_context(|| format!("{}", a.target.display()))?;
-        }
-        let prepared = match a.grid_voxel {
-            Some(v) => IcpTarget::with_grid(target, v, a.max_distance),
-            None => IcpTarget::new(target),
-        }
-        .with_context(|| format!("{}", a.target.display()))?;
-        let t2 = Instant::now();
-        let r = register(&source, &prepared, &init, &params).with_context(|| {
-            format!(
-                "registering {} onto {}",
-                a.source.display(),
-                a.target.display()
-            )
-        })?;
-        times.push(t1.elapsed().as_secs_f64());
-        prep_times.push((t2 - t1).as_secs_f64());
-        prepared_voxel = prepared.grid().map(|g| g.voxel());
-        result = Some(r);
-    }
-    let Some(r) = result else {
-        bail!("no registration ran");
-    };
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let reg_s = median(&mut times);
-    let prep_s = median(&mut prep_times);
+    let Timed {
+        result: r,
+        reg_s,
+        prep_s,
+        voxel: prepared_voxel,
+    } = timed(&a, &src, &tgt, &params, &init)?;
     for (what, l) in [("source", &src), ("target", &tgt)] {
         if l.nan_dropped > 0 && !a.json {
             warn(&format!(
@@ -248,4 +210,72 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         );
     }
     Ok(Outcome::Success)
+}
+
+/// The last of `--repeat` registrations, with the median times (the whole
+/// and its preparation) and the grid's voxel.
+struct Timed {
+    result: aerograsp::perception::icp::IcpResult,
+    reg_s: f64,
+    prep_s: f64,
+    voxel: Option<f64>,
+}
+
+/// `--repeat` registrations of `src` onto `tgt`, each preparing its own
+/// normals and search structure as a single shot would.
+fn timed(
+    a: &Args,
+    src: &Loaded,
+    tgt: &Loaded,
+    params: &IcpParams,
+    init: &Isometry3<f64>,
+) -> anyhow::Result<Timed> {
+    let viewpoint = Point3::origin();
+    let mut times = Vec::with_capacity(a.repeat);
+    let mut prep_times = Vec::with_capacity(a.repeat);
+    let mut result = None;
+    let mut prepared_voxel = None;
+    for _ in 0..a.repeat {
+        let t1 = Instant::now();
+        let mut source = src.cloud.clone();
+        if params.normal_cos.is_some() && source.normals.is_none() {
+            estimate_normals(&mut source, a.normal_k, &viewpoint)
+                .with_context(|| format!("{}", a.source.display()))?;
+        }
+        let mut target = tgt.cloud.clone();
+        if target.normals.is_none() {
+            estimate_normals(&mut target, a.normal_k, &viewpoint)
+                .with_context(|| format!("{}", a.target.display()))?;
+        }
+        let prepared = match a.grid_voxel {
+            Some(v) => IcpTarget::with_grid(target, v, a.max_distance),
+            None => IcpTarget::new(target),
+        }
+        .with_context(|| format!("{}", a.target.display()))?;
+        let t2 = Instant::now();
+        let r = register(&source, &prepared, init, params).with_context(|| {
+            format!(
+                "registering {} onto {}",
+                a.source.display(),
+                a.target.display()
+            )
+        })?;
+        times.push(t1.elapsed().as_secs_f64());
+        prep_times.push((t2 - t1).as_secs_f64());
+        prepared_voxel = prepared.grid().map(|g| g.voxel());
+        result = Some(r);
+    }
+    let Some(r) = result else {
+        bail!("no registration ran");
+    };
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Ok(Timed {
+        result: r,
+        reg_s: median(&mut times),
+        prep_s: median(&mut prep_times),
+        voxel: prepared_voxel,
+    })
 }

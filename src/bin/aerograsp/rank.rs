@@ -148,19 +148,7 @@ fn grasp_json(d: &DualGrasp, body_from_object: &Isometry3<f64>, mass: Option<f64
 
 pub fn run(a: Args) -> anyhow::Result<Outcome> {
     let t0 = std::time::Instant::now();
-    let values: Vec<f64> = a
-        .object_pose
-        .split(',')
-        .map(|s| s.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .with_context(|| format!("--object-pose '{}': not 7 numbers", a.object_pose))?;
-    let Ok(v7) = <[f64; 7]>::try_from(values.as_slice()) else {
-        bail!(
-            "--object-pose '{}': needs 7 numbers x,y,z,qx,qy,qz,qw",
-            a.object_pose
-        );
-    };
-    let body_from_object = kinematics::pose_from_xyz_quat(v7).context("--object-pose")?;
+    let (v7, body_from_object) = parse_object_pose(&a.object_pose)?;
     if let Some(m) = a.mass {
         if !(m.is_finite() && m > 0.0) {
             bail!("--mass {m}: must be a positive number of kilograms");
@@ -269,4 +257,18 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         return Ok(Outcome::CheckFailed);
     }
     Ok(Outcome::Success)
+}
+
+/// `--object-pose X,Y,Z,QX,QY,QZ,QW`: its numbers and the pose.
+fn parse_object_pose(s: &str) -> anyhow::Result<([f64; 7], Isometry3<f64>)> {
+    let values: Vec<f64> = s
+        .split(',')
+        .map(|s| s.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--object-pose '{}': not 7 numbers", s))?;
+    let Ok(v7) = <[f64; 7]>::try_from(values.as_slice()) else {
+        bail!("--object-pose '{}': needs 7 numbers x,y,z,qx,qy,qz,qw", s);
+    };
+    let body_from_object = kinematics::pose_from_xyz_quat(v7).context("--object-pose")?;
+    Ok((v7, body_from_object))
 }

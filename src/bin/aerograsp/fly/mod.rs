@@ -454,19 +454,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         .map(|j| a.seed + j)
         .collect();
     let has_first = mine.first() == Some(&a.seed);
-    let ctx = Campaign {
-        scenario: scenario.name.clone(),
-        mesh: asm.mesh_path.display().to_string(),
-        db: asm.object.db.display().to_string(),
-        vision_mode: scenario.vision.mode.as_str().to_string(),
-        seed_box: match (scenario.vision.mode, &asm.detector) {
-            (VisionMode::Pipeline, Some(_)) => Some("detector".into()),
-            (VisionMode::Pipeline, None) => Some("prior".into()),
-            _ => None,
-        },
-        seed: a.seed,
-        runs: a.runs,
-    };
+    let ctx = campaign_context(&a, &asm);
 
     // The first run, with the log and the plot series.
     let t_runs = Instant::now();
@@ -536,12 +524,37 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     } else {
         print_summary(&out, &first, runs, mode.live, wall_s)?;
     }
+    Ok(verdict(&first, scenario, safety, runs))
+}
+
+/// What the campaign's records are of.
+fn campaign_context(a: &Args, asm: &Assembly) -> Campaign {
+    let scenario = &asm.scenario;
+    Campaign {
+        scenario: scenario.name.clone(),
+        mesh: asm.mesh_path.display().to_string(),
+        db: asm.object.db.display().to_string(),
+        vision_mode: scenario.vision.mode.as_str().to_string(),
+        seed_box: match (scenario.vision.mode, &asm.detector) {
+            (VisionMode::Pipeline, Some(_)) => Some("detector".into()),
+            (VisionMode::Pipeline, None) => Some("prior".into()),
+            _ => None,
+        },
+        seed: a.seed,
+        runs: a.runs,
+    }
+}
+
+/// The exit: a check failed on an emergency stop from outside, on a
+/// safety event, or when the one run asked for did not succeed (an
+/// E-stop the scenario asked for counts as success).
+fn verdict(first: &MissionReport, scenario: &Scenario, safety: u64, runs: usize) -> Outcome {
     if let Some(x) = &first.external_stop {
         crate::output::check_failed(format!(
             "emergency stop from outside ({}: {}) at {:.2} s in {}/{}: arms frozen, UAV holding; handled {:.2} ms after it arrived",
             x.channel, x.detail, x.t_s, x.global, x.planner, x.latency_ms
         ));
-        return Ok(Outcome::CheckFailed);
+        return Outcome::CheckFailed;
     }
     let asked_estop = scenario.mission.estop_at_s.is_some();
     let first_ok = match first.outcome {
@@ -550,7 +563,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         _ => false,
     };
     if safety > 0 || (runs == 1 && !first_ok) {
-        return Ok(Outcome::CheckFailed);
+        return Outcome::CheckFailed;
     }
-    Ok(Outcome::Success)
+    Outcome::Success
 }
