@@ -37,8 +37,8 @@
 //! grazing or steep (the bottom of a mug seen from slightly below spans
 //! 5 cm of depth within a pixel, and the sensor drops it), or the
 //! estimate tilts until the rendered outline loses what the sensor does
-//! not show (the mug 15 cm above the axis at 2.5 m: 2.18 deg RMS on a
-//! 5 s bag, 1.54 without those samples). A D435 (and
+//! not show (the mug 15 cm above the axis at 2.5 m; BENCHMARKS.md has
+//! the figures with and without those samples). A D435 (and
 //! `sim::sensor`) reports no depth at the object's edge pixels: the
 //! measured outline is the true one eroded by `edge_erosion_px` (a square
 //! structuring element, so by `e (|nu_x| + |nu_y|)` along the normal `nu`).
