@@ -410,12 +410,7 @@ fn assemble(
     let per = |x: f64| x * 1e3 / k.tally.frames as f64;
     let ms_per_frame = MsPerFrame {
         decode: per(k.decode_s),
-        region: per(k.stages.region),
-        cloud: per(k.stages.cloud),
-        model: per(k.stages.model),
-        icp: per(k.stages.icp),
-        refine: per(k.stages.refine),
-        filter: per(k.stages.filter),
+        stages: k.stages.scaled(1e3 / k.tally.frames as f64),
         total: per(k.decode_s + k.stages.total()),
         detector: per(k.detect_s),
     };

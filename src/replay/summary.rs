@@ -8,6 +8,7 @@ use serde::Serialize;
 use super::run::{Clock, ReplayOptions};
 use super::tally::{DetectorTally, Tally};
 use super::{Observability, Scores};
+use crate::perception::tracker::StageTimes;
 use crate::recording::discover::Topics;
 use crate::report::calibrate::Offsets;
 
@@ -155,18 +156,9 @@ pub struct DetectorReport {
 pub struct MsPerFrame {
     /// Decoding and undistortion.
     pub decode: f64,
-    /// Seed and region.
-    pub region: f64,
-    /// Depth to cloud.
-    pub cloud: f64,
-    /// Visible model part.
-    pub model: f64,
-    /// Registration.
-    pub icp: f64,
-    /// Projective refinement.
-    pub refine: f64,
-    /// The filter.
-    pub filter: f64,
+    /// The tracker's stages.
+    #[serde(flatten)]
+    pub stages: StageTimes,
     /// All of the above.
     pub total: f64,
     /// The detector (not in the total).

@@ -230,6 +230,18 @@ impl StageTimes {
     pub fn total(&self) -> f64 {
         self.region + self.cloud + self.model + self.icp + self.refine + self.filter
     }
+    /// Every stage times `k` (e.g. seconds in all to milliseconds per
+    /// frame).
+    pub fn scaled(&self, k: f64) -> StageTimes {
+        StageTimes {
+            region: self.region * k,
+            cloud: self.cloud * k,
+            model: self.model * k,
+            icp: self.icp * k,
+            refine: self.refine * k,
+            filter: self.filter * k,
+        }
+    }
     /// Adds `o` stage by stage.
     pub fn add(&mut self, o: &StageTimes) {
         self.region += o.region;

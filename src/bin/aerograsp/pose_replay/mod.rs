@@ -190,12 +190,12 @@ fn print_text(r: &Replay, symmetric: bool) -> std::io::Result<()> {
     outln!(
         "ms/frame   decode {:.2} region {:.2} cloud {:.2} model {:.2} icp {:.2} refine {:.2} filter {:.2} total {:.2}",
         ms.decode,
-        ms.region,
-        ms.cloud,
-        ms.model,
-        ms.icp,
-        ms.refine,
-        ms.filter,
+        ms.stages.region,
+        ms.stages.cloud,
+        ms.stages.model,
+        ms.stages.icp,
+        ms.stages.refine,
+        ms.stages.filter,
         ms.total
     );
     if r.report.detector.is_some() {
