@@ -20,7 +20,8 @@ use crate::recording::tf::TfTree;
 use crate::recording::tum::TumPose;
 use crate::recording::{topics, Bag, RecordingError};
 
-/// Why a replay's inputs could not be set up.
+/// Why a replay could not run: its inputs, its options, the mesh, the
+/// detector, a frame; or (`is_failed_check`) it ran and its check failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
     /// The recording could not be read, or its topics or mocap streams
