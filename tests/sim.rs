@@ -142,6 +142,41 @@ fn depth_of_a_sphere_equals_the_closed_form() {
     assert!(analytic_only * 100 < both, "{analytic_only} of {both}");
 }
 
+/// Back-face culling, which the refinement turns on for a closed mesh,
+/// leaves the depth and face buffers of a closed, outward mesh unchanged
+/// (the real pitcher at several poses and ranges); `is_closed_outward`
+/// agrees with the loader's own watertight census, and is false for the
+/// mug, whose scan has non-manifold edges.
+#[test]
+fn culling_back_faces_is_exact_on_a_closed_mesh() {
+    use aerograsp::sim::render::{render_depth_vertices, vertices_in_camera};
+    let k = d435();
+    for (name, closed) in [
+        ("ycb_019_pitcher_base.stl", true),
+        ("ycb_025_mug.stl", false),
+    ] {
+        let (m, report) = mesh::load(&ycb_mesh(name), Units::Metres).unwrap();
+        assert_eq!(report.watertight, closed, "{name}");
+        assert_eq!(m.is_closed_outward(), closed, "{name}");
+    }
+    let (m, _) = mesh::load(&ycb_mesh("ycb_019_pitcher_base.stl"), Units::Metres).unwrap();
+    let mut covered = 0;
+    for (i, z) in [0.45, 1.0, 2.5].into_iter().enumerate() {
+        let camera_from_object = Isometry3::new(
+            Vector3::new(0.03 * i as f64, -0.02, z),
+            Vector3::new(0.4 + i as f64, -0.7, 0.2 * i as f64),
+        );
+        let v = vertices_in_camera(&m, &camera_from_object);
+        let both = render_depth_vertices(&v, &m.faces, &k, 0.01, false);
+        let culled = render_depth_vertices(&v, &m.faces, &k, 0.01, true);
+        assert_eq!(both.bbox, culled.bbox, "z {z}");
+        assert!(both.depth == culled.depth, "z {z}: depth differs");
+        assert!(both.face == culled.face, "z {z}: faces differ");
+        covered += both.covered();
+    }
+    assert!(covered > 10_000, "{covered} pixels");
+}
+
 #[test]
 fn depth_of_a_real_mesh_matches_the_brute_force_caster() {
     let k = d435();

@@ -234,6 +234,13 @@ struct EdgeCensus {
     misoriented: usize,
 }
 
+/// Whether `faces` close a volume consistently: no boundary, no
+/// non-manifold and no misoriented edge.
+pub(crate) fn closes(faces: &[[u32; 3]]) -> bool {
+    let e = edge_census(faces);
+    e.boundary == 0 && e.non_manifold == 0 && e.misoriented == 0
+}
+
 fn edge_census(faces: &[[u32; 3]]) -> EdgeCensus {
     // key: (lo, hi) -> (uses lo->hi, uses hi->lo)
     let mut map: std::collections::HashMap<(u32, u32), (u32, u32)> =

@@ -256,6 +256,12 @@ pub fn from_bytes(
 }
 
 impl Mesh {
+    /// Closed, oriented consistently and outward (positive volume): what
+    /// `load` makes of a watertight file. Back-face culling is exact on it.
+    pub fn is_closed_outward(&self) -> bool {
+        canon::closes(&self.faces) && self.signed_volume() > 0.0
+    }
+
     /// Build a mesh from in-memory triangles in metres (validated and welded
     /// like a file; used by tests and generators).
     pub fn from_triangles(

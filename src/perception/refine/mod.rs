@@ -148,6 +148,8 @@ pub struct Refined {
 pub struct RefineMesh {
     mesh: Mesh,
     edges: Vec<Edge>,
+    /// Closed and outward: back faces are culled when it is rendered.
+    closed: bool,
 }
 
 /// An edge and its faces (the second is `NO_FACE` on an open mesh's
@@ -188,7 +190,12 @@ impl RefineMesh {
                 });
             }
         }
-        RefineMesh { mesh, edges }
+        let closed = mesh.is_closed_outward();
+        RefineMesh {
+            mesh,
+            edges,
+            closed,
+        }
     }
 }
 
@@ -365,7 +372,7 @@ pub fn refine(
     let mut last = None;
     for _ in 0..params.iterations.max(1) {
         let verts: Vec<Point3<f64>> = mesh.mesh.vertices.iter().map(|p| pose * p).collect();
-        let r = render_depth_vertices(&verts, &mesh.mesh.faces, &win.intr, 0.05, false);
+        let r = render_depth_vertices(&verts, &mesh.mesh.faces, &win.intr, 0.05, mesh.closed);
         r.bbox?;
         let normals = face_normals_in_camera(&verts, &mesh.mesh.faces);
         let view = View { verts, r, normals };
