@@ -62,7 +62,8 @@ pub enum ObjectError {
 
 impl MeshObject {
     /// The mesh at `path` and its contacts at `resolution` (m) from the
-    /// database in `db_dir`; also the mesh loader's warnings.
+    /// database in `db_dir`; also the mesh loader's warnings, each naming
+    /// the file.
     pub fn load(
         path: &Path,
         units: mesh::Units,
@@ -85,7 +86,11 @@ impl MeshObject {
                 path: path.to_path_buf(),
                 source,
             })?;
-        let warnings = report.warnings.iter().map(|w| w.to_string()).collect();
+        let warnings = report
+            .warnings
+            .iter()
+            .map(|w| format!("{}: {w}", path.display()))
+            .collect();
         Ok((
             MeshObject {
                 mesh: m,

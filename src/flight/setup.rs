@@ -169,10 +169,6 @@ impl Assembly {
         )?;
         let (object, warnings) =
             MeshObject::load(&mesh_path, units, scenario.mission.resolution_m, db_dir)?;
-        let warnings = warnings
-            .iter()
-            .map(|w| format!("{}: {w}", mesh_path.display()))
-            .collect();
         let model = planner.object_model(&object.mesh, &object.contacts)?;
         if model.candidates.is_empty() {
             return Err(SetupError::NoCandidates {

@@ -45,6 +45,29 @@ pub enum Clock {
     },
 }
 
+impl Clock {
+    /// The offset the track is scored with before any calibration: the one
+    /// given, or 0 until it is estimated.
+    pub fn before_calibration(&self) -> f64 {
+        match self {
+            Clock::Given(s) => *s,
+            Clock::Auto { .. } => 0.0,
+        }
+    }
+
+    /// The offsets searched by the calibration, when it estimates them.
+    pub fn search_range(&self) -> Option<(f64, f64)> {
+        match self {
+            Clock::Auto { max_s } => Some((-max_s, *max_s)),
+            Clock::Given(_) => None,
+        }
+    }
+}
+
+/// `pose-replay`'s default `--hold-degenerate`: the motions whose
+/// information is below this share of the largest are held.
+pub const DEFAULT_HOLD_DEGENERATE: f64 = 0.035;
+
 /// What a replay is asked to do; [`ReplayOptions::new`] gives
 /// `pose-replay`'s defaults. The names of the options in its errors are
 /// the subcommand's flags.
@@ -93,8 +116,8 @@ impl ReplayOptions {
             inputs: InputOptions::default(),
             init_from_mocap: false,
             ego_motion: false,
-            hold_degenerate: 0.035,
-            ray_scale: 0.5,
+            hold_degenerate: DEFAULT_HOLD_DEGENERATE,
+            ray_scale: TrackerParams::default().icp.ray_scale,
             refine: true,
             clock: Clock::Given(0.0),
             calibrate_object: false,
@@ -189,10 +212,7 @@ fn track(
     warnings: &mut Vec<String>,
 ) -> Result<Track, ReplayError> {
     let cam = decoded.camera();
-    let given_clock = match o.clock {
-        Clock::Given(s) => s,
-        Clock::Auto { .. } => 0.0,
-    };
+    let given_clock = o.clock.before_calibration();
     let mut k = Track {
         recs: vec![],
         estimates: vec![],
@@ -346,11 +366,9 @@ pub fn run(
     // The mocap's clock and rigid-body offsets, from the track's own
     // measurements (unfiltered: no filter lag in them).
     let calibration = calibrate_offsets(o, &k.recs, &inputs)?;
-    let clock = match (&calibration, o.clock) {
-        (Some(c), _) => c.clock_s,
-        (None, Clock::Given(s)) => s,
-        (None, Clock::Auto { .. }) => 0.0,
-    };
+    let clock = calibration
+        .as_ref()
+        .map_or(o.clock.before_calibration(), |c| c.clock_s);
     let marker_from_mesh = calibration
         .as_ref()
         .map_or(Isometry3::identity(), |c| c.marker_from_mesh);
@@ -506,10 +524,7 @@ fn calibrate_offsets(
     recs: &[FrameRec],
     inputs: &Inputs,
 ) -> Result<Option<Offsets>, ReplayError> {
-    let (clock_range_s, given_clock) = match o.clock {
-        Clock::Auto { max_s } => (Some((-max_s, max_s)), 0.0),
-        Clock::Given(s) => (None, s),
-    };
+    let clock_range_s = o.clock.search_range();
     if clock_range_s.is_none() && !o.calibrate_object {
         return Ok(None);
     }
@@ -517,7 +532,7 @@ fn calibrate_offsets(
     let measured = super::calibration_samples(recs);
     let opts = CalibrateOptions {
         clock_range_s,
-        clock_s: given_clock,
+        clock_s: o.clock.before_calibration(),
         object: o.calibrate_object,
         ..Default::default()
     };

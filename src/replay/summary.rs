@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use super::run::{Clock, ReplayOptions};
+use super::run::ReplayOptions;
 use super::tally::{DetectorTally, Tally};
 use super::{Observability, Scores};
 use crate::perception::tracker::StageTimes;
@@ -182,7 +182,7 @@ pub(super) fn calibration_report(o: &ReplayOptions, c: &Offsets) -> CalibrationR
     let mfm = c.marker_from_mesh.inverse();
     let q = mfm.rotation.quaternion();
     CalibrationReport {
-        time_offset_estimated: matches!(o.clock, Clock::Auto { .. }),
+        time_offset_estimated: o.clock.search_range().is_some(),
         object_estimated: o.calibrate_object,
         mesh_from_marker: PoseReport {
             t: [mfm.translation.x, mfm.translation.y, mfm.translation.z],

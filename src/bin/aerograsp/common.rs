@@ -66,7 +66,7 @@ pub(crate) fn object_from_mesh(
 ) -> anyhow::Result<MeshObject> {
     let (o, warnings) = MeshObject::load(mp, units, resolution, db_dir)?;
     for w in &warnings {
-        warn(&format!("{}: {w}", mp.display()));
+        warn(w);
     }
     Ok(o)
 }

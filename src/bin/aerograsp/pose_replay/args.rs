@@ -102,7 +102,7 @@ pub struct Args {
     #[arg(
         long,
         value_name = "RATIO",
-        default_value_t = 0.035,
+        default_value_t = aerograsp::replay::run::DEFAULT_HOLD_DEGENERATE,
         allow_negative_numbers = true
     )]
     pub(super) hold_degenerate: f64,
@@ -114,7 +114,7 @@ pub struct Args {
     #[arg(
         long,
         value_name = "S",
-        default_value_t = 0.5,
+        default_value_t = aerograsp::perception::tracker::TrackerParams::default().icp.ray_scale,
         allow_negative_numbers = true
     )]
     pub(super) ray_scale: f64,
