@@ -1,7 +1,8 @@
 //! Criterion benchmarks of grasp planning on the real extra-large clamp:
 //! one single-arm feasibility check (6-DoF, one grasp pose: IK + FK check +
 //! keep-out + collisions), the exact quality of a dual grasp (4 soft
-//! contacts, 64 wrenches, lazy 6-D hull), and Q1 of the peers' 2-contact
+//! contacts, 64 wrenches, lazy 6-D hull: Q1 alone, and Q1 with the gravity
+//! margin as `rank` scores a pair), and Q1 of the peers' 2-contact
 //! box grasps (32 wrenches, the shared/peers/quality.py case).
 use std::path::PathBuf;
 
@@ -70,6 +71,16 @@ fn bench(c: &mut Criterion) {
                 .score_pair(&object, &best.arms[0], &best.arms[1], &pose)
                 .0
         })
+    });
+    let dual_contacts = [
+        best.arms[0].contacts[0],
+        best.arms[0].contacts[1],
+        best.arms[1].contacts[0],
+        best.arms[1].contacts[1],
+    ];
+    let dual = quality::primitive_wrenches(&dual_contacts, &object.contact_model);
+    g.bench_function("dual_grasp_q1_64_wrenches", |b| {
+        b.iter(|| quality::epsilon(&dual))
     });
     g.bench_function("still_feasible_dual", |b| {
         b.iter(|| planner.still_feasible(&object, best, &pose).is_some())

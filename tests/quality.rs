@@ -1,9 +1,11 @@
 //! `quality`: the 6-D hull on closed forms (cross-polytope, hypercube),
 //! Ferrari-Canny Q1 against Qhull (shared/peers/quality.py through scipy) on
-//! 1,000 antipodal box grasps, the hard-contact rank deficiency, the grasp
-//! matrix against the wrenches, and mass properties.
+//! 1,000 antipodal box grasps and on 300 dual grasps (64 wrenches) of three
+//! real meshes, with their gravity margins, the hard-contact rank
+//! deficiency, the grasp matrix against the wrenches, and mass properties.
 
 use aerograsp::mesh::Mesh;
+use aerograsp::quality::hull::Depth;
 use aerograsp::quality::{self, ContactModel, ContactPoint, Hull};
 use nalgebra::{Point3, Vector3};
 
@@ -86,6 +88,47 @@ fn random_points_hull_contains_all_points_and_touches_its_facets() {
     }
 }
 
+#[test]
+fn duplicated_and_coplanar_points_still_give_a_valid_hull_and_depth() {
+    // A coarse lattice (many points on every facet hyperplane) and a cloud
+    // with each point twice: the facets must still hold every point and
+    // be touched by six, and the lazy depth must be the whole hull's.
+    let mut s = 777u64;
+    let mut rnd = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    for case in 0..40 {
+        let mut pts: Vec<[f64; 6]> = (0..30 + case)
+            .map(|_| [rnd(), rnd(), rnd(), rnd(), rnd(), rnd()])
+            .collect();
+        if case % 2 == 0 {
+            for p in &mut pts {
+                *p = p.map(|x| (x * 2.0).round() / 2.0);
+            }
+        } else {
+            pts.extend(pts.clone());
+        }
+        let Ok(h) = Hull::new(&pts) else {
+            continue;
+        };
+        for f in &h.facets {
+            let d: Vec<f64> = pts
+                .iter()
+                .map(|p| (0..6).map(|k| f.normal[k] * p[k]).sum::<f64>() - f.offset)
+                .collect();
+            assert!(d.iter().all(|&d| d <= 1e-9), "case {case}: a point outside");
+            assert!(d.iter().filter(|d| d.abs() < 1e-9).count() >= 6, "case {case}");
+        }
+        match (h.origin_depth(), quality::hull::origin_depth(&pts)) {
+            (Some(a), Some(b)) => assert!((a - b).abs() < 1e-12, "case {case}: {a} vs {b}"),
+            (a, b) => assert_eq!(a.is_some(), b.is_some(), "case {case}"),
+        }
+    }
+}
+
 fn read_csv(path: &str) -> Vec<Vec<f64>> {
     std::fs::read_to_string(root().join(path))
         .unwrap()
@@ -93,6 +136,56 @@ fn read_csv(path: &str) -> Vec<Vec<f64>> {
         .skip(1)
         .map(|l| l.split(',').map(|x| x.trim().parse().unwrap()).collect())
         .collect()
+}
+
+#[test]
+fn dual_grasp_q1_and_gravity_margin_match_qhull_on_three_meshes() {
+    // tests/ref/make_dual_quality_ref.py: `rank --json` grasps of the clamps
+    // and the spatula, Q1 and the ray exit by Qhull on the peer's wrenches.
+    let text = std::fs::read_to_string(root().join("tests/ref/quality_dual_grasps.csv")).unwrap();
+    let mut n = 0;
+    for line in text.lines().skip(1) {
+        let v: Vec<f64> = line
+            .split(',')
+            .skip(1)
+            .map(|x| x.parse().unwrap())
+            .collect();
+        let mut model = ContactModel::soft(Vector3::new(v[0], v[1], v[2]), v[3]);
+        (model.mu, model.torsion, model.edges) = (v[4], v[5], v[6] as usize);
+        let g = Vector3::new(v[7], v[8], v[9]);
+        let c: Vec<ContactPoint> = v[10..34]
+            .chunks(6)
+            .map(|x| ContactPoint {
+                point: Vector3::new(x[0], x[1], x[2]),
+                normal_in: Vector3::new(x[3], x[4], x[5]),
+            })
+            .collect();
+        let (eps, margin) = (v[34], v[35]);
+        let q = quality::evaluate(&c, &model, &g);
+        assert!(eps > 0.0 && q.force_closure, "{line}");
+        assert!(
+            (q.epsilon - eps).abs() < 1e-9,
+            "Q1 {} vs Qhull {eps}",
+            q.epsilon
+        );
+        assert!(
+            (q.gravity_margin - margin).abs() < 1e-9,
+            "margin {} vs Qhull {margin}",
+            q.gravity_margin
+        );
+        // Bounded below by a floor, the query is exact above it and an
+        // upper bound below it.
+        let w = quality::primitive_wrenches(&c, &model);
+        for floor in [0.5 * eps, eps - 1e-6, eps + 1e-6, 2.0 * eps] {
+            match quality::hull::origin_depth_above(&w, floor) {
+                Depth::Exact(d) => assert!((d - eps).abs() < 1e-9),
+                Depth::AtMost(u) => assert!(u <= floor && u >= eps - 1e-12 && eps <= floor + 1e-9),
+                Depth::Outside => panic!("force closure lost at floor {floor}"),
+            }
+        }
+        n += 1;
+    }
+    assert_eq!(n, 300);
 }
 
 #[test]

@@ -1,0 +1,178 @@
+//! Convex hull of points in 6-D wrench space, for Ferrari-Canny Q1 and
+//! task-wrench queries.
+//!
+//! Owns: the hull construction and queries on its facet hyperplanes. Does
+//! not own: what the points mean (see `quality`).
+//!
+//! The builder is a quickhull that keeps facet adjacency: each facet knows
+//! the facet across each of its six ridges, so the faces a new point sees
+//! are found by a walk from one of them and the horizon is read off that
+//! walk (no scan of every face, no sort of every ridge). A new face's
+//! hyperplane is the old visible face's rotated about the horizon ridge
+//! (a combination of the two normals that meet there), with a carried
+//! bound on how far its vertices lie off it; where that bound would pass
+//! the tolerance it is solved afresh. New faces are paired across the
+//! ridges through the apex by a hash of the ridge's vertices, confirmed on
+//! the vertices. Points are found by support queries (the farthest point
+//! along a facet normal) instead of outside sets, so a lazy query touches
+//! only the facets near its answer.
+//!
+//! The hull is simplicial: coplanar points are resolved by a tolerance
+//! (`eps`, relative to the largest coordinate), so a flat face of the true
+//! hull may be split into several simplices, all on the same hyperplane.
+//! Every query here depends only on the hyperplanes, so the split is
+//! harmless. Facets are oriented with a strictly interior point (the
+//! centroid of the initial simplex).
+
+mod builder;
+
+use builder::{Builder, Lazy};
+
+/// Dimension of wrench space.
+pub const D: usize = 6;
+
+/// A point in wrench space.
+pub type Wrench = [f64; D];
+
+#[inline]
+fn dot(a: &Wrench, b: &Wrench) -> f64 {
+    let mut s = 0.0;
+    for k in 0..D {
+        s += a[k] * b[k];
+    }
+    s
+}
+
+#[inline]
+fn sub(a: &Wrench, b: &Wrench) -> Wrench {
+    let mut r = [0.0; D];
+    for k in 0..D {
+        r[k] = a[k] - b[k];
+    }
+    r
+}
+
+/// One facet: the hyperplane `normal . x = offset`, `normal` unit and
+/// pointing out of the hull.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Facet {
+    /// Outward unit normal.
+    pub normal: Wrench,
+    /// Signed distance of the hyperplane from the origin along `normal`.
+    pub offset: f64,
+}
+
+/// Why no full-dimensional hull exists.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum HullError {
+    /// Fewer than 7 points, or all points in a hyperplane (rank < 6).
+    #[error("the points span fewer than 6 dimensions")]
+    Degenerate,
+}
+
+/// The convex hull of `points` as facet hyperplanes.
+#[derive(Debug, Clone)]
+pub struct Hull {
+    /// Facets of the (simplicial) hull.
+    pub facets: Vec<Facet>,
+    /// The tolerance used for coplanarity.
+    pub eps: f64,
+}
+
+impl Hull {
+    /// Quickhull of `points` in 6-D (every facet).
+    pub fn new(points: &[Wrench]) -> Result<Hull, HullError> {
+        let mut b = Builder::new(points)?;
+        let facets = b.every_facet()?;
+        Ok(Hull { facets, eps: b.eps })
+    }
+
+    /// Distance from the origin to the hull's boundary when the origin is
+    /// strictly inside, else `None`.
+    pub fn origin_depth(&self) -> Option<f64> {
+        let mut m = f64::INFINITY;
+        for f in &self.facets {
+            if f.offset <= self.eps {
+                return None;
+            }
+            m = m.min(f.offset);
+        }
+        m.is_finite().then_some(m)
+    }
+
+    /// How far the ray from the origin along unit `dir` stays inside the
+    /// hull (the origin must be inside): `min offset / (normal . dir)` over
+    /// facets facing the ray.
+    pub fn ray_exit(&self, dir: &Wrench) -> f64 {
+        let mut t = f64::INFINITY;
+        for f in &self.facets {
+            let c = dot(&f.normal, dir);
+            if c > 0.0 {
+                t = t.min(f.offset / c);
+            }
+        }
+        t
+    }
+}
+
+fn ray_key(dir: &Wrench) -> impl Fn(&(Wrench, f64)) -> f64 + '_ {
+    move |(n, off): &(Wrench, f64)| {
+        let c = dot(n, dir);
+        if c > 0.0 {
+            off / c
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// What a depth query bounded below by a floor learned.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Depth {
+    /// The origin is not strictly inside the hull (no force closure).
+    Outside,
+    /// The distance from the origin to the boundary.
+    Exact(f64),
+    /// The depth is at most this (a support value), which is at most the
+    /// floor asked: the query stopped there.
+    AtMost(f64),
+}
+
+/// Ferrari-Canny depth of the origin in the hull of `points` (the distance
+/// to the boundary) without building the whole hull: the lazy quickhull of
+/// [`Builder::lazy_min`] refines only the facets nearest the origin. `None`
+/// when the origin is not strictly inside.
+pub fn origin_depth(points: &[Wrench]) -> Option<f64> {
+    match origin_depth_above(points, f64::NEG_INFINITY) {
+        Depth::Exact(d) => Some(d),
+        Depth::Outside | Depth::AtMost(_) => None,
+    }
+}
+
+/// [`origin_depth`], unless the depth is certainly at most `floor`: then
+/// the query stops as soon as it has an upper bound that low. A ranking
+/// that only needs depths above its current cut-off pays the full query
+/// only for the pairs that can still beat it.
+pub fn origin_depth_above(points: &[Wrench], floor: f64) -> Depth {
+    let Ok(mut b) = Builder::new(points) else {
+        return Depth::Outside;
+    };
+    match b.lazy_min(&|f: &(Wrench, f64)| f.1, floor) {
+        Ok(Lazy::Exact(d)) if d > b.eps && d.is_finite() => Depth::Exact(d),
+        Ok(Lazy::AtMost(d)) => Depth::AtMost(d),
+        _ => Depth::Outside,
+    }
+}
+
+/// How far the ray from the origin along unit `dir` stays inside the hull
+/// of `points` (the origin must be strictly inside), lazily as
+/// [`origin_depth`].
+pub fn ray_exit(points: &[Wrench], dir: &Wrench) -> f64 {
+    let Ok(mut b) = Builder::new(points) else {
+        return 0.0;
+    };
+    match b.lazy_min(&ray_key(dir), f64::NEG_INFINITY) {
+        Ok(Lazy::Exact(t)) => t,
+        _ => 0.0,
+    }
+}
