@@ -395,3 +395,44 @@ fn the_chosen_grasp_stays_feasible_nearby_and_not_far_away() {
         .still_feasible(&object, best, &Isometry3::translation(1.5, 0.0, -0.25))
         .is_none());
 }
+
+#[test]
+fn ranking_every_pair_with_the_bound_equals_scoring_every_pair() {
+    // The branch and bound keeps the exact top list: the same grasps, in
+    // the same order with the same scores, as scoring every collision-free
+    // pair (a pool larger than them all, where nothing is bounded out).
+    use aerograsp::contact::{self, GridParams};
+    use aerograsp::planner::{Gripper, Planner, PlannerOptions, PROMISING_POOL};
+    let (m, _) = mesh::load(&ycb_mesh("ycb_051_large_clamp.stl"), Units::Metres).unwrap();
+    let set = contact::generate(&m, &GridParams::default(), &|_, _| {}).unwrap();
+    let planner = Planner {
+        platform: aerograsp::kinematics::platform::DualArm::hecatonquiros(
+            model_file::load_arm("6dof").unwrap(),
+        ),
+        gripper: Gripper::strong().unwrap(),
+        options: PlannerOptions::default(),
+    };
+    let object = planner.object_model(&m, &set).unwrap();
+    let pose = Isometry3::translation(0.25, 0.0, -0.25);
+    let (bounded, bs) = planner.plan(&object, &pose, 10);
+    let (all, us) = planner.plan_with_pool(&object, &pose, 10, usize::MAX);
+    assert_eq!(us.bounded_out, 0);
+    assert_eq!(us.quality_evaluations, us.collision_free_pairs);
+    assert!(bs.bounded_out > bs.collision_free_pairs / 2, "{bs:?}");
+    assert_eq!(bounded.len(), 10);
+    let key = |g: &aerograsp::planner::DualGrasp| {
+        (
+            g.arms[0].candidate,
+            g.arms[1].candidate,
+            g.arms[0].roll,
+            g.score,
+        )
+    };
+    let a: Vec<_> = bounded.iter().map(key).collect();
+    let b: Vec<_> = all.iter().map(key).collect();
+    assert_eq!(a, b);
+    // The mission's pool (the most promising 60 by the single grips) misses
+    // some of them on this clamp.
+    let (pooled, _) = planner.plan_with_pool(&object, &pose, 10, PROMISING_POOL);
+    assert!(pooled[1].score < bounded[1].score - 0.05);
+}

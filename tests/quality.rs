@@ -120,7 +120,10 @@ fn duplicated_and_coplanar_points_still_give_a_valid_hull_and_depth() {
                 .map(|p| (0..6).map(|k| f.normal[k] * p[k]).sum::<f64>() - f.offset)
                 .collect();
             assert!(d.iter().all(|&d| d <= 1e-9), "case {case}: a point outside");
-            assert!(d.iter().filter(|d| d.abs() < 1e-9).count() >= 6, "case {case}");
+            assert!(
+                d.iter().filter(|d| d.abs() < 1e-9).count() >= 6,
+                "case {case}"
+            );
         }
         match (h.origin_depth(), quality::hull::origin_depth(&pts)) {
             (Some(a), Some(b)) => assert!((a - b).abs() < 1e-12, "case {case}: {a} vs {b}"),
@@ -177,8 +180,15 @@ fn dual_grasp_q1_and_gravity_margin_match_qhull_on_three_meshes() {
         // upper bound below it.
         let w = quality::primitive_wrenches(&c, &model);
         for floor in [0.5 * eps, eps - 1e-6, eps + 1e-6, 2.0 * eps] {
-            match quality::hull::origin_depth_above(&w, floor) {
-                Depth::Exact(d) => assert!((d - eps).abs() < 1e-9),
+            match quality::hull::origin_depth_above(&w, floor, &[]) {
+                Depth::Exact { depth, normal } => {
+                    assert!((depth - eps).abs() < 1e-9);
+                    // The facet's normal: the support along it is Q1.
+                    let h = w
+                        .iter()
+                        .map(|p| (0..6).map(|k| p[k] * normal[k]).sum::<f64>());
+                    assert!((h.fold(f64::MIN, f64::max) - eps).abs() < 1e-9);
+                }
                 Depth::AtMost(u) => assert!(u <= floor && u >= eps - 1e-12 && eps <= floor + 1e-9),
                 Depth::Outside => panic!("force closure lost at floor {floor}"),
             }

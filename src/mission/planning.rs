@@ -4,6 +4,7 @@
 //! encoders, slips and retries. Does not own feasibility (`planner`).
 
 use super::*;
+use crate::planner::PROMISING_POOL;
 
 /// What the grasp planner remembers: the ranked list, the current grasp, re-check and closure bookkeeping.
 pub(super) struct PlannerMemory {
@@ -61,7 +62,9 @@ impl<'a> Mission<'a> {
         let Some(bo) = self.eyes.body_from_object else {
             return false;
         };
-        let (list, _) = self.planner.plan(self.object, &bo, 3 * self.p.top);
+        let (list, _) =
+            self.planner
+                .plan_with_pool(self.object, &bo, 3 * self.p.top, PROMISING_POOL);
         self.grasping.plans += 1;
         self.grasping.last_plan = t;
         if list.is_empty() {

@@ -13,7 +13,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use serde::Serialize;
 
-use super::{ObjectModel, Planner};
+use super::{ObjectModel, Planner, PROMISING_POOL};
 
 /// The hold poses to try.
 #[derive(Debug, Clone, PartialEq)]
@@ -68,9 +68,13 @@ fn pose(p: [f64; 3], yaw_deg: f64) -> Isometry3<f64> {
 }
 
 impl Planner {
-    /// Force-closure dual grasps of `object` at `body_from_object`.
+    /// Force-closure dual grasps of `object` at `body_from_object`, among
+    /// the [`PROMISING_POOL`] most promising collision-free pairs (a count,
+    /// so no ranking bound may leave pairs out).
     pub fn dual_grasps_at(&self, object: &ObjectModel, body_from_object: &Isometry3<f64>) -> usize {
-        self.plan(object, body_from_object, 1).1.force_closure_pairs
+        self.plan_with_pool(object, body_from_object, 1, PROMISING_POOL)
+            .1
+            .force_closure_pairs
     }
 
     /// Score every hold of `grid` at the hold itself, then the `keep`

@@ -51,6 +51,7 @@ mod check;
 mod collide;
 mod rank;
 use collide::*;
+pub use rank::PairScore;
 
 /// A contact pair the gripper can close on, object frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -140,6 +141,14 @@ pub fn tool_frame(c: &Candidate, roll: f64) -> Isometry3<f64> {
     )
 }
 
+/// The pool of the mission's plans and the hold search's counts: the 60
+/// collision-free pairs most promising by the weaker gripper's own Q1 and
+/// the balance, scored exactly. Ranking every pair instead (the default of
+/// [`PlannerOptions::quality_pool`], as `rank` does) gives the mission
+/// higher-scored pairs with weaker single grips: on `clamp_moving`, 40
+/// runs, 7 slips against 3 and 25.3 s to grasp against 19.9 s (both 100 %).
+pub const PROMISING_POOL: usize = 60;
+
 /// Planner settings (documented defaults).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlannerOptions {
@@ -162,8 +171,10 @@ pub struct PlannerOptions {
     pub pair_pool: usize,
     /// Friction cone edges of the quality model.
     pub cone_edges: usize,
-    /// Collision-free pairs whose exact dual-grasp quality is computed (the
-    /// best by the weaker gripper's own Q1 and balance; at least 3 x top).
+    /// 0: every collision-free pair is ranked, exactly, by branch and bound
+    /// on the top list. Otherwise only this many are scored (the best by
+    /// the weaker gripper's own Q1 and balance; at least 3 x top), as the
+    /// hold search counts force-closure pairs.
     pub quality_pool: usize,
 }
 
@@ -178,7 +189,7 @@ impl Default for PlannerOptions {
             margin: 0.0,
             pair_pool: 40,
             cone_edges: 8,
-            quality_pool: 60,
+            quality_pool: 0,
         }
     }
 }
@@ -276,6 +287,9 @@ pub struct PlanStats {
     pub collision_free_pairs: usize,
     /// Of the pairs whose exact quality was computed, force closure.
     pub force_closure_pairs: usize,
+    /// Collision-free pairs not scored exactly: certainly below the top
+    /// list by the bound (every-pair ranking), or outside the pool.
+    pub bounded_out: usize,
     /// Seconds: candidate generation.
     pub candidates_s: f64,
     /// Seconds: per-arm feasibility.

@@ -3,9 +3,93 @@
 //! current pair. Owns no feasibility rule (see `check`).
 
 use super::*;
+use crate::quality::hull::Depth;
 
 /// (left index, right index, score, quality, load share) of a pair.
 pub(super) type ScoredPair = (usize, usize, f64, quality::Quality, (f64, f64));
+
+/// A pair's score (module docs), its quality and load share, and the
+/// normal of the wrench hull's facet nearest the origin (force closure).
+#[derive(Debug, Clone, Copy)]
+pub struct PairScore {
+    /// The ranking score.
+    pub score: f64,
+    /// Q1, force closure and the gravity margin.
+    pub quality: quality::Quality,
+    /// Load sharing `(s, balance)`.
+    pub share: (f64, f64),
+    /// The nearest facet's unit normal, when in force closure.
+    pub nearest_facet: Option<quality::Wrench>,
+}
+
+/// The score's weights (module docs): Q1 over this scale, the gravity
+/// margin over the friction coefficient (capped at 1), the balance.
+const Q1_SCALE: f64 = 0.1;
+const MARGIN_WEIGHT: f64 = 0.5;
+const BALANCE_WEIGHT: f64 = 0.5;
+
+/// Load sharing of a pair about the centre of mass (gripper midpoints).
+fn pair_share(object: &ObjectModel, left: &ArmGrasp, right: &ArmGrasp) -> (f64, f64) {
+    let mid = |g: &ArmGrasp| (g.contacts[0].point + g.contacts[1].point) / 2.0;
+    let com = Vector3::from(object.contact_model.center);
+    quality::load_sharing(&mid(left), &mid(right), &com)
+}
+
+/// The running cut of a top-`n` ranking: the `n`-th best exact score seen
+/// so far, shared by the workers. It only rises, and it never passes the
+/// final `n`-th best, so a pair certainly below it is not in the top `n`.
+/// With it, the nearest-facet normals of the latest exact scores: probes
+/// that bound a similar pair's Q1 from above without a hull.
+struct Cut {
+    n: usize,
+    probes: std::sync::RwLock<Vec<quality::Wrench>>,
+    /// The best exact scores so far, best first, at most `n`.
+    best: std::sync::Mutex<Vec<f64>>,
+    bar: std::sync::atomic::AtomicU64,
+}
+
+/// Nearest-facet normals kept as probes.
+const PROBES: usize = 8;
+
+impl Cut {
+    fn new(n: usize) -> Cut {
+        Cut {
+            n,
+            probes: std::sync::RwLock::new(Vec::new()),
+            best: std::sync::Mutex::new(Vec::new()),
+            bar: std::sync::atomic::AtomicU64::new(f64::NEG_INFINITY.to_bits()),
+        }
+    }
+
+    fn bar(&self) -> f64 {
+        f64::from_bits(self.bar.load(std::sync::atomic::Ordering::Relaxed))
+    }
+
+    fn offer(&self, score: f64, normal: quality::Wrench) {
+        if self.n == 0 {
+            return;
+        }
+        {
+            let mut probes = self.probes.write().unwrap_or_else(|e| e.into_inner());
+            if probes.len() == PROBES {
+                probes.remove(0);
+            }
+            probes.push(normal);
+        }
+        // A poisoned lock only means another worker panicked; the list is
+        // still a valid set of scores.
+        let mut best = self.best.lock().unwrap_or_else(|e| e.into_inner());
+        let at = best.partition_point(|&b| b >= score);
+        best.insert(at, score);
+        best.truncate(self.n);
+        if best.len() == self.n {
+            if let Some(&kth) = best.last() {
+                self.bar
+                    .store(kth.to_bits(), std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    }
+}
 
 impl Planner {
     /// Score and quality of a left/right pair (module docs).
@@ -16,25 +100,78 @@ impl Planner {
         right: &ArmGrasp,
         body_from_object: &Isometry3<f64>,
     ) -> (f64, quality::Quality, (f64, f64)) {
+        // No bar excludes a pair: an unbounded query always scores.
+        match self.score_pair_above(
+            object,
+            left,
+            right,
+            body_from_object,
+            f64::NEG_INFINITY,
+            &[],
+        ) {
+            Some(p) => (p.score, p.quality, p.share),
+            None => (0.0, quality::Quality::NONE, pair_share(object, left, right)),
+        }
+    }
+
+    /// [`Planner::score_pair`], unless the pair's score is certainly below
+    /// `bar`: then `None`, found from an upper bound before the exact
+    /// quality is done. The score is Q1 / 0.1 + 0.5 min(margin / mu, 1) +
+    /// 0.5 balance, so a Q1 below (bar - 0.5 - 0.5 balance) 0.1 cannot
+    /// reach the bar whatever the margin, and the hull query stops as soon
+    /// as it has an upper bound on Q1 that low.
+    pub fn score_pair_above(
+        &self,
+        object: &ObjectModel,
+        left: &ArmGrasp,
+        right: &ArmGrasp,
+        body_from_object: &Isometry3<f64>,
+        bar: f64,
+        probes: &[quality::Wrench],
+    ) -> Option<PairScore> {
         let contacts = [
             left.contacts[0],
             left.contacts[1],
             right.contacts[0],
             right.contacts[1],
         ];
-        let gravity_in_object = body_from_object.rotation.inverse() * -Vector3::z();
-        let q = quality::evaluate(&contacts, &object.contact_model, &gravity_in_object);
-        let com = Vector3::from(object.contact_model.center);
-        let mid = |g: &ArmGrasp| (g.contacts[0].point + g.contacts[1].point) / 2.0;
-        let share = quality::load_sharing(&mid(left), &mid(right), &com);
-        let score = if q.force_closure {
-            q.epsilon / 0.1
-                + 0.5 * (q.gravity_margin / object.contact_model.mu.max(1e-9)).min(1.0)
-                + 0.5 * share.1
-        } else {
-            0.0
+        let model = &object.contact_model;
+        let share = pair_share(object, left, right);
+        let best_rest = MARGIN_WEIGHT + BALANCE_WEIGHT * share.1;
+        // Strictly below the bar: ties are scored exactly.
+        let floor = (bar - best_rest) * Q1_SCALE - 1e-12;
+        let w = quality::primitive_wrenches(&contacts, model);
+        let (epsilon, normal) = match quality::hull::origin_depth_above(&w, floor, probes) {
+            Depth::AtMost(_) => return None,
+            Depth::Outside => {
+                return Some(PairScore {
+                    score: 0.0,
+                    quality: quality::Quality::NONE,
+                    share,
+                    nearest_facet: None,
+                })
+            }
+            Depth::Exact { depth, normal } => (depth, normal),
         };
-        (score, q, share)
+        if epsilon / Q1_SCALE + best_rest < bar {
+            return None;
+        }
+        let gravity_in_object = body_from_object.rotation.inverse() * -Vector3::z();
+        let gravity_margin = quality::gravity_margin(&w, &gravity_in_object);
+        let score = epsilon / Q1_SCALE
+            + MARGIN_WEIGHT * (gravity_margin / model.mu.max(1e-9)).min(1.0)
+            + BALANCE_WEIGHT * share.1;
+        let q = quality::Quality {
+            force_closure: true,
+            epsilon,
+            gravity_margin,
+        };
+        Some(PairScore {
+            score,
+            quality: q,
+            share,
+            nearest_facet: Some(normal),
+        })
     }
 
     /// Plan at `body_from_object`: feasible grasps per arm, pairs, ranking.
@@ -43,6 +180,17 @@ impl Planner {
         object: &ObjectModel,
         body_from_object: &Isometry3<f64>,
         top: usize,
+    ) -> (Vec<DualGrasp>, PlanStats) {
+        self.plan_with_pool(object, body_from_object, top, self.options.quality_pool)
+    }
+
+    /// [`Planner::plan`] with `quality_pool` in place of the option's.
+    pub fn plan_with_pool(
+        &self,
+        object: &ObjectModel,
+        body_from_object: &Isometry3<f64>,
+        top: usize,
+        quality_pool: usize,
     ) -> (Vec<DualGrasp>, PlanStats) {
         use rayon::prelude::*;
         use std::time::Instant;
@@ -106,31 +254,21 @@ impl Planner {
                 if l.candidate == r.candidate || self.arms_collide(l, r) {
                     return None;
                 }
-                let mid = |g: &ArmGrasp| (g.contacts[0].point + g.contacts[1].point) / 2.0;
-                let com = Vector3::from(object.contact_model.center);
-                let balance = quality::load_sharing(&mid(l), &mid(r), &com).1;
+                let balance = pair_share(object, l, r).1;
                 Some((
                     i,
                     j,
-                    l.single_epsilon.min(r.single_epsilon) / 0.1 + 0.5 * balance,
+                    l.single_epsilon.min(r.single_epsilon) / Q1_SCALE + BALANCE_WEIGHT * balance,
                 ))
             })
             .collect();
         stats.collision_free_pairs = free.len();
         free.sort_by(|a, b| b.2.total_cmp(&a.2));
-        free.truncate(self.options.quality_pool.max(3 * top));
-        let scored: Vec<ScoredPair> = free
-            .par_iter()
-            .map(|&(i, j, _)| {
-                let (l, r) = (&per_arm[0][i], &per_arm[1][j]);
-                let (s, q, share) = self.score_pair(object, l, r, body_from_object);
-                (i, j, s, q, share)
-            })
-            .collect();
+        let scored = self.score_pairs(object, &per_arm, free, body_from_object, top, quality_pool);
         stats.quality_evaluations = scored.len();
-        let mut fc: Vec<_> = scored.into_iter().filter(|x| x.3.force_closure).collect();
+        stats.bounded_out = stats.collision_free_pairs - scored.len();
+        let fc: Vec<_> = scored.into_iter().filter(|x| x.3.force_closure).collect();
         stats.force_closure_pairs = fc.len();
-        fc.sort_by(|a, b| b.2.total_cmp(&a.2));
         let out = fc
             .into_iter()
             .take(top)
@@ -146,6 +284,48 @@ impl Planner {
         stats.quality_s = t1.elapsed().as_secs_f64();
         stats.candidates_s = 0.0;
         (out, stats)
+    }
+
+    /// Score the collision-free pairs `free` (best by the heuristic first),
+    /// best score first, equal scores in the heuristic's order. Every pair
+    /// is ranked exactly (branch and bound on the top `top`, the most
+    /// promising first so the cut rises early) or, with a pool, only the
+    /// pool's best by the heuristic. Pairs bounded out are not returned.
+    fn score_pairs(
+        &self,
+        object: &ObjectModel,
+        per_arm: &[Vec<ArmGrasp>; 2],
+        mut free: Vec<(usize, usize, f64)>,
+        body_from_object: &Isometry3<f64>,
+        top: usize,
+        quality_pool: usize,
+    ) -> Vec<ScoredPair> {
+        use rayon::prelude::*;
+        let cut = if quality_pool == 0 {
+            Cut::new(top)
+        } else {
+            free.truncate(quality_pool.max(3 * top));
+            Cut::new(0)
+        };
+        let mut scored: Vec<(usize, ScoredPair)> = free
+            .par_iter()
+            .enumerate()
+            .filter_map(|(at, &(i, j, _))| {
+                let (l, r) = (&per_arm[0][i], &per_arm[1][j]);
+                let bar = cut.bar();
+                let probes = cut
+                    .probes
+                    .read()
+                    .map_or_else(|e| e.into_inner().clone(), |p| p.clone());
+                let p = self.score_pair_above(object, l, r, body_from_object, bar, &probes)?;
+                if let (true, Some(n)) = (p.quality.force_closure, p.nearest_facet) {
+                    cut.offer(p.score, n);
+                }
+                Some((at, (i, j, p.score, p.quality, p.share)))
+            })
+            .collect();
+        scored.sort_by(|a, b| b.1 .2.total_cmp(&a.1 .2).then(a.0.cmp(&b.0)));
+        scored.into_iter().map(|x| x.1).collect()
     }
 
     /// Is this dual grasp still feasible at a new object pose? Re-runs both

@@ -150,6 +150,15 @@ pub struct Quality {
     pub gravity_margin: f64,
 }
 
+impl Quality {
+    /// No force closure.
+    pub const NONE: Quality = Quality {
+        force_closure: false,
+        epsilon: 0.0,
+        gravity_margin: 0.0,
+    };
+}
+
 /// Q1 and the gravity margin of a grasp. `gravity_in_object` is the unit
 /// direction of gravity expressed in the object frame (the weight acts at
 /// the centre of mass, so it is a pure force there).
@@ -160,20 +169,21 @@ pub fn evaluate(
 ) -> Quality {
     let w = primitive_wrenches(contacts, model);
     let Some(eps) = hull::origin_depth(&w) else {
-        return Quality {
-            force_closure: false,
-            epsilon: 0.0,
-            gravity_margin: 0.0,
-        };
+        return Quality::NONE;
     };
-    // To hold the object the grasp must apply the wrench opposing gravity.
-    let g = -gravity_in_object;
-    let margin = hull::ray_exit(&w, &[g.x, g.y, g.z, 0.0, 0.0, 0.0]);
     Quality {
         force_closure: true,
         epsilon: eps,
-        gravity_margin: margin,
+        gravity_margin: gravity_margin(&w, gravity_in_object),
     }
+}
+
+/// How far the grasp of wrenches `w` (force closure) can push against
+/// gravity: the exit of the ray along the wrench opposing the weight, a
+/// pure force at the centre of mass, from the wrench hull.
+pub fn gravity_margin(w: &[Wrench], gravity_in_object: &Vector3<f64>) -> f64 {
+    let g = -gravity_in_object;
+    hull::ray_exit(w, &[g.x, g.y, g.z, 0.0, 0.0, 0.0])
 }
 
 /// Ferrari-Canny Q1 of a set of primitive wrenches (0 without force closure).

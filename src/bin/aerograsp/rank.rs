@@ -34,6 +34,11 @@ pub struct Args {
     /// Number of dual grasps to print.
     #[arg(long, default_value_t = 10)]
     top: usize,
+    /// Score only this many collision-free pairs, the most promising by the
+    /// weaker gripper's own Q1 and balance (the mission's plans use 60);
+    /// 0 ranks every pair, exactly (a bound skips those below the top list).
+    #[arg(long, default_value_t = 0)]
+    quality_pool: usize,
     /// Grid spacing (m) of the database (with --mesh; checked with --db).
     #[arg(long)]
     resolution: Option<f64>,
@@ -154,7 +159,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             bail!("--mass {m}: must be a positive number of kilograms");
         }
     }
-    let planner = a.platform.planner()?;
+    let mut planner = a.platform.planner()?;
+    planner.options.quality_pool = a.quality_pool;
 
     // The object: database (with its mesh) and mesh.
     let (object_mesh, contacts, db_path) = load_object(&a)?;
@@ -203,6 +209,8 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "pairs": stats.pairs,
             "collision_free_pairs": stats.collision_free_pairs,
             "force_closure_pairs": stats.force_closure_pairs,
+            "quality_evaluations": stats.quality_evaluations,
+            "bounded_out": stats.bounded_out,
             "rejected": &stats.rejected,
         },
         "seconds": {
@@ -212,6 +220,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "total": t0.elapsed().as_secs_f64(),
             "us_per_feasibility_check": 1e6 * stats.feasibility_s * rayon::current_num_threads() as f64 / stats.feasibility_checks.max(1) as f64,
             "us_per_quality": 1e6 * stats.quality_s * rayon::current_num_threads() as f64 / stats.quality_evaluations.max(1) as f64,
+            "us_per_collision_free_pair": 1e6 * stats.quality_s * rayon::current_num_threads() as f64 / stats.collision_free_pairs.max(1) as f64,
         },
         "grasps": rows,
     });

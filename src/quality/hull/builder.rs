@@ -405,6 +405,11 @@ impl<'p> Builder<'p> {
         }
     }
 
+    /// Face `fi`'s outward unit normal.
+    pub(super) fn normal(&self, fi: usize) -> Wrench {
+        self.faces.plane[fi].0
+    }
+
     /// Refine until no face has a point beyond it: the whole hull.
     pub(super) fn every_facet(&mut self) -> Result<Vec<Facet>, HullError> {
         let mut work: Vec<usize> = (0..self.faces.plane.len()).collect();
@@ -453,7 +458,7 @@ impl<'p> Builder<'p> {
                 continue;
             }
             let Some((apex, support)) = self.support(fi) else {
-                return Ok(Lazy::Exact(k));
+                return Ok(Lazy::Exact(k, fi));
             };
             if support <= floor {
                 return Ok(Lazy::AtMost(support));
@@ -466,14 +471,15 @@ impl<'p> Builder<'p> {
                 }
             }
         }
-        Ok(Lazy::Exact(f64::INFINITY))
+        Ok(Lazy::Exact(f64::INFINITY, usize::MAX))
     }
 }
 
 /// How a lazy query ended.
 pub(super) enum Lazy {
-    /// The key of a face of the true hull: the answer.
-    Exact(f64),
+    /// The key of a face of the true hull (the answer), and the face
+    /// (`usize::MAX` when no face had a finite key).
+    Exact(f64, usize),
     /// An upper bound on the origin's depth, at most the floor asked.
     AtMost(f64),
 }

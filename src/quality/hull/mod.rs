@@ -131,8 +131,15 @@ fn ray_key(dir: &Wrench) -> impl Fn(&(Wrench, f64)) -> f64 + '_ {
 pub enum Depth {
     /// The origin is not strictly inside the hull (no force closure).
     Outside,
-    /// The distance from the origin to the boundary.
-    Exact(f64),
+    /// The distance from the origin to the boundary, and the outward
+    /// normal of the facet that attains it (a good probe for the next,
+    /// similar query).
+    Exact {
+        /// Ferrari-Canny Q1.
+        depth: f64,
+        /// The nearest facet's unit normal.
+        normal: Wrench,
+    },
     /// The depth is at most this (a support value), which is at most the
     /// floor asked: the query stopped there.
     AtMost(f64),
@@ -143,8 +150,8 @@ pub enum Depth {
 /// [`Builder::lazy_min`] refines only the facets nearest the origin. `None`
 /// when the origin is not strictly inside.
 pub fn origin_depth(points: &[Wrench]) -> Option<f64> {
-    match origin_depth_above(points, f64::NEG_INFINITY) {
-        Depth::Exact(d) => Some(d),
+    match origin_depth_above(points, f64::NEG_INFINITY, &[]) {
+        Depth::Exact { depth, .. } => Some(depth),
         Depth::Outside | Depth::AtMost(_) => None,
     }
 }
@@ -153,12 +160,29 @@ pub fn origin_depth(points: &[Wrench]) -> Option<f64> {
 /// the query stops as soon as it has an upper bound that low. A ranking
 /// that only needs depths above its current cut-off pays the full query
 /// only for the pairs that can still beat it.
-pub fn origin_depth_above(points: &[Wrench], floor: f64) -> Depth {
+///
+/// `probes` are unit directions tried first: the support of the points
+/// along any of them bounds the depth from above, so one at most `floor`
+/// answers without a hull (the nearest facets of similar point sets are
+/// good probes).
+pub fn origin_depth_above(points: &[Wrench], floor: f64, probes: &[Wrench]) -> Depth {
+    for u in probes {
+        let support = points
+            .iter()
+            .map(|p| dot(u, p))
+            .fold(f64::NEG_INFINITY, f64::max);
+        if support <= floor {
+            return Depth::AtMost(support);
+        }
+    }
     let Ok(mut b) = Builder::new(points) else {
         return Depth::Outside;
     };
     match b.lazy_min(&|f: &(Wrench, f64)| f.1, floor) {
-        Ok(Lazy::Exact(d)) if d > b.eps && d.is_finite() => Depth::Exact(d),
+        Ok(Lazy::Exact(d, fi)) if d > b.eps && d.is_finite() => Depth::Exact {
+            depth: d,
+            normal: b.normal(fi),
+        },
         Ok(Lazy::AtMost(d)) => Depth::AtMost(d),
         _ => Depth::Outside,
     }
@@ -172,7 +196,7 @@ pub fn ray_exit(points: &[Wrench], dir: &Wrench) -> f64 {
         return 0.0;
     };
     match b.lazy_min(&ray_key(dir), f64::NEG_INFINITY) {
-        Ok(Lazy::Exact(t)) => t,
+        Ok(Lazy::Exact(t, _)) => t,
         _ => 0.0,
     }
 }
