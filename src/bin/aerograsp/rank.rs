@@ -228,13 +228,21 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         print_json(&out)?;
     } else {
         outln!(
-            "{} candidates; feasible left {}, right {}; {} pairs, {} collision-free, {} force closure",
+            "{} candidates; feasible left {}, right {}; {} pairs, {} collision-free; \
+             {} scored exactly, {} force closure, {} {}",
             stats.candidates,
             stats.feasible_left,
             stats.feasible_right,
             stats.pairs,
             stats.collision_free_pairs,
-            stats.force_closure_pairs
+            stats.quality_evaluations,
+            stats.force_closure_pairs,
+            stats.bounded_out,
+            if a.quality_pool == 0 {
+                "certainly below the top list"
+            } else {
+                "outside the pool"
+            }
         );
         outln!("rank  score   epsilon  g-margin balance  widths (m)");
         for d in &grasps {
