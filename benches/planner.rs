@@ -2,7 +2,8 @@
 //! one single-arm feasibility check (6-DoF, one grasp pose: IK + FK check +
 //! keep-out + collisions), the exact quality of a dual grasp (4 soft
 //! contacts, 64 wrenches, lazy 6-D hull: Q1 alone, and Q1 with the gravity
-//! margin as `rank` scores a pair), and Q1 of the peers' 2-contact
+//! margin as `rank` scores a pair), a whole plan at the pose (every pair
+//! ranked exactly, and the mission's pool of 60), and Q1 of the peers' 2-contact
 //! box grasps (32 wrenches, the shared/peers/quality.py case).
 use std::path::PathBuf;
 
@@ -42,6 +43,7 @@ fn bench(c: &mut Criterion) {
         return;
     };
     let mut g = c.benchmark_group("planner");
+    g.sample_size(10);
     let left = &best.arms[0];
     let cand = object.candidates[left.candidate];
     let n = std::cell::Cell::new(0);
@@ -81,6 +83,12 @@ fn bench(c: &mut Criterion) {
     let dual = quality::primitive_wrenches(&dual_contacts, &object.contact_model);
     g.bench_function("dual_grasp_q1_64_wrenches", |b| {
         b.iter(|| quality::epsilon(&dual))
+    });
+    g.bench_function("plan_top10_every_pair", |b| {
+        b.iter(|| planner.plan(&object, &pose, 10).0.len())
+    });
+    g.bench_function("plan_top10_pool_60", |b| {
+        b.iter(|| planner.plan_with_pool(&object, &pose, 10, 60).0.len())
     });
     g.bench_function("still_feasible_dual", |b| {
         b.iter(|| planner.still_feasible(&object, best, &pose).is_some())
