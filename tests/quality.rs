@@ -64,20 +64,19 @@ fn hull_of_the_cross_polytope_and_the_hypercube() {
 fn random_points_hull_contains_all_points_and_touches_its_facets() {
     // independent property check: every input point is inside every facet,
     // and every facet has at least 6 points on it.
-    let mut s = 12345u64;
-    let mut rnd = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    };
+    let mut rnd = uniform(12345u64);
     let pts: Vec<[f64; 6]> = (0..80)
         .map(|_| [rnd(), rnd(), rnd(), rnd(), rnd(), rnd()])
         .collect();
-    let h = Hull::new(&pts).unwrap();
+    assert_facets_hold(&Hull::new(&pts).unwrap(), &pts);
+}
+
+/// Every point is inside every facet, and every facet has at least six
+/// points on it (an independent property check of a hull).
+fn assert_facets_hold(h: &Hull, pts: &[[f64; 6]]) {
     for f in &h.facets {
         let mut on = 0;
-        for p in &pts {
+        for p in pts {
             let d: f64 = (0..6).map(|k| f.normal[k] * p[k]).sum::<f64>() - f.offset;
             assert!(d <= 1e-9, "point outside a facet by {d}");
             if d.abs() < 1e-9 {
@@ -88,18 +87,23 @@ fn random_points_hull_contains_all_points_and_touches_its_facets() {
     }
 }
 
+/// Uniform numbers in [-1, 1) from a seeded LCG.
+fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+}
+
 #[test]
 fn duplicated_and_coplanar_points_still_give_a_valid_hull_and_depth() {
     // A coarse lattice (many points on every facet hyperplane) and a cloud
     // with each point twice: the facets must still hold every point and
     // be touched by six, and the lazy depth must be the whole hull's.
-    let mut s = 777u64;
-    let mut rnd = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    };
+    let mut rnd = uniform(777u64);
     for case in 0..40 {
         let mut pts: Vec<[f64; 6]> = (0..30 + case)
             .map(|_| [rnd(), rnd(), rnd(), rnd(), rnd(), rnd()])
@@ -114,17 +118,7 @@ fn duplicated_and_coplanar_points_still_give_a_valid_hull_and_depth() {
         let Ok(h) = Hull::new(&pts) else {
             continue;
         };
-        for f in &h.facets {
-            let d: Vec<f64> = pts
-                .iter()
-                .map(|p| (0..6).map(|k| f.normal[k] * p[k]).sum::<f64>() - f.offset)
-                .collect();
-            assert!(d.iter().all(|&d| d <= 1e-9), "case {case}: a point outside");
-            assert!(
-                d.iter().filter(|d| d.abs() < 1e-9).count() >= 6,
-                "case {case}"
-            );
-        }
+        assert_facets_hold(&h, &pts);
         match (h.origin_depth(), quality::hull::origin_depth(&pts)) {
             (Some(a), Some(b)) => assert!((a - b).abs() < 1e-12, "case {case}: {a} vs {b}"),
             (a, b) => assert_eq!(a.is_some(), b.is_some(), "case {case}"),
