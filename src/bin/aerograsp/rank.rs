@@ -227,36 +227,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     if a.json {
         print_json(&out)?;
     } else {
-        outln!(
-            "{} candidates; feasible left {}, right {}; {} pairs, {} collision-free; \
-             {} scored exactly, {} force closure, {} {}",
-            stats.candidates,
-            stats.feasible_left,
-            stats.feasible_right,
-            stats.pairs,
-            stats.collision_free_pairs,
-            stats.quality_evaluations,
-            stats.force_closure_pairs,
-            stats.bounded_out,
-            if a.quality_pool == 0 {
-                "certainly below the top list"
-            } else {
-                "outside the pool"
-            }
-        );
-        outln!("rank  score   epsilon  g-margin balance  widths (m)");
-        for d in &grasps {
-            outln!(
-                "{:>4}  {:.3}  {:.4}   {:.3}    {:.2}     {:.3} / {:.3}",
-                d.rank,
-                d.score,
-                d.quality.epsilon,
-                d.quality.gravity_margin,
-                d.load_share.1,
-                d.arms[0].width,
-                d.arms[1].width
-            );
-        }
+        print_table(&stats, &grasps, a.quality_pool)?;
     }
     if grasps.is_empty() {
         let why: Vec<String> = stats
@@ -277,6 +248,45 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
 }
 
 /// `--object-pose X,Y,Z,QX,QY,QZ,QW`: its numbers and the pose.
+/// The human-readable summary line and table.
+fn print_table(
+    stats: &aerograsp::planner::PlanStats,
+    grasps: &[DualGrasp],
+    quality_pool: usize,
+) -> std::io::Result<()> {
+    outln!(
+        "{} candidates; feasible left {}, right {}; {} pairs, {} collision-free; \
+         {} scored exactly, {} force closure, {} {}",
+        stats.candidates,
+        stats.feasible_left,
+        stats.feasible_right,
+        stats.pairs,
+        stats.collision_free_pairs,
+        stats.quality_evaluations,
+        stats.force_closure_pairs,
+        stats.bounded_out,
+        if quality_pool == 0 {
+            "certainly below the top list"
+        } else {
+            "outside the pool"
+        }
+    );
+    outln!("rank  score   epsilon  g-margin balance  widths (m)");
+    for d in grasps {
+        outln!(
+            "{:>4}  {:.3}  {:.4}   {:.3}    {:.2}     {:.3} / {:.3}",
+            d.rank,
+            d.score,
+            d.quality.epsilon,
+            d.quality.gravity_margin,
+            d.load_share.1,
+            d.arms[0].width,
+            d.arms[1].width
+        );
+    }
+    Ok(())
+}
+
 fn parse_object_pose(s: &str) -> anyhow::Result<([f64; 7], Isometry3<f64>)> {
     let values: Vec<f64> = s
         .split(',')
