@@ -340,8 +340,11 @@ pub struct Generated {
     pub path: PathBuf,
     /// Why an existing file was not used (corrupt, other version...).
     pub replaced: Option<String>,
-    /// Seconds spent casting rays (zero on a hit).
+    /// Seconds spent casting rays and pairing their hits (zero on a hit).
     pub cast_seconds: f64,
+    /// Seconds spent encoding and writing the file (fsync and rename
+    /// included; zero on a hit).
+    pub write_seconds: f64,
 }
 
 /// Why `load_or_generate` failed.
@@ -385,6 +388,7 @@ pub fn load_or_generate(
                     path,
                     replaced: None,
                     cast_seconds: 0.0,
+                    write_seconds: 0.0,
                 });
             }
             Ok(_) => {
@@ -405,6 +409,7 @@ pub fn load_or_generate(
         faces: mesh.faces.clone(),
         contacts,
     };
+    let t1 = Instant::now();
     let bytes = encode(&key, &payload);
     write_atomic(&path, &bytes).map_err(|e| DbError {
         path: path.clone(),
@@ -416,6 +421,7 @@ pub fn load_or_generate(
         path,
         replaced,
         cast_seconds,
+        write_seconds: t1.elapsed().as_secs_f64(),
     })
 }
 

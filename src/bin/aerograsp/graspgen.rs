@@ -272,6 +272,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         return run_batch(&a, &params);
     }
     let (m, report) = mesh::load(&a.mesh, a.units.into())?;
+    let load_seconds = t0.elapsed().as_secs_f64();
     for w in &report.warnings {
         warn(&format!("{}: {w}", a.mesh.display()));
     }
@@ -331,6 +332,12 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "pairs": s.pairs,
             "seconds": seconds,
             "cast_seconds": g.cast_seconds,
+            "seconds_by_stage": {
+                "load_and_weld": load_seconds,
+                "cast_and_pair": g.cast_seconds,
+                "write": g.write_seconds,
+                "other": seconds - load_seconds - g.cast_seconds - g.write_seconds,
+            },
             "rays_per_second": rays_per_second,
             "threads": rayon::current_num_threads(),
             "cache": g.cache.name(),
