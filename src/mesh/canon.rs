@@ -112,14 +112,19 @@ fn check_raw(raw: &RawMesh) -> Result<(), MeshProblem> {
     Ok(())
 }
 
+/// The hasher of the weld and the edge census: foldhash with a fixed seed.
+/// Neither result depends on the hash (ids follow first use; the census
+/// only counts), so the faster hash changes no output.
+type FastState = foldhash::fast::FixedState;
+
 /// The exact weld: one id per distinct bit pattern of `positions`, and
 /// each id's position.
 fn weld(positions: &[[f64; 3]]) -> (Vec<u32>, Vec<[f64; 3]>) {
     let n = positions.len();
     let mut weld_of = vec![u32::MAX; n];
     {
-        let mut seen: std::collections::HashMap<[u64; 3], u32> =
-            std::collections::HashMap::with_capacity(n);
+        let mut seen: std::collections::HashMap<[u64; 3], u32, FastState> =
+            std::collections::HashMap::with_capacity_and_hasher(n, FastState::default());
         for (i, p) in positions.iter().enumerate() {
             let key = [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()];
             let next = seen.len() as u32;
@@ -242,18 +247,34 @@ pub(crate) fn closes(faces: &[[u32; 3]]) -> bool {
 }
 
 fn edge_census(faces: &[[u32; 3]]) -> EdgeCensus {
-    // key: (lo, hi) -> (uses lo->hi, uses hi->lo)
-    let mut map: std::collections::HashMap<(u32, u32), (u32, u32)> =
-        std::collections::HashMap::with_capacity(faces.len() * 2);
+    // Each directed edge filed under its lower vertex (a counting sort),
+    // then each vertex's few edges grouped by the upper one: an edge used
+    // once is a boundary, twice in opposite directions manifold, twice
+    // the same way misoriented, more non-manifold.
+    let nv = faces
+        .iter()
+        .flatten()
+        .map(|&v| v as usize + 1)
+        .max()
+        .unwrap_or(0);
+    let mut start = vec![0u32; nv + 1];
+    for f in faces {
+        for k in 0..3 {
+            start[f[k].min(f[(k + 1) % 3]) as usize + 1] += 1;
+        }
+    }
+    for i in 0..nv {
+        start[i + 1] += start[i];
+    }
+    let mut cursor = start.clone();
+    // (upper vertex, whether the edge runs lower -> upper)
+    let mut slots = vec![(0u32, false); faces.len() * 3];
     for f in faces {
         for k in 0..3 {
             let (a, b) = (f[k], f[(k + 1) % 3]);
-            let e = map.entry((a.min(b), a.max(b))).or_insert((0, 0));
-            if a < b {
-                e.0 += 1;
-            } else {
-                e.1 += 1;
-            }
+            let c = &mut cursor[a.min(b) as usize];
+            slots[*c as usize] = (a.max(b), a < b);
+            *c += 1;
         }
     }
     let mut c = EdgeCensus {
@@ -261,12 +282,17 @@ fn edge_census(faces: &[[u32; 3]]) -> EdgeCensus {
         non_manifold: 0,
         misoriented: 0,
     };
-    for &(fw, bw) in map.values() {
-        match fw + bw {
-            1 => c.boundary += 1,
-            2 if fw != 1 => c.misoriented += 1,
-            2 => {}
-            _ => c.non_manifold += 1,
+    for w in start.windows(2) {
+        let list = &mut slots[w[0] as usize..w[1] as usize];
+        list.sort_unstable_by_key(|e| e.0);
+        for run in list.chunk_by(|x, y| x.0 == y.0) {
+            let fw = run.iter().filter(|e| e.1).count();
+            match run.len() {
+                1 => c.boundary += 1,
+                2 if fw != 1 => c.misoriented += 1,
+                2 => {}
+                _ => c.non_manifold += 1,
+            }
         }
     }
     c
