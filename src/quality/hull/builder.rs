@@ -313,7 +313,7 @@ impl<'p> Builder<'p> {
     /// first new face.
     fn expand_with(&mut self, apex: u32, seed: usize) -> Result<usize, HullError> {
         let p = self.points[apex as usize];
-        self.stamp = self.stamp.checked_add(1).ok_or(HullError::Degenerate)?;
+        self.stamp = self.stamp.checked_add(1).ok_or(HullError::Breakdown)?;
         self.horizon_from(&p, seed);
         for &f in &self.visible {
             self.faces.alive[f as usize] = false;
@@ -333,7 +333,7 @@ impl<'p> Builder<'p> {
                 Some((plane, resid)) => self.push_face(verts, nbr, plane, Some(resid)),
                 None => {
                     let plane = hyperplane(self.points, &verts, self.eps * 1e-3)
-                        .ok_or(HullError::Degenerate)?;
+                        .ok_or(HullError::Breakdown)?;
                     self.push_face(verts, nbr, plane, None);
                 }
             }
@@ -341,7 +341,7 @@ impl<'p> Builder<'p> {
             let back = self.faces.nbr[g]
                 .iter_mut()
                 .find(|s| **s == f as u32)
-                .ok_or(HullError::Degenerate)?;
+                .ok_or(HullError::Breakdown)?;
             *back = new;
         }
         self.link_cone(first, apex)?;
@@ -401,7 +401,7 @@ impl<'p> Builder<'p> {
         if linked {
             Ok(())
         } else {
-            Err(HullError::Degenerate)
+            Err(HullError::Breakdown)
         }
     }
 

@@ -68,6 +68,11 @@ pub enum HullError {
     /// Fewer than 7 points, or all points in a hyperplane (rank < 6).
     #[error("the points span fewer than 6 dimensions")]
     Degenerate,
+    /// The construction could not place a new face or link one to its
+    /// neighbours within the tolerance. Not seen on any input tried:
+    /// random, lattice, duplicated and shifted sets, and real grasps.
+    #[error("the hull construction broke down numerically")]
+    Breakdown,
 }
 
 /// The convex hull of `points` as facet hyperplanes.
@@ -184,6 +189,8 @@ pub fn origin_depth_above(points: &[Wrench], floor: f64, probes: &[Wrench]) -> D
             normal: b.normal(fi),
         },
         Ok(Lazy::AtMost(d)) => Depth::AtMost(d),
+        // Not inside, or (never seen) a numerical breakdown: no closure is
+        // claimed that was not shown.
         _ => Depth::Outside,
     }
 }
