@@ -5,9 +5,6 @@
 use super::*;
 use crate::quality::hull::Depth;
 
-/// (left index, right index, score, quality, load share) of a pair.
-pub(super) type ScoredPair = (usize, usize, f64, quality::Quality, (f64, f64));
-
 /// A pair's score (module docs), its quality and load share, and the
 /// normal of the wrench hull's facet nearest the origin (force closure).
 #[derive(Debug, Clone, Copy)]
@@ -267,18 +264,21 @@ impl Planner {
         let scored = self.score_pairs(object, &per_arm, free, body_from_object, top, quality_pool);
         stats.quality_evaluations = scored.len();
         stats.bounded_out = stats.collision_free_pairs - scored.len();
-        let fc: Vec<_> = scored.into_iter().filter(|x| x.3.force_closure).collect();
+        let fc: Vec<_> = scored
+            .into_iter()
+            .filter(|x| x.2.quality.force_closure)
+            .collect();
         stats.force_closure_pairs = fc.len();
         let out = fc
             .into_iter()
             .take(top)
             .enumerate()
-            .map(|(k, (i, j, score, q, share))| DualGrasp {
+            .map(|(k, (i, j, p))| DualGrasp {
                 rank: k + 1,
-                score,
+                score: p.score,
                 arms: [per_arm[0][i].clone(), per_arm[1][j].clone()],
-                quality: q,
-                load_share: share,
+                quality: p.quality,
+                load_share: p.share,
             })
             .collect();
         stats.quality_s = t1.elapsed().as_secs_f64();
@@ -299,7 +299,7 @@ impl Planner {
         body_from_object: &Isometry3<f64>,
         top: usize,
         quality_pool: usize,
-    ) -> Vec<ScoredPair> {
+    ) -> Vec<(usize, usize, PairScore)> {
         use rayon::prelude::*;
         let cut = if quality_pool == 0 {
             Cut::new(top)
@@ -307,7 +307,7 @@ impl Planner {
             free.truncate(quality_pool.max(3 * top));
             Cut::new(0)
         };
-        let mut scored: Vec<(usize, ScoredPair)> = free
+        let mut scored: Vec<(usize, (usize, usize, PairScore))> = free
             .par_iter()
             .enumerate()
             .filter_map(|(at, &(i, j, _))| {
@@ -321,10 +321,10 @@ impl Planner {
                 if let (true, Some(n)) = (p.quality.force_closure, p.nearest_facet) {
                     cut.offer(p.score, n);
                 }
-                Some((at, (i, j, p.score, p.quality, p.share)))
+                Some((at, (i, j, p)))
             })
             .collect();
-        scored.sort_by(|a, b| b.1 .2.total_cmp(&a.1 .2).then(a.0.cmp(&b.0)));
+        scored.sort_by(|a, b| b.1 .2.score.total_cmp(&a.1 .2.score).then(a.0.cmp(&b.0)));
         scored.into_iter().map(|x| x.1).collect()
     }
 

@@ -247,7 +247,6 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     Ok(Outcome::Success)
 }
 
-/// `--object-pose X,Y,Z,QX,QY,QZ,QW`: its numbers and the pose.
 /// The human-readable summary line and table.
 fn print_table(
     stats: &aerograsp::planner::PlanStats,
@@ -287,6 +286,7 @@ fn print_table(
     Ok(())
 }
 
+/// `--object-pose X,Y,Z,QX,QY,QZ,QW`: its numbers and the pose.
 fn parse_object_pose(s: &str) -> anyhow::Result<([f64; 7], Isometry3<f64>)> {
     let values: Vec<f64> = s
         .split(',')
