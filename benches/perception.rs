@@ -3,17 +3,24 @@
 //! plus 4,000 outliers, onto a 20,000-sample model, from 8 degrees and
 //! 10 mm off, the peer harness's case) with the closest-point grid and
 //! with the k-d tree; preparing the grid; PCA normals of 20,000 points;
-//! the visible part of the model; a 640x480 depth image to a cloud.
+//! the visible part of the model; a 640x480 depth image to a cloud; the
+//! projective refinement of the real YCB mug (an open scan, so both sides
+//! are drawn) 0.5 and 2.5 m in front of a simulated D435, from 3 mm and 1 degree
+//! off, and one render of its window (the refinement's inner step).
 //! Threads: all cores (`RAYON_NUM_THREADS` to change).
 use std::f64::consts::PI;
 use std::path::PathBuf;
 
 use aerograsp::mesh::{self, Units};
 use aerograsp::perception::cloud::{
-    depth_to_cloud, estimate_normals, CameraInfo, Crop, DepthImage, PointCloud,
+    depth_to_cloud, estimate_normals, CameraInfo, Crop, DepthImage, PixelBox, PointCloud,
 };
 use aerograsp::perception::icp::{register, IcpParams, IcpTarget};
 use aerograsp::perception::model::{sample_surface, visible_part, SplitMix64};
+use aerograsp::perception::refine::{refine, RefineMesh, RefineParams};
+use aerograsp::sim::motion::ObjectTrajectory;
+use aerograsp::sim::render::{render_depth_vertices, vertices_in_camera};
+use aerograsp::sim::Scene;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
@@ -129,5 +136,82 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The refinement of the mug at 0.5 and 2.5 m, and one render of its window.
+fn bench_refine(c: &mut Criterion) {
+    for range in [0.5, 2.5] {
+        bench_refine_at(c, range);
+    }
+}
+
+fn bench_refine_at(c: &mut Criterion, range: f64) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("datasets/ycb_025_mug.stl");
+    let Ok((mesh, _)) = mesh::load(&path, Units::Metres) else {
+        return;
+    };
+    let scene = Scene::new(
+        mesh.clone(),
+        ObjectTrajectory::Static(Isometry3::translation(0.10 + range, 0.0, 1.45)),
+    );
+    let frame = scene.frame(0.0, 1);
+    let cam = scene.intrinsics;
+    let truth = frame.camera_from_object;
+    let r = render_depth_vertices(
+        &vertices_in_camera(&mesh, &truth),
+        &mesh.faces,
+        &cam,
+        0.05,
+        false,
+    );
+    let Some([u0, v0, u1, v1]) = r.bbox else {
+        return;
+    };
+    let region = PixelBox {
+        u_min: u0 as f64,
+        v_min: v0 as f64,
+        u_max: u1 as f64,
+        v_max: v1 as f64,
+    };
+    let start = Isometry3::from_parts(
+        Translation3::new(0.002, -0.002, 0.001),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 1f64.to_radians()),
+    ) * truth;
+    let m = 8.0;
+    let (ww, wh) = (
+        (u1 - u0) as f64 + 2.0 * m + 1.0,
+        (v1 - v0) as f64 + 2.0 * m + 1.0,
+    );
+    let window = CameraInfo::pinhole(
+        ww as u32,
+        wh as u32,
+        cam.fx,
+        cam.fy,
+        cam.cx - (u0 as f64 - m),
+        cam.cy - (v0 as f64 - m),
+    );
+    let verts = vertices_in_camera(&mesh, &start);
+    let rm = RefineMesh::new(mesh.clone());
+    let params = RefineParams::default();
+    let mut g = c.benchmark_group(format!("refine_mug_{range}m"));
+    g.sample_size(30);
+    g.bench_function("render_window_both_sides", |b| {
+        b.iter(|| render_depth_vertices(&verts, &mesh.faces, &window, 0.05, false).bbox)
+    });
+    g.bench_function("refine_5_iterations", |b| {
+        b.iter(|| {
+            refine(
+                &rm,
+                &cam,
+                DepthImage::Millimetres(&frame.depth_mm),
+                &region,
+                &start,
+                &[],
+                &params,
+            )
+            .map(|r| r.depth_residuals)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, bench_refine);
 criterion_main!(benches);

@@ -1157,3 +1157,133 @@ fn scene_frames_show_a_textured_object_in_its_texture_colours() {
         "seen {seen:?}, texture {want:?}, orange {orange:?}"
     );
 }
+
+/// The rasteriser as first written (every pixel centre of each
+/// triangle's bounding box tested with three edge functions, triangles in
+/// index order, one thread): what `render_depth_vertices` must still
+/// produce bit for bit, however it schedules the work.
+fn reference_raster(
+    v: &[Point3<f64>],
+    faces: &[[u32; 3]],
+    k: &Camera,
+    near: f64,
+    cull: bool,
+) -> (Vec<f64>, Vec<u32>) {
+    let (w, h) = (k.width as usize, k.height as usize);
+    let mut depth = vec![f64::INFINITY; w * h];
+    let mut face = vec![NO_FACE; w * h];
+    let edge = |ax: f64, ay: f64, bx: f64, by: f64, px: f64, py: f64| {
+        (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+    };
+    for (fi, f) in faces.iter().enumerate() {
+        let p = f.map(|i| v[i as usize]);
+        if p.iter().any(|q| q.z.is_nan() || q.z < near) {
+            continue;
+        }
+        let n = (p[1] - p[0]).cross(&(p[2] - p[0]));
+        let d = n.dot(&p[0].coords);
+        if cull && d >= 0.0 {
+            continue;
+        }
+        let uv = p.map(|q| k.project_pinhole(&q).unwrap());
+        let (u, vv) = (uv.map(|x| x.0), uv.map(|x| x.1));
+        let area = edge(u[0], vv[0], u[1], vv[1], u[2], vv[2]);
+        if area == 0.0 || !area.is_finite() || d == 0.0 || !d.is_finite() {
+            continue;
+        }
+        let s = area.signum();
+        let a = n.x / (k.fx * d);
+        let b = n.y / (k.fy * d);
+        let c = (n.z - n.x * k.cx / k.fx - n.y * k.cy / k.fy) / d;
+        let lo_u = u.iter().cloned().fold(f64::MAX, f64::min).ceil().max(0.0);
+        let hi_u = u
+            .iter()
+            .cloned()
+            .fold(f64::MIN, f64::max)
+            .floor()
+            .min(w as f64 - 1.0);
+        let lo_v = vv.iter().cloned().fold(f64::MAX, f64::min).ceil().max(0.0);
+        let hi_v = vv
+            .iter()
+            .cloned()
+            .fold(f64::MIN, f64::max)
+            .floor()
+            .min(h as f64 - 1.0);
+        if lo_u > hi_u || lo_v > hi_v {
+            continue;
+        }
+        for row in lo_v as usize..=hi_v as usize {
+            for col in lo_u as usize..=hi_u as usize {
+                let (px, py) = (col as f64, row as f64);
+                let w0 = edge(u[1], vv[1], u[2], vv[2], px, py) * s;
+                let w1 = edge(u[2], vv[2], u[0], vv[0], px, py) * s;
+                let w2 = edge(u[0], vv[0], u[1], vv[1], px, py) * s;
+                let inv_z = a * px + b * py + c;
+                if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 || inv_z <= 0.0 {
+                    continue;
+                }
+                let z = 1.0 / inv_z;
+                if z < depth[row * w + col] {
+                    depth[row * w + col] = z;
+                    face[row * w + col] = fi as u32;
+                }
+            }
+        }
+    }
+    (depth, face)
+}
+
+/// `render_depth_vertices` gives bit for bit the buffers of the plain
+/// rasteriser (`reference_raster`) on real scans (an open one, closed ones,
+/// a thin tool), from 0.3 m (triangles of many pixels) to 2.5 m (most
+/// covering no pixel centre), whole images and refinement-like windows
+/// read on every second pixel, with and without culling.
+#[test]
+fn the_rasteriser_matches_the_plain_one_bit_for_bit() {
+    use aerograsp::sim::render::{render_depth_vertices, vertices_in_camera};
+    let k = d435();
+    let window = Camera::pinhole(
+        120,
+        90,
+        k.fx / 2.0,
+        k.fy / 2.0,
+        (k.cx - 200.0) / 2.0,
+        (k.cy - 150.0) / 2.0,
+    );
+    let mut compared = 0;
+    for name in [
+        "ycb_025_mug.stl",
+        "ycb_019_pitcher_base.stl",
+        "ycb_033_spatula.stl",
+        "ycb_052_extra_large_clamp.stl",
+    ] {
+        let (m, _) = mesh::load(&ycb_mesh(name), Units::Metres).unwrap();
+        let (lo, hi) = m.aabb();
+        let centre = (lo.coords + hi.coords) / 2.0;
+        for (i, z) in [0.3, 0.5, 0.9, 1.6, 2.5].into_iter().enumerate() {
+            let rot = nalgebra::UnitQuaternion::new(Vector3::new(
+                0.7 * i as f64,
+                -0.5 + 0.3 * i as f64,
+                1.1,
+            ));
+            let t = Vector3::new(0.02 * i as f64 - 0.03, 0.01, z) - rot * centre;
+            let pose = Isometry3::from_parts(t.into(), rot);
+            let v = vertices_in_camera(&m, &pose);
+            for cam in [&k, &window] {
+                for cull in [false, true] {
+                    let r = render_depth_vertices(&v, &m.faces, cam, 0.05, cull);
+                    let (depth, face) = reference_raster(&v, &m.faces, cam, 0.05, cull);
+                    let same = r
+                        .depth
+                        .iter()
+                        .zip(&depth)
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                    assert!(same, "{name} at {z} m, cull {cull}: depths differ");
+                    assert!(r.face == face, "{name} at {z} m, cull {cull}: faces differ");
+                    compared += face.iter().filter(|&&f| f != NO_FACE).count();
+                }
+            }
+        }
+    }
+    assert!(compared > 100_000, "only {compared} pixels saw a mesh");
+}

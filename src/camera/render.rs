@@ -5,6 +5,13 @@
 //! ray casting done exactly, triangle by triangle). Both sides of every
 //! face are drawn (open meshes show their inside). Pure: no noise, no I/O.
 //!
+//! The work is scheduled for speed without changing a bit of the result:
+//! faces are projected in parallel and drawn in bands of rows in index
+//! order (the lower index wins a tie, as drawn one by one); a narrow
+//! triangle tests every pixel centre of its box without branches, a wide
+//! one finds each row's covered run first from the same edge functions
+//! (`tests/sim.rs` holds the plain rasteriser they are compared with).
+//!
 //! Faces with a vertex closer than `near` (or behind the camera) are left
 //! out rather than clipped; with `near` below the sensor's minimum range
 //! (0.2 m) that only matters for objects touching the lens.
@@ -18,6 +25,10 @@ use crate::mesh::Mesh;
 
 /// `face` value of a pixel that sees no surface.
 pub const NO_FACE: u32 = u32::MAX;
+
+/// Triangles at least this many columns wide find each row's covered
+/// run first ([`row_span`]); narrower ones test every centre of their box.
+const WIDE: usize = 8;
 
 /// Rows per band of the parallel rasteriser.
 const BAND_ROWS: usize = 8;
@@ -48,8 +59,11 @@ impl DepthRender {
 }
 
 struct Tri {
-    u: [f64; 3],
-    v: [f64; 3],
+    /// Per edge (opposite corner 0, 1, 2): its first corner `(ua, va)`
+    /// and its run `(ub - ua, vb - va)`; the edge function at pixel
+    /// centre `(px, py)` is `(du (py - va) - dv (px - ua)) * area_sign`,
+    /// exactly the operations of [`edge`].
+    edges: [[f64; 4]; 3],
     area_sign: f64,
     cols: (usize, usize),
     rows: (usize, usize),
@@ -99,11 +113,13 @@ pub fn render_depth_vertices(
     let (w, h) = (intr.width as usize, intr.height as usize);
     // Each vertex projected once (faces with a vertex nearer than `near` are dropped below).
     let uv: Vec<(f64, f64)> = vertices_in_camera
-        .iter()
+        .par_iter()
+        .with_min_len(1024)
         .map(|p| intr.project_pinhole(p).unwrap_or((f64::NAN, f64::NAN)))
         .collect();
     let tris: Vec<Tri> = faces
-        .iter()
+        .par_iter()
+        .with_min_len(1024)
         .enumerate()
         .filter_map(|(fi, f)| {
             project_triangle(
@@ -143,42 +159,7 @@ pub fn render_depth_vertices(
         .enumerate()
         .map(|(band, ((depth, face), bin))| {
             let r0 = band * BAND_ROWS;
-            let r1 = r0 + depth.len() / w; // exclusive
-            let mut bbox: Option<[usize; 4]> = None;
-            for &ti in bin {
-                let t = &tris[ti as usize];
-                let (ra, rb) = (t.rows.0.max(r0), t.rows.1.min(r1 - 1));
-                for row in ra..=rb {
-                    let py = row as f64;
-                    let line = (row - r0) * w;
-                    for col in t.cols.0..=t.cols.1 {
-                        let px = col as f64;
-                        let w0 = edge(t.u[1], t.v[1], t.u[2], t.v[2], px, py) * t.area_sign;
-                        let w1 = edge(t.u[2], t.v[2], t.u[0], t.v[0], px, py) * t.area_sign;
-                        let w2 = edge(t.u[0], t.v[0], t.u[1], t.v[1], px, py) * t.area_sign;
-                        if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
-                            continue;
-                        }
-                        let inv_z = t.a * px + t.b * py + t.c;
-                        if inv_z <= 0.0 {
-                            continue;
-                        }
-                        let z = 1.0 / inv_z;
-                        let i = line + col;
-                        if z < depth[i] {
-                            depth[i] = z;
-                            face[i] = t.face;
-                            bbox = Some(match bbox {
-                                None => [col, row, col, row],
-                                Some([c0, r0, c1, r1]) => {
-                                    [c0.min(col), r0.min(row), c1.max(col), r1.max(row)]
-                                }
-                            });
-                        }
-                    }
-                }
-            }
-            bbox
+            raster_band(&tris, bin, r0, r0 + depth.len() / w, w, depth, face)
         })
         .collect();
     let bbox = boxes.into_iter().flatten().reduce(|a, b| {
@@ -198,6 +179,145 @@ pub fn render_depth_vertices(
     }
 }
 
+/// Draws the triangles `bin` (in order) into one band of rows `r0..r1`
+/// (`depth` and `face` hold those rows); the bounding box of the pixels it
+/// wrote. Branch-free per pixel: on triangles of a few pixels the
+/// branches were a coin toss. An edge test fails only on a negative value
+/// (a NaN passes), as in the first rasteriser; a NaN `1/z` never writes.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+fn raster_band(
+    tris: &[Tri],
+    bin: &[u32],
+    r0: usize,
+    r1: usize,
+    w: usize,
+    depth: &mut [f64],
+    face: &mut [u32],
+) -> Option<[usize; 4]> {
+    let (mut c_lo, mut c_hi, mut row_lo, mut row_hi) = (usize::MAX, 0, usize::MAX, 0);
+    for &ti in bin {
+        let t = &tris[ti as usize];
+        let (ra, rb) = (t.rows.0.max(r0), t.rows.1.min(r1 - 1));
+        for row in ra..=rb {
+            let py = row as f64;
+            let line = (row - r0) * w;
+            let (mut lo, mut hi) = (usize::MAX, 0);
+            if t.cols.1 - t.cols.0 < WIDE {
+                // Narrow: every centre tested, without branches.
+                for col in t.cols.0..=t.cols.1 {
+                    let px = col as f64;
+                    let pass = |[ua, va, du, dv]: [f64; 4]| {
+                        !((du * (py - va) - dv * (px - ua)) * t.area_sign < 0.0)
+                    };
+                    let inside = pass(t.edges[0]) & pass(t.edges[1]) & pass(t.edges[2]);
+                    let inv_z = t.a * px + t.b * py + t.c;
+                    let z = 1.0 / inv_z;
+                    let i = line + col;
+                    let d = depth[i];
+                    let upd = inside & (inv_z > 0.0) & (z < d);
+                    depth[i] = if upd { z } else { d };
+                    face[i] = if upd { t.face } else { face[i] };
+                    lo = if upd { lo.min(col) } else { lo };
+                    hi = if upd { hi.max(col) } else { hi };
+                }
+            } else if let Some((c0, c1)) = row_span(t, py) {
+                for col in c0..=c1 {
+                    let px = col as f64;
+                    let inv_z = t.a * px + t.b * py + t.c;
+                    let z = 1.0 / inv_z;
+                    let i = line + col;
+                    let d = depth[i];
+                    let upd = (inv_z > 0.0) & (z < d);
+                    depth[i] = if upd { z } else { d };
+                    face[i] = if upd { t.face } else { face[i] };
+                    lo = if upd { lo.min(col) } else { lo };
+                    hi = if upd { hi.max(col) } else { hi };
+                }
+            }
+            if lo <= hi {
+                c_lo = c_lo.min(lo);
+                c_hi = c_hi.max(hi);
+                row_lo = row_lo.min(row);
+                row_hi = row_hi.max(row);
+            }
+        }
+    }
+    (c_lo <= c_hi).then_some([c_lo, row_lo, c_hi, row_hi])
+}
+
+/// The columns of row `py` whose centres pass all three edge tests of
+/// `t` (`None` when none does): each computed edge function is monotone
+/// in the column (every rounded operation is), so the passing columns of
+/// each edge are a run whose end is estimated from the line's crossing
+/// and then settled by evaluating the edge function itself, which makes
+/// the run exactly the set of columns where it is not negative.
+fn row_span(t: &Tri, py: f64) -> Option<(usize, usize)> {
+    let (mut lo, mut hi) = (t.cols.0 as i64, t.cols.1 as i64);
+    let s = t.area_sign;
+    for &[ua, va, du, dv] in &t.edges {
+        let r = du * (py - va);
+        let fails = |col: i64| (r - dv * (col as f64 - ua)) * s < 0.0;
+        if dv == 0.0 {
+            // The same at every column.
+            if fails(lo) {
+                return None;
+            }
+            continue;
+        }
+        // The crossing, estimated (r - dv (x - ua) = 0), to the column
+        // toward zero: the loops below settle it either way.
+        let x = (ua + r / dv).clamp(lo as f64 - 1.0, hi as f64 + 1.0);
+        if dv * s < 0.0 {
+            // Increasing: the passing columns start somewhere.
+            let mut c = (x as i64).max(lo);
+            while c > lo && !fails(c - 1) {
+                c -= 1;
+            }
+            while c <= hi && fails(c) {
+                c += 1;
+            }
+            lo = c;
+        } else {
+            // Decreasing: they end somewhere.
+            let mut c = (x as i64).min(hi);
+            while c < hi && !fails(c + 1) {
+                c += 1;
+            }
+            while c >= lo && fails(c) {
+                c -= 1;
+            }
+            hi = c;
+        }
+        if lo > hi {
+            return None;
+        }
+    }
+    Some((lo as usize, hi as usize))
+}
+
+/// `x.ceil().max(0.0)` for a finite `x`, exact where it matters: once
+/// above `n` (columns or rows) it is only compared with a last index
+/// below `n`. Inline (`f64::ceil` is a libm call without SSE4.1).
+fn ceil_in(x: f64, n: u32) -> f64 {
+    let x = x.clamp(0.0, n as f64);
+    let t = x as u32 as f64;
+    if t < x {
+        t + 1.0
+    } else {
+        t
+    }
+}
+
+/// `x.floor().min(n - 1)` for a finite `x`, exact where it matters: once
+/// below 0 it is only compared with a first index of at least 0.
+fn floor_in(x: f64, n: u32) -> f64 {
+    let x = x.clamp(-1.0, n as f64 - 1.0);
+    if x < 0.0 {
+        return -1.0;
+    }
+    x as u32 as f64
+}
+
 fn project_triangle(
     vs: &[Point3<f64>],
     uv: &[(f64, f64)],
@@ -207,6 +327,27 @@ fn project_triangle(
     near: f64,
     cull_back_faces: bool,
 ) -> Option<Tri> {
+    // The tests in order of cost, the projected ones first: most faces of
+    // a distant mesh cover no pixel centre. (A vertex behind the camera
+    // projects to NaN, which fails the area test.)
+    let mut u = [0.0; 3];
+    let mut v = [0.0; 3];
+    for k in 0..3 {
+        (u[k], v[k]) = uv[f[k] as usize];
+    }
+    let area = edge(u[0], v[0], u[1], v[1], u[2], v[2]);
+    if area == 0.0 || !area.is_finite() {
+        return None;
+    }
+    let (umin, umax) = (u[0].min(u[1]).min(u[2]), u[0].max(u[1]).max(u[2]));
+    let (vmin, vmax) = (v[0].min(v[1]).min(v[2]), v[0].max(v[1]).max(v[2]));
+    let c0 = ceil_in(umin, intr.width);
+    let c1 = floor_in(umax, intr.width);
+    let r0 = ceil_in(vmin, intr.height);
+    let r1 = floor_in(vmax, intr.height);
+    if c0 > c1 || r0 > r1 {
+        return None;
+    }
     let p = [vs[f[0] as usize], vs[f[1] as usize], vs[f[2] as usize]];
     if p.iter().any(|q| q.z.is_nan() || q.z < near) {
         return None;
@@ -217,15 +358,6 @@ fn project_triangle(
     if cull_back_faces && d >= 0.0 {
         return None;
     }
-    let mut u = [0.0; 3];
-    let mut v = [0.0; 3];
-    for k in 0..3 {
-        (u[k], v[k]) = uv[f[k] as usize];
-    }
-    let area = edge(u[0], v[0], u[1], v[1], u[2], v[2]);
-    if area == 0.0 || !area.is_finite() {
-        return None;
-    }
     if d == 0.0 || !d.is_finite() {
         return None;
     }
@@ -234,18 +366,9 @@ fn project_triangle(
     let a = n.x / (intr.fx * d);
     let b = n.y / (intr.fy * d);
     let c = (n.z - n.x * intr.cx / intr.fx - n.y * intr.cy / intr.fy) / d;
-    let (umin, umax) = (u[0].min(u[1]).min(u[2]), u[0].max(u[1]).max(u[2]));
-    let (vmin, vmax) = (v[0].min(v[1]).min(v[2]), v[0].max(v[1]).max(v[2]));
-    let c0 = umin.ceil().max(0.0);
-    let c1 = umax.floor().min(intr.width as f64 - 1.0);
-    let r0 = vmin.ceil().max(0.0);
-    let r1 = vmax.floor().min(intr.height as f64 - 1.0);
-    if c0 > c1 || r0 > r1 {
-        return None;
-    }
+    let edges = [(1, 2), (2, 0), (0, 1)].map(|(i, j)| [u[i], v[i], u[j] - u[i], v[j] - v[i]]);
     Some(Tri {
-        u,
-        v,
+        edges,
         area_sign: area.signum(),
         cols: (c0 as usize, c1 as usize),
         rows: (r0 as usize, r1 as usize),

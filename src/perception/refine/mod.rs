@@ -264,10 +264,22 @@ impl Window {
 
     /// The window pixel nearest to `q`, if inside.
     fn pixel(&self, q: (f64, f64)) -> Option<usize> {
-        let (u, v) = (q.0.round(), q.1.round());
-        (u >= 0.0 && v >= 0.0 && u < self.ww as f64 && v < self.wh as f64)
-            .then(|| v as usize * self.ww + u as usize)
+        let u = round_in(q.0, self.ww)?;
+        let v = round_in(q.1, self.wh)?;
+        Some(v * self.ww + u)
     }
+}
+
+/// `x.round()` (half away from zero) as an index when it lies in `0..n`:
+/// inline, as `f64::round` is a libm call without SSE4.1. `x - trunc(x)`
+/// is exact, so the half is decided as `round` decides it.
+fn round_in(x: f64, n: usize) -> Option<usize> {
+    if !(x > -0.5 && x < n as f64) {
+        return None;
+    }
+    let t = x.max(0.0) as usize;
+    let i = t + usize::from(x - t as f64 >= 0.5);
+    (i < n).then_some(i)
 }
 
 /// The mesh rendered at one pose in the window: its vertices and face
@@ -411,4 +423,31 @@ pub fn refine(
         depth_residuals,
         contour_residuals,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::round_in;
+
+    /// `round_in` is `f64::round` followed by the bounds check, on the
+    /// values where a cheaper rounding goes wrong (the largest double
+    /// below a half, halves, the window's ends, NaN).
+    #[test]
+    fn round_in_is_round_then_bounds() {
+        let n = 7;
+        let below_half = 0.5f64.next_down();
+        let mut xs = vec![f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300];
+        for base in [-1.0, 0.0, 1.0, 3.0, 5.0, 6.0, 7.0] {
+            for d in [-0.5, -below_half, -0.25, 0.0, 0.25, below_half, 0.5, 0.75] {
+                xs.push(base + d);
+                xs.push((base + d).next_up());
+                xs.push((base + d).next_down());
+            }
+        }
+        for x in xs {
+            let r = x.round();
+            let want = (r >= 0.0 && r < n as f64).then_some(r as usize);
+            assert_eq!(round_in(x, n), want, "x = {x:e}");
+        }
+    }
 }
