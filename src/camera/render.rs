@@ -199,13 +199,13 @@ fn raster_band(
         let t = &tris[ti as usize];
         let (ra, rb) = (t.rows.0.max(r0), t.rows.1.min(r1 - 1));
         for row in ra..=rb {
-            let py = row as f64;
+            let py = row as i64 as f64;
             let line = (row - r0) * w;
             let (mut lo, mut hi) = (usize::MAX, 0);
             if t.cols.1 - t.cols.0 < WIDE {
                 // Narrow: every centre tested, without branches.
                 for col in t.cols.0..=t.cols.1 {
-                    let px = col as f64;
+                    let px = col as i64 as f64;
                     let pass = |[ua, va, du, dv]: [f64; 4]| {
                         !((du * (py - va) - dv * (px - ua)) * t.area_sign < 0.0)
                     };
@@ -222,7 +222,7 @@ fn raster_band(
                 }
             } else if let Some((c0, c1)) = row_span(t, py) {
                 for col in c0..=c1 {
-                    let px = col as f64;
+                    let px = col as i64 as f64;
                     let inv_z = t.a * px + t.b * py + t.c;
                     let z = 1.0 / inv_z;
                     let i = line + col;
@@ -300,7 +300,7 @@ fn row_span(t: &Tri, py: f64) -> Option<(usize, usize)> {
 /// below `n`. Inline (`f64::ceil` is a libm call without SSE4.1).
 fn ceil_in(x: f64, n: u32) -> f64 {
     let x = x.clamp(0.0, n as f64);
-    let t = x as u32 as f64;
+    let t = x as i64 as f64;
     if t < x {
         t + 1.0
     } else {
@@ -315,7 +315,7 @@ fn floor_in(x: f64, n: u32) -> f64 {
     if x < 0.0 {
         return -1.0;
     }
-    x as u32 as f64
+    x as i64 as f64
 }
 
 fn project_triangle(
@@ -370,8 +370,9 @@ fn project_triangle(
     Some(Tri {
         edges,
         area_sign: area.signum(),
-        cols: (c0 as usize, c1 as usize),
-        rows: (r0 as usize, r1 as usize),
+        // Through i64: f64 -> u64 takes several instructions on x86-64.
+        cols: (c0 as i64 as usize, c1 as i64 as usize),
+        rows: (r0 as i64 as usize, r1 as i64 as usize),
         a,
         b,
         c,

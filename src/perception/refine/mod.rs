@@ -277,8 +277,9 @@ fn round_in(x: f64, n: usize) -> Option<usize> {
     if !(x > -0.5 && x < n as f64) {
         return None;
     }
-    let t = x.max(0.0) as usize;
-    let i = t + usize::from(x - t as f64 >= 0.5);
+    // Through i64: f64 <-> u64 takes several instructions on x86-64.
+    let t = x.max(0.0) as i64;
+    let i = (t + i64::from(x - t as f64 >= 0.5)) as usize;
     (i < n).then_some(i)
 }
 
