@@ -223,10 +223,12 @@ impl ClosestPointGrid {
         let mut idx = [0usize; 3];
         for k in 0..3 {
             let f = (q[k] - self.origin[k]) * self.inv_voxel;
-            if f.is_nan() || f < 0.0 || f >= self.dims[k] as f32 {
+            if f.is_nan() || f < 0.0 || f >= self.dims[k] as i64 as f32 {
                 return None;
             }
-            idx[k] = f as usize;
+            // Through i32 (0 <= f < dims): f32 -> u64 takes several
+            // instructions on x86-64.
+            idx[k] = f as i32 as usize;
         }
         Some((idx[0], idx[1], idx[2]))
     }
