@@ -5,8 +5,9 @@
 //! with the k-d tree; preparing the grid; PCA normals of 20,000 points;
 //! the visible part of the model; a 640x480 depth image to a cloud; the
 //! projective refinement of the real YCB mug (an open scan, so both sides
-//! are drawn) 0.5 and 2.5 m in front of a simulated D435, from 3 mm and 1 degree
-//! off, and one render of its window (the refinement's inner step).
+//! are drawn) 0.5 and 2.5 m and of the pitcher (closed: back faces culled)
+//! 2.5 m in front of a simulated D435, from 3 mm and 1 degree off, and one
+//! render of its window (the refinement's inner step).
 //! Threads: all cores (`RAYON_NUM_THREADS` to change).
 use std::f64::consts::PI;
 use std::path::PathBuf;
@@ -138,13 +139,18 @@ fn bench(c: &mut Criterion) {
 
 /// The refinement of the mug at 0.5 and 2.5 m, and one render of its window.
 fn bench_refine(c: &mut Criterion) {
-    for range in [0.5, 2.5] {
-        bench_refine_at(c, range);
+    for (name, range) in [("mug", 0.5), ("mug", 2.5), ("pitcher_base", 2.5)] {
+        bench_refine_at(c, name, range);
     }
 }
 
-fn bench_refine_at(c: &mut Criterion, range: f64) {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("datasets/ycb_025_mug.stl");
+fn bench_refine_at(c: &mut Criterion, name: &str, range: f64) {
+    let stem = if name == "mug" {
+        "025_mug"
+    } else {
+        "019_pitcher_base"
+    };
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("datasets/ycb_{stem}.stl"));
     let Ok((mesh, _)) = mesh::load(&path, Units::Metres) else {
         return;
     };
@@ -191,10 +197,11 @@ fn bench_refine_at(c: &mut Criterion, range: f64) {
     let verts = vertices_in_camera(&mesh, &start);
     let rm = RefineMesh::new(mesh.clone());
     let params = RefineParams::default();
-    let mut g = c.benchmark_group(format!("refine_mug_{range}m"));
+    let mut g = c.benchmark_group(format!("refine_{name}_{range}m"));
     g.sample_size(30);
-    g.bench_function("render_window_both_sides", |b| {
-        b.iter(|| render_depth_vertices(&verts, &mesh.faces, &window, 0.05, false).bbox)
+    let cull = mesh.is_closed_outward();
+    g.bench_function("render_window", |b| {
+        b.iter(|| render_depth_vertices(&verts, &mesh.faces, &window, 0.05, cull).bbox)
     });
     g.bench_function("refine_5_iterations", |b| {
         b.iter(|| {

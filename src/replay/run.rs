@@ -304,9 +304,23 @@ fn track(
 
 /// Runs the replay `o` asks for. `progress(done, total)` is called after
 /// every depth frame.
+///
+/// The replay runs on a thread of rayon's pool, so that the tracker's
+/// parallel steps (the ICP's sums, the refinement's renders: a dozen per
+/// frame) start on the calling thread at once, rather than each waiting
+/// for a sleeping worker to wake and then for itself to be woken: that
+/// cost 0.5 to 1.5 ms per frame (BENCHMARKS.md, "The rasteriser"). The
+/// results are the same.
 pub fn run(
     o: &ReplayOptions,
-    progress: &mut dyn FnMut(usize, usize),
+    progress: &mut (dyn FnMut(usize, usize) + Send),
+) -> Result<Replay, ReplayError> {
+    rayon::scope(|_| run_in_pool(o, progress))
+}
+
+fn run_in_pool(
+    o: &ReplayOptions,
+    progress: &mut (dyn FnMut(usize, usize) + Send),
 ) -> Result<Replay, ReplayError> {
     o.validate()?;
     let detector = match &o.model {
