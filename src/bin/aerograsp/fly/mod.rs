@@ -311,14 +311,16 @@ fn fly_first_run(
                 stops,
                 &mut print,
             )?,
-            None => {
+            // On a thread of rayon's pool, as `replay::run` does: the
+            // world's parallel steps (renders, ICP sums) start at once.
+            None => rayon::scope(|_| {
                 let run = aerograsp::mission::Live {
                     pace: a.realtime,
                     stops,
                     on_transition: if mode.live { Some(&mut print) } else { None },
                 };
-                campaign::fly_first(flight, a.seed, log, a.plot.is_some(), run)?
-            }
+                campaign::fly_first(flight, a.seed, log, a.plot.is_some(), run)
+            })?,
         }
     };
     let plot_path = match &a.plot {
