@@ -51,7 +51,24 @@ pub struct DepthRender {
     pub bbox: Option<[usize; 4]>,
 }
 
+impl Default for DepthRender {
+    fn default() -> Self {
+        DepthRender::empty()
+    }
+}
+
 impl DepthRender {
+    /// A render of no pixels (a buffer to render into).
+    pub const fn empty() -> DepthRender {
+        DepthRender {
+            width: 0,
+            height: 0,
+            depth: Vec::new(),
+            face: Vec::new(),
+            bbox: None,
+        }
+    }
+
     /// Pixels that see the mesh.
     pub fn covered(&self) -> usize {
         self.face.iter().filter(|&&f| f != NO_FACE).count()
@@ -110,6 +127,30 @@ pub fn render_depth_vertices(
     near: f64,
     cull_back_faces: bool,
 ) -> DepthRender {
+    let mut out = DepthRender::empty();
+    render_depth_vertices_into(
+        &mut out,
+        vertices_in_camera,
+        faces,
+        intr,
+        near,
+        cull_back_faces,
+    );
+    out
+}
+
+/// [`render_depth_vertices`] into `out`, whose buffers are reused: a
+/// caller that renders frame after frame (the simulator) then touches no
+/// freshly mapped pages. Fresh 640x480 buffers (3.7 MB) every frame made
+/// `fly`'s pipeline render take 7.0 ms per frame instead of 3.6.
+pub fn render_depth_vertices_into(
+    out: &mut DepthRender,
+    vertices_in_camera: &[Point3<f64>],
+    faces: &[[u32; 3]],
+    intr: &CameraInfo,
+    near: f64,
+    cull_back_faces: bool,
+) {
     let (w, h) = (intr.width as usize, intr.height as usize);
     // Each vertex projected once (faces with a vertex nearer than `near` are dropped below).
     let uv: Vec<(f64, f64)> = vertices_in_camera
@@ -133,16 +174,13 @@ pub fn render_depth_vertices(
             )
         })
         .collect();
-    let mut depth = vec![f64::INFINITY; w * h];
-    let mut face = vec![NO_FACE; w * h];
+    (out.width, out.height, out.bbox) = (intr.width, intr.height, None);
+    out.depth.clear();
+    out.depth.resize(w * h, f64::INFINITY);
+    out.face.clear();
+    out.face.resize(w * h, NO_FACE);
     if w == 0 || h == 0 {
-        return DepthRender {
-            width: intr.width,
-            height: intr.height,
-            depth,
-            face,
-            bbox: None,
-        };
+        return;
     }
     // Bin the triangles by the bands of rows they touch.
     let bands = h.div_ceil(BAND_ROWS);
@@ -152,9 +190,9 @@ pub fn render_depth_vertices(
             bin.push(ti as u32);
         }
     }
-    let boxes: Vec<Option<[usize; 4]>> = depth
+    let boxes: Vec<Option<[usize; 4]>> = (out.depth)
         .par_chunks_mut(BAND_ROWS * w)
-        .zip(face.par_chunks_mut(BAND_ROWS * w))
+        .zip(out.face.par_chunks_mut(BAND_ROWS * w))
         .zip(bins.par_iter())
         .enumerate()
         .map(|(band, ((depth, face), bin))| {
@@ -162,7 +200,7 @@ pub fn render_depth_vertices(
             raster_band(&tris, bin, r0, r0 + depth.len() / w, w, depth, face)
         })
         .collect();
-    let bbox = boxes.into_iter().flatten().reduce(|a, b| {
+    out.bbox = boxes.into_iter().flatten().reduce(|a, b| {
         [
             a[0].min(b[0]),
             a[1].min(b[1]),
@@ -170,13 +208,6 @@ pub fn render_depth_vertices(
             a[3].max(b[3]),
         ]
     });
-    DepthRender {
-        width: intr.width,
-        height: intr.height,
-        depth,
-        face,
-        bbox,
-    }
 }
 
 /// Draws the triangles `bin` (in order) into one band of rows `r0..r1`

@@ -43,6 +43,14 @@ use camera::CameraInfo;
 use motion::{Hover, ObjectTrajectory};
 use sensor::{DepthNoise, Shading};
 
+thread_local! {
+    /// Each thread's render buffers, reused by [`Scene::frame_with`]. Taken
+    /// out while in use: a rayon worker that steals another frame while
+    /// it waits inside a render finds none and allocates its own.
+    static SCRATCH: std::cell::Cell<render::DepthRender> =
+        const { std::cell::Cell::new(render::DepthRender::empty()) };
+}
+
 /// What is wrong with a simulation request.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -200,34 +208,57 @@ impl Scene {
         let world_from_camera = *world_from_camera;
         let camera_from_object = world_from_camera.inverse() * world_from_object;
         let vertices = render::vertices_in_camera(&self.mesh, &camera_from_object);
-        let r = render::render_depth_vertices(
+        // The depth and face buffers are this thread's, reused frame
+        // after frame (`render_depth_vertices_into`).
+        let mut r = SCRATCH.take();
+        render::render_depth_vertices_into(
+            &mut r,
             &vertices,
             &self.mesh.faces,
             &self.intrinsics,
             self.near_m,
             self.closed_mesh,
         );
-        let normals = sensor::face_normals_in_camera(&vertices, &self.mesh.faces);
-        let depth_mm = sensor::depth_image_mm(
+        let frame = self.frame_from_render(
             &r,
-            &normals,
-            &self.intrinsics,
-            &self.noise,
-            self.seed,
+            &vertices,
+            &world_from_camera,
+            camera_from_object,
+            t,
             index,
+            colour,
         );
+        SCRATCH.set(r);
+        frame
+    }
+
+    /// The frame of render `r` (vertices in the optical frame).
+    #[allow(clippy::too_many_arguments)]
+    fn frame_from_render(
+        &self,
+        r: &render::DepthRender,
+        vertices: &[nalgebra::Point3<f64>],
+        world_from_camera: &Isometry3<f64>,
+        camera_from_object: Isometry3<f64>,
+        t: f64,
+        index: u64,
+        colour: bool,
+    ) -> Frame {
+        let normals = sensor::face_normals_in_camera(vertices, &self.mesh.faces);
+        let depth_mm =
+            sensor::depth_image_mm(r, &normals, &self.intrinsics, &self.noise, self.seed, index);
         let rgb = if !colour {
             Vec::new()
         } else {
             sensor::color_image(
-                &r,
+                r,
                 &normals,
                 &self.intrinsics,
                 &world_from_camera.rotation,
                 &self.shading,
                 self.appearance.as_deref().map(|a| sensor::Surface {
                     appearance: a,
-                    vertices_in_camera: &vertices,
+                    vertices_in_camera: vertices,
                     faces: &self.mesh.faces,
                 }),
                 self.seed,
