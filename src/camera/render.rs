@@ -139,6 +139,22 @@ pub fn render_depth_vertices(
     out
 }
 
+thread_local! {
+    /// Each thread's render buffers, lent by [`with_scratch`].
+    static SCRATCH: std::cell::Cell<DepthRender> = const { std::cell::Cell::new(DepthRender::empty()) };
+}
+
+/// Runs `f` with this thread's reusable render (for
+/// [`render_depth_vertices_into`]). It is taken out while `f` runs: a
+/// rayon worker that steals another job needing one while it waits inside
+/// `f` gets an empty one, never the same.
+pub fn with_scratch<R>(f: impl FnOnce(&mut DepthRender) -> R) -> R {
+    let mut r = SCRATCH.take();
+    let out = f(&mut r);
+    SCRATCH.set(r);
+    out
+}
+
 /// [`render_depth_vertices`] into `out`, whose buffers are reused: a
 /// caller that renders frame after frame (the simulator) then touches no
 /// freshly mapped pages. Fresh 640x480 buffers (3.7 MB) every frame made

@@ -43,14 +43,6 @@ use camera::CameraInfo;
 use motion::{Hover, ObjectTrajectory};
 use sensor::{DepthNoise, Shading};
 
-thread_local! {
-    /// Each thread's render buffers, reused by [`Scene::frame_with`]. Taken
-    /// out while in use: a rayon worker that steals another frame while
-    /// it waits inside a render finds none and allocates its own.
-    static SCRATCH: std::cell::Cell<render::DepthRender> =
-        const { std::cell::Cell::new(render::DepthRender::empty()) };
-}
-
 /// What is wrong with a simulation request.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -209,27 +201,26 @@ impl Scene {
         let camera_from_object = world_from_camera.inverse() * world_from_object;
         let vertices = render::vertices_in_camera(&self.mesh, &camera_from_object);
         // The depth and face buffers are this thread's, reused frame
-        // after frame (`render_depth_vertices_into`).
-        let mut r = SCRATCH.take();
-        render::render_depth_vertices_into(
-            &mut r,
-            &vertices,
-            &self.mesh.faces,
-            &self.intrinsics,
-            self.near_m,
-            self.closed_mesh,
-        );
-        let frame = self.frame_from_render(
-            &r,
-            &vertices,
-            &world_from_camera,
-            camera_from_object,
-            t,
-            index,
-            colour,
-        );
-        SCRATCH.set(r);
-        frame
+        // after frame.
+        render::with_scratch(|r| {
+            render::render_depth_vertices_into(
+                r,
+                &vertices,
+                &self.mesh.faces,
+                &self.intrinsics,
+                self.near_m,
+                self.closed_mesh,
+            );
+            self.frame_from_render(
+                r,
+                &vertices,
+                &world_from_camera,
+                camera_from_object,
+                t,
+                index,
+                colour,
+            )
+        })
     }
 
     /// The frame of render `r` (vertices in the optical frame).

@@ -55,7 +55,9 @@ use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3
 
 use super::cloud::{CameraInfo, DepthImage, PixelBox};
 use super::icp::{damped, solve_constrained, Held};
-use crate::camera::render::{face_normals_in_camera, render_depth_vertices, DepthRender, NO_FACE};
+use crate::camera::render::{
+    face_normals_in_camera, render_depth_vertices_into, with_scratch, DepthRender, NO_FACE,
+};
 
 mod outline;
 use crate::mesh::Mesh;
@@ -285,9 +287,9 @@ fn round_in(x: f64, n: usize) -> Option<usize> {
 
 /// The mesh rendered at one pose in the window: its vertices and face
 /// normals in the camera frame, the depth and face per window pixel.
-struct View {
+struct View<'a> {
     verts: Vec<Point3<f64>>,
-    r: DepthRender,
+    r: &'a DepthRender,
     normals: Vec<Vector3<f64>>,
 }
 
@@ -381,11 +383,35 @@ pub fn refine(
         })
         .map(|hd| hd.row())
         .collect();
+    // The renders go into this thread's reused buffers (no fresh pages).
+    with_scratch(|r| {
+        steps(
+            mesh,
+            camera,
+            &win,
+            camera_from_object,
+            &constraints,
+            params,
+            r,
+        )
+    })
+}
+
+/// The Gauss-Newton steps of [`refine`], each rendering into `r`.
+fn steps(
+    mesh: &RefineMesh,
+    camera: &CameraInfo,
+    win: &Window,
+    camera_from_object: &Isometry3<f64>,
+    constraints: &[Vector6<f64>],
+    params: &RefineParams,
+    r: &mut DepthRender,
+) -> Option<Refined> {
     let mut pose = *camera_from_object;
     let mut last = None;
     for _ in 0..params.iterations.max(1) {
         let verts: Vec<Point3<f64>> = mesh.mesh.vertices.iter().map(|p| pose * p).collect();
-        let r = render_depth_vertices(&verts, &mesh.mesh.faces, &win.intr, 0.05, mesh.closed);
+        render_depth_vertices_into(r, &verts, &mesh.mesh.faces, &win.intr, 0.05, mesh.closed);
         r.bbox?;
         let normals = face_normals_in_camera(&verts, &mesh.mesh.faces);
         let view = View { verts, r, normals };
@@ -395,17 +421,17 @@ pub fn refine(
             g: Vector6::zeros(),
             huber: params.huber,
         };
-        let nd = depth_terms(&win, &view, &p, params, &mut n);
+        let nd = depth_terms(win, &view, &p, params, &mut n);
         // (b) the outline: sample points on the projected silhouette edges
         // (sub-pixel, so the residual moves with the pose rather than in
         // whole pixels), each searched along its normal in the measured
         // silhouette.
-        let kept = outline_samples(mesh, &win, &view, params);
-        let (nc, length) = contour_terms(&win, &view, &kept, camera, &p, params, &mut n);
+        let kept = outline_samples(mesh, win, &view, params);
+        let (nc, length) = contour_terms(win, &view, &kept, camera, &p, params, &mut n);
         if length < params.min_contour as f64 {
             return None;
         }
-        let step = solve_constrained(&damped(&n.hm), &n.g, &constraints)?;
+        let step = solve_constrained(&damped(&n.hm), &n.g, constraints)?;
         let dt = Vector3::new(step[0], step[1], step[2]);
         let dr = Vector3::new(step[3], step[4], step[5]);
         pose = Isometry3::from_parts(
