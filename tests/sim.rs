@@ -1234,10 +1234,11 @@ fn reference_raster(
 }
 
 /// `render_depth_vertices` gives bit for bit the buffers of the plain
-/// rasteriser (`reference_raster`) on real scans (an open one, closed ones,
-/// a thin tool), from 0.3 m (triangles of many pixels) to 2.5 m (most
-/// covering no pixel centre), whole images and refinement-like windows
-/// read on every second pixel, with and without culling.
+/// rasteriser (`reference_raster`), and the box of the pixels they see,
+/// on real scans (an open one, closed ones, a thin tool), from 0.3 m
+/// (triangles of many pixels) to 2.5 m (most covering no pixel centre),
+/// whole images and refinement-like windows read on every second pixel,
+/// with and without culling.
 #[test]
 fn the_rasteriser_matches_the_plain_one_bit_for_bit() {
     use aerograsp::sim::render::{render_depth_vertices, vertices_in_camera};
@@ -1280,6 +1281,15 @@ fn the_rasteriser_matches_the_plain_one_bit_for_bit() {
                         .all(|(a, b)| a.to_bits() == b.to_bits());
                     assert!(same, "{name} at {z} m, cull {cull}: depths differ");
                     assert!(r.face == face, "{name} at {z} m, cull {cull}: faces differ");
+                    let w = cam.width as usize;
+                    let seen = face.iter().enumerate().filter(|(_, &f)| f != NO_FACE);
+                    let bbox = seen.fold(None, |b: Option<[usize; 4]>, (i, _)| {
+                        let (c, r) = (i % w, i / w);
+                        Some(b.map_or([c, r, c, r], |b| {
+                            [b[0].min(c), b[1].min(r), b[2].max(c), b[3].max(r)]
+                        }))
+                    });
+                    assert_eq!(r.bbox, bbox, "{name} at {z} m, cull {cull}: boxes differ");
                     compared += face.iter().filter(|&&f| f != NO_FACE).count();
                 }
             }
