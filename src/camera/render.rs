@@ -26,8 +26,9 @@ use crate::mesh::Mesh;
 /// `face` value of a pixel that sees no surface.
 pub const NO_FACE: u32 = u32::MAX;
 
-/// Triangles at least this many columns wide find each row's covered
-/// run first ([`row_span`]); narrower ones test every centre of their box.
+/// Triangles whose box spans more than this many columns find each row's
+/// covered run first ([`row_span`]); the others test every centre of
+/// their box.
 const WIDE: usize = 8;
 
 /// Rows per band of the parallel rasteriser.
