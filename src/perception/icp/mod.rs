@@ -146,6 +146,18 @@ pub fn register_holding(
     params: &IcpParams,
     hold: &[Held],
 ) -> Result<IcpResult, IcpError> {
+    // On a thread of rayon's pool (at once when called from one): each
+    // step's parallel sums then start without waiting for a worker.
+    rayon::scope(|_| register_in_pool(source, target, init, params, hold))
+}
+
+fn register_in_pool(
+    source: &PointCloud,
+    target: &IcpTarget,
+    init: &Isometry3<f64>,
+    params: &IcpParams,
+    hold: &[Held],
+) -> Result<IcpResult, IcpError> {
     source.validate()?;
     if source.is_empty() {
         return Err(IcpError::EmptySource);
