@@ -383,17 +383,21 @@ pub fn refine(
         })
         .map(|hd| hd.row())
         .collect();
-    // The renders go into this thread's reused buffers (no fresh pages).
-    with_scratch(|r| {
-        steps(
-            mesh,
-            camera,
-            &win,
-            camera_from_object,
-            &constraints,
-            params,
-            r,
-        )
+    // On a thread of rayon's pool (at once when called from one), so that
+    // each render's parallel passes start without waiting for a worker;
+    // the renders go into that thread's reused buffers (no fresh pages).
+    rayon::scope(|_| {
+        with_scratch(|r| {
+            steps(
+                mesh,
+                camera,
+                &win,
+                camera_from_object,
+                &constraints,
+                params,
+                r,
+            )
+        })
     })
 }
 
