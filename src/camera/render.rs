@@ -250,36 +250,32 @@ fn raster_band(
             let py = row as i64 as f64;
             let line = (row - r0) * w;
             let (mut lo, mut hi) = (usize::MAX, 0);
+            // Pixel `col` of this row, where the edge tests gave `inside`;
+            // written without branches.
+            let mut plot = |col: usize, inside: bool| {
+                let px = col as i64 as f64;
+                let inv_z = t.a * px + t.b * py + t.c;
+                let z = 1.0 / inv_z;
+                let i = line + col;
+                let d = depth[i];
+                let upd = inside & (inv_z > 0.0) & (z < d);
+                depth[i] = if upd { z } else { d };
+                face[i] = if upd { t.face } else { face[i] };
+                lo = if upd { lo.min(col) } else { lo };
+                hi = if upd { hi.max(col) } else { hi };
+            };
             if t.cols.1 - t.cols.0 < WIDE {
-                // Narrow: every centre tested, without branches.
+                // Narrow: every centre tested.
                 for col in t.cols.0..=t.cols.1 {
                     let px = col as i64 as f64;
                     let pass = |[ua, va, du, dv]: [f64; 4]| {
                         !((du * (py - va) - dv * (px - ua)) * t.area_sign < 0.0)
                     };
-                    let inside = pass(t.edges[0]) & pass(t.edges[1]) & pass(t.edges[2]);
-                    let inv_z = t.a * px + t.b * py + t.c;
-                    let z = 1.0 / inv_z;
-                    let i = line + col;
-                    let d = depth[i];
-                    let upd = inside & (inv_z > 0.0) & (z < d);
-                    depth[i] = if upd { z } else { d };
-                    face[i] = if upd { t.face } else { face[i] };
-                    lo = if upd { lo.min(col) } else { lo };
-                    hi = if upd { hi.max(col) } else { hi };
+                    plot(col, pass(t.edges[0]) & pass(t.edges[1]) & pass(t.edges[2]));
                 }
             } else if let Some((c0, c1)) = row_span(t, py) {
                 for col in c0..=c1 {
-                    let px = col as i64 as f64;
-                    let inv_z = t.a * px + t.b * py + t.c;
-                    let z = 1.0 / inv_z;
-                    let i = line + col;
-                    let d = depth[i];
-                    let upd = (inv_z > 0.0) & (z < d);
-                    depth[i] = if upd { z } else { d };
-                    face[i] = if upd { t.face } else { face[i] };
-                    lo = if upd { lo.min(col) } else { lo };
-                    hi = if upd { hi.max(col) } else { hi };
+                    plot(col, true);
                 }
             }
             if lo <= hi {

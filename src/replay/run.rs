@@ -309,8 +309,8 @@ fn track(
 /// parallel steps (the ICP's sums, the refinement's renders: a dozen per
 /// frame) start on the calling thread at once, rather than each waiting
 /// for a sleeping worker to wake and then for itself to be woken: that
-/// cost 0.5 to 1.5 ms per frame (BENCHMARKS.md, "The rasteriser"). The
-/// results are the same.
+/// cost 0.5 to 1.5 ms per frame (BENCHMARKS.md, "The rasteriser and the
+/// pool's wake-ups"). The results are the same.
 pub fn run(
     o: &ReplayOptions,
     progress: &mut (dyn FnMut(usize, usize) + Send),

@@ -211,58 +211,42 @@ impl Scene {
                 self.near_m,
                 self.closed_mesh,
             );
-            self.frame_from_render(
-                r,
-                &vertices,
-                &world_from_camera,
-                camera_from_object,
-                t,
-                index,
-                colour,
-            )
-        })
-    }
-
-    /// The frame of render `r` (vertices in the optical frame).
-    #[allow(clippy::too_many_arguments)]
-    fn frame_from_render(
-        &self,
-        r: &render::DepthRender,
-        vertices: &[nalgebra::Point3<f64>],
-        world_from_camera: &Isometry3<f64>,
-        camera_from_object: Isometry3<f64>,
-        t: f64,
-        index: u64,
-        colour: bool,
-    ) -> Frame {
-        let normals = sensor::face_normals_in_camera(vertices, &self.mesh.faces);
-        let depth_mm =
-            sensor::depth_image_mm(r, &normals, &self.intrinsics, &self.noise, self.seed, index);
-        let rgb = if !colour {
-            Vec::new()
-        } else {
-            sensor::color_image(
+            let r = &*r;
+            let normals = sensor::face_normals_in_camera(&vertices, &self.mesh.faces);
+            let depth_mm = sensor::depth_image_mm(
                 r,
                 &normals,
                 &self.intrinsics,
-                &world_from_camera.rotation,
-                &self.shading,
-                self.appearance.as_deref().map(|a| sensor::Surface {
-                    appearance: a,
-                    vertices_in_camera: vertices,
-                    faces: &self.mesh.faces,
-                }),
+                &self.noise,
                 self.seed,
                 index,
-            )
-        };
-        Frame {
-            t,
-            camera_from_object,
-            object_pixels: r.covered(),
-            depth_pixels: depth_mm.iter().filter(|&&d| d != 0).count(),
-            rgb,
-            depth_mm,
-        }
+            );
+            let rgb = if !colour {
+                Vec::new()
+            } else {
+                sensor::color_image(
+                    r,
+                    &normals,
+                    &self.intrinsics,
+                    &world_from_camera.rotation,
+                    &self.shading,
+                    self.appearance.as_deref().map(|a| sensor::Surface {
+                        appearance: a,
+                        vertices_in_camera: &vertices,
+                        faces: &self.mesh.faces,
+                    }),
+                    self.seed,
+                    index,
+                )
+            };
+            Frame {
+                t,
+                camera_from_object,
+                object_pixels: r.covered(),
+                depth_pixels: depth_mm.iter().filter(|&&d| d != 0).count(),
+                rgb,
+                depth_mm,
+            }
+        })
     }
 }
