@@ -71,6 +71,33 @@ fn random_points_hull_contains_all_points_and_touches_its_facets() {
     assert_facets_hold(&Hull::new(&pts).unwrap(), &pts);
 }
 
+#[test]
+fn a_hull_of_more_points_than_the_ridge_mask_holds_is_still_valid() {
+    // Beyond 128 points the builder keys ridges by sorted vertex indices
+    // instead of a bit mask: the same independent checks, and the lazy
+    // depth and ray exit against the whole hull's facets.
+    let mut rnd = uniform(4242u64);
+    for n in [127usize, 128, 129, 300] {
+        let pts: Vec<[f64; 6]> = (0..n)
+            .map(|_| [rnd(), rnd(), rnd(), rnd(), rnd(), rnd()])
+            .collect();
+        let h = Hull::new(&pts).unwrap();
+        assert_facets_hold(&h, &pts);
+        let whole = h
+            .facets
+            .iter()
+            .map(|f| f.offset)
+            .fold(f64::INFINITY, f64::min);
+        let lazy = quality::hull::origin_depth(&pts).unwrap();
+        assert!(
+            (whole - lazy).abs() < 1e-12,
+            "{n} points: {whole} vs {lazy}"
+        );
+        let d = [1.0 / 6f64.sqrt(); 6];
+        assert!((h.ray_exit(&d) - quality::hull::ray_exit(&pts, &d)).abs() < 1e-12);
+    }
+}
+
 /// Every point is inside every facet, and every facet has at least six
 /// points on it (an independent property check of a hull).
 fn assert_facets_hold(h: &Hull, pts: &[[f64; 6]]) {

@@ -5,6 +5,7 @@
 //! Owns: the construction. Does not own: the public queries and what they
 //! mean (the parent module).
 
+use std::cell::Cell;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -95,44 +96,144 @@ impl Ord for Queued {
     }
 }
 
-/// A 64-bit tag per vertex; the XOR of a vertex set's tags names the set.
-#[inline]
-fn tag(v: u32) -> u64 {
-    let mut z = u64::from(v).wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 /// One slot of the table that pairs new faces across their shared ridges.
 #[derive(Clone, Copy, Default)]
 struct Link {
+    /// The ridge's vertices other than the apex ([`bit_keys`],
+    /// [`sorted_keys`]): the ridge itself, so equal keys are the same ridge.
+    key: u128,
     stamp: u32,
-    key: u64,
     face: u32,
     slot: u8,
 }
 
-/// The faces, as parallel arrays (the hot hyperplanes apart from the
-/// bookkeeping).
-#[derive(Default)]
-struct Faces {
+/// The key of a link already matched (no ridge has it: vertex indices stay
+/// below `u32::MAX / 2`).
+const SPENT: u128 = u128::MAX;
+
+/// The keys of a new face's five ridges through `apex`, each with the slot
+/// of the vertex it leaves out: the ridge's other four vertices as bits of
+/// a mask (for at most 128 points). `None` unless the apex is a vertex once.
+#[inline]
+fn bit_keys(verts: &[u32; D], apex: u32) -> Option<[(u8, u128); D - 1]> {
+    let mut all = 0u128;
+    for &v in verts {
+        all |= 1u128 << v;
+    }
+    all &= !(1u128 << apex);
+    let mut keys = [(0u8, 0u128); D - 1];
+    let mut m = 0;
+    for (j, &v) in verts.iter().enumerate() {
+        if v != apex {
+            *keys.get_mut(m)? = (j as u8, all & !(1u128 << v));
+            m += 1;
+        }
+    }
+    (m == D - 1 && all.count_ones() == (D - 1) as u32).then_some(keys)
+}
+
+/// [`bit_keys`] for any number of points: the four vertices in increasing
+/// order, 32 bits each.
+fn sorted_keys(verts: &[u32; D], apex: u32) -> Option<[(u8, u128); D - 1]> {
+    let mut others = [(0u32, 0u8); D - 1];
+    let mut m = 0;
+    for (j, &v) in verts.iter().enumerate() {
+        if v == apex {
+            continue;
+        }
+        if m == D - 1 {
+            return None;
+        }
+        let mut i = m;
+        while i > 0 && others[i - 1].0 > v {
+            others[i] = others[i - 1];
+            i -= 1;
+        }
+        others[i] = (v, j as u8);
+        m += 1;
+    }
+    if m != D - 1 {
+        return None;
+    }
+    let mut keys = [(0u8, 0u128); D - 1];
+    for (drop, key) in keys.iter_mut().enumerate() {
+        let packed = others
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != drop)
+            .fold(0u128, |k, (_, &(v, _))| (k << 32) | u128::from(v));
+        *key = (others[drop].1, packed);
+    }
+    Some(keys)
+}
+
+/// The table slot where the search for `key` starts, in a table of
+/// `1 << bits` slots.
+#[inline]
+fn slot_of(key: u128, bits: u32) -> usize {
+    let h = ((key as u64) ^ ((key >> 64) as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9))
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    (h >> (64 - bits)) as usize
+}
+
+/// One face of the hull, its hyperplane and bookkeeping together (a walk
+/// over neighbours touches all of them).
+#[derive(Clone, Copy)]
+struct Face {
     /// Outward unit normal and offset.
-    plane: Vec<(Wrench, f64)>,
-    verts: Vec<[u32; D]>,
-    /// `nbr[f][k]`: the face across the ridge opposite `verts[f][k]`.
-    nbr: Vec<[u32; D]>,
+    plane: (Wrench, f64),
+    verts: [u32; D],
+    /// `nbr[k]`: the face across the ridge opposite `verts[k]`.
+    nbr: [u32; D],
     /// A bound on how far the face's vertices lie off its hyperplane.
-    resid: Vec<f64>,
-    alive: Vec<bool>,
+    resid: f64,
+    /// How far the point being added lies above the hyperplane, when the
+    /// face was tested for it (`seen` is the expansion's stamp).
+    height: f64,
     /// The last expansion that tested the face / found it visible.
-    seen: Vec<u32>,
+    seen: u32,
+    visible: u32,
+    alive: bool,
+}
+
+/// A builder's buffers, kept from one hull to the next on a thread (a
+/// ranking computes thousands of small hulls; allocating and faulting in
+/// fresh buffers for each cost a tenth of the time).
+#[derive(Default)]
+struct Scratch {
+    faces: Vec<Face>,
     visible: Vec<u32>,
+    horizon: Vec<(u32, u8, u32)>,
+    links: Vec<Link>,
+    queue: Vec<Queued>,
+    /// The last stamp used: links stay valid only under the stamp of the
+    /// expansion that wrote them, so stamps keep rising across hulls.
+    stamp: u32,
+}
+
+thread_local! {
+    static SCRATCH: Cell<Scratch> = Cell::new(Scratch::default());
+}
+
+/// Run `f` on the builder of `points`' initial simplex, with this thread's
+/// buffers (a nested call gets fresh ones).
+pub(super) fn with_builder<R>(
+    points: &[Wrench],
+    f: impl FnOnce(&mut Builder<'_>) -> R,
+) -> Result<R, HullError> {
+    let mut s = SCRATCH.take();
+    let out = Builder::new(points, &mut s).map(|mut b| {
+        let r = f(&mut b);
+        b.store(&mut s);
+        r
+    });
+    SCRATCH.set(s);
+    out
 }
 
 pub(super) struct Builder<'p> {
     points: &'p [Wrench],
-    faces: Faces,
+    faces: Vec<Face>,
     pub(super) eps: f64,
     /// The largest coordinate of any point.
     scale: f64,
@@ -141,11 +242,13 @@ pub(super) struct Builder<'p> {
     visible: Vec<u32>,
     horizon: Vec<(u32, u8, u32)>,
     links: Vec<Link>,
+    queue: Vec<Queued>,
 }
 
 impl<'p> Builder<'p> {
     /// The initial simplex (greedy farthest points), its seven faces linked.
-    pub(super) fn new(points: &'p [Wrench]) -> Result<Builder<'p>, HullError> {
+    /// The buffers come from `s` (left empty there until [`Builder::store`]).
+    fn new(points: &'p [Wrench], s: &mut Scratch) -> Result<Builder<'p>, HullError> {
         let n = points.len();
         if n < D + 1 || n > u32::MAX as usize / 2 {
             return Err(HullError::Degenerate);
@@ -165,16 +268,25 @@ impl<'p> Builder<'p> {
                 interior[k] += points[v as usize][k] / (D + 1) as f64;
             }
         }
+        if s.links.len() < 256 || s.stamp > u32::MAX - n as u32 - 1 {
+            // Every expansion takes a stamp (at most one per point): start
+            // again at 1 on a clean table rather than run out.
+            s.links = vec![Link::default(); s.links.len().max(256)];
+            s.stamp = 0;
+        }
+        let mut faces = std::mem::take(&mut s.faces);
+        faces.clear();
         let mut b = Builder {
             points,
-            faces: Faces::default(),
+            faces,
             eps,
             scale,
             interior,
-            stamp: 0,
-            visible: Vec::new(),
-            horizon: Vec::new(),
-            links: vec![Link::default(); 256],
+            stamp: s.stamp,
+            visible: std::mem::take(&mut s.visible),
+            horizon: std::mem::take(&mut s.horizon),
+            links: std::mem::take(&mut s.links),
+            queue: std::mem::take(&mut s.queue),
         };
         // Face `s` leaves out simplex vertex `s`; across the ridge opposite
         // its vertex `simplex[t]` lies face `t`.
@@ -193,6 +305,16 @@ impl<'p> Builder<'p> {
             b.push_face(verts, nbr, plane, None);
         }
         Ok(b)
+    }
+
+    /// Hand the buffers back to `s` for the next hull.
+    fn store(self, s: &mut Scratch) {
+        s.faces = self.faces;
+        s.visible = self.visible;
+        s.horizon = self.horizon;
+        s.links = self.links;
+        s.queue = self.queue;
+        s.stamp = self.stamp;
     }
 
     /// Append a face, oriented away from the interior point. `resid` is
@@ -219,14 +341,16 @@ impl<'p> Builder<'p> {
                 .fold(0.0, f64::max)
                 + 8.0 * f64::EPSILON * self.scale
         });
-        let f = &mut self.faces;
-        f.plane.push((normal, offset));
-        f.verts.push(verts);
-        f.nbr.push(nbr);
-        f.resid.push(resid);
-        f.alive.push(true);
-        f.seen.push(0);
-        f.visible.push(0);
+        self.faces.push(Face {
+            plane: (normal, offset),
+            verts,
+            nbr,
+            resid,
+            height: 0.0,
+            seen: 0,
+            visible: 0,
+            alive: true,
+        });
     }
 
     /// The plane through horizon ridge `f` | `g` and the apex, by rotation:
@@ -234,11 +358,12 @@ impl<'p> Builder<'p> {
     /// combination of theirs orthogonal to `apex - ridge`. Returns the plane
     /// and its residual bound, or `None` (compute it afresh) when the bound
     /// would exceed the tolerance, as it does for nearly parallel faces.
-    fn rotated(&self, f: usize, g: usize, apex: &Wrench) -> Option<((Wrench, f64), f64)> {
-        let (nf, of) = &self.faces.plane[f];
-        let (ng, og) = &self.faces.plane[g];
-        let a = dot(nf, apex) - of;
-        let b = dot(ng, apex) - og;
+    /// The apex's heights over both faces are those the walk measured.
+    fn rotated(&self, f: usize, g: usize) -> Option<((Wrench, f64), f64)> {
+        let (nf, of) = &self.faces[f].plane;
+        let (ng, og) = &self.faces[g].plane;
+        let a = self.faces[f].height;
+        let b = self.faces[g].height;
         let mut n = [0.0; D];
         for k in 0..D {
             n[k] = a * ng[k] - b * nf[k];
@@ -250,7 +375,7 @@ impl<'p> Builder<'p> {
         // Each ridge vertex is off the new plane by at most
         // (|a| rf + |b| rg) / norm; the apex only by rounding.
         let (ra, rb) = (a.abs(), b.abs());
-        let resid = (ra * self.faces.resid[g] + rb * self.faces.resid[f]) / norm
+        let resid = (ra * self.faces[g].resid + rb * self.faces[f].resid) / norm
             + 16.0 * f64::EPSILON * self.scale * (1.0 + (ra + rb) / norm);
         if resid > self.eps * 1e-2 {
             return None;
@@ -264,7 +389,7 @@ impl<'p> Builder<'p> {
     /// The point farthest beyond face `fi` by more than `eps`, if any, and
     /// its distance along the face normal (the support there).
     fn support(&self, fi: usize) -> Option<(u32, f64)> {
-        let (n, off) = &self.faces.plane[fi];
+        let (n, off) = &self.faces[fi].plane;
         let mut best = (off + self.eps, None);
         for (i, p) in self.points.iter().enumerate() {
             let d = dot(n, p);
@@ -284,23 +409,27 @@ impl<'p> Builder<'p> {
         self.visible.clear();
         self.horizon.clear();
         self.visible.push(seed as u32);
-        fs.seen[seed] = stamp;
-        fs.visible[seed] = stamp;
+        let (n, off) = &fs[seed].plane;
+        fs[seed].height = dot(n, p) - off;
+        fs[seed].seen = stamp;
+        fs[seed].visible = stamp;
         let mut at = 0;
         while let Some(&f) = self.visible.get(at) {
             at += 1;
-            let nbr = fs.nbr[f as usize];
+            let nbr = fs[f as usize].nbr;
             for (k, &g) in nbr.iter().enumerate() {
                 let gi = g as usize;
-                if fs.seen[gi] != stamp {
-                    fs.seen[gi] = stamp;
-                    let (n, off) = &fs.plane[gi];
-                    if dot(n, p) - off > eps {
-                        fs.visible[gi] = stamp;
+                if fs[gi].seen != stamp {
+                    fs[gi].seen = stamp;
+                    let (n, off) = &fs[gi].plane;
+                    let height = dot(n, p) - off;
+                    fs[gi].height = height;
+                    if height > eps {
+                        fs[gi].visible = stamp;
                         self.visible.push(g);
                     }
                 }
-                if fs.visible[gi] != stamp {
+                if fs[gi].visible != stamp {
                     self.horizon.push((f, k as u8, g));
                 }
             }
@@ -316,20 +445,20 @@ impl<'p> Builder<'p> {
         self.stamp = self.stamp.checked_add(1).ok_or(HullError::Breakdown)?;
         self.horizon_from(&p, seed);
         for &f in &self.visible {
-            self.faces.alive[f as usize] = false;
+            self.faces[f as usize].alive = false;
         }
         // One new face per horizon ridge: the visible face's vertices with
         // the one opposite the ridge replaced by the apex, so its neighbour
         // across that slot is the hidden face.
-        let first = self.faces.plane.len();
+        let first = self.faces.len();
         for h in 0..self.horizon.len() {
             let (f, k, g) = self.horizon[h];
             let (f, k, g) = (f as usize, k as usize, g as usize);
-            let mut verts = self.faces.verts[f];
+            let mut verts = self.faces[f].verts;
             verts[k] = apex;
             let mut nbr = [NONE; D];
             nbr[k] = g as u32;
-            match self.rotated(f, g, &p) {
+            match self.rotated(f, g) {
                 Some((plane, resid)) => self.push_face(verts, nbr, plane, Some(resid)),
                 None => {
                     let plane = hyperplane(self.points, &verts, self.eps * 1e-3)
@@ -337,8 +466,9 @@ impl<'p> Builder<'p> {
                     self.push_face(verts, nbr, plane, None);
                 }
             }
-            let new = (self.faces.plane.len() - 1) as u32;
-            let back = self.faces.nbr[g]
+            let new = (self.faces.len() - 1) as u32;
+            let back = self.faces[g]
+                .nbr
                 .iter_mut()
                 .find(|s| **s == f as u32)
                 .ok_or(HullError::Breakdown)?;
@@ -349,55 +479,57 @@ impl<'p> Builder<'p> {
     }
 
     /// Pair the new faces (from `first` on) across the ridges through the
-    /// apex: two faces meet there when their other four vertices agree,
-    /// found by the XOR of those vertices' tags in an open-addressed table
-    /// and confirmed on the vertices themselves.
+    /// apex: two faces meet there when their other four vertices agree.
+    /// Those four vertices themselves are the ridge's key in an
+    /// open-addressed table, so a match is exact.
     fn link_cone(&mut self, first: usize, apex: u32) -> Result<(), HullError> {
-        let count = self.faces.plane.len() - first;
+        let count = self.faces.len() - first;
         let want = (count * (D - 1) * 2).next_power_of_two();
         if self.links.len() < want {
             self.links = vec![Link::default(); want];
         }
+        let bits = self.links.len().trailing_zeros();
         let mask = self.links.len() - 1;
         let stamp = self.stamp;
         for fi in first..first + count {
-            let verts = self.faces.verts[fi];
-            let all = verts
-                .iter()
-                .filter(|&&v| v != apex)
-                .fold(0u64, |acc, &v| acc ^ tag(v));
-            for (j, &vj) in verts.iter().enumerate() {
-                if vj == apex || self.faces.nbr[fi][j] != NONE {
+            let verts = self.faces[fi].verts;
+            let keys = if self.points.len() <= 128 {
+                bit_keys(&verts, apex)
+            } else {
+                sorted_keys(&verts, apex)
+            }
+            .ok_or(HullError::Breakdown)?;
+            for (j, key) in keys {
+                let j = j as usize;
+                if self.faces[fi].nbr[j] != NONE {
                     continue;
                 }
-                let key = all ^ tag(vj);
-                let mut at = (key as usize) & mask;
+                let mut at = slot_of(key, bits);
                 loop {
                     let l = self.links[at];
                     if l.stamp != stamp {
                         self.links[at] = Link {
-                            stamp,
                             key,
+                            stamp,
                             face: fi as u32,
                             slot: j as u8,
                         };
                         break;
                     }
                     let other = l.face as usize;
-                    if l.key == key
-                        && same_ridge(&verts, j, &self.faces.verts[other], l.slot as usize)
-                    {
-                        self.faces.nbr[fi][j] = l.face;
-                        self.faces.nbr[other][l.slot as usize] = fi as u32;
+                    // The same ridge, and not the same face twice.
+                    if l.key == key && self.faces[other].verts[l.slot as usize] != verts[j] {
+                        self.faces[fi].nbr[j] = l.face;
+                        self.faces[other].nbr[l.slot as usize] = fi as u32;
                         // A matched entry is spent: no third face shares it.
-                        self.links[at].key ^= u64::MAX;
+                        self.links[at].key = SPENT;
                         break;
                     }
                     at = (at + 1) & mask;
                 }
             }
         }
-        let linked = (first..first + count).all(|fi| self.faces.nbr[fi].iter().all(|&x| x != NONE));
+        let linked = (first..first + count).all(|fi| self.faces[fi].nbr.iter().all(|&x| x != NONE));
         if linked {
             Ok(())
         } else {
@@ -407,28 +539,29 @@ impl<'p> Builder<'p> {
 
     /// Face `fi`'s outward unit normal.
     pub(super) fn normal(&self, fi: usize) -> Wrench {
-        self.faces.plane[fi].0
+        self.faces[fi].plane.0
     }
 
     /// Refine until no face has a point beyond it: the whole hull.
     pub(super) fn every_facet(&mut self) -> Result<Vec<Facet>, HullError> {
-        let mut work: Vec<usize> = (0..self.faces.plane.len()).collect();
+        let mut work: Vec<usize> = (0..self.faces.len()).collect();
         while let Some(fi) = work.pop() {
-            if !self.faces.alive[fi] {
+            if !self.faces[fi].alive {
                 continue;
             }
             if let Some((apex, _)) = self.support(fi) {
                 let first = self.expand_with(apex, fi)?;
-                work.extend(first..self.faces.plane.len());
+                work.extend(first..self.faces.len());
             }
         }
         Ok(self
             .faces
-            .plane
             .iter()
-            .zip(&self.faces.alive)
-            .filter(|(_, &alive)| alive)
-            .map(|(&(normal, offset), _)| Facet { normal, offset })
+            .filter(|f| f.alive)
+            .map(|f| Facet {
+                normal: f.plane.0,
+                offset: f.plane.1,
+            })
             .collect())
     }
 
@@ -447,14 +580,40 @@ impl<'p> Builder<'p> {
         key: &dyn Fn(&(Wrench, f64)) -> f64,
         floor: f64,
     ) -> Result<Lazy, HullError> {
-        let mut queue: BinaryHeap<Queued> = (0..self.faces.plane.len())
-            .filter(|&i| self.faces.alive[i])
-            .map(|i| Queued(key(&self.faces.plane[i]), i as u32))
-            .filter(|q| q.0.is_finite())
-            .collect();
+        let mut buf = std::mem::take(&mut self.queue);
+        buf.clear();
+        buf.extend(
+            (0..self.faces.len())
+                .filter(|&i| self.faces[i].alive)
+                .map(|i| Queued(key(&self.faces[i].plane), i as u32))
+                .filter(|q| q.0.is_finite()),
+        );
+        let mut queue = BinaryHeap::from(buf);
+        let out = self.lazy_search(&mut queue, key, floor);
+        self.queue = queue.into_vec();
+        out
+    }
+
+    /// The loop of [`Builder::lazy_min`] on its queue.
+    ///
+    /// A face is queued only if its key is at most the least positive key
+    /// of a popped face's supporting hyperplane (its normal with the
+    /// support along it): the true hull lies inside that hyperplane, so
+    /// the answer is at most that bound and a face above it would be popped
+    /// only after the answer. The bound holds for both keys here when the
+    /// answer is positive, and a positive bound cannot cut off an answer at
+    /// or below zero, so the faces popped, and the answer, are the same as
+    /// with every face queued.
+    fn lazy_search(
+        &mut self,
+        queue: &mut BinaryHeap<Queued>,
+        key: &dyn Fn(&(Wrench, f64)) -> f64,
+        floor: f64,
+    ) -> Result<Lazy, HullError> {
+        let mut bound = f64::INFINITY;
         while let Some(Queued(k, fi)) = queue.pop() {
             let fi = fi as usize;
-            if !self.faces.alive[fi] {
+            if !self.faces[fi].alive {
                 continue;
             }
             let Some((apex, support)) = self.support(fi) else {
@@ -463,10 +622,14 @@ impl<'p> Builder<'p> {
             if support <= floor {
                 return Ok(Lazy::AtMost(support));
             }
+            let above = key(&(self.faces[fi].plane.0, support));
+            if above > 0.0 && above < bound {
+                bound = above;
+            }
             let first = self.expand_with(apex, fi)?;
-            for i in first..self.faces.plane.len() {
-                let k = key(&self.faces.plane[i]);
-                if k.is_finite() {
+            for i in first..self.faces.len() {
+                let k = key(&self.faces[i].plane);
+                if k.is_finite() && k <= bound {
                     queue.push(Queued(k, i as u32));
                 }
             }
@@ -482,24 +645,6 @@ pub(super) enum Lazy {
     Exact(f64, usize),
     /// An upper bound on the origin's depth, at most the floor asked.
     AtMost(f64),
-}
-
-/// Do the ridge of face `a` opposite its slot `sa` and that of face `b`
-/// opposite its slot `sb` hold the same vertices? (Then the faces share
-/// exactly five vertices, and the one each leaves out is not in the other.)
-fn same_ridge(a: &[u32; D], sa: usize, b: &[u32; D], sb: usize) -> bool {
-    let mut shared = 0u32;
-    let mut out = 0u32;
-    for x in a {
-        for y in b {
-            shared += u32::from(x == y);
-        }
-        out += u32::from(*x == b[sb]);
-    }
-    for y in b {
-        out += u32::from(*y == a[sa]);
-    }
-    shared == (D - 1) as u32 && out == 0
 }
 
 /// Seven affinely independent points, greedily farthest from the span of

@@ -9,13 +9,17 @@
 //! are found by a walk from one of them and the horizon is read off that
 //! walk (no scan of every face, no sort of every ridge). A new face's
 //! hyperplane is the old visible face's rotated about the horizon ridge
-//! (a combination of the two normals that meet there), with a carried
-//! bound on how far its vertices lie off it; where that bound would pass
-//! the tolerance it is solved afresh. New faces are paired across the
-//! ridges through the apex by a hash of the ridge's vertices, confirmed on
-//! the vertices. Points are found by support queries (the farthest point
-//! along a facet normal) instead of outside sets, so a lazy query touches
-//! only the facets near its answer.
+//! (a combination of the two normals that meet there, from the heights of
+//! the new point over both that the walk measured), with a carried bound
+//! on how far its vertices lie off it; where that bound would pass the
+//! tolerance it is solved afresh. New faces are paired across the ridges
+//! through the apex in a table keyed by the ridge's other four vertices
+//! themselves (a bit mask for up to 128 points, else the sorted indices),
+//! so a match is exact. Points are found by support queries (the farthest
+//! point along a facet normal) instead of outside sets, so a lazy query
+//! touches only the facets near its answer, and only faces that can still
+//! be the answer are queued. A thread keeps the builder's buffers from one
+//! hull to the next.
 //!
 //! The hull is simplicial: coplanar points are resolved by a tolerance
 //! (`eps`, relative to the largest coordinate), so a flat face of the true
@@ -26,7 +30,7 @@
 
 mod builder;
 
-use builder::{Builder, Lazy};
+use builder::{with_builder, Lazy};
 
 /// Dimension of wrench space.
 pub const D: usize = 6;
@@ -87,9 +91,10 @@ pub struct Hull {
 impl Hull {
     /// Quickhull of `points` in 6-D (every facet).
     pub fn new(points: &[Wrench]) -> Result<Hull, HullError> {
-        let mut b = Builder::new(points)?;
-        let facets = b.every_facet()?;
-        Ok(Hull { facets, eps: b.eps })
+        with_builder(points, |b| {
+            let facets = b.every_facet()?;
+            Ok(Hull { facets, eps: b.eps })
+        })?
     }
 
     /// Distance from the origin to the hull's boundary when the origin is
@@ -152,7 +157,7 @@ pub enum Depth {
 
 /// Ferrari-Canny depth of the origin in the hull of `points` (the distance
 /// to the boundary) without building the whole hull: the lazy quickhull of
-/// [`Builder::lazy_min`] refines only the facets nearest the origin. `None`
+/// the builder's `lazy_min` refines only the facets nearest the origin. `None`
 /// when the origin is not strictly inside.
 pub fn origin_depth(points: &[Wrench]) -> Option<f64> {
     match origin_depth_above(points, f64::NEG_INFINITY, &[]) {
@@ -180,30 +185,30 @@ pub fn origin_depth_above(points: &[Wrench], floor: f64, probes: &[Wrench]) -> D
             return Depth::AtMost(support);
         }
     }
-    let Ok(mut b) = Builder::new(points) else {
-        return Depth::Outside;
-    };
-    match b.lazy_min(&|f: &(Wrench, f64)| f.1, floor) {
-        Ok(Lazy::Exact(d, fi)) if d > b.eps && d.is_finite() => Depth::Exact {
-            depth: d,
-            normal: b.normal(fi),
-        },
-        Ok(Lazy::AtMost(d)) => Depth::AtMost(d),
-        // Not inside, or (never seen) a numerical breakdown: no closure is
-        // claimed that was not shown.
-        _ => Depth::Outside,
-    }
+    let depth = with_builder(points, |b| {
+        match b.lazy_min(&|f: &(Wrench, f64)| f.1, floor) {
+            Ok(Lazy::Exact(d, fi)) if d > b.eps && d.is_finite() => Depth::Exact {
+                depth: d,
+                normal: b.normal(fi),
+            },
+            Ok(Lazy::AtMost(d)) => Depth::AtMost(d),
+            // Not inside, or (never seen) a numerical breakdown: no closure is
+            // claimed that was not shown.
+            _ => Depth::Outside,
+        }
+    });
+    depth.unwrap_or(Depth::Outside)
 }
 
 /// How far the ray from the origin along unit `dir` stays inside the hull
 /// of `points` (the origin must be strictly inside), lazily as
 /// [`origin_depth`].
 pub fn ray_exit(points: &[Wrench], dir: &Wrench) -> f64 {
-    let Ok(mut b) = Builder::new(points) else {
-        return 0.0;
-    };
-    match b.lazy_min(&ray_key(dir), f64::NEG_INFINITY) {
-        Ok(Lazy::Exact(t, _)) => t,
-        _ => 0.0,
-    }
+    let exit = with_builder(points, |b| {
+        match b.lazy_min(&ray_key(dir), f64::NEG_INFINITY) {
+            Ok(Lazy::Exact(t, _)) => t,
+            _ => 0.0,
+        }
+    });
+    exit.unwrap_or(0.0)
 }
