@@ -9,69 +9,9 @@ use std::cell::Cell;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use super::{dot, sub, Facet, HullError, Wrench, D};
-
-/// Unit normal and offset of the hyperplane through `D` points: the null
-/// vector of the 5 x 6 matrix of edge vectors by Gaussian elimination with
-/// full pivoting; `None` when a pivot is at most `eps` (the points are
-/// affinely dependent).
-fn hyperplane(pts: &[Wrench], verts: &[u32; D], eps: f64) -> Option<(Wrench, f64)> {
-    let p0 = pts[verts[0] as usize];
-    let mut m = [[0.0f64; D]; D - 1];
-    for (row, &v) in m.iter_mut().zip(&verts[1..]) {
-        *row = sub(&pts[v as usize], &p0);
-    }
-    let mut col: [usize; D] = [0, 1, 2, 3, 4, 5];
-    for k in 0..D - 1 {
-        let (mut br, mut bc, mut bv) = (k, k, -1.0);
-        for (r, row) in m.iter().enumerate().skip(k) {
-            for (c, x) in row.iter().enumerate().skip(k) {
-                if x.abs() > bv {
-                    (br, bc, bv) = (r, c, x.abs());
-                }
-            }
-        }
-        if bv <= eps {
-            return None;
-        }
-        m.swap(k, br);
-        if bc != k {
-            for row in m.iter_mut() {
-                row.swap(k, bc);
-            }
-            col.swap(k, bc);
-        }
-        let (top, rest) = m.split_at_mut(k + 1);
-        let prow = &top[k];
-        for row in rest {
-            let f = row[k] / prow[k];
-            if f != 0.0 {
-                for (x, p) in row.iter_mut().zip(prow).skip(k) {
-                    *x -= f * p;
-                }
-            }
-        }
-    }
-    // Back-substitution with the last (free) column set to 1.
-    let mut x = [0.0f64; D];
-    x[D - 1] = 1.0;
-    for k in (0..D - 1).rev() {
-        let mut s = 0.0;
-        for c in k + 1..D {
-            s += m[k][c] * x[c];
-        }
-        x[k] = -s / m[k][k];
-    }
-    let mut n = [0.0f64; D];
-    for k in 0..D {
-        n[col[k]] = x[k];
-    }
-    let norm = dot(&n, &n).sqrt();
-    for v in &mut n {
-        *v /= norm;
-    }
-    Some((n, dot(&n, &p0)))
-}
+use super::ridges::{bit_keys, slot_of, sorted_keys, Link, SPENT};
+use super::simplex::{hyperplane, initial_simplex};
+use super::{dot, Facet, HullError, Wrench, D};
 
 /// No face (a neighbour not yet linked).
 const NONE: u32 = u32::MAX;
@@ -94,86 +34,6 @@ impl Ord for Queued {
     fn cmp(&self, o: &Self) -> Ordering {
         o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
     }
-}
-
-/// One slot of the table that pairs new faces across their shared ridges.
-#[derive(Clone, Copy, Default)]
-struct Link {
-    /// The ridge's vertices other than the apex ([`bit_keys`],
-    /// [`sorted_keys`]): the ridge itself, so equal keys are the same ridge.
-    key: u128,
-    stamp: u32,
-    face: u32,
-    slot: u8,
-}
-
-/// The key of a link already matched (no ridge has it: vertex indices stay
-/// below `u32::MAX / 2`).
-const SPENT: u128 = u128::MAX;
-
-/// The keys of a new face's five ridges through `apex`, each with the slot
-/// of the vertex it leaves out: the ridge's other four vertices as bits of
-/// a mask (for at most 128 points). `None` unless the apex is a vertex once.
-#[inline]
-fn bit_keys(verts: &[u32; D], apex: u32) -> Option<[(u8, u128); D - 1]> {
-    let mut all = 0u128;
-    for &v in verts {
-        all |= 1u128 << v;
-    }
-    all &= !(1u128 << apex);
-    let mut keys = [(0u8, 0u128); D - 1];
-    let mut m = 0;
-    for (j, &v) in verts.iter().enumerate() {
-        if v != apex {
-            *keys.get_mut(m)? = (j as u8, all & !(1u128 << v));
-            m += 1;
-        }
-    }
-    (m == D - 1 && all.count_ones() == (D - 1) as u32).then_some(keys)
-}
-
-/// [`bit_keys`] for any number of points: the four vertices in increasing
-/// order, 32 bits each.
-fn sorted_keys(verts: &[u32; D], apex: u32) -> Option<[(u8, u128); D - 1]> {
-    let mut others = [(0u32, 0u8); D - 1];
-    let mut m = 0;
-    for (j, &v) in verts.iter().enumerate() {
-        if v == apex {
-            continue;
-        }
-        if m == D - 1 {
-            return None;
-        }
-        let mut i = m;
-        while i > 0 && others[i - 1].0 > v {
-            others[i] = others[i - 1];
-            i -= 1;
-        }
-        others[i] = (v, j as u8);
-        m += 1;
-    }
-    if m != D - 1 {
-        return None;
-    }
-    let mut keys = [(0u8, 0u128); D - 1];
-    for (drop, key) in keys.iter_mut().enumerate() {
-        let packed = others
-            .iter()
-            .enumerate()
-            .filter(|&(i, _)| i != drop)
-            .fold(0u128, |k, (_, &(v, _))| (k << 32) | u128::from(v));
-        *key = (others[drop].1, packed);
-    }
-    Some(keys)
-}
-
-/// The table slot where the search for `key` starts, in a table of
-/// `1 << bits` slots.
-#[inline]
-fn slot_of(key: u128, bits: u32) -> usize {
-    let h = ((key as u64) ^ ((key >> 64) as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9))
-        .wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    (h >> (64 - bits)) as usize
 }
 
 /// One face of the hull, its hyperplane and bookkeeping together (a walk
@@ -645,43 +505,4 @@ pub(super) enum Lazy {
     Exact(f64, usize),
     /// An upper bound on the origin's depth, at most the floor asked.
     AtMost(f64),
-}
-
-/// Seven affinely independent points, greedily farthest from the span of
-/// those already chosen.
-fn initial_simplex(points: &[Wrench], eps: f64) -> Result<[u32; D + 1], HullError> {
-    let first = (0..points.len())
-        .max_by(|&a, &b| points[a][0].total_cmp(&points[b][0]))
-        .unwrap_or(0);
-    let mut simplex = [first as u32; D + 1];
-    let p0 = points[first];
-    let mut basis: Vec<Wrench> = Vec::with_capacity(D);
-    for slot in simplex.iter_mut().skip(1) {
-        let mut best = (0.0, usize::MAX, [0.0; D]);
-        for (i, p) in points.iter().enumerate() {
-            let mut e = sub(p, &p0);
-            for _ in 0..2 {
-                for b in &basis {
-                    let c = dot(&e, b);
-                    for k in 0..D {
-                        e[k] -= c * b[k];
-                    }
-                }
-            }
-            let r = dot(&e, &e).sqrt();
-            if r > best.0 {
-                best = (r, i, e);
-            }
-        }
-        if best.1 == usize::MAX || best.0 <= 1e3 * eps {
-            return Err(HullError::Degenerate);
-        }
-        let mut e = best.2;
-        for x in &mut e {
-            *x /= best.0;
-        }
-        basis.push(e);
-        *slot = best.1 as u32;
-    }
-    Ok(simplex)
 }

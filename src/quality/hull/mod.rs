@@ -29,6 +29,8 @@
 //! centroid of the initial simplex).
 
 mod builder;
+mod ridges;
+mod simplex;
 
 use builder::{with_builder, Lazy};
 
