@@ -79,36 +79,28 @@ thread_local! {
 /// buffers (a nested call gets fresh ones).
 pub(super) fn with_builder<R>(
     points: &[Wrench],
-    f: impl FnOnce(&mut Builder<'_>) -> R,
+    f: impl FnOnce(&mut Builder<'_, '_>) -> R,
 ) -> Result<R, HullError> {
     let mut s = SCRATCH.take();
-    let out = Builder::new(points, &mut s).map(|mut b| {
-        let r = f(&mut b);
-        b.store(&mut s);
-        r
-    });
+    let out = Builder::new(points, &mut s).map(|mut b| f(&mut b));
     SCRATCH.set(s);
     out
 }
 
-pub(super) struct Builder<'p> {
+pub(super) struct Builder<'p, 's> {
     points: &'p [Wrench],
-    faces: Vec<Face>,
+    /// The faces and working buffers (this thread's, reused).
+    s: &'s mut Scratch,
     pub(super) eps: f64,
     /// The largest coordinate of any point.
     scale: f64,
     interior: Wrench,
-    stamp: u32,
-    visible: Vec<u32>,
-    horizon: Vec<(u32, u8, u32)>,
-    links: Vec<Link>,
-    queue: Vec<Queued>,
 }
 
-impl<'p> Builder<'p> {
-    /// The initial simplex (greedy farthest points), its seven faces linked.
-    /// The buffers come from `s` (left empty there until [`Builder::store`]).
-    fn new(points: &'p [Wrench], s: &mut Scratch) -> Result<Builder<'p>, HullError> {
+impl<'p, 's> Builder<'p, 's> {
+    /// The initial simplex (greedy farthest points), its seven faces
+    /// linked, in the buffers of `s`.
+    fn new(points: &'p [Wrench], s: &'s mut Scratch) -> Result<Builder<'p, 's>, HullError> {
         let n = points.len();
         if n < D + 1 || n > u32::MAX as usize / 2 {
             return Err(HullError::Degenerate);
@@ -134,19 +126,13 @@ impl<'p> Builder<'p> {
             s.links = vec![Link::default(); s.links.len().max(256)];
             s.stamp = 0;
         }
-        let mut faces = std::mem::take(&mut s.faces);
-        faces.clear();
+        s.faces.clear();
         let mut b = Builder {
             points,
-            faces,
+            s,
             eps,
             scale,
             interior,
-            stamp: s.stamp,
-            visible: std::mem::take(&mut s.visible),
-            horizon: std::mem::take(&mut s.horizon),
-            links: std::mem::take(&mut s.links),
-            queue: std::mem::take(&mut s.queue),
         };
         // Face `s` leaves out simplex vertex `s`; across the ridge opposite
         // its vertex `simplex[t]` lies face `t`.
@@ -165,16 +151,6 @@ impl<'p> Builder<'p> {
             b.push_face(verts, nbr, plane, None);
         }
         Ok(b)
-    }
-
-    /// Hand the buffers back to `s` for the next hull.
-    fn store(self, s: &mut Scratch) {
-        s.faces = self.faces;
-        s.visible = self.visible;
-        s.horizon = self.horizon;
-        s.links = self.links;
-        s.queue = self.queue;
-        s.stamp = self.stamp;
     }
 
     /// Append a face, oriented away from the interior point. `resid` is
@@ -201,7 +177,7 @@ impl<'p> Builder<'p> {
                 .fold(0.0, f64::max)
                 + 8.0 * f64::EPSILON * self.scale
         });
-        self.faces.push(Face {
+        self.s.faces.push(Face {
             plane: (normal, offset),
             verts,
             nbr,
@@ -220,10 +196,10 @@ impl<'p> Builder<'p> {
     /// would exceed the tolerance, as it does for nearly parallel faces.
     /// The apex's heights over both faces are those the walk measured.
     fn rotated(&self, f: usize, g: usize) -> Option<((Wrench, f64), f64)> {
-        let (nf, of) = &self.faces[f].plane;
-        let (ng, og) = &self.faces[g].plane;
-        let a = self.faces[f].height;
-        let b = self.faces[g].height;
+        let (nf, of) = &self.s.faces[f].plane;
+        let (ng, og) = &self.s.faces[g].plane;
+        let a = self.s.faces[f].height;
+        let b = self.s.faces[g].height;
         let mut n = [0.0; D];
         for k in 0..D {
             n[k] = a * ng[k] - b * nf[k];
@@ -235,7 +211,7 @@ impl<'p> Builder<'p> {
         // Each ridge vertex is off the new plane by at most
         // (|a| rf + |b| rg) / norm; the apex only by rounding.
         let (ra, rb) = (a.abs(), b.abs());
-        let resid = (ra * self.faces[g].resid + rb * self.faces[f].resid) / norm
+        let resid = (ra * self.s.faces[g].resid + rb * self.s.faces[f].resid) / norm
             + 16.0 * f64::EPSILON * self.scale * (1.0 + (ra + rb) / norm);
         if resid > self.eps * 1e-2 {
             return None;
@@ -249,7 +225,7 @@ impl<'p> Builder<'p> {
     /// The point farthest beyond face `fi` by more than `eps`, if any, and
     /// its distance along the face normal (the support there).
     fn support(&self, fi: usize) -> Option<(u32, f64)> {
-        let (n, off) = &self.faces[fi].plane;
+        let (n, off) = &self.s.faces[fi].plane;
         let mut best = (off + self.eps, None);
         for (i, p) in self.points.iter().enumerate() {
             let d = dot(n, p);
@@ -263,18 +239,18 @@ impl<'p> Builder<'p> {
     /// Walk the faces that `p` sees from `seed` (visible itself) and
     /// collect the horizon: (visible face, slot, hidden face across it).
     fn horizon_from(&mut self, p: &Wrench, seed: usize) {
-        let stamp = self.stamp;
+        let stamp = self.s.stamp;
         let eps = self.eps;
-        let fs = &mut self.faces;
-        self.visible.clear();
-        self.horizon.clear();
-        self.visible.push(seed as u32);
+        let fs = &mut self.s.faces;
+        self.s.visible.clear();
+        self.s.horizon.clear();
+        self.s.visible.push(seed as u32);
         let (n, off) = &fs[seed].plane;
         fs[seed].height = dot(n, p) - off;
         fs[seed].seen = stamp;
         fs[seed].visible = stamp;
         let mut at = 0;
-        while let Some(&f) = self.visible.get(at) {
+        while let Some(&f) = self.s.visible.get(at) {
             at += 1;
             let nbr = fs[f as usize].nbr;
             for (k, &g) in nbr.iter().enumerate() {
@@ -286,11 +262,11 @@ impl<'p> Builder<'p> {
                     fs[gi].height = height;
                     if height > eps {
                         fs[gi].visible = stamp;
-                        self.visible.push(g);
+                        self.s.visible.push(g);
                     }
                 }
                 if fs[gi].visible != stamp {
-                    self.horizon.push((f, k as u8, g));
+                    self.s.horizon.push((f, k as u8, g));
                 }
             }
         }
@@ -302,19 +278,19 @@ impl<'p> Builder<'p> {
     /// first new face.
     fn expand_with(&mut self, apex: u32, seed: usize) -> Result<usize, HullError> {
         let p = self.points[apex as usize];
-        self.stamp = self.stamp.checked_add(1).ok_or(HullError::Breakdown)?;
+        self.s.stamp = self.s.stamp.checked_add(1).ok_or(HullError::Breakdown)?;
         self.horizon_from(&p, seed);
-        for &f in &self.visible {
-            self.faces[f as usize].alive = false;
+        for &f in &self.s.visible {
+            self.s.faces[f as usize].alive = false;
         }
         // One new face per horizon ridge: the visible face's vertices with
         // the one opposite the ridge replaced by the apex, so its neighbour
         // across that slot is the hidden face.
-        let first = self.faces.len();
-        for h in 0..self.horizon.len() {
-            let (f, k, g) = self.horizon[h];
+        let first = self.s.faces.len();
+        for h in 0..self.s.horizon.len() {
+            let (f, k, g) = self.s.horizon[h];
             let (f, k, g) = (f as usize, k as usize, g as usize);
-            let mut verts = self.faces[f].verts;
+            let mut verts = self.s.faces[f].verts;
             verts[k] = apex;
             let mut nbr = [NONE; D];
             nbr[k] = g as u32;
@@ -326,8 +302,8 @@ impl<'p> Builder<'p> {
                     self.push_face(verts, nbr, plane, None);
                 }
             }
-            let new = (self.faces.len() - 1) as u32;
-            let back = self.faces[g]
+            let new = (self.s.faces.len() - 1) as u32;
+            let back = self.s.faces[g]
                 .nbr
                 .iter_mut()
                 .find(|s| **s == f as u32)
@@ -343,16 +319,16 @@ impl<'p> Builder<'p> {
     /// Those four vertices themselves are the ridge's key in an
     /// open-addressed table, so a match is exact.
     fn link_cone(&mut self, first: usize, apex: u32) -> Result<(), HullError> {
-        let count = self.faces.len() - first;
+        let count = self.s.faces.len() - first;
         let want = (count * (D - 1) * 2).next_power_of_two();
-        if self.links.len() < want {
-            self.links = vec![Link::default(); want];
+        if self.s.links.len() < want {
+            self.s.links = vec![Link::default(); want];
         }
-        let bits = self.links.len().trailing_zeros();
-        let mask = self.links.len() - 1;
-        let stamp = self.stamp;
+        let bits = self.s.links.len().trailing_zeros();
+        let mask = self.s.links.len() - 1;
+        let stamp = self.s.stamp;
         for fi in first..first + count {
-            let verts = self.faces[fi].verts;
+            let verts = self.s.faces[fi].verts;
             let keys = if self.points.len() <= 128 {
                 bit_keys(&verts, apex)
             } else {
@@ -361,14 +337,14 @@ impl<'p> Builder<'p> {
             .ok_or(HullError::Breakdown)?;
             for (j, key) in keys {
                 let j = j as usize;
-                if self.faces[fi].nbr[j] != NONE {
+                if self.s.faces[fi].nbr[j] != NONE {
                     continue;
                 }
                 let mut at = slot_of(key, bits);
                 loop {
-                    let l = self.links[at];
+                    let l = self.s.links[at];
                     if l.stamp != stamp {
-                        self.links[at] = Link {
+                        self.s.links[at] = Link {
                             key,
                             stamp,
                             face: fi as u32,
@@ -378,18 +354,19 @@ impl<'p> Builder<'p> {
                     }
                     let other = l.face as usize;
                     // The same ridge, and not the same face twice.
-                    if l.key == key && self.faces[other].verts[l.slot as usize] != verts[j] {
-                        self.faces[fi].nbr[j] = l.face;
-                        self.faces[other].nbr[l.slot as usize] = fi as u32;
+                    if l.key == key && self.s.faces[other].verts[l.slot as usize] != verts[j] {
+                        self.s.faces[fi].nbr[j] = l.face;
+                        self.s.faces[other].nbr[l.slot as usize] = fi as u32;
                         // A matched entry is spent: no third face shares it.
-                        self.links[at].key = SPENT;
+                        self.s.links[at].key = SPENT;
                         break;
                     }
                     at = (at + 1) & mask;
                 }
             }
         }
-        let linked = (first..first + count).all(|fi| self.faces[fi].nbr.iter().all(|&x| x != NONE));
+        let linked =
+            (first..first + count).all(|fi| self.s.faces[fi].nbr.iter().all(|&x| x != NONE));
         if linked {
             Ok(())
         } else {
@@ -399,22 +376,23 @@ impl<'p> Builder<'p> {
 
     /// Face `fi`'s outward unit normal.
     pub(super) fn normal(&self, fi: usize) -> Wrench {
-        self.faces[fi].plane.0
+        self.s.faces[fi].plane.0
     }
 
     /// Refine until no face has a point beyond it: the whole hull.
     pub(super) fn every_facet(&mut self) -> Result<Vec<Facet>, HullError> {
-        let mut work: Vec<usize> = (0..self.faces.len()).collect();
+        let mut work: Vec<usize> = (0..self.s.faces.len()).collect();
         while let Some(fi) = work.pop() {
-            if !self.faces[fi].alive {
+            if !self.s.faces[fi].alive {
                 continue;
             }
             if let Some((apex, _)) = self.support(fi) {
                 let first = self.expand_with(apex, fi)?;
-                work.extend(first..self.faces.len());
+                work.extend(first..self.s.faces.len());
             }
         }
         Ok(self
+            .s
             .faces
             .iter()
             .filter(|f| f.alive)
@@ -440,17 +418,17 @@ impl<'p> Builder<'p> {
         key: &dyn Fn(&(Wrench, f64)) -> f64,
         floor: f64,
     ) -> Result<Lazy, HullError> {
-        let mut buf = std::mem::take(&mut self.queue);
+        let mut buf = std::mem::take(&mut self.s.queue);
         buf.clear();
         buf.extend(
-            (0..self.faces.len())
-                .filter(|&i| self.faces[i].alive)
-                .map(|i| Queued(key(&self.faces[i].plane), i as u32))
+            (0..self.s.faces.len())
+                .filter(|&i| self.s.faces[i].alive)
+                .map(|i| Queued(key(&self.s.faces[i].plane), i as u32))
                 .filter(|q| q.0.is_finite()),
         );
         let mut queue = BinaryHeap::from(buf);
         let out = self.lazy_search(&mut queue, key, floor);
-        self.queue = queue.into_vec();
+        self.s.queue = queue.into_vec();
         out
     }
 
@@ -473,7 +451,7 @@ impl<'p> Builder<'p> {
         let mut bound = f64::INFINITY;
         while let Some(Queued(k, fi)) = queue.pop() {
             let fi = fi as usize;
-            if !self.faces[fi].alive {
+            if !self.s.faces[fi].alive {
                 continue;
             }
             let Some((apex, support)) = self.support(fi) else {
@@ -482,13 +460,13 @@ impl<'p> Builder<'p> {
             if support <= floor {
                 return Ok(Lazy::AtMost(support));
             }
-            let above = key(&(self.faces[fi].plane.0, support));
+            let above = key(&(self.s.faces[fi].plane.0, support));
             if above > 0.0 && above < bound {
                 bound = above;
             }
             let first = self.expand_with(apex, fi)?;
-            for i in first..self.faces.len() {
-                let k = key(&self.faces[i].plane);
+            for i in first..self.s.faces.len() {
+                let k = key(&self.s.faces[i].plane);
                 if k.is_finite() && k <= bound {
                     queue.push(Queued(k, i as u32));
                 }
