@@ -3,7 +3,8 @@
 //! Owns: coloured point clouds from depth images and their preprocessing
 //! ([`cloud`]), the object's model cloud and its camera-visible part
 //! ([`model`]), point-to-plane ICP with the paper's three correspondence
-//! gates ([`icp`]) and its closest-point grid ([`nn_grid`]), the
+//! gates ([`icp`]), its exact bounded nearest-neighbour index
+//! ([`nn_cells`]) and its closest-point grid ([`nn_grid`]), the
 //! constant-velocity pose filter on SE(3) ([`ekf`]), the per-frame loop
 //! that ties them into one object's track ([`tracker`]; it takes the
 //! detector's box as a hint), the chain from frames to measurements with
@@ -26,6 +27,7 @@ pub mod detector;
 pub mod ekf;
 pub mod icp;
 pub mod model;
+pub mod nn_cells;
 pub mod nn_grid;
 pub mod pipeline;
 pub mod refine;

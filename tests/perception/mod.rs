@@ -103,6 +103,7 @@ mod cli;
 mod clouds;
 mod ekf;
 mod icp;
+mod nn_cells;
 mod tracking;
 mod visibility;
 mod ycb;

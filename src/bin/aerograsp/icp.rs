@@ -46,7 +46,7 @@ pub struct Args {
     #[arg(long, default_value_t = 10)]
     normal_k: usize,
     /// Find correspondences with a closest-point grid of this voxel size (metres)
-    /// over the target instead of the k-d tree (prepare once, fast iterations).
+    /// over the target instead of the exact cell index (prepare once, fast iterations).
     #[arg(long)]
     grid_voxel: Option<f64>,
     /// Run the registration (with its preparation) this many times and report the median time.
@@ -178,7 +178,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "rejected": r.rejected,
             "covariance_txyz_rxyz": cov,
             "params": params,
-            "correspondences": if a.grid_voxel.is_some() { "grid" } else { "kd-tree" },
+            "correspondences": if a.grid_voxel.is_some() { "grid" } else { "cell-index" },
             "grid_voxel_m": prepared_voxel,
             "repeat": a.repeat,
             "read_s": read_s,

@@ -1,17 +1,21 @@
 //! The correspondence search of one ICP registration: for each source
 //! point at the current pose, its nearest target point (in the ray-scaled
-//! metric, from the closest-point grid, or from the k-d tree), the gates
+//! metric, from the closest-point grid, or from the exact cell index,
+//! seeded with the point's match at the last iteration), the gates
 //! (distance, back face, normal, colour) and the point's share of the
 //! Gauss-Newton sums. Set up once per registration, run once per
 //! iteration. Owns the gates and the sums; not the iteration, the stop
 //! rule or the solve (`icp`, `icp::solve`).
+
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
 use nalgebra::{Isometry3, Matrix3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::solve::Acc;
 use super::{IcpError, IcpParams, IcpTarget};
-use crate::perception::cloud::{to_f64, PointCloud, Tree};
+use crate::perception::cloud::{to_f64, PointCloud};
+use crate::perception::nn_cells::{CellIndex, NONE};
 use crate::perception::nn_grid::ClosestPointGrid;
 
 /// A colour, RGB in [0, 1].
@@ -30,8 +34,12 @@ pub(super) struct Matcher<'a> {
     oriented: bool,
     cull: bool,
     grid: Option<&'a ClosestPointGrid>,
-    /// The anisotropic metric and the tree over the squeezed target.
-    aniso: Option<(Matrix3<f32>, Tree)>,
+    /// The anisotropic metric and the index over the squeezed target.
+    aniso: Option<(Matrix3<f32>, CellIndex)>,
+    /// Each source point's match at the last iteration that found one (or
+    /// `NONE`): the seed of its next search. Any target point would do as
+    /// a seed; one near the answer makes the search short.
+    seeds: Vec<AtomicU32>,
 }
 
 impl<'a> Matcher<'a> {
@@ -89,22 +97,21 @@ impl<'a> Matcher<'a> {
             }
         }
         // The anisotropic metric `M = I - (1 - s) d d^T` along the line of
-        // sight `d` (target frame, at `init`), and the tree over `M q`.
+        // sight `d` (target frame, at `init`), and the index over `M q`.
         let aniso = (params.ray_scale < 1.0).then(|| {
             let c = source.points.iter().map(to_f64).sum::<Vector3<f64>>();
             let d = init.rotation * c.try_normalize(1e-12).unwrap_or(Vector3::z());
             let m: Matrix3<f32> =
                 (Matrix3::identity() - (1.0 - params.ray_scale) * d * d.transpose()).cast::<f32>();
-            let squeezed = PointCloud::from_points(
-                tgt.points
-                    .iter()
-                    .map(|q| {
-                        let v = m * nalgebra::Vector3::new(q[0], q[1], q[2]);
-                        [v.x, v.y, v.z]
-                    })
-                    .collect(),
-            );
-            (m, squeezed.tree())
+            let squeezed: Vec<[f32; 3]> = tgt
+                .points
+                .iter()
+                .map(|q| {
+                    let v = m * nalgebra::Vector3::new(q[0], q[1], q[2]);
+                    [v.x, v.y, v.z]
+                })
+                .collect();
+            (m, CellIndex::build(&squeezed))
         });
 
         Ok(Matcher {
@@ -119,6 +126,7 @@ impl<'a> Matcher<'a> {
             cull,
             grid,
             aniso,
+            seeds: (0..source.len()).map(|_| AtomicU32::new(NONE)).collect(),
         })
     }
 
@@ -132,6 +140,13 @@ impl<'a> Matcher<'a> {
         gate: f64,
     ) -> Acc {
         let gate2 = (gate * gate) as f32;
+        // The searches take points strictly nearer than their bound; the
+        // gate keeps a point at exactly `gate`.
+        let bound2 = if gate2.is_finite() {
+            f32::from_bits(gate2.to_bits() + 1)
+        } else {
+            gate2
+        };
         let r: Matrix3<f32> = rot.to_rotation_matrix().matrix().cast::<f32>();
         let tf: Vector3<f32> = t.cast::<f32>();
         order
@@ -139,17 +154,36 @@ impl<'a> Matcher<'a> {
             .map(|chunk| {
                 let mut acc = Acc::zero();
                 for &i in chunk {
-                    self.add_point(i as usize, &r, &tf, gate2, &mut acc);
+                    self.add_point(i as usize, &r, &tf, (gate2, bound2), &mut acc);
                 }
                 acc
             })
             .reduce(Acc::zero, Acc::add)
     }
 
+    /// The target point nearest to `q` within `bound2` (squared) in
+    /// `cells`, searched from source point `i`'s last match.
+    #[inline]
+    fn nearest(&self, i: usize, cells: &CellIndex, q: &[f32; 3], bound2: f32) -> Option<usize> {
+        let (j, _) = cells.nearest(q, bound2, self.seeds[i].load(Relaxed));
+        if j == NONE {
+            return None;
+        }
+        self.seeds[i].store(j, Relaxed);
+        Some(j as usize)
+    }
+
     /// Source point `i`'s correspondence, gated, added to `acc` (or
     /// counted as rejected by its gate).
     #[inline]
-    fn add_point(&self, i: usize, r: &Matrix3<f32>, tf: &Vector3<f32>, gate2: f32, acc: &mut Acc) {
+    fn add_point(
+        &self,
+        i: usize,
+        r: &Matrix3<f32>,
+        tf: &Vector3<f32>,
+        (gate2, bound2): (f32, f32),
+        acc: &mut Acc,
+    ) {
         let (source, target, tgt, t_normals) =
             (self.source, self.target, &self.target.cloud, self.t_normals);
         let (s_normals, colours, grid, aniso) =
@@ -160,22 +194,17 @@ impl<'a> Matcher<'a> {
         let rp = r * nalgebra::Vector3::new(p[0], p[1], p[2]);
         let pt = rp + tf;
         let query = [pt.x, pt.y, pt.z];
-        // The nearest target point: in the squeezed metric,
-        // from the grid (none within its band: a distance
-        // rejection), or from the tree.
+        // The nearest target point within the gate: in the squeezed
+        // metric (no longer than the Euclidean one, so the gate bounds it
+        // too), from the grid (none within its band: a distance
+        // rejection), or from the cell index.
         let j = match (&aniso, grid) {
-            (Some((m, tree)), _) => {
+            (Some((m, cells)), _) => {
                 let sq = m * pt;
-                let nn = tree.nearest_one::<kiddo::SquaredEuclidean>(&[sq.x, sq.y, sq.z]);
-                Some(nn.item as usize)
+                self.nearest(i, cells, &[sq.x, sq.y, sq.z], bound2)
             }
             (None, Some(g)) => g.lookup(&query).map(|j| j as usize),
-            (None, None) => Some(
-                target
-                    .tree
-                    .nearest_one::<kiddo::SquaredEuclidean>(&query)
-                    .item as usize,
-            ),
+            (None, None) => self.nearest(i, &target.cells, &query, bound2),
         };
         let Some(j) = j else {
             acc.rej[0] += 1;

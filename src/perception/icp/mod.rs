@@ -3,8 +3,9 @@
 //! the angle between normals (eq. 2), colour L1 distance
 //! `|R1-R2|+|G1-G2|+|B1-B2|` (eq. 3).
 //!
-//! Owns: correspondence search (nearest neighbour in a kiddo k-d tree over
-//! the target, in parallel with rayon), the gates, Gauss-Newton steps, the
+//! Owns: correspondence search (the exact nearest neighbour within the
+//! distance gate, from the target's cell index [`super::nn_cells`], in
+//! parallel with rayon), the gates, Gauss-Newton steps, the
 //! convergence test, the statistics and the pose covariance. Does not own:
 //! where the clouds come from ([`super::cloud`], [`super::model`]) or the
 //! filtering over time ([`super::ekf`]).
@@ -56,7 +57,8 @@
 
 use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
-use super::cloud::{to_f64, PointCloud, Tree};
+use super::cloud::{to_f64, PointCloud};
+use super::nn_cells::CellIndex;
 use super::nn_grid::ClosestPointGrid;
 
 mod matcher;

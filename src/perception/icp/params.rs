@@ -60,7 +60,7 @@ pub struct IcpParams {
     /// its rays and, at range, larger than the model's detail: a Euclidean
     /// search then pairs a point pushed behind the surface with the nearest
     /// side wall, a pull no noise average undoes. With a factor below 1 the
-    /// target's k-d tree is rebuilt in that metric for each call (its
+    /// target's cell index is rebuilt in that metric for each call (its
     /// closest-point grid, if any, is not used).
     #[serde(default = "one")]
     pub ray_scale: f64,

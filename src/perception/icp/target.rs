@@ -1,15 +1,17 @@
-//! A prepared registration target: the cloud with its k-d tree, and
-//! optionally a closest-point grid for repeated registrations against one
-//! model. Owns the search structures' set-up, not the search loop.
+//! A prepared registration target: the cloud with its nearest-neighbour
+//! cell index, and optionally a closest-point grid for repeated
+//! registrations against one model. Owns the search structures' set-up,
+//! not the search loop.
 
 use super::*;
 
 /// A target cloud prepared for registration: points with normals (and
-/// colours) plus the k-d tree over them. Build once, register many times.
+/// colours) plus the exact nearest-neighbour index over them
+/// ([`CellIndex`]). Build once, register many times.
 #[derive(Debug)]
 pub struct IcpTarget {
     pub(super) cloud: PointCloud,
-    pub(super) tree: Tree,
+    pub(super) cells: CellIndex,
     pub(super) grid: Option<ClosestPointGrid>,
 }
 
@@ -26,17 +28,17 @@ impl IcpTarget {
         }
         check_finite(&cloud, "target")?;
         let cloud = permuted(&cloud, &morton_order(&cloud.points));
-        let tree = cloud.tree();
+        let cells = CellIndex::build(&cloud.points);
         Ok(IcpTarget {
             cloud,
-            tree,
+            cells,
             grid: None,
         })
     }
 
     /// Prepares a target whose correspondences come from a
     /// [`ClosestPointGrid`] (voxel side `voxel`, band `band` metres, at most
-    /// 16 M voxels) instead of the k-d tree: a slower preparation (tens of
+    /// 16 M voxels) instead of the cell index: a slower preparation (tens of
     /// milliseconds for an object) and much faster iterations, for a target
     /// registered against many times (the object model in tracking).
     /// Registrations must use `max_distance <= band`.
