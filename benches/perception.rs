@@ -2,7 +2,7 @@
 //! a 20,000-point registration (16,000 visible-side points with 2 mm noise
 //! plus 4,000 outliers, onto a 20,000-sample model, from 8 degrees and
 //! 10 mm off, the peer harness's case) with the closest-point grid and
-//! with the k-d tree; preparing the grid; PCA normals of 20,000 points;
+//! with the exact cell index; preparing each; PCA normals of 20,000 points;
 //! the visible part of the model; a 640x480 depth image to a cloud; the
 //! projective refinement of the real YCB mug (an open scan, so both sides
 //! are drawn) 0.5 and 2.5 m and of the pitcher (closed: back faces culled)
@@ -98,14 +98,14 @@ fn bench(c: &mut Criterion) {
         });
     }
     if let Ok(t) = IcpTarget::new(model.cloud.clone()) {
-        g.bench_function("register_kdtree", |b| {
+        g.bench_function("register_cells", |b| {
             b.iter(|| register(&scene, &t, &init, &params).map(|r| r.iterations))
         });
     }
     g.bench_function("prepare_grid_1.5mm", |b| {
         b.iter(|| IcpTarget::with_grid(model.cloud.clone(), 0.0015, params.max_distance).is_ok())
     });
-    g.bench_function("prepare_kdtree", |b| {
+    g.bench_function("prepare_cells", |b| {
         b.iter(|| IcpTarget::new(model.cloud.clone()).is_ok())
     });
     g.finish();

@@ -133,6 +133,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         result: r,
         reg_s,
         prep_s,
+        register_s,
         voxel: prepared_voxel,
     } = timed(&a, &src, &tgt, &params, &init)?;
     for (what, l) in [("source", &src), ("target", &tgt)] {
@@ -183,6 +184,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             "repeat": a.repeat,
             "read_s": read_s,
             "prep_s": prep_s,
+            "register_s": register_s,
             "seconds": reg_s,
         }))?;
     } else {
@@ -203,21 +205,24 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             r.rejected.color
         );
         outln!(
-            "time: {:.2} ms per registration ({:.2} ms preparation), {:.1} ms reading",
+            "time: {:.2} ms per registration ({:.2} ms preparation, {:.2} ms registering), {:.1} ms reading",
             reg_s * 1e3,
             prep_s * 1e3,
+            register_s * 1e3,
             read_s * 1e3
         );
     }
     Ok(Outcome::Success)
 }
 
-/// The last of `--repeat` registrations, with the median times (the whole
-/// and its preparation) and the grid's voxel.
+/// The last of `--repeat` registrations, with the median times (the whole,
+/// its preparation, and the registration against the prepared target) and
+/// the grid's voxel.
 struct Timed {
     result: aerograsp::perception::icp::IcpResult,
     reg_s: f64,
     prep_s: f64,
+    register_s: f64,
     voxel: Option<f64>,
 }
 
@@ -233,6 +238,7 @@ fn timed(
     let viewpoint = Point3::origin();
     let mut times = Vec::with_capacity(a.repeat);
     let mut prep_times = Vec::with_capacity(a.repeat);
+    let mut register_times = Vec::with_capacity(a.repeat);
     let mut result = None;
     let mut prepared_voxel = None;
     for _ in 0..a.repeat {
@@ -262,6 +268,7 @@ fn timed(
         })?;
         times.push(t1.elapsed().as_secs_f64());
         prep_times.push((t2 - t1).as_secs_f64());
+        register_times.push(t2.elapsed().as_secs_f64());
         prepared_voxel = prepared.grid().map(|g| g.voxel());
         result = Some(r);
     }
@@ -276,6 +283,7 @@ fn timed(
         result: r,
         reg_s: median(&mut times),
         prep_s: median(&mut prep_times),
+        register_s: median(&mut register_times),
         voxel: prepared_voxel,
     })
 }
