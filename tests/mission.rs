@@ -246,6 +246,79 @@ fn grasp_rule_holds_at_a_planned_grasp_and_slips_when_the_tools_are_off() {
     assert!(matches!(w.grasp_verdict(), GraspVerdict::Slips(_)));
 }
 
+#[test]
+fn a_closure_is_judged_with_the_body_the_arms_and_the_object_at_one_instant() {
+    // A moving object grasped at the planner's best grasp: at the step the
+    // jaws finish closing, the held object must sit where its motion puts
+    // it at the world's new time. Judged inside the arms' step (as before
+    // this test), the arms had moved for the new time while the object
+    // was still at the old one: the held object jumped back by one step
+    // of its motion, and the verdict cast the jaws at that mixed state.
+    let s = clamp_setup();
+    let on_ground = |position: [f64; 3]| Scenario {
+        object: aerograsp::flight::scenario::ObjectSpec {
+            position,
+            mass_kg: 0.2,
+            velocity: [0.0, 0.01, 0.0],
+            motion_start_s: 4.0,
+            motion_duration_s: 10.0,
+            ..Default::default()
+        },
+        vision: aerograsp::flight::scenario::VisionSpec {
+            mode: VisionMode::Model,
+            ..Default::default()
+        },
+        ..Scenario::default()
+    };
+    let sc = on_ground([0.0; 3]);
+    let flight0 = flight(&s, &sc);
+    let w = flight0.world(1).unwrap();
+    let body_from_object = nalgebra::Isometry3::translation(0.35, 0.0, -0.25);
+    let (grasps, _) = s.planner.plan(&s.object, &body_from_object, 5);
+    let g = &grasps[0];
+    let wo = w.world_from_body() * body_from_object;
+    let sc2 = on_ground([wo.translation.x, wo.translation.y, wo.translation.z]);
+    let flight2 = Flight {
+        scenario: &sc2,
+        ..flight0
+    };
+    let mut w = flight2.world(1).unwrap();
+    let dt = 0.01;
+    for _ in 0..400 {
+        for arm in 0..2 {
+            w.command_joints(arm, &g.arms[arm].joints);
+        }
+        w.advance(dt);
+    }
+    for arm in 0..2 {
+        w.command_gripper(arm, true);
+    }
+    let mut track = vec![w.world_from_object().translation.vector];
+    for _ in 0..100 {
+        w.advance(dt);
+        track.push(w.world_from_object().translation.vector);
+        if (0..2).all(|k| w.gripper_closed(k)) {
+            break;
+        }
+    }
+    assert!(
+        (0..2).all(|k| w.gripper_closed(k)),
+        "the grippers never closed"
+    );
+    assert!(w.holding_object(), "{:?}", w.slip_reason());
+    // The object moved 1 cm/s along y while the jaws closed: the step that
+    // closed them carries it on by one more step, and it does not jump.
+    let n = track.len();
+    assert!(n >= 3);
+    let expect = track[n - 2] * 2.0 - track[n - 3];
+    let jump = (track[n - 1] - expect).norm();
+    assert!(
+        jump < 1e-9,
+        "the held object jumped {jump} m at the closure"
+    );
+    assert!((track[n - 2] - track[n - 3]).norm() > 0.5 * 0.01 * dt);
+}
+
 fn run_until(
     m: &mut Mission<'_>,
     w: &mut SimWorld<'_>,

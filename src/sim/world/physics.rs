@@ -112,6 +112,7 @@ impl Clock for SimWorld<'_> {
         self.step_arms(dt);
         self.t += dt;
         self.tick += 1;
+        self.settle_grippers();
     }
 }
 
@@ -303,7 +304,17 @@ impl<'a> SimWorld<'a> {
             };
         }
         let both_closed = self.progress.iter().all(|&p| p >= 1.0);
-        if both_closed && !both_were_closed && self.held.is_none() {
+        self.just_closed = both_closed && !both_were_closed && self.held.is_none();
+    }
+
+    /// The grippers' outcome at the end of a step, once the body, the
+    /// arms and the object are all at the step's new time: a closure just
+    /// completed holds or slips (the jaws cast at the true pose), and an
+    /// opening drops a held object where it is. Judged earlier, inside the
+    /// arms' step, the arms would have moved for the new time against a
+    /// body whose sway and an object still at the old one.
+    pub(super) fn settle_grippers(&mut self) {
+        if std::mem::take(&mut self.just_closed) {
             let mut v = self.grasp_verdict();
             if self.faults.slip_rate > 0.0 && self.rng_fault.uniform() < self.faults.slip_rate {
                 v = GraspVerdict::Slips("a pad gave way (injected fault)".into());
