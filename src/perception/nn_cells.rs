@@ -53,14 +53,7 @@ impl CellIndex {
     /// Builds the index over `points` (finite coordinates), with a cell
     /// size chosen so that an occupied cell holds a few points.
     pub fn build(points: &[[f32; 3]]) -> Self {
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for p in points {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
+        let (mut lo, mut hi) = super::cloud::bounds(points);
         if points.is_empty() {
             lo = [0.0; 3];
             hi = [0.0; 3];

@@ -33,14 +33,7 @@ impl ClosestPointGrid {
     /// (enlarged if the grid would exceed `max_cells` voxels) and a band of
     /// `band` metres around the points. Empty input gives an empty grid.
     pub fn build(points: &[[f32; 3]], voxel: f64, band: f64, max_cells: usize) -> Self {
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for p in points {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
+        let (lo, hi) = super::cloud::bounds(points);
         if points.is_empty() {
             return ClosestPointGrid {
                 origin: [0.0; 3],

@@ -193,6 +193,20 @@ impl PointCloud {
     }
 }
 
+/// The per-axis least and greatest coordinates of `points`
+/// (`[inf; 3]` and `[-inf; 3]` for none).
+pub fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
+
 /// `[f32; 3]` to an `f64` vector.
 #[inline]
 pub fn to_f64(p: &[f32; 3]) -> Vector3<f64> {

@@ -397,14 +397,7 @@ fn permuted(c: &PointCloud, order: &[u32]) -> PointCloud {
 /// Indices of `points` sorted by the Morton code of their coordinates
 /// quantised to 2^10 steps over the bounding box.
 fn morton_order(points: &[[f32; 3]]) -> Vec<u32> {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in points {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
+    let (lo, hi) = super::cloud::bounds(points);
     let scale = [0, 1, 2].map(|k| 1023.0 / (hi[k] - lo[k]).max(1e-9));
     let spread = |v: u32| -> u64 {
         let mut x = v as u64 & 0x3ff;
