@@ -51,7 +51,8 @@ pub struct CellIndex {
 
 impl CellIndex {
     /// Builds the index over `points` (finite coordinates), with a cell
-    /// size chosen so that an occupied cell holds a few points.
+    /// size chosen so that an occupied cell holds about
+    /// `TARGET_OCCUPANCY` (32) points.
     pub fn build(points: &[[f32; 3]]) -> Self {
         let (mut lo, mut hi) = super::cloud::bounds(points);
         if points.is_empty() {

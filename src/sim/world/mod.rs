@@ -169,9 +169,6 @@ pub struct SimWorld<'a> {
     frames: [Frames; 2],
     closing: [bool; 2],
     progress: [f64; 2],
-    /// Both grippers finished closing in the last arms' step: judged by
-    /// `settle_grippers` at the step's end.
-    just_closed: bool,
     held: Option<Isometry3<f64>>,
     verdict: Option<GraspVerdict>,
     // object
@@ -315,7 +312,6 @@ impl<'a> SimWorld<'a> {
             frames,
             closing: [false; 2],
             progress: [0.0; 2],
-            just_closed: false,
             held: None,
             verdict: None,
             motion: object_motion(&spec.object, seed),

@@ -112,7 +112,7 @@ impl Clock for SimWorld<'_> {
         self.step_arms(dt);
         self.t += dt;
         self.tick += 1;
-        self.settle_grippers();
+        self.step_grippers(dt);
     }
 }
 
@@ -294,6 +294,15 @@ impl<'a> SimWorld<'a> {
             }
             self.platform.arms[arm].fk_into(&self.q[arm], &mut self.frames[arm]);
         }
+    }
+
+    /// The grippers' step, after the clock has moved on, so that the body,
+    /// the arms and the object are all at the step's new time: the jaws
+    /// move, a closure just completed holds or slips (the jaws cast at the
+    /// true pose), and an opening drops a held object where it is. Judged
+    /// inside the arms' step, the arms would have moved for the new time
+    /// against a body whose sway and an object still at the old one.
+    pub(super) fn step_grippers(&mut self, dt: f64) {
         let both_were_closed = self.progress.iter().all(|&p| p >= 1.0);
         for k in 0..2 {
             let rate = dt / self.close_time_s;
@@ -304,17 +313,7 @@ impl<'a> SimWorld<'a> {
             };
         }
         let both_closed = self.progress.iter().all(|&p| p >= 1.0);
-        self.just_closed = both_closed && !both_were_closed && self.held.is_none();
-    }
-
-    /// The grippers' outcome at the end of a step, once the body, the
-    /// arms and the object are all at the step's new time: a closure just
-    /// completed holds or slips (the jaws cast at the true pose), and an
-    /// opening drops a held object where it is. Judged earlier, inside the
-    /// arms' step, the arms would have moved for the new time against a
-    /// body whose sway and an object still at the old one.
-    pub(super) fn settle_grippers(&mut self) {
-        if std::mem::take(&mut self.just_closed) {
+        if both_closed && !both_were_closed && self.held.is_none() {
             let mut v = self.grasp_verdict();
             if self.faults.slip_rate > 0.0 && self.rng_fault.uniform() < self.faults.slip_rate {
                 v = GraspVerdict::Slips("a pad gave way (injected fault)".into());
