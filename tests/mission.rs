@@ -419,6 +419,56 @@ fn missions_succeed_with_oscillation_and_a_moving_object_and_keep_every_invarian
 }
 
 #[test]
+fn at_the_grasp_the_tools_stay_on_the_grasp_while_the_uav_sways() {
+    // While the jaws close (the planner in Closing), the UAV sways 5 cm at 1 Hz: the arms must cancel it, and
+    // each tool sit on its grasp in the object's *true* frame (the world's,
+    // which the mission never sees) to within a few millimetres. Braking
+    // every joint to a standstill at a target that moves on each tick (as
+    // the controller did) lags the servo by v^2 / (2 a_max): a median of
+    // 3.1 mm over the closures of these seeds, against 1.7 mm with the
+    // target's motion fed forward.
+    let s = clamp_setup();
+    let sc = scenario("clamp_moving.toml");
+    let flight = flight(&s, &sc);
+    let mut errors_mm = Vec::new();
+    for seed in 1..=6u64 {
+        let r = flight
+            .fly(seed, |m, w| {
+                let at_grasp = m
+                    .transitions()
+                    .iter()
+                    .rev()
+                    .find(|t| t.machine == aerograsp::mission::Machine::Planner)
+                    .is_some_and(|t| t.to == "Closing");
+                let Some(grasp) = m.current_grasp() else {
+                    return;
+                };
+                if !at_grasp {
+                    return;
+                }
+                let object_from_body = w.world_from_object().inverse() * w.world_from_body();
+                for g in grasp.iter() {
+                    let p = &s.planner.platform;
+                    let have = object_from_body
+                        * p.body_from_base[g.arm]
+                        * p.arms[g.arm].fk(w.joints(g.arm));
+                    let d = have.translation.vector - g.object_from_tool.translation.vector;
+                    errors_mm.push(d.norm() * 1e3);
+                }
+            })
+            .unwrap();
+        assert_eq!(r.outcome, Outcome::Success, "seed {seed}: {:?}", r.reason);
+    }
+    assert!(errors_mm.len() > 50, "{} samples", errors_mm.len());
+    errors_mm.sort_by(f64::total_cmp);
+    let median = errors_mm[errors_mm.len() / 2];
+    assert!(
+        median < 2.0,
+        "median tool error {median:.2} mm at the grasp"
+    );
+}
+
+#[test]
 fn a_turning_object_forces_a_grasp_switch_and_the_mission_still_succeeds() {
     let s = clamp_setup();
     let turning = scenario("clamp_turning.toml");
@@ -428,13 +478,15 @@ fn a_turning_object_forces_a_grasp_switch_and_the_mission_still_succeeds() {
     let r = fly(&turning);
     assert_eq!(r.outcome, Outcome::Success, "{:?}", r.reason);
     // The turn (30 deg over 1.5 s) makes the grasp infeasible: a switch
-    // within 5 s of its start (after 8 failed re-checks in a row; with the
-    // error model calibrated on the pipeline, 4.6 s on this seed).
+    // within 3 s of its start (the turn, then 8 failed re-checks in a row;
+    // 1.2 s on this seed). Later, a still object can force one too, by
+    // three closures stopped in a row (4.5 s after t0 on this seed).
     let t0 = turning.object.motion_start_s;
+    let window = 3.0;
     let during: Vec<_> = r
         .switches
         .iter()
-        .filter(|sw| sw.t >= t0 && sw.t <= t0 + 5.0)
+        .filter(|sw| sw.t >= t0 && sw.t <= t0 + window)
         .collect();
     assert!(
         !during.is_empty(),
@@ -445,7 +497,9 @@ fn a_turning_object_forces_a_grasp_switch_and_the_mission_still_succeeds() {
     let q = fly(&still);
     assert_eq!(q.outcome, Outcome::Success);
     assert!(
-        !q.switches.iter().any(|sw| sw.t >= t0 && sw.t <= t0 + 5.0),
+        !q.switches
+            .iter()
+            .any(|sw| sw.t >= t0 && sw.t <= t0 + window),
         "{:?}",
         q.switches
     );

@@ -12,6 +12,9 @@ pub(super) struct ArmMemory {
     pub(super) target_ok: [bool; 2],
     pub(super) desired_tool: [Option<Isometry3<f64>>; 2],
     pub(super) tracking: [bool; 2],
+    /// The targets of the last tick (the servo's motion of its target is
+    /// the controller's feed-forward).
+    pub(super) last_targets: [Option<Vec<f64>>; 2],
     pub(super) q_cmd: [Vec<f64>; 2],
     pub(super) v_cmd: [Vec<f64>; 2],
     pub(super) limits: [Vec<(f64, f64)>; 2],
@@ -70,6 +73,7 @@ impl<'a> Mission<'a> {
         let vmax = self.p.max_joint_speed;
         let amax = self.p.max_joint_accel;
         for arm in 0..2 {
+            let last = self.arms.last_targets[arm].take();
             let Some(target) = self.arms.targets[arm].clone() else {
                 b.command_joints(arm, &self.arms.q_cmd[arm]);
                 b.command_gripper(arm, self.arms.gripper_cmd[arm]);
@@ -77,11 +81,22 @@ impl<'a> Mission<'a> {
             };
             let mut next = self.arms.q_cmd[arm].clone();
             let mut vel = self.arms.v_cmd[arm].clone();
+            // A target the servo moves (tracking the object) has a velocity
+            // of its own; the joint stops in time relative to it. Braking to
+            // a standstill at a target that moves on would lag it by
+            // v^2 / (2 amax) (2.2 rad/s: 0.05 rad, a centimetre at the tool).
+            let moving =
+                self.arms.tracking[arm] && last.as_ref().is_some_and(|l| l.len() == target.len());
             for j in 0..next.len() {
                 let (lo, hi) = self.arms.limits[arm][j];
-                let e = target[j].clamp(lo, hi) - self.arms.q_cmd[arm][j];
-                let stop = (2.0 * amax * e.abs()).sqrt();
-                let v_des = (e / dt).clamp(-vmax, vmax).clamp(-stop, stop);
+                let goal = target[j].clamp(lo, hi);
+                let v_t = match &last {
+                    Some(l) if moving => ((goal - l[j].clamp(lo, hi)) / dt).clamp(-vmax, vmax),
+                    _ => 0.0,
+                };
+                let e = goal - self.arms.q_cmd[arm][j];
+                let stop = (2.0 * amax * (e - v_t * dt).abs()).sqrt();
+                let v_des = (e / dt).clamp(-vmax, vmax).clamp(v_t - stop, v_t + stop);
                 let v = (vel[j] + (v_des - vel[j]).clamp(-amax * dt, amax * dt)).clamp(-vmax, vmax);
                 // Never step past the target.
                 let step = v * dt;
@@ -95,6 +110,7 @@ impl<'a> Mission<'a> {
             // detour: an arm mounted pitched forward must turn its shoulder
             // yaw before its shoulder pitch lifts the elbow, or the elbow
             // passes the rotors).
+            self.arms.last_targets[arm] = Some(target);
             let mut why = self.step_fault(b, arm, &next);
             if why.is_some() {
                 let n = next.len();

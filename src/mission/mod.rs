@@ -276,6 +276,7 @@ impl<'a> Mission<'a> {
                 target_ok: [false; 2],
                 desired_tool: [None, None],
                 tracking: [false; 2],
+                last_targets: [None, None],
                 q_cmd: home,
                 v_cmd: [vec![0.0; n[0]], vec![0.0; n[1]]],
                 limits: [
