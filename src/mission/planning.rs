@@ -263,8 +263,20 @@ impl<'a> Mission<'a> {
     /// Whether both grippers' jaws, closing from the measured joints, would
     /// land on the object at the latest estimate (see
     /// [`Mission::jaw_contacts`]).
+    /// They must land at the state of the next tick as well: the arms at
+    /// the servo's targets (what the controller sends next), the object at
+    /// the one-tick prediction. A closure completes, and is judged, a tick
+    /// after the last check, and the arms move in that tick.
     pub(super) fn jaws_land<B: Backend>(&self, b: &B) -> bool {
-        self.jaw_contacts(b).is_some()
+        if self.jaw_contacts(b).is_none() {
+            return false;
+        }
+        let (Some(bo), [Some(q0), Some(q1)]) =
+            (self.eyes.body_from_object_next, &self.arms.targets)
+        else {
+            return true;
+        };
+        self.contacts_at(&bo, [q0, q1]).is_some()
     }
 
     /// The four contacts (object frame) of both grippers closing from the
@@ -277,11 +289,21 @@ impl<'a> Mission<'a> {
         &self,
         b: &B,
     ) -> Option<Vec<crate::quality::ContactPoint>> {
-        let object_from_body = self.eyes.body_from_object?.inverse();
+        self.contacts_at(&self.eyes.body_from_object?, [b.joints(0), b.joints(1)])
+    }
+
+    /// [`Mission::jaw_contacts`] with the arms at `joints` and the object
+    /// at `body_from_object`.
+    fn contacts_at(
+        &self,
+        body_from_object: &Isometry3<f64>,
+        joints: [&[f64]; 2],
+    ) -> Option<Vec<crate::quality::ContactPoint>> {
+        let object_from_body = body_from_object.inverse();
         let mut contacts = Vec::with_capacity(4);
-        for arm in 0..2 {
-            let body_from_tool = self.planner.platform.body_from_base[arm]
-                * self.planner.platform.arms[arm].fk(b.joints(arm));
+        for (arm, q) in joints.into_iter().enumerate() {
+            let body_from_tool =
+                self.planner.platform.body_from_base[arm] * self.planner.platform.arms[arm].fk(q);
             let c = self
                 .planner
                 .gripper
