@@ -33,14 +33,15 @@ impl<'a> Mission<'a> {
         // measured while the others go on. That mixture was never
         // checked, so it is checked too: a stalled servo must not let
         // the others carry the arm into the keep-out box.
-        let measured = b.joints(arm);
         let lag_tol = self.p.max_joint_speed * self.p.dt * 1.01;
-        let reach: Vec<f64> = next
-            .iter()
-            .zip(measured)
-            .zip(&self.arms.q_cmd[arm])
-            .map(|((&n, &m), &c)| if (m - c).abs() > lag_tol { m } else { n })
-            .collect();
+        let lagging = |k: usize, to: &[f64]| -> Vec<f64> {
+            to.iter()
+                .zip(b.joints(k))
+                .zip(&self.arms.q_cmd[k])
+                .map(|((&n, &m), &c)| if (m - c).abs() > lag_tol { m } else { n })
+                .collect()
+        };
+        let reach = lagging(arm, next);
         // Without a lagging joint `reach` is `next`: one check serves.
         let reach_bad = reach != next && {
             self.planner.platform.arms[arm].fk_into(&reach, &mut self.arms.frames);
@@ -58,14 +59,17 @@ impl<'a> Mission<'a> {
             return Some(true);
         }
         // The other arm where it is commanded now (arm 0 is checked
-        // against arm 1's last command, arm 1 against arm 0's new one).
-        let other = &self.arms.q_cmd[1 - arm];
-        let pair: [&[f64]; 2] = if arm == 0 {
-            [next, other]
-        } else {
-            [other, next]
+        // against arm 1's last command, arm 1 against arm 0's new one),
+        // and both arms where their lagging joints hold them: a stalled
+        // servo of either arm must not let the other run into it.
+        let other = self.arms.q_cmd[1 - arm].clone();
+        let other_reach = lagging(1 - arm, &other);
+        let touch = |a: &[f64], o: &[f64]| {
+            let pair: [&[f64]; 2] = if arm == 0 { [a, o] } else { [o, a] };
+            self.planner.links_collide_at(pair)
         };
-        self.planner.links_collide_at(pair).then_some(false)
+        let lags = reach != next || other_reach != other;
+        (touch(next, &other) || (lags && touch(&reach, &other_reach))).then_some(false)
     }
 
     pub(super) fn step_arms<B: Backend>(&mut self, b: &mut B, t: f64) {
