@@ -431,8 +431,62 @@ fn ranking_every_pair_with_the_bound_equals_scoring_every_pair() {
     let a: Vec<_> = bounded.iter().map(key).collect();
     let b: Vec<_> = all.iter().map(key).collect();
     assert_eq!(a, b);
-    // The mission's pool (the most promising 60 by the single grips) misses
-    // some of them on this clamp.
+    // The mission's pool (the most promising 60 by the single grips and
+    // the jaw tolerance) can only do as well, rank by rank.
     let (pooled, _) = planner.plan_with_pool(&object, &pose, 10, PROMISING_POOL);
-    assert!(pooled[1].score < bounded[1].score - 0.05);
+    assert!(!pooled.is_empty());
+    for (p, b) in pooled.iter().zip(&bounded) {
+        assert!(p.score <= b.score + 1e-12, "{} > {}", p.score, b.score);
+    }
+}
+
+/// An axis-aligned box of half extents `h`, centred at the origin, its
+/// triangles wound outward.
+fn slab(h: [f64; 3]) -> Mesh {
+    let pos: Vec<[f64; 3]> = (0..8)
+        .map(|i| [0, 1, 2].map(|k| if i >> k & 1 == 1 { h[k] } else { -h[k] }))
+        .collect();
+    let mut faces = Vec::new();
+    for k in 0..3 {
+        let (a, b) = ((k + 1) % 3, (k + 2) % 3);
+        for s in [0u32, 1] {
+            let v = |ia: u32, ib: u32| (s << k) | (ia << a) | (ib << b);
+            let quad = [v(0, 0), v(1, 0), v(1, 1), v(0, 1)];
+            // (a, b, k) is right-handed: counter-clockwise in (a, b) faces +k.
+            let tris = [[quad[0], quad[1], quad[2]], [quad[0], quad[2], quad[3]]];
+            for t in tris {
+                faces.push(if s == 1 { t } else { [t[0], t[2], t[1]] });
+            }
+        }
+    }
+    crate::util::mesh_of(pos, faces)
+}
+
+#[test]
+fn the_jaw_tolerance_across_a_slab_counts_the_steps_inside_its_half_width() {
+    // The jaws close along x across a slab 20 mm thick; the tool sits at
+    // its centre, approach along z. The jaw line keeps meeting both faces,
+    // square to them, until the tool has moved half the slab's width along
+    // y: so the tolerance is the number of whole 1 mm steps below that half
+    // width (the tilts of 1.5-4.5 degrees and the moves along x and z stay
+    // on the faces and inside the cone), capped at the levels tried.
+    use aerograsp::collision::ObjectShape;
+    use aerograsp::planner::gripper::{Gripper, JAW_TOLERANCE_LEVELS, JAW_TOLERANCE_STEP};
+    assert_eq!(JAW_TOLERANCE_STEP.0, 1e-3);
+    let g = Gripper::strong().unwrap();
+    for (half_y_mm, expect) in [(0.5, 0), (1.5, 1), (2.5, 2), (10.0, JAW_TOLERANCE_LEVELS)] {
+        let shape = ObjectShape::new(&slab([0.01, half_y_mm * 1e-3, 0.03])).unwrap();
+        let tool = Isometry3::identity();
+        assert!(g.jaw_contacts(&shape, &tool).is_ok(), "{half_y_mm} mm");
+        assert_eq!(
+            g.jaw_tolerance(&shape, &tool),
+            expect,
+            "half width {half_y_mm} mm"
+        );
+    }
+    // A grasp whose jaw line only grazes the slab's edge tolerates nothing.
+    let shape = ObjectShape::new(&slab([0.01, 0.01, 0.03])).unwrap();
+    let edge = Isometry3::translation(0.0, 0.0095, 0.0);
+    assert!(g.jaw_contacts(&shape, &edge).is_ok());
+    assert_eq!(g.jaw_tolerance(&shape, &edge), 0);
 }

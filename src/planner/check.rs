@@ -283,6 +283,7 @@ impl Planner {
             single_epsilon,
             contacts: c.contacts,
             width: c.width,
+            jaw_tolerance: 0,
         })
     }
 

@@ -27,6 +27,14 @@ use crate::quality::{self, ContactModel, ContactPoint};
 /// Gravity (m/s^2), for the weight a grip holds.
 pub const GRAVITY: f64 = 9.81;
 
+/// One step of [`Gripper::jaw_tolerance`]: 1 mm of tool position and
+/// 1.5 degrees of tilt of the closing axis (the servo's error at the grasp
+/// under a 5 cm / 1 Hz sway is about 1.7 mm, median, in the object's true
+/// frame).
+pub const JAW_TOLERANCE_STEP: (f64, f64) = (1e-3, 1.5 * std::f64::consts::PI / 180.0);
+/// The steps [`Gripper::jaw_tolerance`] tries.
+pub const JAW_TOLERANCE_LEVELS: usize = 3;
+
 /// Why closing jaws do not grip (see [`Gripper::jaw_contacts`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum JawMiss {
@@ -217,6 +225,52 @@ impl Gripper {
                 normal_in: nb_in,
             },
         ])
+    }
+
+    /// How many steps of tool error the jaw rule survives at
+    /// `object_from_tool`: the largest `k <= JAW_TOLERANCE_LEVELS` such
+    /// that the jaws still grip (`jaw_contacts`) with the tool moved by
+    /// `k` times [`JAW_TOLERANCE_STEP`] along each of its axes either way,
+    /// and with its closing axis tilted by `k` times the step's angle
+    /// about `y` and about `z` either way. 0 where only the exact pose
+    /// grips (or not even that). A grasp on a thin edge, or with its
+    /// normals at the friction cone's rim, scores 0: the servo's
+    /// millimetre of error then closes on nothing or slips.
+    pub fn jaw_tolerance(&self, shape: &ObjectShape, object_from_tool: &Isometry3<f64>) -> usize {
+        use nalgebra::{Translation3, UnitQuaternion};
+        let (dp, da) = JAW_TOLERANCE_STEP;
+        for k in 1..=JAW_TOLERANCE_LEVELS {
+            let (d, a) = (dp * k as f64, da * k as f64);
+            let moves = [
+                Vector3::new(d, 0.0, 0.0),
+                Vector3::new(-d, 0.0, 0.0),
+                Vector3::new(0.0, d, 0.0),
+                Vector3::new(0.0, -d, 0.0),
+                Vector3::new(0.0, 0.0, d),
+                Vector3::new(0.0, 0.0, -d),
+            ]
+            .map(|v| Isometry3::from_parts(Translation3::from(v), UnitQuaternion::identity()));
+            let tilts = [
+                Vector3::y() * a,
+                Vector3::y() * -a,
+                Vector3::z() * a,
+                Vector3::z() * -a,
+            ]
+            .map(|w| {
+                Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_scaled_axis(w),
+                )
+            });
+            let grips = moves
+                .iter()
+                .chain(&tilts)
+                .all(|m| self.jaw_contacts(shape, &(object_from_tool * m)).is_ok());
+            if !grips {
+                return k - 1;
+            }
+        }
+        JAW_TOLERANCE_LEVELS
     }
 
     /// Collision capsules in the tool frame at jaw opening `opening`.

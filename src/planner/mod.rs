@@ -27,10 +27,16 @@
 //!
 //! # Score
 //! `score = epsilon / epsilon_ref + w_gravity * min(1, gravity_margin / margin_ref)
-//!          + w_balance * balance`, with `epsilon_ref = 0.1`, `margin_ref = mu`,
-//! `w_gravity = 0.5`, `w_balance = 0.5`; only force-closure pairs are ranked.
+//!          + w_balance * balance + w_tolerance * tolerance`, with
+//! `epsilon_ref = 0.1`, `margin_ref = mu`, `w_gravity = 0.5`,
+//! `w_balance = 0.5`, `w_tolerance = 1`; only force-closure pairs are ranked.
 //! `balance` (see `quality::load_sharing`) is 1 when the two grippers enclose
-//! the centre of mass symmetrically, the paper's preference.
+//! the centre of mass symmetrically, the paper's preference. `tolerance` is
+//! the weaker gripper's `Gripper::jaw_tolerance` over its levels: 1 when
+//! both jaw lines still grip with the tool 3 mm off or tilted 4.5 degrees
+//! any way, 0 when one grips only at its exact pose (a thin edge, a normal
+//! at the cone's rim), which the servo's millimetre of error under sway
+//! then misses.
 
 pub mod gripper;
 pub mod hold;
@@ -255,6 +261,10 @@ pub struct ArmGrasp {
     pub contacts: [ContactPoint; 2],
     /// Jaw opening at contact (m).
     pub width: f64,
+    /// Steps of tool error the jaw rule survives at this grasp
+    /// ([`Gripper::jaw_tolerance`]); found by the plan (0 until then), and
+    /// carried over by a re-check.
+    pub jaw_tolerance: usize,
 }
 
 /// A ranked dual grasp.

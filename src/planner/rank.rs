@@ -25,6 +25,16 @@ const Q1_SCALE: f64 = 0.1;
 const MARGIN_WEIGHT: f64 = 0.5;
 const BALANCE_WEIGHT: f64 = 0.5;
 
+/// The weight of the jaw tolerance in the score: the weaker gripper's
+/// [`Gripper::jaw_tolerance`] over its levels, times this.
+const TOLERANCE_WEIGHT: f64 = 1.0;
+
+/// The score's jaw-tolerance term of a pair (see [`TOLERANCE_WEIGHT`]).
+fn tolerance_term(left: &ArmGrasp, right: &ArmGrasp) -> f64 {
+    let levels = super::gripper::JAW_TOLERANCE_LEVELS as f64;
+    TOLERANCE_WEIGHT * left.jaw_tolerance.min(right.jaw_tolerance) as f64 / levels
+}
+
 /// Load sharing of a pair about the centre of mass (gripper midpoints).
 fn pair_share(object: &ObjectModel, left: &ArmGrasp, right: &ArmGrasp) -> (f64, f64) {
     let mid = |g: &ArmGrasp| (g.contacts[0].point + g.contacts[1].point) / 2.0;
@@ -114,9 +124,9 @@ impl Planner {
     /// [`Planner::score_pair`], unless the pair's score is certainly below
     /// `bar`: then `None`, found from an upper bound before the exact
     /// quality is done. The score is Q1 / 0.1 + 0.5 min(margin / mu, 1) +
-    /// 0.5 balance, so a Q1 below (bar - 0.5 - 0.5 balance) 0.1 cannot
-    /// reach the bar whatever the margin, and the hull query stops as soon
-    /// as it has an upper bound on Q1 that low.
+    /// 0.5 balance + tolerance, so a Q1 below (bar - 0.5 - 0.5 balance -
+    /// tolerance) 0.1 cannot reach the bar whatever the margin, and the
+    /// hull query stops as soon as it has an upper bound on Q1 that low.
     pub fn score_pair_above(
         &self,
         object: &ObjectModel,
@@ -134,7 +144,8 @@ impl Planner {
         ];
         let model = &object.contact_model;
         let share = pair_share(object, left, right);
-        let best_rest = MARGIN_WEIGHT + BALANCE_WEIGHT * share.1;
+        let tolerance = tolerance_term(left, right);
+        let best_rest = MARGIN_WEIGHT + BALANCE_WEIGHT * share.1 + tolerance;
         // Strictly below the bar: ties are scored exactly.
         let floor = (bar - best_rest) * Q1_SCALE - 1e-12;
         let w = quality::primitive_wrenches(&contacts, model);
@@ -157,7 +168,8 @@ impl Planner {
         let gravity_margin = quality::gravity_margin(&w, &gravity_in_object);
         let score = epsilon / Q1_SCALE
             + MARGIN_WEIGHT * (gravity_margin / model.mu.max(1e-9)).min(1.0)
-            + BALANCE_WEIGHT * share.1;
+            + BALANCE_WEIGHT * share.1
+            + tolerance;
         let q = quality::Quality {
             force_closure: true,
             epsilon,
@@ -235,6 +247,11 @@ impl Planner {
         for v in &mut per_arm {
             v.sort_by(|a, b| b.single_epsilon.total_cmp(&a.single_epsilon));
             v.truncate(self.options.pair_pool);
+            v.par_iter_mut().for_each(|g| {
+                g.jaw_tolerance = self
+                    .gripper
+                    .jaw_tolerance(&object.shape, &g.object_from_tool);
+            });
         }
         let pairs: Vec<(usize, usize)> = (0..per_arm[0].len())
             .flat_map(|i| (0..per_arm[1].len()).map(move |j| (i, j)))
@@ -255,7 +272,9 @@ impl Planner {
                 Some((
                     i,
                     j,
-                    l.single_epsilon.min(r.single_epsilon) / Q1_SCALE + BALANCE_WEIGHT * balance,
+                    l.single_epsilon.min(r.single_epsilon) / Q1_SCALE
+                        + BALANCE_WEIGHT * balance
+                        + tolerance_term(l, r),
                 ))
             })
             .collect();
@@ -357,6 +376,9 @@ impl Planner {
                 )
                 .ok()?,
             );
+        }
+        for (g, now) in grasp.arms.iter().zip(out.iter_mut()) {
+            now.jaw_tolerance = g.jaw_tolerance;
         }
         let (l, r) = (out[0].clone(), out[1].clone());
         if self.arms_collide(&l, &r) {

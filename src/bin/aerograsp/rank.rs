@@ -126,6 +126,7 @@ fn grasp_json(d: &DualGrasp, body_from_object: &Isometry3<f64>, mass: Option<f64
                 "joints": ag.joints,
                 "approach_joints": ag.approach_joints,
                 "single_epsilon": ag.single_epsilon,
+                "jaw_tolerance": ag.jaw_tolerance,
             })
         })
         .collect();
