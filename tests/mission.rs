@@ -479,15 +479,20 @@ fn a_turning_object_forces_a_grasp_switch_and_the_mission_still_succeeds() {
     assert_eq!(r.outcome, Outcome::Success, "{:?}", r.reason);
     // The turn (30 deg over 1.5 s) makes the grasp infeasible: a switch
     // within 3 s of its start (the turn, then 8 failed re-checks in a row;
-    // 1.2 s on this seed). Later, a still object can force one too, by
-    // three closures stopped in a row (4.5 s after t0 on this seed).
+    // 1.2 s on this seed). A still object can force a switch too, by three
+    // closures stopped in a row: that one is logged as a grasp that
+    // "failed where it was tried", not as infeasible.
     let t0 = turning.object.motion_start_s;
     let window = 3.0;
-    let during: Vec<_> = r
-        .switches
-        .iter()
-        .filter(|sw| sw.t >= t0 && sw.t <= t0 + window)
-        .collect();
+    let rechecked = |m: &aerograsp::mission::MissionReport| -> Vec<f64> {
+        m.transitions
+            .iter()
+            .filter(|t| t.cause.contains("infeasible: switched"))
+            .map(|t| t.t)
+            .filter(|&t| t >= t0 && t <= t0 + window)
+            .collect()
+    };
+    let during = rechecked(&r);
     assert!(
         !during.is_empty(),
         "no switch after the turn: {:?}",
@@ -496,18 +501,12 @@ fn a_turning_object_forces_a_grasp_switch_and_the_mission_still_succeeds() {
     // The same seed without the turn needs no switch in that window.
     let q = fly(&still);
     assert_eq!(q.outcome, Outcome::Success);
-    assert!(
-        !q.switches
-            .iter()
-            .any(|sw| sw.t >= t0 && sw.t <= t0 + window),
-        "{:?}",
-        q.switches
-    );
+    assert!(rechecked(&q).is_empty(), "{:?}", q.switches);
     // Every switch is logged as a transition with its cause.
     assert_eq!(
         r.transitions
             .iter()
-            .filter(|t| t.cause.contains("infeasible: switched"))
+            .filter(|t| t.cause.contains(": switched to"))
             .count(),
         r.switches.len()
     );

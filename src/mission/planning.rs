@@ -126,7 +126,8 @@ impl<'a> Mission<'a> {
         let Some(current) = self.grasping.ranked.get(self.grasping.current) else {
             return;
         };
-        if self.grasping.force_switch {
+        let forced = self.grasping.force_switch;
+        if forced {
             // Failed where it was tried: not tried again now, whatever the
             // re-check says.
             self.grasping.bad_checks = self.p.switch_after;
@@ -182,7 +183,12 @@ impl<'a> Mission<'a> {
             from: format!("{:?}", self.planner_state),
             to: format!("{:?}", PlannerState::Servo),
             cause: format!(
-                "grasp {from_rank} infeasible: switched to {}{}",
+                "grasp {from_rank} {}: switched to {}{}",
+                if forced {
+                    "failed where it was tried"
+                } else {
+                    "infeasible"
+                },
                 self.grasping.ranked[self.grasping.current].rank,
                 if replanned { " (re-planned)" } else { "" }
             ),
