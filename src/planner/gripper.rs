@@ -230,17 +230,21 @@ impl Gripper {
     /// How many steps of tool error the jaw rule survives at
     /// `object_from_tool`: the largest `k <= JAW_TOLERANCE_LEVELS` such
     /// that the jaws still grip (`jaw_contacts`) with the tool moved by
-    /// `k` times [`JAW_TOLERANCE_STEP`] along each of its axes either way,
-    /// and with its closing axis tilted by `k` times the step's angle
-    /// about `y` and about `z` either way. 0 where only the exact pose
+    /// up to `k` times [`JAW_TOLERANCE_STEP`] (every quarter step) along
+    /// each of its axes either way, and with its closing axis tilted as
+    /// many times the step's angle about `y` and about `z` either way. 0 where only the exact pose
     /// grips (or not even that). A grasp on a thin edge, or with its
     /// normals at the friction cone's rim, scores 0: the servo's
     /// millimetre of error then closes on nothing or slips.
     pub fn jaw_tolerance(&self, shape: &ObjectShape, object_from_tool: &Isometry3<f64>) -> usize {
         use nalgebra::{Translation3, UnitQuaternion};
         let (dp, da) = JAW_TOLERANCE_STEP;
-        for k in 1..=JAW_TOLERANCE_LEVELS {
-            let (d, a) = (dp * k as f64, da * k as f64);
+        // Every quarter step: a scanned surface's facets turn its normal
+        // within a millimetre, so a grasp that grips 1 mm off may not grip
+        // 0.25 mm off.
+        for sub in 1..=4 * JAW_TOLERANCE_LEVELS {
+            let f = sub as f64 / 4.0;
+            let (d, a) = (dp * f, da * f);
             let moves = [
                 Vector3::new(d, 0.0, 0.0),
                 Vector3::new(-d, 0.0, 0.0),
@@ -267,7 +271,7 @@ impl Gripper {
                 .chain(&tilts)
                 .all(|m| self.jaw_contacts(shape, &(object_from_tool * m)).is_ok());
             if !grips {
-                return k - 1;
+                return (sub - 1) / 4;
             }
         }
         JAW_TOLERANCE_LEVELS
