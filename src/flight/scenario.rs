@@ -228,7 +228,15 @@ pub struct MissionSpec {
     pub estop_at_s: Option<f64>,
     /// Grid spacing of the contact database (m).
     pub resolution_m: f64,
+    /// A database with fewer grasp candidates than this is made again on a
+    /// finer lattice (0.6 times the spacing each time, down to
+    /// `MIN_RESOLUTION_M`): a thin tool gets enough pairs to choose a
+    /// tolerant grasp from. 0: the spacing as given.
+    pub min_candidates: usize,
 }
+
+/// The finest lattice that `mission.min_candidates` refines to (m).
+pub const MIN_RESOLUTION_M: f64 = 0.002;
 
 impl Default for ArmsSpec {
     fn default() -> Self {
@@ -256,6 +264,7 @@ impl Default for MissionSpec {
             grasp_attempts: 5,
             estop_at_s: None,
             resolution_m: 0.005,
+            min_candidates: 200,
         }
     }
 }
@@ -504,6 +513,13 @@ impl Scenario {
             if v == 0 || v > hi {
                 return Err(bad(k, v.to_string(), &format!("must be 1 to {hi}")));
             }
+        }
+        if self.mission.min_candidates > 1_000_000 {
+            return Err(bad(
+                "mission.min_candidates",
+                self.mission.min_candidates.to_string(),
+                "must be 0 to 1000000",
+            ));
         }
         if !(self.camera.min_range_m > 0.0 && self.camera.max_range_m > self.camera.min_range_m) {
             return Err(bad(
