@@ -1450,3 +1450,55 @@ fn a_mission_with_no_grasp_where_it_holds_the_object_repositions_before_it_gives
     assert_eq!(r["outcome"], "success", "{}", r["reason"]);
     assert_eq!(j["safety_events"], 0);
 }
+
+#[test]
+fn a_thin_tool_with_too_few_candidates_gets_a_finer_lattice() {
+    // The fork on the default 5 mm lattice has too few candidate pairs
+    // (about 56) to choose a tolerant grasp from: the set-up makes its
+    // database again at 0.6x the spacing until it has
+    // `mission.min_candidates`, or reaches the floor; with 0 it keeps the
+    // spacing as given. The counts are checked against candidates made
+    // directly from a database generated at that spacing.
+    use aerograsp::contact::{self, GridParams};
+    use aerograsp::flight::scenario::MIN_RESOLUTION_M;
+    use aerograsp::flight::setup::Assembly;
+    let fork = crate::util::ycb_mesh("ycb_030_fork.stl");
+    let dir = tempfile::tempdir().unwrap();
+    let mut sc = Scenario::default();
+    sc.vision.mode = VisionMode::Model;
+    let need = sc.mission.min_candidates;
+    assert_eq!(need, 200);
+    let asm =
+        |sc: &Scenario| Assembly::new(sc.clone(), None, Some(&fork), dir.path(), false).unwrap();
+    let direct = |a: &Assembly, spacing: f64| {
+        let set = contact::generate(
+            &a.object.mesh,
+            &GridParams {
+                resolution: spacing,
+                ..GridParams::default()
+            },
+            &|_, _| {},
+        )
+        .unwrap();
+        aerograsp::planner::candidates(&set, &a.planner.gripper).len()
+    };
+    let mut as_given = sc.clone();
+    as_given.mission.min_candidates = 0;
+    let coarse = asm(&as_given);
+    assert_eq!(coarse.object.contacts.resolution, 0.005);
+    assert!(
+        coarse.model.candidates.len() < need,
+        "{}",
+        coarse.model.candidates.len()
+    );
+    assert_eq!(coarse.model.candidates.len(), direct(&coarse, 0.005));
+    let fine = asm(&sc);
+    let r = fine.object.contacts.resolution;
+    assert!(r < 0.005 && r >= MIN_RESOLUTION_M, "{r}");
+    let n = fine.model.candidates.len();
+    assert!(
+        n >= need || r == MIN_RESOLUTION_M,
+        "{n} candidates at {r} m"
+    );
+    assert_eq!(n, direct(&fine, r));
+}
