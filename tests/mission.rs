@@ -1494,7 +1494,7 @@ fn a_thin_tool_with_too_few_candidates_gets_a_finer_lattice() {
     assert_eq!(coarse.model.candidates.len(), direct(&coarse, 0.005));
     let fine = asm(&sc);
     let r = fine.object.contacts.resolution;
-    assert!(r < 0.005 && r >= MIN_RESOLUTION_M, "{r}");
+    assert!((MIN_RESOLUTION_M..0.005).contains(&r), "{r}");
     let n = fine.model.candidates.len();
     assert!(
         n >= need || r == MIN_RESOLUTION_M,
