@@ -42,6 +42,8 @@ pub struct MeshObject {
     pub contacts: ContactSet,
     /// The database file they came from.
     pub db: PathBuf,
+    /// The mesh file and what a database records of it (for `regrid`).
+    source: (PathBuf, MeshSummary),
 }
 
 /// Why a flight's object could not be loaded.
@@ -71,36 +73,58 @@ impl MeshObject {
         db_dir: &Path,
     ) -> Result<(MeshObject, Vec<String>), ObjectError> {
         let (m, report) = mesh::load(path, units)?;
-        let params = GridParams {
-            resolution,
-            box_kind: BoxKind::Aabb,
-            ..GridParams::default()
-        };
         let summary = MeshSummary::of(&m, &report);
-        let stem = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "mesh".into());
-        let g = grasp_db::load_or_generate(&m, summary, &params, db_dir, &stem, &|_, _| {})
-            .map_err(|source| ObjectError::Db {
-                path: path.to_path_buf(),
-                source,
-            })?;
         let warnings = report
             .warnings
             .iter()
             .map(|w| format!("{}: {w}", path.display()))
             .collect();
+        let (contacts, db) = contacts_of(&m, path, &summary, resolution, db_dir)?;
         Ok((
             MeshObject {
                 mesh: m,
                 watertight: report.watertight,
-                contacts: g.payload.contacts,
-                db: g.path,
+                contacts,
+                db,
+                source: (path.to_path_buf(), summary),
             },
             warnings,
         ))
     }
+
+    /// The same mesh's contacts at another `resolution` (m), from (or
+    /// generated into) the database in `db_dir`; the mesh is not read again.
+    pub fn regrid(&mut self, resolution: f64, db_dir: &Path) -> Result<(), ObjectError> {
+        let (path, summary) = &self.source;
+        (self.contacts, self.db) = contacts_of(&self.mesh, path, summary, resolution, db_dir)?;
+        Ok(())
+    }
+}
+
+/// The contacts of mesh `m` (read from `path`) at `resolution` from the
+/// database cache in `db_dir`, and the database file.
+fn contacts_of(
+    m: &Mesh,
+    path: &Path,
+    summary: &MeshSummary,
+    resolution: f64,
+    db_dir: &Path,
+) -> Result<(ContactSet, PathBuf), ObjectError> {
+    let params = GridParams {
+        resolution,
+        box_kind: BoxKind::Aabb,
+        ..GridParams::default()
+    };
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "mesh".into());
+    let g = grasp_db::load_or_generate(m, summary.clone(), &params, db_dir, &stem, &|_, _| {})
+        .map_err(|source| ObjectError::Db {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    Ok((g.payload.contacts, g.path))
 }
 
 /// Why a flight's world could not be built.

@@ -168,13 +168,13 @@ impl Assembly {
             gripper_file.as_deref(),
         )?;
         let mut resolution = scenario.mission.resolution_m;
-        let (mut object, mut warnings) = MeshObject::load(&mesh_path, units, resolution, db_dir)?;
+        let (mut object, warnings) = MeshObject::load(&mesh_path, units, resolution, db_dir)?;
         let mut model = planner.object_model(&object.mesh, &object.contacts)?;
         // Too few candidates (a thin tool on a 5 mm lattice): a finer one.
         let floor = super::scenario::MIN_RESOLUTION_M;
         while model.candidates.len() < scenario.mission.min_candidates && resolution > floor {
             resolution = (resolution * 0.6).max(floor);
-            (object, warnings) = MeshObject::load(&mesh_path, units, resolution, db_dir)?;
+            object.regrid(resolution, db_dir)?;
             model = planner.object_model(&object.mesh, &object.contacts)?;
         }
         if model.candidates.is_empty() {

@@ -62,14 +62,14 @@ impl<'a> Mission<'a> {
         // against arm 1's last command, arm 1 against arm 0's new one),
         // and both arms where their lagging joints hold them: a stalled
         // servo of either arm must not let the other run into it.
-        let other = self.arms.q_cmd[1 - arm].clone();
-        let other_reach = lagging(1 - arm, &other);
+        let other = &self.arms.q_cmd[1 - arm];
+        let other_reach = lagging(1 - arm, other);
         let touch = |a: &[f64], o: &[f64]| {
             let pair: [&[f64]; 2] = if arm == 0 { [a, o] } else { [o, a] };
             self.planner.links_collide_at(pair)
         };
-        let lags = reach != next || other_reach != other;
-        (touch(next, &other) || (lags && touch(&reach, &other_reach))).then_some(false)
+        let lags = reach != next || other_reach != *other;
+        (touch(next, other) || (lags && touch(&reach, &other_reach))).then_some(false)
     }
 
     pub(super) fn step_arms<B: Backend>(&mut self, b: &mut B, t: f64) {

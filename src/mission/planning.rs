@@ -269,6 +269,7 @@ impl<'a> Mission<'a> {
     /// Whether both grippers' jaws, closing from the measured joints, would
     /// land on the object at the latest estimate (see
     /// [`Mission::jaw_contacts`]).
+    ///
     /// They must land at the state of the next tick as well: the arms at
     /// the servo's targets (what the controller sends next), the object at
     /// the one-tick prediction. A closure completes, and is judged, a tick

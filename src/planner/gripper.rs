@@ -232,10 +232,10 @@ impl Gripper {
     /// that the jaws still grip (`jaw_contacts`) with the tool moved by
     /// up to `k` times [`JAW_TOLERANCE_STEP`] (every quarter step) along
     /// each of its axes either way, and with its closing axis tilted as
-    /// many times the step's angle about `y` and about `z` either way. 0 where only the exact pose
-    /// grips (or not even that). A grasp on a thin edge, or with its
-    /// normals at the friction cone's rim, scores 0: the servo's
-    /// millimetre of error then closes on nothing or slips.
+    /// many times the step's angle about `y` and about `z` either way.
+    /// 0 where only the exact pose grips (or not even that). A grasp on a
+    /// thin edge, or with its normals at the friction cone's rim, scores
+    /// 0: the servo's millimetre of error then closes on nothing or slips.
     pub fn jaw_tolerance(&self, shape: &ObjectShape, object_from_tool: &Isometry3<f64>) -> usize {
         use nalgebra::{Translation3, UnitQuaternion};
         let (dp, da) = JAW_TOLERANCE_STEP;
