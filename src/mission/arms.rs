@@ -24,6 +24,14 @@ pub(super) struct ArmMemory {
     pub(super) gripper_cmd: [bool; 2],
 }
 
+/// How near the arms' links may be commanded to each other (m). A servo
+/// lags its command by up to a tick's step on every joint (about 0.01 rad
+/// each under gusts, millimetres at the links), so the measured mixture of
+/// two arms can touch where both commands were clear at zero margin. On
+/// the faulted moving clamp (100 seeds) the safety monitor saw 10 contacts
+/// at no clearance, 1 at 5 mm and none at 10 mm.
+const LINK_CLEARANCE_M: f64 = 0.01;
+
 impl<'a> Mission<'a> {
     /// Why the command `next` of `arm` may not be sent: `Some(true)` a link
     /// enters the keep-out box, `Some(false)` the arms' links would touch.
@@ -66,7 +74,7 @@ impl<'a> Mission<'a> {
         let other_reach = lagging(1 - arm, other);
         let touch = |a: &[f64], o: &[f64]| {
             let pair: [&[f64]; 2] = if arm == 0 { [a, o] } else { [o, a] };
-            self.planner.links_collide_at(pair)
+            self.planner.links_within(pair, LINK_CLEARANCE_M)
         };
         let lags = reach != next || other_reach != *other;
         (touch(next, other) || (lags && touch(&reach, &other_reach))).then_some(false)

@@ -47,6 +47,12 @@ impl Planner {
     /// depends on how far they are open. What the mission checks on every
     /// servo command and its safety monitor on every tick.
     pub fn links_collide_at(&self, q: [&[f64]; 2]) -> bool {
+        self.links_within(q, 0.0)
+    }
+
+    /// Whether the two arms' links at joints `q` come within `margin` (m)
+    /// of each other ([`Planner::links_collide_at`] with a clearance).
+    pub fn links_within(&self, q: [&[f64]; 2], margin: f64) -> bool {
         let mut frames = Frames::default();
         let caps: Vec<Vec<Capsule>> = (0..2)
             .map(|arm| {
@@ -65,7 +71,7 @@ impl Planner {
         caps[0].iter().any(|x| {
             caps[1]
                 .iter()
-                .any(|y| collision::intersects_capsule_capsule(x, y, 0.0))
+                .any(|y| collision::intersects_capsule_capsule(x, y, margin))
         })
     }
 
