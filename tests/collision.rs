@@ -137,3 +137,103 @@ fn object_queries_match_a_sphere() {
         );
     }
 }
+
+/// Distance from the segment `a b` to the mesh by brute force: points every
+/// 0.1 mm along it against every triangle whose box is within `reach`, so
+/// at most 0.05 mm above the true distance (the distance is 1-Lipschitz).
+fn sampled_distance(
+    m: &aerograsp::mesh::Mesh,
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    reach: f64,
+) -> f64 {
+    let tris: Vec<[Point3<f64>; 3]> = (0..m.faces.len())
+        .map(|f| m.triangle(f))
+        .filter(|t| {
+            (0..3).all(|k| {
+                let lo = t.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+                let hi = t.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
+                hi >= a[k].min(b[k]) - reach && lo <= a[k].max(b[k]) + reach
+            })
+        })
+        .collect();
+    let n = ((b - a).norm() / 1e-4).ceil().max(1.0) as usize;
+    let mut best = f64::INFINITY;
+    for i in 0..=n {
+        let p = a + (b - a) * (i as f64 / n as f64);
+        for t in &tris {
+            best = best.min(crate::util::point_triangle_distance(
+                &p, &t[0], &t[1], &t[2],
+            ));
+        }
+    }
+    best
+}
+
+#[test]
+fn capsule_queries_on_a_real_scan_match_a_brute_force_distance() {
+    // The extra-large clamp's scan (triangles of a few mm^2). parry 0.31's
+    // capsule-triangle GJK got this mesh wrong: the first capsule below,
+    // 11.86 mm from the surface by brute force and by Open3D, touched it at
+    // radius 8 mm and lay 12.04 mm from it at radius 4 mm.
+    use aerograsp::rng::SplitMix64;
+    let (m, _) = aerograsp::mesh::load(
+        &crate::util::ycb_mesh("ycb_052_extra_large_clamp.stl"),
+        aerograsp::mesh::Units::Metres,
+    )
+    .unwrap();
+    let obj = ObjectShape::new(&m).unwrap();
+    let body_from_object = Isometry3::from_parts(
+        Translation3::new(0.25, 0.0, -0.25),
+        UnitQuaternion::from_euler_angles(0.2, -0.4, 1.1),
+    );
+    let mut segments = vec![(
+        Point3::new(
+            -0.11561668951024198,
+            -0.016675310694082755,
+            -0.005100903624551973,
+        ),
+        Point3::new(
+            -0.11561668951024198,
+            -0.01667531069408275,
+            0.04113591211783571,
+        ),
+    )];
+    let mut rng = SplitMix64::new(3);
+    while segments.len() < 120 {
+        let v = m.vertices[(rng.next_u64() % m.vertices.len() as u64) as usize];
+        let mid = v + rng.unit_vector() * (0.05 * rng.uniform());
+        let half = rng.unit_vector() * (0.01 + 0.04 * rng.uniform());
+        segments.push((mid - half, mid + half));
+    }
+    let (mut touching, mut clear) = (0, 0);
+    for (k, (a, b)) in segments.iter().enumerate() {
+        let truth = sampled_distance(&m, a, b, 0.08);
+        for radius in [0.004, 0.008, 0.012] {
+            let capsule = Capsule {
+                a: body_from_object * a,
+                b: body_from_object * b,
+                radius,
+            };
+            let got = obj.distance_capsule(&body_from_object, &capsule);
+            let want = (truth - radius).max(0.0);
+            assert!(
+                got <= want + 1e-9 && got >= want - 5.1e-5,
+                "segment {k} radius {radius}: {got} vs brute force {want}"
+            );
+            if (truth - radius).abs() > 1e-4 {
+                let hit = obj.intersects_capsule(&body_from_object, &capsule, 0.0);
+                assert_eq!(hit, truth < radius, "segment {k} radius {radius}: {truth}");
+                if hit {
+                    touching += 1;
+                } else {
+                    clear += 1;
+                }
+            }
+        }
+    }
+    assert!(
+        touching > 50 && clear > 50,
+        "{touching} touching, {clear} clear"
+    );
+}

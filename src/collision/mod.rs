@@ -6,14 +6,17 @@
 //! in the UAV body frame. Does not own: where the links are (see
 //! `kinematics`) or which contacts are allowed (see `planner`).
 //!
-//! Object-vs-capsule queries go through parry3d (a BVH over the mesh,
-//! `f32`; parry 0.31 uses glam, converted at this boundary). Capsule-capsule
-//! and capsule-box queries are closed forms in `f64`. Names follow the
+//! Object-vs-capsule queries find the triangles near the capsule in
+//! parry3d's BVH over the mesh (`f32`; parry 0.31 uses glam, converted at
+//! this boundary), then measure each in `f64` by closed form (`narrow`).
+//! Rays are cast by parry. Capsule-capsule and capsule-box queries are
+//! closed forms in `f64`. Names follow the
 //! `[operation]_[shape1]_[shape2]` rule.
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use parry3d::math::{Pose, Vector};
-use parry3d::shape::{Capsule as PCapsule, TriMesh};
+use parry3d::bounding_volume::Aabb;
+use parry3d::math::Vector;
+use parry3d::shape::TriMesh;
 
 use crate::mesh::Mesh;
 
@@ -56,24 +59,21 @@ pub enum CollisionError {
     BadMesh(String),
 }
 
+mod narrow;
+pub use narrow::{distance2_point_triangle, distance2_segment_triangle};
+
 /// The object's triangle mesh with its bounding-volume hierarchy.
 pub struct ObjectShape {
     mesh: TriMesh,
+    /// The mesh's own vertices (`f64`), for the exact distances; the faces
+    /// are the BVH mesh's (same vertex indices).
+    vertices: Vec<Point3<f64>>,
 }
 
 impl std::fmt::Debug for ObjectShape {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "ObjectShape({} triangles)", self.mesh.indices().len())
     }
-}
-
-fn pose_of(iso: &Isometry3<f64>) -> Pose {
-    let t = iso.translation.vector;
-    let q = iso.rotation.quaternion();
-    Pose::from_parts(
-        Vector::new(t.x as f32, t.y as f32, t.z as f32),
-        parry3d::math::Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
-    )
 }
 
 fn vec_of(p: &Point3<f64>) -> Vector {
@@ -84,9 +84,44 @@ impl ObjectShape {
     /// Build the BVH of `mesh` (object frame).
     pub fn new(mesh: &Mesh) -> Result<ObjectShape, CollisionError> {
         let vertices = mesh.vertices.iter().map(vec_of).collect();
-        let mesh = TriMesh::new(vertices, mesh.faces.clone())
+        let tri = TriMesh::new(vertices, mesh.faces.clone())
             .map_err(|e| CollisionError::BadMesh(format!("{e:?}")))?;
-        Ok(ObjectShape { mesh })
+        Ok(ObjectShape {
+            mesh: tri,
+            vertices: mesh.vertices.clone(),
+        })
+    }
+
+    /// The least squared distance from segment `a b` (object frame) to the
+    /// triangles whose boxes come within `reach` of it, stopping early at
+    /// below `enough`; infinity when no box is that near. Exact for every
+    /// triangle within `reach`: the box query is widened by 1 um for the
+    /// BVH's single precision.
+    fn nearest2_within(&self, a: &Point3<f64>, b: &Point3<f64>, reach: f64, enough: f64) -> f64 {
+        let pad = reach + 1e-6;
+        let lo = Vector::new(
+            (a.x.min(b.x) - pad) as f32,
+            (a.y.min(b.y) - pad) as f32,
+            (a.z.min(b.z) - pad) as f32,
+        );
+        let hi = Vector::new(
+            (a.x.max(b.x) + pad) as f32,
+            (a.y.max(b.y) + pad) as f32,
+            (a.z.max(b.z) + pad) as f32,
+        );
+        let aabb = Aabb::new(lo, hi);
+        let mut best = f64::INFINITY;
+        for t in self.mesh.bvh().intersect_aabb(&aabb) {
+            let Some(f) = self.mesh.indices().get(t as usize) else {
+                continue;
+            };
+            let [p, q, r] = f.map(|v| &self.vertices[v as usize]);
+            best = best.min(distance2_segment_triangle(a, b, p, q, r));
+            if best < enough {
+                break;
+            }
+        }
+        best
     }
 
     /// Does the capsule (body frame) touch the object's surface at
@@ -97,19 +132,17 @@ impl ObjectShape {
         capsule_in_body: &Capsule,
         margin: f64,
     ) -> bool {
-        let cap = PCapsule::new(
-            vec_of(&capsule_in_body.a),
-            vec_of(&capsule_in_body.b),
-            (capsule_in_body.radius + margin) as f32,
+        let object_from_body = body_from_object.inverse();
+        let (p, q) = (
+            object_from_body * capsule_in_body.a,
+            object_from_body * capsule_in_body.b,
         );
-        parry3d::query::intersection_test(
-            &pose_of(body_from_object),
-            &self.mesh,
-            &Pose::IDENTITY,
-            &cap,
-        )
-        .map(|r| r.intersecting)
-        .unwrap_or(true) // an unsupported pair is treated as a collision
+        let r = capsule_in_body.radius + margin;
+        if r.is_nan() || r < 0.0 {
+            return false;
+        }
+        // Strictly closer than the radius: the capsule-capsule rule.
+        self.nearest2_within(&p, &q, r, r * r) < r * r
     }
 
     /// First surface hit of the ray `origin + t dir` (object frame, `dir`
@@ -143,19 +176,24 @@ impl ObjectShape {
         body_from_object: &Isometry3<f64>,
         capsule_in_body: &Capsule,
     ) -> f64 {
-        let cap = PCapsule::new(
-            vec_of(&capsule_in_body.a),
-            vec_of(&capsule_in_body.b),
-            capsule_in_body.radius as f32,
+        let object_from_body = body_from_object.inverse();
+        let (p, q) = (
+            object_from_body * capsule_in_body.a,
+            object_from_body * capsule_in_body.b,
         );
-        parry3d::query::distance(
-            &pose_of(body_from_object),
-            &self.mesh,
-            &Pose::IDENTITY,
-            &cap,
-        )
-        .map(|d| d.distance as f64)
-        .unwrap_or(0.0)
+        if self.mesh.indices().is_empty() {
+            return f64::INFINITY;
+        }
+        // Widen the search until the nearest triangle found lies within it
+        // (then no triangle outside it can be nearer).
+        let mut reach = capsule_in_body.radius.max(0.0) + 0.01;
+        loop {
+            let d2 = self.nearest2_within(&p, &q, reach, 0.0);
+            if d2.sqrt() <= reach || reach > 1e6 {
+                return (d2.sqrt() - capsule_in_body.radius).max(0.0);
+            }
+            reach *= 4.0;
+        }
     }
 }
 
