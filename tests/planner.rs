@@ -7,7 +7,7 @@ use aerograsp::kinematics::model_file;
 use aerograsp::mesh::{self, Mesh, Units};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
-use crate::util::{aerograsp, json, root, stderr, ycb_mesh};
+use crate::util::{aerograsp, json, point_triangle_distance, root, stderr, ycb_mesh};
 
 const CLAMP_POSE_6DOF: &str = "0.25,0,-0.25,0,0,0,1";
 const PITCHER_POSE_6DOF: &str = "0.309,0,-0.228,-0.3278286,0.9251469,0.1037491,0.1608344";
@@ -34,49 +34,6 @@ fn vec3(v: &serde_json::Value) -> Vector3<f64> {
         .map(|x| x.as_f64().unwrap())
         .collect();
     Vector3::new(a[0], a[1], a[2])
-}
-
-/// Closest distance from `p` to triangle `abc` (Ericson 5.1.5), written here
-/// independently of the library.
-fn point_triangle_distance(
-    p: &Point3<f64>,
-    a: &Point3<f64>,
-    b: &Point3<f64>,
-    c: &Point3<f64>,
-) -> f64 {
-    let (ab, ac, ap) = (b - a, c - a, p - a);
-    let (d1, d2) = (ab.dot(&ap), ac.dot(&ap));
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return (p - a).norm();
-    }
-    let bp = p - b;
-    let (d3, d4) = (ab.dot(&bp), ac.dot(&bp));
-    if d3 >= 0.0 && d4 <= d3 {
-        return (p - b).norm();
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        let v = d1 / (d1 - d3);
-        return (p - (a + ab * v)).norm();
-    }
-    let cp = p - c;
-    let (d5, d6) = (ab.dot(&cp), ac.dot(&cp));
-    if d6 >= 0.0 && d5 <= d6 {
-        return (p - c).norm();
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        let w = d2 / (d2 - d6);
-        return (p - (a + ac * w)).norm();
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return (p - (b + (c - b) * w)).norm();
-    }
-    let denom = 1.0 / (va + vb + vc);
-    let (v, w) = (vb * denom, vc * denom);
-    (p - (a + ab * v + ac * w)).norm()
 }
 
 /// Smallest distance from the segment (sampled every 1 mm) to the mesh in
@@ -489,4 +446,109 @@ fn the_jaw_tolerance_across_a_slab_counts_the_steps_inside_its_half_width() {
     let edge = Isometry3::translation(0.0, 0.0095, 0.0);
     assert!(g.jaw_contacts(&shape, &edge).is_ok());
     assert_eq!(g.jaw_tolerance(&shape, &edge), 0);
+}
+
+#[test]
+fn a_gripper_sure_to_touch_touches_wherever_the_check_accepts_the_tool() {
+    // The feasibility check skips the IK of a roll whose palm or fingers,
+    // shrunk by the tolerances' worst motion, already meet the object. Here
+    // the full-size parts are moved to the edge of those tolerances (1 mm
+    // and 2 degrees, random directions) and measured against the mesh's
+    // triangles by brute force: each such tool must still touch.
+    use aerograsp::planner::{tool_frame, GripperPart};
+    use aerograsp::rng::SplitMix64;
+    let (m, _, planner, object) = crate::util::clamp_6dof();
+    let (pos_tol, rot_tol) = (
+        planner.options.position_tolerance,
+        planner.options.rotation_tolerance,
+    );
+    let mut rng = SplitMix64::new(11);
+    let (mut sure, mut not_sure) = (0, 0);
+    for c in object.candidates.iter().step_by(4) {
+        for i in 0..planner.gripper.roll_samples {
+            let roll = std::f64::consts::TAU * i as f64 / planner.gripper.roll_samples as f64;
+            let want = tool_frame(c, roll);
+            if !planner.gripper_surely_touches(&object, c.width, &want) {
+                not_sure += 1;
+                continue;
+            }
+            sure += 1;
+            for _ in 0..3 {
+                let turn = UnitQuaternion::from_axis_angle(
+                    &nalgebra::Unit::new_normalize(rng.unit_vector()),
+                    rot_tol,
+                );
+                let moved = Isometry3::from_parts(
+                    Translation3::from(want.translation.vector + rng.unit_vector() * pos_tol),
+                    turn * want.rotation,
+                );
+                let touches = planner
+                    .gripper
+                    .capsules_in_tool(c.width)
+                    .iter()
+                    .filter(|(part, _)| *part != GripperPart::Pad)
+                    .any(|(_, cap)| {
+                        let d = segment_mesh_distance(
+                            &m,
+                            &Isometry3::identity(),
+                            &(moved * cap.a),
+                            &(moved * cap.b),
+                            cap.radius + 0.01,
+                        );
+                        d < cap.radius
+                    });
+                assert!(touches, "candidate {} roll {roll}: clear of the mesh", c.id);
+            }
+        }
+    }
+    assert!(sure > 40 && not_sure > 40, "{sure} sure, {not_sure} not");
+}
+
+#[test]
+fn the_feasibility_check_stopping_at_a_full_pool_ranks_the_same_grasps() {
+    // A 6-DoF arm's candidates are checked best first, and the check stops
+    // once the pairing pool is full. Checking every candidate gives the
+    // same pool, hence the same ranked list, at every pose.
+    let (_, _, planner, object) = crate::util::clamp_6dof();
+    let mut every = aerograsp::planner::Planner {
+        platform: planner.platform.clone(),
+        gripper: planner.gripper.clone(),
+        options: planner.options.clone(),
+    };
+    every.options.count_every_feasible = true;
+    let mut fewer = 0;
+    for pose in [
+        Isometry3::translation(0.25, 0.0, -0.25),
+        Isometry3::from_parts(
+            Translation3::new(0.28, 0.03, -0.22),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 0.8),
+        ),
+        Isometry3::from_parts(
+            Translation3::new(0.22, -0.02, -0.3),
+            UnitQuaternion::from_euler_angles(-0.5, 0.1, 2.5),
+        ),
+    ] {
+        let (a, sa) = planner.plan(&object, &pose, 10);
+        let (b, sb) = every.plan(&object, &pose, 10);
+        assert!(!b.is_empty(), "{sb:?}");
+        assert_eq!(sb.checked_candidates, 2 * object.candidates.len());
+        assert!(sa.checked_candidates <= sb.checked_candidates);
+        fewer += usize::from(sa.checked_candidates < sb.checked_candidates);
+        let key = |g: &aerograsp::planner::DualGrasp| {
+            (
+                g.arms[0].candidate,
+                g.arms[1].candidate,
+                g.arms[0].roll.to_bits(),
+                g.arms[1].roll.to_bits(),
+                g.arms[0].joints.clone(),
+                g.arms[1].joints.clone(),
+                g.score.to_bits(),
+            )
+        };
+        assert_eq!(
+            a.iter().map(key).collect::<Vec<_>>(),
+            b.iter().map(key).collect::<Vec<_>>()
+        );
+    }
+    assert!(fewer > 0, "the check never stopped early");
 }

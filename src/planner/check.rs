@@ -113,6 +113,10 @@ impl Planner {
                     object_from_tool *=
                         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
                 }
+                if self.gripper_surely_touches(object, c.width, &object_from_tool) {
+                    why = Reject::CollisionAtGrasp;
+                    continue;
+                }
                 let target = base_from_body * body_from_object * object_from_tool;
                 // The roll samples already act as restarts: each is seeded
                 // with the home pose, random restarts only for the first.
@@ -163,6 +167,42 @@ impl Planner {
             }
         }
         Err(why)
+    }
+
+    /// Whether the gripper's palm or fingers must touch the object at any
+    /// tool pose `accept_grasp` takes for `object_from_tool`, so that the
+    /// IK can be skipped. The FK tool is accepted within the position
+    /// tolerance and the rotation tolerance of the asked pose, which moves
+    /// a point at distance `r` from the tool origin by at most
+    /// `position_tolerance + rotation_tolerance r`; each part, shrunk by
+    /// that much (and 10 um for the collision test's single precision),
+    /// that still meets the object meets it wherever the tool is accepted.
+    pub fn gripper_surely_touches(
+        &self,
+        object: &ObjectModel,
+        width: f64,
+        object_from_tool: &Isometry3<f64>,
+    ) -> bool {
+        self.gripper
+            .capsules_in_tool(width)
+            .iter()
+            .filter(|(part, _)| *part != GripperPart::Pad)
+            .any(|(_, cap)| {
+                let reach = cap.a.coords.norm().max(cap.b.coords.norm());
+                let slack = self.options.position_tolerance
+                    + self.options.rotation_tolerance * reach
+                    + 1e-5;
+                let radius = cap.radius + self.options.margin - slack;
+                radius > 0.0
+                    && object.shape.intersects_capsule(
+                        &Isometry3::identity(),
+                        &Capsule {
+                            radius,
+                            ..cap.transformed(object_from_tool)
+                        },
+                        0.0,
+                    )
+            })
     }
 
     /// The checks of a solved grasp (`Solved`) after its IK: the tool where

@@ -182,6 +182,10 @@ pub struct PlannerOptions {
     /// the weaker gripper's own Q1 and balance; at least 3 x top), as the
     /// hold search counts force-closure pairs.
     pub quality_pool: usize,
+    /// Check every candidate for feasibility, even a 6-DoF arm's once its
+    /// pool is full (the pool is the same; only the counts and the time
+    /// differ).
+    pub count_every_feasible: bool,
 }
 
 impl Default for PlannerOptions {
@@ -196,6 +200,7 @@ impl Default for PlannerOptions {
             pair_pool: 40,
             cone_edges: 8,
             quality_pool: 0,
+            count_every_feasible: false,
         }
     }
 }
@@ -287,7 +292,10 @@ pub struct DualGrasp {
 pub struct PlanStats {
     /// Candidate contact pairs.
     pub candidates: usize,
-    /// Feasible single grasps, left.
+    /// Candidates checked for feasibility, both arms (a 6-DoF arm stops
+    /// once its pool is full).
+    pub checked_candidates: usize,
+    /// Feasible single grasps found, left.
     pub feasible_left: usize,
     /// Feasible single grasps, right.
     pub feasible_right: usize,

@@ -183,6 +183,80 @@ impl Planner {
         })
     }
 
+    /// One arm's feasible single grasps at `body_from_object`, as the
+    /// pairing takes them: the best `pair_pool` by single-grasp Q1 (ties in
+    /// candidate order). A 6-DoF grasp's Q1 is its candidate's, known before
+    /// any IK, so the candidates are checked best first, a chunk at a time,
+    /// and the check stops once the pool is full: the same pool as checking
+    /// them all and then sorting (`count_every_feasible` does that, for the
+    /// counts). A 4-DoF grasp's Q1 is that of the jaws the arm lands, so
+    /// every candidate is checked.
+    pub(super) fn feasible_pool(
+        &self,
+        object: &ObjectModel,
+        arm: usize,
+        body_from_object: &Isometry3<f64>,
+        stats: &mut PlanStats,
+    ) -> Vec<ArmGrasp> {
+        use rayon::prelude::*;
+        let pool = self.options.pair_pool;
+        let early = self.platform.arms[arm].dof() >= 6 && !self.options.count_every_feasible;
+        let mut order: Vec<usize> = (0..object.candidates.len()).collect();
+        if early {
+            order.sort_by(|&a, &b| {
+                let (ea, eb) = (
+                    object.single_epsilon[object.candidates[a].id],
+                    object.single_epsilon[object.candidates[b].id],
+                );
+                eb.total_cmp(&ea)
+            });
+        }
+        let mut slot = Vec::new();
+        let mut next = 0;
+        while next < order.len() && !(early && slot.len() >= pool) {
+            // A chunk of twice the grasps still wanted (at least 16), so
+            // that both threads have work and little is checked past the
+            // pool's end.
+            let want = if early {
+                (2 * (pool - slot.len())).max(16)
+            } else {
+                order.len()
+            };
+            let chunk = &order[next..(next + want).min(order.len())];
+            next += chunk.len();
+            let results: Vec<(Result<ArmGrasp, Reject>, usize)> = chunk
+                .par_iter()
+                .map(|&k| {
+                    let n = std::cell::Cell::new(0);
+                    let r = self.check_single_counted(
+                        object,
+                        &object.candidates[k],
+                        arm,
+                        body_from_object,
+                        Start::default(),
+                        &n,
+                    );
+                    (r, n.get())
+                })
+                .collect();
+            stats.checked_candidates += chunk.len();
+            for (r, n) in results {
+                stats.feasibility_checks += n;
+                match r {
+                    Ok(g) => slot.push(g),
+                    Err(why) => {
+                        let name = serde_json::to_value(why)
+                            .ok()
+                            .and_then(|v| v.as_str().map(str::to_string))
+                            .unwrap_or_default();
+                        *stats.rejected.entry(name).or_insert(0) += 1;
+                    }
+                }
+            }
+        }
+        slot
+    }
+
     /// Plan at `body_from_object`: feasible grasps per arm, pairs, ranking.
     pub fn plan(
         &self,
@@ -210,35 +284,7 @@ impl Planner {
         let t0 = Instant::now();
         let mut per_arm: [Vec<ArmGrasp>; 2] = [Vec::new(), Vec::new()];
         for (arm, slot) in per_arm.iter_mut().enumerate() {
-            let results: Vec<(Result<ArmGrasp, Reject>, usize)> = object
-                .candidates
-                .par_iter()
-                .map(|c| {
-                    let n = std::cell::Cell::new(0);
-                    let r = self.check_single_counted(
-                        object,
-                        c,
-                        arm,
-                        body_from_object,
-                        Start::default(),
-                        &n,
-                    );
-                    (r, n.get())
-                })
-                .collect();
-            for (r, n) in results {
-                stats.feasibility_checks += n;
-                match r {
-                    Ok(g) => slot.push(g),
-                    Err(why) => {
-                        let name = serde_json::to_value(why)
-                            .ok()
-                            .and_then(|v| v.as_str().map(str::to_string))
-                            .unwrap_or_default();
-                        *stats.rejected.entry(name).or_insert(0) += 1;
-                    }
-                }
-            }
+            *slot = self.feasible_pool(object, arm, body_from_object, &mut stats);
         }
         stats.feasible_left = per_arm[0].len();
         stats.feasible_right = per_arm[1].len();

@@ -39,6 +39,11 @@ pub struct Args {
     /// 0 ranks every pair, exactly (a bound skips those below the top list).
     #[arg(long, default_value_t = 0)]
     quality_pool: usize,
+    /// Check every candidate for feasibility, for the counts. By default a
+    /// 6-DoF arm's candidates are checked best first and the check stops
+    /// once its pool of pairing candidates is full (the same grasps).
+    #[arg(long)]
+    count_feasible: bool,
     /// Grid spacing (m) of the database (with --mesh; checked with --db).
     #[arg(long)]
     resolution: Option<f64>,
@@ -162,6 +167,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
     }
     let mut planner = a.platform.planner()?;
     planner.options.quality_pool = a.quality_pool;
+    planner.options.count_every_feasible = a.count_feasible;
 
     // The object: database (with its mesh) and mesh.
     let (object_mesh, contacts, db_path) = load_object(&a)?;
@@ -205,6 +211,7 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
         "mounts": mounts,
         "counts": {
             "candidates": stats.candidates,
+            "checked_candidates": stats.checked_candidates,
             "feasible_left": stats.feasible_left,
             "feasible_right": stats.feasible_right,
             "pairs": stats.pairs,
@@ -237,8 +244,9 @@ pub fn run(a: Args) -> anyhow::Result<Outcome> {
             .map(|(k, v)| format!("{k} {v}"))
             .collect();
         crate::output::check_failed(format!(
-            "no feasible dual grasp at this object pose ({} candidates; {} left and {} right feasible; refused: {})",
+            "no feasible dual grasp at this object pose ({} candidates, {} checked; {} left and {} right feasible; refused: {})",
             stats.candidates,
+            stats.checked_candidates,
             stats.feasible_left,
             stats.feasible_right,
             why.join(", ")
@@ -255,9 +263,10 @@ fn print_table(
     quality_pool: usize,
 ) -> std::io::Result<()> {
     outln!(
-        "{} candidates; feasible left {}, right {}; {} pairs, {} collision-free; \
+        "{} candidates, {} checked; feasible left {}, right {}; {} pairs, {} collision-free; \
          {} scored exactly, {} force closure, {} {}",
         stats.candidates,
+        stats.checked_candidates,
         stats.feasible_left,
         stats.feasible_right,
         stats.pairs,
