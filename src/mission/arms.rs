@@ -24,12 +24,16 @@ pub(super) struct ArmMemory {
     pub(super) gripper_cmd: [bool; 2],
 }
 
-/// How near the arms' links may be commanded to each other (m). A servo
-/// lags its command by up to a tick's step on every joint (about 0.01 rad
-/// each under gusts, millimetres at the links), so the measured mixture of
-/// two arms can touch where both commands were clear at zero margin. On
-/// the faulted moving clamp (100 seeds) the safety monitor saw 10 contacts
-/// at no clearance, 1 at 5 mm and none at 10 mm.
+/// How near the arms' links may be commanded to each other (m) while a
+/// joint of either arm lags its command (stalled, or late). The check
+/// places a lagging joint where it is measured and the others at their
+/// commands, but those run up to a tick's step behind too (about 0.01 rad
+/// each under gusts, millimetres at the links), so the measured mixture
+/// could touch where the checked one was clear at zero margin. On the
+/// faulted moving clamp (seeds 1-100) the safety monitor saw 10 contacts
+/// at no clearance, 1 at 5 mm and none at 10 mm. With no joint lagging
+/// the margin stays 0: a 10 mm margin there cost the flat screwdriver 8
+/// points of success (two grippers close together on a thin tool).
 const LINK_CLEARANCE_M: f64 = 0.01;
 
 impl<'a> Mission<'a> {
@@ -72,11 +76,12 @@ impl<'a> Mission<'a> {
         // servo of either arm must not let the other run into it.
         let other = &self.arms.q_cmd[1 - arm];
         let other_reach = lagging(1 - arm, other);
+        let lags = reach != next || other_reach != *other;
+        let margin = if lags { LINK_CLEARANCE_M } else { 0.0 };
         let touch = |a: &[f64], o: &[f64]| {
             let pair: [&[f64]; 2] = if arm == 0 { [a, o] } else { [o, a] };
-            self.planner.links_within(pair, LINK_CLEARANCE_M)
+            self.planner.links_within(pair, margin)
         };
-        let lags = reach != next || other_reach != *other;
         (touch(next, other) || (lags && touch(&reach, &other_reach))).then_some(false)
     }
 
