@@ -138,38 +138,6 @@ fn object_queries_match_a_sphere() {
     }
 }
 
-/// Distance from the segment `a b` to the mesh by brute force: points every
-/// 0.1 mm along it against every triangle whose box is within `reach`, so
-/// at most 0.05 mm above the true distance (the distance is 1-Lipschitz).
-fn sampled_distance(
-    m: &aerograsp::mesh::Mesh,
-    a: &Point3<f64>,
-    b: &Point3<f64>,
-    reach: f64,
-) -> f64 {
-    let tris: Vec<[Point3<f64>; 3]> = (0..m.faces.len())
-        .map(|f| m.triangle(f))
-        .filter(|t| {
-            (0..3).all(|k| {
-                let lo = t.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
-                let hi = t.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
-                hi >= a[k].min(b[k]) - reach && lo <= a[k].max(b[k]) + reach
-            })
-        })
-        .collect();
-    let n = ((b - a).norm() / 1e-4).ceil().max(1.0) as usize;
-    let mut best = f64::INFINITY;
-    for i in 0..=n {
-        let p = a + (b - a) * (i as f64 / n as f64);
-        for t in &tris {
-            best = best.min(crate::util::point_triangle_distance(
-                &p, &t[0], &t[1], &t[2],
-            ));
-        }
-    }
-    best
-}
-
 #[test]
 fn capsule_queries_on_a_real_scan_match_a_brute_force_distance() {
     // The extra-large clamp's scan (triangles of a few mm^2). parry 0.31's
@@ -208,7 +176,8 @@ fn capsule_queries_on_a_real_scan_match_a_brute_force_distance() {
     }
     let (mut touching, mut clear) = (0, 0);
     for (k, (a, b)) in segments.iter().enumerate() {
-        let truth = sampled_distance(&m, a, b, 0.08);
+        let truth =
+            crate::util::segment_mesh_distance(&m, &Isometry3::identity(), a, b, 0.08, 1e-4);
         for radius in [0.004, 0.008, 0.012] {
             let capsule = Capsule {
                 a: body_from_object * a,

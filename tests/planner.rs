@@ -7,7 +7,7 @@ use aerograsp::kinematics::model_file;
 use aerograsp::mesh::{self, Mesh, Units};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
-use crate::util::{aerograsp, json, point_triangle_distance, root, stderr, ycb_mesh};
+use crate::util::{aerograsp, json, root, segment_mesh_distance, stderr, ycb_mesh};
 
 const CLAMP_POSE_6DOF: &str = "0.25,0,-0.25,0,0,0,1";
 const PITCHER_POSE_6DOF: &str = "0.309,0,-0.228,-0.3278286,0.9251469,0.1037491,0.1608344";
@@ -34,36 +34,6 @@ fn vec3(v: &serde_json::Value) -> Vector3<f64> {
         .map(|x| x.as_f64().unwrap())
         .collect();
     Vector3::new(a[0], a[1], a[2])
-}
-
-/// Smallest distance from the segment (sampled every 1 mm) to the mesh in
-/// the body frame, by brute force over the triangles near the segment.
-fn segment_mesh_distance(
-    mesh: &Mesh,
-    body_from_object: &Isometry3<f64>,
-    a: &Point3<f64>,
-    b: &Point3<f64>,
-    reach: f64,
-) -> f64 {
-    let tris: Vec<[Point3<f64>; 3]> = (0..mesh.faces.len())
-        .map(|f| mesh.triangle(f).map(|p| body_from_object * p))
-        .filter(|t| {
-            (0..3).all(|k| {
-                let lo = t.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
-                let hi = t.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
-                hi >= a[k].min(b[k]) - reach && lo <= a[k].max(b[k]) + reach
-            })
-        })
-        .collect();
-    let n = ((b - a).norm() / 0.001).ceil().max(1.0) as usize;
-    let mut best = f64::INFINITY;
-    for i in 0..=n {
-        let p = a + (b - a) * (i as f64 / n as f64);
-        for t in &tris {
-            best = best.min(point_triangle_distance(&p, &t[0], &t[1], &t[2]));
-        }
-    }
-    best
 }
 
 /// Run `rank` and re-check every grasp: FK of the grasp and approach joints,
@@ -178,7 +148,8 @@ fn rank_and_recheck_with(
                 if (e - p).norm() < 1e-6 {
                     continue;
                 }
-                let d = segment_mesh_distance(&m, &body_from_object, &p, &e, link_radius + 0.01);
+                let d =
+                    segment_mesh_distance(&m, &body_from_object, &p, &e, link_radius + 0.01, 0.001);
                 assert!(
                     d > link_radius - 2e-3,
                     "arm {k} segment {w} is {d} m from the object"
@@ -494,6 +465,7 @@ fn a_gripper_sure_to_touch_touches_wherever_the_check_accepts_the_tool() {
                             &(moved * cap.a),
                             &(moved * cap.b),
                             cap.radius + 0.01,
+                            0.001,
                         );
                         d < cap.radius
                     });

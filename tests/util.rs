@@ -452,3 +452,36 @@ pub fn point_triangle_distance(
     let (v, w) = (vb * denom, vc * denom);
     (p - (a + ab * v + ac * w)).norm()
 }
+
+/// Smallest distance from the segment `a b` (points every `step` along it)
+/// to the mesh in the body frame, by brute force over the triangles whose
+/// boxes are within `reach` of the segment's: at most `step / 2` above the
+/// true distance where that is below `reach` (the distance is 1-Lipschitz).
+pub fn segment_mesh_distance(
+    mesh: &Mesh,
+    body_from_object: &nalgebra::Isometry3<f64>,
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    reach: f64,
+    step: f64,
+) -> f64 {
+    let tris: Vec<[Point3<f64>; 3]> = (0..mesh.faces.len())
+        .map(|f| mesh.triangle(f).map(|p| body_from_object * p))
+        .filter(|t| {
+            (0..3).all(|k| {
+                let lo = t.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+                let hi = t.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
+                hi >= a[k].min(b[k]) - reach && lo <= a[k].max(b[k]) + reach
+            })
+        })
+        .collect();
+    let n = ((b - a).norm() / step).ceil().max(1.0) as usize;
+    let mut best = f64::INFINITY;
+    for i in 0..=n {
+        let p = a + (b - a) * (i as f64 / n as f64);
+        for t in &tris {
+            best = best.min(point_triangle_distance(&p, &t[0], &t[1], &t[2]));
+        }
+    }
+    best
+}
