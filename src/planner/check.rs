@@ -105,6 +105,13 @@ impl Planner {
         } else {
             vec![(0.0, false)]
         };
+        // The gripper's parts that must not touch, shrunk as
+        // `gripper_surely_touches` says: one set for every roll.
+        let sure_parts = if dof >= 6 {
+            self.sure_parts(c.width)
+        } else {
+            Vec::new()
+        };
         for (roll, swapped) in rolls {
             let mut grasp_c = *c;
             let (object_from_tool, q) = if dof >= 6 {
@@ -113,7 +120,7 @@ impl Planner {
                     object_from_tool *=
                         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
                 }
-                if self.gripper_surely_touches(object, c.width, &object_from_tool) {
+                if touches_any(object, &sure_parts, &object_from_tool) {
                     why = Reject::CollisionAtGrasp;
                     continue;
                 }
@@ -183,26 +190,26 @@ impl Planner {
         width: f64,
         object_from_tool: &Isometry3<f64>,
     ) -> bool {
+        touches_any(object, &self.sure_parts(width), object_from_tool)
+    }
+
+    /// The palm and fingers at jaw opening `width` (tool frame), each
+    /// shrunk by the slack of [`Planner::gripper_surely_touches`]; a part
+    /// with nothing left is dropped.
+    fn sure_parts(&self, width: f64) -> Vec<Capsule> {
         self.gripper
             .capsules_in_tool(width)
-            .iter()
+            .into_iter()
             .filter(|(part, _)| *part != GripperPart::Pad)
-            .any(|(_, cap)| {
+            .filter_map(|(_, cap)| {
                 let reach = cap.a.coords.norm().max(cap.b.coords.norm());
                 let slack = self.options.position_tolerance
                     + self.options.rotation_tolerance * reach
                     + 1e-5;
                 let radius = cap.radius + self.options.margin - slack;
-                radius > 0.0
-                    && object.shape.intersects_capsule(
-                        &Isometry3::identity(),
-                        &Capsule {
-                            radius,
-                            ..cap.transformed(object_from_tool)
-                        },
-                        0.0,
-                    )
+                (radius > 0.0).then_some(Capsule { radius, ..cap })
             })
+            .collect()
     }
 
     /// The checks of a solved grasp (`Solved`) after its IK: the tool where
@@ -501,4 +508,16 @@ fn aimed_starts(chain: &Chain, seed: &[f64], target: &Point3<f64>) -> Vec<Vec<f6
         out.push(q);
     }
     out
+}
+
+/// Whether any of `parts` (tool frame) at `object_from_tool` meets the
+/// object.
+fn touches_any(object: &ObjectModel, parts: &[Capsule], object_from_tool: &Isometry3<f64>) -> bool {
+    parts.iter().any(|cap| {
+        object.shape.intersects_capsule(
+            &Isometry3::identity(),
+            &cap.transformed(object_from_tool),
+            0.0,
+        )
+    })
 }

@@ -185,7 +185,8 @@ impl Planner {
 
     /// One arm's feasible single grasps at `body_from_object`, as the
     /// pairing takes them: the best `pair_pool` by single-grasp Q1 (ties in
-    /// candidate order). A 6-DoF grasp's Q1 is its candidate's, known before
+    /// candidate order); the count found goes to `stats`. A 6-DoF grasp's
+    /// Q1 is its candidate's, known before
     /// any IK, so the candidates are checked best first, a chunk at a time,
     /// and the check stops once the pool is full: the same pool as checking
     /// them all and then sorting (`count_every_feasible` does that, for the
@@ -254,6 +255,14 @@ impl Planner {
                 }
             }
         }
+        *if arm == 0 {
+            &mut stats.feasible_left
+        } else {
+            &mut stats.feasible_right
+        } = slot.len();
+        // Stable: the early stop's slot is in this order already.
+        slot.sort_by(|a, b| b.single_epsilon.total_cmp(&a.single_epsilon));
+        slot.truncate(pool);
         slot
     }
 
@@ -286,13 +295,9 @@ impl Planner {
         for (arm, slot) in per_arm.iter_mut().enumerate() {
             *slot = self.feasible_pool(object, arm, body_from_object, &mut stats);
         }
-        stats.feasible_left = per_arm[0].len();
-        stats.feasible_right = per_arm[1].len();
         stats.feasibility_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         for v in &mut per_arm {
-            v.sort_by(|a, b| b.single_epsilon.total_cmp(&a.single_epsilon));
-            v.truncate(self.options.pair_pool);
             v.par_iter_mut().for_each(|g| {
                 g.jaw_tolerance = self
                     .gripper
